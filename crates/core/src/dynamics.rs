@@ -1,0 +1,228 @@
+//! Inverse dynamics (RNEA), mass matrix (CRBA), gravity and forward dynamics
+//! (ABA) over a [`Model`] and its [`Data`], all in joint frames
+//! (Featherstone, *Rigid Body Dynamics Algorithms*, 2008, ch. 5–7), in the
+//! convention `M(q)q̈ + C(q,q̇)q̇ + G(q) = τ + Σ Jᵀ·w_ext`.
+//!
+//! Reflected rotor inertia (`Drive::armature`) is added on M's diagonal, as
+//! Pinocchio's `model.armature` is.
+
+use nalgebra::{DMatrix, DVector, Vector3, Vector6};
+
+use crate::data::Data;
+use crate::error::{check_vector, Result};
+use crate::kinematics::{check_wrenches, forward_kinematics_unchecked, load_wrenches, ExternalWrench};
+use crate::model::Model;
+use crate::spatial::{Force, Motion};
+
+#[inline]
+pub(crate) fn axis_motion(axis: &Vector3<f64>) -> Motion {
+    Motion { lin: Vector3::zeros(), ang: *axis }
+}
+
+/// Base acceleration that stands in for gravity (a fictitious upward acceleration).
+#[inline]
+pub(crate) fn base_acceleration(model: &Model) -> Motion {
+    Motion { lin: -model.gravity, ang: Vector3::zeros() }
+}
+
+/// RNEA forward pass: velocities, accelerations (with gravity) and body forces.
+#[inline]
+pub(crate) fn rnea_forward(model: &Model, data: &mut Data, qd: &[f64], qdd: Option<&[f64]>) {
+    let a0 = base_acceleration(model);
+    for i in 0..model.dof() {
+        let j = &model.joints[i];
+        let li = data.li_m_i[i];
+        let s = axis_motion(&j.axis);
+        let (vp, ap) = match j.parent {
+            Some(p) => (data.v[p], data.a[p]),
+            None => (Motion::zero(), a0),
+        };
+        let vj = s.scale(qd[i]);
+        let v = li.act_inv_motion(&vp).add(&vj);
+        let mut a = li.act_inv_motion(&ap).add(&v.cross_motion(&vj));
+        if let Some(qdd) = qdd {
+            a = a.add(&s.scale(qdd[i]));
+        }
+        data.v[i] = v;
+        data.a[i] = a;
+        let h = j.body.mul_motion(&v);
+        data.f[i] = j.body.mul_motion(&a).add(&v.cross_force(&h));
+    }
+}
+
+/// Inverse dynamics τ = M(q)q̈ + C(q,q̇)q̇ + G(q) − Σ Jᵀ·w_ext.
+pub fn rnea<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &[f64],
+    qd: &[f64],
+    qdd: &[f64],
+    ext: &[ExternalWrench],
+) -> Result<&'d DVector<f64>> {
+    let n = model.dof();
+    check_vector("q", q, n)?;
+    check_vector("qd", qd, n)?;
+    check_vector("qdd", qdd, n)?;
+    check_wrenches(model, ext)?;
+    forward_kinematics_unchecked(model, data, q);
+    rnea_forward(model, data, qd, Some(qdd));
+    if !ext.is_empty() {
+        load_wrenches(model, data, ext);
+        for i in 0..n {
+            data.f[i] = data.f[i].sub(&data.fext[i]);
+        }
+    }
+    rnea_backward(model, data, Some(qdd));
+    Ok(&data.tau)
+}
+
+#[inline]
+fn rnea_backward(model: &Model, data: &mut Data, qdd: Option<&[f64]>) {
+    for i in (0..model.dof()).rev() {
+        let j = &model.joints[i];
+        let rotor = qdd.map_or(0.0, |qdd| j.drive.armature * qdd[i]);
+        data.tau[i] = axis_motion(&j.axis).dot(&data.f[i]) + rotor;
+        if let Some(p) = j.parent {
+            let fp = data.li_m_i[i].act_force(&data.f[i]);
+            data.f[p] = data.f[p].add(&fp);
+        }
+    }
+}
+
+/// Generalized gravity G(q).
+pub fn gravity<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d DVector<f64>> {
+    let n = model.dof();
+    check_vector("q", q, n)?;
+    forward_kinematics_unchecked(model, data, q);
+    let a0 = base_acceleration(model);
+    for i in 0..n {
+        let j = &model.joints[i];
+        let ap = j.parent.map_or(a0, |p| data.a[p]);
+        let a = data.li_m_i[i].act_inv_motion(&ap);
+        data.a[i] = a;
+        data.f[i] = j.body.mul_motion(&a);
+    }
+    for i in (0..n).rev() {
+        let j = &model.joints[i];
+        data.g[i] = axis_motion(&j.axis).dot(&data.f[i]);
+        if let Some(p) = j.parent {
+            let fp = data.li_m_i[i].act_force(&data.f[i]);
+            data.f[p] = data.f[p].add(&fp);
+        }
+    }
+    Ok(&data.g)
+}
+
+/// Nonlinear effects C(q,q̇)q̇ + G(q) (RNEA with q̈ = 0), into `data.tau`.
+pub fn nonlinear_effects<'d>(model: &Model, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d DVector<f64>> {
+    let n = model.dof();
+    check_vector("q", q, n)?;
+    check_vector("qd", qd, n)?;
+    forward_kinematics_unchecked(model, data, q);
+    rnea_forward(model, data, qd, None);
+    rnea_backward(model, data, None);
+    Ok(&data.tau)
+}
+
+/// Joint-space mass matrix M(q), symmetric, both triangles filled (CRBA).
+pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d DMatrix<f64>> {
+    let n = model.dof();
+    check_vector("q", q, n)?;
+    forward_kinematics_unchecked(model, data, q);
+    for i in 0..n {
+        data.ic[i] = model.joints[i].body;
+    }
+    for i in (0..n).rev() {
+        let j = &model.joints[i];
+        if let Some(p) = j.parent {
+            let t = data.ic[i].transformed(&data.li_m_i[i]);
+            data.ic[p] = data.ic[p].add(&t);
+        }
+    }
+    for i in 0..n {
+        let j = &model.joints[i];
+        let s = axis_motion(&j.axis);
+        let mut f = data.ic[i].mul_motion(&s);
+        data.m[(i, i)] = s.dot(&f) + j.drive.armature;
+        let mut k = i;
+        while let Some(p) = model.joints[k].parent {
+            f = data.li_m_i[k].act_force(&f);
+            k = p;
+            let mij = axis_motion(&model.joints[k].axis).dot(&f);
+            data.m[(k, i)] = mij;
+            data.m[(i, k)] = mij;
+        }
+    }
+    Ok(&data.m)
+}
+
+/// Forward dynamics q̈ = M⁻¹(τ − C q̇ − G + Σ Jᵀ·w_ext), articulated-body algorithm.
+pub fn aba<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &[f64],
+    qd: &[f64],
+    tau: &[f64],
+    ext: &[ExternalWrench],
+) -> Result<&'d DVector<f64>> {
+    let n = model.dof();
+    check_vector("q", q, n)?;
+    check_vector("qd", qd, n)?;
+    check_vector("tau", tau, n)?;
+    check_wrenches(model, ext)?;
+    forward_kinematics_unchecked(model, data, q);
+    if !ext.is_empty() {
+        load_wrenches(model, data, ext);
+    }
+    // Pass 1: velocities, velocity-product accelerations c_i (in data.a), bias forces.
+    for i in 0..n {
+        let j = &model.joints[i];
+        let li = data.li_m_i[i];
+        let vj = axis_motion(&j.axis).scale(qd[i]);
+        let v = match j.parent {
+            Some(p) => li.act_inv_motion(&data.v[p]).add(&vj),
+            None => vj,
+        };
+        data.v[i] = v;
+        data.a[i] = v.cross_motion(&vj);
+        data.ia[i] = j.body.matrix();
+        let h = j.body.mul_motion(&v);
+        let mut pa = v.cross_force(&h);
+        if !ext.is_empty() {
+            pa = pa.sub(&data.fext[i]);
+        }
+        data.pa[i] = pa.to_vector();
+    }
+    // Pass 2: articulated inertias, leaves to root.
+    for i in (0..n).rev() {
+        let j = &model.joints[i];
+        let s = Vector6::new(0.0, 0.0, 0.0, j.axis.x, j.axis.y, j.axis.z);
+        let u = data.ia[i] * s;
+        let d = s.dot(&u) + j.drive.armature;
+        let uu = tau[i] - s.dot(&data.pa[i]);
+        data.u[i] = u;
+        data.d[i] = d;
+        data.uu[i] = uu;
+        if let Some(p) = j.parent {
+            let ia = data.ia[i] - u * u.transpose() / d;
+            let c = data.a[i].to_vector();
+            let pa = data.pa[i] + ia * c + u * (uu / d);
+            // Parent-frame articulated inertia: Xᵀ·Ia·X with X the motion map parent → child.
+            let x = data.li_m_i[i].inverse().motion_matrix();
+            data.ia[p] += x.transpose() * ia * x;
+            let fp = data.li_m_i[i].act_force(&Force::from_vector(&pa));
+            data.pa[p] += fp.to_vector();
+        }
+    }
+    // Pass 3: accelerations, root to leaves.
+    let a0 = base_acceleration(model);
+    for i in 0..n {
+        let j = &model.joints[i];
+        let ap = j.parent.map_or(a0, |p| data.a[p]);
+        let a = data.li_m_i[i].act_inv_motion(&ap).add(&data.a[i]);
+        let qdd = (data.uu[i] - data.u[i].dot(&a.to_vector())) / data.d[i];
+        data.qdd[i] = qdd;
+        data.a[i] = a.add(&axis_motion(&j.axis).scale(qdd));
+    }
+    Ok(&data.qdd)
+}

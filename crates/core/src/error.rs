@@ -1,0 +1,50 @@
+//! One error type for the whole core. Every message names the place of the
+//! problem (file, link, joint, argument) and the offending value.
+
+use thiserror::Error;
+
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum Error {
+    /// A model description (URDF file, DH table) is malformed or physically invalid.
+    #[error("{source_name}: {message}")]
+    Model { source_name: String, message: String },
+
+    /// A joint type the rigid-body core does not model.
+    #[error("{source_name}: joint '{joint}' has unsupported joint type '{kind}' (supported: revolute, continuous, fixed)")]
+    UnsupportedJoint { source_name: String, joint: String, kind: String },
+
+    /// A numeric argument of an algorithm has the wrong size or a non-finite value.
+    #[error("argument '{arg}': {message}")]
+    Argument { arg: String, message: String },
+
+    /// A frame name or index that the model does not have.
+    #[error("unknown frame '{name}'; the model has: {available}")]
+    UnknownFrame { name: String, available: String },
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    pub(crate) fn model(source_name: &str, message: impl Into<String>) -> Self {
+        Error::Model { source_name: source_name.to_string(), message: message.into() }
+    }
+
+    pub(crate) fn argument(arg: &str, message: impl Into<String>) -> Self {
+        Error::Argument { arg: arg.to_string(), message: message.into() }
+    }
+}
+
+/// Check that `values` has `expected` entries, all finite.
+#[inline]
+pub fn check_vector(arg: &str, values: &[f64], expected: usize) -> Result<()> {
+    if values.len() != expected {
+        return Err(Error::argument(
+            arg,
+            format!("expected shape ({expected},), got {} values", values.len()),
+        ));
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(Error::argument(arg, format!("entry {i} is {} (must be finite)", values[i])));
+    }
+    Ok(())
+}

@@ -1,0 +1,305 @@
+//! The immutable robot model: a kinematic tree of revolute joints. Fixed joints
+//! are merged into the moving body they hang from (their links stay available
+//! as frames), exactly as Pinocchio does, so that both give the same numbers.
+//!
+//! Joints are stored in depth-first order from the root, children in file
+//! order, so a joint's parent always has a smaller index.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::error::{Error, Result};
+use crate::spatial::{Inertia, SE3};
+
+/// Position, velocity and effort limits of a joint, in joint (output) units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointLimits {
+    /// rad; `-inf` for a continuous joint.
+    pub lower: f64,
+    /// rad; `+inf` for a continuous joint.
+    pub upper: f64,
+    /// rad/s; `+inf` when not given.
+    pub velocity: f64,
+    /// N·m at the joint (after the gear); `+inf` when not given.
+    pub effort: f64,
+}
+
+impl Default for JointLimits {
+    fn default() -> Self {
+        JointLimits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            velocity: f64::INFINITY,
+            effort: f64::INFINITY,
+        }
+    }
+}
+
+/// Joint friction: Coulomb + viscous with an optional Stribeck peak,
+/// `τ_f(q̇) = (F_c + (F_s − F_c)·exp(−(q̇/v_s)²))·sign(q̇) + F_v·q̇`.
+/// With `stribeck_torque == coulomb` (the default) the Stribeck term vanishes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Friction {
+    /// F_c, N·m (URDF `<dynamics friction>`).
+    pub coulomb: f64,
+    /// F_v, N·m·s/rad (URDF `<dynamics damping>`).
+    pub viscous: f64,
+    /// F_s, static (breakaway) torque, N·m.
+    pub stribeck_torque: f64,
+    /// v_s, Stribeck velocity, rad/s (> 0).
+    pub stribeck_velocity: f64,
+}
+
+impl Default for Friction {
+    fn default() -> Self {
+        Friction { coulomb: 0.0, viscous: 0.0, stribeck_torque: 0.0, stribeck_velocity: 0.01 }
+    }
+}
+
+impl Friction {
+    /// Friction torque opposing the motion at joint velocity `qd` (sign: it is
+    /// the torque the friction exerts, so it has the sign of `qd`; subtract it).
+    pub fn torque(&self, qd: f64) -> f64 {
+        let stribeck = (self.stribeck_torque - self.coulomb) * (-(qd / self.stribeck_velocity).powi(2)).exp();
+        let sign = if qd > 0.0 {
+            1.0
+        } else if qd < 0.0 {
+            -1.0
+        } else {
+            0.0
+        };
+        (self.coulomb + stribeck) * sign + self.viscous * qd
+    }
+}
+
+/// Transmission and friction of one joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Drive {
+    /// Motor turns per joint turn (1 for a direct drive).
+    pub gear_ratio: f64,
+    /// Reflected rotor inertia added to M's diagonal (Pinocchio's `armature`), kg·m².
+    pub armature: f64,
+    pub friction: Friction,
+}
+
+impl Default for Drive {
+    fn default() -> Self {
+        Drive { gear_ratio: 1.0, armature: 0.0, friction: Friction::default() }
+    }
+}
+
+/// A revolute joint and the rigid body it moves.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Joint {
+    pub name: String,
+    /// Index of the parent joint; `None` when the joint hangs from the fixed base.
+    pub parent: Option<usize>,
+    /// Placement of the joint frame in the parent joint frame (or base) at q = 0.
+    pub placement: SE3,
+    /// Unit rotation axis in the joint frame.
+    pub axis: Vector3<f64>,
+    pub limits: JointLimits,
+    pub drive: Drive,
+    /// Inertia of everything the joint moves rigidly (its link and the links
+    /// attached to it by fixed joints), in the joint frame.
+    pub body: Inertia,
+    /// Joint indices from the root to this joint (inclusive), root first.
+    pub support: Vec<usize>,
+}
+
+/// A named frame rigidly attached to a joint (or to the base).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    pub name: String,
+    /// Joint the frame moves with; `None` for frames on the fixed base.
+    pub joint: Option<usize>,
+    /// Placement of the frame in that joint frame (or in the base frame).
+    pub placement: SE3,
+}
+
+/// Index of a frame in [`Model::frames`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct FrameId(pub usize);
+
+/// Per-link inertial data as written in a model description.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkInertial {
+    pub mass: f64,
+    /// Centre of mass in the link frame, m.
+    pub com: Vector3<f64>,
+    /// Inertia about the centre of mass, in link-frame axes, kg·m².
+    pub inertia: Matrix3<f64>,
+}
+
+impl LinkInertial {
+    /// Check that the inertial is physically possible. A mass of exactly 0 with
+    /// a zero tensor marks a massless frame link (common in published URDFs);
+    /// any other non-positive mass is rejected, and so is a tensor that is not
+    /// symmetric positive definite or whose principal moments violate the
+    /// triangle inequality.
+    pub fn validate(&self, source: &str, link: &str) -> Result<()> {
+        let ctx = |m: String| Error::model(source, format!("link '{link}': {m}"));
+        if !self.mass.is_finite() || self.mass < 0.0 {
+            return Err(ctx(format!("mass {} must be a finite value > 0", self.mass)));
+        }
+        if self.com.iter().any(|v| !v.is_finite()) || self.inertia.iter().any(|v| !v.is_finite()) {
+            return Err(ctx("inertial origin and inertia must be finite".into()));
+        }
+        let scale = self.inertia.abs().max();
+        if self.mass == 0.0 {
+            if scale == 0.0 {
+                return Ok(());
+            }
+            return Err(ctx(format!("mass 0 with a non-zero inertia tensor (max |I| = {scale}); mass must be > 0")));
+        }
+        let asym = (self.inertia - self.inertia.transpose()).abs().max();
+        if asym > 1e-12 * scale.max(1e-300) {
+            return Err(ctx("inertia tensor is not symmetric".into()));
+        }
+        let eig = self.inertia.symmetric_eigen().eigenvalues;
+        let (i1, i2, i3) = (eig[0], eig[1], eig[2]);
+        if eig.iter().any(|&e| e <= 0.0) {
+            return Err(ctx(format!(
+                "inertia tensor is not positive definite (principal moments {i1:.6e}, {i2:.6e}, {i3:.6e})"
+            )));
+        }
+        let tol = 1e-9 * (i1 + i2 + i3);
+        if i1 + i2 < i3 - tol || i1 + i3 < i2 - tol || i2 + i3 < i1 - tol {
+            return Err(ctx(format!(
+                "principal moments {i1:.6e}, {i2:.6e}, {i3:.6e} violate the triangle inequality"
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn spatial(&self) -> Inertia {
+        Inertia::from_com(self.mass, self.com, self.inertia)
+    }
+}
+
+/// An immutable robot model. Create a [`crate::Data`] workspace for it to run
+/// algorithms.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    pub name: String,
+    pub joints: Vec<Joint>,
+    pub frames: Vec<Frame>,
+    /// Default frame of `fk`/`jacobian` when none is named.
+    pub end_effector: FrameId,
+    /// Gravity acceleration in the base frame, m/s².
+    pub gravity: Vector3<f64>,
+}
+
+/// Standard gravity along −z of the base frame.
+pub const STANDARD_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
+
+impl Model {
+    /// Number of degrees of freedom.
+    pub fn dof(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn joint_names(&self) -> Vec<&str> {
+        self.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+
+    /// Look a frame up by name (link names; a joint name gives its child link).
+    pub fn frame_id(&self, name: &str) -> Result<FrameId> {
+        if let Some(i) = self.frames.iter().position(|f| f.name == name) {
+            return Ok(FrameId(i));
+        }
+        if let Some(j) = self.joints.iter().position(|j| j.name == name) {
+            if let Some(i) = self
+                .frames
+                .iter()
+                .position(|f| f.joint == Some(j) && f.placement == SE3::identity())
+            {
+                return Ok(FrameId(i));
+            }
+        }
+        Err(Error::UnknownFrame {
+            name: name.to_string(),
+            available: self.frames.iter().map(|f| f.name.as_str()).collect::<Vec<_>>().join(", "),
+        })
+    }
+
+    /// The inertial parameters π of every moving body, 10 per joint, in
+    /// Pinocchio's order (see [`Inertia::to_parameters`]); `Y(q,q̇,q̈)·π = τ`.
+    pub fn inertial_parameters(&self) -> Vec<f64> {
+        self.joints.iter().flat_map(|j| j.body.to_parameters()).collect()
+    }
+
+    /// Assemble and check a model. `joints` must be in an order where parents
+    /// precede children; `support` lists are filled in here.
+    pub(crate) fn assemble(
+        source: &str,
+        name: String,
+        mut joints: Vec<Joint>,
+        frames: Vec<Frame>,
+        end_effector: FrameId,
+        gravity: Vector3<f64>,
+    ) -> Result<Model> {
+        if joints.is_empty() {
+            return Err(Error::model(source, "the model has no revolute joint"));
+        }
+        for i in 0..joints.len() {
+            let mut support = match joints[i].parent {
+                Some(p) if p >= i => {
+                    return Err(Error::model(source, format!("joint '{}' precedes its parent", joints[i].name)))
+                }
+                Some(p) => joints[p].support.clone(),
+                None => Vec::new(),
+            };
+            support.push(i);
+            joints[i].support = support;
+            check_joint(source, &joints[i])?;
+        }
+        for (i, a) in joints.iter().enumerate() {
+            if joints[..i].iter().any(|b| b.name == a.name) {
+                return Err(Error::model(source, format!("duplicate joint name '{}'", a.name)));
+            }
+        }
+        for (i, a) in frames.iter().enumerate() {
+            if frames[..i].iter().any(|b| b.name == a.name) {
+                return Err(Error::model(source, format!("duplicate link name '{}'", a.name)));
+            }
+        }
+        if end_effector.0 >= frames.len() {
+            return Err(Error::model(source, "end-effector frame index out of range"));
+        }
+        Ok(Model { name, joints, frames, end_effector, gravity })
+    }
+}
+
+fn check_joint(source: &str, j: &Joint) -> Result<()> {
+    let err = |m: String| Err(Error::model(source, format!("joint '{}': {m}", j.name)));
+    let l = &j.limits;
+    if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper {
+        return err(format!("limit lower {} must not exceed upper {}", l.lower, l.upper));
+    }
+    if l.velocity.is_nan() || l.velocity <= 0.0 {
+        return err(format!("velocity limit {} must be > 0", l.velocity));
+    }
+    if l.effort.is_nan() || l.effort < 0.0 {
+        return err(format!("effort limit {} must be ≥ 0", l.effort));
+    }
+    let d = &j.drive;
+    if !d.gear_ratio.is_finite() || d.gear_ratio <= 0.0 {
+        return err(format!("gear_ratio {} must be a finite value > 0", d.gear_ratio));
+    }
+    if !d.armature.is_finite() || d.armature < 0.0 {
+        return err(format!("armature {} must be a finite value ≥ 0", d.armature));
+    }
+    let f = &d.friction;
+    for (field, v) in [("coulomb", f.coulomb), ("viscous", f.viscous), ("stribeck_torque", f.stribeck_torque)] {
+        if !v.is_finite() || v < 0.0 {
+            return err(format!("friction {field} {v} must be a finite value ≥ 0"));
+        }
+    }
+    if !f.stribeck_velocity.is_finite() || f.stribeck_velocity <= 0.0 {
+        return err(format!("stribeck_velocity {} must be > 0", f.stribeck_velocity));
+    }
+    if (j.axis.norm() - 1.0).abs() > 1e-9 {
+        return err("axis must be a unit vector".into());
+    }
+    Ok(())
+}

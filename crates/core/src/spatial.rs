@@ -1,0 +1,417 @@
+//! Spatial algebra (Featherstone), in Pinocchio's conventions:
+//! a motion or force 6-vector is stored as `[linear; angular]`, and a placement
+//! `SE3 { rot, trans }` maps coordinates of a child frame into its parent,
+//! `p_parent = rot * p_child + trans`.
+//!
+//! Everything here is fixed-size and lives on the stack: no allocation.
+
+use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+
+/// Skew-symmetric matrix `[v]×` with `[v]× w = v × w`.
+#[inline]
+pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// A rigid placement (rotation + translation) of a child frame in its parent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SE3 {
+    pub rot: Matrix3<f64>,
+    pub trans: Vector3<f64>,
+}
+
+impl SE3 {
+    pub fn identity() -> Self {
+        Self { rot: Matrix3::identity(), trans: Vector3::zeros() }
+    }
+
+    pub fn new(rot: Matrix3<f64>, trans: Vector3<f64>) -> Self {
+        Self { rot, trans }
+    }
+
+    /// Rotation by `angle` about the unit `axis` (Rodrigues), no translation.
+    pub fn from_axis_angle(axis: &Vector3<f64>, angle: f64) -> Self {
+        Self { rot: axis_angle(axis, angle), trans: Vector3::zeros() }
+    }
+
+    /// URDF `<origin xyz rpy>`: R = Rz(yaw)·Ry(pitch)·Rx(roll).
+    pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Self {
+        Self { rot: rpy_to_rot(rpy), trans: Vector3::new(xyz[0], xyz[1], xyz[2]) }
+    }
+
+    /// `self ∘ other`: placement of `other`'s child in `self`'s parent.
+    #[inline]
+    pub fn compose(&self, other: &SE3) -> SE3 {
+        SE3 { rot: self.rot * other.rot, trans: self.rot * other.trans + self.trans }
+    }
+
+    pub fn inverse(&self) -> SE3 {
+        let rt = self.rot.transpose();
+        SE3 { rot: rt, trans: -(rt * self.trans) }
+    }
+
+    /// Homogeneous 4×4 matrix, row-major as `[[f64; 4]; 4]`.
+    pub fn to_homogeneous(&self) -> [[f64; 4]; 4] {
+        let mut m = [[0.0; 4]; 4];
+        for (i, row) in m.iter_mut().enumerate().take(3) {
+            for (j, v) in row.iter_mut().enumerate().take(3) {
+                *v = self.rot[(i, j)];
+            }
+            row[3] = self.trans[i];
+        }
+        m[3][3] = 1.0;
+        m
+    }
+
+    /// Express a motion given in the child frame in the parent frame.
+    #[inline]
+    pub fn act_motion(&self, m: &Motion) -> Motion {
+        let ang = self.rot * m.ang;
+        Motion { lin: self.rot * m.lin + self.trans.cross(&ang), ang }
+    }
+
+    /// Express a motion given in the parent frame in the child frame.
+    #[inline]
+    pub fn act_inv_motion(&self, m: &Motion) -> Motion {
+        let rt = self.rot.transpose();
+        Motion { lin: rt * (m.lin - self.trans.cross(&m.ang)), ang: rt * m.ang }
+    }
+
+    /// Express a force given in the child frame in the parent frame.
+    #[inline]
+    pub fn act_force(&self, f: &Force) -> Force {
+        let lin = self.rot * f.lin;
+        Force { lin, ang: self.rot * f.ang + self.trans.cross(&lin) }
+    }
+
+    /// Express a force given in the parent frame in the child frame.
+    #[inline]
+    pub fn act_inv_force(&self, f: &Force) -> Force {
+        let rt = self.rot.transpose();
+        Force { lin: rt * f.lin, ang: rt * (f.ang - self.trans.cross(&f.lin)) }
+    }
+
+    /// 6×6 matrix of `act_motion` (the adjoint), `[linear; angular]` ordering.
+    pub fn motion_matrix(&self) -> Matrix6<f64> {
+        let mut x = Matrix6::zeros();
+        x.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.rot);
+        x.fixed_view_mut::<3, 3>(0, 3).copy_from(&(skew(&self.trans) * self.rot));
+        x.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.rot);
+        x
+    }
+}
+
+/// Rodrigues' formula for a unit axis.
+#[inline]
+pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
+    let (s, c) = angle.sin_cos();
+    let k = skew(axis);
+    Matrix3::identity() + k * s + k * k * (1.0 - c)
+}
+
+/// URDF roll-pitch-yaw (fixed axes X, Y, Z): R = Rz(y)·Ry(p)·Rx(r).
+pub fn rpy_to_rot(rpy: [f64; 3]) -> Matrix3<f64> {
+    let (sr, cr) = rpy[0].sin_cos();
+    let (sp, cp) = rpy[1].sin_cos();
+    let (sy, cy) = rpy[2].sin_cos();
+    Matrix3::new(
+        cy * cp,
+        cy * sp * sr - sy * cr,
+        cy * sp * cr + sy * sr,
+        sy * cp,
+        sy * sp * sr + cy * cr,
+        sy * sp * cr - cy * sr,
+        -sp,
+        cp * sr,
+        cp * cr,
+    )
+}
+
+/// Inverse of [`rpy_to_rot`]; pitch in [−π/2, π/2].
+pub fn rot_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
+    let pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    if r[(2, 0)].abs() < 1.0 - 1e-12 {
+        [r[(2, 1)].atan2(r[(2, 2)]), pitch, r[(1, 0)].atan2(r[(0, 0)])]
+    } else {
+        // Gimbal lock: only roll ± yaw is defined; put it all in yaw.
+        [0.0, pitch, (-r[(0, 1)]).atan2(r[(1, 1)])]
+    }
+}
+
+/// Spatial motion (twist or acceleration): linear part at the frame origin.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Motion {
+    pub lin: Vector3<f64>,
+    pub ang: Vector3<f64>,
+}
+
+impl Motion {
+    pub const fn zero() -> Self {
+        Motion { lin: Vector3::new(0.0, 0.0, 0.0), ang: Vector3::new(0.0, 0.0, 0.0) }
+    }
+
+    pub fn new(lin: Vector3<f64>, ang: Vector3<f64>) -> Self {
+        Self { lin, ang }
+    }
+
+    #[inline]
+    pub fn scale(&self, s: f64) -> Motion {
+        Motion { lin: self.lin * s, ang: self.ang * s }
+    }
+
+    #[inline]
+    pub fn add(&self, o: &Motion) -> Motion {
+        Motion { lin: self.lin + o.lin, ang: self.ang + o.ang }
+    }
+
+    /// Motion cross product `self × m` (derivative of `m` in a frame moving with `self`).
+    #[inline]
+    pub fn cross_motion(&self, m: &Motion) -> Motion {
+        Motion {
+            lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang),
+            ang: self.ang.cross(&m.ang),
+        }
+    }
+
+    /// Dual cross product `self ×* f`.
+    #[inline]
+    pub fn cross_force(&self, f: &Force) -> Force {
+        Force {
+            lin: self.ang.cross(&f.lin),
+            ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin),
+        }
+    }
+
+    #[inline]
+    pub fn dot(&self, f: &Force) -> f64 {
+        self.lin.dot(&f.lin) + self.ang.dot(&f.ang)
+    }
+
+    #[inline]
+    pub fn to_vector(&self) -> Vector6<f64> {
+        Vector6::new(self.lin.x, self.lin.y, self.lin.z, self.ang.x, self.ang.y, self.ang.z)
+    }
+
+    #[inline]
+    pub fn from_vector(v: &Vector6<f64>) -> Motion {
+        Motion { lin: Vector3::new(v[0], v[1], v[2]), ang: Vector3::new(v[3], v[4], v[5]) }
+    }
+
+    /// 6×6 matrix of `m ↦ self × m`.
+    pub fn cross_matrix(&self) -> Matrix6<f64> {
+        let mut x = Matrix6::zeros();
+        let w = skew(&self.ang);
+        x.fixed_view_mut::<3, 3>(0, 0).copy_from(&w);
+        x.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&self.lin));
+        x.fixed_view_mut::<3, 3>(3, 3).copy_from(&w);
+        x
+    }
+}
+
+/// Spatial force (wrench): torque about the frame origin.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Force {
+    pub lin: Vector3<f64>,
+    pub ang: Vector3<f64>,
+}
+
+impl Force {
+    pub const fn zero() -> Self {
+        Force { lin: Vector3::new(0.0, 0.0, 0.0), ang: Vector3::new(0.0, 0.0, 0.0) }
+    }
+
+    #[inline]
+    pub fn add(&self, o: &Force) -> Force {
+        Force { lin: self.lin + o.lin, ang: self.ang + o.ang }
+    }
+
+    #[inline]
+    pub fn sub(&self, o: &Force) -> Force {
+        Force { lin: self.lin - o.lin, ang: self.ang - o.ang }
+    }
+
+    #[inline]
+    pub fn to_vector(&self) -> Vector6<f64> {
+        Vector6::new(self.lin.x, self.lin.y, self.lin.z, self.ang.x, self.ang.y, self.ang.z)
+    }
+
+    #[inline]
+    pub fn from_vector(v: &Vector6<f64>) -> Force {
+        Force { lin: Vector3::new(v[0], v[1], v[2]), ang: Vector3::new(v[3], v[4], v[5]) }
+    }
+}
+
+/// Spatial inertia about a frame origin, stored linearly in the ten inertial
+/// parameters: mass `m`, first moment `h = m·c` and rotational inertia `i_o`
+/// about the frame origin (not the centre of mass). Sums and the regressor are
+/// then plain linear algebra.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Inertia {
+    pub mass: f64,
+    pub h: Vector3<f64>,
+    pub i_o: Matrix3<f64>,
+}
+
+impl Inertia {
+    pub fn zero() -> Self {
+        Inertia { mass: 0.0, h: Vector3::zeros(), i_o: Matrix3::zeros() }
+    }
+
+    /// From mass, centre of mass `com` and inertia `i_com` about the COM, all
+    /// in the same frame.
+    pub fn from_com(mass: f64, com: Vector3<f64>, i_com: Matrix3<f64>) -> Self {
+        let sc = skew(&com);
+        Inertia { mass, h: com * mass, i_o: i_com - sc * sc * mass }
+    }
+
+    /// Centre of mass (zero for a massless body).
+    pub fn com(&self) -> Vector3<f64> {
+        if self.mass > 0.0 {
+            self.h / self.mass
+        } else {
+            Vector3::zeros()
+        }
+    }
+
+    /// Rotational inertia about the centre of mass.
+    pub fn i_com(&self) -> Matrix3<f64> {
+        let c = self.com();
+        let sc = skew(&c);
+        self.i_o + sc * sc * self.mass
+    }
+
+    #[inline]
+    pub fn add(&self, o: &Inertia) -> Inertia {
+        Inertia { mass: self.mass + o.mass, h: self.h + o.h, i_o: self.i_o + o.i_o }
+    }
+
+    /// The same inertia expressed in the parent frame of placement `x`.
+    #[inline]
+    pub fn transformed(&self, x: &SE3) -> Inertia {
+        let hr = x.rot * self.h;
+        let sp = skew(&x.trans);
+        let sh = skew(&hr);
+        let i_o = x.rot * self.i_o * x.rot.transpose()
+            - sh * sp
+            - sp * sh
+            - sp * sp * self.mass;
+        Inertia { mass: self.mass, h: hr + x.trans * self.mass, i_o }
+    }
+
+    /// Momentum `I·v`.
+    #[inline]
+    pub fn mul_motion(&self, v: &Motion) -> Force {
+        Force {
+            lin: v.lin * self.mass - self.h.cross(&v.ang),
+            ang: self.i_o * v.ang + self.h.cross(&v.lin),
+        }
+    }
+
+    /// Ten dynamic parameters in Pinocchio's order:
+    /// `[m, mcx, mcy, mcz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` (inertia about the origin).
+    pub fn to_parameters(&self) -> [f64; 10] {
+        let i = &self.i_o;
+        [
+            self.mass,
+            self.h.x,
+            self.h.y,
+            self.h.z,
+            i[(0, 0)],
+            i[(0, 1)],
+            i[(1, 1)],
+            i[(0, 2)],
+            i[(1, 2)],
+            i[(2, 2)],
+        ]
+    }
+
+    /// Inverse of [`Inertia::to_parameters`].
+    pub fn from_parameters(p: &[f64; 10]) -> Inertia {
+        Inertia {
+            mass: p[0],
+            h: Vector3::new(p[1], p[2], p[3]),
+            i_o: Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]),
+        }
+    }
+
+    /// 6×6 matrix form, `[linear; angular]` ordering.
+    pub fn matrix(&self) -> Matrix6<f64> {
+        let mut m = Matrix6::zeros();
+        let sh = skew(&self.h);
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() * self.mass));
+        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-sh));
+        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&sh);
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.i_o);
+        m
+    }
+}
+
+/// 6×6 matrix of `v ↦ v ×* f` for a fixed force `f`; it is skew-symmetric.
+pub fn force_cross_matrix(f: &Force) -> Matrix6<f64> {
+    let mut x = Matrix6::zeros();
+    let sl = -skew(&f.lin);
+    x.fixed_view_mut::<3, 3>(0, 3).copy_from(&sl);
+    x.fixed_view_mut::<3, 3>(3, 0).copy_from(&sl);
+    x.fixed_view_mut::<3, 3>(3, 3).copy_from(&(-skew(&f.ang)));
+    x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample_se3() -> SE3 {
+        SE3::from_xyz_rpy([0.3, -0.2, 0.5], [0.4, -1.1, 2.0])
+    }
+
+    #[test]
+    fn rpy_round_trip() {
+        let r = rpy_to_rot([0.4, -1.1, 2.0]);
+        let back = rot_to_rpy(&r);
+        assert!((rpy_to_rot(back) - r).norm() < 1e-12);
+    }
+
+    #[test]
+    fn motion_force_duality_is_preserved_by_placements() {
+        let x = sample_se3();
+        let m = Motion::new(Vector3::new(1.0, 2.0, 3.0), Vector3::new(-0.5, 0.2, 0.9));
+        let f = Force { lin: Vector3::new(0.3, -2.0, 1.0), ang: Vector3::new(0.1, 0.7, -0.4) };
+        // Power is frame independent.
+        let p_child = m.dot(&f);
+        let p_parent = x.act_motion(&m).dot(&x.act_force(&f));
+        assert!((p_child - p_parent).abs() < 1e-12);
+        let back = x.act_inv_motion(&x.act_motion(&m));
+        assert!((back.to_vector() - m.to_vector()).norm() < 1e-12);
+        let fb = x.act_inv_force(&x.act_force(&f));
+        assert!((fb.to_vector() - f.to_vector()).norm() < 1e-12);
+        assert!((x.motion_matrix() * m.to_vector() - x.act_motion(&m).to_vector()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn inertia_transform_matches_matrix_congruence() {
+        let x = sample_se3();
+        let i = Inertia::from_com(
+            2.0,
+            Vector3::new(0.1, 0.05, -0.2),
+            Matrix3::new(0.03, 0.001, 0.0, 0.001, 0.02, 0.002, 0.0, 0.002, 0.01),
+        );
+        // I_parent = X^-T I_child X^-1 with X the motion matrix of x.
+        let xinv = x.inverse().motion_matrix();
+        let expected = xinv.transpose() * i.matrix() * xinv;
+        assert!((i.transformed(&x).matrix() - expected).norm() < 1e-12);
+        let v = Motion::new(Vector3::new(1.0, 2.0, 3.0), Vector3::new(-0.5, 0.2, 0.9));
+        assert!((i.mul_motion(&v).to_vector() - i.matrix() * v.to_vector()).norm() < 1e-12);
+        let p = i.to_parameters();
+        assert_eq!(Inertia::from_parameters(&p), i);
+    }
+
+    #[test]
+    fn force_cross_matrix_is_skew_and_correct() {
+        let f = Force { lin: Vector3::new(0.3, -2.0, 1.0), ang: Vector3::new(0.1, 0.7, -0.4) };
+        let v = Motion::new(Vector3::new(1.0, 2.0, 3.0), Vector3::new(-0.5, 0.2, 0.9));
+        let x = force_cross_matrix(&f);
+        assert!((x + x.transpose()).norm() < 1e-15);
+        assert!((x * v.to_vector() - v.cross_force(&f).to_vector()).norm() < 1e-12);
+        assert!((v.cross_matrix() * v.to_vector()).norm() < 1e-12);
+    }
+}

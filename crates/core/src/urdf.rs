@@ -1,0 +1,307 @@
+//! URDF → [`Model`]. The standard elements are read with `urdf-rs`; the same
+//! text is also walked with `roxmltree` to tell an omitted `<inertial>` or
+//! `<limit>` from a default one (urdf-rs fills both in silently) and to read
+//! exorehab's optional extension block, which standard URDF tools ignore:
+//!
+//! ```xml
+//! <exorehab end_effector="hand">
+//!   <drive joint="j1" gear_ratio="120" armature="0" stribeck_torque="0.6" stribeck_velocity="0.02"/>
+//! </exorehab>
+//! ```
+//!
+//! Coulomb and viscous friction come from the standard
+//! `<dynamics friction=".." damping=".."/>`. A continuous joint is a revolute
+//! joint without position limits (one coordinate, the angle; Pinocchio instead
+//! uses (cos, sin) for it).
+
+use std::collections::HashMap;
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::error::{Error, Result};
+use crate::model::{Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model, STANDARD_GRAVITY};
+use crate::spatial::{Inertia, SE3};
+
+/// Read a URDF file. Errors name the file and the problem.
+pub fn model_from_urdf_file(path: &str) -> Result<Model> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::model(path, format!("cannot read file: {e}")))?;
+    model_from_urdf_str(&text, path)
+}
+
+/// Parse URDF text; `source_name` (a file name) is used in error messages.
+pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
+    let src = source_name;
+    let xml = roxmltree::Document::parse(text).map_err(|e| Error::model(src, format!("not well-formed XML: {e}")))?;
+    let root = xml.root_element();
+    if root.tag_name().name() != "robot" {
+        return Err(Error::model(src, format!("root element is <{}>, expected <robot>", root.tag_name().name())));
+    }
+    let robot = urdf_rs::read_from_string(text).map_err(|e| Error::model(src, format!("invalid URDF: {e}")))?;
+
+    // Facts urdf-rs hides: which links wrote an <inertial>, which joints a <limit>.
+    let mut has_inertial: HashMap<String, bool> = HashMap::new();
+    let mut has_limit: HashMap<String, bool> = HashMap::new();
+    for node in root.children().filter(|n| n.is_element()) {
+        let name = node.attribute("name").unwrap_or("").to_string();
+        let has = |tag: &str| node.children().any(|c| c.is_element() && c.tag_name().name() == tag);
+        match node.tag_name().name() {
+            "link" => {
+                has_inertial.insert(name, has("inertial"));
+            }
+            "joint" => {
+                has_limit.insert(name, has("limit"));
+            }
+            _ => {}
+        }
+    }
+    let ext = Extension::parse(&root, src)?;
+
+    // Names must be unique and every joint must connect two declared links.
+    let mut link_index: HashMap<&str, usize> = HashMap::new();
+    for (i, l) in robot.links.iter().enumerate() {
+        if link_index.insert(l.name.as_str(), i).is_some() {
+            return Err(Error::model(src, format!("duplicate link name '{}'", l.name)));
+        }
+    }
+    if robot.links.is_empty() {
+        return Err(Error::model(src, "the robot has no link"));
+    }
+    let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
+    for (ji, j) in robot.joints.iter().enumerate() {
+        if robot.joints[..ji].iter().any(|o| o.name == j.name) {
+            return Err(Error::model(src, format!("duplicate joint name '{}'", j.name)));
+        }
+        let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| {
+            Error::model(src, format!("joint '{}': parent link '{}' is not declared", j.name, j.parent.link))
+        })?;
+        let c = *link_index.get(j.child.link.as_str()).ok_or_else(|| {
+            Error::model(src, format!("joint '{}': child link '{}' is not declared", j.name, j.child.link))
+        })?;
+        if let Some(other) = parent_joint[c] {
+            return Err(Error::model(
+                src,
+                format!(
+                    "link '{}' is the child of joints '{}' and '{}' (kinematic loop or several parents)",
+                    j.child.link, robot.joints[other].name, j.name
+                ),
+            ));
+        }
+        parent_joint[c] = Some(ji);
+        children[p].push(ji);
+    }
+    let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
+    match roots.len() {
+        1 => {}
+        0 => return Err(Error::model(src, "every link has a parent joint: the joints form a kinematic loop")),
+        _ => {
+            let names: Vec<&str> = roots.iter().map(|&i| robot.links[i].name.as_str()).collect();
+            return Err(Error::model(src, format!("several root links (links without a parent joint): {}", names.join(", "))));
+        }
+    }
+
+    // Depth-first walk from the root, children in file order (Pinocchio's
+    // order). An explicit stack, so a very deep file cannot overflow the call stack.
+    enum Via {
+        /// Attached to joint `joint` (None = base) at `placement` in that joint's frame.
+        Rigid { joint: Option<usize>, placement: SE3 },
+        /// Moved by URDF joint `urdf_joint`, which hangs from `parent` at `at`.
+        Revolute { urdf_joint: usize, parent: Option<usize>, at: SE3 },
+    }
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut frames: Vec<Frame> = Vec::new();
+    let mut stack = vec![(roots[0], Via::Rigid { joint: None, placement: SE3::identity() })];
+    let mut visited = 0usize;
+    while let Some((link, via)) = stack.pop() {
+        visited += 1;
+        let (joint, placement) = match via {
+            Via::Rigid { joint, placement } => (joint, placement),
+            Via::Revolute { urdf_joint, parent, at } => {
+                let uj = &robot.joints[urdf_joint];
+                let limit = *has_limit.get(&uj.name).unwrap_or(&false);
+                let j = make_joint(uj, limit, ext.drives.get(&uj.name).copied(), parent, at, src)?;
+                joints.push(j);
+                (Some(joints.len() - 1), SE3::identity())
+            }
+        };
+        let l = &robot.links[link];
+        frames.push(Frame { name: l.name.clone(), joint, placement });
+        if *has_inertial.get(&l.name).unwrap_or(&false) {
+            let li = link_inertial(l);
+            li.validate(src, &l.name)?;
+            if let Some(j) = joint {
+                joints[j].body = joints[j].body.add(&li.spatial().transformed(&placement));
+            }
+        }
+        // Push in reverse so that the first child in the file is visited first.
+        for &ji in children[link].iter().rev() {
+            let uj = &robot.joints[ji];
+            let origin = pose(&uj.origin);
+            if origin.rot.iter().chain(origin.trans.iter()).any(|v| !v.is_finite()) {
+                return Err(Error::model(src, format!("joint '{}': origin must be finite", uj.name)));
+            }
+            let at = placement.compose(&origin);
+            let child = link_index[uj.child.link.as_str()];
+            let via = match uj.joint_type {
+                urdf_rs::JointType::Fixed => Via::Rigid { joint, placement: at },
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    Via::Revolute { urdf_joint: ji, parent: joint, at }
+                }
+                ref other => {
+                    return Err(Error::UnsupportedJoint {
+                        source_name: src.to_string(),
+                        joint: uj.name.clone(),
+                        kind: format!("{other:?}").to_lowercase(),
+                    })
+                }
+            };
+            stack.push((child, via));
+        }
+    }
+    if visited != robot.links.len() {
+        return Err(Error::model(src, "some links are not connected to the root (kinematic loop)"));
+    }
+
+    let end_effector = match &ext.end_effector {
+        Some(name) => FrameId(
+            frames
+                .iter()
+                .position(|f| &f.name == name)
+                .ok_or_else(|| Error::model(src, format!("<exorehab end_effector='{name}'>: no such link")))?,
+        ),
+        None => FrameId(frames.len() - 1),
+    };
+    for name in ext.drives.keys() {
+        if !joints.iter().any(|j| &j.name == name) {
+            return Err(Error::model(src, format!("<exorehab><drive joint='{name}'>: no such revolute joint")));
+        }
+    }
+    Model::assemble(src, robot.name.clone(), joints, frames, end_effector, Vector3::from(STANDARD_GRAVITY))
+}
+
+fn pose(p: &urdf_rs::Pose) -> SE3 {
+    SE3::from_xyz_rpy(p.xyz.0, p.rpy.0)
+}
+
+/// The link's inertial in link-frame axes (URDF writes the tensor in the
+/// rotated `<inertial><origin>` frame).
+fn link_inertial(l: &urdf_rs::Link) -> LinkInertial {
+    let i = &l.inertial.inertia;
+    let o = pose(&l.inertial.origin);
+    let tensor = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+    LinkInertial { mass: l.inertial.mass.value, com: o.trans, inertia: o.rot * tensor * o.rot.transpose() }
+}
+
+#[derive(Default)]
+struct Extension {
+    end_effector: Option<String>,
+    drives: HashMap<String, DriveExt>,
+}
+
+#[derive(Default, Clone, Copy)]
+struct DriveExt {
+    gear_ratio: Option<f64>,
+    armature: Option<f64>,
+    stribeck_torque: Option<f64>,
+    stribeck_velocity: Option<f64>,
+}
+
+impl Extension {
+    fn parse(root: &roxmltree::Node<'_, '_>, src: &str) -> Result<Extension> {
+        let mut ext = Extension::default();
+        for node in root.children().filter(|n| n.is_element() && n.tag_name().name() == "exorehab") {
+            if let Some(ee) = node.attribute("end_effector") {
+                ext.end_effector = Some(ee.to_string());
+            }
+            for d in node.children().filter(|n| n.is_element()) {
+                if d.tag_name().name() != "drive" {
+                    return Err(Error::model(src, format!("<exorehab>: unknown element <{}>", d.tag_name().name())));
+                }
+                let joint = d
+                    .attribute("joint")
+                    .ok_or_else(|| Error::model(src, "<exorehab><drive>: missing attribute 'joint'"))?
+                    .to_string();
+                let num = |attr: &str| -> Result<Option<f64>> {
+                    match d.attribute(attr) {
+                        None => Ok(None),
+                        Some(s) => s.trim().parse::<f64>().map(Some).map_err(|_| {
+                            Error::model(src, format!("<exorehab><drive joint='{joint}'>: {attr}='{s}' is not a number"))
+                        }),
+                    }
+                };
+                for a in d.attributes() {
+                    if !["joint", "gear_ratio", "armature", "stribeck_torque", "stribeck_velocity"].contains(&a.name()) {
+                        return Err(Error::model(src, format!("<exorehab><drive joint='{joint}'>: unknown attribute '{}'", a.name())));
+                    }
+                }
+                let de = DriveExt {
+                    gear_ratio: num("gear_ratio")?,
+                    armature: num("armature")?,
+                    stribeck_torque: num("stribeck_torque")?,
+                    stribeck_velocity: num("stribeck_velocity")?,
+                };
+                if ext.drives.insert(joint.clone(), de).is_some() {
+                    return Err(Error::model(src, format!("<exorehab>: two <drive> elements for joint '{joint}'")));
+                }
+            }
+        }
+        Ok(ext)
+    }
+}
+
+/// Build the exorehab joint for URDF joint `uj`.
+fn make_joint(
+    uj: &urdf_rs::Joint,
+    has_limit: bool,
+    ext: Option<DriveExt>,
+    parent: Option<usize>,
+    placement: SE3,
+    src: &str,
+) -> Result<Joint> {
+    let axis = Vector3::from(uj.axis.xyz.0);
+    let n = axis.norm();
+    if !n.is_finite() || n < 1e-12 {
+        return Err(Error::model(src, format!("joint '{}': axis {:?} is not a valid direction", uj.name, uj.axis.xyz.0)));
+    }
+    let continuous = uj.joint_type == urdf_rs::JointType::Continuous;
+    let mut limits = JointLimits::default();
+    if continuous {
+        if has_limit {
+            limits.effort = uj.limit.effort;
+            limits.velocity = uj.limit.velocity;
+        }
+    } else {
+        if !has_limit {
+            return Err(Error::model(src, format!("joint '{}': a revolute joint needs a <limit> element", uj.name)));
+        }
+        limits = JointLimits { lower: uj.limit.lower, upper: uj.limit.upper, velocity: uj.limit.velocity, effort: uj.limit.effort };
+    }
+    if limits.velocity == 0.0 {
+        // URDF files often write velocity="0" for "not specified".
+        limits.velocity = f64::INFINITY;
+    }
+    let mut friction = Friction::default();
+    if let Some(d) = &uj.dynamics {
+        friction.coulomb = d.friction;
+        friction.viscous = d.damping;
+    }
+    friction.stribeck_torque = friction.coulomb;
+    let mut drive = Drive { friction, ..Drive::default() };
+    if let Some(e) = ext {
+        drive.gear_ratio = e.gear_ratio.unwrap_or(1.0);
+        drive.armature = e.armature.unwrap_or(0.0);
+        drive.friction.stribeck_torque = e.stribeck_torque.unwrap_or(drive.friction.coulomb);
+        drive.friction.stribeck_velocity = e.stribeck_velocity.unwrap_or(drive.friction.stribeck_velocity);
+    }
+    Ok(Joint {
+        name: uj.name.clone(),
+        parent,
+        placement,
+        axis: axis / n,
+        limits,
+        drive,
+        body: Inertia::zero(),
+        support: Vec::new(),
+    })
+}
+
