@@ -132,10 +132,11 @@ pub struct LinkInertial {
 
 impl LinkInertial {
     /// Check that the inertial is physically possible. A mass of exactly 0 with
-    /// a zero tensor marks a massless frame link (common in published URDFs);
-    /// any other non-positive mass is rejected, and so is a tensor that is not
-    /// symmetric positive definite or whose principal moments violate the
-    /// triangle inequality.
+    /// a zero tensor marks a massless frame link, and a positive mass with a
+    /// zero tensor a point mass (both common in published URDFs, e.g. UR5's
+    /// `ee_link`, TALOS's F/T links); any other non-positive mass is rejected,
+    /// and so is a tensor that is not symmetric positive definite or whose
+    /// principal moments violate the triangle inequality.
     pub fn validate(&self, source: &str, link: &str) -> Result<()> {
         let ctx = |m: String| Error::model(source, format!("link '{link}': {m}"));
         if !self.mass.is_finite() || self.mass < 0.0 {
@@ -150,6 +151,9 @@ impl LinkInertial {
                 return Ok(());
             }
             return Err(ctx(format!("mass 0 with a non-zero inertia tensor (max |I| = {scale}); mass must be > 0")));
+        }
+        if scale == 0.0 {
+            return Ok(()); // point mass
         }
         let asym = (self.inertia - self.inertia.transpose()).abs().max();
         if asym > 1e-12 * scale.max(1e-300) {
