@@ -14,13 +14,36 @@
 //! - `C_ij = S_i·(Iᶜ_j Ṡ_j + Bᶜ_j S_j)` for i a strict ancestor of j,
 //! - 0 otherwise.
 
-use nalgebra::{DMatrix, Matrix6};
+//!
+//! B is never formed as a 6×6 matrix: with the world inertia written as
+//! `I = [[m·1, −[h]×], [[h]×, I_o]]` (h = m·c) and the twist v = (v, ω), the
+//! blocks of (v×*)I − I(v×) + (Iv)×̄ collapse (using [h]×[ω]× − [ω]×[h]× = [h×ω]×) to
+//! `B = [[0, [a]×], [0, D]]`, `a = h×ω − m·v`,
+//! `D = ½([ω]×I_o − I_o[ω]× − [v]×[h]× − [h]×[v]× − [I_oω + h×v]×)`,
+//! so a body costs one 3-vector and one 3×3 matrix, and composites are sums.
+
+use nalgebra::{DMatrix, Matrix3, Vector3, Vector6};
 
 use crate::data::Data;
 use crate::error::{check_vector, Result};
 use crate::kinematics::world_motion_unchecked;
 use crate::model::Model;
-use crate::spatial::force_cross_matrix;
+use crate::spatial::{skew, Motion};
+
+/// B·s for a composite (a, D).
+#[inline]
+fn b_times(a: &Vector3<f64>, d: &Matrix3<f64>, s: &Motion) -> Vector6<f64> {
+    let lin = a.cross(&s.ang);
+    let ang = d * s.ang;
+    Vector6::new(lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
+}
+
+/// Bᵀ·s for a composite (a, D).
+#[inline]
+fn bt_times(a: &Vector3<f64>, d: &Matrix3<f64>, s: &Motion) -> Vector6<f64> {
+    let ang = d.transpose() * s.ang - a.cross(&s.lin);
+    Vector6::new(0.0, 0.0, 0.0, ang.x, ang.y, ang.z)
+}
 
 /// Coriolis matrix C(q, q̇), n×n.
 pub fn coriolis_matrix<'d>(model: &Model, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d DMatrix<f64>> {
@@ -31,32 +54,36 @@ pub fn coriolis_matrix<'d>(model: &Model, data: &'d mut Data, q: &[f64], qd: &[f
     for i in 0..n {
         let oi = model.joints[i].body.transformed(&data.o_m_i[i]);
         let v = data.o_v[i];
-        let im = oi.matrix();
-        let vx = v.cross_matrix();
-        let h = oi.mul_motion(&v);
+        let w = skew(&v.ang);
+        let vs = skew(&v.lin);
+        let hs = skew(&oi.h);
+        let f_ang = oi.i_o * v.ang + oi.h.cross(&v.lin);
         data.ic[i] = oi;
-        data.bc[i] = (-(vx.transpose() * im) - im * vx + force_cross_matrix(&h)) * 0.5;
+        data.b_a[i] = oi.h.cross(&v.ang) - v.lin * oi.mass;
+        data.b_d[i] = (w * oi.i_o - oi.i_o * w - vs * hs - hs * vs - skew(&f_ang)) * 0.5;
     }
     for i in (0..n).rev() {
         if let Some(p) = model.joints[i].parent {
-            let (ic, bc) = (data.ic[i], data.bc[i]);
+            let (ic, ba, bd) = (data.ic[i], data.b_a[i], data.b_d[i]);
             data.ic[p] = data.ic[p].add(&ic);
-            data.bc[p] += bc;
+            data.b_a[p] += ba;
+            data.b_d[p] += bd;
         }
     }
     data.c.fill(0.0);
     for i in 0..n {
-        let s_i = data.o_s[i].to_vector();
-        let ic: Matrix6<f64> = data.ic[i].matrix();
-        // Row contributions for j ∈ support(i): a·Ṡ_j + b·S_j.
-        let a = ic * s_i;
-        let b = data.bc[i].transpose() * s_i;
-        // Column contributions for strict ancestors of i: S_k·F_i.
-        let f = ic * data.o_ds[i].to_vector() + data.bc[i] * s_i;
+        let s_i = data.o_s[i];
+        let (ic, ba, bd) = (data.ic[i], data.b_a[i], data.b_d[i]);
+        // Row contributions for j ∈ support(i): (Iᶜ S_i)·Ṡ_j + (Bᶜᵀ S_i)·S_j.
+        let a = ic.mul_motion(&s_i).to_vector();
+        let b = bt_times(&ba, &bd, &s_i);
+        // Column contributions for strict ancestors k of i: S_k·(Iᶜ Ṡ_i + Bᶜ S_i).
+        let f = ic.mul_motion(&data.o_ds[i]).to_vector() + b_times(&ba, &bd, &s_i);
         for &j in &model.joints[i].support {
-            data.c[(i, j)] = a.dot(&data.o_ds[j].to_vector()) + b.dot(&data.o_s[j].to_vector());
+            let (sj, dsj) = (data.o_s[j].to_vector(), data.o_ds[j].to_vector());
+            data.c[(i, j)] = a.dot(&dsj) + b.dot(&sj);
             if j != i {
-                data.c[(j, i)] = data.o_s[j].to_vector().dot(&f);
+                data.c[(j, i)] = sj.dot(&f);
             }
         }
     }

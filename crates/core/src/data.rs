@@ -1,7 +1,7 @@
 //! The reusable workspace of a [`Model`]: every buffer an algorithm needs,
 //! sized once, so that no algorithm allocates after `Data::new`.
 
-use nalgebra::{DMatrix, DVector, Matrix6, Matrix6xX, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Matrix6xX, Vector3, Vector6};
 
 use crate::model::Model;
 use crate::spatial::{Force, Inertia, Motion, SE3};
@@ -22,8 +22,9 @@ pub struct Data {
     pub o_v: Vec<Motion>,
     /// Composite rigid-body inertias (joint frames for CRBA, world frame for C).
     pub ic: Vec<Inertia>,
-    /// Composite Coriolis factors B (world frame), see `coriolis.rs`.
-    pub bc: Vec<Matrix6<f64>>,
+    /// Composite Coriolis factors B = [[0, [a]×], [0, D]] (world frame), see `coriolis.rs`.
+    pub b_a: Vec<Vector3<f64>>,
+    pub b_d: Vec<Matrix3<f64>>,
     /// Articulated-body inertias and bias forces (ABA).
     pub ia: Vec<Matrix6<f64>>,
     pub pa: Vec<Vector6<f64>>,
@@ -57,7 +58,8 @@ impl Data {
             o_ds: vec![Motion::zero(); n],
             o_v: vec![Motion::zero(); n],
             ic: vec![Inertia::zero(); n],
-            bc: vec![Matrix6::zeros(); n],
+            b_a: vec![Vector3::zeros(); n],
+            b_d: vec![Matrix3::zeros(); n],
             ia: vec![Matrix6::zeros(); n],
             pa: vec![Vector6::zeros(); n],
             u: vec![Vector6::zeros(); n],

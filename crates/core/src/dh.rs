@@ -69,7 +69,10 @@ pub fn model_from_dh(
     for (i, r) in rows.iter().enumerate() {
         for (field, v) in [("alpha", r.alpha), ("a", r.a), ("d", r.d), ("theta_offset", r.theta_offset)] {
             if !v.is_finite() {
-                return Err(Error::model(&src, format!("row {} (joint '{}'): {field} = {v} must be finite", i + 1, r.joint)));
+                return Err(Error::model(
+                    &src,
+                    format!("row {} (joint '{}'): {field} = {v} must be finite", i + 1, r.joint),
+                ));
             }
         }
         r.inertial.validate(&src, &r.link)?;

@@ -6,13 +6,15 @@
 //! Reflected rotor inertia (`Drive::armature`) is added on M's diagonal, as
 //! Pinocchio's `model.armature` is.
 
-use nalgebra::{DMatrix, DVector, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::data::Data;
 use crate::error::{check_vector, Result};
-use crate::kinematics::{check_wrenches, forward_kinematics_unchecked, load_wrenches, ExternalWrench};
+use crate::kinematics::{
+    check_wrenches, forward_kinematics_unchecked, load_wrenches, world_motion_unchecked, ExternalWrench,
+};
 use crate::model::Model;
-use crate::spatial::{Force, Motion};
+use crate::spatial::Motion;
 
 #[inline]
 pub(crate) fn axis_motion(axis: &Vector3<f64>) -> Motion {
@@ -156,7 +158,10 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d DMat
     Ok(&data.m)
 }
 
-/// Forward dynamics q̈ = M⁻¹(τ − C q̇ − G + Σ Jᵀ·w_ext), articulated-body algorithm.
+/// Forward dynamics q̈ = M⁻¹(τ − C q̇ − G + Σ Jᵀ·w_ext), articulated-body
+/// algorithm in the world frame (as Pinocchio 3 does): articulated inertias
+/// then add up the tree without any frame change, which halves the cost of
+/// the joint-frame version.
 pub fn aba<'d>(
     model: &Model,
     data: &'d mut Data,
@@ -170,59 +175,46 @@ pub fn aba<'d>(
     check_vector("qd", qd, n)?;
     check_vector("tau", tau, n)?;
     check_wrenches(model, ext)?;
-    forward_kinematics_unchecked(model, data, q);
+    world_motion_unchecked(model, data, q, Some(qd));
     if !ext.is_empty() {
         load_wrenches(model, data, ext);
     }
-    // Pass 1: velocities, velocity-product accelerations c_i (in data.a), bias forces.
+    // Pass 1: world inertias, bias forces and velocity-product accelerations c_i = Ṡ_i q̇_i (in data.a).
     for i in 0..n {
-        let j = &model.joints[i];
-        let li = data.li_m_i[i];
-        let vj = axis_motion(&j.axis).scale(qd[i]);
-        let v = match j.parent {
-            Some(p) => li.act_inv_motion(&data.v[p]).add(&vj),
-            None => vj,
-        };
-        data.v[i] = v;
-        data.a[i] = v.cross_motion(&vj);
-        data.ia[i] = j.body.matrix();
-        let h = j.body.mul_motion(&v);
-        let mut pa = v.cross_force(&h);
+        let oi = model.joints[i].body.transformed(&data.o_m_i[i]);
+        let v = data.o_v[i];
+        let mut pa = v.cross_force(&oi.mul_motion(&v));
         if !ext.is_empty() {
-            pa = pa.sub(&data.fext[i]);
+            pa = pa.sub(&data.o_m_i[i].act_force(&data.fext[i]));
         }
+        data.ia[i] = oi.matrix();
         data.pa[i] = pa.to_vector();
+        data.a[i] = data.o_ds[i].scale(qd[i]);
     }
     // Pass 2: articulated inertias, leaves to root.
     for i in (0..n).rev() {
-        let j = &model.joints[i];
-        let s = Vector6::new(0.0, 0.0, 0.0, j.axis.x, j.axis.y, j.axis.z);
+        let s = data.o_s[i].to_vector();
         let u = data.ia[i] * s;
-        let d = s.dot(&u) + j.drive.armature;
+        let d = s.dot(&u) + model.joints[i].drive.armature;
         let uu = tau[i] - s.dot(&data.pa[i]);
         data.u[i] = u;
         data.d[i] = d;
         data.uu[i] = uu;
-        if let Some(p) = j.parent {
-            let ia = data.ia[i] - u * u.transpose() / d;
-            let c = data.a[i].to_vector();
-            let pa = data.pa[i] + ia * c + u * (uu / d);
-            // Parent-frame articulated inertia: Xᵀ·Ia·X with X the motion map parent → child.
-            let x = data.li_m_i[i].inverse().motion_matrix();
-            data.ia[p] += x.transpose() * ia * x;
-            let fp = data.li_m_i[i].act_force(&Force::from_vector(&pa));
-            data.pa[p] += fp.to_vector();
+        if let Some(p) = model.joints[i].parent {
+            let ia = data.ia[i] - u * (u.transpose() / d);
+            let pa = data.pa[i] + ia * data.a[i].to_vector() + u * (uu / d);
+            data.ia[p] += ia;
+            data.pa[p] += pa;
         }
     }
     // Pass 3: accelerations, root to leaves.
     let a0 = base_acceleration(model);
     for i in 0..n {
-        let j = &model.joints[i];
-        let ap = j.parent.map_or(a0, |p| data.a[p]);
-        let a = data.li_m_i[i].act_inv_motion(&ap).add(&data.a[i]);
+        let ap = model.joints[i].parent.map_or(a0, |p| data.a[p]);
+        let a = ap.add(&data.a[i]);
         let qdd = (data.uu[i] - data.u[i].dot(&a.to_vector())) / data.d[i];
         data.qdd[i] = qdd;
-        data.a[i] = a.add(&axis_motion(&j.axis).scale(qdd));
+        data.a[i] = a.add(&data.o_s[i].scale(qdd));
     }
     Ok(&data.qdd)
 }

@@ -10,7 +10,9 @@ pub enum Error {
     Model { source_name: String, message: String },
 
     /// A joint type the rigid-body core does not model.
-    #[error("{source_name}: joint '{joint}' has unsupported joint type '{kind}' (supported: revolute, continuous, fixed)")]
+    #[error(
+        "{source_name}: joint '{joint}' has unsupported joint type '{kind}' (supported: revolute, continuous, fixed)"
+    )]
     UnsupportedJoint { source_name: String, joint: String, kind: String },
 
     /// A numeric argument of an algorithm has the wrong size or a non-finite value.
@@ -38,10 +40,7 @@ impl Error {
 #[inline]
 pub fn check_vector(arg: &str, values: &[f64], expected: usize) -> Result<()> {
     if values.len() != expected {
-        return Err(Error::argument(
-            arg,
-            format!("expected shape ({expected},), got {} values", values.len()),
-        ));
+        return Err(Error::argument(arg, format!("expected shape ({expected},), got {} values", values.len())));
     }
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
         return Err(Error::argument(arg, format!("entry {i} is {} (must be finite)", values[i])));

@@ -11,12 +11,34 @@ use crate::error::{check_vector, Error, Result};
 use crate::model::{FrameId, Model};
 use crate::spatial::{axis_angle, Force, Motion, SE3};
 
-/// Placement of joint i in its parent frame at angle `qi`.
+/// Placement of joint i in its parent frame at angle `qi`:
+/// `placement · Rot(axis, qi)`. Axes along ±x, ±y, ±z (DH tables, most URDFs)
+/// take a sparse path: two columns of the placement rotation mix.
 #[inline]
 pub fn joint_transform(model: &Model, i: usize, qi: f64) -> SE3 {
     let j = &model.joints[i];
-    let r = axis_angle(&j.axis, qi);
-    SE3 { rot: j.placement.rot * r, trans: j.placement.trans }
+    let (x, y, z) = (j.axis.x, j.axis.y, j.axis.z);
+    let p = &j.placement.rot;
+    let (s, c) = qi.sin_cos();
+    let mix = |a: usize, b: usize, sign: f64| {
+        // Rotation about the axis orthogonal to columns a, b (right-handed a → b).
+        let s = s * sign;
+        let mut r = *p;
+        let (ca, cb) = (p.column(a).into_owned(), p.column(b).into_owned());
+        r.set_column(a, &(ca * c + cb * s));
+        r.set_column(b, &(cb * c - ca * s));
+        r
+    };
+    let rot = if x == 0.0 && y == 0.0 {
+        mix(0, 1, z)
+    } else if y == 0.0 && z == 0.0 {
+        mix(1, 2, x)
+    } else if x == 0.0 && z == 0.0 {
+        mix(2, 0, y)
+    } else {
+        p * axis_angle(&j.axis, qi)
+    };
+    SE3 { rot, trans: j.placement.trans }
 }
 
 pub(crate) fn check_frame(model: &Model, frame: FrameId) -> Result<()> {
@@ -148,7 +170,12 @@ pub fn frame_jdot_qdot(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], fr
 /// A wrench `[force; torque]` acting at `frame`'s origin, in base-frame axes,
 /// expressed as a spatial force in the frame's joint frame. Needs `o_m_i`.
 /// Returns `None` for a frame on the fixed base (it moves no joint).
-pub(crate) fn wrench_in_joint_frame(model: &Model, data: &Data, frame: FrameId, w: &[f64; 6]) -> Option<(usize, Force)> {
+pub(crate) fn wrench_in_joint_frame(
+    model: &Model,
+    data: &Data,
+    frame: FrameId,
+    w: &[f64; 6],
+) -> Option<(usize, Force)> {
     let k = model.frames[frame.0].joint?;
     let p = frame_placement(model, data, frame).trans;
     let omk = &data.o_m_i[k];

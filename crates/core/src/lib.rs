@@ -12,7 +12,11 @@
 //! assert_eq!(tau.len(), 7);
 //! ```
 
+// Tree algorithms walk several index-parallel arrays (joints, data, q) at once.
+#![allow(clippy::needless_range_loop)]
+
 pub mod actuator;
+pub mod bench;
 pub mod coriolis;
 pub mod data;
 pub mod dh;

@@ -25,12 +25,7 @@ pub struct JointLimits {
 
 impl Default for JointLimits {
     fn default() -> Self {
-        JointLimits {
-            lower: f64::NEG_INFINITY,
-            upper: f64::INFINITY,
-            velocity: f64::INFINITY,
-            effort: f64::INFINITY,
-        }
+        JointLimits { lower: f64::NEG_INFINITY, upper: f64::INFINITY, velocity: f64::INFINITY, effort: f64::INFINITY }
     }
 }
 
@@ -168,9 +163,7 @@ impl LinkInertial {
         }
         let tol = 1e-9 * (i1 + i2 + i3);
         if i1 + i2 < i3 - tol || i1 + i3 < i2 - tol || i2 + i3 < i1 - tol {
-            return Err(ctx(format!(
-                "principal moments {i1:.6e}, {i2:.6e}, {i3:.6e} violate the triangle inequality"
-            )));
+            return Err(ctx(format!("principal moments {i1:.6e}, {i2:.6e}, {i3:.6e} violate the triangle inequality")));
         }
         Ok(())
     }
@@ -212,11 +205,7 @@ impl Model {
             return Ok(FrameId(i));
         }
         if let Some(j) = self.joints.iter().position(|j| j.name == name) {
-            if let Some(i) = self
-                .frames
-                .iter()
-                .position(|f| f.joint == Some(j) && f.placement == SE3::identity())
-            {
+            if let Some(i) = self.frames.iter().position(|f| f.joint == Some(j) && f.placement == SE3::identity()) {
                 return Ok(FrameId(i));
             }
         }

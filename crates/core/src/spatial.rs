@@ -167,19 +167,13 @@ impl Motion {
     /// Motion cross product `self × m` (derivative of `m` in a frame moving with `self`).
     #[inline]
     pub fn cross_motion(&self, m: &Motion) -> Motion {
-        Motion {
-            lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang),
-            ang: self.ang.cross(&m.ang),
-        }
+        Motion { lin: self.ang.cross(&m.lin) + self.lin.cross(&m.ang), ang: self.ang.cross(&m.ang) }
     }
 
     /// Dual cross product `self ×* f`.
     #[inline]
     pub fn cross_force(&self, f: &Force) -> Force {
-        Force {
-            lin: self.ang.cross(&f.lin),
-            ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin),
-        }
+        Force { lin: self.ang.cross(&f.lin), ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin) }
     }
 
     #[inline]
@@ -291,38 +285,21 @@ impl Inertia {
         let hr = x.rot * self.h;
         let sp = skew(&x.trans);
         let sh = skew(&hr);
-        let i_o = x.rot * self.i_o * x.rot.transpose()
-            - sh * sp
-            - sp * sh
-            - sp * sp * self.mass;
+        let i_o = x.rot * self.i_o * x.rot.transpose() - sh * sp - sp * sh - sp * sp * self.mass;
         Inertia { mass: self.mass, h: hr + x.trans * self.mass, i_o }
     }
 
     /// Momentum `I·v`.
     #[inline]
     pub fn mul_motion(&self, v: &Motion) -> Force {
-        Force {
-            lin: v.lin * self.mass - self.h.cross(&v.ang),
-            ang: self.i_o * v.ang + self.h.cross(&v.lin),
-        }
+        Force { lin: v.lin * self.mass - self.h.cross(&v.ang), ang: self.i_o * v.ang + self.h.cross(&v.lin) }
     }
 
     /// Ten dynamic parameters in Pinocchio's order:
     /// `[m, mcx, mcy, mcz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]` (inertia about the origin).
     pub fn to_parameters(&self) -> [f64; 10] {
         let i = &self.i_o;
-        [
-            self.mass,
-            self.h.x,
-            self.h.y,
-            self.h.z,
-            i[(0, 0)],
-            i[(0, 1)],
-            i[(1, 1)],
-            i[(0, 2)],
-            i[(1, 2)],
-            i[(2, 2)],
-        ]
+        [self.mass, self.h.x, self.h.y, self.h.z, i[(0, 0)], i[(0, 1)], i[(1, 1)], i[(0, 2)], i[(1, 2)], i[(2, 2)]]
     }
 
     /// Inverse of [`Inertia::to_parameters`].
@@ -344,6 +321,31 @@ impl Inertia {
         m.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.i_o);
         m
     }
+}
+
+/// A 6×6 spatial inertia-like matrix (e.g. an articulated-body inertia) of a
+/// child frame, expressed in the parent frame of placement `x`: `Xᵀ·I·X` with
+/// X the motion map parent → child. Done in 3×3 blocks — with
+/// `I = [[A, B], [Bᵀ, D]]`, rotated blocks `A' = R A Rᵀ` (and B', D') and
+/// P = [p]×: `[[A', B' − A'P], [·, D' − P A' P + P B' − B'ᵀ P]]` — which
+/// costs about half the two 6×6 products.
+pub fn congruence_to_parent(i: &Matrix6<f64>, x: &SE3) -> Matrix6<f64> {
+    let r = &x.rot;
+    let rt = r.transpose();
+    let a = r * i.fixed_view::<3, 3>(0, 0) * rt;
+    let b = r * i.fixed_view::<3, 3>(0, 3) * rt;
+    let d = r * i.fixed_view::<3, 3>(3, 3) * rt;
+    let p = skew(&x.trans);
+    let ap = a * p;
+    let pb = p * b;
+    let b_new = b - ap;
+    let d_new = d - p * ap + pb + pb.transpose();
+    let mut out = Matrix6::zeros();
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(&a);
+    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&b_new);
+    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&b_new.transpose());
+    out.fixed_view_mut::<3, 3>(3, 3).copy_from(&d_new);
+    out
 }
 
 /// 6×6 matrix of `v ↦ v ×* f` for a fixed force `f`; it is skew-symmetric.
@@ -403,6 +405,22 @@ mod tests {
         assert!((i.mul_motion(&v).to_vector() - i.matrix() * v.to_vector()).norm() < 1e-12);
         let p = i.to_parameters();
         assert_eq!(Inertia::from_parameters(&p), i);
+    }
+
+    #[test]
+    fn congruence_matches_explicit_products() {
+        let x = sample_se3();
+        let i = Inertia::from_com(
+            2.0,
+            Vector3::new(0.1, 0.05, -0.2),
+            Matrix3::new(0.03, 0.001, 0.0, 0.001, 0.02, 0.002, 0.0, 0.002, 0.01),
+        );
+        let mut ia = i.matrix();
+        let u = nalgebra::Vector6::new(0.3, -0.1, 0.2, 0.5, 0.4, -0.6);
+        ia -= u * u.transpose() * 0.1; // an articulated inertia is a general symmetric matrix
+        let xm = x.inverse().motion_matrix();
+        let expected = xm.transpose() * ia * xm;
+        assert!((congruence_to_parent(&ia, &x) - expected).norm() < 1e-12);
     }
 
     #[test]

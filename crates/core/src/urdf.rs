@@ -96,7 +96,10 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
         0 => return Err(Error::model(src, "every link has a parent joint: the joints form a kinematic loop")),
         _ => {
             let names: Vec<&str> = roots.iter().map(|&i| robot.links[i].name.as_str()).collect();
-            return Err(Error::model(src, format!("several root links (links without a parent joint): {}", names.join(", "))));
+            return Err(Error::model(
+                src,
+                format!("several root links (links without a parent joint): {}", names.join(", ")),
+            ));
         }
     }
 
@@ -225,13 +228,20 @@ impl Extension {
                     match d.attribute(attr) {
                         None => Ok(None),
                         Some(s) => s.trim().parse::<f64>().map(Some).map_err(|_| {
-                            Error::model(src, format!("<exorehab><drive joint='{joint}'>: {attr}='{s}' is not a number"))
+                            Error::model(
+                                src,
+                                format!("<exorehab><drive joint='{joint}'>: {attr}='{s}' is not a number"),
+                            )
                         }),
                     }
                 };
                 for a in d.attributes() {
-                    if !["joint", "gear_ratio", "armature", "stribeck_torque", "stribeck_velocity"].contains(&a.name()) {
-                        return Err(Error::model(src, format!("<exorehab><drive joint='{joint}'>: unknown attribute '{}'", a.name())));
+                    if !["joint", "gear_ratio", "armature", "stribeck_torque", "stribeck_velocity"].contains(&a.name())
+                    {
+                        return Err(Error::model(
+                            src,
+                            format!("<exorehab><drive joint='{joint}'>: unknown attribute '{}'", a.name()),
+                        ));
                     }
                 }
                 let de = DriveExt {
@@ -261,7 +271,10 @@ fn make_joint(
     let axis = Vector3::from(uj.axis.xyz.0);
     let n = axis.norm();
     if !n.is_finite() || n < 1e-12 {
-        return Err(Error::model(src, format!("joint '{}': axis {:?} is not a valid direction", uj.name, uj.axis.xyz.0)));
+        return Err(Error::model(
+            src,
+            format!("joint '{}': axis {:?} is not a valid direction", uj.name, uj.axis.xyz.0),
+        ));
     }
     let continuous = uj.joint_type == urdf_rs::JointType::Continuous;
     let mut limits = JointLimits::default();
@@ -274,7 +287,12 @@ fn make_joint(
         if !has_limit {
             return Err(Error::model(src, format!("joint '{}': a revolute joint needs a <limit> element", uj.name)));
         }
-        limits = JointLimits { lower: uj.limit.lower, upper: uj.limit.upper, velocity: uj.limit.velocity, effort: uj.limit.effort };
+        limits = JointLimits {
+            lower: uj.limit.lower,
+            upper: uj.limit.upper,
+            velocity: uj.limit.velocity,
+            effort: uj.limit.effort,
+        };
     }
     if limits.velocity == 0.0 {
         // URDF files often write velocity="0" for "not specified".
@@ -304,4 +322,3 @@ fn make_joint(
         support: Vec::new(),
     })
 }
-

@@ -107,7 +107,17 @@ fn forward_dynamics_inverts_inverse_dynamics_with_external_wrench() {
             let jtw = j.transpose() * DVector::from_column_slice(&w);
             assert_close(&col(&tau), &col(&(&tau0 - jtw)), 1e-12, "RNEA with wrench = RNEA − Jᵀw");
             let back = aba(&model, &mut d, &q, &qd, tau.as_slice(), &ext).unwrap().clone();
-            assert_close(&col(&back), &col(&DVector::from_column_slice(&qdd)), 1e-9, "ABA ∘ RNEA = id");
+            // Any forward-dynamics algorithm loses digits in proportion to cond(M)
+            // (ETS-MARSE has massless links and near-singular postures).
+            let sv = crba(&model, &mut d, &q).unwrap().clone().singular_values();
+            let cond = sv.max() / sv.min();
+            let tol = (1e-14 * cond).max(1e-11);
+            assert_close(
+                &col(&back),
+                &col(&DVector::from_column_slice(&qdd)),
+                tol,
+                &format!("ABA ∘ RNEA = id ({}, cond {cond:.1e})", model.name),
+            );
         }
     }
 }
@@ -162,7 +172,12 @@ fn jacobian_and_its_derivative_match_finite_differences() {
                         jfd[(r + 3, k)] = ang[r];
                     }
                 }
-                assert_close(&DMatrix::from_column_slice(6, n, j.as_slice()), &jfd, 1e-5, &format!("J of {} frame {}", model.name, frame.0));
+                assert_close(
+                    &DMatrix::from_column_slice(6, n, j.as_slice()),
+                    &jfd,
+                    1e-5,
+                    &format!("J of {} frame {}", model.name, frame.0),
+                );
                 let dj = frame_jacobian_time_variation(&model, &mut d, &q, &qd, frame).unwrap().clone();
                 let qp: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a + h * b).collect();
                 let qm: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a - h * b).collect();

@@ -17,7 +17,12 @@ use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-create_exception!(_core, ModelError, PyValueError, "A robot description (URDF file, DH table) is malformed or physically invalid.");
+create_exception!(
+    _core,
+    ModelError,
+    PyValueError,
+    "A robot description (URDF file, DH table) is malformed or physically invalid."
+);
 
 fn to_py_err(e: core::Error) -> PyErr {
     match e {
@@ -55,7 +60,12 @@ fn read_vector(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, n: usize, buf
     core::error::check_vector(name, buf, n).map_err(to_py_err)
 }
 
-fn matrix_to_py<'py>(py: Python<'py>, rows: usize, cols: usize, at: impl Fn(usize, usize) -> f64) -> Bound<'py, PyArray2<f64>> {
+fn matrix_to_py<'py>(
+    py: Python<'py>,
+    rows: usize,
+    cols: usize,
+    at: impl Fn(usize, usize) -> f64,
+) -> Bound<'py, PyArray2<f64>> {
     let out = PyArray2::<f64>::zeros(py, [rows, cols], false);
     {
         // SAFETY: `out` was just created, is C-contiguous and not shared.
@@ -110,7 +120,12 @@ impl PyRobot {
     fn new(model: Model) -> Self {
         let data = Data::new(&model);
         let n = model.dof();
-        PyRobot { model, data, buf: [Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n)], wrench: Vec::with_capacity(6) }
+        PyRobot {
+            model,
+            data,
+            buf: [Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n)],
+            wrench: Vec::with_capacity(6),
+        }
     }
 
     fn frame(&self, frame: Option<&str>) -> PyResult<FrameId> {
@@ -125,7 +140,12 @@ impl PyRobot {
         read_vector(py, obj, name, n, &mut self.buf[k])
     }
 
-    fn external(&mut self, py: Python<'_>, wrench: Option<&Bound<'_, PyAny>>, frame: Option<&str>) -> PyResult<Option<ExternalWrench>> {
+    fn external(
+        &mut self,
+        py: Python<'_>,
+        wrench: Option<&Bound<'_, PyAny>>,
+        frame: Option<&str>,
+    ) -> PyResult<Option<ExternalWrench>> {
         match wrench {
             None => {
                 if frame.is_some() {
@@ -164,7 +184,9 @@ fn dh_row_from_dict(i: usize, d: &Bound<'_, PyDict>) -> PyResult<core::DhRow> {
     for (k, v) in d.iter() {
         let key: String = k.extract().map_err(|_| ctx("keys must be strings".into()))?;
         let num = |v: &Bound<'_, PyAny>| -> PyResult<f64> {
-            v.extract::<f64>().map_err(|_| ctx(format!("'{key}' must be a number, got {}", v.repr().map(|r| r.to_string()).unwrap_or_default())))
+            v.extract::<f64>().map_err(|_| {
+                ctx(format!("'{key}' must be a number, got {}", v.repr().map(|r| r.to_string()).unwrap_or_default()))
+            })
         };
         match key.as_str() {
             "joint" => row.joint = v.extract().map_err(|_| ctx("'joint' must be a string".into()))?,
@@ -241,7 +263,9 @@ impl PyRobot {
     ) -> PyResult<Self> {
         let mut parsed = Vec::with_capacity(rows.len());
         for (i, r) in rows.iter().enumerate() {
-            let d = r.downcast::<PyDict>().map_err(|_| ModelError::new_err(format!("DH table row {}: must be a dict", i + 1)))?;
+            let d = r
+                .downcast::<PyDict>()
+                .map_err(|_| ModelError::new_err(format!("DH table row {}: must be a dict", i + 1)))?;
             parsed.push(dh_row_from_dict(i, d)?);
         }
         let world = match &world {
@@ -258,9 +282,12 @@ impl PyRobot {
     /// A built-in robot: "ets_marse", "nuaa7" or "pam4".
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
-        core::robots::by_name(name)
-            .map(PyRobot::new)
-            .ok_or_else(|| PyValueError::new_err(format!("unknown robot '{name}'; built-in robots: {}", core::robots::NAMES.join(", "))))
+        core::robots::by_name(name).map(PyRobot::new).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "unknown robot '{name}'; built-in robots: {}",
+                core::robots::NAMES.join(", ")
+            ))
+        })
     }
 
     #[getter]
@@ -375,7 +402,12 @@ impl PyRobot {
 
     /// Pose (4x4) of `frame` (default: the end effector) in the base frame.
     #[pyo3(signature = (q, frame = None))]
-    fn fk<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>, frame: Option<&str>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn fk<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        frame: Option<&str>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let f = self.frame(frame)?;
         self.read(py, 0, q, "q")?;
         let x = core::fk(&self.model, &mut self.data, &self.buf[0], f).map_err(to_py_err)?;
@@ -384,7 +416,12 @@ impl PyRobot {
 
     /// Geometric Jacobian (6, n) of `frame`: [linear; angular], base-frame axes, at the frame origin.
     #[pyo3(signature = (q, frame = None))]
-    fn jacobian<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>, frame: Option<&str>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn jacobian<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        frame: Option<&str>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let f = self.frame(frame)?;
         self.read(py, 0, q, "q")?;
         let j = core::frame_jacobian(&self.model, &mut self.data, &self.buf[0], f).map_err(to_py_err)?;
@@ -432,7 +469,12 @@ impl PyRobot {
     }
 
     /// Coriolis matrix C(q, q̇) from the Christoffel symbols of M (Ṁ − 2C skew), (n, n).
-    fn coriolis_matrix<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn coriolis_matrix<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         self.read(py, 0, q, "q")?;
         self.read(py, 1, qd, "qd")?;
         let c = core::coriolis_matrix(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)?;
@@ -447,7 +489,12 @@ impl PyRobot {
     }
 
     /// C(q, q̇)·q̇ + G(q), (n,).
-    fn nonlinear_effects<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>, qd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn nonlinear_effects<'py>(
+        &mut self,
+        py: Python<'py>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.read(py, 0, q, "q")?;
         self.read(py, 1, qd, "qd")?;
         let h = core::nonlinear_effects(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)?;
@@ -471,7 +518,8 @@ impl PyRobot {
         self.read(py, 2, qdd, "qdd")?;
         let ext = self.external(py, wrench, frame)?;
         let ext = ext.as_slice();
-        let tau = core::rnea(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2], ext).map_err(to_py_err)?;
+        let tau = core::rnea(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2], ext)
+            .map_err(to_py_err)?;
         Ok(Self::vec_out(py, tau.as_slice()))
     }
 
@@ -491,7 +539,8 @@ impl PyRobot {
         self.read(py, 2, tau, "tau")?;
         let ext = self.external(py, wrench, frame)?;
         let ext = ext.as_slice();
-        let qdd = core::aba(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2], ext).map_err(to_py_err)?;
+        let qdd =
+            core::aba(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2], ext).map_err(to_py_err)?;
         Ok(Self::vec_out(py, qdd.as_slice()))
     }
 
@@ -514,7 +563,8 @@ impl PyRobot {
     /// Joint friction torque (Coulomb + viscous + Stribeck) at joint velocities `qd`, (n,).
     fn friction_torque<'py>(&mut self, py: Python<'py>, qd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.read(py, 1, qd, "qd")?;
-        let out: Vec<f64> = self.model.joints.iter().zip(&self.buf[1]).map(|(j, v)| j.drive.friction.torque(*v)).collect();
+        let out: Vec<f64> =
+            self.model.joints.iter().zip(&self.buf[1]).map(|(j, v)| j.drive.friction.torque(*v)).collect();
         Ok(Self::vec_out(py, &out))
     }
 
@@ -547,8 +597,11 @@ impl PyPamMuscle {
         if !pulley_radius.is_finite() || pulley_radius <= 0.0 {
             return Err(PyValueError::new_err(format!("argument 'pulley_radius': must be > 0, got {pulley_radius}")));
         }
-        let inner =
-            if printed { core::PamMuscle::festo_mas20_printed(pulley_radius) } else { core::PamMuscle::festo_mas20(pulley_radius) };
+        let inner = if printed {
+            core::PamMuscle::festo_mas20_printed(pulley_radius)
+        } else {
+            core::PamMuscle::festo_mas20(pulley_radius)
+        };
         Ok(PyPamMuscle { inner })
     }
     #[getter]
@@ -582,8 +635,20 @@ impl PyPamMuscle {
         self.inner.saturate(u)
     }
     fn __repr__(&self) -> String {
-        format!("PamMuscle(pulley_radius={}, alpha={:.3}, beta={:.3}, u_max={} bar)", self.inner.pulley_radius, self.inner.alpha, self.inner.beta, self.inner.u_max)
+        format!(
+            "PamMuscle(pulley_radius={}, alpha={:.3}, beta={:.3}, u_max={} bar)",
+            self.inner.pulley_radius, self.inner.alpha, self.inner.beta, self.inner.u_max
+        )
     }
+}
+
+/// Mean nanoseconds per call of each algorithm, timed in compiled code
+/// (no Python in the loop) on a robot's model.
+#[pyfunction]
+#[pyo3(signature = (robot, iterations = 20000))]
+fn native_timings(py: Python<'_>, robot: &PyRobot, iterations: usize) -> Vec<(&'static str, f64)> {
+    let model = robot.model.clone();
+    py.detach(move || core::bench::time_algorithms(&model, iterations))
 }
 
 /// The four muscles of `pam4`, joint order.
@@ -597,6 +662,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRobot>()?;
     m.add_class::<PyPamMuscle>()?;
     m.add_function(wrap_pyfunction!(pam4_muscles, m)?)?;
+    m.add_function(wrap_pyfunction!(native_timings, m)?)?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
     m.add("BUILTIN_ROBOTS", core::robots::NAMES.to_vec())?;
     Ok(())

@@ -1,0 +1,73 @@
+//! After `Data::new`, no algorithm allocates: a counting global allocator
+//! (per thread, so parallel tests do not disturb it) sees zero allocations
+//! across many calls of every algorithm.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use exorehab_core::*;
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(|c| c.get())
+}
+
+#[test]
+fn algorithms_do_not_allocate_after_workspace_creation() {
+    // The counter sees allocations (so the zero below means something).
+    let b = allocations();
+    let probe = std::hint::black_box(vec![1u8; 16]);
+    assert!(allocations() > b && probe.len() == 16);
+    for model in [robots::ets_marse(), robots::nuaa7(), robots::pam4()] {
+        let mut data = Data::new(&model);
+        let n = model.dof();
+        let ee = model.end_effector;
+        let mut q = vec![0.3; n];
+        let qd = vec![-0.7; n];
+        let qdd = vec![1.1; n];
+        let tau = vec![2.0; n];
+        let ext = [ExternalWrench { frame: ee, wrench: [1.0, -2.0, 3.0, 0.1, 0.2, -0.3] }];
+        let before = allocations();
+        let mut sink = 0.0;
+        for k in 0..1000 {
+            q[k % n] += 1e-3;
+            sink += fk(&model, &mut data, &q, ee).unwrap().trans.x;
+            sink += frame_jacobian(&model, &mut data, &q, ee).unwrap()[(0, 0)];
+            sink += frame_jacobian_time_variation(&model, &mut data, &q, &qd, ee).unwrap()[(0, 0)];
+            sink += frame_jdot_qdot(&model, &mut data, &q, &qd, ee).unwrap()[0];
+            sink += rnea(&model, &mut data, &q, &qd, &qdd, &[]).unwrap()[0];
+            sink += rnea(&model, &mut data, &q, &qd, &qdd, &ext).unwrap()[0];
+            sink += crba(&model, &mut data, &q).unwrap()[(0, 0)];
+            sink += coriolis_matrix(&model, &mut data, &q, &qd).unwrap()[(0, 0)];
+            sink += gravity(&model, &mut data, &q).unwrap()[0];
+            sink += nonlinear_effects(&model, &mut data, &q, &qd).unwrap()[0];
+            sink += aba(&model, &mut data, &q, &qd, &tau, &ext).unwrap()[0];
+            sink += joint_torque_regressor(&model, &mut data, &q, &qd, &qdd).unwrap()[(0, 0)];
+        }
+        let used = allocations() - before;
+        assert!(sink.is_finite());
+        assert_eq!(used, 0, "{}: {used} heap allocations in 12 000 algorithm calls", model.name);
+    }
+}
