@@ -4,12 +4,11 @@ states each: FK, J, J̇, J̇q̇, M, C, G, nonlinear effects, RNEA with and witho
 external wrench, forward dynamics and the torque regressor, to 1e-9 relative
 to each quantity's scale."""
 
+import exorehab as ex
 import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import MODELS, TREE_URDF, example_robot_urdf
-
-import exorehab as ex
 
 STATES = 100
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -100,7 +99,9 @@ def test_kinematics(pair):
             fid = pair.frame(name)
             close(ours.fk(q, name), data.oMf[fid].homogeneous, f"fk {name}")
             close(ours.jacobian(q, name), pin.getFrameJacobian(model, data, fid, LWA), f"J {name}")
-            close(ours.jacobian_dot(q, qd, name), pin.getFrameJacobianTimeVariation(model, data, fid, LWA), f"dJ {name}")
+            close(
+                ours.jacobian_dot(q, qd, name), pin.getFrameJacobianTimeVariation(model, data, fid, LWA), f"dJ {name}"
+            )
             acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA).vector
             close(ours.jdot_qdot(q, qd, name), acc, f"dJ qd {name}")
 

@@ -38,7 +38,9 @@ def ets_marse_dh() -> Robot:
     world[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]  # frame 0 z points down (RotX(pi))
     tool = np.eye(4)
     tool[0, 3] = tables.ETS_MARSE_HANDLE
-    return Robot.from_dh(tables.ets_marse_rows(), name="ets_marse", base="base", world=("world", world), tool=("handle", tool))
+    return Robot.from_dh(
+        tables.ets_marse_rows(), name="ets_marse", base="base", world=("world", world), tool=("handle", tool)
+    )
 
 
 def by_name(name: str) -> Robot:

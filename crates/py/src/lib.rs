@@ -651,6 +651,17 @@ fn native_timings(py: Python<'_>, robot: &PyRobot, iterations: usize) -> Vec<(&'
     py.detach(move || core::bench::time_algorithms(&model, iterations))
 }
 
+/// The URDF text of a built-in robot (the file in `models/`, compiled in).
+#[pyfunction]
+fn builtin_urdf(name: &str) -> PyResult<&'static str> {
+    match name {
+        "ets_marse" => Ok(core::robots::ETS_MARSE_URDF),
+        "nuaa7" => Ok(core::robots::NUAA7_URDF),
+        "pam4" => Ok(core::robots::PAM4_URDF),
+        _ => Err(PyValueError::new_err(format!("unknown robot '{name}'; built-in robots: {}", core::robots::NAMES.join(", ")))),
+    }
+}
+
 /// The four muscles of `pam4`, joint order.
 #[pyfunction]
 fn pam4_muscles() -> Vec<PyPamMuscle> {
@@ -663,6 +674,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPamMuscle>()?;
     m.add_function(wrap_pyfunction!(pam4_muscles, m)?)?;
     m.add_function(wrap_pyfunction!(native_timings, m)?)?;
+    m.add_function(wrap_pyfunction!(builtin_urdf, m)?)?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
     m.add("BUILTIN_ROBOTS", core::robots::NAMES.to_vec())?;
     Ok(())

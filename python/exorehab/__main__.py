@@ -1,0 +1,3 @@
+from exorehab.cli import main
+
+main()

@@ -1,0 +1,132 @@
+"""The ``exorehab`` command line."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from exorehab import _core, robots
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Upper-limb rehabilitation exoskeletons: models, dynamics, control.",
+)
+console = Console()
+if console.width < 110:  # pipes and CI logs: keep the tables readable
+    console = Console(width=110)
+
+# A sample state per robot: the documents' start postures, moving.
+SAMPLE_POSTURE = {
+    "ets_marse": robots.ETS_MARSE_HOME,  # elbow 90 deg, others 0 (002)
+    "nuaa7": np.deg2rad([0, 10, 30, 90, 0, 0, 0]),
+    "pam4": np.deg2rad([40, 0, 0, 70]),  # rehabilitation 2 posture (001)
+}
+
+
+def _fmt(v, digits=3) -> str:
+    return "[" + ", ".join(f"{x:+.{digits}f}" for x in np.asarray(v).ravel()) + "]"
+
+
+@app.command()
+def demo() -> None:
+    """Load the three robots of the documents, print their dynamics at a sample state and a benchmark line."""
+    console.rule("[bold]exorehab — the three exoskeletons of the source documents")
+    for name in _core.BUILTIN_ROBOTS:
+        r = robots.by_name(name)
+        q = SAMPLE_POSTURE[name]
+        qd = np.full(r.dof, 0.5)
+        qdd = np.full(r.dof, 1.0)
+        m = r.mass_matrix(q)
+        table = Table(
+            title=f"{name}: {r.dof} DOF, end effector '{r.end_effector}'", show_header=True, header_style="bold"
+        )
+        table.add_column("joint")
+        for col in ("q (deg)", "lower..upper (deg)", "effort (N·m)", "M_ii (kg·m²)", "G (N·m)", "C·q̇ (N·m)", "τ (N·m)"):
+            table.add_column(col, justify="right")
+        g = r.gravity(q)
+        cq = r.coriolis_matrix(q, qd) @ qd
+        tau = r.inverse_dynamics(q, qd, qdd)
+        for i, jn in enumerate(r.joint_names):
+            table.add_row(
+                jn,
+                f"{np.rad2deg(q[i]):.0f}",
+                f"{np.rad2deg(r.lower[i]):.0f}..{np.rad2deg(r.upper[i]):.0f}",
+                f"{r.effort_limit[i]:.1f}",
+                f"{m[i, i]:.4f}",
+                f"{g[i]:+.3f}",
+                f"{cq[i]:+.3f}",
+                f"{tau[i]:+.3f}",
+            )
+        console.print(table)
+        pose = r.fk(q)
+        console.print(
+            f"  end effector at {_fmt(pose[:3, 3])} m; q̇ = 0.5 rad/s, q̈ = 1 rad/s² for C·q̇ and τ; "
+            f"cond(M) = {np.linalg.cond(m):.1f}"
+        )
+    console.rule("[bold]benchmark (per call, ETS-MARSE, 7 DOF)")
+    r = robots.ets_marse()
+    t0 = time.perf_counter()
+    native = dict(_core.native_timings(r, 100000))
+    q, v, a = np.full(7, 0.3), np.full(7, -0.2), np.full(7, 0.1)
+    n = 20000
+    start = time.perf_counter()
+    for _ in range(n):
+        r.inverse_dynamics(q, v, a)
+    py_rnea = (time.perf_counter() - start) / n * 1e9
+    console.print(
+        "Rust native: "
+        + ", ".join(f"{k} {native[k] / 1000:.2f} µs" for k in ("rnea", "crba", "coriolis", "aba", "jacobian"))
+        + f"; RNEA through Python {py_rnea / 1000:.2f} µs"
+        + f"  ({time.perf_counter() - t0:.1f} s; full table: exorehab benchmark)"
+    )
+
+
+@app.command()
+def benchmark(
+    robot: str = typer.Option("ets_marse", help="built-in robot"),
+    quick: bool = typer.Option(False, help="fewer iterations (smoke run)"),
+) -> None:
+    """Per-call time of every algorithm: Rust native, through Python, and Pinocchio's Python binding."""
+    from exorehab import benchmarks
+
+    rows = benchmarks.run(robot, quick=quick)
+    table = Table(title=f"{robot}: mean time per call (µs)", header_style="bold")
+    for col in ("algorithm", "Rust native", "exorehab (Python)", "Pinocchio (Python)", "Python ratio ours/pin"):
+        table.add_column(col, justify="right")
+    for row in rows:
+        pin = f"{row.pinocchio_ns / 1000:.3f}" if row.pinocchio_ns else "n/a"
+        ratio = f"{row.python_ns / row.pinocchio_ns:.2f}" if row.pinocchio_ns else "n/a"
+        table.add_row(row.algorithm, f"{row.native_ns / 1000:.3f}", f"{row.python_ns / 1000:.3f}", pin, ratio)
+    console.print(table)
+    console.print(f"machine: {benchmarks.machine()}")
+
+
+@app.command()
+def info(robot: str = typer.Argument(..., help="built-in robot name or URDF path")) -> None:
+    """Print a robot's joints, limits and frames."""
+    from pathlib import Path
+
+    from exorehab import Robot
+
+    r = Robot.from_urdf(robot) if Path(robot).suffix == ".urdf" else robots.by_name(robot)
+    console.print(r)
+    for i, jn in enumerate(r.joint_names):
+        console.print(
+            f"  {jn:28s} [{np.rad2deg(r.lower[i]):7.1f}, {np.rad2deg(r.upper[i]):7.1f}] deg  "
+            f"effort {r.effort_limit[i]:7.2f} N·m  gear {r.gear_ratio[i]:6.1f}  "
+            f"Coulomb {r.coulomb[i]:.2f}  viscous {r.viscous[i]:.2f}"
+        )
+    console.print("  frames: " + ", ".join(r.frame_names))
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()
