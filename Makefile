@@ -1,0 +1,43 @@
+# Developer entry points. `make demo` and `make test` work on a fresh machine:
+# they create .venv, build the Rust extension into it (maturin) and install
+# the test dependencies, re-installing only when sources change.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+SOURCES := pyproject.toml Cargo.toml $(wildcard Cargo.lock) $(shell find crates python models -type f \( -name '*.rs' -o -name '*.py' -o -name '*.toml' -o -name '*.urdf' \) 2>/dev/null)
+
+.PHONY: demo test test-rust test-python lint bench install clean
+
+demo: $(STAMP)
+	$(BIN)/exorehab demo
+
+test: test-rust test-python
+
+test-rust:
+	cargo test --workspace --exclude exorehab-py --release
+
+test-python: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	cargo fmt --all -- --check
+	cargo clippy --workspace --all-targets --release -- -D warnings
+	$(BIN)/ruff check python tests tools
+	$(BIN)/ruff format --check python tests tools
+
+bench: $(STAMP)
+	$(BIN)/exorehab benchmark
+	cargo bench -p exorehab-core --bench dynamics
+
+install: $(STAMP)
+
+$(STAMP): $(SOURCES)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+clean:
+	rm -rf $(VENV) target
