@@ -9,7 +9,7 @@
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::data::Data;
-use crate::error::{check_vector, Result};
+use crate::error::{check_vector, Error, Result};
 use crate::kinematics::{
     check_wrenches, forward_kinematics_unchecked, load_wrenches, world_motion_unchecked, ExternalWrench,
 };
@@ -196,6 +196,15 @@ pub fn aba<'d>(
         let s = data.o_s[i].to_vector();
         let u = data.ia[i] * s;
         let d = s.dot(&u) + model.joints[i].drive.armature;
+        // Singular when the joint moves (numerically) no inertia: d is then
+        // round-off next to the articulated inertia's own scale.
+        let scale = data.ia[i].diagonal().amax();
+        if !(d > 1e-13 * scale && d.is_finite()) {
+            return Err(Error::Numerical(format!(
+                "forward dynamics: the mass matrix is singular (joint '{}' moves no inertia about its axis at this state)",
+                model.joints[i].name
+            )));
+        }
         let uu = tau[i] - s.dot(&data.pa[i]);
         data.u[i] = u;
         data.d[i] = d;

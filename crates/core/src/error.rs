@@ -19,6 +19,11 @@ pub enum Error {
     #[error("argument '{arg}': {message}")]
     Argument { arg: String, message: String },
 
+    /// The computation has no finite answer at this state (a singular mass
+    /// matrix, inputs so large that the result overflows).
+    #[error("{0}")]
+    Numerical(String),
+
     /// A frame name or index that the model does not have.
     #[error("unknown frame '{name}'; the model has: {available}")]
     UnknownFrame { name: String, available: String },

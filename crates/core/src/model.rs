@@ -135,7 +135,7 @@ impl LinkInertial {
     pub fn validate(&self, source: &str, link: &str) -> Result<()> {
         let ctx = |m: String| Error::model(source, format!("link '{link}': {m}"));
         if !self.mass.is_finite() || self.mass < 0.0 {
-            return Err(ctx(format!("mass {} must be a finite value > 0", self.mass)));
+            return Err(ctx(format!("mass {} must be finite and ≥ 0 (0 only for a massless link)", self.mass)));
         }
         if self.com.iter().any(|v| !v.is_finite()) || self.inertia.iter().any(|v| !v.is_finite()) {
             return Err(ctx("inertial origin and inertia must be finite".into()));

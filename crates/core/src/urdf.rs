@@ -36,6 +36,7 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
     if root.tag_name().name() != "robot" {
         return Err(Error::model(src, format!("root element is <{}>, expected <robot>", root.tag_name().name())));
     }
+    check_structure(&root, src)?;
     let robot = urdf_rs::read_from_string(text).map_err(|e| Error::model(src, format!("invalid URDF: {e}")))?;
 
     // Facts urdf-rs hides: which links wrote an <inertial>, which joints a <limit>.
@@ -93,7 +94,16 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
     let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
     match roots.len() {
         1 => {}
-        0 => return Err(Error::model(src, "every link has a parent joint: the joints form a kinematic loop")),
+        0 => {
+            let joints: Vec<String> = robot.joints.iter().map(|j| format!("'{}'", j.name)).collect();
+            return Err(Error::model(
+                src,
+                format!(
+                    "every link has a parent joint, so there is no root: the joints {} form a kinematic loop",
+                    joints.join(", ")
+                ),
+            ));
+        }
         _ => {
             let names: Vec<&str> = roots.iter().map(|&i| robot.links[i].name.as_str()).collect();
             return Err(Error::model(
@@ -162,7 +172,18 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
         }
     }
     if visited != robot.links.len() {
-        return Err(Error::model(src, "some links are not connected to the root (kinematic loop)"));
+        let reached: std::collections::HashSet<&str> = frames.iter().map(|f| f.name.as_str()).collect();
+        let cut: Vec<String> = robot
+            .links
+            .iter()
+            .map(|l| l.name.as_str())
+            .filter(|n| !reached.contains(n))
+            .map(|n| format!("'{n}'"))
+            .collect();
+        return Err(Error::model(
+            src,
+            format!("links {} are not connected to the root link: their joints form a kinematic loop", cut.join(", ")),
+        ));
     }
 
     let end_effector = match &ext.end_effector {
@@ -184,6 +205,57 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
 
 fn pose(p: &urdf_rs::Pose) -> SE3 {
     SE3::from_xyz_rpy(p.xyz.0, p.rpy.0)
+}
+
+/// Deepest element nesting accepted. URDF needs 4 levels
+/// (robot/link/inertial/origin); the limit keeps a hostile file from
+/// exhausting the stack of the URDF parser.
+const MAX_DEPTH: usize = 64;
+
+/// Numeric attributes of the standard elements, checked here so that a bad
+/// value is reported with its element, owner and attribute.
+const NUMERIC: &[(&str, &[&str], usize)] = &[
+    ("origin", &["xyz", "rpy"], 3),
+    ("axis", &["xyz"], 3),
+    ("mass", &["value"], 1),
+    ("inertia", &["ixx", "ixy", "ixz", "iyy", "iyz", "izz"], 1),
+    ("limit", &["lower", "upper", "effort", "velocity"], 1),
+    ("dynamics", &["damping", "friction"], 1),
+];
+
+/// Reject over-deep nesting and non-numeric values in the elements exorehab reads.
+fn check_structure(root: &roxmltree::Node<'_, '_>, src: &str) -> Result<()> {
+    let mut stack = vec![(*root, 1usize)];
+    while let Some((node, depth)) = stack.pop() {
+        if depth > MAX_DEPTH {
+            return Err(Error::model(src, format!("elements are nested deeper than {MAX_DEPTH} levels")));
+        }
+        stack.extend(node.children().filter(|c| c.is_element()).map(|c| (c, depth + 1)));
+    }
+    for top in root.children().filter(|n| n.is_element()) {
+        let kind = top.tag_name().name();
+        if kind != "link" && kind != "joint" {
+            continue;
+        }
+        let owner = top.attribute("name").unwrap_or("?");
+        for el in top.descendants().filter(|n| n.is_element()) {
+            let tag = el.tag_name().name();
+            let Some((_, attrs, count)) = NUMERIC.iter().find(|(t, _, _)| *t == tag) else { continue };
+            for &attr in attrs.iter() {
+                let Some(value) = el.attribute(attr) else { continue };
+                let parts: Vec<&str> = value.split_whitespace().collect();
+                let ok = parts.len() == *count && parts.iter().all(|p| p.parse::<f64>().is_ok());
+                if !ok {
+                    let expect = if *count == 1 { "a number".to_string() } else { format!("{count} numbers") };
+                    return Err(Error::model(
+                        src,
+                        format!("{kind} '{owner}': <{tag} {attr}=\"{value}\"> must be {expect}"),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The link's inertial in link-frame axes (URDF writes the tensor in the

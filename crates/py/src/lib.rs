@@ -15,7 +15,7 @@ use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods, PyUntypedArrayMethods}
 use pyo3::create_exception;
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
+use pyo3::types::PyDict;
 
 create_exception!(
     _core,
@@ -42,12 +42,24 @@ fn read_vector(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, n: usize, buf
         }
     } else {
         let np = py.import("numpy")?;
-        let arr = np.call_method1("asarray", (obj, "float64")).map_err(|e| {
+        let type_name = || obj.get_type().name().map(|s| s.to_string()).unwrap_or_default();
+        let arr = np.call_method1("asarray", (obj,)).map_err(|e| {
             PyValueError::new_err(format!(
                 "argument '{name}': expected an array-like of float64 with shape ({n},), got a non-numeric {} ({e})",
-                obj.get_type().name().map(|s| s.to_string()).unwrap_or_default()
+                type_name()
             ))
         })?;
+        // Only real numbers: no silent drop of an imaginary part, no parsing of
+        // strings, no booleans or objects (e.g. None).
+        let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
+        if !matches!(kind.as_str(), "i" | "u" | "f") {
+            let dtype = arr.getattr("dtype")?.str()?.to_string();
+            return Err(PyValueError::new_err(format!(
+                "argument '{name}': expected real numbers with shape ({n},), got a {} of dtype {dtype}",
+                type_name()
+            )));
+        }
+        let arr = arr.call_method1("astype", ("float64",))?;
         let arr = arr.downcast::<numpy::PyArrayDyn<f64>>()?;
         if arr.ndim() != 1 {
             return Err(PyValueError::new_err(format!(
@@ -58,6 +70,15 @@ fn read_vector(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, n: usize, buf
         buf.extend(arr.readonly().as_array().iter().copied());
     }
     core::error::check_vector(name, buf, n).map_err(to_py_err)
+}
+
+/// Results must be finite: overflowing inputs give an error, not a silent inf/NaN.
+fn check_finite(what: &str, values: &[f64]) -> PyResult<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(PyValueError::new_err(format!("{what}: the result is not finite (inputs too large for float64?)")))
+    }
 }
 
 fn matrix_to_py<'py>(
@@ -167,8 +188,8 @@ impl PyRobot {
     }
 }
 
-fn dh_row_from_dict(i: usize, d: &Bound<'_, PyDict>) -> PyResult<core::DhRow> {
-    let ctx = |m: String| ModelError::new_err(format!("DH table row {}: {m}", i + 1));
+fn dh_row_from_dict(table: &str, i: usize, d: &Bound<'_, PyDict>) -> PyResult<core::DhRow> {
+    let ctx = |m: String| ModelError::new_err(format!("{table} row {}: {m}", i + 1));
     let mut row = core::DhRow {
         joint: format!("joint{}", i + 1),
         link: format!("link{}", i + 1),
@@ -242,7 +263,13 @@ impl PyRobot {
     /// Parse URDF text; `source` names it in error messages.
     #[staticmethod]
     #[pyo3(signature = (text, source = "<string>"))]
-    fn from_urdf_string(text: &str, source: &str) -> PyResult<Self> {
+    fn from_urdf_string(text: &Bound<'_, PyAny>, source: &str) -> PyResult<Self> {
+        let text = text
+            .downcast::<pyo3::types::PyString>()
+            .map_err(|_| ModelError::new_err(format!("{source}: URDF text must be a str")))?;
+        let text = text
+            .to_str()
+            .map_err(|e| ModelError::new_err(format!("{source}: URDF text is not valid Unicode ({e})")))?;
         core::model_from_urdf_str(text, source).map(PyRobot::new).map_err(to_py_err)
     }
 
@@ -255,18 +282,25 @@ impl PyRobot {
     #[staticmethod]
     #[pyo3(signature = (rows, name = "dh_robot", base = "base", world = None, tool = None))]
     fn from_dh(
-        rows: &Bound<'_, PyList>,
+        rows: &Bound<'_, PyAny>,
         name: &str,
         base: &str,
         world: Option<(String, Bound<'_, PyAny>)>,
         tool: Option<(String, Bound<'_, PyAny>)>,
     ) -> PyResult<Self> {
-        let mut parsed = Vec::with_capacity(rows.len());
-        for (i, r) in rows.iter().enumerate() {
+        let table = format!("DH table '{name}'");
+        if rows.is_instance_of::<pyo3::types::PyString>() || rows.is_instance_of::<PyDict>() {
+            return Err(ModelError::new_err(format!("{table}: rows must be a list of dicts")));
+        }
+        let iter =
+            rows.try_iter().map_err(|_| ModelError::new_err(format!("{table}: rows must be a list of dicts")))?;
+        let mut parsed = Vec::new();
+        for (i, r) in iter.enumerate() {
+            let r = r?;
             let d = r
                 .downcast::<PyDict>()
-                .map_err(|_| ModelError::new_err(format!("DH table row {}: must be a dict", i + 1)))?;
-            parsed.push(dh_row_from_dict(i, d)?);
+                .map_err(|_| ModelError::new_err(format!("{table} row {}: must be a dict", i + 1)))?;
+            parsed.push(dh_row_from_dict(&table, i, d)?);
         }
         let world = match &world {
             Some((n, x)) => Some((n.as_str(), se3_from_py(x, "world")?)),
@@ -411,6 +445,7 @@ impl PyRobot {
         let f = self.frame(frame)?;
         self.read(py, 0, q, "q")?;
         let x = core::fk(&self.model, &mut self.data, &self.buf[0], f).map_err(to_py_err)?;
+        check_finite("fk", x.trans.as_slice())?;
         Ok(se3_to_py(py, &x))
     }
 
@@ -425,6 +460,7 @@ impl PyRobot {
         let f = self.frame(frame)?;
         self.read(py, 0, q, "q")?;
         let j = core::frame_jacobian(&self.model, &mut self.data, &self.buf[0], f).map_err(to_py_err)?;
+        check_finite("jacobian", j.as_slice())?;
         Ok(matrix_to_py(py, 6, j.ncols(), |r, c| j[(r, c)]))
     }
 
@@ -442,6 +478,7 @@ impl PyRobot {
         self.read(py, 1, qd, "qd")?;
         let j = core::frame_jacobian_time_variation(&self.model, &mut self.data, &self.buf[0], &self.buf[1], f)
             .map_err(to_py_err)?;
+        check_finite("jacobian_dot", j.as_slice())?;
         Ok(matrix_to_py(py, 6, j.ncols(), |r, c| j[(r, c)]))
     }
 
@@ -458,6 +495,7 @@ impl PyRobot {
         self.read(py, 0, q, "q")?;
         self.read(py, 1, qd, "qd")?;
         let a = core::frame_jdot_qdot(&self.model, &mut self.data, &self.buf[0], &self.buf[1], f).map_err(to_py_err)?;
+        check_finite("jdot_qdot", a.as_slice())?;
         Ok(Self::vec_out(py, a.as_slice()))
     }
 
@@ -465,6 +503,7 @@ impl PyRobot {
     fn mass_matrix<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         self.read(py, 0, q, "q")?;
         let m = core::crba(&self.model, &mut self.data, &self.buf[0]).map_err(to_py_err)?;
+        check_finite("mass_matrix", m.as_slice())?;
         Ok(matrix_to_py(py, m.nrows(), m.ncols(), |r, c| m[(r, c)]))
     }
 
@@ -478,6 +517,7 @@ impl PyRobot {
         self.read(py, 0, q, "q")?;
         self.read(py, 1, qd, "qd")?;
         let c = core::coriolis_matrix(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)?;
+        check_finite("coriolis_matrix", c.as_slice())?;
         Ok(matrix_to_py(py, c.nrows(), c.ncols(), |r, k| c[(r, k)]))
     }
 
@@ -485,6 +525,7 @@ impl PyRobot {
     fn gravity<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.read(py, 0, q, "q")?;
         let g = core::gravity(&self.model, &mut self.data, &self.buf[0]).map_err(to_py_err)?;
+        check_finite("gravity", g.as_slice())?;
         Ok(Self::vec_out(py, g.as_slice()))
     }
 
@@ -498,6 +539,7 @@ impl PyRobot {
         self.read(py, 0, q, "q")?;
         self.read(py, 1, qd, "qd")?;
         let h = core::nonlinear_effects(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)?;
+        check_finite("nonlinear_effects", h.as_slice())?;
         Ok(Self::vec_out(py, h.as_slice()))
     }
 
@@ -541,6 +583,7 @@ impl PyRobot {
         let ext = ext.as_slice();
         let qdd =
             core::aba(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2], ext).map_err(to_py_err)?;
+        check_finite("forward_dynamics", qdd.as_slice())?;
         Ok(Self::vec_out(py, qdd.as_slice()))
     }
 
@@ -557,6 +600,7 @@ impl PyRobot {
         self.read(py, 2, qdd, "qdd")?;
         let y = core::joint_torque_regressor(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2])
             .map_err(to_py_err)?;
+        check_finite("regressor", y.as_slice())?;
         Ok(matrix_to_py(py, y.nrows(), y.ncols(), |r, c| y[(r, c)]))
     }
 
@@ -565,6 +609,7 @@ impl PyRobot {
         self.read(py, 1, qd, "qd")?;
         let out: Vec<f64> =
             self.model.joints.iter().zip(&self.buf[1]).map(|(j, v)| j.drive.friction.torque(*v)).collect();
+        check_finite("friction_torque", &out)?;
         Ok(Self::vec_out(py, &out))
     }
 
@@ -658,7 +703,10 @@ fn builtin_urdf(name: &str) -> PyResult<&'static str> {
         "ets_marse" => Ok(core::robots::ETS_MARSE_URDF),
         "nuaa7" => Ok(core::robots::NUAA7_URDF),
         "pam4" => Ok(core::robots::PAM4_URDF),
-        _ => Err(PyValueError::new_err(format!("unknown robot '{name}'; built-in robots: {}", core::robots::NAMES.join(", ")))),
+        _ => Err(PyValueError::new_err(format!(
+            "unknown robot '{name}'; built-in robots: {}",
+            core::robots::NAMES.join(", ")
+        ))),
     }
 }
 
