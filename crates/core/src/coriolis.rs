@@ -24,7 +24,7 @@
 
 use nalgebra::{DMatrix, Matrix3, Vector3, Vector6};
 
-use crate::data::Data;
+use crate::data::{check_workspace, Data};
 use crate::error::{check_vector, Result};
 use crate::kinematics::world_motion_unchecked;
 use crate::model::Model;
@@ -48,6 +48,7 @@ fn bt_times(a: &Vector3<f64>, d: &Matrix3<f64>, s: &Motion) -> Vector6<f64> {
 /// Coriolis matrix C(q, q̇), n×n.
 pub fn coriolis_matrix<'d>(model: &Model, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d DMatrix<f64>> {
     let n = model.dof();
+    check_workspace(model, data)?;
     check_vector("q", q, n)?;
     check_vector("qd", qd, n)?;
     world_motion_unchecked(model, data, q, Some(qd));

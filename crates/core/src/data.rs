@@ -77,3 +77,16 @@ impl Data {
         }
     }
 }
+
+/// A workspace made for another model would index out of bounds: refuse it.
+#[inline]
+pub(crate) fn check_workspace(model: &Model, data: &Data) -> crate::error::Result<()> {
+    let n = model.dof();
+    if data.v.len() != n || data.y.ncols() != 10 * n {
+        return Err(crate::error::Error::argument(
+            "data",
+            format!("workspace was created for a model with {} joints, this model has {n}", data.v.len()),
+        ));
+    }
+    Ok(())
+}

@@ -8,7 +8,7 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::data::Data;
+use crate::data::{check_workspace, Data};
 use crate::error::{check_vector, Error, Result};
 use crate::kinematics::{
     check_wrenches, forward_kinematics_unchecked, load_wrenches, world_motion_unchecked, ExternalWrench,
@@ -62,6 +62,7 @@ pub fn rnea<'d>(
     ext: &[ExternalWrench],
 ) -> Result<&'d DVector<f64>> {
     let n = model.dof();
+    check_workspace(model, data)?;
     check_vector("q", q, n)?;
     check_vector("qd", qd, n)?;
     check_vector("qdd", qdd, n)?;
@@ -94,6 +95,7 @@ fn rnea_backward(model: &Model, data: &mut Data, qdd: Option<&[f64]>) {
 /// Generalized gravity G(q).
 pub fn gravity<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d DVector<f64>> {
     let n = model.dof();
+    check_workspace(model, data)?;
     check_vector("q", q, n)?;
     forward_kinematics_unchecked(model, data, q);
     let a0 = base_acceleration(model);
@@ -118,6 +120,7 @@ pub fn gravity<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d D
 /// Nonlinear effects C(q,q̇)q̇ + G(q) (RNEA with q̈ = 0), into `data.tau`.
 pub fn nonlinear_effects<'d>(model: &Model, data: &'d mut Data, q: &[f64], qd: &[f64]) -> Result<&'d DVector<f64>> {
     let n = model.dof();
+    check_workspace(model, data)?;
     check_vector("q", q, n)?;
     check_vector("qd", qd, n)?;
     forward_kinematics_unchecked(model, data, q);
@@ -129,6 +132,7 @@ pub fn nonlinear_effects<'d>(model: &Model, data: &'d mut Data, q: &[f64], qd: &
 /// Joint-space mass matrix M(q), symmetric, both triangles filled (CRBA).
 pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> Result<&'d DMatrix<f64>> {
     let n = model.dof();
+    check_workspace(model, data)?;
     check_vector("q", q, n)?;
     forward_kinematics_unchecked(model, data, q);
     for i in 0..n {
@@ -171,6 +175,7 @@ pub fn aba<'d>(
     ext: &[ExternalWrench],
 ) -> Result<&'d DVector<f64>> {
     let n = model.dof();
+    check_workspace(model, data)?;
     check_vector("q", q, n)?;
     check_vector("qd", qd, n)?;
     check_vector("tau", tau, n)?;

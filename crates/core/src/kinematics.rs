@@ -6,7 +6,7 @@
 
 use nalgebra::{Matrix6xX, Vector3, Vector6};
 
-use crate::data::Data;
+use crate::data::{check_workspace, Data};
 use crate::error::{check_vector, Error, Result};
 use crate::model::{FrameId, Model};
 use crate::spatial::{axis_angle, Force, Motion, SE3};
@@ -66,14 +66,22 @@ pub(crate) fn forward_kinematics_unchecked(model: &Model, data: &mut Data, q: &[
 
 /// Forward kinematics of every joint frame.
 pub fn forward_kinematics(model: &Model, data: &mut Data, q: &[f64]) -> Result<()> {
+    check_workspace(model, data)?;
     check_vector("q", q, model.dof())?;
     forward_kinematics_unchecked(model, data, q);
     Ok(())
 }
 
-/// Placement of `frame` in the base frame, from the last forward kinematics.
+/// Placement of `frame` in the base frame, from the last forward kinematics
+/// (call [`forward_kinematics`] first).
+pub fn frame_placement(model: &Model, data: &Data, frame: FrameId) -> Result<SE3> {
+    check_frame(model, frame)?;
+    check_workspace(model, data)?;
+    Ok(placement_unchecked(model, data, frame))
+}
+
 #[inline]
-pub fn frame_placement(model: &Model, data: &Data, frame: FrameId) -> SE3 {
+fn placement_unchecked(model: &Model, data: &Data, frame: FrameId) -> SE3 {
     let f = &model.frames[frame.0];
     match f.joint {
         Some(j) => data.o_m_i[j].compose(&f.placement),
@@ -85,7 +93,7 @@ pub fn frame_placement(model: &Model, data: &Data, frame: FrameId) -> SE3 {
 pub fn fk(model: &Model, data: &mut Data, q: &[f64], frame: FrameId) -> Result<SE3> {
     check_frame(model, frame)?;
     forward_kinematics(model, data, q)?;
-    Ok(frame_placement(model, data, frame))
+    Ok(placement_unchecked(model, data, frame))
 }
 
 /// World-frame motion subspaces S_i, twists v_i and Ṡ_i = v_i × S_i.
@@ -115,6 +123,7 @@ fn column_at(s: &Motion, p: &Vector3<f64>) -> Vector6<f64> {
 /// move the frame are zero.
 pub fn frame_jacobian<'d>(model: &Model, data: &'d mut Data, q: &[f64], frame: FrameId) -> Result<&'d Matrix6xX<f64>> {
     check_frame(model, frame)?;
+    check_workspace(model, data)?;
     check_vector("q", q, model.dof())?;
     world_motion_unchecked(model, data, q, None);
     fill_jacobian(model, data, frame);
@@ -122,7 +131,7 @@ pub fn frame_jacobian<'d>(model: &Model, data: &'d mut Data, q: &[f64], frame: F
 }
 
 fn fill_jacobian(model: &Model, data: &mut Data, frame: FrameId) {
-    let p = frame_placement(model, data, frame).trans;
+    let p = placement_unchecked(model, data, frame).trans;
     data.j.fill(0.0);
     if let Some(k) = model.frames[frame.0].joint {
         for &i in &model.joints[k].support {
@@ -141,11 +150,12 @@ pub fn frame_jacobian_time_variation<'d>(
     frame: FrameId,
 ) -> Result<&'d Matrix6xX<f64>> {
     check_frame(model, frame)?;
+    check_workspace(model, data)?;
     check_vector("q", q, model.dof())?;
     check_vector("qd", qd, model.dof())?;
     world_motion_unchecked(model, data, q, Some(qd));
     fill_jacobian(model, data, frame);
-    let p = frame_placement(model, data, frame).trans;
+    let p = placement_unchecked(model, data, frame).trans;
     data.dj.fill(0.0);
     if let Some(k) = model.frames[frame.0].joint {
         // Velocity of the frame origin.
@@ -177,7 +187,7 @@ pub(crate) fn wrench_in_joint_frame(
     w: &[f64; 6],
 ) -> Option<(usize, Force)> {
     let k = model.frames[frame.0].joint?;
-    let p = frame_placement(model, data, frame).trans;
+    let p = placement_unchecked(model, data, frame).trans;
     let omk = &data.o_m_i[k];
     let force = Vector3::new(w[0], w[1], w[2]);
     let torque_at_p = Vector3::new(w[3], w[4], w[5]);

@@ -9,7 +9,7 @@
 
 use nalgebra::DMatrix;
 
-use crate::data::Data;
+use crate::data::{check_workspace, Data};
 use crate::dynamics::{axis_motion, rnea_forward};
 use crate::error::{check_vector, Result};
 use crate::kinematics::forward_kinematics_unchecked;
@@ -24,6 +24,7 @@ pub fn joint_torque_regressor<'d>(
     qdd: &[f64],
 ) -> Result<&'d DMatrix<f64>> {
     let n = model.dof();
+    check_workspace(model, data)?;
     check_vector("q", q, n)?;
     check_vector("qd", qd, n)?;
     check_vector("qdd", qdd, n)?;

@@ -238,3 +238,22 @@ fn pendulum_matches_the_analytic_equation_of_motion() {
     let expected = (ic + m * l * l) * 2.0 + m * 9.81 * l * q.sin();
     assert!((tau - expected).abs() < 1e-12, "{tau} vs {expected}");
 }
+
+#[test]
+fn mismatched_workspace_and_singular_models_are_errors_not_panics() {
+    let (a, b) = (robots::ets_marse(), robots::pam4());
+    let mut data_b = Data::new(&b);
+    let q = [0.0; 7];
+    assert!(matches!(rnea(&a, &mut data_b, &q, &q, &q, &[]), Err(Error::Argument { .. })));
+    assert!(matches!(crba(&a, &mut data_b, &q), Err(Error::Argument { .. })));
+    assert!(matches!(fk(&a, &mut data_b, &q, a.end_effector), Err(Error::Argument { .. })));
+    // A joint that moves nothing makes M singular: forward dynamics says so.
+    let text = r#"<robot name="s"><link name="base"/>
+        <joint name="j" type="revolute"><parent link="base"/><child link="tip"/>
+        <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+        <link name="tip"/></robot>"#;
+    let m = model_from_urdf_str(text, "s.urdf").unwrap();
+    let mut d = Data::new(&m);
+    let err = aba(&m, &mut d, &[0.0], &[0.0], &[1.0], &[]).unwrap_err();
+    assert!(matches!(err, Error::Numerical(_)) && err.to_string().contains("'j'"), "{err}");
+}
