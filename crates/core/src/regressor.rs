@@ -3,18 +3,49 @@
 //! Gravity is included, reflected rotor inertia (armature) is not (it is not
 //! a link parameter), matching Pinocchio's `computeJointTorqueRegressor`.
 //!
-//! A body's spatial force `f = I a + v ×* (I v)` is linear in its parameters,
-//! so column k of its 6×10 block is the force of the unit parameter vector
-//! e_k; the block then travels up the support chain like an RNEA force.
+//! A body's spatial force `f = I a + v ×* (I v)` is linear in its ten
+//! parameters; its 6×10 block A(v, a) is written out column by column below,
+//! moved once to world axes, and then `Y[j, block i] = S_jᵀ·A_i` for every
+//! joint j supporting body i (S_j in world axes too), so no force travels
+//! the chain joint by joint.
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, Vector3};
 
 use crate::data::{check_workspace, Data};
 use crate::dynamics::{axis_motion, rnea_forward};
 use crate::error::{check_vector, Result};
 use crate::kinematics::forward_kinematics_unchecked;
 use crate::model::Model;
-use crate::spatial::{Force, Inertia};
+use crate::spatial::{Force, Motion};
+
+/// Columns of A(v, a) for the parameters `[m, hx, hy, hz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`.
+#[inline]
+fn parameter_forces(v: &Motion, a: &Motion) -> [Force; 10] {
+    let (vl, w) = (v.lin, v.ang);
+    let (al, alpha) = (a.lin, a.ang);
+    let mut out = [Force::zero(); 10];
+    // Mass: f = (a + ω × v, 0).
+    out[0] = Force { lin: al + w.cross(&vl), ang: Vector3::zeros() };
+    // First moment h = e_k: I a = (−e×α, e×a), I v = (−e×ω, e×v), plus v ×* (I v).
+    for k in 0..3 {
+        let e = Vector3::ith(k, 1.0);
+        let (pl, pa) = (-e.cross(&w), e.cross(&vl));
+        out[1 + k] = Force { lin: -e.cross(&alpha) + w.cross(&pl), ang: e.cross(&al) + w.cross(&pa) + vl.cross(&pl) };
+    }
+    // Rotational inertia about the origin, symmetric basis E: f = (0, Eα + ω × Eω).
+    let sym = |r: usize, c: usize, x: &Vector3<f64>| -> Vector3<f64> {
+        let mut y = Vector3::zeros();
+        y[r] += x[c];
+        if r != c {
+            y[c] += x[r];
+        }
+        y
+    };
+    for (k, (r, c)) in [(0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2)].into_iter().enumerate() {
+        out[4 + k] = Force { lin: Vector3::zeros(), ang: sym(r, c, &alpha) + w.cross(&sym(r, c, &w)) };
+    }
+    out
+}
 
 pub fn joint_torque_regressor<'d>(
     model: &Model,
@@ -31,24 +62,16 @@ pub fn joint_torque_regressor<'d>(
     forward_kinematics_unchecked(model, data, q);
     rnea_forward(model, data, qd, Some(qdd));
     data.y.fill(0.0);
+    for j in 0..n {
+        data.o_s[j] = data.o_m_i[j].act_motion(&axis_motion(&model.joints[j].axis));
+    }
     for i in 0..n {
-        let (v, a) = (data.v[i], data.a[i]);
-        for k in 0..10 {
-            let mut p = [0.0; 10];
-            p[k] = 1.0;
-            let unit = Inertia::from_parameters(&p);
-            let h = unit.mul_motion(&v);
-            let mut f: Force = unit.mul_motion(&a).add(&v.cross_force(&h));
-            let mut j = i;
-            loop {
-                data.y[(j, 10 * i + k)] = axis_motion(&model.joints[j].axis).dot(&f);
-                match model.joints[j].parent {
-                    Some(p) => {
-                        f = data.li_m_i[j].act_force(&f);
-                        j = p;
-                    }
-                    None => break,
-                }
+        let omi = data.o_m_i[i];
+        let world = parameter_forces(&data.v[i], &data.a[i]).map(|f| omi.act_force(&f));
+        for &j in &model.joints[i].support {
+            let s = data.o_s[j];
+            for (k, f) in world.iter().enumerate() {
+                data.y[(j, 10 * i + k)] = s.dot(f);
             }
         }
     }

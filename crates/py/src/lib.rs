@@ -81,6 +81,21 @@ fn check_finite(what: &str, values: &[f64]) -> PyResult<()> {
     }
 }
 
+/// A NumPy (C-order) copy of a column-major nalgebra matrix.
+fn colmajor_to_py<'py>(py: Python<'py>, rows: usize, cols: usize, data: &[f64]) -> Bound<'py, PyArray2<f64>> {
+    let out = PyArray2::<f64>::zeros(py, [rows, cols], false);
+    {
+        // SAFETY: `out` was just created, is C-contiguous and not shared.
+        let s = unsafe { out.as_slice_mut().expect("fresh array is contiguous") };
+        for (c, column) in data.chunks_exact(rows).enumerate() {
+            for (r, v) in column.iter().enumerate() {
+                s[r * cols + c] = *v;
+            }
+        }
+    }
+    out
+}
+
 fn matrix_to_py<'py>(
     py: Python<'py>,
     rows: usize,
@@ -461,7 +476,7 @@ impl PyRobot {
         self.read(py, 0, q, "q")?;
         let j = core::frame_jacobian(&self.model, &mut self.data, &self.buf[0], f).map_err(to_py_err)?;
         check_finite("jacobian", j.as_slice())?;
-        Ok(matrix_to_py(py, 6, j.ncols(), |r, c| j[(r, c)]))
+        Ok(colmajor_to_py(py, 6, j.ncols(), j.as_slice()))
     }
 
     /// Time derivative J̇ (6, n) of `jacobian`.
@@ -479,7 +494,7 @@ impl PyRobot {
         let j = core::frame_jacobian_time_variation(&self.model, &mut self.data, &self.buf[0], &self.buf[1], f)
             .map_err(to_py_err)?;
         check_finite("jacobian_dot", j.as_slice())?;
-        Ok(matrix_to_py(py, 6, j.ncols(), |r, c| j[(r, c)]))
+        Ok(colmajor_to_py(py, 6, j.ncols(), j.as_slice()))
     }
 
     /// J̇·q̇ (6,): the frame's classical acceleration [linear; angular] at q̈ = 0.
@@ -504,7 +519,7 @@ impl PyRobot {
         self.read(py, 0, q, "q")?;
         let m = core::crba(&self.model, &mut self.data, &self.buf[0]).map_err(to_py_err)?;
         check_finite("mass_matrix", m.as_slice())?;
-        Ok(matrix_to_py(py, m.nrows(), m.ncols(), |r, c| m[(r, c)]))
+        Ok(colmajor_to_py(py, m.nrows(), m.ncols(), m.as_slice()))
     }
 
     /// Coriolis matrix C(q, q̇) from the Christoffel symbols of M (Ṁ − 2C skew), (n, n).
@@ -518,7 +533,7 @@ impl PyRobot {
         self.read(py, 1, qd, "qd")?;
         let c = core::coriolis_matrix(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)?;
         check_finite("coriolis_matrix", c.as_slice())?;
-        Ok(matrix_to_py(py, c.nrows(), c.ncols(), |r, k| c[(r, k)]))
+        Ok(colmajor_to_py(py, c.nrows(), c.ncols(), c.as_slice()))
     }
 
     /// Generalized gravity G(q), (n,).
@@ -601,7 +616,7 @@ impl PyRobot {
         let y = core::joint_torque_regressor(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2])
             .map_err(to_py_err)?;
         check_finite("regressor", y.as_slice())?;
-        Ok(matrix_to_py(py, y.nrows(), y.ncols(), |r, c| y[(r, c)]))
+        Ok(colmajor_to_py(py, y.nrows(), y.ncols(), y.as_slice()))
     }
 
     /// Joint friction torque (Coulomb + viscous + Stribeck) at joint velocities `qd`, (n,).
