@@ -8,8 +8,26 @@ its Python face::
     r.mass_matrix(q); r.inverse_dynamics(q, qd, qdd)
 """
 
-from exorehab import robots
+from exorehab import controllers, metrics, robots, subjects, tasks
 from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot
+from exorehab.scenario import Scenario
+from exorehab.simulation import Trial, plant_model, simulate
+from exorehab.subjects import Subject
 
-__all__ = ["BUILTIN_ROBOTS", "ModelError", "PamMuscle", "Robot", "robots"]
+__all__ = [
+    "BUILTIN_ROBOTS",
+    "ModelError",
+    "PamMuscle",
+    "Robot",
+    "Scenario",
+    "Subject",
+    "Trial",
+    "controllers",
+    "metrics",
+    "plant_model",
+    "robots",
+    "simulate",
+    "subjects",
+    "tasks",
+]
 __version__ = "0.1.0"

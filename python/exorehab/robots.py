@@ -14,7 +14,7 @@ import numpy as np
 from exorehab import tables
 from exorehab._core import PamMuscle, Robot, pam4_muscles
 
-__all__ = ["ets_marse", "ets_marse_dh", "nuaa7", "pam4", "pam4_muscles", "PamMuscle", "by_name"]
+__all__ = ["ets_marse", "ets_marse_dh", "nuaa7", "pam4", "pam4_muscles", "PamMuscle", "by_name", "home"]
 
 
 def ets_marse() -> Robot:
@@ -49,3 +49,14 @@ def by_name(name: str) -> Robot:
 
 # The initial posture of every ETS-MARSE experiment: elbow at 90 deg, others 0 (002).
 ETS_MARSE_HOME = np.array([0.0, 0.0, 0.0, math.pi / 2, 0.0, 0.0, 0.0])
+
+
+def home(robot: Robot) -> np.ndarray:
+    """The start posture of the robot's document: ETS-MARSE and NUAA-7 with the
+    elbow at 90° and the other joints at 0 (002's initial posture; 000 gives
+    none, the same is ASSUMED), PAM-4 with the arm hanging (001); any other
+    robot: zeros clipped into its joint range."""
+    q = np.zeros(robot.dof)
+    if robot.name in ("ets_marse", "nuaa7") and "elbow_fe" in robot.joint_names:
+        q[robot.joint_names.index("elbow_fe")] = math.pi / 2
+    return np.clip(q, robot.lower, robot.upper)

@@ -17,16 +17,24 @@
 
 pub mod actuator;
 pub mod bench;
+pub mod control;
 pub mod coriolis;
 pub mod data;
 pub mod dh;
 pub mod dynamics;
 pub mod error;
+pub mod filters;
+pub mod human;
 pub mod kinematics;
 pub mod model;
+pub mod plant;
 pub mod regressor;
 pub mod robots;
+pub mod scenario;
+pub mod sensors;
+pub mod sim;
 pub mod spatial;
+pub mod trajectory;
 pub mod urdf;
 
 pub use actuator::PamMuscle;

@@ -6,6 +6,8 @@
 //! the expected shape. Inputs are copied into per-robot buffers, so a call
 //! allocates only the NumPy array it returns.
 
+mod sim;
+
 use std::path::PathBuf;
 
 use exorehab_core as core;
@@ -24,7 +26,7 @@ create_exception!(
     "A robot description (URDF file, DH table) is malformed or physically invalid."
 );
 
-fn to_py_err(e: core::Error) -> PyErr {
+pub(crate) fn to_py_err(e: core::Error) -> PyErr {
     match e {
         core::Error::Model { .. } | core::Error::UnsupportedJoint { .. } => ModelError::new_err(e.to_string()),
         _ => PyValueError::new_err(e.to_string()),
@@ -32,7 +34,13 @@ fn to_py_err(e: core::Error) -> PyErr {
 }
 
 /// Copy a 1-D array-like of float64 named `name` into `buf` (length `n`).
-fn read_vector(py: Python<'_>, obj: &Bound<'_, PyAny>, name: &str, n: usize, buf: &mut Vec<f64>) -> PyResult<()> {
+pub(crate) fn read_vector(
+    py: Python<'_>,
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+    n: usize,
+    buf: &mut Vec<f64>,
+) -> PyResult<()> {
     buf.clear();
     if let Ok(arr) = obj.downcast::<PyArray1<f64>>() {
         let ro = arr.readonly();
@@ -145,15 +153,15 @@ fn se3_from_py(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<core::SE3> {
 /// A robot model with its workspace. Create with `Robot.from_urdf`,
 /// `Robot.from_dh` or `exorehab.robots.*`.
 #[pyclass(name = "Robot", module = "exorehab._core")]
-struct PyRobot {
-    model: Model,
+pub(crate) struct PyRobot {
+    pub(crate) model: Model,
     data: Data,
     buf: [Vec<f64>; 3],
     wrench: Vec<f64>,
 }
 
 impl PyRobot {
-    fn new(model: Model) -> Self {
+    pub(crate) fn new(model: Model) -> Self {
         let data = Data::new(&model);
         let n = model.dof();
         PyRobot {
@@ -738,6 +746,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(pam4_muscles, m)?)?;
     m.add_function(wrap_pyfunction!(native_timings, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_urdf, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::truth_model, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::sample_task, m)?)?;
+    m.add_function(wrap_pyfunction!(sim::robot_defaults, m)?)?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
     m.add("BUILTIN_ROBOTS", core::robots::NAMES.to_vec())?;
     Ok(())

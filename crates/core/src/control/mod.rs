@@ -1,0 +1,85 @@
+//! The controller interface. A controller is a small object with validated
+//! parameters, a `reset` that clears its internal state for a new trial, and
+//! a per-sample `step` that turns measurements and the reference into a
+//! command. It gets the *nominal* model and a workspace for it, never the
+//! plant. Internal signals (integrators, estimates, adaptive weights) are
+//! published through `log_names` / `log` so a trial can record them.
+
+pub mod ctc;
+pub mod pd_gravity;
+pub mod zero;
+
+pub use ctc::ComputedTorque;
+pub use pd_gravity::PdGravity;
+pub use zero::ZeroTorque;
+
+use crate::data::Data;
+use crate::error::Result;
+use crate::model::Model;
+
+/// What a controller's output means.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Output {
+    /// Joint torque, N·m (converted by the runner for non-torque actuators).
+    Torque,
+    /// The actuator's own input (e.g. muscle pressure in bar).
+    ActuatorInput,
+}
+
+/// Everything a controller may read at one control sample.
+#[derive(Debug)]
+pub struct ControlInput<'a> {
+    /// Time (s) and control period (s).
+    pub t: f64,
+    pub dt: f64,
+    /// Measured joint positions and estimated velocities.
+    pub q: &'a [f64],
+    pub qd: &'a [f64],
+    /// Reference.
+    pub q_des: &'a [f64],
+    pub qd_des: &'a [f64],
+    pub qdd_des: &'a [f64],
+    /// F/T sensor at the handle, `[f; τ]` in the sensor frame, if fitted.
+    pub wrench: Option<&'a [f64; 6]>,
+    /// Camera measurement of the end-effector position, if fitted.
+    pub camera: Option<&'a [f64; 3]>,
+    /// Cartesian reference `[x; ẋ; ẍ]` of a Cartesian task.
+    pub x_des: Option<&'a [f64; 9]>,
+}
+
+pub trait Controller: Send {
+    fn name(&self) -> &str;
+
+    fn output(&self) -> Output {
+        Output::Torque
+    }
+
+    /// Prepare for a trial on `model` (check sizes, clear state).
+    fn reset(&mut self, model: &Model) -> Result<()>;
+
+    /// Compute the command for this sample into `out` (length = dof).
+    fn step(&mut self, input: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()>;
+
+    /// Names of the internal signals `log` writes, one value each per sample.
+    fn log_names(&self) -> Vec<String> {
+        Vec::new()
+    }
+
+    fn log(&self, _out: &mut [f64]) {}
+}
+
+/// Default gains for a robot: a critically damped second-order error
+/// response of natural frequency ω_n = 2π·min(8 Hz, rate/25) (stable margin
+/// at the control rate), scaled by the nominal M_ii at `q` for PD-type laws.
+pub fn default_bandwidth(control_rate_hz: f64) -> f64 {
+    2.0 * std::f64::consts::PI * (8.0f64).min(control_rate_hz / 25.0)
+}
+
+/// Check a gain vector: per-joint length and finite, non-negative values.
+pub(crate) fn check_gains(name: &str, gains: &[f64], n: usize) -> Result<()> {
+    crate::error::check_vector(name, gains, n)?;
+    if let Some(i) = gains.iter().position(|g| *g < 0.0) {
+        return Err(crate::error::Error::argument(name, format!("gain {i} is {} (must be ≥ 0)", gains[i])));
+    }
+    Ok(())
+}

@@ -1,0 +1,412 @@
+//! The truth plant: robot + subject + payloads with the non-idealities of
+//! real hardware, integrated with fixed-step RK4. Controllers never see it;
+//! they get the nominal model only.
+//!
+//! Torque path per joint: command (held between control samples) →
+//! saturation to the feasible set → actuator lag (first order, integrated
+//! exactly, so the output stays inside the saturation bounds) → optional
+//! Bowden cable (motor inertia, compliance, backlash, sheath friction) →
+//! joint, where friction, end stops, gravity springs and the subject's own
+//! torques add up and forward dynamics (ABA) with the external wrenches gives q̈.
+
+use nalgebra::Vector3;
+
+use crate::actuator::PamMuscle;
+use crate::data::Data;
+use crate::dynamics::{aba, gravity};
+use crate::error::{Error, Result};
+use crate::filters::{sat, smooth_sign};
+use crate::human::HumanTorques;
+use crate::kinematics::{forward_kinematics, frame_placement, ExternalWrench};
+use crate::model::{FrameId, Model};
+
+/// How commands become joint torques.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Actuator {
+    /// Motor and current loop: torque command saturated to ±effort limit,
+    /// first-order lag with time constant `lag` (s).
+    Motor { lag: f64 },
+    /// One pneumatic muscle per joint (document 001): command u in bar,
+    /// saturated to [0, u_max], pressure lag `lag` (s), τ = f(θ)·P.
+    Pam { muscles: Vec<PamMuscle>, lag: f64 },
+}
+
+/// Bowden-cable transmission between motor and joint (document 000).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cable {
+    pub joints: Vec<usize>,
+    /// Cable stiffness (N·m/rad at the joint) and damping (N·m·s/rad).
+    pub stiffness: f64,
+    pub damping: f64,
+    /// Total backlash (rad).
+    pub backlash: f64,
+    /// Reflected motor + reducer inertia (kg·m²).
+    pub motor_inertia: f64,
+    /// Sheath friction on the motor side: Coulomb (N·m) and viscous (N·m·s/rad).
+    pub coulomb: f64,
+    pub viscous: f64,
+}
+
+/// An external wrench over time, acting at a frame (base-frame axes).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Disturbance {
+    /// Half-sine pulse of peak `wrench` over [time, time + duration].
+    Impulse { frame: FrameId, time: f64, duration: f64, wrench: [f64; 6] },
+    /// Constant `wrench` over [start, end).
+    Constant { frame: FrameId, start: f64, end: f64, wrench: [f64; 6] },
+    /// `amplitude`·sin(2π f (t − start)) over [start, end).
+    Sine { frame: FrameId, start: f64, end: f64, amplitude: [f64; 6], frequency: f64 },
+}
+
+impl Disturbance {
+    pub fn frame(&self) -> FrameId {
+        match self {
+            Disturbance::Impulse { frame, .. }
+            | Disturbance::Constant { frame, .. }
+            | Disturbance::Sine { frame, .. } => *frame,
+        }
+    }
+
+    /// The wrench at time t.
+    pub fn at(&self, t: f64) -> [f64; 6] {
+        let scale = |w: &[f64; 6], s: f64| w.map(|x| x * s);
+        match self {
+            Disturbance::Impulse { time, duration, wrench, .. } => {
+                if t >= *time && t <= time + duration && *duration > 0.0 {
+                    scale(wrench, (std::f64::consts::PI * (t - time) / duration).sin())
+                } else {
+                    [0.0; 6]
+                }
+            }
+            Disturbance::Constant { start, end, wrench, .. } => {
+                if t >= *start && t < *end {
+                    *wrench
+                } else {
+                    [0.0; 6]
+                }
+            }
+            Disturbance::Sine { start, end, amplitude, frequency, .. } => {
+                if t >= *start && t < *end {
+                    scale(amplitude, (2.0 * std::f64::consts::PI * frequency * (t - start)).sin())
+                } else {
+                    [0.0; 6]
+                }
+            }
+        }
+    }
+}
+
+/// Everything about the plant that is not the rigid-body model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlantConfig {
+    /// Joint friction from the model's drive parameters (Coulomb, viscous, Stribeck).
+    pub friction: bool,
+    /// End stops: spring–damper beyond the joint limits (N·m/rad, N·m·s/rad); 0 = none.
+    pub end_stop_stiffness: f64,
+    pub end_stop_damping: f64,
+    /// Passive gravity-balance springs: (joint, fraction of the nominal
+    /// robot's gravity torque they cancel), an ideal zero-free-length spring
+    /// mechanism (document 000's "passive spring gravity balance").
+    pub gravity_springs: Vec<(usize, f64)>,
+    pub cable: Option<Cable>,
+    pub actuator: Actuator,
+    pub disturbances: Vec<Disturbance>,
+}
+
+/// The plant's state and workspace.
+pub struct Plant {
+    pub model: Model,
+    data: Data,
+    nominal: Option<(Model, Data)>,
+    pub human: Option<HumanTorques>,
+    pub config: PlantConfig,
+    n: usize,
+    cable_of: Vec<Option<usize>>,
+    eps: Vec<f64>,
+    /// Time (s), joint positions (rad) and velocities (rad/s).
+    pub t: f64,
+    pub y: Vec<f64>,
+    /// Actuator output state per joint: torque (N·m) or pressure (bar).
+    pub act: Vec<f64>,
+    /// Held, saturated command per joint.
+    pub cmd: Vec<f64>,
+    k: [Vec<f64>; 4],
+    ytmp: Vec<f64>,
+    tau: Vec<f64>,
+    ext: Vec<ExternalWrench>,
+}
+
+impl Plant {
+    /// `model` is the truth model (robot + subject + payloads, perturbed);
+    /// `nominal` is needed for gravity springs; `dt` is the integration step.
+    pub fn new(
+        model: Model,
+        nominal: Option<Model>,
+        human: Option<HumanTorques>,
+        config: PlantConfig,
+        q0: &[f64],
+        qd0: &[f64],
+        dt: f64,
+    ) -> Result<Plant> {
+        let n = model.dof();
+        crate::error::check_vector("q0", q0, n)?;
+        crate::error::check_vector("qd0", qd0, n)?;
+        if let Actuator::Pam { muscles, .. } = &config.actuator {
+            if muscles.len() != n {
+                return Err(Error::argument("actuator", format!("{} muscles for {n} joints", muscles.len())));
+            }
+        }
+        let mut cable_of = vec![None; n];
+        let c = config.cable.as_ref().map_or(0, |c| c.joints.len());
+        if let Some(cable) = &config.cable {
+            for (k, &j) in cable.joints.iter().enumerate() {
+                if j >= n {
+                    return Err(Error::argument("cable", format!("joint index {j} out of range")));
+                }
+                cable_of[j] = Some(k);
+            }
+        }
+        let mut data = Data::new(&model);
+        // Coulomb friction is smoothed by tanh(q̇/ε): ε is chosen so that the
+        // friction's linearised time constant M_ii·ε/F_c is at least two
+        // integration steps (RK4 stays stable), and never below 1 mrad/s.
+        let m = crate::dynamics::crba(&model, &mut data, q0)?.clone();
+        let eps = (0..n)
+            .map(|i| {
+                let fc = model.joints[i].drive.friction.coulomb.max(model.joints[i].drive.friction.stribeck_torque);
+                (2.0 * fc * dt / m[(i, i)].max(1e-9)).max(1e-3)
+            })
+            .collect();
+        let mut y = vec![0.0; 2 * n + 2 * c];
+        y[..n].copy_from_slice(q0);
+        y[n..2 * n].copy_from_slice(qd0);
+        if let Some(cable) = &config.cable {
+            for (k, &j) in cable.joints.iter().enumerate() {
+                y[2 * n + k] = q0[j];
+                y[2 * n + c + k] = qd0[j];
+            }
+        }
+        let nominal = nominal.map(|m| {
+            let d = Data::new(&m);
+            (m, d)
+        });
+        let len = y.len();
+        Ok(Plant {
+            ext: Vec::with_capacity(config.disturbances.len()),
+            model,
+            data,
+            nominal,
+            human,
+            config,
+            n,
+            cable_of,
+            eps,
+            t: 0.0,
+            y,
+            act: vec![0.0; n],
+            cmd: vec![0.0; n],
+            k: [vec![0.0; len], vec![0.0; len], vec![0.0; len], vec![0.0; len]],
+            ytmp: vec![0.0; len],
+            tau: vec![0.0; n],
+        })
+    }
+
+    pub fn q(&self) -> &[f64] {
+        &self.y[..self.n]
+    }
+
+    pub fn qd(&self) -> &[f64] {
+        &self.y[self.n..2 * self.n]
+    }
+
+    /// Hold a new command (saturated to the feasible set here, the one place it is).
+    pub fn set_command(&mut self, command: &[f64]) {
+        match &self.config.actuator {
+            Actuator::Motor { .. } => {
+                for (i, j) in self.model.joints.iter().enumerate() {
+                    self.cmd[i] = sat(command[i], -j.limits.effort, j.limits.effort);
+                }
+            }
+            Actuator::Pam { muscles, .. } => {
+                for i in 0..self.n {
+                    self.cmd[i] = muscles[i].saturate(command[i]);
+                }
+            }
+        }
+    }
+
+    /// Start the actuators at the held command (as if the robot had been holding
+    /// the start posture) and pre-tension the cables accordingly.
+    pub fn settle_actuators(&mut self) {
+        self.act.copy_from_slice(&self.cmd);
+        if let Some(cable) = &self.config.cable {
+            let (n, c) = (self.n, cable.joints.len());
+            for (k, &j) in cable.joints.iter().enumerate() {
+                let tau = self.actuator_torque(j, self.act[j], self.y[j]);
+                let slack = 0.5 * cable.backlash * tau.signum();
+                self.y[2 * n + k] = self.y[j] + tau / cable.stiffness + slack;
+                self.y[2 * n + c + k] = self.y[n + j];
+            }
+        }
+    }
+
+    fn lag(&self) -> f64 {
+        match &self.config.actuator {
+            Actuator::Motor { lag } | Actuator::Pam { lag, .. } => *lag,
+        }
+    }
+
+    #[inline]
+    fn actuator_torque(&self, i: usize, state: f64, theta: f64) -> f64 {
+        match &self.config.actuator {
+            Actuator::Motor { .. } => state,
+            Actuator::Pam { muscles, .. } => muscles[i].torque_gain(theta) * state,
+        }
+    }
+
+    /// Torque the actuators apply to the joints now (after saturation and lag), N·m.
+    pub fn applied_torque(&self, out: &mut [f64]) {
+        for i in 0..self.n {
+            out[i] = self.actuator_torque(i, self.act[i], self.y[i]);
+        }
+    }
+
+    /// The external wrenches acting at time t.
+    fn load_disturbances(&mut self, t: f64) {
+        self.ext.clear();
+        for d in &self.config.disturbances {
+            let w = d.at(t);
+            if w.iter().any(|v| *v != 0.0) {
+                self.ext.push(ExternalWrench { frame: d.frame(), wrench: w });
+            }
+        }
+    }
+
+    /// Sum of the disturbance wrenches acting at `frame` at time t, in that frame's axes.
+    pub fn wrench_at(&mut self, frame: FrameId, t: f64) -> Result<[f64; 6]> {
+        let mut w = [0.0; 6];
+        for d in &self.config.disturbances {
+            if d.frame() == frame {
+                let x = d.at(t);
+                for k in 0..6 {
+                    w[k] += x[k];
+                }
+            }
+        }
+        forward_kinematics(&self.model, &mut self.data, &self.y[..self.n])?;
+        let rt = frame_placement(&self.model, &self.data, frame)?.rot.transpose();
+        let f = rt * Vector3::new(w[0], w[1], w[2]);
+        let m = rt * Vector3::new(w[3], w[4], w[5]);
+        Ok([f.x, f.y, f.z, m.x, m.y, m.z])
+    }
+
+    /// State derivative at time t, actuator outputs `act_t`.
+    fn derivative(
+        &mut self,
+        t: f64,
+        y_index: Option<usize>,
+        act0: &[f64],
+        tau_lag: f64,
+        dt_from_start: f64,
+    ) -> Result<()> {
+        let n = self.n;
+        let y: &[f64] = match y_index {
+            None => &self.y,
+            Some(_) => &self.ytmp,
+        };
+        let c = self.config.cable.as_ref().map_or(0, |c| c.joints.len());
+        // Actuator outputs at this time: exact first-order response to the held command.
+        let decay = if tau_lag > 0.0 { (-dt_from_start / tau_lag).exp() } else { 0.0 };
+        let mut out = std::mem::take(&mut self.k[y_index.unwrap_or(0)]);
+        for i in 0..n {
+            let state = self.cmd[i] + (act0[i] - self.cmd[i]) * decay;
+            let (q, qd) = (y[i], y[n + i]);
+            let mut tau = self.actuator_torque(i, state, q);
+            if let (Some(k), Some(cable)) = (self.cable_of[i], &self.config.cable) {
+                let (qm, qdm) = (y[2 * n + k], y[2 * n + c + k]);
+                let stretch = qm - q;
+                let half = 0.5 * cable.backlash;
+                let dz = if stretch > half {
+                    stretch - half
+                } else if stretch < -half {
+                    stretch + half
+                } else {
+                    0.0
+                };
+                let engaged = if dz != 0.0 { 1.0 } else { 0.0 };
+                let tau_c = cable.stiffness * dz + engaged * cable.damping * (qdm - qd);
+                let fr = cable.coulomb * smooth_sign(qdm, 1e-2) + cable.viscous * qdm;
+                out[2 * n + k] = qdm;
+                out[2 * n + c + k] = (tau - tau_c - fr) / cable.motor_inertia;
+                tau = tau_c;
+            }
+            let j = &self.model.joints[i];
+            if self.config.friction {
+                let f = &j.drive.friction;
+                let stribeck = (f.stribeck_torque - f.coulomb) * (-(qd / f.stribeck_velocity).powi(2)).exp();
+                tau -= (f.coulomb + stribeck) * smooth_sign(qd, self.eps[i]) + f.viscous * qd;
+            }
+            let (k, b) = (self.config.end_stop_stiffness, self.config.end_stop_damping);
+            if k > 0.0 {
+                if q < j.limits.lower {
+                    tau += (k * (j.limits.lower - q) - b * qd).max(0.0);
+                } else if q > j.limits.upper {
+                    tau -= (k * (q - j.limits.upper) + b * qd).max(0.0);
+                }
+            }
+            self.tau[i] = tau;
+        }
+        let (q, qd) = (&y[..n], &y[n..2 * n]);
+        if let Some(h) = &self.human {
+            h.add(t, q, qd, &mut self.tau);
+        }
+        if !self.config.gravity_springs.is_empty() {
+            if let Some((m, d)) = &mut self.nominal {
+                let g = gravity(m, d, q)?;
+                for &(j, frac) in &self.config.gravity_springs {
+                    self.tau[j] += frac * g[j];
+                }
+            }
+        }
+        out[..n].copy_from_slice(qd);
+        let qdd = aba(&self.model, &mut self.data, q, qd, &self.tau, &self.ext)?;
+        out[n..2 * n].copy_from_slice(qdd.as_slice());
+        self.k[y_index.unwrap_or(0)] = out;
+        Ok(())
+    }
+
+    /// Advance by `dt` with classical RK4 (command held, wrenches sampled at
+    /// the stage times, actuator lag exact).
+    pub fn step(&mut self, dt: f64) -> Result<()> {
+        let t0 = self.t;
+        let lag = self.lag();
+        let act0 = std::mem::take(&mut self.act);
+        let len = self.y.len();
+        self.load_disturbances(t0);
+        self.derivative(t0, None, &act0, lag, 0.0)?;
+        for (stage, (h, from)) in [(0.5, 0usize), (0.5, 1), (1.0, 2)].into_iter().enumerate() {
+            for i in 0..len {
+                self.ytmp[i] = self.y[i] + h * dt * self.k[from][i];
+            }
+            let ts = t0 + h * dt;
+            self.load_disturbances(ts);
+            self.derivative(ts, Some(stage + 1), &act0, lag, h * dt)?;
+        }
+        for i in 0..len {
+            self.y[i] += dt / 6.0 * (self.k[0][i] + 2.0 * self.k[1][i] + 2.0 * self.k[2][i] + self.k[3][i]);
+        }
+        let decay = if lag > 0.0 { (-dt / lag).exp() } else { 0.0 };
+        self.act = act0;
+        for i in 0..self.n {
+            self.act[i] = self.cmd[i] + (self.act[i] - self.cmd[i]) * decay;
+        }
+        self.t = t0 + dt;
+        if self.y.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Numerical(format!(
+                "the plant state is not finite at t = {:.4} s (unstable trial)",
+                self.t
+            )));
+        }
+        Ok(())
+    }
+}

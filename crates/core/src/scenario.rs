@@ -1,0 +1,321 @@
+//! A scenario — the conditions of a trial — and the per-robot defaults that
+//! turn it into a plant and sensors. Every default that the documents do not
+//! give is ASSUMED and explained here (and in docs/simulation.md).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::human::{attach, HumanTorques, Subject};
+use crate::model::{FrameId, Model};
+use crate::plant::{Actuator, Cable, Disturbance, Plant, PlantConfig};
+use crate::robots;
+use crate::sensors::{CameraConfig, SensorConfig, Sensors};
+use crate::sim::Timing;
+use crate::spatial::Inertia;
+use nalgebra::{Matrix3, Vector3};
+
+/// A point mass carried by a link (document 001's added masses, a payload).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AddedMass {
+    pub link: String,
+    pub mass: f64,
+    /// Position in the link frame (m).
+    pub position: [f64; 3],
+}
+
+/// The conditions of a trial; `None` fields take the robot's defaults.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    pub control_rate_hz: Option<f64>,
+    pub plant_rate_hz: Option<f64>,
+    pub ideal_sensors: bool,
+    pub delay: bool,
+    /// ±fraction by which every link's inertial parameters are scaled (uniform, seeded).
+    pub perturbation: f64,
+    /// Carried object at the end effector (kg), unknown to the controller.
+    pub payload: f64,
+    pub added_masses: Vec<AddedMass>,
+    pub friction: bool,
+    pub end_stops: bool,
+    pub gravity_springs: Option<bool>,
+    pub cable: Option<bool>,
+    pub actuator_lag: Option<f64>,
+    pub force_sensor: Option<bool>,
+    pub camera: bool,
+    pub position_noise: Option<f64>,
+    pub disturbances: Vec<DisturbanceSpec>,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            control_rate_hz: None,
+            plant_rate_hz: None,
+            ideal_sensors: false,
+            delay: false,
+            perturbation: 0.0,
+            payload: 0.0,
+            added_masses: Vec::new(),
+            friction: true,
+            end_stops: true,
+            gravity_springs: None,
+            cable: None,
+            actuator_lag: None,
+            force_sensor: None,
+            camera: false,
+            position_noise: None,
+            disturbances: Vec::new(),
+        }
+    }
+}
+
+/// A disturbance with its frame given by name (None = end effector).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DisturbanceSpec {
+    pub frame: Option<String>,
+    pub kind: Disturbance,
+}
+
+/// Per-robot hardware defaults.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotDefaults {
+    pub control_rate_hz: f64,
+    pub plant_rate_hz: f64,
+    pub sensors: SensorConfig,
+    pub actuator: Actuator,
+    pub cable: Option<Cable>,
+    pub gravity_springs: Vec<(usize, f64)>,
+    pub force_sensor: bool,
+}
+
+/// Defaults of the built-in robots (see module docs and docs/simulation.md).
+///
+/// - ets_marse (002): control 2 kHz (500 µs), plant 10 kHz; Hall-sensor
+///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
+///   states per motor turn), velocity by differentiation + 40 Hz low-pass;
+///   current-loop lag 0.5 ms (ASSUMED: the 50 µs PI loop's closed-loop time
+///   constant); ATI Nano17 at the tip (noise 0.01 N / 0.0005 N·m, bias
+///   0.05 N / 0.002 N·m, ASSUMED from its resolution).
+/// - nuaa7 (000): control 100 Hz, plant 2 kHz; potentiometers with 0.05°
+///   noise and 12-bit quantisation over 300° (ASSUMED) through a 2nd-order
+///   Butterworth at 30 rad/s (published), velocity by raw differentiation of
+///   the filtered angle; AC-servo torque lag 5 ms (ASSUMED); Bowden cables
+///   on shoulder and elbow (stiffness 300 N·m/rad, damping 2 N·m·s/rad,
+///   backlash 0.5°, reflected motor inertia 0.02 kg·m², sheath friction
+///   0.5 N·m + 0.1 N·m·s/rad, all ASSUMED); gravity springs cancelling 80 %
+///   of the exoskeleton's own gravity on shoulder abduction and flexion (ASSUMED).
+/// - pam4 (001): control 100 Hz (ASSUMED, not published), plant 1 kHz;
+///   potentiometer angles through the 24-bit ADC (noise 0.05°, no
+///   quantisation), velocity differentiation + 20 Hz low-pass; muscle
+///   pressure lag 80 ms (ASSUMED, a proportional regulator feeding a 20 mm muscle).
+pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
+    let index = |name: &str| model.joints.iter().position(|j| j.name == name);
+    let n = model.dof();
+    let base = SensorConfig {
+        ideal: false,
+        quantization: vec![0.0; n],
+        noise: 0.0,
+        butterworth: None,
+        velocity_cutoff_hz: 40.0,
+        ft_noise: [0.01, 0.0005],
+        ft_bias: [0.05, 0.002],
+        camera: None,
+    };
+    match model.name.as_str() {
+        "ets_marse" => Ok(RobotDefaults {
+            control_rate_hz: 2000.0,
+            plant_rate_hz: 10000.0,
+            sensors: SensorConfig {
+                quantization: model
+                    .joints
+                    .iter()
+                    .map(|j| 2.0 * std::f64::consts::PI / (72.0 * j.drive.gear_ratio))
+                    .collect(),
+                ..base
+            },
+            actuator: Actuator::Motor { lag: 0.0005 },
+            cable: None,
+            gravity_springs: Vec::new(),
+            force_sensor: true,
+        }),
+        "nuaa7" => {
+            let cable_joints: Vec<usize> =
+                ["shoulder_ie", "shoulder_aa", "shoulder_fe", "elbow_fe"].iter().filter_map(|j| index(j)).collect();
+            let springs = ["shoulder_aa", "shoulder_fe"].iter().filter_map(|j| index(j)).map(|j| (j, 0.8)).collect();
+            Ok(RobotDefaults {
+                control_rate_hz: 100.0,
+                plant_rate_hz: 2000.0,
+                sensors: SensorConfig {
+                    quantization: vec![300f64.to_radians() / 4096.0; n],
+                    noise: 0.05f64.to_radians(),
+                    butterworth: Some(30.0),
+                    velocity_cutoff_hz: f64::INFINITY,
+                    ..base
+                },
+                actuator: Actuator::Motor { lag: 0.005 },
+                cable: Some(Cable {
+                    joints: cable_joints,
+                    stiffness: 300.0,
+                    damping: 2.0,
+                    backlash: 0.5f64.to_radians(),
+                    motor_inertia: 0.02,
+                    coulomb: 0.5,
+                    viscous: 0.1,
+                }),
+                gravity_springs: springs,
+                force_sensor: true,
+            })
+        }
+        "pam4" => Ok(RobotDefaults {
+            control_rate_hz: 100.0,
+            plant_rate_hz: 1000.0,
+            sensors: SensorConfig { noise: 0.05f64.to_radians(), velocity_cutoff_hz: 20.0, ..base },
+            actuator: Actuator::Pam { muscles: robots::pam4_muscles().to_vec(), lag: 0.08 },
+            cable: None,
+            gravity_springs: Vec::new(),
+            force_sensor: false,
+        }),
+        // Any other robot: a torque-controlled arm at 1 kHz with 14-bit
+        // encoders and a 1 ms torque lag.
+        _ => Ok(RobotDefaults {
+            control_rate_hz: 1000.0,
+            plant_rate_hz: 5000.0,
+            sensors: SensorConfig { quantization: vec![2.0 * std::f64::consts::PI / 16384.0; n], ..base },
+            actuator: Actuator::Motor { lag: 0.001 },
+            cable: None,
+            gravity_springs: Vec::new(),
+            force_sensor: false,
+        }),
+    }
+}
+
+/// The truth model: nominal robot with seeded inertial perturbation, the
+/// subject's segments, added masses and the payload.
+pub fn truth_model(nominal: &Model, subject: Option<&Subject>, scenario: &Scenario, seed: u64) -> Result<Model> {
+    let mut model = nominal.clone();
+    let p = scenario.perturbation;
+    if !(p.is_finite() && (0.0..1.0).contains(&p)) {
+        return Err(Error::argument("perturbation", format!("{p} must be in [0, 1)")));
+    }
+    if p > 0.0 {
+        // A separate stream from the sensors', derived from the same seed.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_0F9A_5500);
+        for j in model.joints.iter_mut() {
+            let s = 1.0 + rng.gen_range(-p..=p);
+            let b = j.body;
+            j.body = Inertia { mass: b.mass * s, h: b.h * s, i_o: b.i_o * s };
+        }
+    }
+    if let Some(s) = subject {
+        attach(&mut model, s)?;
+    }
+    let point = |model: &mut Model, frame: FrameId, at: Vector3<f64>, mass: f64, what: &str| -> Result<()> {
+        if !(mass.is_finite() && mass >= 0.0) {
+            return Err(Error::argument(what, format!("mass {mass} kg must be ≥ 0")));
+        }
+        let f = model.frames[frame.0].clone();
+        let j = f.joint.ok_or_else(|| Error::argument(what, format!("link '{}' does not move", f.name)))?;
+        // A small sphere (radius 3 cm) rather than a point, to keep inertias definite.
+        let body =
+            Inertia::from_com(mass, at, Matrix3::identity() * (0.4 * mass * 0.03 * 0.03)).transformed(&f.placement);
+        model.joints[j].body = model.joints[j].body.add(&body);
+        Ok(())
+    };
+    for a in &scenario.added_masses {
+        let fid = model.frame_id(&a.link)?;
+        point(&mut model, fid, Vector3::from(a.position), a.mass, "added_masses")?;
+    }
+    if scenario.payload > 0.0 {
+        let ee = model.end_effector;
+        point(&mut model, ee, Vector3::zeros(), scenario.payload, "payload")?;
+    }
+    Ok(model)
+}
+
+/// Build the plant, sensors, timing and probes of a trial.
+pub fn build(
+    nominal: &Model,
+    subject: Option<&Subject>,
+    scenario: &Scenario,
+    q0: &[f64],
+    qd0: &[f64],
+    seed: u64,
+) -> Result<(Plant, Sensors, Timing, bool)> {
+    let d = robot_defaults(nominal)?;
+    let timing = Timing {
+        control_rate_hz: scenario.control_rate_hz.unwrap_or(d.control_rate_hz),
+        plant_rate_hz: scenario.plant_rate_hz.unwrap_or(d.plant_rate_hz),
+        delay: scenario.delay,
+    };
+    let substeps = timing.substeps()?;
+    let dt_plant = 1.0 / timing.control_rate_hz / substeps as f64;
+    let truth = truth_model(nominal, subject, scenario, seed)?;
+    let mut actuator = d.actuator.clone();
+    if let Some(lag) = scenario.actuator_lag {
+        if !(lag.is_finite() && lag >= 0.0) {
+            return Err(Error::argument("actuator_lag_s", format!("{lag} must be ≥ 0")));
+        }
+        match &mut actuator {
+            Actuator::Motor { lag: l } | Actuator::Pam { lag: l, .. } => *l = lag,
+        }
+    }
+    let mut disturbances = Vec::new();
+    for ds in &scenario.disturbances {
+        let frame = match &ds.frame {
+            Some(name) => truth.frame_id(name)?,
+            None => truth.end_effector,
+        };
+        let mut k = ds.kind.clone();
+        match &mut k {
+            Disturbance::Impulse { frame: f, .. }
+            | Disturbance::Constant { frame: f, .. }
+            | Disturbance::Sine { frame: f, .. } => *f = frame,
+        }
+        disturbances.push(k);
+    }
+    let springs = if scenario.gravity_springs.unwrap_or(true) { d.gravity_springs.clone() } else { Vec::new() };
+    let cable = if scenario.cable.unwrap_or(true) { d.cable.clone() } else { None };
+    let config = PlantConfig {
+        friction: scenario.friction,
+        end_stop_stiffness: if scenario.end_stops { 2000.0 } else { 0.0 },
+        end_stop_damping: if scenario.end_stops { 10.0 } else { 0.0 },
+        gravity_springs: springs.clone(),
+        cable,
+        actuator,
+        disturbances,
+    };
+    let human = match subject {
+        Some(s) => {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7E11_0A00);
+            Some(HumanTorques::new(nominal, s, q0, rng.gen_range(0.0..std::f64::consts::TAU))?)
+        }
+        None => None,
+    };
+    let plant = Plant::new(
+        truth,
+        if springs.is_empty() { None } else { Some(nominal.clone()) },
+        human,
+        config,
+        q0,
+        qd0,
+        dt_plant,
+    )?;
+    let mut sc = d.sensors.clone();
+    sc.ideal = scenario.ideal_sensors;
+    if let Some(noise) = scenario.position_noise {
+        sc.noise = noise;
+    }
+    if scenario.camera {
+        // Kinect-class camera (002 ch. 6): 30 Hz, 5 mm noise, 2° / 2 cm / 2 % calibration error (ASSUMED).
+        sc.camera = Some(CameraConfig {
+            rate_hz: 30.0,
+            noise: 0.005,
+            rotation_error: 2f64.to_radians(),
+            translation_error: 0.02,
+            scale_error: 0.02,
+        });
+    }
+    let sensors = Sensors::new(sc, nominal.dof(), 1.0 / timing.control_rate_hz, seed);
+    Ok((plant, sensors, timing, scenario.force_sensor.unwrap_or(d.force_sensor)))
+}

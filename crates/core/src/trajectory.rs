@@ -1,0 +1,377 @@
+//! Reference generators ("tasks"): each gives q_d, q̇_d, q̈_d for every joint
+//! at any time, continuous and consistent (q̇_d, q̈_d are the exact
+//! derivatives of q_d), and is checked against the joint range before a
+//! trial starts. Cartesian tasks also give x_d, ẋ_d, ẍ_d.
+
+use std::f64::consts::PI;
+
+use nalgebra::{DMatrix, DVector, Vector3};
+
+use crate::error::{Error, Result};
+use crate::kinematics::{fk, frame_jacobian};
+use crate::model::{FrameId, Model};
+use crate::Data;
+
+/// Quintic smoothstep s(u) = 10u³ − 15u⁴ + 6u⁵ and its derivatives in u;
+/// the minimum-jerk profile (Flash & Hogan 1985). Clamped outside [0, 1].
+#[inline]
+pub fn min_jerk(u: f64) -> (f64, f64, f64) {
+    if u <= 0.0 {
+        (0.0, 0.0, 0.0)
+    } else if u >= 1.0 {
+        (1.0, 0.0, 0.0)
+    } else {
+        let u2 = u * u;
+        let u3 = u2 * u;
+        (
+            10.0 * u3 - 15.0 * u3 * u + 6.0 * u3 * u2,
+            30.0 * u2 - 60.0 * u3 + 30.0 * u3 * u,
+            60.0 * u - 180.0 * u2 + 120.0 * u3,
+        )
+    }
+}
+
+/// ∫₀ᵘ s(v) dv for the smoothstep (u clamped to [0, 1], linear beyond).
+#[inline]
+fn min_jerk_integral(u: f64) -> f64 {
+    if u <= 0.0 {
+        0.0
+    } else if u >= 1.0 {
+        0.5 + (u - 1.0)
+    } else {
+        let u4 = u * u * u * u;
+        2.5 * u4 - 3.0 * u4 * u + u4 * u * u
+    }
+}
+
+/// One segment of a piecewise sinusoid: from `start` (s) on, per joint
+/// amplitude (rad) and frequency (Hz).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SineSegment {
+    pub start: f64,
+    pub amplitude: Vec<f64>,
+    pub frequency: Vec<f64>,
+}
+
+/// A reference generator.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Task {
+    /// q = offset + A·sin(2πf t + φ) per joint; A = 0 holds the offset.
+    Sinusoid { amplitude: Vec<f64>, frequency: Vec<f64>, phase: Vec<f64>, offset: Vec<f64>, duration: f64 },
+    /// Amplitude and frequency switch at segment starts. The phase is carried
+    /// across a switch (errata 000) and amplitude and frequency blend over
+    /// `blend` seconds with a minimum-jerk profile, so q, q̇ and q̈ stay
+    /// continuous (a bare switch would jump in position when sin φ ≠ 0).
+    PiecewiseSinusoid { segments: Vec<SineSegment>, phase: Vec<f64>, offset: Vec<f64>, blend: f64, duration: f64 },
+    /// From `initial` to `target` at `time`; `rise` > 0 makes the transition a
+    /// minimum-jerk move of that length, `rise` = 0 an ideal step (q̇_d = q̈_d = 0).
+    Step { initial: Vec<f64>, target: Vec<f64>, time: f64, rise: f64, duration: f64 },
+    /// Minimum-jerk point-to-point from `start` to `goal` over [t0, t0 + move_time].
+    MinJerk { start: Vec<f64>, goal: Vec<f64>, t0: f64, move_time: f64, duration: f64 },
+    /// Back and forth between `low` and `high` at `speed` (rad/s) per joint,
+    /// trapezoidal velocity with acceleration `accel` (rad/s²) at the turns;
+    /// joints with speed 0 hold `low`. Starts at `low`, moving up.
+    ConstantSpeed { low: Vec<f64>, high: Vec<f64>, speed: Vec<f64>, accel: f64, duration: f64 },
+    /// Joint trajectory sampled at `dt` (used for Cartesian tasks after IK);
+    /// linear interpolation of q̈, integrated consistently.
+    Sampled { dt: f64, q: Vec<f64>, qd: Vec<f64>, qdd: Vec<f64>, x: Vec<[f64; 9]>, duration: f64 },
+}
+
+impl Task {
+    pub fn duration(&self) -> f64 {
+        match self {
+            Task::Sinusoid { duration, .. }
+            | Task::PiecewiseSinusoid { duration, .. }
+            | Task::Step { duration, .. }
+            | Task::MinJerk { duration, .. }
+            | Task::ConstantSpeed { duration, .. }
+            | Task::Sampled { duration, .. } => *duration,
+        }
+    }
+
+    /// Number of joints the task drives.
+    pub fn dof(&self) -> usize {
+        match self {
+            Task::Sinusoid { offset, .. } | Task::PiecewiseSinusoid { offset, .. } => offset.len(),
+            Task::Step { initial, .. } => initial.len(),
+            Task::MinJerk { start, .. } => start.len(),
+            Task::ConstantSpeed { low, .. } => low.len(),
+            Task::Sampled { q, x, .. } => q.len() / x.len().max(1),
+        }
+    }
+
+    /// Desired position, velocity and acceleration at time t (allocation-free).
+    pub fn sample(&self, t: f64, q: &mut [f64], qd: &mut [f64], qdd: &mut [f64]) {
+        match self {
+            Task::Sinusoid { amplitude, frequency, phase, offset, .. } => {
+                for i in 0..offset.len() {
+                    let w = 2.0 * PI * frequency[i];
+                    let (s, c) = (w * t + phase[i]).sin_cos();
+                    q[i] = offset[i] + amplitude[i] * s;
+                    qd[i] = amplitude[i] * w * c;
+                    qdd[i] = -amplitude[i] * w * w * s;
+                }
+            }
+            Task::PiecewiseSinusoid { segments, phase, offset, blend, .. } => {
+                for i in 0..offset.len() {
+                    let (a, ad, add, ph, phd, phdd) = piecewise_state(segments, i, t, *blend, phase[i]);
+                    let (s, c) = ph.sin_cos();
+                    q[i] = offset[i] + a * s;
+                    qd[i] = ad * s + a * phd * c;
+                    qdd[i] = add * s + 2.0 * ad * phd * c + a * (phdd * c - phd * phd * s);
+                }
+            }
+            Task::Step { initial, target, time, rise, .. } => {
+                for i in 0..initial.len() {
+                    let d = target[i] - initial[i];
+                    if *rise > 0.0 {
+                        let (s, sd, sdd) = min_jerk((t - time) / rise);
+                        q[i] = initial[i] + d * s;
+                        qd[i] = d * sd / rise;
+                        qdd[i] = d * sdd / (rise * rise);
+                    } else {
+                        q[i] = if t >= *time { target[i] } else { initial[i] };
+                        qd[i] = 0.0;
+                        qdd[i] = 0.0;
+                    }
+                }
+            }
+            Task::MinJerk { start, goal, t0, move_time, .. } => {
+                let (s, sd, sdd) = min_jerk((t - t0) / move_time);
+                for i in 0..start.len() {
+                    let d = goal[i] - start[i];
+                    q[i] = start[i] + d * s;
+                    qd[i] = d * sd / move_time;
+                    qdd[i] = d * sdd / (move_time * move_time);
+                }
+            }
+            Task::ConstantSpeed { low, high, speed, accel, .. } => {
+                for i in 0..low.len() {
+                    (q[i], qd[i], qdd[i]) = trapezoid_wave(low[i], high[i], speed[i], *accel, t);
+                }
+            }
+            Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x, .. } => {
+                let n = qs.len() / x.len();
+                let last = x.len() - 1;
+                let k = ((t / dt).floor().max(0.0) as usize).min(last);
+                let tau = (t - k as f64 * dt).clamp(0.0, if k == last { 0.0 } else { *dt });
+                for i in 0..n {
+                    let a0 = qdds[k * n + i];
+                    let a1 = if k < last { qdds[(k + 1) * n + i] } else { a0 };
+                    let jerk = (a1 - a0) / dt;
+                    qdd[i] = a0 + jerk * tau;
+                    qd[i] = qds[k * n + i] + a0 * tau + 0.5 * jerk * tau * tau;
+                    q[i] = qs[k * n + i] + qds[k * n + i] * tau + 0.5 * a0 * tau * tau + jerk * tau * tau * tau / 6.0;
+                }
+            }
+        }
+    }
+
+    /// Desired Cartesian position, velocity, acceleration of a Cartesian task.
+    pub fn cartesian(&self, t: f64) -> Option<[f64; 9]> {
+        match self {
+            Task::Sampled { dt, x, .. } if !x.is_empty() => {
+                let k = ((t / dt).round().max(0.0) as usize).min(x.len() - 1);
+                Some(x[k])
+            }
+            _ => None,
+        }
+    }
+
+    /// Check sizes, values and the joint range over the whole task (sampled
+    /// every millisecond and at the end).
+    pub fn validate(&self, model: &Model) -> Result<()> {
+        let n = model.dof();
+        let err = |m: String| Err(Error::argument("task", m));
+        if self.dof() != n {
+            return err(format!("drives {} joints, the robot '{}' has {n}", self.dof(), model.name));
+        }
+        let d = self.duration();
+        if !(d.is_finite() && d > 0.0) {
+            return err(format!("duration {d} s must be finite and > 0"));
+        }
+        let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let steps = ((d / 1e-3).ceil() as usize).clamp(1, 10_000_000);
+        for k in 0..=steps {
+            let t = d * k as f64 / steps as f64;
+            self.sample(t, &mut q, &mut qd, &mut qdd);
+            for (i, j) in model.joints.iter().enumerate() {
+                let v = [q[i], qd[i], qdd[i]];
+                if v.iter().any(|x| !x.is_finite()) {
+                    return err(format!("reference of joint '{}' is not finite at t = {t:.3} s", j.name));
+                }
+                let tol = 1e-9;
+                if q[i] < j.limits.lower - tol || q[i] > j.limits.upper + tol {
+                    return err(format!(
+                        "leaves the range of joint '{}' at t = {t:.3} s: q = {:.2}° outside [{:.2}°, {:.2}°]",
+                        j.name,
+                        q[i].to_degrees(),
+                        j.limits.lower.to_degrees(),
+                        j.limits.upper.to_degrees()
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Amplitude, phase and their derivatives of joint i of a piecewise sinusoid.
+///
+/// Phase φ(t) = φ0 + 2π∫f; in segment k ≥ 1, f = f_k + (f_{k−1} − f_k)(1 − s(u))
+/// and A = A_{k−1} + (A_k − A_{k−1}) s(u), u = (t − start_k)/blend, s the
+/// smoothstep; ∫(1 − s) over the blend has the closed form u − S(u).
+fn piecewise_state(segs: &[SineSegment], i: usize, t: f64, blend: f64, phase0: f64) -> (f64, f64, f64, f64, f64, f64) {
+    let b = blend.max(1e-9);
+    let mut phase =
+        phase0 + 2.0 * PI * segs[0].frequency[i] * (t.min(segs.get(1).map_or(t, |s| s.start)) - segs[0].start);
+    let mut current = 0;
+    for k in 1..segs.len() {
+        let start = segs[k].start;
+        if t <= start {
+            break;
+        }
+        current = k;
+        let end = segs.get(k + 1).map_or(f64::INFINITY, |s| s.start);
+        let dt = t.min(end) - start;
+        let (f_old, f_new) = (segs[k - 1].frequency[i], segs[k].frequency[i]);
+        let uc = (dt / b).min(1.0);
+        phase += 2.0 * PI * (f_new * dt + (f_old - f_new) * b * (uc - min_jerk_integral(uc)));
+    }
+    if current == 0 {
+        return (segs[0].amplitude[i], 0.0, 0.0, phase, 2.0 * PI * segs[0].frequency[i], 0.0);
+    }
+    let (prev, seg) = (&segs[current - 1], &segs[current]);
+    let (s, sd, sdd) = min_jerk((t - seg.start) / b);
+    let (f_old, f_new) = (prev.frequency[i], seg.frequency[i]);
+    let (a_old, a_new) = (prev.amplitude[i], seg.amplitude[i]);
+    let freq = f_new + (f_old - f_new) * (1.0 - s);
+    let freq_d = (f_new - f_old) * sd / b;
+    let amp = a_old + (a_new - a_old) * s;
+    (amp, (a_new - a_old) * sd / b, (a_new - a_old) * sdd / (b * b), phase, 2.0 * PI * freq, 2.0 * PI * freq_d)
+}
+
+/// Position, velocity, acceleration of a periodic trapezoidal-velocity sweep.
+fn trapezoid_wave(low: f64, high: f64, speed: f64, accel: f64, t: f64) -> (f64, f64, f64) {
+    let span = high - low;
+    if speed <= 0.0 || span <= 0.0 {
+        return (low, 0.0, 0.0);
+    }
+    // One stroke low → high: accelerate to v (or less if the span is short), cruise, decelerate.
+    let mut v = speed;
+    let mut ta = v / accel;
+    if accel * ta * ta > span {
+        ta = (span / accel).sqrt();
+        v = accel * ta;
+    }
+    let tc = (span - accel * ta * ta) / v;
+    let stroke = 2.0 * ta + tc;
+    let period = 2.0 * stroke;
+    let tm = t.rem_euclid(period);
+    let (dir, ts) = if tm < stroke { (1.0, tm) } else { (-1.0, tm - stroke) };
+    let (p, pv, pa) = if ts < ta {
+        (0.5 * accel * ts * ts, accel * ts, accel)
+    } else if ts < ta + tc {
+        (0.5 * accel * ta * ta + v * (ts - ta), v, 0.0)
+    } else {
+        let r = stroke - ts;
+        (span - 0.5 * accel * r * r, accel * r, -accel)
+    };
+    if dir > 0.0 {
+        (low + p, pv, pa)
+    } else {
+        (high - p, -pv, -pa)
+    }
+}
+
+/// Cartesian waypoints for `frame`: straight segments between successive
+/// points, each a minimum-jerk move lasting length/speed·(15/8) so that the
+/// peak speed along the segment is `speed` (the min-jerk peak is 15/8 of the
+/// mean), converted to a joint reference by damped-least-squares
+/// resolved-rate IK with position feedback and a null-space pull towards the
+/// start posture, sampled at `dt`.
+pub fn cartesian_waypoints(
+    model: &Model,
+    frame: FrameId,
+    q0: &[f64],
+    waypoints: &[[f64; 3]],
+    speed: f64,
+    dt: f64,
+    hold: f64,
+) -> Result<Task> {
+    let n = model.dof();
+    crate::error::check_vector("q0", q0, n)?;
+    if waypoints.is_empty() || speed.is_nan() || speed <= 0.0 || dt.is_nan() || dt <= 0.0 {
+        return Err(Error::argument("task", "Cartesian task needs waypoints, speed > 0 and dt > 0"));
+    }
+    let mut data = Data::new(model);
+    let start = fk(model, &mut data, q0, frame)?.trans;
+    let mut points = vec![start];
+    points.extend(waypoints.iter().map(|p| Vector3::new(p[0], p[1], p[2])));
+    let mut times = vec![0.0];
+    for w in points.windows(2) {
+        let len = (w[1] - w[0]).norm();
+        let t_last = *times.last().unwrap_or(&0.0);
+        times.push(t_last + (len / speed * 15.0 / 8.0).max(dt) + hold);
+    }
+    let duration = *times.last().unwrap_or(&0.0) + hold;
+    let steps = (duration / dt).ceil() as usize + 1;
+    let mut q = DVector::from_column_slice(q0);
+    let (mut qs, mut qds, mut xs) =
+        (Vec::with_capacity(steps * n), Vec::with_capacity(steps * n), Vec::with_capacity(steps));
+    let lambda2 = 1e-4; // DLS damping² (m²): small, only active near singularities
+    let k_pos = 50.0; // 1/s, position feedback of the resolved-rate loop
+    let k_null = 2.0; // 1/s, pull towards the start posture in the null space
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let seg = times.windows(2).position(|w| t < w[1]).unwrap_or(times.len() - 2);
+        let (t0, t1) = (times[seg], times[seg + 1] - hold);
+        let (a, b) = (points[seg], points[seg + 1]);
+        let (s, sd, sdd) = min_jerk(if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 });
+        let span = (t1 - t0).max(dt);
+        let xd = a + (b - a) * s;
+        let vd = (b - a) * (sd / span);
+        let ad = (b - a) * (sdd / (span * span));
+        let qs_now: Vec<f64> = q.iter().copied().collect();
+        let x = fk(model, &mut data, &qs_now, frame)?.trans;
+        let j = frame_jacobian(model, &mut data, &qs_now, frame)?;
+        let jl = DMatrix::from_fn(3, n, |r, c| j[(r, c)]);
+        let jjt = &jl * jl.transpose() + DMatrix::identity(3, 3) * lambda2;
+        let inv = jjt.try_inverse().ok_or_else(|| Error::Numerical("Cartesian task: singular Jacobian".into()))?;
+        let pinv = jl.transpose() * inv;
+        let v = vd + (xd - x) * k_pos;
+        let null = DMatrix::identity(n, n) - &pinv * &jl;
+        let qd =
+            &pinv * DVector::from_column_slice(v.as_slice()) + null * (DVector::from_column_slice(q0) - &q) * k_null;
+        qs.extend(q.iter());
+        qds.extend(qd.iter());
+        xs.push([xd.x, xd.y, xd.z, vd.x, vd.y, vd.z, ad.x, ad.y, ad.z]);
+        q += &qd * dt;
+    }
+    // Accelerations by central differences of the velocity samples.
+    let mut qdds = vec![0.0; qs.len()];
+    for k in 0..steps {
+        let (kp, km) = ((k + 1).min(steps - 1), k.saturating_sub(1));
+        let h = (kp - km).max(1) as f64 * dt;
+        for i in 0..n {
+            qdds[k * n + i] = (qds[kp * n + i] - qds[km * n + i]) / h;
+        }
+    }
+    // Re-integrate q and q̇ from q̈ so that the three are exactly consistent
+    // with the interpolation in `Task::sample`.
+    let (mut qi, mut qdi) = (qs[..n].to_vec(), qds[..n].to_vec());
+    for k in 0..steps {
+        for i in 0..n {
+            qs[k * n + i] = qi[i];
+            qds[k * n + i] = qdi[i];
+        }
+        if k + 1 < steps {
+            for i in 0..n {
+                let (a0, a1) = (qdds[k * n + i], qdds[(k + 1) * n + i]);
+                qi[i] += qdi[i] * dt + (a0 / 3.0 + a1 / 6.0) * dt * dt;
+                qdi[i] += 0.5 * (a0 + a1) * dt;
+            }
+        }
+    }
+    Ok(Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x: xs, duration })
+}

@@ -1,0 +1,417 @@
+//! Bindings of the trial runner: plain Python data (dicts built and
+//! validated by `exorehab.simulation`) → core structs → `sim::run` → NumPy.
+
+use exorehab_core as core;
+use exorehab_core::control::{ComputedTorque, ControlInput, Controller, PdGravity, ZeroTorque};
+use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
+use exorehab_core::plant::Disturbance;
+use exorehab_core::scenario::{AddedMass, DisturbanceSpec, Scenario};
+use exorehab_core::trajectory::{cartesian_waypoints, SineSegment, Task};
+use exorehab_core::{Data, FrameId, Model};
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use crate::{to_py_err, PyRobot};
+
+fn get<'py, T: FromPyObject<'py>>(d: &Bound<'py, PyDict>, what: &str, key: &str) -> PyResult<T> {
+    let v = d.get_item(key)?.ok_or_else(|| PyValueError::new_err(format!("{what}: missing field '{key}'")))?;
+    v.extract::<T>().map_err(|e| PyValueError::new_err(format!("{what}: field '{key}': {e}")))
+}
+
+fn opt<'py, T: FromPyObject<'py>>(d: &Bound<'py, PyDict>, what: &str, key: &str) -> PyResult<Option<T>> {
+    match d.get_item(key)? {
+        None => Ok(None),
+        Some(v) if v.is_none() => Ok(None),
+        Some(v) => v.extract::<T>().map(Some).map_err(|e| PyValueError::new_err(format!("{what}: field '{key}': {e}"))),
+    }
+}
+
+pub(crate) fn task_from(d: &Bound<'_, PyDict>, model: &Model, control_dt: f64) -> PyResult<Task> {
+    let kind: String = get(d, "task", "kind")?;
+    let w = "task";
+    Ok(match kind.as_str() {
+        "sinusoid" => Task::Sinusoid {
+            amplitude: get(d, w, "amplitude")?,
+            frequency: get(d, w, "frequency")?,
+            phase: get(d, w, "phase")?,
+            offset: get(d, w, "offset")?,
+            duration: get(d, w, "duration")?,
+        },
+        "piecewise_sinusoid" => {
+            let segs: Vec<Bound<'_, PyDict>> = get(d, w, "segments")?;
+            let segments = segs
+                .iter()
+                .map(|s| {
+                    Ok(SineSegment {
+                        start: get(s, "segment", "start")?,
+                        amplitude: get(s, "segment", "amplitude")?,
+                        frequency: get(s, "segment", "frequency")?,
+                    })
+                })
+                .collect::<PyResult<Vec<_>>>()?;
+            Task::PiecewiseSinusoid {
+                segments,
+                phase: get(d, w, "phase")?,
+                offset: get(d, w, "offset")?,
+                blend: get(d, w, "blend")?,
+                duration: get(d, w, "duration")?,
+            }
+        }
+        "step" => Task::Step {
+            initial: get(d, w, "initial")?,
+            target: get(d, w, "target")?,
+            time: get(d, w, "time")?,
+            rise: get(d, w, "rise")?,
+            duration: get(d, w, "duration")?,
+        },
+        "min_jerk" => Task::MinJerk {
+            start: get(d, w, "start")?,
+            goal: get(d, w, "goal")?,
+            t0: get(d, w, "t0")?,
+            move_time: get(d, w, "move_time")?,
+            duration: get(d, w, "duration")?,
+        },
+        "constant_speed" => Task::ConstantSpeed {
+            low: get(d, w, "low")?,
+            high: get(d, w, "high")?,
+            speed: get(d, w, "speed")?,
+            accel: get(d, w, "accel")?,
+            duration: get(d, w, "duration")?,
+        },
+        "cartesian" => {
+            let frame = match opt::<String>(d, w, "frame")? {
+                Some(f) => model.frame_id(&f).map_err(to_py_err)?,
+                None => model.end_effector,
+            };
+            let q0: Vec<f64> = get(d, w, "q0")?;
+            let pts: Vec<[f64; 3]> = get(d, w, "waypoints")?;
+            cartesian_waypoints(model, frame, &q0, &pts, get(d, w, "speed")?, control_dt, get(d, w, "hold")?)
+                .map_err(to_py_err)?
+        }
+        other => return Err(PyValueError::new_err(format!("task: unknown kind '{other}'"))),
+    })
+}
+
+pub(crate) fn subject_from(d: &Bound<'_, PyDict>) -> PyResult<Subject> {
+    let w = "subject";
+    let sex = match get::<String>(d, w, "sex")?.as_str() {
+        "F" | "female" => Sex::Female,
+        "M" | "male" => Sex::Male,
+        other => return Err(PyValueError::new_err(format!("subject: sex '{other}' must be 'F' or 'M'"))),
+    };
+    let mut s = Subject::new(&get::<String>(d, w, "name")?, sex, get(d, w, "height_m")?, get(d, w, "mass_kg")?)
+        .map_err(to_py_err)?;
+    s.right_side = get::<String>(d, w, "side")? == "right";
+    s.lengths = get(d, w, "lengths")?;
+    s.stiffness = get(d, w, "stiffness")?;
+    s.damping = get(d, w, "damping")?;
+    for sp in get::<Vec<Bound<'_, PyDict>>>(d, w, "spasticity")? {
+        s.spasticity.push(Spasticity {
+            joint: get(&sp, "spasticity", "joint")?,
+            gain: get(&sp, "spasticity", "gain")?,
+            threshold: get(&sp, "spasticity", "threshold")?,
+            stretch_direction: get(&sp, "spasticity", "stretch_direction")?,
+        });
+    }
+    if let Some(t) = opt::<Bound<'_, PyDict>>(d, w, "tremor")? {
+        s.tremor = Some(Tremor {
+            joints: get(&t, "tremor", "joints")?,
+            frequency: get(&t, "tremor", "frequency")?,
+            amplitude: get(&t, "tremor", "amplitude")?,
+        });
+    }
+    if let Some(v) = opt::<Bound<'_, PyDict>>(d, w, "voluntary")? {
+        s.voluntary = Some(Voluntary {
+            target: get(&v, "voluntary", "target")?,
+            start: get(&v, "voluntary", "start")?,
+            move_time: get(&v, "voluntary", "move_time")?,
+            stiffness: get(&v, "voluntary", "stiffness")?,
+            damping: get(&v, "voluntary", "damping")?,
+        });
+    }
+    Ok(s)
+}
+
+pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
+    let w = "scenario";
+    let mut s = Scenario {
+        control_rate_hz: opt(d, w, "control_rate_hz")?,
+        plant_rate_hz: opt(d, w, "plant_rate_hz")?,
+        ideal_sensors: get::<String>(d, w, "sensors")? == "ideal",
+        delay: get(d, w, "delay")?,
+        perturbation: get(d, w, "perturbation")?,
+        payload: get(d, w, "payload_kg")?,
+        friction: get(d, w, "friction")?,
+        end_stops: get(d, w, "end_stops")?,
+        gravity_springs: opt(d, w, "gravity_springs")?,
+        cable: opt(d, w, "cable")?,
+        actuator_lag: opt(d, w, "actuator_lag_s")?,
+        force_sensor: opt(d, w, "force_sensor")?,
+        camera: get(d, w, "camera")?,
+        position_noise: opt(d, w, "position_noise_rad")?,
+        ..Scenario::default()
+    };
+    for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {
+        s.added_masses.push(AddedMass {
+            link: get(&m, "added_masses", "link")?,
+            mass: get(&m, "added_masses", "mass_kg")?,
+            position: get(&m, "added_masses", "position")?,
+        });
+    }
+    let zero = FrameId(0);
+    for x in get::<Vec<Bound<'_, PyDict>>>(d, w, "disturbances")? {
+        let dw = "disturbance";
+        let kind = match get::<String>(&x, dw, "kind")?.as_str() {
+            "impulse" => Disturbance::Impulse {
+                frame: zero,
+                time: get(&x, dw, "time")?,
+                duration: get(&x, dw, "duration")?,
+                wrench: get(&x, dw, "wrench")?,
+            },
+            "constant" => Disturbance::Constant {
+                frame: zero,
+                start: get(&x, dw, "start")?,
+                end: get(&x, dw, "end")?,
+                wrench: get(&x, dw, "wrench")?,
+            },
+            "sine" => Disturbance::Sine {
+                frame: zero,
+                start: get(&x, dw, "start")?,
+                end: get(&x, dw, "end")?,
+                amplitude: get(&x, dw, "amplitude")?,
+                frequency: get(&x, dw, "frequency")?,
+            },
+            other => return Err(PyValueError::new_err(format!("disturbance: unknown kind '{other}'"))),
+        };
+        s.disturbances.push(DisturbanceSpec { frame: opt(&x, dw, "frame")?, kind });
+    }
+    Ok(s)
+}
+
+/// A controller written in Python: `step(t, q, qd, q_des, qd_des, qdd_des, extras) -> torque`.
+struct PythonController {
+    obj: Py<PyAny>,
+    robot: Option<Py<PyRobot>>,
+    error: Option<PyErr>,
+}
+
+impl Controller for PythonController {
+    fn name(&self) -> &str {
+        "python"
+    }
+
+    fn reset(&mut self, model: &Model) -> core::Result<()> {
+        Python::attach(|py| {
+            let robot = Py::new(py, PyRobot::new(model.clone())).map_err(|e| self.keep(e))?;
+            if self.obj.bind(py).hasattr("reset").unwrap_or(false) {
+                self.obj.bind(py).call_method1("reset", (robot.clone_ref(py),)).map_err(|e| self.keep(e))?;
+            }
+            self.robot = Some(robot);
+            Ok(())
+        })
+    }
+
+    fn step(&mut self, x: &ControlInput<'_>, model: &Model, _data: &mut Data, out: &mut [f64]) -> core::Result<()> {
+        let n = model.dof();
+        Python::attach(|py| {
+            let extras = PyDict::new(py);
+            let set = |k: &str, v: Option<&[f64]>| -> PyResult<()> {
+                match v {
+                    Some(v) => extras.set_item(k, PyArray1::from_slice(py, v)),
+                    None => extras.set_item(k, py.None()),
+                }
+            };
+            let r = (|| -> PyResult<Vec<f64>> {
+                extras.set_item("dt", x.dt)?;
+                set("wrench", x.wrench.map(|w| &w[..]))?;
+                set("camera", x.camera.map(|w| &w[..]))?;
+                set("x_des", x.x_des.map(|w| &w[..]))?;
+                let args = (
+                    x.t,
+                    PyArray1::from_slice(py, x.q),
+                    PyArray1::from_slice(py, x.qd),
+                    PyArray1::from_slice(py, x.q_des),
+                    PyArray1::from_slice(py, x.qd_des),
+                    PyArray1::from_slice(py, x.qdd_des),
+                    extras.clone(),
+                );
+                let res = self.obj.bind(py).call_method1("step", args)?;
+                let mut buf = Vec::with_capacity(n);
+                crate::read_vector(py, &res, "controller.step() result", n, &mut buf)?;
+                Ok(buf)
+            })();
+            match r {
+                Ok(v) => {
+                    out.copy_from_slice(&v);
+                    Ok(())
+                }
+                Err(e) => Err(self.keep(e)),
+            }
+        })
+    }
+}
+
+impl PythonController {
+    fn keep(&mut self, e: PyErr) -> core::Error {
+        let msg = e.to_string();
+        self.error = Some(e);
+        core::Error::Argument { arg: "controller".into(), message: msg }
+    }
+}
+
+fn rust_controller(
+    d: &Bound<'_, PyDict>,
+    model: &Model,
+    control_rate: f64,
+    q0: &[f64],
+) -> PyResult<Box<dyn Controller>> {
+    let n = model.dof();
+    let kind: String = get(d, "controller", "kind")?;
+    let kp: Option<Vec<f64>> = opt(d, "controller", "kp")?;
+    let kd: Option<Vec<f64>> = opt(d, "controller", "kd")?;
+    let wn = core::control::default_bandwidth(control_rate);
+    Ok(match kind.as_str() {
+        "ctc" => {
+            let def = ComputedTorque::with_bandwidth(n, wn);
+            Box::new(ComputedTorque::new(kp.unwrap_or(def.kp), kd.unwrap_or(def.kd)))
+        }
+        "pd_gravity" => {
+            let def = PdGravity::with_bandwidth(model, q0, wn).map_err(to_py_err)?;
+            Box::new(PdGravity::new(kp.unwrap_or(def.kp), kd.unwrap_or(def.kd)))
+        }
+        "zero" => Box::new(ZeroTorque),
+        other => return Err(PyValueError::new_err(format!("controller: unknown kind '{other}'"))),
+    })
+}
+
+fn rows<'py>(py: Python<'py>, v: &[f64], width: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let steps = v.len().checked_div(width).unwrap_or(0);
+    PyArray1::from_slice(py, v).reshape([steps, width])
+}
+
+/// Run one trial. `controller` is a dict {kind, kp, kd} for a core controller
+/// or any object with `step(...)`.
+#[pyfunction]
+#[pyo3(signature = (robot, controller, task, subject, scenario, seed))]
+pub(crate) fn simulate<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    controller: &Bound<'py, PyAny>,
+    task: &Bound<'py, PyDict>,
+    subject: Option<&Bound<'py, PyDict>>,
+    scenario: &Bound<'py, PyDict>,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = robot.model.clone();
+    let scen = scenario_from(scenario)?;
+    let subj = subject.map(subject_from).transpose()?;
+    let defaults = core::scenario::robot_defaults(&model).map_err(to_py_err)?;
+    let control_rate = scen.control_rate_hz.unwrap_or(defaults.control_rate_hz);
+    let task = task_from(task, &model, 1.0 / control_rate)?;
+    task.validate(&model).map_err(to_py_err)?;
+    let n = model.dof();
+    let (mut q0, mut qd0, mut qdd0) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    task.sample(0.0, &mut q0, &mut qd0, &mut qdd0);
+    let (mut plant, mut sensors, timing, ft) =
+        core::scenario::build(&model, subj.as_ref(), &scen, &q0, &qd0, seed).map_err(to_py_err)?;
+    let probes = core::sim::Probes { end_effector: model.end_effector, force_sensor: ft };
+    let log = if let Ok(d) = controller.downcast::<PyDict>() {
+        let mut c = rust_controller(d, &model, timing.control_rate_hz, &q0)?;
+        py.detach(|| core::sim::run(&model, &mut plant, &mut sensors, &task, c.as_mut(), &timing, probes))
+            .map_err(to_py_err)?
+    } else {
+        if !controller.hasattr("step")? {
+            return Err(PyValueError::new_err(
+                "controller: expected an exorehab controller or an object with a step(...) method",
+            ));
+        }
+        let mut c = PythonController { obj: controller.clone().unbind(), robot: None, error: None };
+        let r = core::sim::run(&model, &mut plant, &mut sensors, &task, &mut c, &timing, probes);
+        if let Some(e) = c.error.take() {
+            return Err(e);
+        }
+        r.map_err(to_py_err)?
+    };
+    let out = PyDict::new(py);
+    out.set_item("t", PyArray1::from_slice(py, &log.t))?;
+    for (name, v, w) in [
+        ("q", &log.q, n),
+        ("qd", &log.qd, n),
+        ("q_meas", &log.q_meas, n),
+        ("qd_meas", &log.qd_meas, n),
+        ("q_des", &log.q_des, n),
+        ("qd_des", &log.qd_des, n),
+        ("qdd_des", &log.qdd_des, n),
+        ("tau", &log.tau, n),
+        ("command", &log.command, n),
+        ("x", &log.x, 3),
+        ("wrench", &log.wrench, 6),
+    ] {
+        out.set_item(name, rows(py, v, w)?)?;
+    }
+    let names = PyList::new(py, &log.log_names)?;
+    out.set_item("log_names", names)?;
+    out.set_item("log", rows(py, &log.log, log.log_names.len().max(1))?)?;
+    out.set_item("control_rate_hz", timing.control_rate_hz)?;
+    out.set_item("plant_rate_hz", timing.plant_rate_hz)?;
+    Ok(out)
+}
+
+/// The truth model a trial would simulate (for inspection and tests).
+#[pyfunction]
+#[pyo3(signature = (robot, subject, scenario, seed))]
+pub(crate) fn truth_model(
+    robot: &PyRobot,
+    subject: Option<&Bound<'_, PyDict>>,
+    scenario: &Bound<'_, PyDict>,
+    seed: u64,
+) -> PyResult<PyRobot> {
+    let scen = scenario_from(scenario)?;
+    let subj = subject.map(subject_from).transpose()?;
+    let m = core::scenario::truth_model(&robot.model, subj.as_ref(), &scen, seed).map_err(to_py_err)?;
+    Ok(PyRobot::new(m))
+}
+
+/// Sample a task at times `t`: (q, qd, qdd), each (len(t), n).
+#[pyfunction]
+pub(crate) fn sample_task<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    task: &Bound<'py, PyDict>,
+    t: Vec<f64>,
+    control_dt: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let model = &robot.model;
+    let task = task_from(task, model, control_dt)?;
+    task.validate(model).map_err(to_py_err)?;
+    let n = model.dof();
+    let (mut q, mut qd, mut qdd) = (vec![0.0; t.len() * n], vec![0.0; t.len() * n], vec![0.0; t.len() * n]);
+    for (k, tk) in t.iter().enumerate() {
+        let r = k * n..(k + 1) * n;
+        let (a, b, c) = (&mut q[r.clone()], &mut qd[r.clone()], &mut qdd[r]);
+        task.sample(*tk, a, b, c);
+    }
+    let out = PyDict::new(py);
+    out.set_item("q", rows(py, &q, n)?)?;
+    out.set_item("qd", rows(py, &qd, n)?)?;
+    out.set_item("qdd", rows(py, &qdd, n)?)?;
+    out.set_item("duration", task.duration())?;
+    let x: Vec<f64> = t.iter().flat_map(|tk| task.cartesian(*tk).unwrap_or([f64::NAN; 9])).collect();
+    out.set_item("x", rows(py, &x, 9)?)?;
+    Ok(out)
+}
+
+/// Per-robot simulation defaults (rates, actuator), for display and docs.
+#[pyfunction]
+pub(crate) fn robot_defaults<'py>(py: Python<'py>, robot: &PyRobot) -> PyResult<Bound<'py, PyDict>> {
+    let d = core::scenario::robot_defaults(&robot.model).map_err(to_py_err)?;
+    let out = PyDict::new(py);
+    out.set_item("control_rate_hz", d.control_rate_hz)?;
+    out.set_item("plant_rate_hz", d.plant_rate_hz)?;
+    out.set_item("force_sensor", d.force_sensor)?;
+    out.set_item("cable", d.cable.is_some())?;
+    out.set_item("gravity_springs", !d.gravity_springs.is_empty())?;
+    Ok(out)
+}

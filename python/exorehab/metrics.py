@@ -1,0 +1,494 @@
+"""Performance metrics of the source documents: tracking, effort, step response.
+
+Pure NumPy. Conventions shared by every function:
+
+- Arrays are ``(N,)`` (one joint / axis) or ``(N, n)`` (n joints / axes) with
+  time along axis 0.
+- Angles are radians on input and output, except functions whose name ends in
+  ``_deg`` (they return degrees) or ``_pct`` (percent).
+- Errors are ``desired − actual`` (document 000, eq. 3); every metric here is
+  even in the error, so the sign convention does not change a value.
+- *Per-joint* functions return an array of shape ``(n,)`` for ``(N, n)``
+  input and a ``float`` for ``(N,)`` input.
+- Bad input (wrong shape, shapes that disagree, too few samples, nan/inf,
+  non-real values, a time vector that does not increase) raises
+  ``ValueError`` whose message starts with the argument's name.
+
+Sources: document 000 (Wu et al. 2019, NABSMC) eqs. (29)–(31) and Table 3;
+document 002 (Brahmi 2019, ETS-MARSE thesis) ch. 5–6 norms and Table 2.3;
+the step metrics of 000 are defined in ``errata.md`` ("Step metrics").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = [
+    "mae_deg",
+    "maxe_deg",
+    "prmse_pct",
+    "rmse",
+    "rmse_deg",
+    "rms_error_norm",
+    "rms_torque_norm",
+    "rms",
+    "peak_torque",
+    "control_effort",
+    "chattering_index",
+    "hf_energy_share",
+    "step_metrics",
+    "cartesian_rms",
+    "orientation_rms_deg",
+    "tracking_summary",
+]
+
+_RAD2DEG = 180.0 / math.pi
+#: Relative tolerance on the sample period for "uniform sampling".
+UNIFORM_RTOL = 1e-6
+#: Tolerance on ‖RᵀR − I‖_max for a rotation matrix.
+ROTATION_TOL = 1e-6
+
+
+# ---------------------------------------------------------------------------
+# validation helpers
+
+
+def _array(name: str, x, *, ndims: tuple[int, ...] = (1, 2), min_samples: int = 1) -> np.ndarray:
+    """``x`` as a finite float array with an allowed number of dimensions."""
+    try:
+        a = np.asarray(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: cannot be read as a numeric array ({exc})") from None
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected real numbers, got dtype {a.dtype}")
+    a = a.astype(float, copy=False)
+    if a.ndim not in ndims:
+        want = " or ".join({1: "(N,)", 2: "(N, n)", 3: "(N, 3, 3)"}.get(d, f"{d}-D") for d in ndims)
+        raise ValueError(f"{name}: expected shape {want}, got {a.shape}")
+    if a.shape[0] < min_samples:
+        raise ValueError(f"{name}: needs at least {min_samples} sample(s) along axis 0, got {a.shape[0]}")
+    if a.ndim >= 2 and 0 in a.shape[1:]:
+        raise ValueError(f"{name}: has an empty dimension, shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: contains non-finite values (nan or inf)")
+    return a
+
+
+def _same_shape(ref_name: str, ref: np.ndarray, name: str, a: np.ndarray) -> None:
+    if a.shape != ref.shape:
+        raise ValueError(f"{name}: shape {a.shape} does not match {ref_name} shape {ref.shape}")
+
+
+def _pair(name_des: str, x_des, name: str, x, *, min_samples: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    a = _array(name_des, x_des, min_samples=min_samples)
+    b = _array(name, x, min_samples=min_samples)
+    _same_shape(name_des, a, name, b)
+    return a, b
+
+
+def _time(name: str, t, n_samples: int, *, min_samples: int = 2) -> np.ndarray:
+    """A strictly increasing 1-D time vector of length ``n_samples`` (seconds)."""
+    a = _array(name, t, ndims=(1,), min_samples=min_samples)
+    if a.shape[0] != n_samples:
+        raise ValueError(f"{name}: has {a.shape[0]} samples, the signal has {n_samples}")
+    if np.any(np.diff(a) <= 0.0):
+        raise ValueError(f"{name}: must be strictly increasing")
+    return a
+
+
+def _scalar(name: str, x, *, positive: bool = False) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a real number, got {x!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {v}")
+    if positive and v <= 0.0:
+        raise ValueError(f"{name}: must be > 0, got {v}")
+    return v
+
+
+def _per_joint(value: np.ndarray, ndim: int):
+    """A float for 1-D input, the ``(n,)`` array for 2-D input."""
+    return float(value) if ndim == 1 else np.asarray(value, dtype=float)
+
+
+def _row_sq_norm(x: np.ndarray) -> np.ndarray:
+    """‖x(i)‖² per sample: x² for (N,), Σ_j x_ij² for (N, n)."""
+    return x * x if x.ndim == 1 else np.sum(x * x, axis=1)
+
+
+# ---------------------------------------------------------------------------
+# joint tracking (document 000, eqs. 29-31)
+
+
+def mae_deg(q_des, q):
+    """Mean absolute error, degrees, per joint.
+
+    ``MAE = (1/N) Σ_i |E_i|`` with ``E_i = θd_i − θ_i`` (document 000, eq. 29).
+    Inputs in radians, ``(N,)`` or ``(N, n)``; returns degrees.
+    """
+    a, b = _pair("q_des", q_des, "q", q)
+    return _per_joint(np.mean(np.abs(a - b), axis=0) * _RAD2DEG, a.ndim)
+
+
+def maxe_deg(q_des, q):
+    """Maximum absolute error, degrees, per joint.
+
+    ``MAXE = max_i |E_i|`` with ``E_i = θd_i − θ_i`` (document 000, eq. 30).
+    Inputs in radians; returns degrees.
+    """
+    a, b = _pair("q_des", q_des, "q", q)
+    return _per_joint(np.max(np.abs(a - b), axis=0) * _RAD2DEG, a.ndim)
+
+
+def prmse_pct(q_des, q):
+    """Percentage root-mean-square error, percent, per joint.
+
+    ``PRMSE = sqrt((1/N) Σ_i E_i²) / (max θd − min θd) × 100 %``
+    (document 000, eq. 31; E_i = θd_i − θ_i). Dimensionless, so the angle
+    unit cancels.
+
+    A joint whose reference is constant (``max θd − min θd == 0``, a held
+    joint) has no range to normalise by: its PRMSE is **nan** (no warning).
+    """
+    a, b = _pair("q_des", q_des, "q", q)
+    err = np.sqrt(np.mean((a - b) ** 2, axis=0))
+    span = np.max(a, axis=0) - np.min(a, axis=0)
+    out = np.full(np.shape(span), np.nan)
+    np.divide(err * 100.0, span, out=out, where=span > 0.0)
+    return _per_joint(out, a.ndim)
+
+
+def rmse(q_des, q):
+    """Root-mean-square error per joint, in the inputs' unit (radians for angles).
+
+    ``RMSE = sqrt((1/N) Σ_i (θd_i − θ_i)²)`` (the numerator of document 000,
+    eq. 31; the joint RMS error of document 001, Table 3).
+    """
+    a, b = _pair("q_des", q_des, "q", q)
+    return _per_joint(np.sqrt(np.mean((a - b) ** 2, axis=0)), a.ndim)
+
+
+def rmse_deg(q_des, q):
+    """Root-mean-square error per joint in degrees (inputs in radians).
+
+    ``RMSE = sqrt((1/N) Σ_i (θd_i − θ_i)²) · 180/π`` (document 001, Table 3
+    reports it in degrees).
+    """
+    a, b = _pair("q_des", q_des, "q", q)
+    return _per_joint(np.sqrt(np.mean((a - b) ** 2, axis=0)) * _RAD2DEG, a.ndim)
+
+
+# ---------------------------------------------------------------------------
+# norms (document 002, ch. 5-6)
+
+
+def rms_error_norm(e) -> float:
+    """RMS of the error norm, ``‖e‖_RMS = sqrt((1/N) Σ_i ‖e(i)‖²)`` (document 002, Tables 5.5, 6.4).
+
+    ``e`` is ``(N,)`` or ``(N, n)``; ``‖e(i)‖`` is the Euclidean norm over the
+    n joints / axes of sample i. Same unit as ``e`` (rad, or m for a
+    Cartesian error). Returns a float.
+    """
+    a = _array("e", e)
+    return float(np.sqrt(np.mean(_row_sq_norm(a))))
+
+
+def rms_torque_norm(tau) -> float:
+    """RMS of the torque norm, ``‖τ‖_RMS = sqrt((1/N) Σ_i ‖τ(i)‖²)`` (document 002, Tables 5.5, 6.4).
+
+    ``tau`` is ``(N,)`` or ``(N, n)`` in N·m; the norm is over joints at each
+    sample. Returns a float in N·m.
+    """
+    a = _array("tau", tau)
+    return float(np.sqrt(np.mean(_row_sq_norm(a))))
+
+
+def rms(x):
+    """RMS per column, ``sqrt((1/N) Σ_i x_i²)``, in the unit of ``x``. Per joint."""
+    a = _array("x", x)
+    return _per_joint(np.sqrt(np.mean(a * a, axis=0)), a.ndim)
+
+
+# ---------------------------------------------------------------------------
+# torque / effort
+
+
+def peak_torque(tau):
+    """Peak absolute torque per joint, ``max_i |τ_i|``, N·m."""
+    a = _array("tau", tau)
+    return _per_joint(np.max(np.abs(a), axis=0), a.ndim)
+
+
+def control_effort(t, tau) -> float:
+    """Control effort ``∫ ‖τ(t)‖² dt`` by the trapezoid rule, N²·m²·s.
+
+    ``‖τ‖`` is the Euclidean norm over joints (``τ²`` for ``(N,)`` input);
+    ``t`` (s) is strictly increasing, not necessarily uniform; at least 2
+    samples. Returns a float.
+    """
+    a = _array("tau", tau, min_samples=2)
+    tt = _time("t", t, a.shape[0])
+    p = _row_sq_norm(a)
+    return float(np.sum(np.diff(tt) * (p[1:] + p[:-1]) * 0.5))
+
+
+def chattering_index(tau):
+    """Chattering index per joint, ``(1/(N−1)) Σ_k |τ_{k+1} − τ_k|``, N·m per sample.
+
+    The mean absolute sample-to-sample torque change (at least 2 samples). It
+    depends on the sampling rate: compare controllers at the same rate.
+    """
+    a = _array("tau", tau, min_samples=2)
+    return _per_joint(np.mean(np.abs(np.diff(a, axis=0)), axis=0), a.ndim)
+
+
+def hf_energy_share(t, tau, cutoff_hz):
+    """Share of a signal's energy above ``cutoff_hz``, per joint, in [0, 1].
+
+    The mean of each column is removed, then (Parseval, one-sided spectrum)
+    ``share = Σ_{f_k > f_c} w_k |X_k|² / Σ_k w_k |X_k|²`` with ``X = rfft(x)``,
+    ``f_k = k / (N Δt)`` and ``w_k = 2`` except ``w = 1`` at ``f = 0`` and at the
+    Nyquist bin (even N). Bins strictly above the cutoff count as high
+    frequency. No window is applied: a tone that is not a whole number of
+    periods in the record leaks into neighbouring bins.
+
+    ``t`` (s) must be uniformly sampled: every step within ``UNIFORM_RTOL``
+    (relative) of the mean step. ``cutoff_hz`` > 0. A column that is constant
+    (no energy after removing the mean) gives **nan**.
+    """
+    a = _array("tau", tau, min_samples=2)
+    tt = _time("t", t, a.shape[0])
+    fc = _scalar("cutoff_hz", cutoff_hz, positive=True)
+    steps = np.diff(tt)
+    dt = (tt[-1] - tt[0]) / (tt.shape[0] - 1)
+    if np.max(np.abs(steps - dt)) > UNIFORM_RTOL * dt:
+        raise ValueError(f"t: must be uniformly sampled (steps vary by more than {UNIFORM_RTOL:g} relative)")
+    x2 = a.reshape(a.shape[0], -1)
+    xd = x2 - np.mean(x2, axis=0)
+    n = x2.shape[0]
+    spec = np.abs(np.fft.rfft(xd, axis=0)) ** 2
+    freqs = np.fft.rfftfreq(n, d=dt)
+    w = np.full(freqs.shape, 2.0)
+    w[0] = 1.0
+    if n % 2 == 0:
+        w[-1] = 1.0
+    energy = w[:, None] * spec
+    total = np.sum(energy, axis=0)
+    high = np.sum(energy[freqs > fc], axis=0)
+    # A constant column leaves only rounding residue after removing the mean.
+    scale = np.max(np.abs(x2), axis=0)
+    flat = np.max(np.abs(xd), axis=0) <= 64.0 * np.finfo(float).eps * scale
+    share = np.full(total.shape, np.nan)
+    np.divide(high, total, out=share, where=~flat)
+    return _per_joint(share[0] if a.ndim == 1 else share, a.ndim)
+
+
+# ---------------------------------------------------------------------------
+# step response (document 000, Table 3; definitions in errata.md)
+
+
+def _first_crossing(t: np.ndarray, z: np.ndarray, level: float) -> float:
+    """Time z first reaches ``level`` (linear interpolation), nan if never."""
+    hit = np.flatnonzero(z >= level)
+    if hit.size == 0:
+        return math.nan
+    k = int(hit[0])
+    if k == 0:
+        return float(t[0])
+    return float(t[k - 1] + (level - z[k - 1]) / (z[k] - z[k - 1]) * (t[k] - t[k - 1]))
+
+
+def _entry_for_good(t: np.ndarray, dev: np.ndarray, band: float) -> float:
+    """Time after which ``dev <= band`` until the end of ``t`` (interpolated); nan if the last sample is outside."""
+    outside = np.flatnonzero(dev > band)
+    if outside.size == 0:
+        return float(t[0])
+    k = int(outside[-1])
+    if k == dev.shape[0] - 1:
+        return math.nan
+    return float(t[k] + (dev[k] - band) / (dev[k] - dev[k + 1]) * (t[k + 1] - t[k]))
+
+
+def _step_column(t, z, step_time, impulse_time, band) -> tuple[float, float, float, float, float]:
+    win = (t >= step_time) if impulse_time is None else (t >= step_time) & (t < impulse_time)
+    tw, zw = t[win], z[win]
+    t10 = _first_crossing(tw, zw, 0.1)
+    t90 = _first_crossing(tw, zw, 0.9)
+    rise = t90 - t10 if math.isfinite(t90) else math.nan
+    settling = _entry_for_good(tw, np.abs(zw - 1.0), band) - step_time
+    overshoot = max(0.0, float(np.max(zw)) - 1.0) * 100.0
+    if impulse_time is None:
+        return rise, settling, overshoot, math.nan, math.nan
+    after = t >= impulse_time
+    ta, dev = t[after], np.abs(z[after] - 1.0)
+    deviation = float(np.max(dev)) * 100.0
+    recovery = _entry_for_good(ta, dev, band) - impulse_time
+    return rise, settling, overshoot, deviation, recovery
+
+
+def step_metrics(t, y, step_time, initial, final, impulse_time=None, band=0.02) -> dict:
+    """Step-response metrics RT, ST, OSR, OSD, DTP (document 000, Table 3; errata.md "Step metrics").
+
+    The commanded step goes from ``initial`` to ``final`` at ``step_time``;
+    ``step = final − initial`` (≠ 0, either sign). The output is normalised,
+    ``z = (y − initial) / step``, so that every definition below is the same
+    for positive and negative steps (z goes 0 → 1). The *step window* is
+    ``step_time ≤ t < impulse_time`` (to the end of the record without an
+    impulse); the *recovery window* is ``t ≥ impulse_time``. Crossing times are
+    interpolated linearly between samples.
+
+    Returned keys (seconds, or percent of ``|step|``):
+
+    - ``rise_time`` RT = t(z first reaches 0.9) − t(z first reaches 0.1),
+      in the step window; **nan** if z never reaches 0.9.
+    - ``settling_time`` ST = time from ``step_time`` until ``|y − final| ≤
+      band·|step|`` holds for every later sample of the step window; **nan** if
+      the last sample of the window is outside the band (never settles).
+    - ``overshoot_pct`` OSR = ``max(0, max z − 1) × 100`` over the step window:
+      the peak excursion beyond ``final`` in the direction of the step; 0 if
+      the output never passes ``final``.
+    - ``impulse_deviation_pct`` OSD = ``max |z − 1| × 100`` over the recovery
+      window: peak deviation from ``final`` after the impulse, either
+      direction; **nan** without ``impulse_time``.
+    - ``disturbance_recovery_time`` DTP = time from ``impulse_time`` until
+      ``|y − final| ≤ band·|step|`` for every later sample; 0 if the output
+      never leaves the band; **nan** if the record ends outside the band, or
+      without ``impulse_time``.
+
+    "For good" can only mean "until the end of the window": a record that
+    ends right after the output enters the band cannot tell more.
+
+    ``t`` (s): strictly increasing ``(N,)``, N ≥ 2. ``y``: ``(N,)`` — the
+    values are floats — or ``(N, n)`` — each value is an ``(n,)`` array, and
+    ``initial``, ``final`` may be scalars or ``(n,)``. ``step_time`` must lie in
+    ``[t[0], t[-1])`` with at least 2 samples in the step window;
+    ``impulse_time`` (optional) after ``step_time`` and ``≤ t[-1]``.
+    ``band`` in (0, 1), default 0.02 (±2 %).
+    """
+    ya = _array("y", y, min_samples=2)
+    tt = _time("t", t, ya.shape[0])
+    ts = _scalar("step_time", step_time)
+    if not tt[0] <= ts < tt[-1]:
+        raise ValueError(f"step_time: {ts} is outside the record [{tt[0]}, {tt[-1]})")
+    ti = None
+    if impulse_time is not None:
+        ti = _scalar("impulse_time", impulse_time)
+        if not ts < ti <= tt[-1]:
+            raise ValueError(f"impulse_time: {ti} must be after step_time {ts} and not after t[-1] = {tt[-1]}")
+    if np.count_nonzero((tt >= ts) & (tt < (ti if ti is not None else math.inf))) < 2:
+        raise ValueError("step_time: fewer than 2 samples between the step and the impulse / end of record")
+    b = _scalar("band", band, positive=True)
+    if b >= 1.0:
+        raise ValueError(f"band: must be in (0, 1), got {b}")
+    y2 = ya.reshape(ya.shape[0], -1)
+    n = y2.shape[1]
+    y0 = _array("initial", np.broadcast_to(initial, (n,)) if np.ndim(initial) == 0 else initial, ndims=(1,))
+    y1 = _array("final", np.broadcast_to(final, (n,)) if np.ndim(final) == 0 else final, ndims=(1,))
+    for name, v in (("initial", y0), ("final", y1)):
+        if v.shape != (n,):
+            raise ValueError(f"{name}: expected a scalar or shape ({n},), got {v.shape}")
+    step = y1 - y0
+    if np.any(step == 0.0):
+        raise ValueError("final: equals initial (a step of size 0)")
+    z = (y2 - y0) / step
+    cols = [_step_column(tt, z[:, j], ts, ti, b) for j in range(n)]
+    keys = ("rise_time", "settling_time", "overshoot_pct", "impulse_deviation_pct", "disturbance_recovery_time")
+    if ya.ndim == 1:
+        return {k: float(v) for k, v in zip(keys, cols[0], strict=True)}
+    return {k: np.array([c[i] for c in cols]) for i, k in enumerate(keys)}
+
+
+# ---------------------------------------------------------------------------
+# Cartesian (document 002, Table 2.3)
+
+
+def cartesian_rms(x_des, x) -> np.ndarray:
+    """RMS position error per axis, ``sqrt((1/N) Σ_i (x_des,i − x_i)²)``, shape (3,), unit of the input (m).
+
+    ``x_des``, ``x``: ``(N, 3)`` (document 002, Table 2.3: e_x, e_y, e_z).
+    """
+    a, b = _pair("x_des", x_des, "x", x)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"x_des: expected shape (N, 3), got {a.shape}")
+    return np.sqrt(np.mean((a - b) ** 2, axis=0))
+
+
+def _rotations(name: str, r) -> np.ndarray:
+    a = _array(name, r, ndims=(3,))
+    if a.shape[1:] != (3, 3):
+        raise ValueError(f"{name}: expected shape (N, 3, 3), got {a.shape}")
+    gram = np.einsum("nki,nkj->nij", a, a)
+    if np.max(np.abs(gram - np.eye(3))) > ROTATION_TOL or np.any(np.linalg.det(a) <= 0.0):
+        raise ValueError(f"{name}: not rotation matrices (orthonormal with det +1, tolerance {ROTATION_TOL:g})")
+    return a
+
+
+def orientation_rms_deg(R_des, R) -> np.ndarray:
+    """RMS orientation error as roll, pitch, yaw, degrees, shape (3,).
+
+    At each sample the error rotation ``E = R_desᵀ R`` (the actual frame seen
+    from the desired one) is written in URDF roll-pitch-yaw,
+    ``E = Rz(yaw) Ry(pitch) Rx(roll)``:
+    ``roll = atan2(E21, E22)``, ``pitch = atan2(−E20, sqrt(E00² + E10²))``,
+    ``yaw = atan2(E10, E00)`` (each in (−180°, 180°], pitch in [−90°, 90°]);
+    then ``sqrt((1/N) Σ_i angle_i²)`` per angle (document 002, Table 2.3:
+    α, β, γ). ``R_des``, ``R``: ``(N, 3, 3)`` rotation matrices (checked to
+    ``ROTATION_TOL``). Near pitch = ±90° the roll/yaw split is ill-defined.
+    """
+    a = _rotations("R_des", R_des)
+    b = _rotations("R", R)
+    _same_shape("R_des", a, "R", b)
+    e = np.einsum("nki,nkj->nij", a, b)
+    roll = np.arctan2(e[:, 2, 1], e[:, 2, 2])
+    pitch = np.arctan2(-e[:, 2, 0], np.hypot(e[:, 0, 0], e[:, 1, 0]))
+    yaw = np.arctan2(e[:, 1, 0], e[:, 0, 0])
+    ang = np.stack([roll, pitch, yaw], axis=1)
+    return np.sqrt(np.mean(ang**2, axis=0)) * _RAD2DEG
+
+
+# ---------------------------------------------------------------------------
+# summary
+
+
+def tracking_summary(q_des, q, tau, joint_names: Sequence[str] | None = None) -> dict:
+    """Every joint-tracking metric of one trial, as returned by a simulated trial's ``.metrics()``.
+
+    ``q_des``, ``q`` (rad) and ``tau`` (N·m) share one shape, ``(N, n)`` or
+    ``(N,)`` (one joint), N ≥ 2. Per-joint values are always ``(n,)`` arrays
+    (also for one joint); the two norms are floats:
+
+    ``mae_deg``, ``maxe_deg``, ``prmse_pct`` (nan for a held joint), ``rmse``
+    (rad), ``rms_error`` (‖e‖_RMS, rad), ``rms_torque`` (‖τ‖_RMS, N·m),
+    ``peak_torque`` (N·m), ``chattering`` (N·m per sample), and
+    ``joint_names`` (list of n strings; ``q0 … q{n-1}`` when not given).
+    """
+    a, b = _pair("q_des", q_des, "q", q, min_samples=2)
+    c = _array("tau", tau, min_samples=2)
+    _same_shape("q", b, "tau", c)
+    if a.ndim == 1:
+        a, b, c = a[:, None], b[:, None], c[:, None]
+    n = a.shape[1]
+    if joint_names is None:
+        names = [f"q{j}" for j in range(n)]
+    else:
+        if isinstance(joint_names, str):
+            raise ValueError("joint_names: expected a sequence of names, got a single string")
+        names = [str(s) for s in joint_names]
+        if len(names) != n:
+            raise ValueError(f"joint_names: has {len(names)} names for {n} joints")
+    return {
+        "joint_names": names,
+        "mae_deg": mae_deg(a, b),
+        "maxe_deg": maxe_deg(a, b),
+        "prmse_pct": prmse_pct(a, b),
+        "rmse": rmse(a, b),
+        "rms_error": rms_error_norm(a - b),
+        "rms_torque": rms_torque_norm(c),
+        "peak_torque": peak_torque(c),
+        "chattering": chattering_index(c),
+    }

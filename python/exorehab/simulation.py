@@ -1,0 +1,82 @@
+"""``exorehab.simulate``: one trial, run entirely in compiled code (unless
+the controller is a Python object)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from exorehab import _core, metrics
+from exorehab.scenario import Scenario
+from exorehab.subjects import Subject
+
+__all__ = ["Trial", "simulate", "plant_model"]
+
+
+@dataclass
+class Trial:
+    """The record of one trial, sampled at the control rate.
+
+    ``q``, ``qd``: true plant state; ``q_meas``, ``qd_meas``: what the
+    controller saw; ``q_des``…: the reference; ``tau``: the joint torque the
+    actuators actually applied (after saturation and lag); ``command``: the
+    controller's raw output; ``x``: true end-effector position; ``wrench``:
+    F/T reading (sensor axes); ``log``: the controller's internal signals by name.
+    """
+
+    robot: str
+    joint_names: list[str]
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_meas: np.ndarray
+    qd_meas: np.ndarray
+    q_des: np.ndarray
+    qd_des: np.ndarray
+    qdd_des: np.ndarray
+    tau: np.ndarray
+    command: np.ndarray
+    x: np.ndarray
+    wrench: np.ndarray
+    control_rate_hz: float
+    plant_rate_hz: float
+    log: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        """q_des − q (true), rad."""
+        return self.q_des - self.q
+
+    def metrics(self) -> dict:
+        """Tracking metrics per joint (mae_deg, maxe_deg, prmse_pct, rmse) and
+        norms over joints (rms_error, rms_torque), plus peak torque and chattering."""
+        return metrics.tracking_summary(self.q_des, self.q, self.tau, self.joint_names)
+
+
+def simulate(robot, controller, task, subject: Subject | None = None, scenario=None, seed: int = 0) -> Trial:
+    """Run ``controller`` on ``robot`` (the nominal model the controller gets)
+    following ``task``, with ``subject`` wearing it, under ``scenario``.
+
+    The same seed gives a bit-identical trial; noise, perturbations and the
+    tremor phase all derive from it.
+    """
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed: {seed!r} must be an integer ≥ 0")
+    scen = Scenario.load(scenario)
+    ctl = controller.spec(robot) if hasattr(controller, "spec") and hasattr(controller, "kind") else controller
+    out = _core.simulate(robot, ctl, task.spec(robot), None if subject is None else subject.spec(), scen.spec(), int(seed))
+    names = list(out.pop("log_names"))
+    log_rows = out.pop("log")
+    return Trial(
+        robot=robot.name,
+        joint_names=robot.joint_names,
+        log={k: log_rows[:, i] for i, k in enumerate(names)},
+        **out,
+    )
+
+
+def plant_model(robot, subject: Subject | None = None, scenario=None, seed: int = 0):
+    """The truth model a trial would simulate (robot + subject + payloads, perturbed)."""
+    scen = Scenario.load(scenario)
+    return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(), int(seed))
