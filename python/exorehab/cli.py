@@ -106,6 +106,30 @@ def benchmark(
     console.print(f"machine: {benchmarks.machine()}")
 
 
+@app.command("bench-trial")
+def bench_trial(
+    duration: float = typer.Option(10.0, help="trial length (s)"),
+    repeats: int = typer.Option(3, min=1, help="runs of each trial; the best is reported"),
+) -> None:
+    """One whole CTC trial on ETS-MARSE: compiled exorehab against the same loop in Python + Pinocchio."""
+    from exorehab import sim_benchmark
+
+    res = sim_benchmark.run(duration=duration, repeats=repeats)
+    table = Table(
+        title=f"ETS-MARSE CTC trial, {duration:g} s at 2 kHz ({res['steps']} control steps), best of {repeats}",
+        header_style="bold",
+    )
+    for col in ("trial", "wall clock (ms)", "µs / step", "‖e‖_RMS (rad)"):
+        table.add_column(col, justify="right")
+    for row in sim_benchmark.format_rows(res):
+        table.add_row(*row)
+    console.print(table)
+    console.print(
+        f"speed-up (Python + Pinocchio / exorehab): {res['speedup']:.1f}×; exorehab / floor: {res['floor_ratio']:.2f}"
+    )
+    console.print(f"machine: {res['machine']}")
+
+
 @app.command()
 def info(robot: str = typer.Argument(..., help="built-in robot name or URDF path")) -> None:
     """Print a robot's joints, limits and frames."""

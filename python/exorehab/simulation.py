@@ -65,7 +65,9 @@ def simulate(robot, controller, task, subject: Subject | None = None, scenario=N
         raise ValueError(f"seed: {seed!r} must be an integer ≥ 0")
     scen = Scenario.load(scenario)
     ctl = controller.spec(robot) if hasattr(controller, "spec") and hasattr(controller, "kind") else controller
-    out = _core.simulate(robot, ctl, task.spec(robot), None if subject is None else subject.spec(), scen.spec(), int(seed))
+    out = _core.simulate(
+        robot, ctl, task.spec(robot), None if subject is None else subject.spec(), scen.spec(), int(seed)
+    )
     names = list(out.pop("log_names"))
     log_rows = out.pop("log")
     return Trial(

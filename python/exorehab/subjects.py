@@ -165,7 +165,11 @@ class Subject:
             ],
             "tremor": None
             if self.tremor is None
-            else {"joints": list(self.tremor.joints), "frequency": self.tremor.frequency, "amplitude": self.tremor.amplitude},
+            else {
+                "joints": list(self.tremor.joints),
+                "frequency": self.tremor.frequency,
+                "amplitude": self.tremor.amplitude,
+            },
             "voluntary": None
             if self.voluntary is None
             else {

@@ -111,7 +111,11 @@ class PiecewiseSinusoid(_Task):
                 raise ValueError(f"segments: segment {k} starts at {start} s, not after the previous one")
             last = start
             self.segments.append(
-                {"start": start, "amplitude": per_joint(robot, amp, "amplitude"), "frequency": per_joint(robot, freq, "frequency")}
+                {
+                    "start": start,
+                    "amplitude": per_joint(robot, amp, "amplitude"),
+                    "frequency": per_joint(robot, freq, "frequency"),
+                }
             )
         gaps = [b["start"] - a["start"] for a, b in zip(self.segments, self.segments[1:], strict=False)]
         if blend < 0 or (gaps and blend > min(gaps)):
@@ -145,7 +149,14 @@ class Step(_Task):
         self.duration = _duration(duration)
 
     def spec(self, robot) -> dict:
-        return {"kind": "step", "initial": self.initial, "target": self.target, "time": self.time, "rise": self.rise, "duration": self.duration}
+        return {
+            "kind": "step",
+            "initial": self.initial,
+            "target": self.target,
+            "time": self.time,
+            "rise": self.rise,
+            "duration": self.duration,
+        }
 
 
 class MinJerk(_Task):
@@ -160,7 +171,14 @@ class MinJerk(_Task):
         self.duration = _duration(duration if duration is not None else t0 + move_time + 1.0)
 
     def spec(self, robot) -> dict:
-        return {"kind": "min_jerk", "start": self.start, "goal": self.goal, "t0": self.t0, "move_time": self.move_time, "duration": self.duration}
+        return {
+            "kind": "min_jerk",
+            "start": self.start,
+            "goal": self.goal,
+            "t0": self.t0,
+            "move_time": self.move_time,
+            "duration": self.duration,
+        }
 
 
 class ConstantSpeed(_Task):
@@ -178,7 +196,14 @@ class ConstantSpeed(_Task):
         self.duration = _duration(duration)
 
     def spec(self, robot) -> dict:
-        return {"kind": "constant_speed", "low": self.low, "high": self.high, "speed": self.speed, "accel": self.accel, "duration": self.duration}
+        return {
+            "kind": "constant_speed",
+            "low": self.low,
+            "high": self.high,
+            "speed": self.speed,
+            "accel": self.accel,
+            "duration": self.duration,
+        }
 
 
 class CartesianWaypoints(_Task):
@@ -202,4 +227,11 @@ class CartesianWaypoints(_Task):
         self.speed, self.frame, self.hold = float(speed), frame, float(hold)
 
     def spec(self, robot) -> dict:
-        return {"kind": "cartesian", "q0": self.q0, "waypoints": self.waypoints, "speed": self.speed, "frame": self.frame, "hold": self.hold}
+        return {
+            "kind": "cartesian",
+            "q0": self.q0,
+            "waypoints": self.waypoints,
+            "speed": self.speed,
+            "frame": self.frame,
+            "hold": self.hold,
+        }

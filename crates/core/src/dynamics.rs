@@ -232,3 +232,39 @@ pub fn aba<'d>(
     }
     Ok(&data.qdd)
 }
+
+/// Kinetic energy ½ q̇ᵀ M(q) q̇ (J), from the body twists (armature included).
+pub fn kinetic_energy(model: &Model, data: &mut Data, q: &[f64], qd: &[f64]) -> Result<f64> {
+    check_workspace(model, data)?;
+    check_vector("q", q, model.dof())?;
+    check_vector("qd", qd, model.dof())?;
+    forward_kinematics_unchecked(model, data, q);
+    let mut e = 0.0;
+    for i in 0..model.dof() {
+        let j = &model.joints[i];
+        let vj = axis_motion(&j.axis).scale(qd[i]);
+        let v = match j.parent {
+            Some(p) => data.li_m_i[i].act_inv_motion(&data.v[p]).add(&vj),
+            None => vj,
+        };
+        data.v[i] = v;
+        e += 0.5 * (v.dot(&j.body.mul_motion(&v)) + j.drive.armature * qd[i] * qd[i]);
+    }
+    Ok(e)
+}
+
+/// Gravitational potential energy −Σ m_i g·c_i (J), zero at the base origin.
+pub fn potential_energy(model: &Model, data: &mut Data, q: &[f64]) -> Result<f64> {
+    check_workspace(model, data)?;
+    check_vector("q", q, model.dof())?;
+    forward_kinematics_unchecked(model, data, q);
+    let mut e = 0.0;
+    for i in 0..model.dof() {
+        let b = &model.joints[i].body;
+        let x = &data.o_m_i[i];
+        // World first moment of the body: R h + m p.
+        let h = x.rot * b.h + x.trans * b.mass;
+        e -= model.gravity.dot(&h);
+    }
+    Ok(e)
+}

@@ -41,7 +41,7 @@ pub use actuator::PamMuscle;
 pub use coriolis::coriolis_matrix;
 pub use data::Data;
 pub use dh::{dh_placement, model_from_dh, DhRow};
-pub use dynamics::{aba, crba, gravity, nonlinear_effects, rnea};
+pub use dynamics::{aba, crba, gravity, kinetic_energy, nonlinear_effects, potential_energy, rnea};
 pub use error::{Error, Result};
 pub use kinematics::{
     fk, forward_kinematics, frame_jacobian, frame_jacobian_time_variation, frame_jdot_qdot, frame_placement,

@@ -389,6 +389,11 @@ impl Plant {
                 self.ytmp[i] = self.y[i] + h * dt * self.k[from][i];
             }
             let ts = t0 + h * dt;
+            if self.ytmp.iter().any(|v| !v.is_finite()) {
+                return Err(Error::Numerical(format!(
+                    "the plant state is not finite at t = {ts:.4} s (unstable trial)"
+                )));
+            }
             self.load_disturbances(ts);
             self.derivative(ts, Some(stage + 1), &act0, lag, h * dt)?;
         }

@@ -101,7 +101,8 @@ pub struct RobotDefaults {
 ///   noise and 12-bit quantisation over 300° (ASSUMED) through a 2nd-order
 ///   Butterworth at 30 rad/s (published), velocity by raw differentiation of
 ///   the filtered angle; AC-servo torque lag 5 ms (ASSUMED); Bowden cables
-///   on shoulder and elbow (stiffness 300 N·m/rad, damping 2 N·m·s/rad,
+///   on shoulder and elbow (stiffness 2000 N·m/rad, i.e. a ~13 Hz
+///   transmission mode with the arm, damping 2 N·m·s/rad,
 ///   backlash 0.5°, reflected motor inertia 0.02 kg·m², sheath friction
 ///   0.5 N·m + 0.1 N·m·s/rad, all ASSUMED); gravity springs cancelling 80 %
 ///   of the exoskeleton's own gravity on shoulder abduction and flexion (ASSUMED).
@@ -156,7 +157,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
                 actuator: Actuator::Motor { lag: 0.005 },
                 cable: Some(Cable {
                     joints: cable_joints,
-                    stiffness: 300.0,
+                    stiffness: 2000.0,
                     damping: 2.0,
                     backlash: 0.5f64.to_radians(),
                     motor_inertia: 0.02,

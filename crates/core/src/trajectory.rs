@@ -72,8 +72,8 @@ pub enum Task {
     /// trapezoidal velocity with acceleration `accel` (rad/s²) at the turns;
     /// joints with speed 0 hold `low`. Starts at `low`, moving up.
     ConstantSpeed { low: Vec<f64>, high: Vec<f64>, speed: Vec<f64>, accel: f64, duration: f64 },
-    /// Joint trajectory sampled at `dt` (used for Cartesian tasks after IK);
-    /// linear interpolation of q̈, integrated consistently.
+    /// Joint trajectory sampled at `dt` (used for Cartesian tasks after IK),
+    /// interpolated by quintic Hermite polynomials.
     Sampled { dt: f64, q: Vec<f64>, qd: Vec<f64>, qdd: Vec<f64>, x: Vec<[f64; 9]>, duration: f64 },
 }
 
@@ -151,17 +151,27 @@ impl Task {
                 }
             }
             Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x, .. } => {
+                // Quintic Hermite interpolation of (q, q̇, q̈) between samples:
+                // exact at the samples, and q̇, q̈ are the exact derivatives of q.
                 let n = qs.len() / x.len();
                 let last = x.len() - 1;
-                let k = ((t / dt).floor().max(0.0) as usize).min(last);
-                let tau = (t - k as f64 * dt).clamp(0.0, if k == last { 0.0 } else { *dt });
+                let k = ((t / dt).floor().max(0.0) as usize).min(last.saturating_sub(1));
+                let h = *dt;
+                let tau = ((t - k as f64 * h) / h).clamp(0.0, 1.0);
                 for i in 0..n {
-                    let a0 = qdds[k * n + i];
-                    let a1 = if k < last { qdds[(k + 1) * n + i] } else { a0 };
-                    let jerk = (a1 - a0) / dt;
-                    qdd[i] = a0 + jerk * tau;
-                    qd[i] = qds[k * n + i] + a0 * tau + 0.5 * jerk * tau * tau;
-                    q[i] = qs[k * n + i] + qds[k * n + i] * tau + 0.5 * a0 * tau * tau + jerk * tau * tau * tau / 6.0;
+                    let (p0, v0, a0) = (qs[k * n + i], qds[k * n + i], qdds[k * n + i]);
+                    let k1 = (k + 1).min(last);
+                    let (p1, v1, a1) = (qs[k1 * n + i], qds[k1 * n + i], qdds[k1 * n + i]);
+                    let (dp, hv0, hv1, ha0, ha1) = (p1 - p0, h * v0, h * v1, h * h * a0, h * h * a1);
+                    let c2 = 0.5 * ha0;
+                    let c3 = 10.0 * dp - 6.0 * hv0 - 4.0 * hv1 - 1.5 * ha0 + 0.5 * ha1;
+                    let c4 = -15.0 * dp + 8.0 * hv0 + 7.0 * hv1 + 1.5 * ha0 - ha1;
+                    let c5 = 6.0 * dp - 3.0 * hv0 - 3.0 * hv1 - 0.5 * ha0 + 0.5 * ha1;
+                    let t2 = tau * tau;
+                    let t3 = t2 * tau;
+                    q[i] = p0 + hv0 * tau + c2 * t2 + c3 * t3 + c4 * t3 * tau + c5 * t3 * t2;
+                    qd[i] = (hv0 + 2.0 * c2 * tau + 3.0 * c3 * t2 + 4.0 * c4 * t3 + 5.0 * c5 * t3 * tau) / h;
+                    qdd[i] = (2.0 * c2 + 6.0 * c3 * tau + 12.0 * c4 * t2 + 20.0 * c5 * t3) / (h * h);
                 }
             }
         }
@@ -288,8 +298,9 @@ fn trapezoid_wave(low: f64, high: f64, speed: f64, accel: f64, t: f64) -> (f64, 
 /// points, each a minimum-jerk move lasting length/speed·(15/8) so that the
 /// peak speed along the segment is `speed` (the min-jerk peak is 15/8 of the
 /// mean), converted to a joint reference by damped-least-squares
-/// resolved-rate IK with position feedback and a null-space pull towards the
-/// start posture, sampled at `dt`.
+/// resolved-rate IK with position feedback, a null-space pull towards the
+/// start posture and clamping to the joint range, sampled at `dt`. (The
+/// human-like IK of document 002 replaces this for ETS-MARSE later.)
 pub fn cartesian_waypoints(
     model: &Model,
     frame: FrameId,
@@ -317,8 +328,7 @@ pub fn cartesian_waypoints(
     let duration = *times.last().unwrap_or(&0.0) + hold;
     let steps = (duration / dt).ceil() as usize + 1;
     let mut q = DVector::from_column_slice(q0);
-    let (mut qs, mut qds, mut xs) =
-        (Vec::with_capacity(steps * n), Vec::with_capacity(steps * n), Vec::with_capacity(steps));
+    let (mut qs, mut xs) = (Vec::with_capacity(steps * n), Vec::with_capacity(steps));
     let lambda2 = 1e-4; // DLS damping² (m²): small, only active near singularities
     let k_pos = 50.0; // 1/s, position feedback of the resolved-rate loop
     let k_null = 2.0; // 1/s, pull towards the start posture in the null space
@@ -344,33 +354,29 @@ pub fn cartesian_waypoints(
         let qd =
             &pinv * DVector::from_column_slice(v.as_slice()) + null * (DVector::from_column_slice(q0) - &q) * k_null;
         qs.extend(q.iter());
-        qds.extend(qd.iter());
         xs.push([xd.x, xd.y, xd.z, vd.x, vd.y, vd.z, ad.x, ad.y, ad.z]);
         q += &qd * dt;
+        // Stay inside the joint range; the position feedback absorbs the clamp.
+        for (i, j) in model.joints.iter().enumerate() {
+            q[i] = q[i].clamp(j.limits.lower, j.limits.upper);
+        }
     }
-    // Accelerations by central differences of the velocity samples.
+    // Velocities and accelerations by central differences of the (clamped)
+    // IK positions, so the three agree at the samples.
+    let central = |v: &[f64], k: usize, i: usize| {
+        let (kp, km) = ((k + 1).min(steps - 1), k.saturating_sub(1));
+        (v[kp * n + i] - v[km * n + i]) / ((kp - km).max(1) as f64 * dt)
+    };
+    let mut qds = vec![0.0; qs.len()];
+    for k in 0..steps {
+        for i in 0..n {
+            qds[k * n + i] = central(&qs, k, i);
+        }
+    }
     let mut qdds = vec![0.0; qs.len()];
     for k in 0..steps {
-        let (kp, km) = ((k + 1).min(steps - 1), k.saturating_sub(1));
-        let h = (kp - km).max(1) as f64 * dt;
         for i in 0..n {
-            qdds[k * n + i] = (qds[kp * n + i] - qds[km * n + i]) / h;
-        }
-    }
-    // Re-integrate q and q̇ from q̈ so that the three are exactly consistent
-    // with the interpolation in `Task::sample`.
-    let (mut qi, mut qdi) = (qs[..n].to_vec(), qds[..n].to_vec());
-    for k in 0..steps {
-        for i in 0..n {
-            qs[k * n + i] = qi[i];
-            qds[k * n + i] = qdi[i];
-        }
-        if k + 1 < steps {
-            for i in 0..n {
-                let (a0, a1) = (qdds[k * n + i], qdds[(k + 1) * n + i]);
-                qi[i] += qdi[i] * dt + (a0 / 3.0 + a1 / 6.0) * dt * dt;
-                qdi[i] += 0.5 * (a0 + a1) * dt;
-            }
+            qdds[k * n + i] = central(&qds, k, i);
         }
     }
     Ok(Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x: xs, duration })

@@ -636,6 +636,19 @@ impl PyRobot {
         Ok(Self::vec_out(py, &out))
     }
 
+    /// Kinetic energy ½ q̇ᵀ M q̇ (J).
+    fn kinetic_energy(&mut self, py: Python<'_>, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<f64> {
+        self.read(py, 0, q, "q")?;
+        self.read(py, 1, qd, "qd")?;
+        core::kinetic_energy(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)
+    }
+
+    /// Gravitational potential energy (J), zero at the base origin.
+    fn potential_energy(&mut self, py: Python<'_>, q: &Bound<'_, PyAny>) -> PyResult<f64> {
+        self.read(py, 0, q, "q")?;
+        core::potential_energy(&self.model, &mut self.data, &self.buf[0]).map_err(to_py_err)
+    }
+
     fn __repr__(&self) -> String {
         format!("Robot('{}', dof={}, end_effector='{}')", self.model.name, self.model.dof(), self.end_effector())
     }

@@ -265,13 +265,14 @@ fn rust_controller(
     d: &Bound<'_, PyDict>,
     model: &Model,
     control_rate: f64,
+    filter: Option<f64>,
     q0: &[f64],
 ) -> PyResult<Box<dyn Controller>> {
     let n = model.dof();
     let kind: String = get(d, "controller", "kind")?;
     let kp: Option<Vec<f64>> = opt(d, "controller", "kp")?;
     let kd: Option<Vec<f64>> = opt(d, "controller", "kd")?;
-    let wn = core::control::default_bandwidth(control_rate);
+    let wn = core::control::default_bandwidth(control_rate, filter);
     Ok(match kind.as_str() {
         "ctc" => {
             let def = ComputedTorque::with_bandwidth(n, wn);
@@ -318,7 +319,8 @@ pub(crate) fn simulate<'py>(
         core::scenario::build(&model, subj.as_ref(), &scen, &q0, &qd0, seed).map_err(to_py_err)?;
     let probes = core::sim::Probes { end_effector: model.end_effector, force_sensor: ft };
     let log = if let Ok(d) = controller.downcast::<PyDict>() {
-        let mut c = rust_controller(d, &model, timing.control_rate_hz, &q0)?;
+        let filter = if scen.ideal_sensors { None } else { defaults.sensors.butterworth };
+        let mut c = rust_controller(d, &model, timing.control_rate_hz, filter, &q0)?;
         py.detach(|| core::sim::run(&model, &mut plant, &mut sensors, &task, c.as_mut(), &timing, probes))
             .map_err(to_py_err)?
     } else {

@@ -69,10 +69,13 @@ pub trait Controller: Send {
 }
 
 /// Default gains for a robot: a critically damped second-order error
-/// response of natural frequency ω_n = 2π·min(8 Hz, rate/25) (stable margin
-/// at the control rate), scaled by the nominal M_ii at `q` for PD-type laws.
-pub fn default_bandwidth(control_rate_hz: f64) -> f64 {
-    2.0 * std::f64::consts::PI * (8.0f64).min(control_rate_hz / 25.0)
+/// response of natural frequency ω_n = min(2π·8 Hz, 2π·rate/25, ω_f/3) —
+/// a margin to the control rate and to the position filter's cutoff ω_f
+/// (rad/s) when the sensors have one — scaled by the nominal M_ii at the
+/// start posture for PD-type laws.
+pub fn default_bandwidth(control_rate_hz: f64, filter_cutoff: Option<f64>) -> f64 {
+    let wn = 2.0 * std::f64::consts::PI * (8.0f64).min(control_rate_hz / 25.0);
+    filter_cutoff.map_or(wn, |wf| wn.min(wf / 3.0))
 }
 
 /// Check a gain vector: per-joint length and finite, non-negative values.
