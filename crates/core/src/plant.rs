@@ -282,6 +282,24 @@ impl Plant {
         }
     }
 
+    /// Sum of the disturbance wrenches acting at `frame` at time t, in that
+    /// frame's axes; `rot` is the frame's orientation in the base frame.
+    pub fn wrench_in(&self, frame: FrameId, t: f64, rot: &nalgebra::Matrix3<f64>) -> [f64; 6] {
+        let mut w = [0.0; 6];
+        for d in &self.config.disturbances {
+            if d.frame() == frame {
+                let x = d.at(t);
+                for k in 0..6 {
+                    w[k] += x[k];
+                }
+            }
+        }
+        let rt = rot.transpose();
+        let f = rt * Vector3::new(w[0], w[1], w[2]);
+        let m = rt * Vector3::new(w[3], w[4], w[5]);
+        [f.x, f.y, f.z, m.x, m.y, m.z]
+    }
+
     /// Sum of the disturbance wrenches acting at `frame` at time t, in that frame's axes.
     pub fn wrench_at(&mut self, frame: FrameId, t: f64) -> Result<[f64; 6]> {
         let mut w = [0.0; 6];
@@ -343,8 +361,11 @@ impl Plant {
             let j = &self.model.joints[i];
             if self.config.friction {
                 let f = &j.drive.friction;
-                let stribeck = (f.stribeck_torque - f.coulomb) * (-(qd / f.stribeck_velocity).powi(2)).exp();
-                tau -= (f.coulomb + stribeck) * smooth_sign(qd, self.eps[i]) + f.viscous * qd;
+                let mut level = f.coulomb;
+                if f.stribeck_torque != f.coulomb {
+                    level += (f.stribeck_torque - f.coulomb) * (-(qd / f.stribeck_velocity).powi(2)).exp();
+                }
+                tau -= level * smooth_sign(qd, self.eps[i]) + f.viscous * qd;
             }
             let (k, b) = (self.config.end_stop_stiffness, self.config.end_stop_damping);
             if k > 0.0 {

@@ -108,7 +108,10 @@ impl Sensors {
             return;
         }
         for i in 0..q.len() {
-            let mut x = q[i] + self.cfg.noise * gauss(&mut self.rng);
+            let mut x = q[i];
+            if self.cfg.noise > 0.0 {
+                x += self.cfg.noise * gauss(&mut self.rng);
+            }
             x = quantize(x, self.cfg.quantization.get(i).copied().unwrap_or(0.0));
             if self.cfg.butterworth.is_some() {
                 if !self.started {
@@ -133,7 +136,10 @@ impl Sensors {
         }
         let mut out = *wrench;
         for (k, v) in out.iter_mut().enumerate() {
-            *v += self.ft_bias[k] + self.cfg.ft_noise[k / 3] * gauss(&mut self.rng);
+            *v += self.ft_bias[k];
+            if self.cfg.ft_noise[k / 3] > 0.0 {
+                *v += self.cfg.ft_noise[k / 3] * gauss(&mut self.rng);
+            }
         }
         out
     }
