@@ -71,3 +71,59 @@ fn algorithms_do_not_allocate_after_workspace_creation() {
         assert_eq!(used, 0, "{}: {used} heap allocations in 12 000 algorithm calls", model.name);
     }
 }
+
+/// A trial's per-step loop allocates nothing: a 2 s trial makes exactly as
+/// many allocations as a 1 s one (all of them at set-up).
+#[test]
+fn trial_loop_does_not_allocate_per_step() {
+    use exorehab_core::control::ComputedTorque;
+    use exorehab_core::human::{Sex, Subject, Tremor};
+    use exorehab_core::plant::Disturbance;
+    use exorehab_core::scenario::{build, DisturbanceSpec, Scenario};
+    use exorehab_core::sim::{run, Probes};
+    use exorehab_core::trajectory::Task;
+
+    let count = |duration: f64, model: &Model| -> usize {
+        let n = model.dof();
+        // Mid-range posture, so the small sine stays inside every joint range.
+        let mut offset: Vec<f64> = model.joints.iter().map(|j| 0.5 * (j.limits.lower + j.limits.upper)).collect();
+        offset[3] = 1.2;
+        let task = Task::Sinusoid {
+            amplitude: vec![0.05; n],
+            frequency: vec![0.5; n],
+            phase: vec![0.0; n],
+            offset: offset.clone(),
+            duration,
+        };
+        let mut subject = Subject::new("s", Sex::Female, 1.65, 60.0).unwrap();
+        subject.tremor = Some(Tremor { joints: vec!["elbow_fe".into()], frequency: 6.0, amplitude: 0.2 });
+        let scenario = Scenario {
+            perturbation: 0.1,
+            disturbances: vec![DisturbanceSpec {
+                frame: None,
+                kind: Disturbance::Impulse {
+                    frame: FrameId(0),
+                    time: 0.5,
+                    duration: 0.1,
+                    wrench: [0.0, 0.0, 20.0, 0.0, 0.0, 0.0],
+                },
+            }],
+            ..Scenario::default()
+        };
+        let mut q0 = offset.clone();
+        let mut qd0 = vec![0.0; n];
+        let mut qdd0 = vec![0.0; n];
+        task.sample(0.0, &mut q0, &mut qd0, &mut qdd0);
+        let before = allocations();
+        let (mut plant, mut sensors, timing, ft) = build(model, Some(&subject), &scenario, &q0, &qd0, 1).unwrap();
+        let mut ctl = ComputedTorque::with_bandwidth(n, 30.0);
+        let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
+        let log = run(model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes).unwrap();
+        assert!(log.q.iter().all(|v| v.is_finite()));
+        allocations() - before
+    };
+    for model in [robots::ets_marse(), robots::nuaa7(), robots::pam4()] {
+        let (a, b) = (count(1.0, &model), count(2.0, &model));
+        assert_eq!(a, b, "{}: {} allocations in the second second of a trial", model.name, b as i64 - a as i64);
+    }
+}
