@@ -29,6 +29,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/exorehab benchmark
+	$(BIN)/exorehab bench-trial
 	cargo bench -p exorehab-core --bench dynamics
 
 install: $(STAMP)

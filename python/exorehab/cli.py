@@ -68,6 +68,21 @@ def demo() -> None:
             f"  end effector at {_fmt(pose[:3, 3])} m; q̇ = 0.5 rad/s, q̈ = 1 rad/s² for C·q̇ and τ; "
             f"cond(M) = {np.linalg.cond(m):.1f}"
         )
+    console.rule("[bold]a 10 s trial: ETS-MARSE, CTC, subject 1 of document 002 ch. 5, realistic sensors")
+    import exorehab as ex
+
+    r = robots.ets_marse()
+    task = ex.tasks.Sinusoid(r, amplitude={"shoulder_ie": 0.3, "elbow_fe": 0.4, "forearm_ps": 0.3}, frequency=0.5)
+    for label, ctl in (("CTC", ex.controllers.CTC()), ("PD + gravity", ex.controllers.PDGravity())):
+        start = time.perf_counter()
+        trial = ex.simulate(r, ctl, task, subject=ex.subjects.brahmi2019(5, 1), seed=0)
+        wall = time.perf_counter() - start
+        m = trial.metrics()
+        console.print(
+            f"  {label:13s} MAE (deg) {_fmt(m['mae_deg'], 2)}  ‖e‖_RMS {m['rms_error']:.4f} rad  "
+            f"‖τ‖_RMS {m['rms_torque']:.2f} N·m  ({len(trial.t)} steps at {trial.control_rate_hz:.0f} Hz, "
+            f"plant {trial.plant_rate_hz:.0f} Hz, {wall * 1000:.0f} ms)"
+        )
     console.rule("[bold]benchmark (per call, ETS-MARSE, 7 DOF)")
     r = robots.ets_marse()
     t0 = time.perf_counter()

@@ -46,7 +46,7 @@ FREQUENCY_HZ = 0.5
 CONTROL_RATE_HZ = 2000.0
 SCENARIO = {"plant_rate_hz": CONTROL_RATE_HZ}  # control 2 kHz (robot default), realistic sensors (default)
 OMEGA = 2.0 * math.pi * 8.0  # CTC bandwidth (rad/s), exorehab's default at 2 kHz
-VELOCITY_CUTOFF_HZ = 40.0  # ETS-MARSE velocity low-pass
+VELOCITY_CUTOFF_HZ = 20.0  # ETS-MARSE velocity low-pass (the core default, crates/core/src/scenario.rs)
 TORQUE_LAG_S = 0.5e-3  # ETS-MARSE current-loop lag
 FRICTION_EPS = 1e-3  # rad/s, tanh smoothing of Coulomb friction
 

@@ -93,7 +93,8 @@ pub struct RobotDefaults {
 ///
 /// - ets_marse (002): control 2 kHz (500 µs), plant 10 kHz; Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
-///   states per motor turn), velocity by differentiation + 40 Hz low-pass;
+///   states per motor turn), velocity by differentiation + 20 Hz low-pass (with 40 Hz the
+///   quantisation noise drives PD-type laws at default gains into a limit cycle);
 ///   current-loop lag 0.5 ms (ASSUMED: the 50 µs PI loop's closed-loop time
 ///   constant); ATI Nano17 at the tip (noise 0.01 N / 0.0005 N·m, bias
 ///   0.05 N / 0.002 N·m, ASSUMED from its resolution).
@@ -118,7 +119,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         quantization: vec![0.0; n],
         noise: 0.0,
         butterworth: None,
-        velocity_cutoff_hz: 40.0,
+        velocity_cutoff_hz: 20.0,
         ft_noise: [0.01, 0.0005],
         ft_bias: [0.05, 0.002],
         camera: None,
