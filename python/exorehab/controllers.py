@@ -1,54 +1,77 @@
-"""Controllers. The core controllers run compiled inside the trial loop;
-any object with a ``step(t, q, qd, q_des, qd_des, qdd_des, extras)`` method
-(returning n joint torques) also works, slower, for prototyping — with the
-same semantics: it sees measured q and estimated q̇ only, and ``extras``
-holds ``dt``, ``wrench`` (F/T, or None), ``camera`` and ``x_des``. If it has
-``reset(robot)``, that is called first with the *nominal* robot.
+"""Controllers, by the names used in experiment files.
 
-Gains default to a critically damped error response at
-ω_n = 2π·min(8 Hz, control rate / 25) (scaled by the nominal M_ii at the
-start posture for PD + gravity).
+The core controllers run compiled inside the trial loop; every parameter
+has a default, so each is usable as ``ex.controllers.NABSMC()``. Any object
+with a ``step(t, q, qd, q_des, qd_des, qdd_des, extras)`` method (returning
+n joint torques) also works, slower, for prototyping, with the same
+semantics: it sees measured q and estimated q̇ only; ``extras`` holds ``dt``,
+``wrench`` (F/T, or None), ``camera`` and ``x_des``; ``reset(robot)`` is
+called first with the *nominal* robot if defined.
+
+Per-joint gains accept a scalar, a sequence or a ``{joint: value}`` dict.
+Default gains of CTC / PD + gravity / PID / SMCExp: a critically damped error
+response at ω_n = min(2π·8 Hz, 2π·rate/25, ω_filter/3).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["CTC", "PDGravity", "ZeroTorque"]
+__all__ = ["CTC", "PDGravity", "ZeroTorque", "PID", "SMCExp", "NABSMC", "OBSMC", "by_name"]
 
 
 class _Core:
     kind = ""
+    per_joint: tuple[str, ...] = ()
+    scalars: tuple[str, ...] = ()
 
-    def __init__(self, kp=None, kd=None):
-        self.kp = None if kp is None else np.atleast_1d(np.asarray(kp, dtype=float))
-        self.kd = None if kd is None else np.atleast_1d(np.asarray(kd, dtype=float))
+    def __init__(self, **params):
+        self.params = {k: v for k, v in params.items() if v is not None}
 
     def spec(self, robot) -> dict:
-        def gains(g, name):
-            if g is None:
-                return None
-            g = np.broadcast_to(g, (robot.dof,)) if g.size == 1 else g
-            if g.shape != (robot.dof,) or not np.all(np.isfinite(g)) or np.any(g < 0):
-                raise ValueError(f"{name}: expected a scalar or {robot.dof} finite gains ≥ 0, got {g.tolist()}")
-            return [float(x) for x in g]
+        from exorehab.tasks import per_joint
 
-        return {"kind": self.kind, "kp": gains(self.kp, "kp"), "kd": gains(self.kd, "kd")}
+        out = {"kind": self.kind}
+        for name, value in self.params.items():
+            if name in self.per_joint:
+                g = per_joint(robot, value, name)
+                if any(x < 0 for x in g):
+                    raise ValueError(f"{name}: gains must be ≥ 0, got {g}")
+                out[name] = g
+            elif name in self.scalars:
+                v = value if isinstance(value, bool) else float(value)
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise ValueError(f"{name}: {value} must be finite")
+                out[name] = int(v) if name == "nodes" else v
+            else:
+                raise ValueError(f"{type(self).__name__}: unknown parameter {name!r}")
+        return out
 
     def __repr__(self):
-        return f"{type(self).__name__}(kp={self.kp}, kd={self.kd})"
+        args = ", ".join(
+            f"{k}={np.round(v, 4).tolist() if isinstance(v, (list, np.ndarray)) else v}" for k, v in self.params.items()
+        )
+        return f"{type(self).__name__}({args})"
 
 
 class CTC(_Core):
     """Computed torque on the nominal model: τ = M(q)(q̈_d + K_d ė + K_p e) + C q̇ + G."""
 
-    kind = "ctc"
+    kind, per_joint = "ctc", ("kp", "kd")
+
+    def __init__(self, kp=None, kd=None):
+        super().__init__(kp=kp, kd=kd)
 
 
 class PDGravity(_Core):
     """PD + gravity compensation on the nominal model: τ = K_p e + K_d ė + G(q)."""
 
-    kind = "pd_gravity"
+    kind, per_joint = "pd_gravity", ("kp", "kd")
+
+    def __init__(self, kp=None, kd=None):
+        super().__init__(kp=kp, kd=kd)
 
 
 class ZeroTorque(_Core):
@@ -56,5 +79,97 @@ class ZeroTorque(_Core):
 
     kind = "zero"
 
-    def __init__(self):
-        super().__init__()
+
+class PID(_Core):
+    """PID per joint with a filtered derivative and conditional-integration anti-windup."""
+
+    kind, per_joint, scalars = "pid", ("kp", "ki", "kd"), ("derivative_cutoff_hz",)
+
+    def __init__(self, kp=None, ki=None, kd=None, derivative_cutoff_hz=None):
+        super().__init__(kp=kp, ki=ki, kd=kd, derivative_cutoff_hz=derivative_cutoff_hz)
+
+
+class SMCExp(_Core):
+    """SMC with exponential reaching law (Rahman et al. 2013): s = ė + Λe,
+    τ = M(q̈_d + Λė + Q s + K sat(s/φ)) + C q̇ + G."""
+
+    kind, per_joint, scalars = "smc_exp", ("lambda", "q", "k"), ("phi",)
+
+    def __init__(self, lam=None, q=None, k=None, phi=None, **kw):
+        super().__init__(**{"lambda": kw.pop("lambda", lam), "q": q, "k": k, "phi": phi})
+
+
+class NABSMC(_Core):
+    """Neural adaptive backstepping SMC, document 000 eqs. (3)–(28) (see crates/core/src/control/nabsmc.rs).
+
+    c, lam, k: per-joint gains C, λ, K; phi, rho: boundary layer and dead-zone
+    compensation of sat (eq. 15); eta, f: adaptation rates η, F = f·I (eqs. 26, 27);
+    nodes: RBFN hidden nodes; gravity: add the nominal G (eq. 1 has none: the
+    robot's springs balance it); friction: nominal friction compensation τ_f.
+    """
+
+    kind = "nabsmc"
+    per_joint = ("c", "lambda", "k")
+    scalars = ("phi", "rho", "eta", "f", "nodes", "gravity", "friction")
+
+    def __init__(
+        self,
+        c=None,
+        lam=None,
+        k=None,
+        phi=None,
+        rho=None,
+        eta=None,
+        f=None,
+        nodes=None,
+        gravity=None,
+        friction=None,
+        **kw,
+    ):
+        super().__init__(
+            c=c,
+            k=k,
+            phi=phi,
+            rho=rho,
+            eta=eta,
+            f=f,
+            nodes=nodes,
+            gravity=gravity,
+            friction=friction,
+            **{"lambda": kw.pop("lambda", lam)},
+        )
+        if kw:
+            raise ValueError(f"NABSMC: unknown parameters {sorted(kw)}")
+
+
+class OBSMC(_Core):
+    """Backstepping SMC without the observer (document 000's baseline, errata 000)."""
+
+    kind = "obsmc"
+    per_joint = ("c", "lambda", "k")
+    scalars = ("phi", "rho", "gravity", "friction")
+
+    def __init__(self, c=None, lam=None, k=None, phi=None, rho=None, gravity=None, friction=None, **kw):
+        super().__init__(
+            c=c, k=k, phi=phi, rho=rho, gravity=gravity, friction=friction, **{"lambda": kw.pop("lambda", lam)}
+        )
+        if kw:
+            raise ValueError(f"OBSMC: unknown parameters {sorted(kw)}")
+
+
+_BY_NAME = {
+    "CTC": CTC,
+    "PDGravity": PDGravity,
+    "ZeroTorque": ZeroTorque,
+    "PID": PID,
+    "SMCExp": SMCExp,
+    "NABSMC": NABSMC,
+    "OBSMC": OBSMC,
+}
+
+
+def by_name(name: str, **params):
+    """A controller from its experiment-file name and parameters."""
+    if name not in _BY_NAME:
+        raise ValueError(f"controller: unknown name {name!r}; known: {sorted(_BY_NAME)}")
+    return _BY_NAME[name](**params)

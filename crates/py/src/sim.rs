@@ -2,7 +2,7 @@
 //! validated by `exorehab.simulation`) → core structs → `sim::run` → NumPy.
 
 use exorehab_core as core;
-use exorehab_core::control::{ComputedTorque, ControlInput, Controller, PdGravity, ZeroTorque};
+use exorehab_core::control::{ComputedTorque, ControlInput, Controller, Nabsmc, PdGravity, Pid, SmcExp, ZeroTorque};
 use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::plant::Disturbance;
 use exorehab_core::scenario::{AddedMass, DisturbanceSpec, Scenario};
@@ -283,6 +283,51 @@ fn rust_controller(
             Box::new(PdGravity::new(kp.unwrap_or(def.kp), kd.unwrap_or(def.kd)))
         }
         "zero" => Box::new(ZeroTorque),
+        "pid" => {
+            let pd = PdGravity::with_bandwidth(model, q0, wn).map_err(to_py_err)?;
+            let ki_def: Vec<f64> = pd.kp.iter().map(|k| k * wn / 10.0).collect();
+            let ki: Option<Vec<f64>> = opt(d, "controller", "ki")?;
+            let cutoff: Option<f64> = opt(d, "controller", "derivative_cutoff_hz")?;
+            Box::new(Pid::new(
+                kp.unwrap_or(pd.kp),
+                ki.unwrap_or(ki_def),
+                kd.unwrap_or(pd.kd),
+                cutoff.unwrap_or(control_rate / 10.0),
+            ))
+        }
+        "smc_exp" => {
+            let per = |key: &str, default: f64| -> PyResult<Vec<f64>> {
+                Ok(opt(d, "controller", key)?.unwrap_or(vec![default; n]))
+            };
+            Box::new(SmcExp::new(
+                per("lambda", wn)?,
+                per("q", wn)?,
+                per("k", 0.5 * wn)?,
+                opt(d, "controller", "phi")?.unwrap_or(0.05),
+            ))
+        }
+        "nabsmc" | "obsmc" => {
+            let per = |key: &str, default: f64| -> PyResult<Vec<f64>> {
+                Ok(opt(d, "controller", key)?.unwrap_or(vec![default; n]))
+            };
+            let sc = |key: &str, default: f64| -> PyResult<f64> { Ok(opt(d, "controller", key)?.unwrap_or(default)) };
+            let mut c = Nabsmc::new(
+                per("c", 5.0)?,
+                per("lambda", 5.0)?,
+                per("k", 2.0)?,
+                sc("phi", 0.05)?,
+                sc("rho", 0.2)?,
+                sc("eta", 5.0)?,
+                sc("f", 10.0)?,
+                opt::<usize>(d, "controller", "nodes")?.unwrap_or(9),
+            );
+            if kind == "obsmc" {
+                c = c.without_observer();
+            }
+            c.gravity = opt(d, "controller", "gravity")?.unwrap_or(false);
+            c.friction = opt(d, "controller", "friction")?.unwrap_or(true);
+            Box::new(c)
+        }
         other => return Err(PyValueError::new_err(format!("controller: unknown kind '{other}'"))),
     })
 }

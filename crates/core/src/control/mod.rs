@@ -6,11 +6,19 @@
 //! published through `log_names` / `log` so a trial can record them.
 
 pub mod ctc;
+pub mod nabsmc;
+pub mod obsmc;
 pub mod pd_gravity;
+pub mod pid;
+pub mod smc_exp;
 pub mod zero;
 
 pub use ctc::ComputedTorque;
+pub use nabsmc::Nabsmc;
+pub use obsmc::obsmc;
 pub use pd_gravity::PdGravity;
+pub use pid::Pid;
+pub use smc_exp::SmcExp;
 pub use zero::ZeroTorque;
 
 use crate::data::Data;

@@ -1,0 +1,365 @@
+//! Neural adaptive backstepping sliding-mode control (NABSMC), document 000
+//! (Wu, Chen, Wu 2019), eqs. (3)–(28), in that paper's error convention
+//! e1 = θ_d − θ (errata 000):
+//!
+//! - (3)–(6): e1 = θ_d − θ, ė1 = θ̇_d − θ̇, α1 = C e1, e2 = ė1 + α1;
+//! - (10): s = λ e1 + e2 = (λ + C) e1 + ė1;
+//! - (13): U_eq = M[(λ + C)ė1 + θ̈_d] + V θ̇ + τ_f − J2ᵀΓ2 (F/T at the end
+//!   effector when fitted; the paper's upper-arm sensor Γ1 is not simulated);
+//! - (14), (15): U_hit = M[e1 + K sat(s)], sat with dead-zone compensation in
+//!   the odd form of errata 000: sign(s) outside |s| ≤ φ, ((1 − ρ)s + ρφ·sign(s))/φ inside;
+//! - (19), (20), (22): U_dis = M[ε̂ + β̂], β̂_i = Σ_j W_ij φ_j(ξ), Gaussian φ_j on
+//!   ξ = [θ, θ̇, e1, ė1];
+//! - (26), (27): adaptation ε̂̇ = η s, Ẇ = s φ(ξ)ᵀ Fᵀ (F = f·I), integrated by
+//!   explicit Euler at the control period after the command is computed.
+//!
+//! Eq. (1) has no gravity term: the exoskeleton has passive spring gravity
+//! balance and the residue is part of the lumped uncertainty D_u that the
+//! observer estimates. `gravity = true` adds the nominal G(θ) to U_eq (for
+//! robots without springs and for the exact-model checks).
+//!
+//! RBFN details the paper does not give (errata 000): M nodes (default 9),
+//! inputs normalised by `xi_scale` = (θ: π/2, θ̇: 2 rad/s, e1: 0.2 rad,
+//! ė1: 1 rad/s) so every component is O(1), centres m_j = c_j·(1,…,1) with
+//! c_j evenly spaced in [−1, 1], common width b = ½√(4n) (so φ_j(0) =
+//! exp(−2c_j²) ∈ [0.14, 1]), W(0) = 0, ε̂(0) = 0.
+//!
+//! OBSMC (the paper's baseline, ref. [36]) is this law without the observer
+//! (U = U_eq + U_hit, errata 000), see `obsmc.rs`.
+
+use super::{check_gains, ControlInput, Controller};
+use crate::data::Data;
+use crate::dynamics::{gravity, rnea};
+use crate::error::{Error, Result};
+use crate::filters::smooth_sign;
+use crate::kinematics::{forward_kinematics, frame_jacobian, frame_placement};
+use crate::model::Model;
+
+/// sat(s) with dead-zone compensation (eq. 15, odd form of errata 000).
+#[inline]
+pub fn sat_dead_zone(s: f64, phi: f64, rho: f64) -> f64 {
+    if s.abs() > phi {
+        s.signum()
+    } else if s == 0.0 {
+        0.0
+    } else {
+        ((1.0 - rho) * s + rho * phi * s.signum()) / phi
+    }
+}
+
+/// A Gaussian radial-basis-function layer (eqs. 19–20) with normalised inputs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rbfn {
+    pub centres: Vec<f64>,
+    pub width: f64,
+    pub scale: Vec<f64>,
+}
+
+impl Rbfn {
+    /// `nodes` centres on the diagonal of the normalised input space of dimension `dim`.
+    pub fn diagonal(nodes: usize, scale: Vec<f64>) -> Rbfn {
+        let centres =
+            (0..nodes).map(|j| if nodes == 1 { 0.0 } else { -1.0 + 2.0 * j as f64 / (nodes - 1) as f64 }).collect();
+        let width = 0.5 * (scale.len() as f64).sqrt();
+        Rbfn { centres, width, scale }
+    }
+
+    /// φ_j(ξ) for every node into `out`.
+    pub fn eval(&self, xi: &[f64], out: &mut [f64]) {
+        for (j, c) in self.centres.iter().enumerate() {
+            let d2: f64 = xi.iter().zip(&self.scale).map(|(x, s)| (x / s - c).powi(2)).sum();
+            out[j] = (-d2 / (2.0 * self.width * self.width)).exp();
+        }
+    }
+
+    /// ∂φ_j/∂ξ into `out` (length of ξ).
+    pub fn gradient(&self, xi: &[f64], j: usize, out: &mut [f64]) {
+        let mut phi = vec![0.0; self.centres.len()];
+        self.eval(xi, &mut phi);
+        let c = self.centres[j];
+        for (k, (x, s)) in xi.iter().zip(&self.scale).enumerate() {
+            out[k] = -phi[j] * (x / s - c) / (self.width * self.width * s);
+        }
+    }
+}
+
+/// The backstepping sliding-mode law, with (NABSMC) or without (OBSMC) the RBFN observer.
+pub struct Nabsmc {
+    pub c: Vec<f64>,
+    pub lambda: Vec<f64>,
+    pub k: Vec<f64>,
+    pub phi: f64,
+    pub rho: f64,
+    pub eta: f64,
+    pub f: f64,
+    pub nodes: usize,
+    pub observer: bool,
+    pub gravity: bool,
+    pub friction: bool,
+    name: &'static str,
+    rbfn: Rbfn,
+    w: Vec<f64>,
+    eps: Vec<f64>,
+    basis: Vec<f64>,
+    xi: Vec<f64>,
+    s: Vec<f64>,
+    e1: Vec<f64>,
+    a: Vec<f64>,
+}
+
+impl Nabsmc {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        c: Vec<f64>,
+        lambda: Vec<f64>,
+        k: Vec<f64>,
+        phi: f64,
+        rho: f64,
+        eta: f64,
+        f: f64,
+        nodes: usize,
+    ) -> Nabsmc {
+        Nabsmc {
+            c,
+            lambda,
+            k,
+            phi,
+            rho,
+            eta,
+            f,
+            nodes,
+            observer: true,
+            gravity: false,
+            friction: true,
+            name: "NABSMC",
+            rbfn: Rbfn::diagonal(1, vec![1.0]),
+            w: Vec::new(),
+            eps: Vec::new(),
+            basis: Vec::new(),
+            xi: Vec::new(),
+            s: Vec::new(),
+            e1: Vec::new(),
+            a: Vec::new(),
+        }
+    }
+
+    /// The same law without the neural observer: OBSMC.
+    pub fn without_observer(mut self) -> Nabsmc {
+        self.observer = false;
+        self.name = "OBSMC";
+        self
+    }
+
+    /// V3 of eq. (24) when the model is exact and undisturbed (β = 0, so
+    /// W* = 0 and ε_m = 0): ½|e1|² + ½|s|² + |ε̂|²/(2η) + tr(W Wᵀ)/(2f).
+    pub fn lyapunov_exact(&self) -> f64 {
+        let sq = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
+        let mut v = 0.5 * sq(&self.e1) + 0.5 * sq(&self.s);
+        if self.observer {
+            v += sq(&self.eps) / (2.0 * self.eta) + sq(&self.w) / (2.0 * self.f);
+        }
+        v
+    }
+
+    pub fn weights(&self) -> &[f64] {
+        &self.w
+    }
+}
+
+impl Controller for Nabsmc {
+    fn name(&self) -> &str {
+        self.name
+    }
+
+    fn reset(&mut self, model: &Model) -> Result<()> {
+        let n = model.dof();
+        check_gains("C", &self.c, n)?;
+        check_gains("lambda", &self.lambda, n)?;
+        check_gains("K", &self.k, n)?;
+        for (name, v) in [("phi", self.phi), ("eta", self.eta), ("F", self.f)] {
+            if v.is_nan() || v <= 0.0 || v.is_infinite() {
+                return Err(Error::argument(name, format!("{v} must be finite and > 0")));
+            }
+        }
+        if !(0.0..1.0).contains(&self.rho) {
+            return Err(Error::argument("rho", format!("dead-zone compensation {} must be in [0, 1)", self.rho)));
+        }
+        if self.nodes == 0 || self.nodes > 1000 {
+            return Err(Error::argument("nodes", format!("{} must be in 1..=1000", self.nodes)));
+        }
+        let mut scale = Vec::with_capacity(4 * n);
+        for s in [std::f64::consts::FRAC_PI_2, 2.0, 0.2, 1.0] {
+            scale.extend(std::iter::repeat_n(s, n));
+        }
+        self.rbfn = Rbfn::diagonal(self.nodes, scale);
+        self.w = vec![0.0; n * self.nodes];
+        self.eps = vec![0.0; n];
+        self.basis = vec![0.0; self.nodes];
+        self.xi = vec![0.0; 4 * n];
+        self.s = vec![0.0; n];
+        self.e1 = vec![0.0; n];
+        self.a = vec![0.0; n];
+        Ok(())
+    }
+
+    fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
+        let n = model.dof();
+        let m = self.nodes;
+        for i in 0..n {
+            let e1 = x.q_des[i] - x.q[i];
+            let de1 = x.qd_des[i] - x.qd[i];
+            let lc = self.lambda[i] + self.c[i];
+            let s = lc * e1 + de1;
+            self.e1[i] = e1;
+            self.s[i] = s;
+            self.xi[i] = x.q[i];
+            self.xi[n + i] = x.qd[i];
+            self.xi[2 * n + i] = e1;
+            self.xi[3 * n + i] = de1;
+            // (13)+(14): acceleration part of U_eq + U_hit.
+            self.a[i] = lc * de1 + x.qdd_des[i] + e1 + self.k[i] * sat_dead_zone(s, self.phi, self.rho);
+        }
+        if self.observer {
+            self.rbfn.eval(&self.xi, &mut self.basis);
+            for i in 0..n {
+                let beta: f64 = (0..m).map(|j| self.w[i * m + j] * self.basis[j]).sum();
+                self.a[i] += self.eps[i] + beta; // (22)
+            }
+        }
+        let tau = rnea(model, data, x.q, x.qd, &self.a, &[])?;
+        out.copy_from_slice(tau.as_slice());
+        if !self.gravity {
+            let g = gravity(model, data, x.q)?;
+            for i in 0..n {
+                out[i] -= g[i];
+            }
+        }
+        if self.friction {
+            for (i, j) in model.joints.iter().enumerate() {
+                let f = &j.drive.friction;
+                out[i] += f.coulomb * smooth_sign(x.qd[i], 1e-2) + f.viscous * x.qd[i];
+            }
+        }
+        if let Some(w) = x.wrench {
+            // −J2ᵀΓ2 with Γ2 the handle wrench in base axes.
+            forward_kinematics(model, data, x.q)?;
+            let r = frame_placement(model, data, model.end_effector)?.rot;
+            let f = r * nalgebra::Vector3::new(w[0], w[1], w[2]);
+            let t = r * nalgebra::Vector3::new(w[3], w[4], w[5]);
+            let j = frame_jacobian(model, data, x.q, model.end_effector)?;
+            for i in 0..n {
+                let col = j.column(i);
+                out[i] -= col[0] * f.x + col[1] * f.y + col[2] * f.z + col[3] * t.x + col[4] * t.y + col[5] * t.z;
+            }
+        }
+        if self.observer {
+            // (26), (27) by explicit Euler.
+            for i in 0..n {
+                self.eps[i] += self.eta * self.s[i] * x.dt;
+                for j in 0..m {
+                    self.w[i * m + j] += x.dt * self.f * self.s[i] * self.basis[j];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn log_names(&self) -> Vec<String> {
+        let n = self.s.len();
+        let mut v = vec!["W_norm".to_string(), "eps_hat_norm".to_string(), "V3_exact".to_string()];
+        v.extend((0..n).map(|i| format!("s_{i}")));
+        v.extend((0..n).map(|i| format!("eps_hat_{i}")));
+        v
+    }
+
+    fn log(&self, out: &mut [f64]) {
+        let n = self.s.len();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        out[0] = norm(&self.w);
+        out[1] = norm(&self.eps);
+        out[2] = self.lyapunov_exact();
+        out[3..3 + n].copy_from_slice(&self.s);
+        out[3 + n..3 + 2 * n].copy_from_slice(&self.eps);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sat_is_odd_bounded_and_continuous_at_the_boundary_layer() {
+        let (phi, rho) = (0.1, 0.3);
+        for k in 0..=400 {
+            let s = -0.2 + k as f64 * 0.001;
+            let v = sat_dead_zone(s, phi, rho);
+            assert!((v + sat_dead_zone(-s, phi, rho)).abs() < 1e-15, "odd at {s}");
+            assert!(v.abs() <= 1.0 + 1e-15);
+        }
+        for edge in [phi, -phi] {
+            let (a, b) = (sat_dead_zone(edge * (1.0 - 1e-12), phi, rho), sat_dead_zone(edge * (1.0 + 1e-12), phi, rho));
+            assert!((a - b).abs() < 1e-9, "continuous at {edge}");
+        }
+        // The dead-zone compensation: ±ρ just off zero.
+        assert!((sat_dead_zone(1e-12, phi, rho) - rho).abs() < 1e-9);
+        assert_eq!(sat_dead_zone(0.0, phi, rho), 0.0);
+    }
+
+    #[test]
+    fn rbfn_output_and_gradient_match_a_direct_evaluation() {
+        let rbf = Rbfn::diagonal(5, vec![2.0, 0.5, 1.0]);
+        let xi = [0.3, -0.1, 0.7];
+        let mut phi = [0.0; 5];
+        rbf.eval(&xi, &mut phi);
+        for (j, c) in [-1.0f64, -0.5, 0.0, 0.5, 1.0].iter().enumerate() {
+            let d2 = (0.3 / 2.0 - c).powi(2) + (-0.1 / 0.5 - c).powi(2) + (0.7 - c).powi(2);
+            let b = 0.5 * 3f64.sqrt();
+            assert!((phi[j] - (-d2 / (2.0 * b * b)).exp()).abs() < 1e-15);
+            let mut g = [0.0; 3];
+            rbf.gradient(&xi, j, &mut g);
+            for k in 0..3 {
+                let h = 1e-6;
+                let (mut xp, mut xm) = (xi, xi);
+                xp[k] += h;
+                xm[k] -= h;
+                let (mut pp, mut pm) = ([0.0; 5], [0.0; 5]);
+                rbf.eval(&xp, &mut pp);
+                rbf.eval(&xm, &mut pm);
+                assert!((g[k] - (pp[j] - pm[j]) / (2.0 * h)).abs() < 1e-8);
+            }
+        }
+    }
+
+    #[test]
+    fn adaptation_laws_take_the_hand_computed_step() {
+        let model = crate::robots::pam4();
+        let mut d = Data::new(&model);
+        let mut c = Nabsmc::new(vec![2.0; 4], vec![3.0; 4], vec![1.0; 4], 0.1, 0.2, 4.0, 10.0, 3);
+        c.reset(&model).unwrap();
+        let q = [0.2, 0.3, 0.1, 0.5];
+        let q_des = [0.25, 0.3, 0.1, 0.5];
+        let zero = [0.0; 4];
+        let x = ControlInput {
+            t: 0.0,
+            dt: 0.01,
+            q: &q,
+            qd: &zero,
+            q_des: &q_des,
+            qd_des: &zero,
+            qdd_des: &zero,
+            wrench: None,
+            camera: None,
+            x_des: None,
+        };
+        let mut out = [0.0; 4];
+        c.step(&x, &model, &mut d, &mut out).unwrap();
+        // s_0 = (λ + C)e1 = 5 · 0.05 = 0.25; ε̂ += η s dt; W_0j += dt f s φ_j.
+        assert!((c.eps[0] - 4.0 * 0.25 * 0.01).abs() < 1e-15);
+        assert_eq!(c.eps[1], 0.0);
+        let mut phi = [0.0; 3];
+        c.rbfn.eval(&c.xi, &mut phi);
+        for j in 0..3 {
+            assert!((c.w[j] - 0.01 * 10.0 * 0.25 * phi[j]).abs() < 1e-15);
+        }
+    }
+}
