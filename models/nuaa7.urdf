@@ -14,7 +14,7 @@ transmission belong to the simulated plant, not to this rigid-body model.
     <child link="shoulder_ie_link"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 0.0 1.0"/>
-    <limit lower="-1.0471975511965976" upper="1.5707963267948966" effort="30.0" velocity="3.0"/>
+    <limit lower="-1.3089969389957472" upper="1.5707963267948966" effort="30.0" velocity="3.0"/>
     <dynamics friction="1.0" damping="0.3"/>
   </joint>
   <link name="shoulder_ie_link">
@@ -44,7 +44,7 @@ transmission belong to the simulated plant, not to this rigid-body model.
     <child link="shoulder_fe_link"/>
     <origin xyz="0.0 0.0 0.0" rpy="0.0 0.0 0.0"/>
     <axis xyz="0.0 -1.0 0.0"/>
-    <limit lower="-0.5235987755982988" upper="2.6179938779914944" effort="30.0" velocity="3.0"/>
+    <limit lower="-0.7853981633974483" upper="2.9670597283903604" effort="30.0" velocity="3.0"/>
     <dynamics friction="1.0" damping="0.3"/>
   </joint>
   <link name="shoulder_fe_link">

@@ -163,6 +163,51 @@ def info(robot: str = typer.Argument(..., help="built-in robot name or URDF path
     console.print("  frames: " + ", ".join(r.frame_names))
 
 
+@app.command()
+def run(
+    experiment: str = typer.Argument(..., help="experiment file (TOML), e.g. experiments/wu2019_table1.toml"),
+    out: str = typer.Option("out", "--out", help="output directory"),
+    quick: bool = typer.Option(False, help="one subject, 2 s per trial (smoke run)"),
+) -> None:
+    """Run an experiment file: metrics.csv, report.md and figures in OUT."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from exorehab import experiments
+
+    exp = experiments.load(experiment)
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeRemainingColumn(),
+        console=console,
+    ) as bar:
+        job = bar.add_task(exp.name, total=None)
+
+        def progress(done, total, label):
+            bar.update(job, completed=done, total=total, description=f"{exp.name}: {label}")
+
+        result = experiments.run(exp, out, quick=quick, progress=progress)
+    for c in result["claims"]:
+        mark = "[green]holds[/green]" if c["total"] and c["held"] == c["total"] else "[red]does not hold[/red]"
+        console.print(f"{c['better']} better than {c['worse']}: {mark} ({c['held']}/{c['total']} cells)")
+    console.print(f"wrote {result['out']}/metrics.csv, report.md and figures")
+
+
+@app.command("tune-obsmc")
+def tune_obsmc(
+    experiment: str = typer.Argument(..., help="experiment file whose first task is used"),
+    trials: int = typer.Option(60, min=1),
+    seed: int = typer.Option(0, min=0),
+) -> None:
+    """Optimise OBSMC's gains offline on the nominal model (document 000's "optimal" baseline)."""
+    from exorehab import experiments, tuning
+
+    exp = experiments.load(experiment)
+    best = tuning.optimise_obsmc(exp, trials=trials, seed=seed)
+    console.print(best)
+
+
 def main() -> None:
     app()
 

@@ -104,13 +104,15 @@ class NABSMC(_Core):
 
     c, lam, k: per-joint gains C, λ, K; phi, rho: boundary layer and dead-zone
     compensation of sat (eq. 15); eta, f: adaptation rates η, F = f·I (eqs. 26, 27);
-    nodes: RBFN hidden nodes; gravity: add the nominal G (eq. 1 has none: the
-    robot's springs balance it); friction: nominal friction compensation τ_f.
+    nodes: RBFN hidden nodes; per_joint_basis: one RBF layer per joint on its own
+    [θ_i, θ̇_i, e1_i, ė1_i] (default) or one shared layer on the whole ξ (eqs. 19–20 as
+    printed); gravity: add the nominal G (eq. 1 has none: the robot's springs
+    balance it); friction: nominal friction compensation τ_f.
     """
 
     kind = "nabsmc"
     per_joint = ("c", "lambda", "k")
-    scalars = ("phi", "rho", "eta", "f", "nodes", "gravity", "friction")
+    scalars = ("phi", "rho", "eta", "f", "nodes", "gravity", "friction", "per_joint_basis")
 
     def __init__(
         self,
@@ -124,6 +126,7 @@ class NABSMC(_Core):
         nodes=None,
         gravity=None,
         friction=None,
+        per_joint_basis=None,
         **kw,
     ):
         super().__init__(
@@ -136,6 +139,7 @@ class NABSMC(_Core):
             nodes=nodes,
             gravity=gravity,
             friction=friction,
+            per_joint_basis=per_joint_basis,
             **{"lambda": kw.pop("lambda", lam)},
         )
         if kw:

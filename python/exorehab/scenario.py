@@ -81,6 +81,7 @@ class Scenario(_Strict):
     force_sensor: bool | None = None
     camera: bool = False
     position_noise_rad: float | None = Field(default=None, ge=0, le=0.1)
+    locked_joints: list[str] = []
     disturbances: list[Annotated[Impulse | ConstantWrench | SineWrench, Field(discriminator="kind")]] = []
 
     @field_validator("disturbances", mode="before")

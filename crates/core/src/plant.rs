@@ -111,7 +111,18 @@ pub struct PlantConfig {
     pub cable: Option<Cable>,
     pub actuator: Actuator,
     pub disturbances: Vec<Disturbance>,
+    /// Joints whose drives run in position mode (document 000: "the other
+    /// joints ... set to run in position control mode"): (joint, held angle).
+    /// Their torque is the drive's stiff PD, `LOCK_STIFFNESS (q_hold − q) −
+    /// LOCK_DAMPING q̇`, within the effort limit; the controller's command for
+    /// them is ignored.
+    pub locked: Vec<(usize, f64)>,
 }
+
+/// Position-mode drive gains of locked joints (ASSUMED: stiff against the
+/// links' inertia and friction, overdamped, RK4-stable at the plant step).
+pub const LOCK_STIFFNESS: f64 = 500.0;
+pub const LOCK_DAMPING: f64 = 5.0;
 
 /// The plant's state and workspace.
 pub struct Plant {
@@ -268,6 +279,10 @@ impl Plant {
     pub fn applied_torque(&self, out: &mut [f64]) {
         for i in 0..self.n {
             out[i] = self.actuator_torque(i, self.act[i], self.y[i]);
+            if let Some(&(_, hold)) = self.config.locked.iter().find(|(k, _)| *k == i) {
+                let lim = self.model.joints[i].limits.effort;
+                out[i] = sat(LOCK_STIFFNESS * (hold - self.y[i]) - LOCK_DAMPING * self.y[self.n + i], -lim, lim);
+            }
         }
     }
 
@@ -359,6 +374,9 @@ impl Plant {
                 tau = tau_c;
             }
             let j = &self.model.joints[i];
+            if let Some(&(_, hold)) = self.config.locked.iter().find(|(k, _)| *k == i) {
+                tau = sat(LOCK_STIFFNESS * (hold - q) - LOCK_DAMPING * qd, -j.limits.effort, j.limits.effort);
+            }
             if self.config.friction {
                 let f = &j.drive.friction;
                 let mut level = f.coulomb;

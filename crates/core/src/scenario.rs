@@ -45,6 +45,8 @@ pub struct Scenario {
     pub camera: bool,
     pub position_noise: Option<f64>,
     pub disturbances: Vec<DisturbanceSpec>,
+    /// Joints held by their drives in position mode at the start posture.
+    pub locked_joints: Vec<String>,
 }
 
 impl Default for Scenario {
@@ -66,6 +68,7 @@ impl Default for Scenario {
             camera: false,
             position_noise: None,
             disturbances: Vec::new(),
+            locked_joints: Vec::new(),
         }
     }
 }
@@ -278,6 +281,13 @@ pub fn build(
     }
     let springs = if scenario.gravity_springs.unwrap_or(true) { d.gravity_springs.clone() } else { Vec::new() };
     let cable = if scenario.cable.unwrap_or(true) { d.cable.clone() } else { None };
+    let mut locked = Vec::new();
+    for name in &scenario.locked_joints {
+        let j = nominal.joints.iter().position(|j| &j.name == name).ok_or_else(|| {
+            Error::argument("locked_joints", format!("'{name}' is not a joint of robot '{}'", nominal.name))
+        })?;
+        locked.push((j, q0[j]));
+    }
     let config = PlantConfig {
         friction: scenario.friction,
         end_stop_stiffness: if scenario.end_stops { 2000.0 } else { 0.0 },
@@ -286,6 +296,7 @@ pub fn build(
         cable,
         actuator,
         disturbances,
+        locked,
     };
     let human = match subject {
         Some(s) => {

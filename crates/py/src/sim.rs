@@ -151,6 +151,7 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
         force_sensor: opt(d, w, "force_sensor")?,
         camera: get(d, w, "camera")?,
         position_noise: opt(d, w, "position_noise_rad")?,
+        locked_joints: get(d, w, "locked_joints")?,
         ..Scenario::default()
     };
     for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {
@@ -326,6 +327,7 @@ fn rust_controller(
             }
             c.gravity = opt(d, "controller", "gravity")?.unwrap_or(false);
             c.friction = opt(d, "controller", "friction")?.unwrap_or(true);
+            c.per_joint_basis = opt(d, "controller", "per_joint_basis")?.unwrap_or(true);
             Box::new(c)
         }
         other => return Err(PyValueError::new_err(format!("controller: unknown kind '{other}'"))),

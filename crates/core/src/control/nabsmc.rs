@@ -19,10 +19,15 @@
 //! robots without springs and for the exact-model checks).
 //!
 //! RBFN details the paper does not give (errata 000): M nodes (default 9),
-//! inputs normalised by `xi_scale` = (θ: π/2, θ̇: 2 rad/s, e1: 0.2 rad,
-//! ė1: 1 rad/s) so every component is O(1), centres m_j = c_j·(1,…,1) with
-//! c_j evenly spaced in [−1, 1], common width b = ½√(4n) (so φ_j(0) =
-//! exp(−2c_j²) ∈ [0.14, 1]), W(0) = 0, ε̂(0) = 0.
+//! inputs normalised by (θ: π/2, θ̇: 2 rad/s, e1: 0.2 rad, ė1: 1 rad/s) so
+//! every component is O(1), centres m_j = c_j·(1,…,1) with c_j evenly
+//! spaced in [−1, 1], common width b = ½√(dim ξ) (so φ_j(0) = exp(−2c_j²) ∈
+//! [0.14, 1]), W(0) = 0, ε̂(0) = 0. Two readings of eq. (19)–(20) are
+//! implemented: `per_joint_basis = false` feeds the whole ξ ∈ R^{4n} to one
+//! shared layer (the equations as printed); `true` (default) gives output i
+//! its own layer on ξ_i = [θ_i, θ̇_i, e1_i, ė1_i] — the usual decentralised
+//! form; with the shared layer, the shoulder rotation's estimate follows the
+//! flexion joint's state and its tracking degrades (docs/experiments.md).
 //!
 //! OBSMC (the paper's baseline, ref. [36]) is this law without the observer
 //! (U = U_eq + U_hit, errata 000), see `obsmc.rs`.
@@ -96,6 +101,7 @@ pub struct Nabsmc {
     pub observer: bool,
     pub gravity: bool,
     pub friction: bool,
+    pub per_joint_basis: bool,
     name: &'static str,
     rbfn: Rbfn,
     w: Vec<f64>,
@@ -131,6 +137,7 @@ impl Nabsmc {
             observer: true,
             gravity: false,
             friction: true,
+            per_joint_basis: true,
             name: "NABSMC",
             rbfn: Rbfn::diagonal(1, vec![1.0]),
             w: Vec::new(),
@@ -164,6 +171,16 @@ impl Nabsmc {
     pub fn weights(&self) -> &[f64] {
         &self.w
     }
+
+    /// Basis values feeding output i.
+    fn basis_of(&self, i: usize) -> &[f64] {
+        let m = self.nodes;
+        if self.per_joint_basis {
+            &self.basis[i * m..(i + 1) * m]
+        } else {
+            &self.basis[..m]
+        }
+    }
 }
 
 impl Controller for Nabsmc {
@@ -187,14 +204,16 @@ impl Controller for Nabsmc {
         if self.nodes == 0 || self.nodes > 1000 {
             return Err(Error::argument("nodes", format!("{} must be in 1..=1000", self.nodes)));
         }
-        let mut scale = Vec::with_capacity(4 * n);
-        for s in [std::f64::consts::FRAC_PI_2, 2.0, 0.2, 1.0] {
-            scale.extend(std::iter::repeat_n(s, n));
-        }
+        let scales = [std::f64::consts::FRAC_PI_2, 2.0, 0.2, 1.0];
+        let scale: Vec<f64> = if self.per_joint_basis {
+            scales.to_vec()
+        } else {
+            scales.iter().flat_map(|s| std::iter::repeat_n(*s, n)).collect()
+        };
         self.rbfn = Rbfn::diagonal(self.nodes, scale);
         self.w = vec![0.0; n * self.nodes];
         self.eps = vec![0.0; n];
-        self.basis = vec![0.0; self.nodes];
+        self.basis = vec![0.0; if self.per_joint_basis { n * self.nodes } else { self.nodes }];
         self.xi = vec![0.0; 4 * n];
         self.s = vec![0.0; n];
         self.e1 = vec![0.0; n];
@@ -220,9 +239,17 @@ impl Controller for Nabsmc {
             self.a[i] = lc * de1 + x.qdd_des[i] + e1 + self.k[i] * sat_dead_zone(s, self.phi, self.rho);
         }
         if self.observer {
-            self.rbfn.eval(&self.xi, &mut self.basis);
+            if self.per_joint_basis {
+                for i in 0..n {
+                    let xi_i = [self.xi[i], self.xi[n + i], self.xi[2 * n + i], self.xi[3 * n + i]];
+                    self.rbfn.eval(&xi_i, &mut self.basis[i * m..(i + 1) * m]);
+                }
+            } else {
+                self.rbfn.eval(&self.xi, &mut self.basis);
+            }
             for i in 0..n {
-                let beta: f64 = (0..m).map(|j| self.w[i * m + j] * self.basis[j]).sum();
+                let phi = self.basis_of(i);
+                let beta: f64 = (0..m).map(|j| self.w[i * m + j] * phi[j]).sum();
                 self.a[i] += self.eps[i] + beta; // (22)
             }
         }
@@ -256,8 +283,9 @@ impl Controller for Nabsmc {
             // (26), (27) by explicit Euler.
             for i in 0..n {
                 self.eps[i] += self.eta * self.s[i] * x.dt;
+                let start = if self.per_joint_basis { i * m } else { 0 };
                 for j in 0..m {
-                    self.w[i * m + j] += x.dt * self.f * self.s[i] * self.basis[j];
+                    self.w[i * m + j] += x.dt * self.f * self.s[i] * self.basis[start + j];
                 }
             }
         }
@@ -357,7 +385,7 @@ mod tests {
         assert!((c.eps[0] - 4.0 * 0.25 * 0.01).abs() < 1e-15);
         assert_eq!(c.eps[1], 0.0);
         let mut phi = [0.0; 3];
-        c.rbfn.eval(&c.xi, &mut phi);
+        c.rbfn.eval(&[c.xi[0], c.xi[4], c.xi[8], c.xi[12]], &mut phi);
         for j in 0..3 {
             assert!((c.w[j] - 0.01 * 10.0 * 0.25 * phi[j]).abs() < 1e-15);
         }

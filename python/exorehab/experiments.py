@@ -1,0 +1,354 @@
+"""Experiment files (TOML) and their runner: ``exorehab run FILE --out DIR``.
+
+An experiment names a robot, subjects, a scenario, tasks, controllers with
+gains (and where the gains come from), metrics and the published values to
+compare with. The runner simulates every (task, subject, controller) with
+the same plant and seed for every controller, and writes
+
+- ``DIR/metrics.csv``: tidy, ``experiment,task,subject,controller,joint,metric,value``;
+- ``DIR/report.md``: every published cell beside ours, and each claimed
+  ranking checked cell by cell;
+- ``DIR/*.png``: reference vs actual, tracking error, phase plane s–ṡ,
+  control input — the kinds of figures the document shows.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import pathlib
+import tomllib
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from exorehab import controllers, metrics, robots, subjects, tasks
+from exorehab.scenario import Scenario
+from exorehab.simulation import Trial, simulate
+
+__all__ = ["Experiment", "load", "run"]
+
+TRACKING = ("mae_deg", "maxe_deg", "prmse_pct", "rmse_deg")
+STEP = ("rise_time", "settling_time", "overshoot_pct", "impulse_deviation_pct", "disturbance_recovery_time")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ImpulseSpec(_Strict):
+    """≈ `force_n` N at the end effector at `time` for `duration` s, directed so
+    that it pushes joint `against` opposite to its step (document 000, protocol C)."""
+
+    time: float = Field(ge=0)
+    duration: float = Field(default=0.1, gt=0)
+    force_n: float = Field(gt=0)
+    against: str
+
+
+class TaskSpec(_Strict):
+    name: str
+    kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "MinJerk", "ConstantSpeed"]
+    duration: float = Field(gt=0)
+    amplitude_deg: dict[str, float] | float | None = None
+    frequency: dict[str, float] | float | None = None
+    phase: dict[str, float] | float = 0.0
+    offset_deg: dict[str, float] | None = None
+    segments: list[tuple[float, dict[str, float], dict[str, float] | float]] | None = None
+    blend: float = 0.25
+    target_deg: dict[str, float] | None = None
+    time: float = 2.0
+    rise: float = 0.0
+    impulse: ImpulseSpec | None = None
+    joints: list[str] = Field(min_length=1, description="joints the task moves (metrics are reported for them)")
+
+    def build(self, robot):
+        rad = lambda d: (
+            None
+            if d is None
+            else ({k: math.radians(v) for k, v in d.items()} if isinstance(d, dict) else math.radians(d))
+        )  # noqa: E731
+        offset = (
+            tasks.per_joint(robot, rad(self.offset_deg), "offset_deg", default=robots.home(robot))
+            if self.offset_deg
+            else None
+        )
+        if self.kind == "Sinusoid":
+            return tasks.Sinusoid(robot, rad(self.amplitude_deg), self.frequency, self.phase, offset, self.duration)
+        if self.kind == "PiecewiseSinusoid":
+            segs = [(t0, rad(a), f) for t0, a, f in self.segments or []]
+            return tasks.PiecewiseSinusoid(robot, segs, self.phase, offset, self.blend, self.duration)
+        if self.kind == "Step":
+            return tasks.Step(robot, rad(self.target_deg), self.time, offset, self.rise, self.duration)
+        raise ValueError(f"task {self.name}: kind {self.kind} is not supported in experiment files yet")
+
+
+class ControllerSpec(_Strict):
+    name: str
+    label: str | None = None
+    params: dict = {}
+    provenance: str = ""
+
+    @property
+    def key(self) -> str:
+        return self.label or self.name
+
+
+class Published(_Strict):
+    task: str
+    subject: str
+    controller: str
+    joint: str
+    metric: str
+    value: float
+
+
+class Claim(_Strict):
+    """`better` beats `worse` (lower values) on `metrics` for every subject and task joint."""
+
+    better: str
+    worse: str
+    metrics: list[str]
+    tasks: list[str] | None = None
+
+
+class Experiment(_Strict):
+    name: str
+    document: str
+    title: str
+    robot: str
+    subjects: list[str] = Field(min_length=1)
+    seed: int = Field(default=0, ge=0)
+    measure: Literal["sensor", "true"] = "sensor"
+    scenario: dict = {}
+    tasks: list[TaskSpec] = Field(min_length=1)
+    controllers: list[ControllerSpec] = Field(min_length=1)
+    metrics: list[str] = list(TRACKING)
+    published: list[Published] = []
+    claims: list[Claim] = []
+    notes: str = ""
+
+    @model_validator(mode="after")
+    def _check(self):
+        robots.by_name(self.robot)  # unknown robot → ValueError naming it
+        Scenario.load(self.scenario)
+        names = {t.name for t in self.tasks}
+        keys = {c.key for c in self.controllers}
+        for c in self.controllers:
+            controllers.by_name(c.name, **c.params)
+        for p in self.published:
+            if p.task not in names or p.controller not in keys:
+                raise ValueError(
+                    f"published value for task {p.task!r} / controller {p.controller!r}: no such task or controller"
+                )
+        for cl in self.claims:
+            if cl.better not in keys or cl.worse not in keys:
+                raise ValueError(f"claim {cl.better} > {cl.worse}: no such controller")
+        return self
+
+
+def load(path) -> Experiment:
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such experiment file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: not valid TOML: {e}") from e
+    try:
+        return Experiment.model_validate(data)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from e
+
+
+def subject_by_ref(ref: str) -> subjects.Subject:
+    """ "wu2019:S1", "brahmi2019:5:1", "chen2020"."""
+    parts = ref.split(":")
+    if parts[0] == "wu2019" and len(parts) == 2:
+        return subjects.wu2019(parts[1])
+    if parts[0] == "brahmi2019" and len(parts) == 3:
+        return subjects.brahmi2019(parts[1], parts[2])
+    if parts[0] == "chen2020" and len(parts) == 1:
+        return subjects.chen2020()
+    raise ValueError(f"subject {ref!r}: expected 'wu2019:S1', 'brahmi2019:CHAPTER:ID' or 'chen2020'")
+
+
+def impulse_wrench(robot, q, spec: ImpulseSpec, step_sign: float) -> list[float]:
+    """A force at the end effector pushing joint `against` opposite to its step:
+    along −sign(step)·J_lin[:, joint] (the direction that torques the joint most)."""
+    j = robot.joint_names.index(spec.against)
+    col = robot.jacobian(q)[:3, j]
+    if np.linalg.norm(col) < 1e-9:
+        raise ValueError(f"impulse against {spec.against}: the end effector does not move with that joint")
+    f = -step_sign * spec.force_n * col / np.linalg.norm(col)
+    return [float(f[0]), float(f[1]), float(f[2]), 0.0, 0.0, 0.0]
+
+
+def _trial_scenario(exp: Experiment, spec: TaskSpec, robot, task) -> Scenario:
+    scen = dict(exp.scenario)
+    if spec.impulse is not None:
+        j = robot.joint_names.index(spec.impulse.against)
+        q_after = task.sample(robot, [spec.impulse.time])["q"][0]
+        step = task.target[j] - task.initial[j] if hasattr(task, "target") else 1.0
+        w = impulse_wrench(robot, q_after, spec.impulse, math.copysign(1.0, step))
+        scen["disturbances"] = list(scen.get("disturbances", [])) + [
+            {"kind": "impulse", "time": spec.impulse.time, "duration": spec.impulse.duration, "wrench": w}
+        ]
+    return Scenario.load(scen)
+
+
+def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[tuple[str, str, float]]:
+    """(joint, metric, value) rows for one trial."""
+    y = trial.q_meas if exp.measure == "sensor" else trial.q
+    rows = []
+    idx = {n: i for i, n in enumerate(trial.joint_names)}
+    for joint in spec.joints:
+        i = idx[joint]
+        if spec.kind == "Step":
+            sm = metrics.step_metrics(
+                trial.t,
+                y[:, i],
+                spec.time,
+                task.initial[i],
+                task.target[i],
+                spec.impulse.time if spec.impulse else None,
+            )
+            rows += [(joint, k, float(sm[k])) for k in STEP if k in exp.metrics]
+        else:
+            for name in exp.metrics:
+                if name in TRACKING:
+                    rows.append((joint, name, float(getattr(metrics, name)(trial.q_des[:, i], y[:, i]))))
+    e = trial.q_des - y
+    rows.append(("all", "rms_error", metrics.rms_error_norm(e)))
+    rows.append(("all", "rms_torque", metrics.rms_torque_norm(trial.tau)))
+    for joint in spec.joints:
+        i = idx[joint]
+        rows.append((joint, "chattering", float(metrics.chattering_index(trial.tau[:, i]))))
+    return rows
+
+
+def _figure(path, exp, spec, subject, results):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    joints = spec.joints
+    fig, axes = plt.subplots(4, len(joints), figsize=(5.5 * len(joints), 11), squeeze=False)
+    for col, joint in enumerate(joints):
+        for key, trial in results.items():
+            i = trial.joint_names.index(joint)
+            y = trial.q_meas if exp.measure == "sensor" else trial.q
+            if key == next(iter(results)):
+                axes[0, col].plot(trial.t, np.degrees(trial.q_des[:, i]), "k--", lw=1, label="reference")
+            axes[0, col].plot(trial.t, np.degrees(y[:, i]), lw=1, label=key)
+            axes[1, col].plot(trial.t, np.degrees(trial.q_des[:, i] - y[:, i]), lw=1, label=key)
+            s = trial.log.get(f"s_{i}")
+            if s is not None:
+                axes[2, col].plot(s, np.gradient(s, trial.t), lw=0.6, label=key)
+            axes[3, col].plot(trial.t, trial.tau[:, i], lw=0.8, label=key)
+        axes[0, col].set_title(f"{joint}")
+        axes[0, col].set_ylabel("angle (deg)")
+        axes[1, col].set_ylabel("error (deg)")
+        axes[2, col].set_xlabel("s")
+        axes[2, col].set_ylabel("ds/dt")
+        axes[3, col].set_ylabel("torque (N·m)")
+        axes[3, col].set_xlabel("time (s)")
+        for a in axes[:, col]:
+            a.grid(alpha=0.3)
+        axes[0, col].legend(fontsize=8)
+    fig.suptitle(f"{exp.name} — task {spec.name}, subject {subject}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
+    """Run every trial; write metrics.csv, report.md and figures into `out`."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = robots.by_name(exp.robot)
+    subject_refs = exp.subjects[:1] if quick else exp.subjects
+    rows = []
+    plan = [(t, s) for t in exp.tasks for s in subject_refs]
+    total = len(plan) * len(exp.controllers)
+    done = 0
+    for spec, sref in plan:
+        duration = min(spec.duration, 2.0) if quick else spec.duration
+        if quick and spec.kind == "Step" and spec.impulse is not None:
+            spec = spec.model_copy(update={"time": 0.5, "impulse": spec.impulse.model_copy(update={"time": 1.5})})
+        spec = spec.model_copy(update={"duration": duration})
+        task = spec.build(robot)
+        scen = _trial_scenario(exp, spec, robot, task)
+        subject = subject_by_ref(sref)
+        sid = sref.split(":")[-1]
+        results = {}
+        for cs in exp.controllers:
+            ctl = controllers.by_name(cs.name, **cs.params)
+            trial = simulate(robot, ctl, task, subject=subject, scenario=scen, seed=exp.seed)
+            results[cs.key] = trial
+            for joint, metric, value in trial_metrics(exp, spec, task, trial):
+                rows.append((exp.name, spec.name, sid, cs.key, joint, metric, value))
+            done += 1
+            if progress:
+                progress(done, total, f"{spec.name} {sid} {cs.key}")
+        _figure(out / f"{exp.name}_{spec.name}_{sid}.png", exp, spec, sid, results)
+    with open(out / "metrics.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["experiment", "task", "subject", "controller", "joint", "metric", "value"])
+        w.writerows(rows)
+    report = _report(exp, rows, quick)
+    (out / "report.md").write_text(report["text"])
+    return {"rows": rows, "claims": report["claims"], "out": str(out)}
+
+
+def _report(exp: Experiment, rows, quick: bool) -> dict:
+    ours = {(r[1], r[2], r[3], r[4], r[5]): r[6] for r in rows}
+    lines = [
+        f"# {exp.name}: {exp.title}",
+        "",
+        f"Document {exp.document}; robot `{exp.robot}`; "
+        f"metrics on the {'measured (sensor) angle, as the document reports' if exp.measure == 'sensor' else 'true joint angle'}; seed {exp.seed}.",
+    ]
+    if quick:
+        lines += ["", "**Quick run** (one subject, 2 s): numbers are not comparable with the document."]
+    if exp.notes:
+        lines += ["", exp.notes.strip()]
+    lines += ["", "## Controllers", ""]
+    for c in exp.controllers:
+        lines.append(f"- **{c.key}** (`{c.name}`): `{c.params}`" + (f" — {c.provenance}" if c.provenance else ""))
+    lines += [
+        "",
+        "## Published cells beside ours",
+        "",
+        "| task | subject | controller | joint | metric | document | ours |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p in exp.published:
+        v = ours.get((p.task, p.subject, p.controller, p.joint, p.metric))
+        lines.append(
+            f"| {p.task} | {p.subject} | {p.controller} | {p.joint} | {p.metric} | {p.value:g} | {'—' if v is None else f'{v:.3g}'} |"
+        )
+    claims = []
+    lines += ["", "## Rankings", ""]
+    for cl in exp.claims:
+        held, total, failures = 0, 0, []
+        for (task, subj, ctl, joint, metric), v in ours.items():
+            if ctl != cl.better or metric not in cl.metrics or (cl.tasks and task not in cl.tasks):
+                continue
+            w = ours.get((task, subj, cl.worse, joint, metric))
+            if w is None or not (math.isfinite(v) or math.isfinite(w)):
+                continue
+            total += 1
+            ok = (v < w) if math.isfinite(v) and math.isfinite(w) else math.isfinite(v)
+            held += ok
+            if not ok:
+                failures.append(f"{task}/{subj}/{joint}/{metric}: {cl.better} {v:.3g} vs {cl.worse} {w:.3g}")
+        claims.append({"better": cl.better, "worse": cl.worse, "held": held, "total": total, "failures": failures})
+        verdict = "holds" if total and held == total else ("does not hold" if total else "not evaluated")
+        lines.append(
+            f"- {cl.better} better than {cl.worse} on {', '.join(cl.metrics)}: **{verdict}** ({held}/{total} cells)"
+        )
+        lines += [f"  - fails: {f}" for f in failures]
+    return {"text": "\n".join(lines) + "\n", "claims": claims}
