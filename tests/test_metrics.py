@@ -17,10 +17,11 @@ import math
 
 import numpy as np
 import pytest
-from exorehab import metrics as m
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+
+from exorehab import metrics as m
 
 DT = 1e-4
 PROPS = settings(max_examples=100, deadline=None, derandomize=True, database=None)

@@ -5,10 +5,11 @@ import math
 import subprocess
 import sys
 
-import exorehab as ex
 import numpy as np
 import pytest
 from conftest import MODELS, ROOT
+
+import exorehab as ex
 from exorehab import tables
 
 

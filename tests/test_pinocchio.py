@@ -4,11 +4,12 @@ states each: FK, J, J̇, J̇q̇, M, C, G, nonlinear effects, RNEA with and witho
 external wrench, forward dynamics and the torque regressor, to 1e-9 relative
 to each quantity's scale."""
 
-import exorehab as ex
 import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import MODELS, TREE_URDF, example_robot_urdf
+
+import exorehab as ex
 
 STATES = 100
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED

@@ -20,12 +20,13 @@ import textwrap
 import warnings
 import xml.etree.ElementTree as ET
 
-import exorehab as ex
 import numpy as np
 import pytest
 from conftest import MODELS
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+
+import exorehab as ex
 
 ROBOTS = {"ets_marse": ex.robots.ets_marse, "nuaa7": ex.robots.nuaa7, "pam4": ex.robots.pam4}
 

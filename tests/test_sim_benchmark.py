@@ -4,9 +4,10 @@ compiled trial. No timing is asserted."""
 
 import math
 
-import exorehab as ex
 import numpy as np
 import pytest
+
+import exorehab as ex
 from exorehab import sim_benchmark as sb
 
 # ‖e‖_RMS of this trial is ≈ 0.09 rad after 0.2 s (≈ 0.13 rad over 10 s) for

@@ -3,11 +3,12 @@ CTC precision, torque limits, Python controllers, tasks, scenarios."""
 
 import math
 
-import exorehab as ex
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
+import exorehab as ex
 
 ETS = ex.robots.ets_marse()
 IDEAL = {"sensors": "ideal", "friction": False, "actuator_lag_s": 0.0}

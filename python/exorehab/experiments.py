@@ -37,6 +37,15 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def _radians(d):
+    """Degrees → radians for a scalar, a {joint: value} dict or None."""
+    if d is None:
+        return None
+    if isinstance(d, dict):
+        return {k: math.radians(v) for k, v in d.items()}
+    return math.radians(d)
+
+
 class ImpulseSpec(_Strict):
     """≈ `force_n` N at the end effector at `time` for `duration` s, directed so
     that it pushes joint `against` opposite to its step (document 000, protocol C)."""
@@ -64,11 +73,7 @@ class TaskSpec(_Strict):
     joints: list[str] = Field(min_length=1, description="joints the task moves (metrics are reported for them)")
 
     def build(self, robot):
-        rad = lambda d: (
-            None
-            if d is None
-            else ({k: math.radians(v) for k, v in d.items()} if isinstance(d, dict) else math.radians(d))
-        )  # noqa: E731
+        rad = _radians
         offset = (
             tasks.per_joint(robot, rad(self.offset_deg), "offset_deg", default=robots.home(robot))
             if self.offset_deg
@@ -303,13 +308,15 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
     return {"rows": rows, "claims": report["claims"], "out": str(out)}
 
 
+_MEASURE = {"sensor": "measured (sensor) angle, as the document reports", "true": "true joint angle"}
+
+
 def _report(exp: Experiment, rows, quick: bool) -> dict:
     ours = {(r[1], r[2], r[3], r[4], r[5]): r[6] for r in rows}
     lines = [
         f"# {exp.name}: {exp.title}",
         "",
-        f"Document {exp.document}; robot `{exp.robot}`; "
-        f"metrics on the {'measured (sensor) angle, as the document reports' if exp.measure == 'sensor' else 'true joint angle'}; seed {exp.seed}.",
+        f"Document {exp.document}; robot `{exp.robot}`; metrics on the {_MEASURE[exp.measure]}; seed {exp.seed}.",
     ]
     if quick:
         lines += ["", "**Quick run** (one subject, 2 s): numbers are not comparable with the document."]
@@ -328,7 +335,9 @@ def _report(exp: Experiment, rows, quick: bool) -> dict:
     for p in exp.published:
         v = ours.get((p.task, p.subject, p.controller, p.joint, p.metric))
         lines.append(
-            f"| {p.task} | {p.subject} | {p.controller} | {p.joint} | {p.metric} | {p.value:g} | {'—' if v is None else f'{v:.3g}'} |"
+            f"| {p.task} | {p.subject} | {p.controller} | {p.joint} | {p.metric} | {p.value:g} | "
+            + ("—" if v is None else f"{v:.3g}")
+            + " |"
         )
     claims = []
     lines += ["", "## Rankings", ""]

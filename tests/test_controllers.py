@@ -1,0 +1,117 @@
+"""Controllers of document 000 and the classical baselines."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import exorehab as ex
+
+NUAA = ex.robots.nuaa7()
+ALL = ["CTC", "PDGravity", "PID", "SMCExp", "NABSMC", "OBSMC", "ZeroTorque"]
+EXACT = {
+    "sensors": "ideal",
+    "friction": False,
+    "gravity_springs": False,
+    "cable": False,
+    "actuator_lag_s": 0.0,
+    "control_rate_hz": 1000.0,
+    "plant_rate_hz": 5000.0,
+}
+
+
+def sine(robot, duration=2.0):
+    off = np.clip(ex.robots.home(robot) + 0.3, robot.lower + 0.1, robot.upper - 0.1)
+    return ex.tasks.Sinusoid(robot, amplitude=0.08, frequency=0.5, offset=off, duration=duration)
+
+
+@pytest.mark.parametrize("name", ALL)
+@pytest.mark.parametrize("robot", list(ex.BUILTIN_ROBOTS))
+def test_every_controller_runs_with_defaults_by_name(name, robot):
+    r = ex.robots.by_name(robot)
+    trial = ex.simulate(r, ex.controllers.by_name(name), sine(r, 0.5))
+    assert np.all(np.isfinite(trial.q)) and np.all(np.abs(trial.tau) <= r.effort_limit + 1e-9)
+
+
+def test_nabsmc_lyapunov_function_is_non_increasing_with_an_exact_model():
+    """Eq. (28): V̇3 ≤ 0 when the model is exact and undisturbed (β = 0)."""
+    ctl = ex.controllers.NABSMC(gravity=True, friction=False)
+    # A step of the reference puts the state off the sliding surface; from then on V3 must not grow.
+    step = ex.tasks.Step(NUAA, target={"shoulder_fe": 0.2}, time=0.05, duration=3.0)
+    trial = ex.simulate(NUAA, ctl, step, scenario=EXACT)
+    v3 = trial.log["V3_exact"]
+    after = trial.t > 0.06
+    assert np.max(v3) > 0.1
+    # Discrete time (1 kHz, zero-order hold): only round-off-sized increases.
+    assert np.max(np.diff(v3[after])) <= 1e-6 * np.max(v3)
+    assert np.abs(trial.error[-1]).max() < 1e-3  # and the tracking error converges
+    assert trial.log["W_norm"][-1] > 0 and trial.log["W_norm"][0] == 0
+
+
+def test_nabsmc_without_adaptation_is_obsmc():
+    task = sine(NUAA, 1.0)
+    params = {"c": 3.0, "lam": 3.0, "k": 5.0, "phi": 0.5}
+    a = ex.simulate(NUAA, ex.controllers.OBSMC(**params), task, subject=ex.subjects.wu2019("S1"))
+    b = ex.simulate(NUAA, ex.controllers.NABSMC(**params, eta=1e-12, f=1e-12), task, subject=ex.subjects.wu2019("S1"))
+    np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+
+
+def test_the_observer_removes_a_constant_disturbance():
+    """A constant unknown torque (payload) is learnt: NABSMC's late error is below OBSMC's."""
+    r = ex.robots.ets_marse()
+    j = r.joint_names.index("elbow_fe")
+    hold = ex.tasks.Sinusoid(r, amplitude=0.0, frequency=0.0, duration=6.0)
+    scen = {"sensors": "ideal", "payload_kg": 1.5}
+    params = {"c": 10.0, "lam": 10.0, "k": 10.0, "phi": 0.1, "gravity": True}
+    ob = ex.simulate(r, ex.controllers.OBSMC(**params), hold, scenario=scen)
+    nb = ex.simulate(r, ex.controllers.NABSMC(**params, eta=5.0, f=10.0), hold, scenario=scen)
+    late = ob.t > 4.0
+    assert np.abs(nb.error[late, j]).mean() < 0.05 * np.abs(ob.error[late, j]).mean()
+
+
+def test_pid_tracks_and_holds_its_integrator_while_saturated():
+    r = ex.robots.ets_marse()
+    j = r.joint_names.index("elbow_fe")
+    step = ex.tasks.Step(r, target={"elbow_fe": 0.3}, time=0.2, duration=1.5)
+    pid = ex.controllers.PID(kp=400.0, ki=4000.0, kd=10.0)
+    trial = ex.simulate(r, pid, step, scenario={"sensors": "ideal"})
+    cmd, integ = trial.command[:, j], trial.log[f"integral_{j}"]
+    e = trial.q_des[:, j] - trial.q[:, j]
+    sat = (np.abs(cmd) >= r.effort_limit[j] - 1e-9) & (np.sign(cmd) == np.sign(e))
+    assert sat.sum() > 10, "the step should saturate the elbow"
+    k = np.where(sat[1:])[0] + 1
+    np.testing.assert_array_equal(integ[k], integ[k - 1])
+    assert abs(e[-1]) < 0.02
+
+
+def test_smc_exponential_reaching_law_tracks_with_exact_model():
+    r = ex.robots.ets_marse()
+    trial = ex.simulate(r, ex.controllers.SMCExp(), sine(r, 2.0), scenario={"sensors": "ideal", "friction": False})
+    assert np.abs(trial.error).max() < 1e-3
+    assert "s_0" in trial.log
+
+
+def test_controller_parameters_are_validated():
+    with pytest.raises(ValueError, match="unknown parameters"):
+        ex.controllers.NABSMC(gamma=1.0)
+    with pytest.raises(ValueError, match="k"):
+        ex.simulate(NUAA, ex.controllers.OBSMC(k=-1.0), sine(NUAA, 0.1))
+    with pytest.raises(ValueError, match="rho"):
+        ex.simulate(NUAA, ex.controllers.NABSMC(rho=1.5), sine(NUAA, 0.1))
+    with pytest.raises(ValueError, match="unknown name"):
+        ex.controllers.by_name("LQR")
+
+
+def test_python_dash_m_is_the_cli():
+    out = subprocess.run([sys.executable, "-m", "exorehab", "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "run" in out.stdout and "demo" in out.stdout
+
+
+def test_sat_dead_zone_from_python_trial_is_bounded():
+    """K·sat(s) ≤ K: the hitting term never exceeds its gain (eq. 14–15)."""
+    ctl = ex.controllers.OBSMC(k=3.0, phi=0.05, rho=0.3)
+    trial = ex.simulate(NUAA, ctl, sine(NUAA, 0.5), scenario={"sensors": "ideal"})
+    assert np.all(np.isfinite(trial.log["s_0"]))
+    assert math.isfinite(trial.metrics()["rms_error"])

@@ -1,0 +1,71 @@
+"""Experiment files: validation, the runner's outputs, a shortened run of
+each shipped file (the full run is `exorehab run experiments/<name>.toml`)."""
+
+import csv
+import pathlib
+
+import pytest
+from conftest import ROOT
+
+import exorehab as ex
+from exorehab import experiments
+
+FILES = sorted((ROOT / "experiments").glob("*.toml"))
+METRICS = set(experiments.TRACKING) | set(experiments.STEP) | {"rms_error", "rms_torque", "chattering"}
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
+def test_each_experiment_runs_in_short_form(path, tmp_path):
+    exp = experiments.load(path)
+    result = experiments.run(exp, tmp_path, quick=True)
+    with open(tmp_path / "metrics.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["experiment", "task", "subject", "controller", "joint", "metric", "value"]
+    robot = ex.robots.by_name(exp.robot)
+    for r in rows[1:]:
+        assert r[0] == exp.name and r[5] in METRICS
+        assert r[4] == "all" or r[4] in robot.joint_names
+        float(r[6])
+    controllers = {r[3] for r in rows[1:]}
+    assert controllers == {c.key for c in exp.controllers}
+    report = (tmp_path / "report.md").read_text()
+    assert "Published cells beside ours" in report and "Rankings" in report and "Quick run" in report
+    assert list(tmp_path.glob("*.png"))
+    assert len(result["claims"]) == len(exp.claims)
+
+
+def test_shipped_files_cite_their_gains_and_published_values():
+    for path in FILES:
+        exp = experiments.load(path)
+        assert exp.published, path
+        for c in exp.controllers:
+            assert c.provenance, f"{path}: controller {c.key} has no provenance for its gains"
+
+
+def test_bad_experiment_files_are_rejected_naming_the_problem(tmp_path):
+    good = FILES[0].read_text()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(good.replace('robot = "nuaa7"', 'robot = "nuaa8"'))
+    with pytest.raises(ValueError, match="nuaa8"):
+        experiments.load(bad)
+    bad.write_text(good.replace('measure = "sensor"', 'measure = "sensor"\ncolour = "red"'))
+    with pytest.raises(ValueError, match="colour"):
+        experiments.load(bad)
+    bad.write_text(good.replace('name = "NABSMC"', 'name = "NABSMCX"'))
+    with pytest.raises(ValueError, match="NABSMCX"):
+        experiments.load(bad)
+    bad.write_text("name = [")
+    with pytest.raises(ValueError, match="bad.toml"):
+        experiments.load(bad)
+    with pytest.raises(FileNotFoundError):
+        experiments.load(pathlib.Path(tmp_path / "missing.toml"))
+
+
+def test_impulse_pushes_against_the_step():
+    r = ex.robots.nuaa7()
+    q = ex.robots.home(r)
+    spec = experiments.ImpulseSpec(time=1.0, force_n=20.0, against="shoulder_fe")
+    w = experiments.impulse_wrench(r, q, spec, step_sign=1.0)
+    j = r.joint_names.index("shoulder_fe")
+    torque = r.jacobian(q)[:3, j] @ w[:3]
+    assert torque < 0 and abs(sum(x * x for x in w[:3]) ** 0.5 - 20.0) < 1e-9
