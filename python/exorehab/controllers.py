@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-__all__ = ["CTC", "PDGravity", "ZeroTorque", "PID", "SMCExp", "NABSMC", "OBSMC", "by_name"]
+__all__ = ["CTC", "PDGravity", "ZeroTorque", "PID", "SMCExp", "NABSMC", "OBSMC", "FSMC", "AFSMC", "OpenLoop", "by_name"]
 
 
 class _Core:
@@ -161,6 +161,46 @@ class OBSMC(_Core):
             raise ValueError(f"OBSMC: unknown parameters {sorted(kw)}")
 
 
+class FSMC(_Core):
+    """Fuzzy sliding-mode control, document 001 eqs. (33)–(36), Table 1.
+
+    lam: Λ per joint; kr: reaching gains k_r (N·m); s_scale, sd_scale: the
+    normalising scales of s (rad/s) and ṡ (rad/s²) for the fuzzy inputs.
+    On pam4 the output goes through B⁻¹ (eq. 30) in the runner.
+    """
+
+    kind, per_joint, scalars = "fsmc", ("lambda", "kr"), ("s_scale", "sd_scale")
+
+    def __init__(self, lam=None, kr=None, s_scale=None, sd_scale=None, **kw):
+        super().__init__(kr=kr, s_scale=s_scale, sd_scale=sd_scale, **{"lambda": kw.pop("lambda", lam)})
+        if kw:
+            raise ValueError(f"FSMC: unknown parameters {sorted(kw)}")
+
+
+class AFSMC(_Core):
+    """FSMC with adaptive fuzzy gains (document 001, Table 2): k_r(i) = kr(i)·|FIS₂(θ̃/e_scale, θ̃̇/ed_scale)|."""
+
+    kind, per_joint, scalars = "afsmc", ("lambda", "kr"), ("s_scale", "sd_scale", "e_scale", "ed_scale")
+
+    def __init__(self, lam=None, kr=None, s_scale=None, sd_scale=None, e_scale=None, ed_scale=None, **kw):
+        super().__init__(
+            kr=kr,
+            s_scale=s_scale,
+            sd_scale=sd_scale,
+            e_scale=e_scale,
+            ed_scale=ed_scale,
+            **{"lambda": kw.pop("lambda", lam)},
+        )
+        if kw:
+            raise ValueError(f"AFSMC: unknown parameters {sorted(kw)}")
+
+
+class OpenLoop(_Core):
+    """Nominal inverse dynamics along the reference, no feedback."""
+
+    kind = "open_loop"
+
+
 _BY_NAME = {
     "CTC": CTC,
     "PDGravity": PDGravity,
@@ -169,6 +209,9 @@ _BY_NAME = {
     "SMCExp": SMCExp,
     "NABSMC": NABSMC,
     "OBSMC": OBSMC,
+    "FSMC": FSMC,
+    "AFSMC": AFSMC,
+    "OpenLoop": OpenLoop,
 }
 
 

@@ -24,6 +24,7 @@ pub mod dh;
 pub mod dynamics;
 pub mod error;
 pub mod filters;
+pub mod fuzzy;
 pub mod human;
 pub mod kinematics;
 pub mod model;

@@ -2,7 +2,9 @@
 //! validated by `exorehab.simulation`) → core structs → `sim::run` → NumPy.
 
 use exorehab_core as core;
-use exorehab_core::control::{ComputedTorque, ControlInput, Controller, Nabsmc, PdGravity, Pid, SmcExp, ZeroTorque};
+use exorehab_core::control::{
+    ComputedTorque, ControlInput, Controller, Fsmc, Nabsmc, OpenLoop, PdGravity, Pid, SmcExp, ZeroTorque,
+};
 use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::plant::Disturbance;
 use exorehab_core::scenario::{AddedMass, DisturbanceSpec, Scenario};
@@ -330,6 +332,21 @@ fn rust_controller(
             c.per_joint_basis = opt(d, "controller", "per_joint_basis")?.unwrap_or(true);
             Box::new(c)
         }
+        "fsmc" | "afsmc" => {
+            let per = |key: &str, default: f64| -> PyResult<Vec<f64>> {
+                Ok(opt(d, "controller", key)?.unwrap_or(vec![default; n]))
+            };
+            let sc = |key: &str, default: f64| -> PyResult<f64> { Ok(opt(d, "controller", key)?.unwrap_or(default)) };
+            let adaptive = if kind == "afsmc" { Some((sc("e_scale", 0.1)?, sc("ed_scale", 0.5)?)) } else { None };
+            Box::new(Fsmc::new(
+                per("lambda", wn)?,
+                per("kr", 5.0)?,
+                sc("s_scale", 0.5)?,
+                sc("sd_scale", 5.0)?,
+                adaptive,
+            ))
+        }
+        "open_loop" => Box::new(OpenLoop),
         other => return Err(PyValueError::new_err(format!("controller: unknown kind '{other}'"))),
     })
 }

@@ -5,17 +5,23 @@
 //! plant. Internal signals (integrators, estimates, adaptive weights) are
 //! published through `log_names` / `log` so a trial can record them.
 
+pub mod afsmc;
 pub mod ctc;
+pub mod fsmc;
 pub mod nabsmc;
 pub mod obsmc;
+pub mod open_loop;
 pub mod pd_gravity;
 pub mod pid;
 pub mod smc_exp;
 pub mod zero;
 
+pub use afsmc::afsmc;
 pub use ctc::ComputedTorque;
+pub use fsmc::Fsmc;
 pub use nabsmc::Nabsmc;
 pub use obsmc::obsmc;
+pub use open_loop::OpenLoop;
 pub use pd_gravity::PdGravity;
 pub use pid::Pid;
 pub use smc_exp::SmcExp;

@@ -1,0 +1,151 @@
+//! Fuzzy sliding-mode control, document 001 (Chen et al. 2020) eqs. (33)–(36),
+//! Table 1, with the adaptive fuzzy gain of AFSMC (Table 2) as an option:
+//!
+//! - (33): θ̃ = θ − θ_d, θ̇_r = θ̇_d − Λθ̃, s = θ̇ − θ̇_r;
+//! - (34): equivalent control M θ̈_r + H θ̇_r + G on the nominal model (H the
+//!   Coriolis matrix, θ̈_r = θ̈_d − Λθ̃̇);
+//! - (35): reaching control K_r·FSMC(s, ṡ), FSMC the Mamdani system of Table 1
+//!   (product inference, singleton inputs, centroid) on s/s_scale and
+//!   ṡ/sd_scale, |FSMC| ≤ 1, s·FSMC(s, 0) ≤ 0;
+//! - (36): u = B⁻¹(M θ̈_r + H θ̇_r + G + K_r FSMC): the controller returns the
+//!   torque in parentheses and the runner applies B⁻¹ = diag(1/f_i(θ_i)) of
+//!   eq. (30) and the one-way saturation, in one place, for every controller.
+//!
+//! AFSMC: k_r(i) = k_max(i)·|FIS₂(θ̃_i/e_scale, θ̃̇_i/ed_scale)|, FIS₂ the
+//! Table 2 rules with correlation-minimum inference and centroid. Table 2
+//! prints signed output sets NB…PB for a gain; we read them on [−1, 1] and
+//! take the magnitude, which makes the gain large when the error and its
+//! rate have the same sign (the error grows) and small when it decays
+//! (documented choice; Fig. 5 is not in the text).
+//!
+//! ṡ is the backward difference of s low-passed at 10 Hz (it feeds a
+//! normalised fuzzy input, not a derivative term).
+
+use super::{check_gains, ControlInput, Controller};
+use crate::coriolis::coriolis_matrix;
+use crate::data::Data;
+use crate::dynamics::{crba, gravity};
+use crate::error::{Error, Result};
+use crate::filters::FirstOrder;
+use crate::fuzzy::{FuzzySystem, Inference};
+use crate::model::Model;
+
+pub struct Fsmc {
+    pub lambda: Vec<f64>,
+    /// Fixed reaching gains k_r (N·m), FSMC; the upper bound k_max for AFSMC.
+    pub kr: Vec<f64>,
+    pub s_scale: f64,
+    pub sd_scale: f64,
+    /// AFSMC: normalising scales of θ̃ and θ̃̇; None = FSMC (fixed gains).
+    pub adaptive: Option<(f64, f64)>,
+    fsmc: FuzzySystem,
+    gain: FuzzySystem,
+    s: Vec<f64>,
+    s_last: Vec<f64>,
+    sd: Vec<FirstOrder>,
+    k_now: Vec<f64>,
+    qd_r: Vec<f64>,
+    qdd_r: Vec<f64>,
+    started: bool,
+}
+
+impl Fsmc {
+    pub fn new(lambda: Vec<f64>, kr: Vec<f64>, s_scale: f64, sd_scale: f64, adaptive: Option<(f64, f64)>) -> Fsmc {
+        Fsmc {
+            lambda,
+            kr,
+            s_scale,
+            sd_scale,
+            adaptive,
+            fsmc: FuzzySystem::table_001(Inference::Product),
+            gain: FuzzySystem::table_001(Inference::Minimum),
+            s: Vec::new(),
+            s_last: Vec::new(),
+            sd: Vec::new(),
+            k_now: Vec::new(),
+            qd_r: Vec::new(),
+            qdd_r: Vec::new(),
+            started: false,
+        }
+    }
+}
+
+impl Controller for Fsmc {
+    fn name(&self) -> &str {
+        if self.adaptive.is_some() {
+            "AFSMC"
+        } else {
+            "FSMC"
+        }
+    }
+
+    fn reset(&mut self, model: &Model) -> Result<()> {
+        let n = model.dof();
+        check_gains("lambda", &self.lambda, n)?;
+        check_gains("kr", &self.kr, n)?;
+        let mut scales = vec![("s_scale", self.s_scale), ("sd_scale", self.sd_scale)];
+        if let Some((e, ed)) = self.adaptive {
+            scales.push(("e_scale", e));
+            scales.push(("ed_scale", ed));
+        }
+        for (name, v) in scales {
+            if v.is_nan() || v <= 0.0 || v.is_infinite() {
+                return Err(Error::argument(name, format!("normalising scale {v} must be finite and > 0")));
+            }
+        }
+        self.s = vec![0.0; n];
+        self.s_last = vec![0.0; n];
+        self.sd.clear();
+        self.k_now = self.kr.clone();
+        self.qd_r = vec![0.0; n];
+        self.qdd_r = vec![0.0; n];
+        self.started = false;
+        Ok(())
+    }
+
+    fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
+        let n = model.dof();
+        if !self.started {
+            self.sd = (0..n).map(|_| FirstOrder::new(10.0, x.dt)).collect();
+        }
+        for i in 0..n {
+            let (e, ed) = (x.q[i] - x.q_des[i], x.qd[i] - x.qd_des[i]);
+            self.qd_r[i] = x.qd_des[i] - self.lambda[i] * e;
+            self.qdd_r[i] = x.qdd_des[i] - self.lambda[i] * ed;
+            let s = x.qd[i] - self.qd_r[i];
+            let sd = if self.started { self.sd[i].step((s - self.s_last[i]) / x.dt) } else { 0.0 };
+            self.s_last[i] = s;
+            self.s[i] = s;
+            if let Some((es, eds)) = self.adaptive {
+                self.k_now[i] = self.kr[i] * self.gain.eval(e / es, ed / eds).abs();
+            }
+            out[i] = self.k_now[i] * self.fsmc.eval(s / self.s_scale, sd / self.sd_scale);
+        }
+        self.started = true;
+        // Equivalent control M θ̈_r + H θ̇_r + G.
+        let m = crba(model, data, x.q)?;
+        for i in 0..n {
+            out[i] += (0..n).map(|k| m[(i, k)] * self.qdd_r[k]).sum::<f64>();
+        }
+        let c = coriolis_matrix(model, data, x.q, x.qd)?;
+        for i in 0..n {
+            out[i] += (0..n).map(|k| c[(i, k)] * self.qd_r[k]).sum::<f64>();
+        }
+        let g = gravity(model, data, x.q)?;
+        for i in 0..n {
+            out[i] += g[i];
+        }
+        Ok(())
+    }
+
+    fn log_names(&self) -> Vec<String> {
+        let n = self.s.len();
+        (0..n).map(|i| format!("s_{i}")).chain((0..n).map(|i| format!("kr_{i}"))).collect()
+    }
+
+    fn log(&self, out: &mut [f64]) {
+        let n = self.s.len();
+        out[..n].copy_from_slice(&self.s);
+        out[n..2 * n].copy_from_slice(&self.k_now);
+    }
+}
