@@ -115,3 +115,27 @@ def test_sat_dead_zone_from_python_trial_is_bounded():
     trial = ex.simulate(NUAA, ctl, sine(NUAA, 0.5), scenario={"sensors": "ideal"})
     assert np.all(np.isfinite(trial.log["s_0"]))
     assert math.isfinite(trial.metrics()["rms_error"])
+
+
+def test_fsmc_and_afsmc_track_on_the_muscle_robot_with_bounded_adaptive_gains():
+    r = ex.robots.pam4()
+    d, ph = math.radians, {"shoulder_aa": -math.pi / 2, "shoulder_fe": -math.pi / 2, "elbow_fe": -math.pi / 2}
+    task = ex.tasks.Sinusoid(  # rehabilitation 1 of document 001, one cycle
+        r,
+        amplitude={"shoulder_aa": d(25), "shoulder_fe": d(25), "elbow_fe": d(50)},
+        frequency=0.2,
+        phase=ph,
+        offset={"shoulder_aa": d(25.5), "shoulder_fe": d(25.5), "elbow_fe": d(51)},
+        duration=5.0,
+    )
+    subj = ex.subjects.chen2020()  # the gains of experiments/chen2020_rehab1.toml are for a wearer
+    f = ex.simulate(r, ex.controllers.FSMC(lam=10.0, kr=20.0, s_scale=1.0, sd_scale=5.0), task, subject=subj)
+    afsmc = ex.controllers.AFSMC(lam=10.0, kr=20.0, s_scale=1.0, sd_scale=5.0, e_scale=0.05, ed_scale=1.0)
+    a = ex.simulate(r, afsmc, task, subject=subj)
+    j = r.joint_names.index("elbow_fe")
+    for trial in (f, a):
+        assert np.sqrt(np.mean(trial.error[:, j] ** 2)) < math.radians(12)
+        assert np.all(trial.tau >= -1e-12)  # muscles only pull
+    kr = a.log[f"kr_{j}"]
+    assert np.all(kr >= 0) and np.all(kr <= 20.0 + 1e-12) and np.ptp(kr) > 1.0
+    np.testing.assert_array_equal(f.log[f"kr_{j}"], 20.0)

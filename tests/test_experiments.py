@@ -11,7 +11,11 @@ import exorehab as ex
 from exorehab import experiments
 
 FILES = sorted((ROOT / "experiments").glob("*.toml"))
-METRICS = set(experiments.TRACKING) | set(experiments.STEP) | {"rms_error", "rms_torque", "chattering"}
+METRICS = (
+    set(experiments.TRACKING)
+    | set(experiments.STEP)
+    | {"rms_error", "rms_torque", "chattering", "path_spread_m", "path_error_m"}
+)
 
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
@@ -37,13 +41,14 @@ def test_each_experiment_runs_in_short_form(path, tmp_path):
 def test_shipped_files_cite_their_gains_and_published_values():
     for path in FILES:
         exp = experiments.load(path)
-        assert exp.published, path
+        assert exp.published or exp.path_spread is not None, path  # figures-only experiments publish paths
+        assert exp.claims, path
         for c in exp.controllers:
             assert c.provenance, f"{path}: controller {c.key} has no provenance for its gains"
 
 
 def test_bad_experiment_files_are_rejected_naming_the_problem(tmp_path):
-    good = FILES[0].read_text()
+    good = (ROOT / "experiments" / "wu2019_table1.toml").read_text()
     bad = tmp_path / "bad.toml"
     bad.write_text(good.replace('robot = "nuaa7"', 'robot = "nuaa8"'))
     with pytest.raises(ValueError, match="nuaa8"):

@@ -24,7 +24,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from exorehab import controllers, metrics, robots, subjects, tasks
-from exorehab.scenario import Scenario
+from exorehab.scenario import AddedMass, Scenario
 from exorehab.simulation import Trial, simulate
 
 __all__ = ["Experiment", "load", "run"]
@@ -118,6 +118,23 @@ class Claim(_Strict):
     tasks: list[str] | None = None
 
 
+class Variant(_Strict):
+    """A plant variant run for every task (document 001's added masses)."""
+
+    name: str
+    added_masses: list[dict] = []
+
+
+class PathSpread(_Strict):
+    """End-effector paths by the document's own FK (pam4: shoulder Z-Y-X +
+    elbow with lengths l1, l2) across the variants: ``path_spread_m`` = mean
+    over time of the largest distance between any two variants' paths (m);
+    ``path_error_m`` (per variant) = mean distance to the desired path."""
+
+    l1: float = Field(gt=0)
+    l2: float = Field(gt=0)
+
+
 class Experiment(_Strict):
     name: str
     document: str
@@ -133,6 +150,8 @@ class Experiment(_Strict):
     published: list[Published] = []
     claims: list[Claim] = []
     notes: str = ""
+    variants: list[Variant] = []
+    path_spread: PathSpread | None = None
 
     @model_validator(mode="after")
     def _check(self):
@@ -167,8 +186,10 @@ def load(path) -> Experiment:
         raise ValueError(f"{path}: {e}") from e
 
 
-def subject_by_ref(ref: str) -> subjects.Subject:
-    """ "wu2019:S1", "brahmi2019:5:1", "chen2020"."""
+def subject_by_ref(ref: str) -> subjects.Subject | None:
+    """ "wu2019:S1", "brahmi2019:5:1", "chen2020", or "none" (the robot alone)."""
+    if ref == "none":
+        return None
     parts = ref.split(":")
     if parts[0] == "wu2019" and len(parts) == 2:
         return subjects.wu2019(parts[1])
@@ -176,7 +197,7 @@ def subject_by_ref(ref: str) -> subjects.Subject:
         return subjects.brahmi2019(parts[1], parts[2])
     if parts[0] == "chen2020" and len(parts) == 1:
         return subjects.chen2020()
-    raise ValueError(f"subject {ref!r}: expected 'wu2019:S1', 'brahmi2019:CHAPTER:ID' or 'chen2020'")
+    raise ValueError(f"subject {ref!r}: expected 'wu2019:S1', 'brahmi2019:CHAPTER:ID', 'chen2020' or 'none'")
 
 
 def impulse_wrench(robot, q, spec: ImpulseSpec, step_sign: float) -> list[float]:
@@ -233,6 +254,59 @@ def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[t
     return rows
 
 
+def pam4_hand(q, l1: float, l2: float) -> np.ndarray:
+    """Document 001's end-effector position (eqs. 2–4): R1 = R_wN Rz(θ1)Ry(θ2)Rx(θ3),
+    elbow at R1·(l1, 0, 0), hand at elbow + R1 Ry(θ4)·(l2, 0, 0); (N, 3) for (N, 4) angles."""
+
+    def rz(a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+    def ry(a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+    def rx(a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+    r_wn = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
+    out = []
+    for t1, t2, t3, t4 in np.atleast_2d(q):
+        r1 = r_wn @ rz(t1) @ ry(t2) @ rx(t3)
+        out.append(r1 @ [l1, 0, 0] + r1 @ ry(t4) @ [l2, 0, 0])
+    return np.array(out)
+
+
+def path_spread(paths: list[np.ndarray]) -> float:
+    """Mean over time of the largest distance between any two paths (m)."""
+    p = np.stack(paths)  # (variants, N, 3)
+    d = np.linalg.norm(p[:, None, :, :] - p[None, :, :, :], axis=-1)  # (v, v, N)
+    return float(d.max(axis=(0, 1)).mean())
+
+
+def _path_figure(path, exp, spec, subject, paths):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(paths), figsize=(5.5 * len(paths), 5), squeeze=False)
+    for ax, (ctl, by_variant) in zip(axes[0], paths.items(), strict=True):
+        for name, p in by_variant.items():
+            ax.plot(p[:, 0], p[:, 2], lw=1, label=name)
+        ax.set_title(f"{ctl}: spread {path_spread(list(by_variant.values())) * 1000:.1f} mm")
+        ax.set_xlabel("x (m, forward)")
+        ax.set_ylabel("z (m, up)")
+        ax.axis("equal")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{exp.name} — end-effector paths, task {spec.name}, subject {subject}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
 def _figure(path, exp, spec, subject, results):
     import matplotlib
 
@@ -285,20 +359,48 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
             spec = spec.model_copy(update={"time": 0.5, "impulse": spec.impulse.model_copy(update={"time": 1.5})})
         spec = spec.model_copy(update={"duration": duration})
         task = spec.build(robot)
-        scen = _trial_scenario(exp, spec, robot, task)
+        base = _trial_scenario(exp, spec, robot, task)
         subject = subject_by_ref(sref)
         sid = sref.split(":")[-1]
-        results = {}
-        for cs in exp.controllers:
-            ctl = controllers.by_name(cs.name, **cs.params)
-            trial = simulate(robot, ctl, task, subject=subject, scenario=scen, seed=exp.seed)
-            results[cs.key] = trial
-            for joint, metric, value in trial_metrics(exp, spec, task, trial):
-                rows.append((exp.name, spec.name, sid, cs.key, joint, metric, value))
-            done += 1
-            if progress:
-                progress(done, total, f"{spec.name} {sid} {cs.key}")
-        _figure(out / f"{exp.name}_{spec.name}_{sid}.png", exp, spec, sid, results)
+        variants = exp.variants or [Variant(name="")]
+        paths: dict[str, dict[str, np.ndarray]] = {}
+        for var in variants:
+            scen = base.model_copy(
+                update={"added_masses": [*base.added_masses, *map(AddedMass.model_validate, var.added_masses)]}
+            )
+            tname = f"{spec.name}:{var.name}" if var.name else spec.name
+            results = {}
+            for cs in exp.controllers:
+                ctl = controllers.by_name(cs.name, **cs.params)
+                trial = simulate(robot, ctl, task, subject=subject, scenario=scen, seed=exp.seed)
+                results[cs.key] = trial
+                for joint, metric, value in trial_metrics(exp, spec, task, trial):
+                    rows.append((exp.name, tname, sid, cs.key, joint, metric, value))
+                if exp.path_spread is not None:
+                    hand = pam4_hand(trial.q, exp.path_spread.l1, exp.path_spread.l2)
+                    desired = pam4_hand(trial.q_des, exp.path_spread.l1, exp.path_spread.l2)
+                    paths.setdefault(cs.key, {})[var.name] = hand
+                    rows.append(
+                        (
+                            exp.name,
+                            tname,
+                            sid,
+                            cs.key,
+                            "all",
+                            "path_error_m",
+                            float(np.linalg.norm(hand - desired, axis=1).mean()),
+                        )
+                    )
+                done += 1
+                if progress:
+                    progress(done, total * len(variants), f"{tname} {sid} {cs.key}")
+            _figure(out / f"{exp.name}_{tname.replace(':', '_')}_{sid}.png", exp, spec, sid, results)
+        if exp.path_spread is not None:
+            for ctl_key, by_variant in paths.items():
+                rows.append(
+                    (exp.name, spec.name, sid, ctl_key, "all", "path_spread_m", path_spread(list(by_variant.values())))
+                )
+            _path_figure(out / f"{exp.name}_{spec.name}_{sid}_paths.png", exp, spec, sid, paths)
     with open(out / "metrics.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["experiment", "task", "subject", "controller", "joint", "metric", "value"])
