@@ -365,3 +365,18 @@ def test_document_subjects_and_defaults():
     for key in ("mae_deg", "maxe_deg", "prmse_pct", "rms_error", "rms_torque"):
         assert key in m
     assert m["mae_deg"].shape == (7,)
+
+
+def test_pam_return_spring_and_cable_hysteresis():
+    r = ex.robots.pam4()
+    hold = ex.tasks.Sinusoid(
+        r, amplitude=0.0, frequency=0.0, offset={"shoulder_ie": 0.5, "shoulder_aa": 0.3}, duration=1.0
+    )
+    j = r.joint_names.index("shoulder_ie")
+    free = ex.simulate(r, ex.controllers.ZeroTorque(), hold, scenario={"sensors": "ideal"})
+    sprung = ex.simulate(
+        r, ex.controllers.ZeroTorque(), hold, scenario={"sensors": "ideal", "return_spring": ["shoulder_ie", 5.0]}
+    )
+    assert sprung.q[-1, j] < free.q[-1, j] - 0.05  # the spring pulls J3 back towards 0
+    with pytest.raises(ValueError, match="pneumatic"):
+        ex.simulate(ETS, ex.controllers.ZeroTorque(), sine(ETS, 0.1), scenario={"return_spring": ["elbow_fe", 1.0]})

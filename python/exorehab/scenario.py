@@ -82,6 +82,7 @@ class Scenario(_Strict):
     camera: bool = False
     position_noise_rad: float | None = Field(default=None, ge=0, le=0.1)
     locked_joints: list[str] = []
+    return_spring: tuple[str, float] | None = None  # pneumatic robots: (joint, N·m/rad), e.g. ("shoulder_ie", 2.0)
     disturbances: list[Annotated[Impulse | ConstantWrench | SineWrench, Field(discriminator="kind")]] = []
 
     @field_validator("disturbances", mode="before")

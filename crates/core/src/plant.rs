@@ -28,7 +28,11 @@ pub enum Actuator {
     Motor { lag: f64 },
     /// One pneumatic muscle per joint (document 001): command u in bar,
     /// saturated to [0, u_max], pressure lag `lag` (s), τ = f(θ)·P.
-    Pam { muscles: Vec<PamMuscle>, lag: f64 },
+    /// `cable_friction` μ: the cable's friction on its pulleys is
+    /// μ·|τ_muscle| against the motion (tension-dependent, so the up and down
+    /// strokes differ: hysteresis); `return_spring` (joint, N·m/rad) pulls
+    /// that joint back to 0 (document 001 says J3 needs one).
+    Pam { muscles: Vec<PamMuscle>, lag: f64, cable_friction: f64, return_spring: Option<(usize, f64)> },
 }
 
 /// Bowden-cable transmission between motor and joint (document 000).
@@ -355,6 +359,15 @@ impl Plant {
             let state = self.cmd[i] + (act0[i] - self.cmd[i]) * decay;
             let (q, qd) = (y[i], y[n + i]);
             let mut tau = self.actuator_torque(i, state, q);
+            if let Actuator::Pam { cable_friction, return_spring, .. } = &self.config.actuator {
+                let muscle = tau;
+                tau -= cable_friction * muscle.abs() * smooth_sign(qd, self.eps[i].max(1e-2));
+                if let Some((j, k)) = return_spring {
+                    if *j == i {
+                        tau -= k * q;
+                    }
+                }
+            }
             if let (Some(k), Some(cable)) = (self.cable_of[i], &self.config.cable) {
                 let (qm, qdm) = (y[2 * n + k], y[2 * n + c + k]);
                 let stretch = qm - q;

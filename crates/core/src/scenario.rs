@@ -47,6 +47,8 @@ pub struct Scenario {
     pub disturbances: Vec<DisturbanceSpec>,
     /// Joints held by their drives in position mode at the start posture.
     pub locked_joints: Vec<String>,
+    /// Pneumatic robots: (joint, stiffness N·m/rad) of a return spring.
+    pub return_spring: Option<(String, f64)>,
 }
 
 impl Default for Scenario {
@@ -69,6 +71,7 @@ impl Default for Scenario {
             position_noise: None,
             disturbances: Vec::new(),
             locked_joints: Vec::new(),
+            return_spring: None,
         }
     }
 }
@@ -113,7 +116,9 @@ pub struct RobotDefaults {
 /// - pam4 (001): control 100 Hz (ASSUMED, not published), plant 1 kHz;
 ///   potentiometer angles through the 24-bit ADC (noise 0.05°, no
 ///   quantisation), velocity differentiation + 20 Hz low-pass; muscle
-///   pressure lag 80 ms (ASSUMED, a proportional regulator feeding a 20 mm muscle).
+///   pressure lag 80 ms (ASSUMED, a proportional regulator feeding a 20 mm muscle);
+///   cable friction 5 % of the muscle torque against the motion (ASSUMED,
+///   a steel cable on pulleys); no J3 return spring unless the scenario asks.
 pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
     let index = |name: &str| model.joints.iter().position(|j| j.name == name);
     let n = model.dof();
@@ -176,7 +181,12 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             control_rate_hz: 100.0,
             plant_rate_hz: 1000.0,
             sensors: SensorConfig { noise: 0.05f64.to_radians(), velocity_cutoff_hz: 20.0, ..base },
-            actuator: Actuator::Pam { muscles: robots::pam4_muscles().to_vec(), lag: 0.08 },
+            actuator: Actuator::Pam {
+                muscles: robots::pam4_muscles().to_vec(),
+                lag: 0.08,
+                cable_friction: 0.05,
+                return_spring: None,
+            },
             cable: None,
             gravity_springs: Vec::new(),
             force_sensor: false,
@@ -263,6 +273,18 @@ pub fn build(
         }
         match &mut actuator {
             Actuator::Motor { lag: l } | Actuator::Pam { lag: l, .. } => *l = lag,
+        }
+    }
+    if let Some((name, k)) = &scenario.return_spring {
+        let j = nominal.joints.iter().position(|j| &j.name == name).ok_or_else(|| {
+            Error::argument("return_spring", format!("'{name}' is not a joint of robot '{}'", nominal.name))
+        })?;
+        match &mut actuator {
+            Actuator::Pam { return_spring, .. } if k.is_finite() && *k >= 0.0 => *return_spring = Some((j, *k)),
+            Actuator::Pam { .. } => return Err(Error::argument("return_spring", format!("stiffness {k} must be ≥ 0"))),
+            Actuator::Motor { .. } => {
+                return Err(Error::argument("return_spring", "only the pneumatic-muscle robot has return springs"))
+            }
         }
     }
     let mut disturbances = Vec::new();

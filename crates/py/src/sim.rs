@@ -154,6 +154,7 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
         camera: get(d, w, "camera")?,
         position_noise: opt(d, w, "position_noise_rad")?,
         locked_joints: get(d, w, "locked_joints")?,
+        return_spring: opt(d, w, "return_spring")?,
         ..Scenario::default()
     };
     for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {
