@@ -17,14 +17,13 @@ from __future__ import annotations
 import csv
 import math
 import pathlib
-import tomllib
 from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from exorehab import controllers, metrics, robots, subjects, tasks
-from exorehab.scenario import AddedMass, Scenario
+from exorehab.scenario import AddedMass, Scenario, load_toml
 from exorehab.simulation import Trial, simulate
 
 __all__ = ["Experiment", "load", "run"]
@@ -173,17 +172,8 @@ class Experiment(_Strict):
 
 
 def load(path) -> Experiment:
-    path = pathlib.Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such experiment file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path}: not valid TOML: {e}") from e
-    try:
-        return Experiment.model_validate(data)
-    except ValueError as e:
-        raise ValueError(f"{path}: {e}") from e
+    """An experiment file, validated (errors name the file and the field)."""
+    return load_toml(Experiment, path, "experiment")
 
 
 def subject_by_ref(ref: str) -> subjects.Subject | None:

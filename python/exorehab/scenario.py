@@ -21,6 +21,21 @@ Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
+def load_toml(model: type[BaseModel], path, what: str):
+    """Validate a TOML file into `model`; errors name the file (and pydantic the field)."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such {what} file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: not valid TOML: {e}") from e
+    try:
+        return model.model_validate(data)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from e
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -100,17 +115,7 @@ class Scenario(_Strict):
         if isinstance(source, dict):
             return cls.model_validate(source)
         if isinstance(source, (str, pathlib.Path)):
-            path = pathlib.Path(source)
-            if not path.exists():
-                raise FileNotFoundError(f"{path}: no such scenario file")
-            try:
-                data = tomllib.loads(path.read_text())
-            except tomllib.TOMLDecodeError as e:
-                raise ValueError(f"{path}: not valid TOML: {e}") from e
-            try:
-                return cls.model_validate(data)
-            except ValueError as e:
-                raise ValueError(f"{path}: {e}") from e
+            return load_toml(cls, source, "scenario")
         raise ValueError(f"scenario: expected a Scenario, dict or TOML path, got {type(source).__name__}")
 
     def spec(self) -> dict:

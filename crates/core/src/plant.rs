@@ -282,11 +282,9 @@ impl Plant {
     /// Torque the actuators apply to the joints now (after saturation and lag), N·m.
     pub fn applied_torque(&self, out: &mut [f64]) {
         for i in 0..self.n {
-            out[i] = self.actuator_torque(i, self.act[i], self.y[i]);
-            if let Some(&(_, hold)) = self.config.locked.iter().find(|(k, _)| *k == i) {
-                let lim = self.model.joints[i].limits.effort;
-                out[i] = sat(LOCK_STIFFNESS * (hold - self.y[i]) - LOCK_DAMPING * self.y[self.n + i], -lim, lim);
-            }
+            out[i] = self
+                .locked_torque(i, self.y[i], self.y[self.n + i])
+                .unwrap_or_else(|| self.actuator_torque(i, self.act[i], self.y[i]));
         }
     }
 
@@ -319,22 +317,20 @@ impl Plant {
         [f.x, f.y, f.z, m.x, m.y, m.z]
     }
 
-    /// Sum of the disturbance wrenches acting at `frame` at time t, in that frame's axes.
+    /// Sum of the disturbance wrenches acting at `frame` at time t, in that
+    /// frame's axes, at the plant's current posture.
     pub fn wrench_at(&mut self, frame: FrameId, t: f64) -> Result<[f64; 6]> {
-        let mut w = [0.0; 6];
-        for d in &self.config.disturbances {
-            if d.frame() == frame {
-                let x = d.at(t);
-                for k in 0..6 {
-                    w[k] += x[k];
-                }
-            }
-        }
         forward_kinematics(&self.model, &mut self.data, &self.y[..self.n])?;
-        let rt = frame_placement(&self.model, &self.data, frame)?.rot.transpose();
-        let f = rt * Vector3::new(w[0], w[1], w[2]);
-        let m = rt * Vector3::new(w[3], w[4], w[5]);
-        Ok([f.x, f.y, f.z, m.x, m.y, m.z])
+        let rot = frame_placement(&self.model, &self.data, frame)?.rot;
+        Ok(self.wrench_in(frame, t, &rot))
+    }
+
+    /// The position-mode drive torque of joint i if it is locked.
+    #[inline]
+    fn locked_torque(&self, i: usize, q: f64, qd: f64) -> Option<f64> {
+        let &(_, hold) = self.config.locked.iter().find(|(k, _)| *k == i)?;
+        let lim = self.model.joints[i].limits.effort;
+        Some(sat(LOCK_STIFFNESS * (hold - q) - LOCK_DAMPING * qd, -lim, lim))
     }
 
     /// State derivative at time t, actuator outputs `act_t`.
@@ -387,8 +383,8 @@ impl Plant {
                 tau = tau_c;
             }
             let j = &self.model.joints[i];
-            if let Some(&(_, hold)) = self.config.locked.iter().find(|(k, _)| *k == i) {
-                tau = sat(LOCK_STIFFNESS * (hold - q) - LOCK_DAMPING * qd, -j.limits.effort, j.limits.effort);
+            if let Some(lock) = self.locked_torque(i, q, qd) {
+                tau = lock;
             }
             if self.config.friction {
                 let f = &j.drive.friction;
