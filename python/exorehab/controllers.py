@@ -28,6 +28,15 @@ class _Core:
     scalars: tuple[str, ...] = ()
 
     def __init__(self, **params):
+        # `lam` is the Python spelling of λ; experiment files write "lambda".
+        if "lam" in params:
+            lam = params.pop("lam")
+            params.setdefault("lambda", lam)
+            if params["lambda"] is None:
+                params["lambda"] = lam
+        unknown = sorted(k for k in params if k not in self.per_joint + self.scalars)
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: unknown parameters {unknown}")
         self.params = {k: v for k, v in params.items() if v is not None}
 
     def spec(self, robot) -> dict:
@@ -96,7 +105,7 @@ class SMCExp(_Core):
     kind, per_joint, scalars = "smc_exp", ("lambda", "q", "k"), ("phi",)
 
     def __init__(self, lam=None, q=None, k=None, phi=None, **kw):
-        super().__init__(**{"lambda": kw.pop("lambda", lam), "q": q, "k": k, "phi": phi})
+        super().__init__(lam=lam, q=q, k=k, phi=phi, **kw)
 
 
 class NABSMC(_Core):
@@ -140,10 +149,9 @@ class NABSMC(_Core):
             gravity=gravity,
             friction=friction,
             per_joint_basis=per_joint_basis,
-            **{"lambda": kw.pop("lambda", lam)},
+            lam=lam,
+            **kw,
         )
-        if kw:
-            raise ValueError(f"NABSMC: unknown parameters {sorted(kw)}")
 
 
 class OBSMC(_Core):
@@ -154,11 +162,7 @@ class OBSMC(_Core):
     scalars = ("phi", "rho", "gravity", "friction")
 
     def __init__(self, c=None, lam=None, k=None, phi=None, rho=None, gravity=None, friction=None, **kw):
-        super().__init__(
-            c=c, k=k, phi=phi, rho=rho, gravity=gravity, friction=friction, **{"lambda": kw.pop("lambda", lam)}
-        )
-        if kw:
-            raise ValueError(f"OBSMC: unknown parameters {sorted(kw)}")
+        super().__init__(c=c, k=k, phi=phi, rho=rho, gravity=gravity, friction=friction, lam=lam, **kw)
 
 
 class FSMC(_Core):
@@ -172,9 +176,7 @@ class FSMC(_Core):
     kind, per_joint, scalars = "fsmc", ("lambda", "kr"), ("s_scale", "sd_scale")
 
     def __init__(self, lam=None, kr=None, s_scale=None, sd_scale=None, **kw):
-        super().__init__(kr=kr, s_scale=s_scale, sd_scale=sd_scale, **{"lambda": kw.pop("lambda", lam)})
-        if kw:
-            raise ValueError(f"FSMC: unknown parameters {sorted(kw)}")
+        super().__init__(kr=kr, s_scale=s_scale, sd_scale=sd_scale, lam=lam, **kw)
 
 
 class AFSMC(_Core):
@@ -189,10 +191,9 @@ class AFSMC(_Core):
             sd_scale=sd_scale,
             e_scale=e_scale,
             ed_scale=ed_scale,
-            **{"lambda": kw.pop("lambda", lam)},
+            lam=lam,
+            **kw,
         )
-        if kw:
-            raise ValueError(f"AFSMC: unknown parameters {sorted(kw)}")
 
 
 class OpenLoop(_Core):

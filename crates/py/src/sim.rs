@@ -277,6 +277,10 @@ fn rust_controller(
     let kp: Option<Vec<f64>> = opt(d, "controller", "kp")?;
     let kd: Option<Vec<f64>> = opt(d, "controller", "kd")?;
     let wn = core::control::default_bandwidth(control_rate, filter);
+    // Optional parameters with their defaults: per-joint vectors and scalars.
+    let per =
+        |key: &str, default: f64| -> PyResult<Vec<f64>> { Ok(opt(d, "controller", key)?.unwrap_or(vec![default; n])) };
+    let sc = |key: &str, default: f64| -> PyResult<f64> { Ok(opt(d, "controller", key)?.unwrap_or(default)) };
     Ok(match kind.as_str() {
         "ctc" => {
             let def = ComputedTorque::with_bandwidth(n, wn);
@@ -299,22 +303,8 @@ fn rust_controller(
                 cutoff.unwrap_or(control_rate / 10.0),
             ))
         }
-        "smc_exp" => {
-            let per = |key: &str, default: f64| -> PyResult<Vec<f64>> {
-                Ok(opt(d, "controller", key)?.unwrap_or(vec![default; n]))
-            };
-            Box::new(SmcExp::new(
-                per("lambda", wn)?,
-                per("q", wn)?,
-                per("k", 0.5 * wn)?,
-                opt(d, "controller", "phi")?.unwrap_or(0.05),
-            ))
-        }
+        "smc_exp" => Box::new(SmcExp::new(per("lambda", wn)?, per("q", wn)?, per("k", 0.5 * wn)?, sc("phi", 0.05)?)),
         "nabsmc" | "obsmc" => {
-            let per = |key: &str, default: f64| -> PyResult<Vec<f64>> {
-                Ok(opt(d, "controller", key)?.unwrap_or(vec![default; n]))
-            };
-            let sc = |key: &str, default: f64| -> PyResult<f64> { Ok(opt(d, "controller", key)?.unwrap_or(default)) };
             let mut c = Nabsmc::new(
                 per("c", 5.0)?,
                 per("lambda", 5.0)?,
@@ -334,10 +324,6 @@ fn rust_controller(
             Box::new(c)
         }
         "fsmc" | "afsmc" => {
-            let per = |key: &str, default: f64| -> PyResult<Vec<f64>> {
-                Ok(opt(d, "controller", key)?.unwrap_or(vec![default; n]))
-            };
-            let sc = |key: &str, default: f64| -> PyResult<f64> { Ok(opt(d, "controller", key)?.unwrap_or(default)) };
             let adaptive = if kind == "afsmc" { Some((sc("e_scale", 0.1)?, sc("ed_scale", 0.5)?)) } else { None };
             Box::new(Fsmc::new(
                 per("lambda", wn)?,
