@@ -19,7 +19,25 @@ import math
 
 import numpy as np
 
-__all__ = ["CTC", "PDGravity", "ZeroTorque", "PID", "SMCExp", "NABSMC", "OBSMC", "FSMC", "AFSMC", "OpenLoop", "by_name"]
+__all__ = [
+    "CTC",
+    "PDGravity",
+    "ZeroTorque",
+    "PID",
+    "SMCExp",
+    "NABSMC",
+    "OBSMC",
+    "FSMC",
+    "AFSMC",
+    "OpenLoop",
+    "BITDER",
+    "BITDE",
+    "ABTDE",
+    "AGSOSMC",
+    "SOSMC",
+    "BFO",
+    "by_name",
+]
 
 
 class _Core:
@@ -202,6 +220,99 @@ class OpenLoop(_Core):
     kind = "open_loop"
 
 
+# Document 002 (ETS-MARSE thesis). The TDE controllers match the drive's
+# velocity filter (velocity_filter_hz, default: the robot's sensor model) and
+# accept an optional extra TDE low-pass tde_smoothing_hz (default none).
+_TDE = ("velocity_filter_hz", "tde_smoothing_hz")
+
+
+class BITDER(_Core):
+    """Integral backstepping + TDE + recursive TDR estimator, document 002 ch. 5,
+    eqs. (5.11)–(5.28) (crates/core/src/control/bitde.rs). Defaults: Table 5.4
+    (k1 = 15, k2 = 55.5, k3 = 0.01); gamma (Γ, not in the thesis) = 2."""
+
+    kind, per_joint, scalars = "bitde_r", ("k1", "k2", "k3", "gamma"), _TDE
+
+    def __init__(self, k1=None, k2=None, k3=None, gamma=None, velocity_filter_hz=None, tde_smoothing_hz=None):
+        super().__init__(
+            k1=k1, k2=k2, k3=k3, gamma=gamma, velocity_filter_hz=velocity_filter_hz, tde_smoothing_hz=tde_smoothing_hz
+        )
+
+
+class BITDE(_Core):
+    """BITDE-R without the TDR estimator (Kali et al. 2016; Table 5.5's conventional)."""
+
+    kind, per_joint, scalars = "bitde", ("k1", "k2", "gamma"), _TDE
+
+    def __init__(self, k1=None, k2=None, gamma=None, velocity_filter_hz=None, tde_smoothing_hz=None):
+        super().__init__(
+            k1=k1, k2=k2, gamma=gamma, velocity_filter_hz=velocity_filter_hz, tde_smoothing_hz=tde_smoothing_hz
+        )
+
+
+class ABTDE(_Core):
+    """Adaptive backstepping + TDE + TDR estimator, document 002 ch. 4, eqs. (4.6)–(4.19)
+    (BITDE-R without the integral term). Defaults: Table 4.4 (k1 = 15, k2 = 150, k3 = 0.12)."""
+
+    kind, per_joint, scalars = "abtde", ("k1", "k2", "k3"), _TDE
+
+    def __init__(self, k1=None, k2=None, k3=None, velocity_filter_hz=None, tde_smoothing_hz=None):
+        super().__init__(k1=k1, k2=k2, k3=k3, velocity_filter_hz=velocity_filter_hz, tde_smoothing_hz=tde_smoothing_hz)
+
+
+class AGSOSMC(_Core):
+    """Adaptive-gain second-order SMC + TDE, document 002 ch. 3, eqs. (3.8)–(3.22)
+    (crates/core/src/control/agsosmc.rs). Defaults: Table 3.3 (Λ = 42.2, φ = 15.7,
+    β = 2.82, initial gain k0 = 0.01)."""
+
+    kind, per_joint, scalars = "agsosmc", ("lambda", "phi", "beta", "k0"), _TDE
+
+    def __init__(self, lam=None, phi=None, beta=None, k0=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw):
+        super().__init__(
+            phi=phi,
+            beta=beta,
+            k0=k0,
+            velocity_filter_hz=velocity_filter_hz,
+            tde_smoothing_hz=tde_smoothing_hz,
+            lam=lam,
+            **kw,
+        )
+
+
+class SOSMC(_Core):
+    """The constant-gain second-order SMC of document 002 ch. 3 scenario 1: AGSOSMC with
+    the switching gain fixed at k0 (the thesis does not give it; default 5)."""
+
+    kind, per_joint, scalars = "sosmc", ("lambda", "phi", "k0"), _TDE
+
+    def __init__(self, lam=None, phi=None, k0=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw):
+        super().__init__(
+            phi=phi, k0=k0, velocity_filter_hz=velocity_filter_hz, tde_smoothing_hz=tde_smoothing_hz, lam=lam, **kw
+        )
+
+
+class BFO(_Core):
+    """Backstepping with a force observer, document 002 ch. 2, eqs. (2.36)–(2.48)
+    (crates/core/src/control/bfo.rs). Defaults: the thesis's k1, k2 (§ 2.4) and
+    k3 = 0.5 (a scalar or six values: force then moment axes)."""
+
+    kind, per_joint, scalars = "bfo", ("k1", "k2"), ("k3", "friction")
+
+    def __init__(self, k1=None, k2=None, k3=None, friction=None):
+        super().__init__(k1=k1, k2=k2, k3=k3, friction=friction)
+
+    def spec(self, robot) -> dict:
+        k3 = self.params.get("k3")
+        rest = type(self)(**{k: v for k, v in self.params.items() if k != "k3"})
+        out = _Core.spec(rest, robot)
+        if k3 is not None:
+            v = np.broadcast_to(np.asarray(k3, dtype=float), (6,)).tolist()
+            if not all(math.isfinite(x) and x > 0 for x in v):
+                raise ValueError(f"k3: observer gains must be finite and > 0, got {v}")
+            out["k3"] = v
+        return out
+
+
 _BY_NAME = {
     "CTC": CTC,
     "PDGravity": PDGravity,
@@ -213,6 +324,12 @@ _BY_NAME = {
     "FSMC": FSMC,
     "AFSMC": AFSMC,
     "OpenLoop": OpenLoop,
+    "BITDE-R": BITDER,
+    "BITDE": BITDE,
+    "ABTDE": ABTDE,
+    "AGSOSMC-TDE": AGSOSMC,
+    "SOSMC": SOSMC,
+    "BFO": BFO,
 }
 
 

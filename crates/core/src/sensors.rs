@@ -100,6 +100,11 @@ impl Sensors {
         }
     }
 
+    /// The configuration these sensors were built from.
+    pub fn config(&self) -> &SensorConfig {
+        &self.cfg
+    }
+
     /// Measure joint positions and velocities from the true state.
     pub fn measure(&mut self, q: &[f64], qd: &[f64], q_meas: &mut [f64], qd_meas: &mut [f64]) {
         if self.cfg.ideal {

@@ -3,7 +3,8 @@
 
 use exorehab_core as core;
 use exorehab_core::control::{
-    ComputedTorque, ControlInput, Controller, Fsmc, Nabsmc, OpenLoop, PdGravity, Pid, SmcExp, ZeroTorque,
+    abtde, BacksteppingForceObserver, BacksteppingTde, ComputedTorque, ControlInput, Controller, Fsmc, Nabsmc,
+    OpenLoop, PdGravity, Pid, SecondOrderSmcTde, SmcExp, ZeroTorque,
 };
 use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::plant::Disturbance;
@@ -270,6 +271,7 @@ fn rust_controller(
     model: &Model,
     control_rate: f64,
     filter: Option<f64>,
+    velocity_filter_hz: f64,
     q0: &[f64],
 ) -> PyResult<Box<dyn Controller>> {
     let n = model.dof();
@@ -334,6 +336,41 @@ fn rust_controller(
             ))
         }
         "open_loop" => Box::new(OpenLoop),
+        // Document 002: TDE controllers know the drive's velocity filter (to
+        // match it, `tde.rs`); defaults are the thesis's gains.
+        "bitde_r" | "bitde" | "abtde" => {
+            let fv = sc("velocity_filter_hz", velocity_filter_hz)?;
+            let smooth = sc("tde_smoothing_hz", f64::INFINITY)?;
+            if kind == "abtde" {
+                Box::new(abtde(per("k1", 15.0)?, per("k2", 150.0)?, per("k3", 0.12)?, fv, smooth))
+            } else {
+                let (name, k3) = if kind == "bitde" { ("BITDE", 0.0) } else { ("BITDE-R", 0.01) };
+                let k3 = if kind == "bitde" { vec![0.0; n] } else { per("k3", k3)? };
+                Box::new(BacksteppingTde::new(name, per("k1", 15.0)?, per("k2", 55.5)?, k3, per("gamma", 2.0)?, fv, smooth))
+            }
+        }
+        "agsosmc" | "sosmc" => {
+            let adaptive = kind == "agsosmc";
+            Box::new(SecondOrderSmcTde::new(
+                per("lambda", 42.2)?,
+                per("phi", 15.7)?,
+                per("beta", 2.82)?,
+                per("k0", if adaptive { 0.01 } else { 5.0 })?,
+                adaptive,
+                sc("velocity_filter_hz", velocity_filter_hz)?,
+                sc("tde_smoothing_hz", f64::INFINITY)?,
+            ))
+        }
+        "bfo" => {
+            let thesis = BacksteppingForceObserver::thesis();
+            let (k1d, k2d) = if n == thesis.k1.len() { (thesis.k1, thesis.k2) } else { (vec![18.0; n], vec![80.0; n]) };
+            let k1: Option<Vec<f64>> = opt(d, "controller", "k1")?;
+            let k2: Option<Vec<f64>> = opt(d, "controller", "k2")?;
+            let k3: Option<Vec<f64>> = opt(d, "controller", "k3")?;
+            let mut c = BacksteppingForceObserver::new(k1.unwrap_or(k1d), k2.unwrap_or(k2d), k3.unwrap_or(vec![0.5; 6]));
+            c.friction = opt(d, "controller", "friction")?.unwrap_or(true);
+            Box::new(c)
+        }
         other => return Err(PyValueError::new_err(format!("controller: unknown kind '{other}'"))),
     })
 }
@@ -371,7 +408,8 @@ pub(crate) fn simulate<'py>(
     let probes = core::sim::Probes { end_effector: model.end_effector, force_sensor: ft };
     let log = if let Ok(d) = controller.downcast::<PyDict>() {
         let filter = if scen.ideal_sensors { None } else { defaults.sensors.butterworth };
-        let mut c = rust_controller(d, &model, timing.control_rate_hz, filter, &q0)?;
+        let fv = if scen.ideal_sensors { f64::INFINITY } else { sensors.config().velocity_cutoff_hz };
+        let mut c = rust_controller(d, &model, timing.control_rate_hz, filter, fv, &q0)?;
         py.detach(|| core::sim::run(&model, &mut plant, &mut sensors, &task, c.as_mut(), &timing, probes))
             .map_err(to_py_err)?
     } else {

@@ -5,7 +5,11 @@
 //! plant. Internal signals (integrators, estimates, adaptive weights) are
 //! published through `log_names` / `log` so a trial can record them.
 
+pub mod abtde;
 pub mod afsmc;
+pub mod agsosmc;
+pub mod bfo;
+pub mod bitde;
 pub mod ctc;
 pub mod fsmc;
 pub mod nabsmc;
@@ -14,9 +18,14 @@ pub mod open_loop;
 pub mod pd_gravity;
 pub mod pid;
 pub mod smc_exp;
+pub mod tde;
 pub mod zero;
 
+pub use abtde::abtde;
 pub use afsmc::afsmc;
+pub use agsosmc::SecondOrderSmcTde;
+pub use bfo::BacksteppingForceObserver;
+pub use bitde::BacksteppingTde;
 pub use ctc::ComputedTorque;
 pub use fsmc::Fsmc;
 pub use nabsmc::Nabsmc;

@@ -1,0 +1,157 @@
+//! Backstepping with a force observer (BFO), document 002 ch. 2, eqs.
+//! (2.36)–(2.48), on the nominal model with the Christoffel Coriolis matrix:
+//!
+//! - (2.36)–(2.41): e1 = θ − θ_d, γ = θ̇_d − k1e1, e2 = θ̇ − γ,
+//!   γ̇ = θ̈_d − k1(θ̇ − θ̇_d);
+//! - (2.47): τ = −k2e2 − e1 − Jᵀf̂_e + C(θ, θ̇)γ + G(θ) + F(θ̇) + M(θ)γ̇;
+//! - (2.48): f̂̇_e = k3⁻¹ J e2 (explicit Euler), f̂_e(0) = 0.
+//!
+//! Sign of (2.48): the thesis prints −k3⁻ᵀJe2, but its own proof (2.53)–(2.54)
+//! cancels (ḟ̃ᵀk3 + e2ᵀJᵀ)f̃ with f̃ = F_ex − f̂ (2.49), which needs
+//! ḟ̂ = +k3⁻¹Je2; the printed sign is the law for f̃. J is the 6×n Jacobian
+//! of the handle (where the F/T sensor sits) in base-aligned axes, f̂ the
+//! wrench [f; m] the wearer and the environment apply there.
+//! F(θ̇) = cf·sign(θ̇) (2.34) is the nominal drive friction (smoothed sign,
+//! plus its viscous part) when `friction` is set.
+//!
+//! The F/T reading is not used by the law (the observer replaces it, which
+//! is the chapter's point); it is rotated to base axes and logged beside
+//! f̂ (`ft_*`, `f_hat_*`) so the estimate can be checked against the sensor.
+
+use nalgebra::Vector3;
+
+use super::{check_gains, ControlInput, Controller};
+use crate::coriolis::coriolis_matrix;
+use crate::data::Data;
+use crate::dynamics::{crba, gravity};
+use crate::error::Result;
+use crate::filters::smooth_sign;
+use crate::kinematics::{forward_kinematics, frame_jacobian, frame_placement};
+use crate::model::Model;
+
+pub struct BacksteppingForceObserver {
+    pub k1: Vec<f64>,
+    pub k2: Vec<f64>,
+    /// Diagonal of k3 (6 values: force then moment axes).
+    pub k3: Vec<f64>,
+    pub friction: bool,
+    f_hat: [f64; 6],
+    ft: [f64; 6],
+    gamma: Vec<f64>,
+    dgamma: Vec<f64>,
+    e2: Vec<f64>,
+}
+
+impl BacksteppingForceObserver {
+    pub fn new(k1: Vec<f64>, k2: Vec<f64>, k3: Vec<f64>) -> BacksteppingForceObserver {
+        BacksteppingForceObserver {
+            k1,
+            k2,
+            k3,
+            friction: true,
+            f_hat: [0.0; 6],
+            ft: [0.0; 6],
+            gamma: Vec::new(),
+            dgamma: Vec::new(),
+            e2: Vec::new(),
+        }
+    }
+
+    /// The thesis's gains (§ 2.4): k1 = [18, 16, 18, 18, 18, 18, 18],
+    /// k2 = [80, 80, 64, 62, 80, 80, 80], k3 = 0.5·I6.
+    pub fn thesis() -> BacksteppingForceObserver {
+        BacksteppingForceObserver::new(
+            vec![18.0, 16.0, 18.0, 18.0, 18.0, 18.0, 18.0],
+            vec![80.0, 80.0, 64.0, 62.0, 80.0, 80.0, 80.0],
+            vec![0.5; 6],
+        )
+    }
+
+    pub fn force_estimate(&self) -> &[f64; 6] {
+        &self.f_hat
+    }
+}
+
+impl Controller for BacksteppingForceObserver {
+    fn name(&self) -> &str {
+        "BFO"
+    }
+
+    fn reset(&mut self, model: &Model) -> Result<()> {
+        let n = model.dof();
+        check_gains("k1", &self.k1, n)?;
+        check_gains("k2", &self.k2, n)?;
+        check_gains("k3", &self.k3, 6)?;
+        if let Some(i) = self.k3.iter().position(|k| *k <= 0.0) {
+            return Err(crate::error::Error::argument("k3", format!("observer gain {i} must be > 0 (k3⁻¹ is used)")));
+        }
+        self.f_hat = [0.0; 6];
+        self.ft = [0.0; 6];
+        self.gamma = vec![0.0; n];
+        self.dgamma = vec![0.0; n];
+        self.e2 = vec![0.0; n];
+        Ok(())
+    }
+
+    fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
+        let n = model.dof();
+        for i in 0..n {
+            let e1 = x.q[i] - x.q_des[i];
+            self.gamma[i] = x.qd_des[i] - self.k1[i] * e1;
+            self.dgamma[i] = x.qdd_des[i] - self.k1[i] * (x.qd[i] - x.qd_des[i]);
+            self.e2[i] = x.qd[i] - self.gamma[i];
+            out[i] = -self.k2[i] * self.e2[i] - e1;
+        }
+        {
+            let m = crba(model, data, x.q)?;
+            for i in 0..n {
+                out[i] += (0..n).map(|j| m[(i, j)] * self.dgamma[j]).sum::<f64>();
+            }
+        }
+        {
+            let c = coriolis_matrix(model, data, x.q, x.qd)?;
+            for i in 0..n {
+                out[i] += (0..n).map(|j| c[(i, j)] * self.gamma[j]).sum::<f64>();
+            }
+        }
+        let g = gravity(model, data, x.q)?;
+        for i in 0..n {
+            out[i] += g[i];
+        }
+        if self.friction {
+            for (i, j) in model.joints.iter().enumerate() {
+                let f = &j.drive.friction;
+                out[i] += f.coulomb * smooth_sign(x.qd[i], 1e-2) + f.viscous * x.qd[i];
+            }
+        }
+        if let Some(w) = x.wrench {
+            forward_kinematics(model, data, x.q)?;
+            let r = frame_placement(model, data, model.end_effector)?.rot;
+            let f = r * Vector3::new(w[0], w[1], w[2]);
+            let t = r * Vector3::new(w[3], w[4], w[5]);
+            self.ft = [f.x, f.y, f.z, t.x, t.y, t.z];
+        }
+        let j = frame_jacobian(model, data, x.q, model.end_effector)?;
+        for i in 0..n {
+            out[i] -= (0..6).map(|r| j[(r, i)] * self.f_hat[r]).sum::<f64>();
+        }
+        // (2.48) with the sign of its proof, after the command.
+        for r in 0..6 {
+            let je2: f64 = (0..n).map(|i| j[(r, i)] * self.e2[i]).sum();
+            self.f_hat[r] += x.dt * je2 / self.k3[r];
+        }
+        Ok(())
+    }
+
+    fn log_names(&self) -> Vec<String> {
+        let axes = ["fx", "fy", "fz", "mx", "my", "mz"];
+        let mut v: Vec<String> = axes.iter().map(|a| format!("f_hat_{a}")).collect();
+        v.extend(axes.iter().map(|a| format!("ft_{a}")));
+        v
+    }
+
+    fn log(&self, out: &mut [f64]) {
+        out[..6].copy_from_slice(&self.f_hat);
+        out[6..12].copy_from_slice(&self.ft);
+    }
+}
