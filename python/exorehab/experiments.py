@@ -57,7 +57,7 @@ class ImpulseSpec(_Strict):
 
 class TaskSpec(_Strict):
     name: str
-    kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "MinJerk", "ConstantSpeed"]
+    kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "ConstantSpeed", "CartesianWaypoints"]
     duration: float = Field(gt=0)
     amplitude_deg: dict[str, float] | float | None = None
     frequency: dict[str, float] | float | None = None
@@ -69,7 +69,30 @@ class TaskSpec(_Strict):
     time: float = 2.0
     rise: float = 0.0
     impulse: ImpulseSpec | None = None
+    # ConstantSpeed: back and forth between low and high at speed (deg/s).
+    speed_deg: dict[str, float] | None = None
+    low_deg: dict[str, float] | None = None
+    high_deg: dict[str, float] | None = None
+    accel: float = Field(default=4.0, gt=0)
+    # CartesianWaypoints: targets as offsets (m, base axes) from the start
+    # posture's end-effector position, then back to the start.
+    waypoints_offset_m: list[tuple[float, float, float]] | None = None
+    speed_m_s: float = Field(default=0.1, gt=0)
+    hold: float = Field(default=0.5, ge=0)
+    ik: Literal["dls", "pinv"] = "pinv"
     joints: list[str] = Field(min_length=1, description="joints the task moves (metrics are reported for them)")
+
+    @model_validator(mode="after")
+    def _fields_of_kind(self):
+        need = {"ConstantSpeed": ("speed_deg",), "CartesianWaypoints": ("waypoints_offset_m",)}.get(self.kind, ())
+        missing = [f for f in need if getattr(self, f) is None]
+        if missing:
+            raise ValueError(f"task {self.name!r} of kind {self.kind}: missing {missing}")
+        return self
+
+    @property
+    def cartesian(self) -> bool:
+        return self.kind == "CartesianWaypoints"
 
     def build(self, robot):
         rad = _radians
@@ -85,6 +108,15 @@ class TaskSpec(_Strict):
             return tasks.PiecewiseSinusoid(robot, segs, self.phase, offset, self.blend, self.duration)
         if self.kind == "Step":
             return tasks.Step(robot, rad(self.target_deg), self.time, offset, self.rise, self.duration)
+        home = robots.home(robot)
+        if self.kind == "ConstantSpeed":
+            low = tasks.per_joint(robot, rad(self.low_deg), "low_deg", default=home) if self.low_deg else None
+            high = tasks.per_joint(robot, rad(self.high_deg), "high_deg", default=home) if self.high_deg else None
+            return tasks.ConstantSpeed(robot, rad(self.speed_deg), low, high, self.accel, self.duration)
+        if self.kind == "CartesianWaypoints":
+            x0 = robot.fk(home)[:3, 3]
+            pts = [list(x0 + np.asarray(o)) for o in self.waypoints_offset_m or []]
+            return tasks.CartesianWaypoints(robot, pts, self.speed_m_s, hold=self.hold, ik=self.ik)
         raise ValueError(f"task {self.name}: kind {self.kind} is not supported in experiment files yet")
 
 
@@ -141,6 +173,7 @@ class Experiment(_Strict):
     robot: str
     subjects: list[str] = Field(min_length=1)
     seed: int = Field(default=0, ge=0)
+    repetitions: int = Field(default=1, ge=1, le=100, description="trials per (task, subject, controller), seeds seed, seed+1, …; metrics are their mean")
     measure: Literal["sensor", "true"] = "sensor"
     scenario: dict = {}
     tasks: list[TaskSpec] = Field(min_length=1)
@@ -238,6 +271,11 @@ def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[t
     e = trial.q_des - y
     rows.append(("all", "rms_error", metrics.rms_error_norm(e)))
     rows.append(("all", "rms_torque", metrics.rms_torque_norm(trial.tau)))
+    if spec.cartesian:
+        # End-effector error: the true position, and what the camera saw when one is fitted.
+        rows.append(("all", "rms_cartesian_error_m", metrics.rms_error_norm(trial.x_des[:, :3] - trial.x)))
+        if trial.camera is not None:
+            rows.append(("all", "rms_camera_error_m", metrics.rms_error_norm(trial.x_des[:, :3] - trial.camera)))
     for joint in spec.joints:
         i = idx[joint]
         rows.append((joint, "chattering", float(metrics.chattering_index(trial.tau[:, i]))))
@@ -362,9 +400,14 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
             results = {}
             for cs in exp.controllers:
                 ctl = controllers.by_name(cs.name, **cs.params)
-                trial = simulate(robot, ctl, task, subject=subject, scenario=scen, seed=exp.seed)
-                results[cs.key] = trial
-                for joint, metric, value in trial_metrics(exp, spec, task, trial):
+                reps = 1 if quick else exp.repetitions
+                per_rep = []
+                for rep in range(reps):
+                    trial = simulate(robot, ctl, task, subject=subject, scenario=scen, seed=exp.seed + rep)
+                    per_rep.append(trial_metrics(exp, spec, task, trial))
+                results[cs.key] = trial  # the last repetition is the one drawn
+                for k, (joint, metric, _) in enumerate(per_rep[0]):
+                    value = float(np.mean([r[k][2] for r in per_rep]))
                     rows.append((exp.name, tname, sid, cs.key, joint, metric, value))
                 if exp.path_spread is not None:
                     hand = pam4_hand(trial.q, exp.path_spread.l1, exp.path_spread.l2)
@@ -408,7 +451,8 @@ def _report(exp: Experiment, rows, quick: bool) -> dict:
     lines = [
         f"# {exp.name}: {exp.title}",
         "",
-        f"Document {exp.document}; robot `{exp.robot}`; metrics on the {_MEASURE[exp.measure]}; seed {exp.seed}.",
+        f"Document {exp.document}; robot `{exp.robot}`; metrics on the {_MEASURE[exp.measure]}; seed {exp.seed}"
+        + (f", mean of {exp.repetitions} repetitions (seeds {exp.seed}…{exp.seed + exp.repetitions - 1})." if exp.repetitions > 1 and not quick else "."),
     ]
     if quick:
         lines += ["", "**Quick run** (one subject, 2 s): numbers are not comparable with the document."]

@@ -22,7 +22,10 @@ class Trial:
     controller saw; ``q_des``…: the reference; ``tau``: the joint torque the
     actuators actually applied (after saturation and lag); ``command``: the
     controller's raw output; ``x``: true end-effector position; ``wrench``:
-    F/T reading (sensor axes); ``log``: the controller's internal signals by name.
+    F/T reading (sensor axes); ``x_des``: Cartesian reference [x, ẋ, ẍ] (N, 9)
+    of a Cartesian task, else None; ``camera``: the camera's end-effector
+    position (N, 3) when one is fitted, else None; ``log``: the controller's
+    internal signals by name.
     """
 
     robot: str
@@ -41,6 +44,8 @@ class Trial:
     wrench: np.ndarray
     control_rate_hz: float
     plant_rate_hz: float
+    x_des: np.ndarray | None = None
+    camera: np.ndarray | None = None
     log: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property

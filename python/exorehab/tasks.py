@@ -210,10 +210,17 @@ class CartesianWaypoints(_Task):
     """Straight segments through ``waypoints`` (m, base frame) and back to the
     start if ``close=True`` (start → A → B → C → start), each a minimum-jerk
     move peaking at ``speed`` m/s, with ``hold`` s at each waypoint. The joint
-    reference comes from damped-least-squares resolved-rate IK (position
-    only, null-space pull to the start posture) sampled at the control rate."""
+    reference (position task, null-space pull to the start posture, sampled
+    at the control rate) comes from ``ik="dls"``: first-order damped least
+    squares resolved rate, or ``ik="pinv"``: document 002 eq. (5.1),
+    θ̇_d = J⁺ẋ_d, θ̈_d = J⁺(ẍ_d − J̇θ̇_d), integrated so q_d, q̇_d, q̈_d are
+    consistent, refused if the path nears a singularity
+    (crates/core/src/trajectory.rs)."""
 
-    def __init__(self, robot, waypoints, speed=0.05, start=None, frame=None, close=True, hold=0.5):
+    def __init__(self, robot, waypoints, speed=0.05, start=None, frame=None, close=True, hold=0.5, ik="dls"):
+        if ik not in ("dls", "pinv"):
+            raise ValueError(f"ik: {ik!r} must be 'dls' or 'pinv'")
+        self.ik = ik
         pts = np.asarray(waypoints, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.all(np.isfinite(pts)):
             raise ValueError(f"waypoints: expected a finite (k, 3) array of positions, got shape {pts.shape}")
@@ -234,4 +241,5 @@ class CartesianWaypoints(_Task):
             "speed": self.speed,
             "frame": self.frame,
             "hold": self.hold,
+            "ik": self.ik,
         }

@@ -66,6 +66,10 @@ pub struct TrialLog {
     pub x: Vec<f64>,
     /// F/T reading at the handle (sensor axes), 6 per sample (0 without a sensor).
     pub wrench: Vec<f64>,
+    /// Cartesian reference [x; ẋ; ẍ], 9 per sample (empty unless the task is Cartesian).
+    pub x_des: Vec<f64>,
+    /// Camera measurement, 3 per sample (empty without a camera).
+    pub camera: Vec<f64>,
     pub log_names: Vec<String>,
     pub log: Vec<f64>,
 }
@@ -115,6 +119,8 @@ pub fn run(
         command: vec![0.0; steps * n],
         x: vec![0.0; steps * 3],
         wrench: vec![0.0; steps * 6],
+        x_des: if task.cartesian(0.0).is_some() { vec![0.0; steps * 9] } else { Vec::new() },
+        camera: if sensors.config().camera.is_some() { vec![0.0; steps * 3] } else { Vec::new() },
         log_names: names,
         log: vec![0.0; steps * nl],
     };
@@ -138,7 +144,15 @@ pub fn run(
             None
         };
         let cam = sensors.camera(t, &[x_true.x, x_true.y, x_true.z]);
+        if let Some(c) = &cam {
+            if !log.camera.is_empty() {
+                log.camera[3 * k..3 * k + 3].copy_from_slice(c);
+            }
+        }
         let x_des = task.cartesian(t);
+        if let (Some(x), false) = (&x_des, log.x_des.is_empty()) {
+            log.x_des[9 * k..9 * k + 9].copy_from_slice(x);
+        }
         let input = ControlInput {
             t,
             dt,

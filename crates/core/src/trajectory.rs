@@ -294,13 +294,76 @@ fn trapezoid_wave(low: f64, high: f64, speed: f64, accel: f64, t: f64) -> (f64, 
     }
 }
 
-/// Cartesian waypoints for `frame`: straight segments between successive
-/// points, each a minimum-jerk move lasting length/speed·(15/8) so that the
-/// peak speed along the segment is `speed` (the min-jerk peak is 15/8 of the
-/// mean), converted to a joint reference by damped-least-squares
-/// resolved-rate IK with position feedback, a null-space pull towards the
-/// start posture and clamping to the joint range, sampled at `dt`. (The
-/// human-like IK of document 002 replaces this for ETS-MARSE later.)
+/// How a Cartesian path becomes a joint reference.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CartesianIk {
+    /// First-order damped-least-squares resolved rate with position
+    /// feedback, clamped to the joint range; q̇, q̈ by central differences.
+    Dls,
+    /// Document 002 eq. (5.1): θ̇_d = J⁺ẋ_d, θ̈_d = J⁺(ẍ_d − J̇θ̇_d), integrated
+    /// (semi-implicit Euler, 4 substeps per sample) so that q_d, q̇_d, q̈_d are
+    /// one consistent trajectory; plus the usual closed-loop IK feedback
+    /// (K_p = 400 s⁻², K_v = 40 s⁻¹ on the Cartesian error, so integration
+    /// drift cannot accumulate) and a slow null-space pull to the start
+    /// posture (4 s⁻², 4 s⁻¹). J⁺ = Jᵀ(JJᵀ + λ²I)⁻¹ with λ = 0 unless the
+    /// smallest singular value σ of the position Jacobian drops below 0.03 m,
+    /// then λ² = 0.03² − σ² (Nakamura's damping); a path whose σ falls below
+    /// 0.01 m is refused (it passes a singularity).
+    PseudoInverse,
+}
+
+/// A Cartesian path: straight segments through `waypoints` from the
+/// start, each a minimum-jerk move peaking at `speed`, `hold` s at each point.
+struct CartesianPath {
+    points: Vec<Vector3<f64>>,
+    times: Vec<f64>,
+    hold: f64,
+    duration: f64,
+}
+
+impl CartesianPath {
+    fn new(start: Vector3<f64>, waypoints: &[[f64; 3]], speed: f64, dt: f64, hold: f64) -> CartesianPath {
+        let mut points = vec![start];
+        points.extend(waypoints.iter().map(|p| Vector3::new(p[0], p[1], p[2])));
+        let mut times = vec![0.0];
+        for w in points.windows(2) {
+            let len = (w[1] - w[0]).norm();
+            let t_last = *times.last().unwrap_or(&0.0);
+            times.push(t_last + (len / speed * 15.0 / 8.0).max(dt) + hold);
+        }
+        let duration = *times.last().unwrap_or(&0.0) + hold;
+        CartesianPath { points, times, hold, duration }
+    }
+
+    /// (x_d, ẋ_d, ẍ_d) at time t.
+    fn sample(&self, t: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let times = &self.times;
+        let seg = times.windows(2).position(|w| t < w[1]).unwrap_or(times.len() - 2);
+        let (t0, t1) = (times[seg], times[seg + 1] - self.hold);
+        let (a, b) = (self.points[seg], self.points[seg + 1]);
+        let (s, sd, sdd) = min_jerk(if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 });
+        let span = (t1 - t0).max(dt);
+        (a + (b - a) * s, (b - a) * (sd / span), (b - a) * (sdd / (span * span)))
+    }
+}
+
+/// Position Jacobian (3 × n) and its damped pseudo-inverse with the smallest singular value.
+fn position_pinv(j6: &nalgebra::Matrix6xX<f64>, sigma_damp: f64) -> Result<(DMatrix<f64>, DMatrix<f64>, f64)> {
+    let n = j6.ncols();
+    let jl = DMatrix::from_fn(3, n, |r, c| j6[(r, c)]);
+    let jjt = &jl * jl.transpose();
+    let sigma = nalgebra::SymmetricEigen::new(jjt.clone()).eigenvalues.min().max(0.0).sqrt();
+    let lambda2 = if sigma < sigma_damp { sigma_damp * sigma_damp - sigma * sigma } else { 0.0 };
+    let inv = (jjt + DMatrix::identity(3, 3) * lambda2)
+        .try_inverse()
+        .ok_or_else(|| Error::Numerical("Cartesian task: singular Jacobian".into()))?;
+    let pinv = jl.transpose() * inv;
+    Ok((jl, pinv, sigma))
+}
+
+/// Cartesian waypoints for `frame` (positions, base frame), turned into a
+/// joint reference by `method`, sampled at `dt`.
+#[allow(clippy::too_many_arguments)]
 pub fn cartesian_waypoints(
     model: &Model,
     frame: FrameId,
@@ -309,23 +372,36 @@ pub fn cartesian_waypoints(
     speed: f64,
     dt: f64,
     hold: f64,
+    method: CartesianIk,
 ) -> Result<Task> {
     let n = model.dof();
     crate::error::check_vector("q0", q0, n)?;
-    if waypoints.is_empty() || speed.is_nan() || speed <= 0.0 || dt.is_nan() || dt <= 0.0 {
-        return Err(Error::argument("task", "Cartesian task needs waypoints, speed > 0 and dt > 0"));
+    if waypoints.is_empty() || speed.is_nan() || speed <= 0.0 || dt.is_nan() || dt <= 0.0 || hold.is_nan() || hold < 0.0
+    {
+        return Err(Error::argument("task", "Cartesian task needs waypoints, speed > 0, dt > 0 and hold ≥ 0"));
+    }
+    if let Some(p) = waypoints.iter().find(|p| p.iter().any(|v| !v.is_finite())) {
+        return Err(Error::argument("waypoints", format!("{p:?} is not a finite position")));
     }
     let mut data = Data::new(model);
     let start = fk(model, &mut data, q0, frame)?.trans;
-    let mut points = vec![start];
-    points.extend(waypoints.iter().map(|p| Vector3::new(p[0], p[1], p[2])));
-    let mut times = vec![0.0];
-    for w in points.windows(2) {
-        let len = (w[1] - w[0]).norm();
-        let t_last = *times.last().unwrap_or(&0.0);
-        times.push(t_last + (len / speed * 15.0 / 8.0).max(dt) + hold);
+    let path = CartesianPath::new(start, waypoints, speed, dt, hold);
+    match method {
+        CartesianIk::Dls => dls_reference(model, &mut data, frame, q0, &path, dt),
+        CartesianIk::PseudoInverse => pinv_reference(model, &mut data, frame, q0, &path, dt),
     }
-    let duration = *times.last().unwrap_or(&0.0) + hold;
+}
+
+fn dls_reference(
+    model: &Model,
+    data: &mut Data,
+    frame: FrameId,
+    q0: &[f64],
+    path: &CartesianPath,
+    dt: f64,
+) -> Result<Task> {
+    let n = model.dof();
+    let duration = path.duration;
     let steps = (duration / dt).ceil() as usize + 1;
     let mut q = DVector::from_column_slice(q0);
     let (mut qs, mut xs) = (Vec::with_capacity(steps * n), Vec::with_capacity(steps));
@@ -333,18 +409,10 @@ pub fn cartesian_waypoints(
     let k_pos = 50.0; // 1/s, position feedback of the resolved-rate loop
     let k_null = 2.0; // 1/s, pull towards the start posture in the null space
     for k in 0..steps {
-        let t = k as f64 * dt;
-        let seg = times.windows(2).position(|w| t < w[1]).unwrap_or(times.len() - 2);
-        let (t0, t1) = (times[seg], times[seg + 1] - hold);
-        let (a, b) = (points[seg], points[seg + 1]);
-        let (s, sd, sdd) = min_jerk(if t1 > t0 { (t - t0) / (t1 - t0) } else { 1.0 });
-        let span = (t1 - t0).max(dt);
-        let xd = a + (b - a) * s;
-        let vd = (b - a) * (sd / span);
-        let ad = (b - a) * (sdd / (span * span));
+        let (xd, vd, ad) = path.sample(k as f64 * dt, dt);
         let qs_now: Vec<f64> = q.iter().copied().collect();
-        let x = fk(model, &mut data, &qs_now, frame)?.trans;
-        let j = frame_jacobian(model, &mut data, &qs_now, frame)?;
+        let x = fk(model, data, &qs_now, frame)?.trans;
+        let j = frame_jacobian(model, data, &qs_now, frame)?;
         let jl = DMatrix::from_fn(3, n, |r, c| j[(r, c)]);
         let jjt = &jl * jl.transpose() + DMatrix::identity(3, 3) * lambda2;
         let inv = jjt.try_inverse().ok_or_else(|| Error::Numerical("Cartesian task: singular Jacobian".into()))?;
@@ -377,6 +445,72 @@ pub fn cartesian_waypoints(
     for k in 0..steps {
         for i in 0..n {
             qdds[k * n + i] = central(&qds, k, i);
+        }
+    }
+    Ok(Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x: xs, duration })
+}
+
+fn pinv_reference(
+    model: &Model,
+    data: &mut Data,
+    frame: FrameId,
+    q0: &[f64],
+    path: &CartesianPath,
+    dt: f64,
+) -> Result<Task> {
+    const KP: f64 = 400.0;
+    const KV: f64 = 40.0;
+    const KP_NULL: f64 = 4.0;
+    const KD_NULL: f64 = 4.0;
+    const SIGMA_DAMP: f64 = 0.03;
+    const SIGMA_MIN: f64 = 0.01;
+    const SUBSTEPS: usize = 4;
+    let n = model.dof();
+    let duration = path.duration;
+    let steps = (duration / dt).ceil() as usize + 1;
+    let q_home = DVector::from_column_slice(q0);
+    let (mut q, mut qd) = (q_home.clone(), DVector::zeros(n));
+    let (mut qs, mut qds, mut qdds) = (Vec::with_capacity(steps * n), Vec::with_capacity(steps * n), Vec::new());
+    let mut xs = Vec::with_capacity(steps);
+    let h = dt / SUBSTEPS as f64;
+    let mut acceleration = |t: f64, q: &DVector<f64>, qd: &DVector<f64>| -> Result<DVector<f64>> {
+        let (xd, vd, ad) = path.sample(t, dt);
+        let (qv, qdv) = (q.as_slice(), qd.as_slice());
+        let x = fk(model, data, qv, frame)?.trans;
+        let jdqd = crate::kinematics::frame_jdot_qdot(model, data, qv, qdv, frame)?;
+        let j6 = frame_jacobian(model, data, qv, frame)?;
+        let (jl, pinv, sigma) = position_pinv(j6, SIGMA_DAMP)?;
+        if sigma < SIGMA_MIN {
+            return Err(Error::argument(
+                "task",
+                format!(
+                    "Cartesian path passes a singularity at t = {t:.2} s (smallest singular value of the position \
+                     Jacobian {sigma:.4} m); move the waypoints away from it"
+                ),
+            ));
+        }
+        let v = &jl * qd;
+        let mut a = ad - Vector3::new(jdqd[0], jdqd[1], jdqd[2]);
+        a += (vd - Vector3::new(v[0], v[1], v[2])) * KV + (xd - x) * KP;
+        let null = DMatrix::identity(n, n) - &pinv * &jl;
+        let posture = -(q - &q_home) * KP_NULL - qd * KD_NULL;
+        Ok(&pinv * DVector::from_column_slice(a.as_slice()) + null * posture)
+    };
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let qdd = acceleration(t, &q, &qd)?;
+        let (xd, vd, ad) = path.sample(t, dt);
+        qs.extend(q.iter());
+        qds.extend(qd.iter());
+        qdds.extend(qdd.iter());
+        xs.push([xd.x, xd.y, xd.z, vd.x, vd.y, vd.z, ad.x, ad.y, ad.z]);
+        let mut a = qdd;
+        for s in 0..SUBSTEPS {
+            if s > 0 {
+                a = acceleration(t + s as f64 * h, &q, &qd)?;
+            }
+            qd += &a * h;
+            q += &qd * h;
         }
     }
     Ok(Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x: xs, duration })

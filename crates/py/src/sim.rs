@@ -9,7 +9,7 @@ use exorehab_core::control::{
 use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::plant::Disturbance;
 use exorehab_core::scenario::{AddedMass, DisturbanceSpec, Scenario};
-use exorehab_core::trajectory::{cartesian_waypoints, SineSegment, Task};
+use exorehab_core::trajectory::{cartesian_waypoints, CartesianIk, SineSegment, Task};
 use exorehab_core::{Data, FrameId, Model};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -90,8 +90,15 @@ pub(crate) fn task_from(d: &Bound<'_, PyDict>, model: &Model, control_dt: f64) -
             };
             let q0: Vec<f64> = get(d, w, "q0")?;
             let pts: Vec<[f64; 3]> = get(d, w, "waypoints")?;
-            cartesian_waypoints(model, frame, &q0, &pts, get(d, w, "speed")?, control_dt, get(d, w, "hold")?)
-                .map_err(to_py_err)?
+            let method = match opt::<String>(d, w, "ik")?.as_deref() {
+                None | Some("dls") => CartesianIk::Dls,
+                Some("pinv") => CartesianIk::PseudoInverse,
+                Some(other) => {
+                    return Err(PyValueError::new_err(format!("task: ik '{other}' must be 'dls' or 'pinv'")));
+                }
+            };
+            let (speed, hold) = (get(d, w, "speed")?, get(d, w, "hold")?);
+            cartesian_waypoints(model, frame, &q0, &pts, speed, control_dt, hold, method).map_err(to_py_err)?
         }
         other => return Err(PyValueError::new_err(format!("task: unknown kind '{other}'"))),
     })
@@ -340,7 +347,7 @@ fn rust_controller(
         // match it, `tde.rs`); defaults are the thesis's gains.
         "bitde_r" | "bitde" | "abtde" => {
             let fv = sc("velocity_filter_hz", velocity_filter_hz)?;
-            let smooth = sc("tde_smoothing_hz", f64::INFINITY)?;
+            let smooth = sc("tde_smoothing_hz", 20.0)?;
             if kind == "abtde" {
                 Box::new(abtde(per("k1", 15.0)?, per("k2", 150.0)?, per("k3", 0.12)?, fv, smooth))
             } else {
@@ -358,7 +365,7 @@ fn rust_controller(
                 per("k0", if adaptive { 0.01 } else { 5.0 })?,
                 adaptive,
                 sc("velocity_filter_hz", velocity_filter_hz)?,
-                sc("tde_smoothing_hz", f64::INFINITY)?,
+                sc("tde_smoothing_hz", 20.0)?,
             ))
         }
         "bfo" => {
@@ -441,6 +448,13 @@ pub(crate) fn simulate<'py>(
         ("wrench", &log.wrench, 6),
     ] {
         out.set_item(name, rows(py, v, w)?)?;
+    }
+    for (name, v, w) in [("x_des", &log.x_des, 9), ("camera", &log.camera, 3)] {
+        if v.is_empty() {
+            out.set_item(name, py.None())?;
+        } else {
+            out.set_item(name, rows(py, v, w)?)?;
+        }
     }
     let names = PyList::new(py, &log.log_names)?;
     out.set_item("log_names", names)?;

@@ -21,9 +21,13 @@
 //!   command (without it the loop a(t) = v − a(t − D) + a(t − td) is
 //!   unstable for a filter lag D ≥ 2 samples).
 //!
-//! An optional extra low-pass (`smoothing_hz`, first order, applied to both
-//! terms alike, so Ĥ stays an estimate of the low-passed H) trades noise for
-//! bandwidth; the thesis uses none (default ∞).
+//! An extra low-pass (`smoothing_hz`, first order, applied to both terms
+//! alike, so Ĥ stays an estimate of the low-passed H) trades noise for
+//! bandwidth. The thesis does not say how it differentiates; on ETS-MARSE's
+//! Hall sensors (0.04° counts at 2 kHz) each count puts a ≈180 rad/s² spike
+//! into the raw second difference and the loop goes unstable without it
+//! (measured with every TDE controller). The bindings default to 20 Hz, the
+//! drive's own velocity bandwidth (docs/experiments.md has the sweep).
 //!
 //! The TDR estimator (eqs. 4.18, 5.26, 6.25): ε̂(t) = ε̂(t − td) + k·σ(t),
 //! ε̂ = 0 for t ≤ 0, σ the controller's error signal (e2 or S), and the
