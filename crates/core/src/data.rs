@@ -43,6 +43,8 @@ pub struct Data {
     pub dj: Matrix6xX<f64>,
     /// Joint-torque regressor, n × 10n.
     pub y: DMatrix<f64>,
+    /// Velocity argument of the regressor evaluations inside `slotine_li_regressor`.
+    pub qd_sl: Vec<f64>,
 }
 
 impl Data {
@@ -74,6 +76,7 @@ impl Data {
             j: Matrix6xX::zeros(n),
             dj: Matrix6xX::zeros(n),
             y: DMatrix::zeros(n, 10 * n),
+            qd_sl: vec![0.0; n],
         }
     }
 }

@@ -49,6 +49,6 @@ pub use kinematics::{
     ExternalWrench,
 };
 pub use model::{Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model};
-pub use regressor::joint_torque_regressor;
+pub use regressor::{joint_torque_regressor, slotine_li_regressor};
 pub use spatial::{Force, Inertia, Motion, SE3};
 pub use urdf::{model_from_urdf_file, model_from_urdf_str};

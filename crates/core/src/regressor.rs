@@ -8,12 +8,15 @@
 //! moved once to world axes, and then `Y[j, block i] = S_jᵀ·A_i` for every
 //! joint j supporting body i (S_j in world axes too), so no force travels
 //! the chain joint by joint.
+//!
+//! `slotine_li_regressor` builds the regressor of the Slotine–Li adaptive law,
+//! `Y_SL·π = M(q)q̈_r + C(q, q̇)q̇_r + G(q)`, from two evaluations of this one.
 
 use nalgebra::{DMatrix, Vector3};
 
 use crate::data::{check_workspace, Data};
 use crate::dynamics::{axis_motion, rnea_forward};
-use crate::error::{check_vector, Result};
+use crate::error::{check_vector, Error, Result};
 use crate::kinematics::forward_kinematics_unchecked;
 use crate::model::Model;
 use crate::spatial::{Force, Motion};
@@ -76,4 +79,61 @@ pub fn joint_torque_regressor<'d>(
         }
     }
     Ok(&data.y)
+}
+
+/// Slotine–Li regressor into `out` (n × 10n, the shape of `data.y`):
+/// `Y_SL·π = M(q)q̈_r + C(q, q̇)q̇_r + G(q)` for every π, C the Christoffel
+/// Coriolis matrix of `coriolis.rs` (the one that makes Ṁ − 2C skew, which
+/// the adaptive law's Lyapunov argument needs).
+///
+/// With Christoffel symbols, h(a, b) = C(q, a)b is symmetric bilinear and
+/// Y(q, v, a)π = M a + h(v, v) + G. Polarisation, h(q̇, q̇_r) = ¼(h₊ − h₋)
+/// with h± = h(q̇ ± q̇_r, q̇ ± q̇_r), and h(cv, cv) = c²h(v, v) give
+/// `Y_SL = 2·Y(q, (q̇ + q̇_r)/√8, q̈_r) − Y(q, (q̇ − q̇_r)/2, q̈_r)`:
+/// 2(M q̈_r + ⅛h₊ + G) − (M q̈_r + ¼h₋ + G) = M q̈_r + ¼(h₊ − h₋) + G,
+/// so M q̈_r and G appear exactly once, in two evaluations instead of the
+/// five of the direct form Y(q, 0, q̈_r) + ½[Y(q̇ + q̇_r) − Y(q̇) − Y(q̇_r) + Y(0)]
+/// (velocity-only terms at q̈ = 0).
+/// Like `joint_torque_regressor`, armature is not included.
+pub fn slotine_li_regressor(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    qd: &[f64],
+    qd_r: &[f64],
+    qdd_r: &[f64],
+    out: &mut DMatrix<f64>,
+) -> Result<()> {
+    let n = model.dof();
+    check_workspace(model, data)?;
+    check_vector("q", q, n)?;
+    check_vector("qd", qd, n)?;
+    check_vector("qd_r", qd_r, n)?;
+    check_vector("qdd_r", qdd_r, n)?;
+    if out.nrows() != n || out.ncols() != 10 * n {
+        return Err(Error::argument(
+            "out",
+            format!("expected shape ({n}, {}), got ({}, {})", 10 * n, out.nrows(), out.ncols()),
+        ));
+    }
+    // (sign of q̇_r, velocity scale, weight) of the two evaluations.
+    const PASSES: [(f64, f64, f64); 2] = [(1.0, std::f64::consts::SQRT_2 / 4.0, 2.0), (-1.0, 0.5, -1.0)];
+    // The velocity buffer lives in `data` but the regressor borrows `data`:
+    // move it out for the two calls (no allocation) and always put it back.
+    let mut v = std::mem::take(&mut data.qd_sl);
+    out.fill(0.0);
+    let mut result = Ok(());
+    for (sign, scale, weight) in PASSES {
+        v.clear();
+        v.extend(qd.iter().zip(qd_r).map(|(a, b)| scale * (a + sign * b)));
+        match joint_torque_regressor(model, data, q, &v, qdd_r) {
+            Ok(y) => out.iter_mut().zip(y.iter()).for_each(|(o, y)| *o += weight * y),
+            Err(e) => {
+                result = Err(e);
+                break;
+            }
+        }
+    }
+    data.qd_sl = v;
+    result
 }

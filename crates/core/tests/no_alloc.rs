@@ -49,6 +49,7 @@ fn algorithms_do_not_allocate_after_workspace_creation() {
         let qdd = vec![1.1; n];
         let tau = vec![2.0; n];
         let ext = [ExternalWrench { frame: ee, wrench: [1.0, -2.0, 3.0, 0.1, 0.2, -0.3] }];
+        let mut y_sl = nalgebra::DMatrix::zeros(n, 10 * n);
         let before = allocations();
         let mut sink = 0.0;
         for k in 0..1000 {
@@ -65,10 +66,49 @@ fn algorithms_do_not_allocate_after_workspace_creation() {
             sink += nonlinear_effects(&model, &mut data, &q, &qd).unwrap()[0];
             sink += aba(&model, &mut data, &q, &qd, &tau, &ext).unwrap()[0];
             sink += joint_torque_regressor(&model, &mut data, &q, &qd, &qdd).unwrap()[(0, 0)];
+            slotine_li_regressor(&model, &mut data, &q, &qd, &qdd, &tau, &mut y_sl).unwrap();
+            sink += y_sl[(0, 0)];
         }
         let used = allocations() - before;
         assert!(sink.is_finite());
-        assert_eq!(used, 0, "{}: {used} heap allocations in 12 000 algorithm calls", model.name);
+        assert_eq!(used, 0, "{}: {used} heap allocations in 13 000 algorithm calls", model.name);
+    }
+}
+
+/// A controller's `step` allocates nothing after `reset` (the adaptive law
+/// keeps its regressor, estimate and signals in buffers sized at reset).
+#[test]
+fn slotine_li_step_does_not_allocate() {
+    use exorehab_core::control::{ControlInput, Controller, SlotineLi};
+    for model in [robots::ets_marse(), robots::nuaa7(), robots::pam4()] {
+        let n = model.dof();
+        let mut data = Data::new(&model);
+        let mut ctl = SlotineLi::new(vec![5.0; n], vec![1.0; n], 0.1);
+        ctl.reset(&model).unwrap();
+        let mut log = vec![0.0; ctl.log_names().len()];
+        let (mut q, qd, q_des, zero) = (vec![0.3; n], vec![-0.7; n], vec![0.2; n], vec![0.0; n]);
+        let mut out = vec![0.0; n];
+        let before = allocations();
+        for k in 0..1000 {
+            q[k % n] += 1e-4;
+            let x = ControlInput {
+                t: k as f64 * 1e-3,
+                dt: 1e-3,
+                q: &q,
+                qd: &qd,
+                q_des: &q_des,
+                qd_des: &zero,
+                qdd_des: &zero,
+                wrench: None,
+                camera: None,
+                x_des: None,
+            };
+            ctl.step(&x, &model, &mut data, &mut out).unwrap();
+            ctl.log(&mut log);
+        }
+        let used = allocations() - before;
+        assert!(out.iter().chain(&log).all(|v| v.is_finite()));
+        assert_eq!(used, 0, "{}: {used} heap allocations in 1000 SlotineLi steps", model.name);
     }
 }
 

@@ -141,6 +141,52 @@ fn regressor_times_parameters_is_rnea() {
     }
 }
 
+#[test]
+fn slotine_li_regressor_times_parameters_is_m_qddr_plus_c_qdr_plus_g() {
+    let mut rng = StdRng::seed_from_u64(6);
+    for model in models() {
+        let n = model.dof();
+        let mut d = Data::new(&model);
+        let pi = DVector::from_vec(model.inertial_parameters());
+        let armature = DVector::from_iterator(n, model.joints.iter().map(|j| j.drive.armature));
+        let mut y = DMatrix::zeros(n, 10 * n);
+        for _ in 0..STATES {
+            let (q, qd) = (random(&mut rng, n, 3.0), random(&mut rng, n, 2.0));
+            let (qd_r, qdd_r) = (random(&mut rng, n, 2.0), random(&mut rng, n, 5.0));
+            slotine_li_regressor(&model, &mut d, &q, &qd, &qd_r, &qdd_r, &mut y).unwrap();
+            let m = crba(&model, &mut d, &q).unwrap().clone();
+            let c = coriolis_matrix(&model, &mut d, &q, &qd).unwrap().clone();
+            let g = gravity(&model, &mut d, &q).unwrap().clone();
+            let (qd_r, qdd_r) = (DVector::from_column_slice(&qd_r), DVector::from_column_slice(&qdd_r));
+            // The regressor leaves out armature (not a link parameter); CRBA has it.
+            let expected = &m * &qdd_r + c * qd_r - armature.component_mul(&qdd_r) + g;
+            assert_close(&col(&(&y * &pi)), &col(&expected), 1e-9, "Y_SL π = M q̈_r + C q̇_r + G");
+            // With q̇_r = q̇ it is the joint-torque regressor itself.
+            slotine_li_regressor(&model, &mut d, &q, &qd, &qd, qdd_r.as_slice(), &mut y).unwrap();
+            let y0 = joint_torque_regressor(&model, &mut d, &q, &qd, qdd_r.as_slice()).unwrap().clone();
+            assert_close(&y, &y0, 1e-12, "Y_SL(q̇_r = q̇) = Y(q, q̇, q̈_r)");
+        }
+    }
+}
+
+#[test]
+fn slotine_li_regressor_rejects_bad_sizes_and_values() {
+    let model = robots::pam4();
+    let mut d = Data::new(&model);
+    let z = [0.0; 4];
+    let mut y = DMatrix::zeros(4, 40);
+    let arg = |r: Result<()>| matches!(r, Err(Error::Argument { .. }));
+    assert!(arg(slotine_li_regressor(&model, &mut d, &z, &z, &z[..3], &z, &mut y)));
+    assert!(arg(slotine_li_regressor(&model, &mut d, &z, &z, &z, &[0.0, f64::NAN, 0.0, 0.0], &mut y)));
+    assert!(arg(slotine_li_regressor(&model, &mut d, &z, &z, &z, &z, &mut DMatrix::zeros(4, 30))));
+    assert!(arg(slotine_li_regressor(&model, &mut Data::new(&robots::nuaa7()), &z, &z, &z, &z, &mut y)));
+    // An error inside (q̇ + q̇_r overflows) still returns the workspace's velocity buffer.
+    let big = [1e308; 4];
+    assert!(arg(slotine_li_regressor(&model, &mut d, &z, &big, &big, &z, &mut y)));
+    assert_eq!(d.qd_sl.len(), 4);
+    slotine_li_regressor(&model, &mut d, &z, &z, &z, &z, &mut y).unwrap();
+}
+
 /// Rotation vector of a small rotation from its skew part (acos-based logs
 /// lose half the digits near the identity).
 fn rotation_log(r: &Matrix3<f64>) -> Vector3<f64> {

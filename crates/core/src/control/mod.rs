@@ -13,6 +13,7 @@ pub mod obsmc;
 pub mod open_loop;
 pub mod pd_gravity;
 pub mod pid;
+pub mod slotine_li;
 pub mod smc_exp;
 pub mod zero;
 
@@ -24,6 +25,7 @@ pub use obsmc::obsmc;
 pub use open_loop::OpenLoop;
 pub use pd_gravity::PdGravity;
 pub use pid::Pid;
+pub use slotine_li::SlotineLi;
 pub use smc_exp::SmcExp;
 pub use zero::ZeroTorque;
 
