@@ -36,6 +36,10 @@ __all__ = [
     "AGSOSMC",
     "SOSMC",
     "BFO",
+    "AVSMCR",
+    "AVSMC",
+    "SlotineLi",
+    "AdaptiveJacobian",
     "by_name",
 ]
 
@@ -313,6 +317,55 @@ class BFO(_Core):
         return out
 
 
+_AVSMC = ("k1", "k2", "k3", "kf", "beta", "filter", "k_null_p", "k_null_d", *_TDE)
+
+
+class AVSMCR(_Core):
+    """Adaptive visual sliding-mode control + TDE with the recursive term, document 002
+    ch. 6, eqs. (6.6)–(6.27) (crates/core/src/control/avsmc.rs). Cartesian tasks only;
+    uses the camera (scenario camera = true) or the nominal FK. Defaults § 6.4.1:
+    k1 = 20, k2 = 70, k3 = 18, kf = 0.01, k4 = 0.5 (per joint), beta = 10; filter
+    (Λ of eq. 6.6) = 20 rad/s and the null-space PD k_null_p = 25, k_null_d = 10 are ours."""
+
+    kind, per_joint, scalars = "avsmc_r", ("k4",), _AVSMC
+
+    def __init__(self, **params):
+        super().__init__(**params)
+
+
+class AVSMC(_Core):
+    """AVSMC-R without the recursive TDR term (k4 = 0; Table 6.4's "without")."""
+
+    kind, per_joint, scalars = "avsmc", (), _AVSMC
+
+    def __init__(self, **params):
+        super().__init__(**params)
+
+
+class SlotineLi(_Core):
+    """Slotine–Li adaptive control on the joint-torque regressor (document 002 ch. 4's
+    conventional, stand-in for Khan et al. 2016; crates/core/src/control/slotine_li.rs).
+    Defaults: lambda = 15 (ABTDE's k1), kd = 150·M0_ii(q0) (ABTDE's k2 in torque units),
+    gamma = 0.05; project_mass keeps mass estimates ≥ 0."""
+
+    kind, per_joint, scalars = "slotine_li", ("lambda", "kd"), ("gamma", "project_mass")
+
+    def __init__(self, lam=None, kd=None, gamma=None, project_mass=None, **kw):
+        super().__init__(kd=kd, gamma=gamma, project_mass=project_mass, lam=lam, **kw)
+
+
+class AdaptiveJacobian(_Core):
+    """Adaptive Jacobian tracking with dynamic-parameter adaptation, after Cheah et al.
+    2006 (document 002 ch. 6's conventional; crates/core/src/control/cheah.rs).
+    Defaults: kp_x = 400 N/m, kv_x = 40 N·s/m (Cartesian K_p, K_v), alpha = 10, k = 20·M0_ii(q0), kf = 0.01,
+    gamma_d = 0.05, filter = 20 rad/s."""
+
+    kind, per_joint, scalars = "adaptive_jacobian", ("k",), ("kp_x", "kv_x", "alpha", "kf", "gamma_d", "filter")
+
+    def __init__(self, **params):
+        super().__init__(**params)
+
+
 _BY_NAME = {
     "CTC": CTC,
     "PDGravity": PDGravity,
@@ -330,6 +383,10 @@ _BY_NAME = {
     "AGSOSMC-TDE": AGSOSMC,
     "SOSMC": SOSMC,
     "BFO": BFO,
+    "AVSMC-R": AVSMCR,
+    "AVSMC": AVSMC,
+    "SlotineLi": SlotineLi,
+    "AdaptiveJacobian": AdaptiveJacobian,
 }
 
 

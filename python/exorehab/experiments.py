@@ -58,7 +58,7 @@ class ImpulseSpec(_Strict):
 class TaskSpec(_Strict):
     name: str
     kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "ConstantSpeed", "CartesianWaypoints"]
-    duration: float = Field(gt=0)
+    duration: float | None = Field(default=None, gt=0, description="s; Cartesian tasks last as long as their path")
     amplitude_deg: dict[str, float] | float | None = None
     frequency: dict[str, float] | float | None = None
     phase: dict[str, float] | float = 0.0
@@ -84,7 +84,9 @@ class TaskSpec(_Strict):
 
     @model_validator(mode="after")
     def _fields_of_kind(self):
-        need = {"ConstantSpeed": ("speed_deg",), "CartesianWaypoints": ("waypoints_offset_m",)}.get(self.kind, ())
+        need = {"ConstantSpeed": ("speed_deg", "duration"), "CartesianWaypoints": ("waypoints_offset_m",)}.get(
+            self.kind, ("duration",)
+        )
         missing = [f for f in need if getattr(self, f) is None]
         if missing:
             raise ValueError(f"task {self.name!r} of kind {self.kind}: missing {missing}")
@@ -382,10 +384,14 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
     total = len(plan) * len(exp.controllers)
     done = 0
     for spec, sref in plan:
-        duration = min(spec.duration, 2.0) if quick else spec.duration
-        if quick and spec.kind == "Step" and spec.impulse is not None:
-            spec = spec.model_copy(update={"time": 0.5, "impulse": spec.impulse.model_copy(update={"time": 1.5})})
-        spec = spec.model_copy(update={"duration": duration})
+        if spec.cartesian:
+            if quick:  # start → A → start
+                spec = spec.model_copy(update={"waypoints_offset_m": (spec.waypoints_offset_m or [])[:1]})
+        else:
+            duration = min(spec.duration or 0.0, 2.0) if quick else spec.duration
+            if quick and spec.kind == "Step" and spec.impulse is not None:
+                spec = spec.model_copy(update={"time": 0.5, "impulse": spec.impulse.model_copy(update={"time": 1.5})})
+            spec = spec.model_copy(update={"duration": duration})
         task = spec.build(robot)
         base = _trial_scenario(exp, spec, robot, task)
         subject = subject_by_ref(sref)

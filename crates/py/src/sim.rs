@@ -3,8 +3,8 @@
 
 use exorehab_core as core;
 use exorehab_core::control::{
-    abtde, BacksteppingForceObserver, BacksteppingTde, ComputedTorque, ControlInput, Controller, Fsmc, Nabsmc,
-    OpenLoop, PdGravity, Pid, SecondOrderSmcTde, SmcExp, ZeroTorque,
+    abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, ComputedTorque,
+    ControlInput, Controller, Fsmc, Nabsmc, OpenLoop, PdGravity, Pid, SecondOrderSmcTde, SlotineLi, SmcExp, ZeroTorque,
 };
 use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::plant::Disturbance;
@@ -353,7 +353,15 @@ fn rust_controller(
             } else {
                 let (name, k3) = if kind == "bitde" { ("BITDE", 0.0) } else { ("BITDE-R", 0.01) };
                 let k3 = if kind == "bitde" { vec![0.0; n] } else { per("k3", k3)? };
-                Box::new(BacksteppingTde::new(name, per("k1", 15.0)?, per("k2", 55.5)?, k3, per("gamma", 2.0)?, fv, smooth))
+                Box::new(BacksteppingTde::new(
+                    name,
+                    per("k1", 15.0)?,
+                    per("k2", 55.5)?,
+                    k3,
+                    per("gamma", 2.0)?,
+                    fv,
+                    smooth,
+                ))
             }
         }
         "agsosmc" | "sosmc" => {
@@ -368,18 +376,66 @@ fn rust_controller(
                 sc("tde_smoothing_hz", 20.0)?,
             ))
         }
+        "avsmc_r" | "avsmc" => {
+            let t = AvsmcGains::thesis();
+            let gains = AvsmcGains {
+                k1: sc("k1", t.k1)?,
+                k2: sc("k2", t.k2)?,
+                k3: sc("k3", t.k3)?,
+                kf: sc("kf", t.kf)?,
+                beta: sc("beta", t.beta)?,
+                filter: sc("filter", t.filter)?,
+                k_null_p: sc("k_null_p", t.k_null_p)?,
+                k_null_d: sc("k_null_d", t.k_null_d)?,
+            };
+            let k4 = if kind == "avsmc" { vec![0.0; n] } else { per("k4", 0.5)? };
+            let fv = sc("velocity_filter_hz", velocity_filter_hz)?;
+            Box::new(Avsmc::new(gains, k4, fv, sc("tde_smoothing_hz", 20.0)?))
+        }
+        // Regressor-based adaptive baselines. Gains not in the thesis: Λ = k1
+        // of ABTDE and K_D = k2·M0_ii(q0) (ABTDE's error dynamics in torque
+        // units); adaptation rates by trial (experiment files).
+        "slotine_li" => {
+            let m = inertia_diagonal(model, q0)?;
+            let kd_def: Vec<f64> = m.iter().map(|mi| 150.0 * mi).collect();
+            let kd: Option<Vec<f64>> = opt(d, "controller", "kd")?;
+            let mut c = SlotineLi::new(per("lambda", 15.0)?, kd.unwrap_or(kd_def), sc("gamma", 0.05)?);
+            c.project_mass = opt(d, "controller", "project_mass")?.unwrap_or(true);
+            Box::new(c)
+        }
+        "adaptive_jacobian" => {
+            let m = inertia_diagonal(model, q0)?;
+            let k: Option<Vec<f64>> = opt(d, "controller", "k")?;
+            let gains = CheahGains {
+                kp: sc("kp_x", 400.0)?,
+                kv: sc("kv_x", 40.0)?,
+                alpha: sc("alpha", 10.0)?,
+                kf: sc("kf", 0.01)?,
+                gamma_d: sc("gamma_d", 0.05)?,
+                filter: sc("filter", 20.0)?,
+            };
+            Box::new(AdaptiveJacobian::new(gains, k.unwrap_or(m.iter().map(|mi| 20.0 * mi).collect())))
+        }
         "bfo" => {
             let thesis = BacksteppingForceObserver::thesis();
             let (k1d, k2d) = if n == thesis.k1.len() { (thesis.k1, thesis.k2) } else { (vec![18.0; n], vec![80.0; n]) };
             let k1: Option<Vec<f64>> = opt(d, "controller", "k1")?;
             let k2: Option<Vec<f64>> = opt(d, "controller", "k2")?;
             let k3: Option<Vec<f64>> = opt(d, "controller", "k3")?;
-            let mut c = BacksteppingForceObserver::new(k1.unwrap_or(k1d), k2.unwrap_or(k2d), k3.unwrap_or(vec![0.5; 6]));
+            let mut c =
+                BacksteppingForceObserver::new(k1.unwrap_or(k1d), k2.unwrap_or(k2d), k3.unwrap_or(vec![0.5; 6]));
             c.friction = opt(d, "controller", "friction")?.unwrap_or(true);
             Box::new(c)
         }
         other => return Err(PyValueError::new_err(format!("controller: unknown kind '{other}'"))),
     })
+}
+
+/// Diagonal of the nominal mass matrix at q (default gain scaling).
+fn inertia_diagonal(model: &Model, q: &[f64]) -> PyResult<Vec<f64>> {
+    let mut data = Data::new(model);
+    let m = core::dynamics::crba(model, &mut data, q).map_err(to_py_err)?;
+    Ok((0..model.dof()).map(|i| m[(i, i)]).collect())
 }
 
 fn rows<'py>(py: Python<'py>, v: &[f64], width: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {

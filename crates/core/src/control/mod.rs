@@ -8,8 +8,10 @@
 pub mod abtde;
 pub mod afsmc;
 pub mod agsosmc;
+pub mod avsmc;
 pub mod bfo;
 pub mod bitde;
+pub mod cheah;
 pub mod ctc;
 pub mod fsmc;
 pub mod nabsmc;
@@ -20,13 +22,16 @@ pub mod pid;
 pub mod slotine_li;
 pub mod smc_exp;
 pub mod tde;
+pub mod visual;
 pub mod zero;
 
 pub use abtde::abtde;
 pub use afsmc::afsmc;
 pub use agsosmc::SecondOrderSmcTde;
+pub use avsmc::{Avsmc, AvsmcGains};
 pub use bfo::BacksteppingForceObserver;
 pub use bitde::BacksteppingTde;
+pub use cheah::{AdaptiveJacobian, CheahGains};
 pub use ctc::ComputedTorque;
 pub use fsmc::Fsmc;
 pub use nabsmc::Nabsmc;

@@ -224,8 +224,7 @@ mod tests {
                     scale = scale.max(truth.abs());
                 }
             }
-            let v: Vec<f64> =
-                (0..n).map(|i| -100.0 * (q[i] - q0[i] - 0.2 * (3.0 * t).sin()) - 20.0 * qdm[i]).collect();
+            let v: Vec<f64> = (0..n).map(|i| -100.0 * (q[i] - q0[i] - 0.2 * (3.0 * t).sin()) - 20.0 * qdm[i]).collect();
             let tau = rnea(&model, &mut data, &q, &qdm, &v, &[]).unwrap().clone();
             tde.record(&model, &q, tau.as_slice());
             let sub = 20;

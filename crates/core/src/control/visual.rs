@@ -179,7 +179,7 @@ impl KinematicRegressor {
             self.x_prev = *x;
         }
         // Ĵ⁺ = Ĵᵀ(ĴĴᵀ + λ²I)⁻¹, damped near singular configurations.
-        let mut jjt = Matrix3::zeros();
+        let mut jjt: Matrix3<f64> = Matrix3::zeros();
         for r in 0..3 {
             for c in 0..3 {
                 jjt[(r, c)] = (0..n).map(|i| self.jac[r * n + i] * self.jac[c * n + i]).sum();
