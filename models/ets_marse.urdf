@@ -118,12 +118,12 @@ python/exorehab/tables.py.
   <!-- F/T sensor at the tip (ASSUMED 0.10 m from the wrist centre) -->
   <link name="handle"/>
   <exorehab end_effector="handle">
-    <drive joint="shoulder_horizontal_fe" gear_ratio="120.0" armature="0.0"/>
-    <drive joint="shoulder_vertical_fe" gear_ratio="120.0" armature="0.0"/>
-    <drive joint="shoulder_ie" gear_ratio="100.0" armature="0.0"/>
-    <drive joint="elbow_fe" gear_ratio="120.0" armature="0.0"/>
-    <drive joint="forearm_ps" gear_ratio="100.0" armature="0.0"/>
-    <drive joint="wrist_ur" gear_ratio="100.0" armature="0.0"/>
-    <drive joint="wrist_fe" gear_ratio="100.0" armature="0.0"/>
+    <drive joint="shoulder_horizontal_fe" gear_ratio="120.0" armature="4.4064"/>
+    <drive joint="shoulder_vertical_fe" gear_ratio="120.0" armature="4.4064"/>
+    <drive joint="shoulder_ie" gear_ratio="100.0" armature="0.181"/>
+    <drive joint="elbow_fe" gear_ratio="120.0" armature="0.26064"/>
+    <drive joint="forearm_ps" gear_ratio="100.0" armature="0.181"/>
+    <drive joint="wrist_ur" gear_ratio="100.0" armature="0.181"/>
+    <drive joint="wrist_fe" gear_ratio="100.0" armature="0.181"/>
   </exorehab>
 </robot>

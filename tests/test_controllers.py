@@ -17,6 +17,7 @@ EXACT = {
     "gravity_springs": False,
     "cable": False,
     "actuator_lag_s": 0.0,
+    "drive_inertia": False,
     "control_rate_hz": 1000.0,
     "plant_rate_hz": 5000.0,
 }
@@ -74,7 +75,7 @@ def test_the_observer_removes_a_constant_disturbance():
 def test_pid_tracks_and_holds_its_integrator_while_saturated():
     r = ex.robots.ets_marse()
     j = r.joint_names.index("elbow_fe")
-    step = ex.tasks.Step(r, target={"elbow_fe": 0.3}, time=0.2, duration=1.5)
+    step = ex.tasks.Step(r, target={"elbow_fe": 0.3}, time=0.2, duration=2.5)
     pid = ex.controllers.PID(kp=400.0, ki=4000.0, kd=10.0)
     trial = ex.simulate(r, pid, step, scenario={"sensors": "ideal"})
     cmd, integ = trial.command[:, j], trial.log[f"integral_{j}"]
@@ -88,7 +89,7 @@ def test_pid_tracks_and_holds_its_integrator_while_saturated():
 
 def test_smc_exponential_reaching_law_tracks_with_exact_model():
     r = ex.robots.ets_marse()
-    trial = ex.simulate(r, ex.controllers.SMCExp(), sine(r, 2.0), scenario={"sensors": "ideal", "friction": False})
+    trial = ex.simulate(r, ex.controllers.SMCExp(), sine(r, 2.0), scenario={"sensors": "ideal", "friction": False, "drive_inertia": False})
     assert np.abs(trial.error).max() < 1e-3
     assert "s_0" in trial.log
 

@@ -15,6 +15,7 @@ METRICS = (
     set(experiments.TRACKING)
     | set(experiments.STEP)
     | {"rms_error", "rms_torque", "chattering", "path_spread_m", "path_error_m"}
+    | {"rms_cartesian_error_m", "rms_camera_error_m", "rms_ex_cm", "rms_ey_cm", "rms_ez_cm"}
 )
 
 
@@ -42,7 +43,7 @@ def test_shipped_files_cite_their_gains_and_published_values():
     for path in FILES:
         exp = experiments.load(path)
         assert exp.published or exp.path_spread is not None, path  # figures-only experiments publish paths
-        assert exp.claims, path
+        assert exp.claims or "no ranking claim" in exp.notes, path
         for c in exp.controllers:
             assert c.provenance, f"{path}: controller {c.key} has no provenance for its gains"
 

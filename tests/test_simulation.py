@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 import exorehab as ex
 
 ETS = ex.robots.ets_marse()
-IDEAL = {"sensors": "ideal", "friction": False, "actuator_lag_s": 0.0}
+IDEAL = {"sensors": "ideal", "friction": False, "actuator_lag_s": 0.0, "drive_inertia": False}
 
 
 def sine(robot, duration=2.0, **amp):

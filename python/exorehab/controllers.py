@@ -73,7 +73,8 @@ class _Core:
                 out[name] = g
             elif name in self.scalars:
                 v = value if isinstance(value, bool) else float(value)
-                if isinstance(v, float) and not math.isfinite(v):
+                # A cutoff may be inf (no filter); every other scalar must be finite.
+                if isinstance(v, float) and (math.isnan(v) or (math.isinf(v) and not name.endswith("_hz"))):
                     raise ValueError(f"{name}: {value} must be finite")
                 out[name] = int(v) if name == "nodes" else v
             else:
@@ -267,15 +268,20 @@ class ABTDE(_Core):
 class AGSOSMC(_Core):
     """Adaptive-gain second-order SMC + TDE, document 002 ch. 3, eqs. (3.8)–(3.22)
     (crates/core/src/control/agsosmc.rs). Defaults: Table 3.3 (Λ = 42.2, φ = 15.7,
-    β = 2.82, initial gain k0 = 0.01)."""
+    β = 2.82, initial gain k0 = 0.01); boundary (ε of the smooth sign and of the
+    adaptation dead zone, ours: the exact sign makes K̂ grow on its own chattering
+    at 2 kHz) = 0.5 rad/s², 0 = the printed law."""
 
-    kind, per_joint, scalars = "agsosmc", ("lambda", "phi", "beta", "k0"), _TDE
+    kind, per_joint, scalars = "agsosmc", ("lambda", "phi", "beta", "k0"), ("boundary", *_TDE)
 
-    def __init__(self, lam=None, phi=None, beta=None, k0=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw):
+    def __init__(
+        self, lam=None, phi=None, beta=None, k0=None, boundary=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw
+    ):
         super().__init__(
             phi=phi,
             beta=beta,
             k0=k0,
+            boundary=boundary,
             velocity_filter_hz=velocity_filter_hz,
             tde_smoothing_hz=tde_smoothing_hz,
             lam=lam,
@@ -287,11 +293,17 @@ class SOSMC(_Core):
     """The constant-gain second-order SMC of document 002 ch. 3 scenario 1: AGSOSMC with
     the switching gain fixed at k0 (the thesis does not give it; default 5)."""
 
-    kind, per_joint, scalars = "sosmc", ("lambda", "phi", "k0"), _TDE
+    kind, per_joint, scalars = "sosmc", ("lambda", "phi", "k0"), ("boundary", *_TDE)
 
-    def __init__(self, lam=None, phi=None, k0=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw):
+    def __init__(self, lam=None, phi=None, k0=None, boundary=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw):
         super().__init__(
-            phi=phi, k0=k0, velocity_filter_hz=velocity_filter_hz, tde_smoothing_hz=tde_smoothing_hz, lam=lam, **kw
+            phi=phi,
+            k0=k0,
+            boundary=boundary,
+            velocity_filter_hz=velocity_filter_hz,
+            tde_smoothing_hz=tde_smoothing_hz,
+            lam=lam,
+            **kw,
         )
 
 

@@ -275,7 +275,10 @@ def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[t
     rows.append(("all", "rms_torque", metrics.rms_torque_norm(trial.tau)))
     if spec.cartesian:
         # End-effector error: the true position, and what the camera saw when one is fitted.
-        rows.append(("all", "rms_cartesian_error_m", metrics.rms_error_norm(trial.x_des[:, :3] - trial.x)))
+        ex_true = trial.x_des[:, :3] - trial.x
+        rows.append(("all", "rms_cartesian_error_m", metrics.rms_error_norm(ex_true)))
+        for axis, col in zip("xyz", ex_true.T, strict=True):  # document 002 Table 2.3's e_x, e_y, e_z
+            rows.append(("all", f"rms_e{axis}_cm", 100.0 * float(metrics.rms(col))))
         if trial.camera is not None:
             rows.append(("all", "rms_camera_error_m", metrics.rms_error_norm(trial.x_des[:, :3] - trial.camera)))
     for joint in spec.joints:

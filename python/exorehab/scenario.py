@@ -91,6 +91,7 @@ class Scenario(_Strict):
     friction: bool = True
     end_stops: bool = True
     gravity_springs: bool | None = None
+    drive_inertia: bool | None = None  # drive inertia the nominal model lacks (None = yes; ets_marse: wave generators)
     cable: bool | None = None
     actuator_lag_s: float | None = Field(default=None, ge=0, le=10)
     force_sensor: bool | None = None

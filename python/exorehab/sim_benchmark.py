@@ -78,7 +78,7 @@ def exorehab_trial(robot, subject, task, seed: int = 0) -> ex.Trial:
 
 
 def pinocchio_models(truth):
-    """Pinocchio models of the nominal URDF and of the truth plant (its inertias replaced by ``truth``'s)."""
+    """Pinocchio models of the nominal URDF and of the truth plant (its inertias and armature replaced by ``truth``'s)."""
     import pinocchio as pin
 
     urdf = _core.builtin_urdf(ROBOT)
@@ -90,6 +90,8 @@ def pinocchio_models(truth):
     for i, p in enumerate(params):
         # Same order as Pinocchio's toDynamicParameters: m, m·c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz.
         plant.inertias[i + 1] = pin.Inertia.FromDynamicParameters(p)
+    # Rotor + unmodelled drive inertia (crates/core/src/scenario.rs): the plant's armature.
+    plant.armature = np.asarray(truth.armature, dtype=float)
     return nominal, plant
 
 

@@ -111,10 +111,13 @@ def ets_marse_rows() -> list[dict]:
                 velocity=motor["speed_rpm"] * 2 * math.pi / 60 / _ets_ratio[i],
                 effort=round(motor["torque"] * _ets_ratio[i], 3),
                 gear_ratio=_ets_ratio[i],
-                # Reflected rotor inertia (rotor x ratio^2) is NOT put in the
-                # nominal model: the thesis never mentions it and its TDE
-                # controllers are meant to absorb it; the plant may add it.
-                armature=0.0,
+                # Reflected rotor inertia (rotor x ratio^2, Maxon datasheet):
+                # 4.41 kg·m² on the shoulder's EC-90s, 0.18-0.26 on the EC-45s,
+                # far above the links' own inertia on most joints. A
+                # manufacturer's model has it, so the nominal model does; the
+                # plant adds the harmonic drives' unlisted wave-generator
+                # inertia (crates/core/src/scenario.rs).
+                armature=round(motor["rotor_inertia"] * _ets_ratio[i] ** 2, 6),
                 coulomb=_ets_coulomb[i],
                 viscous=_ets_viscous[i],
             )

@@ -39,6 +39,8 @@ pub struct Scenario {
     pub friction: bool,
     pub end_stops: bool,
     pub gravity_springs: Option<bool>,
+    /// Add the drives' inertia the nominal model leaves out (None = yes).
+    pub drive_inertia: Option<bool>,
     pub cable: Option<bool>,
     pub actuator_lag: Option<f64>,
     pub force_sensor: Option<bool>,
@@ -64,6 +66,7 @@ impl Default for Scenario {
             friction: true,
             end_stops: true,
             gravity_springs: None,
+            drive_inertia: None,
             cable: None,
             actuator_lag: None,
             force_sensor: None,
@@ -93,6 +96,9 @@ pub struct RobotDefaults {
     pub cable: Option<Cable>,
     pub gravity_springs: Vec<(usize, f64)>,
     pub force_sensor: bool,
+    /// Reflected drive inertia per joint (kg·m²) that the plant adds to the
+    /// nominal model's armature (empty = none).
+    pub drive_inertia: Vec<f64>,
 }
 
 /// Defaults of the built-in robots (see module docs and docs/simulation.md).
@@ -148,6 +154,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             cable: None,
             gravity_springs: Vec::new(),
             force_sensor: true,
+            drive_inertia: ets_marse_drive_inertia(model),
         }),
         "nuaa7" => {
             let cable_joints: Vec<usize> =
@@ -175,6 +182,9 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
                 }),
                 gravity_springs: springs,
                 force_sensor: true,
+                // The shoulder/elbow motors sit on the frame behind the cables
+                // (their inertia is the cable model's motor_inertia).
+                drive_inertia: Vec::new(),
             })
         }
         "pam4" => Ok(RobotDefaults {
@@ -190,6 +200,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             cable: None,
             gravity_springs: Vec::new(),
             force_sensor: false,
+            drive_inertia: Vec::new(),
         }),
         // Any other robot: a torque-controlled arm at 1 kHz with 14-bit
         // encoders and a 1 ms torque lag.
@@ -201,14 +212,40 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             cable: None,
             gravity_springs: Vec::new(),
             force_sensor: false,
+            drive_inertia: Vec::new(),
         }),
     }
 }
 
+/// ETS-MARSE's drive inertia that the nominal model leaves out: the
+/// harmonic drives' wave generators, J_wg·N² (ASSUMED from Harmonic Drive's
+/// CSD catalogue: size 20, 0.193 kg·cm², on joints 1, 2; size 17,
+/// 0.079 kg·cm², on 3–7; so 0.278, 0.278, 0.079, 0.114, 0.079, 0.079,
+/// 0.079 kg·m²). The motors' own rotor inertia is in the nominal model
+/// (`Drive::armature`, from the datasheet).
+fn ets_marse_drive_inertia(model: &Model) -> Vec<f64> {
+    model
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            let wave_generator = if i < 2 { 0.193e-4 } else { 0.079e-4 };
+            wave_generator * j.drive.gear_ratio * j.drive.gear_ratio
+        })
+        .collect()
+}
+
 /// The truth model: nominal robot with seeded inertial perturbation, the
-/// subject's segments, added masses and the payload.
+/// drives' unmodelled inertia, the subject's segments, added masses and
+/// the payload.
 pub fn truth_model(nominal: &Model, subject: Option<&Subject>, scenario: &Scenario, seed: u64) -> Result<Model> {
     let mut model = nominal.clone();
+    if scenario.drive_inertia.unwrap_or(true) {
+        let rotor = robot_defaults(nominal)?.drive_inertia;
+        for (j, r) in model.joints.iter_mut().zip(&rotor) {
+            j.drive.armature += r;
+        }
+    }
     let p = scenario.perturbation;
     if !(p.is_finite() && (0.0..1.0).contains(&p)) {
         return Err(Error::argument("perturbation", format!("{p} must be in [0, 1)")));

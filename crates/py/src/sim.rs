@@ -2,6 +2,7 @@
 //! validated by `exorehab.simulation`) → core structs → `sim::run` → NumPy.
 
 use exorehab_core as core;
+use exorehab_core::control::tde::Velocity;
 use exorehab_core::control::{
     abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, ComputedTorque,
     ControlInput, Controller, Fsmc, Nabsmc, OpenLoop, PdGravity, Pid, SecondOrderSmcTde, SlotineLi, SmcExp, ZeroTorque,
@@ -156,6 +157,7 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
         friction: get(d, w, "friction")?,
         end_stops: get(d, w, "end_stops")?,
         gravity_springs: opt(d, w, "gravity_springs")?,
+        drive_inertia: opt(d, w, "drive_inertia")?,
         cable: opt(d, w, "cable")?,
         actuator_lag: opt(d, w, "actuator_lag_s")?,
         force_sensor: opt(d, w, "force_sensor")?,
@@ -278,7 +280,7 @@ fn rust_controller(
     model: &Model,
     control_rate: f64,
     filter: Option<f64>,
-    velocity_filter_hz: f64,
+    velocity: Velocity,
     q0: &[f64],
 ) -> PyResult<Box<dyn Controller>> {
     let n = model.dof();
@@ -343,11 +345,11 @@ fn rust_controller(
             ))
         }
         "open_loop" => Box::new(OpenLoop),
-        // Document 002: TDE controllers know the drive's velocity filter (to
+        // Document 002: TDE controllers know how the velocity is measured (to
         // match it, `tde.rs`); defaults are the thesis's gains.
         "bitde_r" | "bitde" | "abtde" => {
-            let fv = sc("velocity_filter_hz", velocity_filter_hz)?;
-            let smooth = sc("tde_smoothing_hz", 20.0)?;
+            let fv = tde_velocity(d, velocity)?;
+            let smooth = sc("tde_smoothing_hz", 5.0)?;
             if kind == "abtde" {
                 Box::new(abtde(per("k1", 15.0)?, per("k2", 150.0)?, per("k3", 0.12)?, fv, smooth))
             } else {
@@ -366,15 +368,17 @@ fn rust_controller(
         }
         "agsosmc" | "sosmc" => {
             let adaptive = kind == "agsosmc";
-            Box::new(SecondOrderSmcTde::new(
+            let mut c = SecondOrderSmcTde::new(
                 per("lambda", 42.2)?,
                 per("phi", 15.7)?,
                 per("beta", 2.82)?,
                 per("k0", if adaptive { 0.01 } else { 5.0 })?,
                 adaptive,
-                sc("velocity_filter_hz", velocity_filter_hz)?,
-                sc("tde_smoothing_hz", 20.0)?,
-            ))
+                tde_velocity(d, velocity)?,
+                sc("tde_smoothing_hz", 5.0)?,
+            );
+            c.boundary = sc("boundary", 0.5)?;
+            Box::new(c)
         }
         "avsmc_r" | "avsmc" => {
             let t = AvsmcGains::thesis();
@@ -389,8 +393,8 @@ fn rust_controller(
                 k_null_d: sc("k_null_d", t.k_null_d)?,
             };
             let k4 = if kind == "avsmc" { vec![0.0; n] } else { per("k4", 0.5)? };
-            let fv = sc("velocity_filter_hz", velocity_filter_hz)?;
-            Box::new(Avsmc::new(gains, k4, fv, sc("tde_smoothing_hz", 20.0)?))
+            let fv = tde_velocity(d, velocity)?;
+            Box::new(Avsmc::new(gains, k4, fv, sc("tde_smoothing_hz", 5.0)?))
         }
         // Regressor-based adaptive baselines. Gains not in the thesis: Λ = k1
         // of ABTDE and K_D = k2·M0_ii(q0) (ABTDE's error dynamics in torque
@@ -428,6 +432,15 @@ fn rust_controller(
             Box::new(c)
         }
         other => return Err(PyValueError::new_err(format!("controller: unknown kind '{other}'"))),
+    })
+}
+
+/// The velocity measurement a TDE controller pairs its commands with: the
+/// trial's own, or a differenced one of cutoff `velocity_filter_hz` if given.
+fn tde_velocity(d: &Bound<'_, PyDict>, trial: Velocity) -> PyResult<Velocity> {
+    Ok(match opt::<f64>(d, "controller", "velocity_filter_hz")? {
+        Some(cutoff_hz) => Velocity::Differenced { cutoff_hz },
+        None => trial,
     })
 }
 
@@ -471,7 +484,11 @@ pub(crate) fn simulate<'py>(
     let probes = core::sim::Probes { end_effector: model.end_effector, force_sensor: ft };
     let log = if let Ok(d) = controller.downcast::<PyDict>() {
         let filter = if scen.ideal_sensors { None } else { defaults.sensors.butterworth };
-        let fv = if scen.ideal_sensors { f64::INFINITY } else { sensors.config().velocity_cutoff_hz };
+        let fv = if scen.ideal_sensors {
+            Velocity::Exact
+        } else {
+            Velocity::Differenced { cutoff_hz: sensors.config().velocity_cutoff_hz }
+        };
         let mut c = rust_controller(d, &model, timing.control_rate_hz, filter, fv, &q0)?;
         py.detach(|| core::sim::run(&model, &mut plant, &mut sensors, &task, c.as_mut(), &timing, probes))
             .map_err(to_py_err)?

@@ -6,9 +6,10 @@
 //! It is BITDE-R (`bitde.rs`) without the integral term (Γ = 0).
 
 use super::bitde::BacksteppingTde;
+use super::tde::Velocity;
 
 /// ABTDE from per-joint gains (Table 4.4: k1 = 15, k2 = 150, k3 = 0.12).
-pub fn abtde(k1: Vec<f64>, k2: Vec<f64>, k3: Vec<f64>, velocity_filter_hz: f64, smoothing_hz: f64) -> BacksteppingTde {
+pub fn abtde(k1: Vec<f64>, k2: Vec<f64>, k3: Vec<f64>, velocity: Velocity, smoothing_hz: f64) -> BacksteppingTde {
     let n = k1.len();
-    BacksteppingTde::new("ABTDE", k1, k2, k3, vec![0.0; n], velocity_filter_hz, smoothing_hz)
+    BacksteppingTde::new("ABTDE", k1, k2, k3, vec![0.0; n], velocity, smoothing_hz)
 }

@@ -3,7 +3,9 @@
 //!
 //! - (3.8): S = ė + Λe, e = η1 − η_d (μ1 = S, μ2 = Ṡ, eq. 3.11);
 //! - (3.12): ρ = μ2 + φμ1, with μ2 = ë + Λė from the measured acceleration
-//!   η̇2(t − td) that the TDE already forms (no extra differentiation);
+//!   η̇2(t − td) that the TDE already forms, through the TDE's low-pass (no
+//!   extra differentiation; the raw difference of Hall-sensor velocities
+//!   makes |ρ| noise, and (3.18) then grows K̂ on noise alone);
 //! - (3.16)–(3.20): d/dt U = −ḟ − dĤ/dt + η⃛_d − Λë − φμ2 − K̂ sign(ρ),
 //!   integrated once (the thesis's point: the switching acts on dU/dt, so U
 //!   is continuous). With U(0) chosen so that the constants vanish,
@@ -12,20 +14,28 @@
 //! - (3.18): k̂̇_ii = β⁻¹(|ρ_i| − v(t)k̂_ii), v(t) = 1/(1 + t²), k̂(0) = 0.01;
 //! - (3.22): τ = M0·U = M0(U + f) + C0q̇ + G0, one nominal RNEA.
 //!
-//! sign is the standard one (sign(0) = 0; eq. 3.14 is a typo, errata 002).
-//! Integration by explicit Euler at the control period.
+//! sign: eq. (3.14) is a typo (errata 002). Sampled at 2 kHz, the exact
+//! sign makes w, hence Ṡ and ρ, chatter with an amplitude proportional to
+//! K̂ (the loop ρ → w → Ṡ → measured acceleration → ρ has a sample of
+//! delay), and (3.18) then feeds on its own chattering: K̂ grows without
+//! bound on a noise-free run (measured; `tests/document_002.rs`). So the
+//! switching uses the smooth sign ρ/√(ρ² + ε²) with a boundary layer ε
+//! (`boundary`, rad/s², default 0.5), and (3.18) stops adapting inside it
+//! (|ρ| ≤ ε, the usual dead zone): with v(t) → 0 no leakage remains, and
+//! a residual |ρ| of TDE error alone would otherwise grow K̂ linearly for
+//! ever. ε = 0 gives the printed law. Explicit Euler at the control period.
 //!
 //! The constant-gain second-order SMC of the thesis's scenario 1 (Bartolini
 //! et al. 2001, "constant switching gains") is the same law with K̂ fixed
 //! (`adaptive = false`, `k0` = the constant gain), so the comparison isolates
 //! the adaptive gain; the thesis does not give its value (experiment files).
 
-use super::tde::TimeDelayEstimator;
+use super::tde::{TimeDelayEstimator, Velocity};
 use super::{check_gains, ControlInput, Controller};
 use crate::data::Data;
 use crate::dynamics::rnea;
 use crate::error::{Error, Result};
-use crate::filters::sign;
+use crate::filters::{sign, smooth_sign};
 use crate::model::Model;
 
 pub struct SecondOrderSmcTde {
@@ -36,6 +46,8 @@ pub struct SecondOrderSmcTde {
     pub beta: Vec<f64>,
     pub k0: Vec<f64>,
     pub adaptive: bool,
+    /// Boundary layer ε of the switching and adaptation dead zone (rad/s²).
+    pub boundary: f64,
     tde: TimeDelayEstimator,
     k: Vec<f64>,
     w: Vec<f64>,
@@ -51,7 +63,7 @@ impl SecondOrderSmcTde {
         beta: Vec<f64>,
         k0: Vec<f64>,
         adaptive: bool,
-        velocity_filter_hz: f64,
+        velocity: Velocity,
         smoothing_hz: f64,
     ) -> SecondOrderSmcTde {
         SecondOrderSmcTde {
@@ -60,7 +72,8 @@ impl SecondOrderSmcTde {
             beta,
             k0,
             adaptive,
-            tde: TimeDelayEstimator::new(velocity_filter_hz, smoothing_hz),
+            boundary: 0.5,
+            tde: TimeDelayEstimator::new(velocity, smoothing_hz),
             k: Vec::new(),
             w: Vec::new(),
             s: Vec::new(),
@@ -70,14 +83,14 @@ impl SecondOrderSmcTde {
     }
 
     /// The thesis's gains (Table 3.3): φ = 15.7, Λ = 42.2, β = 2.82, k̂(0) = 0.01.
-    pub fn thesis(n: usize, velocity_filter_hz: f64) -> SecondOrderSmcTde {
+    pub fn thesis(n: usize, velocity: Velocity) -> SecondOrderSmcTde {
         SecondOrderSmcTde::new(
             vec![42.2; n],
             vec![15.7; n],
             vec![2.82; n],
             vec![0.01; n],
             true,
-            velocity_filter_hz,
+            velocity,
             f64::INFINITY,
         )
     }
@@ -108,6 +121,9 @@ impl Controller for SecondOrderSmcTde {
                 return Err(Error::argument("beta", format!("adaptation constant {i} must be > 0")));
             }
         }
+        if !(self.boundary >= 0.0 && self.boundary.is_finite()) {
+            return Err(Error::argument("boundary", format!("{} must be finite and ≥ 0", self.boundary)));
+        }
         self.tde.reset(n)?;
         self.k = self.k0.clone();
         self.w = vec![0.0; n];
@@ -120,7 +136,7 @@ impl Controller for SecondOrderSmcTde {
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
         let n = model.dof();
         self.tde.estimate(model, data, x.qd, x.dt)?;
-        let (h, acc) = (self.tde.value(), self.tde.acceleration());
+        let (h, acc) = (self.tde.value(), self.tde.smoothed_acceleration());
         let v = 1.0 / (1.0 + x.t * x.t);
         for i in 0..n {
             let e = x.q[i] - x.q_des[i];
@@ -134,8 +150,9 @@ impl Controller for SecondOrderSmcTde {
             self.rho[i] = rho;
             self.a[i] = -h[i] + x.qdd_des[i] - self.lambda[i] * de - self.phi[i] * s - self.w[i];
             // ẇ = K̂ sign(ρ); (3.18) — both after the command, explicit Euler.
-            self.w[i] += self.k[i] * sign(rho) * x.dt;
-            if self.adaptive {
+            let switch = if self.boundary > 0.0 { smooth_sign(rho, self.boundary) } else { sign(rho) };
+            self.w[i] += self.k[i] * switch * x.dt;
+            if self.adaptive && rho.abs() > self.boundary {
                 self.k[i] += x.dt * (rho.abs() - v * self.k[i]) / self.beta[i];
             }
         }

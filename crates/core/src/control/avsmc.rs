@@ -22,7 +22,7 @@
 
 use nalgebra::Vector3;
 
-use super::tde::{TdrEstimator, TimeDelayEstimator};
+use super::tde::{TdrEstimator, TimeDelayEstimator, Velocity};
 use super::visual::KinematicRegressor;
 use super::{check_gains, ControlInput, Controller};
 use crate::data::Data;
@@ -65,10 +65,10 @@ pub struct Avsmc {
 
 impl Avsmc {
     /// `k4`: the recursive term's gain per joint (0 = without it).
-    pub fn new(gains: AvsmcGains, k4: Vec<f64>, velocity_filter_hz: f64, smoothing_hz: f64) -> Avsmc {
+    pub fn new(gains: AvsmcGains, k4: Vec<f64>, velocity: Velocity, smoothing_hz: f64) -> Avsmc {
         Avsmc {
             gains,
-            tde: TimeDelayEstimator::new(velocity_filter_hz, smoothing_hz),
+            tde: TimeDelayEstimator::new(velocity, smoothing_hz),
             tdr: TdrEstimator::new(k4),
             kin: None,
             s: Vec::new(),

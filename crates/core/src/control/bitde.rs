@@ -19,7 +19,7 @@
 //! The integral ∫e is clamped to ±0.5 rad·s against wind-up while a joint
 //! sits on an end stop.
 
-use super::tde::{TdrEstimator, TimeDelayEstimator};
+use super::tde::{TdrEstimator, TimeDelayEstimator, Velocity};
 use super::{check_gains, ControlInput, Controller};
 use crate::data::Data;
 use crate::dynamics::rnea;
@@ -42,8 +42,8 @@ pub struct BacksteppingTde {
 }
 
 impl BacksteppingTde {
-    /// `k3` = 0 disables the TDR estimator; `velocity_filter_hz` is the
-    /// drive's velocity low-pass (∞ if none), `smoothing_hz` the optional TDE
+    /// `k3` = 0 disables the TDR estimator; `velocity` is how the
+    /// velocity is measured, `smoothing_hz` the optional TDE
     /// low-pass (∞ = none).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
@@ -52,7 +52,7 @@ impl BacksteppingTde {
         k2: Vec<f64>,
         k3: Vec<f64>,
         gamma: Vec<f64>,
-        velocity_filter_hz: f64,
+        velocity: Velocity,
         smoothing_hz: f64,
     ) -> BacksteppingTde {
         BacksteppingTde {
@@ -60,7 +60,7 @@ impl BacksteppingTde {
             k2,
             gamma,
             name,
-            tde: TimeDelayEstimator::new(velocity_filter_hz, smoothing_hz),
+            tde: TimeDelayEstimator::new(velocity, smoothing_hz),
             tdr: TdrEstimator::new(k3),
             integral: Vec::new(),
             e2: Vec::new(),
@@ -69,14 +69,14 @@ impl BacksteppingTde {
     }
 
     /// BITDE-R with the thesis's gains (Table 5.4: k1 = 15, k2 = 55.5, k3 = 0.01).
-    pub fn bitde_r(n: usize, velocity_filter_hz: f64) -> BacksteppingTde {
+    pub fn bitde_r(n: usize, velocity: Velocity) -> BacksteppingTde {
         BacksteppingTde::new(
             "BITDE-R",
             vec![15.0; n],
             vec![55.5; n],
             vec![0.01; n],
             vec![2.0; n],
-            velocity_filter_hz,
+            velocity,
             f64::INFINITY,
         )
     }

@@ -16,7 +16,8 @@
 //! - f + U at t − td: the previous command *as applied*: τ clamped to the
 //!   nominal effort limits, through the nominal forward dynamics M0⁻¹(τ −
 //!   C0 q̇ − G0) (one ABA on the previous measured state), averaged over the
-//!   last two periods and passed through the same LP_fv. Matching the
+//!   last two periods and passed through the same LP_fv (with an exact
+//!   velocity, `Velocity::Exact`, the last period's command alone). Matching the
 //!   filters is what keeps the estimate H and not a lagged copy of the
 //!   command (without it the loop a(t) = v − a(t − D) + a(t − td) is
 //!   unstable for a filter lag D ≥ 2 samples).
@@ -26,8 +27,10 @@
 //! bandwidth. The thesis does not say how it differentiates; on ETS-MARSE's
 //! Hall sensors (0.04° counts at 2 kHz) each count puts a ≈180 rad/s² spike
 //! into the raw second difference and the loop goes unstable without it
-//! (measured with every TDE controller). The bindings default to 20 Hz, the
-//! drive's own velocity bandwidth (docs/experiments.md has the sweep).
+//! (measured with every TDE controller). The bindings default to 5 Hz: on
+//! the ETS-MARSE joint task it gives the same tracking as 10–50 Hz with half
+//! the torque noise (docs/experiments.md has the sweep); Ĥ is then a
+//! disturbance estimate of 5 Hz bandwidth rather than a one-sample copy.
 //!
 //! The TDR estimator (eqs. 4.18, 5.26, 6.25): ε̂(t) = ε̂(t − td) + k·σ(t),
 //! ε̂ = 0 for t ≤ 0, σ the controller's error signal (e2 or S), and the
@@ -43,10 +46,29 @@ use crate::error::{Error, Result};
 use crate::filters::FirstOrder;
 use crate::model::Model;
 
+/// How the velocity a controller receives was measured, which fixes what
+/// the applied command must be paired with.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Velocity {
+    /// Exact (ideal sensors): the velocity difference over a period is the
+    /// plant's mean acceleration under that period's held command.
+    Exact,
+    /// Backward position difference through a first-order low-pass of this
+    /// cutoff (Hz; ∞ = the raw difference): the difference of two such
+    /// velocities is the low-passed mean of the last *two* periods.
+    Differenced { cutoff_hz: f64 },
+}
+
+impl Default for Velocity {
+    fn default() -> Self {
+        Velocity::Exact
+    }
+}
+
 /// Ĥ(t) = H(t − td) from measured velocities and the applied commands.
 #[derive(Clone, Debug, Default)]
 pub struct TimeDelayEstimator {
-    velocity_filter_hz: f64,
+    velocity: Velocity,
     smoothing_hz: f64,
     /// Measured state and applied torque at t − td.
     q_prev: Vec<f64>,
@@ -58,21 +80,26 @@ pub struct TimeDelayEstimator {
     acc_smooth: Vec<FirstOrder>,
     cmd_smooth: Vec<FirstOrder>,
     acc: Vec<f64>,
+    acc_lp: Vec<f64>,
     h: Vec<f64>,
     samples: usize,
 }
 
 impl TimeDelayEstimator {
-    /// `velocity_filter_hz`: cutoff of the first-order low-pass in the
-    /// velocity measurement (∞ if the velocity is a raw difference or exact).
-    pub fn new(velocity_filter_hz: f64, smoothing_hz: f64) -> TimeDelayEstimator {
-        TimeDelayEstimator { velocity_filter_hz, smoothing_hz, ..Default::default() }
+    /// `velocity`: how the velocity is measured; `smoothing_hz`: the extra
+    /// low-pass of both terms (∞ = none).
+    pub fn new(velocity: Velocity, smoothing_hz: f64) -> TimeDelayEstimator {
+        TimeDelayEstimator { velocity, smoothing_hz, ..Default::default() }
     }
 
     /// Clear the state for a new trial of `n` joints (the filters are set
     /// for the control period at the first `estimate`).
     pub fn reset(&mut self, n: usize) -> Result<()> {
-        for (name, v) in [("velocity_filter_hz", self.velocity_filter_hz), ("tde_smoothing_hz", self.smoothing_hz)] {
+        let cutoff = match self.velocity {
+            Velocity::Exact => f64::INFINITY,
+            Velocity::Differenced { cutoff_hz } => cutoff_hz,
+        };
+        for (name, v) in [("velocity_filter_hz", cutoff), ("tde_smoothing_hz", self.smoothing_hz)] {
             if v.is_nan() || v <= 0.0 {
                 return Err(Error::argument(name, format!("{v} must be > 0 (inf = no filter)")));
             }
@@ -85,6 +112,7 @@ impl TimeDelayEstimator {
         self.acc_smooth = self.cmd_lp.clone();
         self.cmd_smooth = self.cmd_lp.clone();
         self.acc = vec![0.0; n];
+        self.acc_lp = vec![0.0; n];
         self.h = vec![0.0; n];
         self.samples = 0;
         Ok(())
@@ -102,7 +130,11 @@ impl TimeDelayEstimator {
                 return Err(Error::argument("dt", format!("control period {dt} must be > 0")));
             }
             for i in 0..n {
-                self.cmd_lp[i] = FirstOrder::new(self.velocity_filter_hz, dt);
+                let cutoff = match self.velocity {
+                    Velocity::Exact => f64::INFINITY,
+                    Velocity::Differenced { cutoff_hz } => cutoff_hz,
+                };
+                self.cmd_lp[i] = FirstOrder::new(cutoff, dt);
                 self.acc_smooth[i] = FirstOrder::new(self.smoothing_hz, dt);
                 self.cmd_smooth[i] = FirstOrder::new(self.smoothing_hz, dt);
             }
@@ -112,7 +144,11 @@ impl TimeDelayEstimator {
         let cmd = aba(model, data, &self.q_prev, &self.qd_prev, &self.tau_prev, &[])?;
         for i in 0..n {
             // The first period has no predecessor: its own command stands in.
-            let before = if self.samples == 1 { cmd[i] } else { self.cmd_prev[i] };
+            let before = match self.velocity {
+                Velocity::Exact => cmd[i],
+                Velocity::Differenced { .. } if self.samples == 1 => cmd[i],
+                Velocity::Differenced { .. } => self.cmd_prev[i],
+            };
             if self.samples == 1 {
                 self.cmd_lp[i].reset(cmd[i]);
             }
@@ -123,7 +159,8 @@ impl TimeDelayEstimator {
                 self.acc_smooth[i].reset(self.acc[i]);
                 self.cmd_smooth[i].reset(c);
             }
-            self.h[i] = self.acc_smooth[i].step(self.acc[i]) - self.cmd_smooth[i].step(c);
+            self.acc_lp[i] = self.acc_smooth[i].step(self.acc[i]);
+            self.h[i] = self.acc_lp[i] - self.cmd_smooth[i].step(c);
         }
         self.qd_prev.copy_from_slice(qd);
         Ok(&self.h)
@@ -148,6 +185,11 @@ impl TimeDelayEstimator {
     /// η̇2(t − td) of the last `estimate` (measured acceleration).
     pub fn acceleration(&self) -> &[f64] {
         &self.acc
+    }
+
+    /// The measured acceleration through the TDE's own low-pass (`smoothing_hz`).
+    pub fn smoothed_acceleration(&self) -> &[f64] {
+        &self.acc_lp
     }
 }
 
@@ -203,7 +245,7 @@ mod tests {
         let (mut q, mut qd) = (q0.clone(), vec![0.0; n]);
         let m0 = crate::dynamics::crba(&model, &mut data, &q0).unwrap().clone();
         let d: Vec<f64> = (m0 * nalgebra::DVector::from_column_slice(h0)).iter().copied().collect();
-        let mut tde = TimeDelayEstimator::new(velocity_hz, f64::INFINITY);
+        let mut tde = TimeDelayEstimator::new(Velocity::Differenced { cutoff_hz: velocity_hz }, f64::INFINITY);
         tde.reset(n).unwrap();
         let mut diff: Vec<Differentiator> = (0..n).map(|_| Differentiator::new(velocity_hz, dt)).collect();
         for (i, f) in diff.iter_mut().enumerate() {
