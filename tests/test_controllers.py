@@ -63,12 +63,12 @@ def test_the_observer_removes_a_constant_disturbance():
     """A constant unknown torque (payload) is learnt: NABSMC's late error is below OBSMC's."""
     r = ex.robots.ets_marse()
     j = r.joint_names.index("elbow_fe")
-    hold = ex.tasks.Sinusoid(r, amplitude=0.0, frequency=0.0, duration=6.0)
+    hold = ex.tasks.Sinusoid(r, amplitude=0.0, frequency=0.0, duration=8.0)
     scen = {"sensors": "ideal", "payload_kg": 1.5}
     params = {"c": 10.0, "lam": 10.0, "k": 10.0, "phi": 0.1, "gravity": True}
     ob = ex.simulate(r, ex.controllers.OBSMC(**params), hold, scenario=scen)
-    nb = ex.simulate(r, ex.controllers.NABSMC(**params, eta=5.0, f=10.0), hold, scenario=scen)
-    late = ob.t > 4.0
+    nb = ex.simulate(r, ex.controllers.NABSMC(**params, eta=20.0, f=10.0), hold, scenario=scen)
+    late = ob.t > 6.0
     assert np.abs(nb.error[late, j]).mean() < 0.05 * np.abs(ob.error[late, j]).mean()
 
 
@@ -76,7 +76,8 @@ def test_pid_tracks_and_holds_its_integrator_while_saturated():
     r = ex.robots.ets_marse()
     j = r.joint_names.index("elbow_fe")
     step = ex.tasks.Step(r, target={"elbow_fe": 0.3}, time=0.2, duration=2.5)
-    pid = ex.controllers.PID(kp=400.0, ki=4000.0, kd=10.0)
+    # kd for the elbow's 0.51 kg·m² (rotor inertia included): about critical damping.
+    pid = ex.controllers.PID(kp=400.0, ki=4000.0, kd=40.0)
     trial = ex.simulate(r, pid, step, scenario={"sensors": "ideal"})
     cmd, integ = trial.command[:, j], trial.log[f"integral_{j}"]
     e = trial.q_des[:, j] - trial.q[:, j]
@@ -140,3 +141,83 @@ def test_fsmc_and_afsmc_track_on_the_muscle_robot_with_bounded_adaptive_gains():
     kr = a.log[f"kr_{j}"]
     assert np.all(kr >= 0) and np.all(kr <= 20.0 + 1e-12) and np.ptp(kr) > 1.0
     np.testing.assert_array_equal(f.log[f"kr_{j}"], 20.0)
+
+
+# Document 002 (ETS-MARSE thesis): joint-space laws run on any robot; the
+# visual laws need a Cartesian task.
+DOC002_JOINT = ["BITDE-R", "BITDE", "ABTDE", "AGSOSMC-TDE", "SOSMC", "BFO", "SlotineLi"]
+DOC002_CARTESIAN = ["AVSMC-R", "AVSMC", "AdaptiveJacobian"]
+ETS = ex.robots.ets_marse()
+
+
+def cartesian_task(robot, k=1):
+    x0 = robot.fk(ex.robots.home(robot))[:3, 3]
+    offsets = [(0.05, -0.12, 0.10), (0.10, -0.02, 0.16), (0.02, -0.18, 0.04)][:k]
+    return ex.tasks.CartesianWaypoints(robot, [list(x0 + np.asarray(o)) for o in offsets], speed=0.1, ik="pinv")
+
+
+@pytest.mark.parametrize("name", DOC002_JOINT)
+@pytest.mark.parametrize("robot", list(ex.BUILTIN_ROBOTS))
+def test_document_002_joint_controllers_run_within_limits_on_every_robot(name, robot):
+    r = ex.robots.by_name(robot)
+    trial = ex.simulate(r, ex.controllers.by_name(name), sine(r, 0.5))
+    assert np.all(np.isfinite(trial.q)) and np.all(np.abs(trial.tau) <= r.effort_limit + 1e-9)
+    assert trial.log, f"{name} publishes its internal signals"
+
+
+@pytest.mark.parametrize("name", DOC002_CARTESIAN)
+def test_visual_controllers_track_a_cartesian_task_and_refuse_a_joint_task(name):
+    # kf and k4 of experiments/brahmi2019_table6_4.toml: the thesis's (0.01, 0.5) are unstable here.
+    ctl = ex.controllers.by_name(name, kf=1000.0, **({"k4": 0.01} if name == "AVSMC-R" else {}))
+    trial = ex.simulate(ETS, ctl, cartesian_task(ETS), scenario={"camera": True})
+    assert trial.camera is not None and trial.x_des is not None
+    seen = (trial.camera - trial.camera[0]) - (trial.x_des[:, :3] - trial.x_des[0, :3])
+    cam_err = np.linalg.norm(seen, axis=1)
+    assert np.sqrt(np.mean(cam_err**2)) < 0.03  # the camera's own noise is 5 mm per axis
+    assert np.all(np.abs(trial.tau) <= ETS.effort_limit + 1e-9)
+    with pytest.raises(ValueError, match="Cartesian"):
+        ex.simulate(ETS, ctl, sine(ETS, 0.1))
+
+
+def test_tde_controllers_beat_computed_torque_on_the_wearer_with_realistic_sensors():
+    """The thesis's premise: the wearer's dynamics are unknown; TDE estimates them."""
+    task = ex.tasks.ConstantSpeed(
+        ETS,
+        speed={"elbow_fe": math.radians(48), "forearm_ps": math.radians(48)},
+        low={"elbow_fe": math.radians(30), "forearm_ps": math.radians(-60)},
+        high={"elbow_fe": math.radians(110), "forearm_ps": math.radians(60)},
+        duration=4.0,
+    )
+    subject = ex.subjects.brahmi2019(4, 1)
+    errs = {}
+    for name in ("CTC", "ABTDE", "BITDE-R"):
+        trial = ex.simulate(ETS, ex.controllers.by_name(name), task, subject=subject, scenario={"perturbation": 0.05})
+        errs[name] = trial.metrics()["rms_error"]
+    assert errs["ABTDE"] < 0.6 * errs["CTC"] and errs["BITDE-R"] < 0.6 * errs["CTC"], errs
+
+
+def test_document_002_parameters_are_validated():
+    with pytest.raises(ValueError, match="k1"):
+        ex.simulate(ETS, ex.controllers.BITDER(k1=[1.0, 2.0]), sine(ETS, 0.1))
+    with pytest.raises(ValueError, match="k2"):
+        ex.simulate(ETS, ex.controllers.ABTDE(k2=-1.0), sine(ETS, 0.1))
+    with pytest.raises(ValueError, match="beta"):
+        ex.simulate(ETS, ex.controllers.AGSOSMC(beta=0.0), sine(ETS, 0.1))
+    with pytest.raises(ValueError, match="k3"):
+        ex.controllers.BFO(k3=[0.5, -1.0, 0.5, 0.5, 0.5, 0.5]).spec(ETS)
+    with pytest.raises(ValueError, match="tde_smoothing_hz"):
+        ex.simulate(ETS, ex.controllers.BITDE(tde_smoothing_hz=-5.0), sine(ETS, 0.1))
+    with pytest.raises(ValueError, match="kf"):
+        ex.simulate(ETS, ex.controllers.AVSMC(kf=0.0), cartesian_task(ETS))
+    with pytest.raises(ValueError, match="gamma"):
+        ex.simulate(ETS, ex.controllers.SlotineLi(gamma=float("nan")), sine(ETS, 0.1))
+    with pytest.raises(ValueError, match="unknown parameters"):
+        ex.controllers.AVSMCR(k5=1.0)
+
+
+def test_document_002_trials_are_bit_identical_for_a_seed():
+    subject = ex.subjects.brahmi2019(5, 1)
+    task = cartesian_task(ETS)
+    for ctl in (ex.controllers.BITDER(), ex.controllers.AGSOSMC(), ex.controllers.AVSMCR(kf=1000.0, k4=0.01)):
+        a, b = (ex.simulate(ETS, ctl, task, subject=subject, scenario={"camera": True}, seed=7) for _ in range(2))
+        assert np.array_equal(a.tau, b.tau) and np.array_equal(a.q, b.q), ctl

@@ -280,7 +280,9 @@ def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[t
         for axis, col in zip("xyz", ex_true.T, strict=True):  # document 002 Table 2.3's e_x, e_y, e_z
             rows.append(("all", f"rms_e{axis}_cm", 100.0 * float(metrics.rms(col))))
         if trial.camera is not None:
-            rows.append(("all", "rms_camera_error_m", metrics.rms_error_norm(trial.x_des[:, :3] - trial.camera)))
+            # What the camera-based controllers track: the path relative to where the camera saw the start.
+            seen = (trial.camera - trial.camera[0]) - (trial.x_des[:, :3] - trial.x_des[0, :3])
+            rows.append(("all", "rms_camera_error_m", metrics.rms_error_norm(seen)))
     for joint in spec.joints:
         i = idx[joint]
         rows.append((joint, "chattering", float(metrics.chattering_index(trial.tau[:, i]))))

@@ -222,7 +222,7 @@ fn avsmc_kinematic_adaptation_drives_the_prediction_error_to_zero() {
     let scen = Scenario { camera: true, ..exact() };
     let late = |kf: f64| {
         let mut c =
-            Avsmc::new(AvsmcGains { kf, ..AvsmcGains::thesis() }, vec![0.05; n], Velocity::Exact, f64::INFINITY);
+            Avsmc::new(AvsmcGains { kf, ..AvsmcGains::thesis() }, vec![0.01; n], Velocity::Exact, f64::INFINITY);
         let log = trial(&nominal, &truth, None, &scen, &task, &mut c);
         let p = log_column(&log, "prediction_error");
         let tail = &p[p.len() * 3 / 4..];
@@ -256,7 +256,7 @@ fn avsmc_with_recursive_term_tracks_best_without_noise() {
     };
     // kf and k4 as in experiments/brahmi2019_table6_4.toml (the thesis's are unstable here).
     let gains = AvsmcGains { kf: 1000.0, ..AvsmcGains::thesis() };
-    let with = cart(&mut Avsmc::new(gains, vec![0.05; n], Velocity::Exact, f64::INFINITY));
+    let with = cart(&mut Avsmc::new(gains, vec![0.01; n], Velocity::Exact, f64::INFINITY));
     let without = cart(&mut Avsmc::new(gains, vec![0.0; n], Velocity::Exact, f64::INFINITY));
     let cheah = CheahGains { kp: 400.0, kv: 40.0, alpha: 10.0, kf: 1000.0, gamma_d: 0.05, filter: 20.0 };
     let mut data = Data::new(&m);

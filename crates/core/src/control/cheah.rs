@@ -53,6 +53,8 @@ pub struct AdaptiveJacobian {
     qdd_r: Vec<f64>,
     s: Vec<f64>,
     e_x: Vector3<f64>,
+    /// Camera reading minus x_d at the first sample (see `step`).
+    start_offset: Option<Vector3<f64>>,
 }
 
 impl AdaptiveJacobian {
@@ -67,6 +69,7 @@ impl AdaptiveJacobian {
             qdd_r: Vec::new(),
             s: Vec::new(),
             e_x: Vector3::zeros(),
+            start_offset: None,
         }
     }
 }
@@ -91,6 +94,7 @@ impl Controller for AdaptiveJacobian {
         let mut kin = KinematicRegressor::new(model, model.end_effector)?;
         kin.reset();
         self.kin = Some(kin);
+        self.start_offset = None;
         self.pi = model.inertial_parameters();
         self.y = DMatrix::zeros(n, self.pi.len());
         self.qd_r = vec![0.0; n];
@@ -116,7 +120,11 @@ impl Controller for AdaptiveJacobian {
         kin.update(model, data, x.q, x.qd, &pos, g.filter, x.dt)?;
         let (p_d, v_d, a_d) =
             (Vector3::new(xd[0], xd[1], xd[2]), Vector3::new(xd[3], xd[4], xd[5]), Vector3::new(xd[6], xd[7], xd[8]));
-        let e_x = pos - p_d;
+        // The path is followed relative to where the camera sees the hand at
+        // the start (targets are placed relative to the wearer's start
+        // posture), so the calibration offset is not a step at t = 0.
+        let offset = *self.start_offset.get_or_insert(pos - p_d);
+        let e_x = pos - p_d - offset;
         let de_x = kin.xhat_dot - v_d;
         let v_r = v_d - e_x * g.alpha;
         let a_r = a_d - de_x * g.alpha;
