@@ -167,3 +167,58 @@ fn trial_loop_does_not_allocate_per_step() {
         assert_eq!(a, b, "{}: {} allocations in the second second of a trial", model.name, b as i64 - a as i64);
     }
 }
+
+/// Document 002's controllers, joint-space and visual, allocate nothing per
+/// step either (same 1 s vs 2 s count, ETS-MARSE with camera and F/T).
+#[test]
+fn document_002_controllers_do_not_allocate_per_step() {
+    use exorehab_core::control::tde::Velocity;
+    use exorehab_core::control::{
+        abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains,
+        Controller, SecondOrderSmcTde, SlotineLi,
+    };
+    use exorehab_core::scenario::{build, Scenario};
+    use exorehab_core::sim::{run, Probes};
+    use exorehab_core::trajectory::{cartesian_waypoints, CartesianIk};
+
+    let model = robots::ets_marse();
+    let n = model.dof();
+    let q0 = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
+    let mut d = Data::new(&model);
+    let x0 = fk(&model, &mut d, &q0, model.end_effector).unwrap().trans;
+    let v = Velocity::Differenced { cutoff_hz: 20.0 };
+    let make = |k: usize| -> Box<dyn Controller> {
+        match k {
+            0 => Box::new(BacksteppingTde::bitde_r(n, v)),
+            1 => Box::new(abtde(vec![15.0; n], vec![150.0; n], vec![0.12; n], v, 5.0)),
+            2 => Box::new(SecondOrderSmcTde::thesis(n, v)),
+            3 => Box::new(BacksteppingForceObserver::thesis()),
+            4 => Box::new(SlotineLi::new(vec![15.0; n], vec![30.0; n], 0.05)),
+            5 => Box::new(Avsmc::new(AvsmcGains { kf: 1000.0, ..AvsmcGains::thesis() }, vec![0.01; n], v, 5.0)),
+            _ => Box::new(AdaptiveJacobian::new(
+                CheahGains { kp: 400.0, kv: 40.0, alpha: 10.0, kf: 1000.0, gamma_d: 0.05, filter: 20.0 },
+                vec![10.0; n],
+            )),
+        }
+    };
+    let count = |k: usize, seconds: f64| -> usize {
+        // A single move whose path (hence the sampled reference) is set up before counting.
+        let target = [[x0.x + 0.02, x0.y - 0.03, x0.z + 0.02]];
+        let hold = seconds - 0.5;
+        let task =
+            cartesian_waypoints(&model, model.end_effector, &q0, &target, 0.1, 5e-4, hold, CartesianIk::PseudoInverse)
+                .unwrap();
+        let scenario = Scenario { camera: true, perturbation: 0.05, ..Scenario::default() };
+        let mut ctl = make(k);
+        let before = allocations();
+        let (mut plant, mut sensors, timing, ft) = build(&model, None, &scenario, &q0, &vec![0.0; n], 1).unwrap();
+        let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
+        let log = run(&model, &mut plant, &mut sensors, &task, ctl.as_mut(), &timing, probes).unwrap();
+        assert!(log.q.iter().all(|v| v.is_finite()), "{}", ctl.name());
+        allocations() - before
+    };
+    for k in 0..7 {
+        let (a, b) = (count(k, 1.0), count(k, 2.0));
+        assert_eq!(a, b, "controller {k}: {} allocations in the extra second", b as i64 - a as i64);
+    }
+}
