@@ -90,7 +90,12 @@ def test_pid_tracks_and_holds_its_integrator_while_saturated():
 
 def test_smc_exponential_reaching_law_tracks_with_exact_model():
     r = ex.robots.ets_marse()
-    trial = ex.simulate(r, ex.controllers.SMCExp(), sine(r, 2.0), scenario={"sensors": "ideal", "friction": False, "drive_inertia": False})
+    trial = ex.simulate(
+        r,
+        ex.controllers.SMCExp(),
+        sine(r, 2.0),
+        scenario={"sensors": "ideal", "friction": False, "drive_inertia": False},
+    )
     assert np.abs(trial.error).max() < 1e-3
     assert "s_0" in trial.log
 

@@ -275,7 +275,15 @@ class AGSOSMC(_Core):
     kind, per_joint, scalars = "agsosmc", ("lambda", "phi", "beta", "k0"), ("boundary", *_TDE)
 
     def __init__(
-        self, lam=None, phi=None, beta=None, k0=None, boundary=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw
+        self,
+        lam=None,
+        phi=None,
+        beta=None,
+        k0=None,
+        boundary=None,
+        velocity_filter_hz=None,
+        tde_smoothing_hz=None,
+        **kw,
     ):
         super().__init__(
             phi=phi,
@@ -295,7 +303,9 @@ class SOSMC(_Core):
 
     kind, per_joint, scalars = "sosmc", ("lambda", "phi", "k0"), ("boundary", *_TDE)
 
-    def __init__(self, lam=None, phi=None, k0=None, boundary=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw):
+    def __init__(
+        self, lam=None, phi=None, k0=None, boundary=None, velocity_filter_hz=None, tde_smoothing_hz=None, **kw
+    ):
         super().__init__(
             phi=phi,
             k0=k0,

@@ -175,7 +175,12 @@ class Experiment(_Strict):
     robot: str
     subjects: list[str] = Field(min_length=1)
     seed: int = Field(default=0, ge=0)
-    repetitions: int = Field(default=1, ge=1, le=100, description="trials per (task, subject, controller), seeds seed, seed+1, …; metrics are their mean")
+    repetitions: int = Field(
+        default=1,
+        ge=1,
+        le=100,
+        description="trials per (task, subject, controller), seeds seed, seed+1, …; metrics are their mean",
+    )
     measure: Literal["sensor", "true"] = "sensor"
     scenario: dict = {}
     tasks: list[TaskSpec] = Field(min_length=1)
@@ -463,7 +468,11 @@ def _report(exp: Experiment, rows, quick: bool) -> dict:
         f"# {exp.name}: {exp.title}",
         "",
         f"Document {exp.document}; robot `{exp.robot}`; metrics on the {_MEASURE[exp.measure]}; seed {exp.seed}"
-        + (f", mean of {exp.repetitions} repetitions (seeds {exp.seed}…{exp.seed + exp.repetitions - 1})." if exp.repetitions > 1 and not quick else "."),
+        + (
+            f", mean of {exp.repetitions} repetitions (seeds {exp.seed}…{exp.seed + exp.repetitions - 1})."
+            if exp.repetitions > 1 and not quick
+            else "."
+        ),
     ]
     if quick:
         lines += ["", "**Quick run** (one subject, 2 s): numbers are not comparable with the document."]

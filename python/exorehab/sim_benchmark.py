@@ -78,12 +78,15 @@ def exorehab_trial(robot, subject, task, seed: int = 0) -> ex.Trial:
 
 
 def pinocchio_models(truth):
-    """Pinocchio models of the nominal URDF and of the truth plant (its inertias and armature replaced by ``truth``'s)."""
+    """Pinocchio models of the nominal URDF and of the truth plant (inertias and armature from ``truth``)."""
     import pinocchio as pin
 
     urdf = _core.builtin_urdf(ROBOT)
     nominal = pin.buildModelFromXML(urdf)
     plant = pin.buildModelFromXML(urdf)
+    # Pinocchio does not read the URDF's <exorehab> drive extension: the
+    # nominal rotor inertia (armature) is set from exorehab's model.
+    nominal.armature = np.asarray(ex.robots.by_name(ROBOT).armature, dtype=float)
     params = np.asarray(truth.inertial_parameters).reshape(-1, 10)
     if len(params) != plant.njoints - 1:
         raise ValueError(f"{len(params)} bodies in the truth model, {plant.njoints - 1} joints in Pinocchio's")

@@ -178,9 +178,10 @@ fn pseudo_inverse_reference_is_consistent_and_follows_the_path() {
     assert!(worst_x < 1e-4, "FK of the reference leaves the path by {worst_x:.2e} m");
     // Out of reach (straight elbow): refused, naming the singularity.
     let far = [[x0.x + 0.6, x0.y, x0.z + 0.3]];
-    let err = cartesian_waypoints(&m, m.end_effector, &q0, &far, 0.1, dt, 0.0, CartesianIk::PseudoInverse)
-        .err()
-        .expect("an unreachable target must be refused");
+    let err = match cartesian_waypoints(&m, m.end_effector, &q0, &far, 0.1, dt, 0.0, CartesianIk::PseudoInverse) {
+        Ok(_) => panic!("an unreachable target must be refused"),
+        Err(e) => e,
+    };
     assert!(err.to_string().contains("singularity"), "{err}");
 }
 

@@ -174,8 +174,8 @@ fn trial_loop_does_not_allocate_per_step() {
 fn document_002_controllers_do_not_allocate_per_step() {
     use exorehab_core::control::tde::Velocity;
     use exorehab_core::control::{
-        abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains,
-        Controller, SecondOrderSmcTde, SlotineLi,
+        abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, Controller,
+        SecondOrderSmcTde, SlotineLi,
     };
     use exorehab_core::scenario::{build, Scenario};
     use exorehab_core::sim::{run, Probes};

@@ -48,21 +48,16 @@ use crate::model::Model;
 
 /// How the velocity a controller receives was measured, which fixes what
 /// the applied command must be paired with.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum Velocity {
     /// Exact (ideal sensors): the velocity difference over a period is the
     /// plant's mean acceleration under that period's held command.
+    #[default]
     Exact,
     /// Backward position difference through a first-order low-pass of this
     /// cutoff (Hz; ∞ = the raw difference): the difference of two such
     /// velocities is the low-passed mean of the last *two* periods.
     Differenced { cutoff_hz: f64 },
-}
-
-impl Default for Velocity {
-    fn default() -> Self {
-        Velocity::Exact
-    }
 }
 
 /// Ĥ(t) = H(t − td) from measured velocities and the applied commands.

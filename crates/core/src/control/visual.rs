@@ -120,6 +120,7 @@ impl KinematicRegressor {
 
     /// Q, Ĵ, Ĵ⁺ and its derivative at (q, q̇); the filters z, φ with the
     /// measured position x (camera) at rate `lambda` (rad/s), period dt.
+    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         model: &Model,
