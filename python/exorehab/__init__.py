@@ -8,8 +8,8 @@ its Python face::
     r.mass_matrix(q); r.inverse_dynamics(q, qd, qdd)
 """
 
-from exorehab import controllers, metrics, robots, subjects, tasks
-from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot
+from exorehab import controllers, kinematics, metrics, robots, subjects, tasks
+from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot, Unreachable
 from exorehab.scenario import Scenario
 from exorehab.simulation import Trial, plant_model, simulate
 from exorehab.subjects import Subject
@@ -22,7 +22,9 @@ __all__ = [
     "Scenario",
     "Subject",
     "Trial",
+    "Unreachable",
     "controllers",
+    "kinematics",
     "metrics",
     "plant_model",
     "robots",

@@ -24,6 +24,10 @@ pub enum Error {
     #[error("{0}")]
     Numerical(String),
 
+    /// No joint configuration reaches the requested pose (the reason is given).
+    #[error("unreachable pose: {0}")]
+    Unreachable(String),
+
     /// A frame name or index that the model does not have.
     #[error("unknown frame '{name}'; the model has: {available}")]
     UnknownFrame { name: String, available: String },

@@ -26,6 +26,7 @@ pub mod error;
 pub mod filters;
 pub mod fuzzy;
 pub mod human;
+pub mod ik;
 pub mod kinematics;
 pub mod model;
 pub mod plant;

@@ -6,6 +6,7 @@
 //! the expected shape. Inputs are copied into per-robot buffers, so a call
 //! allocates only the NumPy array it returns.
 
+mod ik;
 mod sim;
 
 use std::path::PathBuf;
@@ -29,6 +30,7 @@ create_exception!(
 pub(crate) fn to_py_err(e: core::Error) -> PyErr {
     match e {
         core::Error::Model { .. } | core::Error::UnsupportedJoint { .. } => ModelError::new_err(e.to_string()),
+        core::Error::Unreachable(_) => Unreachable::new_err(e.to_string()),
         _ => PyValueError::new_err(e.to_string()),
     }
 }
@@ -123,12 +125,12 @@ fn matrix_to_py<'py>(
     out
 }
 
-fn se3_to_py<'py>(py: Python<'py>, x: &core::SE3) -> Bound<'py, PyArray2<f64>> {
+pub(crate) fn se3_to_py<'py>(py: Python<'py>, x: &core::SE3) -> Bound<'py, PyArray2<f64>> {
     let h = x.to_homogeneous();
     matrix_to_py(py, 4, 4, |r, c| h[r][c])
 }
 
-fn se3_from_py(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<core::SE3> {
+pub(crate) fn se3_from_py(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<core::SE3> {
     let py = obj.py();
     let np = py.import("numpy")?;
     let arr = np
@@ -752,6 +754,13 @@ fn pam4_muscles() -> Vec<PyPamMuscle> {
     core::robots::pam4_muscles().into_iter().map(|m| PyPamMuscle { inner: m }).collect()
 }
 
+create_exception!(
+    _core,
+    Unreachable,
+    PyValueError,
+    "No joint configuration reaches the requested pose; the message says why."
+);
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRobot>()?;
@@ -764,6 +773,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sim::sample_task, m)?)?;
     m.add_function(wrap_pyfunction!(sim::robot_defaults, m)?)?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
+    m.add("Unreachable", m.py().get_type::<Unreachable>())?;
+    m.add_function(wrap_pyfunction!(ik::hik, m)?)?;
+    m.add_function(wrap_pyfunction!(ik::hik_branches, m)?)?;
+    m.add_function(wrap_pyfunction!(ik::pik, m)?)?;
+    m.add_function(wrap_pyfunction!(ik::dls, m)?)?;
+    m.add_function(wrap_pyfunction!(ik::swivel_angle, m)?)?;
     m.add("BUILTIN_ROBOTS", core::robots::NAMES.to_vec())?;
     Ok(())
 }

@@ -1,0 +1,60 @@
+"""Inverse kinematics (crates/core/src/ik.rs).
+
+- ``hik(robot, pose, swivel=None, q_ref=None)``: document 002's human-like
+  analytic IK for ETS-MARSE. The elbow sits on the circle of possible elbow
+  positions around the shoulder–wrist axis at swivel angle ``swivel`` (rad);
+  ``None`` is the thesis's reference, φ = 0: the elbow at its lowest, the
+  posture of a relaxed arm (eqs. 2.4–2.10 project the base's vertical axis on
+  the circle). Returns the branch inside the joint limits closest to
+  ``q_ref`` (default: the start posture); raises ``Unreachable`` with the
+  reason (out of reach, or every branch out of range).
+- ``hik_branches(...)``: every analytic branch, limits not applied.
+- ``pik(robot, pose, q0)``: pseudo-inverse IK with point-to-point stepping
+  (the thesis's B-PIK).
+- ``dls(J, x, damping)``: damped least squares Jᵀ(JJᵀ + λ²I)⁻¹x (eq. 5.10),
+  e.g. a wrench mapped to a joint displacement (intention estimation).
+- ``swivel_angle(robot, q)``: φ of a configuration.
+
+Poses are 4×4 homogeneous transforms of the end-effector frame in the base
+(world) frame, as ``robot.fk`` returns them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from exorehab import _core
+from exorehab._core import Unreachable
+
+__all__ = ["hik", "hik_branches", "pik", "dls", "swivel_angle", "Unreachable"]
+
+
+def _q_ref(robot, q_ref):
+    from exorehab.robots import home
+
+    return np.asarray(home(robot) if q_ref is None else q_ref, dtype=float)
+
+
+def hik(robot, pose, swivel: float | None = None, q_ref=None) -> np.ndarray:
+    """Human-like IK: joint angles (rad) reaching ``pose`` at swivel angle ``swivel``."""
+    return _core.hik(robot, pose, 0.0 if swivel is None else float(swivel), _q_ref(robot, q_ref))
+
+
+def hik_branches(robot, pose, swivel: float | None = None, q_ref=None) -> np.ndarray:
+    """Every analytic branch (rows), joint limits not applied."""
+    return _core.hik_branches(robot, pose, 0.0 if swivel is None else float(swivel), _q_ref(robot, q_ref))
+
+
+def pik(robot, pose, q0, frame: str | None = None) -> np.ndarray:
+    """Pseudo-inverse IK with point-to-point stepping from ``q0``."""
+    return _core.pik(robot, pose, q0, frame)
+
+
+def dls(J, x, damping: float) -> np.ndarray:
+    """Damped least squares Jᵀ(JJᵀ + λ²I)⁻¹·x."""
+    return _core.dls(J, x, float(damping))
+
+
+def swivel_angle(robot, q) -> float:
+    """Swivel angle (rad) of configuration ``q`` (0 = elbow at its lowest)."""
+    return _core.swivel_angle(robot, q)
