@@ -16,6 +16,9 @@ METRICS = (
     | set(experiments.STEP)
     | {"rms_error", "rms_torque", "chattering", "path_spread_m", "path_error_m"}
     | {"rms_cartesian_error_m", "rms_camera_error_m", "rms_ex_cm", "rms_ey_cm", "rms_ez_cm"}
+    | {"rms_ealpha_deg", "rms_ebeta_deg", "rms_egamma_deg"}
+    | {f"ik_e{a}_cm" for a in "xyz"}
+    | {f"ik_e{a}_deg" for a in ("alpha", "beta", "gamma")}
 )
 
 

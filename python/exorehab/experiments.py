@@ -79,7 +79,8 @@ class TaskSpec(_Strict):
     waypoints_offset_m: list[tuple[float, float, float]] | None = None
     speed_m_s: float = Field(default=0.1, gt=0)
     hold: float = Field(default=0.5, ge=0)
-    ik: Literal["dls", "pinv"] = "pinv"
+    ik: Literal["dls", "pinv", "hik", "pik"] = "pinv"
+    swivel_deg: float = 0.0
     joints: list[str] = Field(min_length=1, description="joints the task moves (metrics are reported for them)")
 
     @model_validator(mode="after")
@@ -118,7 +119,9 @@ class TaskSpec(_Strict):
         if self.kind == "CartesianWaypoints":
             x0 = robot.fk(home)[:3, 3]
             pts = [list(x0 + np.asarray(o)) for o in self.waypoints_offset_m or []]
-            return tasks.CartesianWaypoints(robot, pts, self.speed_m_s, hold=self.hold, ik=self.ik)
+            return tasks.CartesianWaypoints(
+                robot, pts, self.speed_m_s, hold=self.hold, ik=self.ik, swivel=math.radians(self.swivel_deg)
+            )
         raise ValueError(f"task {self.name}: kind {self.kind} is not supported in experiment files yet")
 
 
@@ -127,6 +130,10 @@ class ControllerSpec(_Strict):
     label: str | None = None
     params: dict = {}
     provenance: str = ""
+    # Cartesian tasks: the IK that turns the path into this controller's
+    # joint reference, overriding the task's (document 002 Table 2.3 compares
+    # PB-HIK with B-PIK: the same controller behind two IKs).
+    task_ik: Literal["dls", "pinv", "hik", "pik"] | None = None
 
     @property
     def key(self) -> str:
@@ -254,7 +261,7 @@ def _trial_scenario(exp: Experiment, spec: TaskSpec, robot, task) -> Scenario:
     return Scenario.load(scen)
 
 
-def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[tuple[str, str, float]]:
+def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial, robot=None) -> list[tuple[str, str, float]]:
     """(joint, metric, value) rows for one trial."""
     y = trial.q_meas if exp.measure == "sensor" else trial.q
     rows = []
@@ -284,6 +291,18 @@ def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[t
         rows.append(("all", "rms_cartesian_error_m", metrics.rms_error_norm(ex_true)))
         for axis, col in zip("xyz", ex_true.T, strict=True):  # document 002 Table 2.3's e_x, e_y, e_z
             rows.append(("all", f"rms_e{axis}_cm", 100.0 * float(metrics.rms(col))))
+        if spec.ik in ("hik", "pik") and robot is not None:
+            # Pose tasks (the start orientation held): Table 2.3's α, β, γ as
+            # roll/pitch/yaw of R_desᵀR of the true handle, and the IK's own
+            # error, FK(q_d) against the desired pose (ik_*).
+            r_des = robot.fk(trial.q_des[0])[:3, :3]
+            for prefix, q in (("rms", trial.q), ("ik", trial.q_des)):
+                pos, rot = pose_errors(robot, q, trial.x_des[:, :3], r_des)
+                if prefix == "ik":
+                    for axis, col in zip("xyz", pos.T, strict=True):
+                        rows.append(("all", f"ik_e{axis}_cm", 100.0 * float(metrics.rms(col))))
+                for name, col in zip(("alpha", "beta", "gamma"), rot.T, strict=True):
+                    rows.append(("all", f"{prefix}_e{name}_deg", float(np.degrees(metrics.rms(col)))))
         if trial.camera is not None:
             # What the camera-based controllers track: the path relative to where the camera saw the start.
             seen = (trial.camera - trial.camera[0]) - (trial.x_des[:, :3] - trial.x_des[0, :3])
@@ -292,6 +311,18 @@ def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial) -> list[t
         i = idx[joint]
         rows.append((joint, "chattering", float(metrics.chattering_index(trial.tau[:, i]))))
     return rows
+
+
+def pose_errors(robot, q, x_des, r_des, stride: int = 10):
+    """Position (m) and roll/pitch/yaw (rad) errors of FK(q) against (x_des, r_des)
+    at every ``stride``-th sample: two (N, 3) arrays."""
+    pos, rot = [], []
+    for qk, xk in zip(q[::stride], x_des[::stride], strict=True):
+        t = robot.fk(qk)
+        r = r_des.T @ t[:3, :3]
+        pos.append(t[:3, 3] - xk)
+        rot.append([np.arctan2(r[2, 1], r[2, 2]), -np.arcsin(np.clip(r[2, 0], -1, 1)), np.arctan2(r[1, 0], r[0, 0])])
+    return np.asarray(pos), np.asarray(rot)
 
 
 def pam4_hand(q, l1: float, l2: float) -> np.ndarray:
@@ -417,10 +448,12 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
             for cs in exp.controllers:
                 ctl = controllers.by_name(cs.name, **cs.params)
                 reps = 1 if quick else exp.repetitions
+                cspec = spec.model_copy(update={"ik": cs.task_ik}) if cs.task_ik and spec.cartesian else spec
+                ctask = cspec.build(robot) if cspec is not spec else task
                 per_rep = []
                 for rep in range(reps):
-                    trial = simulate(robot, ctl, task, subject=subject, scenario=scen, seed=exp.seed + rep)
-                    per_rep.append(trial_metrics(exp, spec, task, trial))
+                    trial = simulate(robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep)
+                    per_rep.append(trial_metrics(exp, cspec, ctask, trial, robot))
                 results[cs.key] = trial  # the last repetition is the one drawn
                 for k, (joint, metric, _) in enumerate(per_rep[0]):
                     value = float(np.mean([r[k][2] for r in per_rep]))

@@ -192,6 +192,9 @@ _WU2019 = {"S1": ("M", 1.72, 63.0), "S2": ("M", 1.82, 72.0), "S3": ("F", 1.61, 5
 # 6's subject 2 to be chapter 5's subject 2.
 _BRAHMI2019 = {
     ("2", "A"): (1.73, 78.5),
+    # Ch. 2's second subject is given only as a range ("27–30 years; 170–177
+    # cm; 75–79 kg" for the two): ASSUMED 1.77 m, 75 kg, the range's other end.
+    ("2", "B"): (1.77, 75.0),
     ("3", "1"): (1.78, 81.0),
     ("3", "2"): (1.83, 83.5),
     ("3", "3"): (1.68, 70.0),

@@ -214,13 +214,20 @@ class CartesianWaypoints(_Task):
     at the control rate) comes from ``ik="dls"``: first-order damped least
     squares resolved rate, or ``ik="pinv"``: document 002 eq. (5.1),
     θ̇_d = J⁺ẋ_d, θ̈_d = J⁺(ẍ_d − J̇θ̇_d), integrated so q_d, q̇_d, q̈_d are
-    consistent, refused if the path nears a singularity
+    consistent, refused if the path nears a singularity; or a pose task
+    holding the start's orientation, solved at every sample by ``ik="hik"``:
+    document 002's human-like IK with the elbow at ``swivel`` (rad, 0 = the
+    lowest elbow), or ``ik="pik"``: pseudo-inverse point-to-point IK (B-PIK)
     (crates/core/src/trajectory.rs)."""
 
-    def __init__(self, robot, waypoints, speed=0.05, start=None, frame=None, close=True, hold=0.5, ik="dls"):
-        if ik not in ("dls", "pinv"):
-            raise ValueError(f"ik: {ik!r} must be 'dls' or 'pinv'")
-        self.ik = ik
+    def __init__(
+        self, robot, waypoints, speed=0.05, start=None, frame=None, close=True, hold=0.5, ik="dls", swivel=0.0
+    ):
+        if ik not in ("dls", "pinv", "hik", "pik"):
+            raise ValueError(f"ik: {ik!r} must be 'dls', 'pinv', 'hik' or 'pik'")
+        if not np.isfinite(swivel):
+            raise ValueError(f"swivel: {swivel} must be finite (rad)")
+        self.ik, self.swivel = ik, float(swivel)
         pts = np.asarray(waypoints, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.all(np.isfinite(pts)):
             raise ValueError(f"waypoints: expected a finite (k, 3) array of positions, got shape {pts.shape}")
@@ -242,4 +249,5 @@ class CartesianWaypoints(_Task):
             "frame": self.frame,
             "hold": self.hold,
             "ik": self.ik,
+            "swivel": self.swivel,
         }

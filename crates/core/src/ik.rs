@@ -39,6 +39,9 @@ use crate::kinematics::{fk, forward_kinematics, frame_jacobian};
 use crate::model::{FrameId, Model};
 use crate::spatial::SE3;
 
+/// Onset of B-PIK's singular-value damping (mixed m / rad units of the pose Jacobian).
+const PIK_SIGMA_DAMP: f64 = 0.01;
+
 /// Below this |sin| an angle's partner is free (singular configuration).
 const SINGULAR: f64 = 1e-9;
 
@@ -302,14 +305,22 @@ pub fn dls(j: &DMatrix<f64>, x: &DVector<f64>, damping: f64) -> Result<DVector<f
 /// Pose error [Δp; Δθ] (world axes) from `from` to `to`, Δθ the rotation vector.
 fn pose_error(from: &SE3, to: &SE3) -> DVector<f64> {
     let dp = to.trans - from.trans;
-    let dr = Rotation3::from_matrix_unchecked(to.rot * from.rot.transpose()).scaled_axis();
+    // Through a quaternion: a rotation matrix's trace can round above 3, and
+    // the axis-angle of the matrix itself is then NaN.
+    let q = nalgebra::UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        to.rot * from.rot.transpose(),
+    ));
+    let dr = q.scaled_axis();
     DVector::from_column_slice(&[dp.x, dp.y, dp.z, dr.x, dr.y, dr.z])
 }
 
 /// Pseudo-inverse IK with point-to-point stepping (the thesis's B-PIK,
 /// Spong et al.): from `q0`, move the pose towards `pose` in steps of at
 /// most 2 cm / 0.1 rad, each solved by Newton with the pseudo-inverse
-/// (damped below σ = 1e-3), until the error is below 1e-10.
+/// (damped below σ = 0.01, joint steps ≤ 0.2 rad), until the error is below 1e-10 or 500 steps
+/// have passed; a pose still more than 1e-6 away then is refused. Near a
+/// singularity (ETS-MARSE's start posture has θ2 = 0) the damped steps
+/// converge slowly, which is the accuracy B-PIK gives up (Table 2.3).
 pub fn pik(model: &Model, data: &mut Data, pose: &SE3, q0: &[f64], frame: FrameId) -> Result<Vec<f64>> {
     let n = model.dof();
     crate::error::check_vector("q0", q0, n)?;
@@ -325,17 +336,24 @@ pub fn pik(model: &Model, data: &mut Data, pose: &SE3, q0: &[f64], frame: FrameI
         let scale = (0.02 / lin.max(1e-300)).min(0.1 / ang.max(1e-300)).min(1.0);
         let j6 = frame_jacobian(model, data, q.as_slice(), frame)?;
         let j = DMatrix::from_fn(6, n, |r, c| j6[(r, c)]);
-        let dq = damped_pseudo_inverse(&j, 0.0, 1e-3)? * (e * scale);
+        let mut dq = damped_pseudo_inverse(&j, 0.0, PIK_SIGMA_DAMP)? * (e * scale);
+        // A joint step of at most 0.2 rad: the pseudo-inverse's large
+        // near-singular steps are what point-to-point stepping is for.
+        let big = dq.amax();
+        if big > 0.2 {
+            dq *= 0.2 / big;
+        }
         q += dq;
         if q.iter().any(|x| !x.is_finite()) {
             return Err(Error::Numerical("pseudo-inverse IK diverged".into()));
         }
     }
     let now = fk(model, data, q.as_slice(), frame)?;
-    Err(Error::Unreachable(format!(
-        "pseudo-inverse IK did not converge in 500 steps (pose error {:.2e})",
-        pose_error(&now, pose).norm()
-    )))
+    let left = pose_error(&now, pose).norm();
+    if left < 1e-6 {
+        return Ok(q.iter().copied().collect());
+    }
+    Err(Error::Unreachable(format!("pseudo-inverse IK did not converge in 500 steps (pose error {left:.2e})")))
 }
 
 #[cfg(test)]

@@ -295,7 +295,7 @@ fn trapezoid_wave(low: f64, high: f64, speed: f64, accel: f64, t: f64) -> (f64, 
 }
 
 /// How a Cartesian path becomes a joint reference.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum CartesianIk {
     /// First-order damped-least-squares resolved rate with position
     /// feedback, clamped to the joint range; q̇, q̈ by central differences.
@@ -310,6 +310,13 @@ pub enum CartesianIk {
     /// then λ² = 0.03² − σ² (Nakamura's damping); a path whose σ falls below
     /// 0.01 m is refused (it passes a singularity).
     PseudoInverse,
+    /// Pose task (the start's orientation held): document 002's human-like
+    /// analytic IK at every sample, elbow at swivel angle `swivel` (rad),
+    /// each solve seeded with the previous sample (ETS-MARSE only).
+    HumanLike { swivel: f64 },
+    /// Pose task (the start's orientation held): pseudo-inverse IK with
+    /// point-to-point stepping at every sample (the thesis's B-PIK).
+    PointToPoint,
 }
 
 /// A Cartesian path: straight segments through `waypoints` from the
@@ -389,7 +396,75 @@ pub fn cartesian_waypoints(
     match method {
         CartesianIk::Dls => dls_reference(model, &mut data, frame, q0, &path, dt),
         CartesianIk::PseudoInverse => pinv_reference(model, &mut data, frame, q0, &path, dt),
+        CartesianIk::HumanLike { .. } | CartesianIk::PointToPoint => {
+            pose_reference(model, &mut data, frame, q0, &path, dt, method)
+        }
     }
+}
+
+/// A pose path (positions of `path`, the start's orientation) solved sample
+/// by sample by an IK; q̇, q̈ by central differences of the solutions.
+fn pose_reference(
+    model: &Model,
+    data: &mut Data,
+    frame: FrameId,
+    q0: &[f64],
+    path: &CartesianPath,
+    dt: f64,
+    method: CartesianIk,
+) -> Result<Task> {
+    let n = model.dof();
+    let duration = path.duration;
+    let steps = (duration / dt).ceil() as usize + 1;
+    let rot = fk(model, data, q0, frame)?.rot;
+    let mut q = q0.to_vec();
+    let (mut qs, mut xs) = (Vec::with_capacity(steps * n), Vec::with_capacity(steps));
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let (xd, vd, ad) = path.sample(t, dt);
+        let pose = crate::spatial::SE3::new(rot, xd);
+        let at = |e: Error| match e {
+            Error::Unreachable(why) => Error::Unreachable(format!("Cartesian task at t = {t:.3} s: {why}")),
+            other => other,
+        };
+        q = match method {
+            CartesianIk::HumanLike { swivel } => crate::ik::hik(model, &pose, swivel, &q).map_err(at)?.to_vec(),
+            _ => {
+                let mut sol = crate::ik::pik(model, data, &pose, &q, frame).map_err(at)?;
+                // The pseudo-inverse knows no joint range: like the thesis's
+                // algorithm, a solution outside is set at the mechanical limit.
+                for (x, j) in sol.iter_mut().zip(&model.joints) {
+                    *x = x.clamp(j.limits.lower, j.limits.upper);
+                }
+                sol
+            }
+        };
+        qs.extend_from_slice(&q);
+        xs.push([xd.x, xd.y, xd.z, vd.x, vd.y, vd.z, ad.x, ad.y, ad.z]);
+    }
+    let (qds, qdds) = central_derivatives(&qs, n, steps, dt);
+    Ok(Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x: xs, duration })
+}
+
+/// q̇, q̈ by central differences of sampled positions (one-sided at the ends).
+fn central_derivatives(qs: &[f64], n: usize, steps: usize, dt: f64) -> (Vec<f64>, Vec<f64>) {
+    let central = |v: &[f64], k: usize, i: usize| {
+        let (kp, km) = ((k + 1).min(steps - 1), k.saturating_sub(1));
+        (v[kp * n + i] - v[km * n + i]) / ((kp - km).max(1) as f64 * dt)
+    };
+    let mut qds = vec![0.0; qs.len()];
+    for k in 0..steps {
+        for i in 0..n {
+            qds[k * n + i] = central(qs, k, i);
+        }
+    }
+    let mut qdds = vec![0.0; qs.len()];
+    for k in 0..steps {
+        for i in 0..n {
+            qdds[k * n + i] = central(&qds, k, i);
+        }
+    }
+    (qds, qdds)
 }
 
 fn dls_reference(
@@ -431,22 +506,7 @@ fn dls_reference(
     }
     // Velocities and accelerations by central differences of the (clamped)
     // IK positions, so the three agree at the samples.
-    let central = |v: &[f64], k: usize, i: usize| {
-        let (kp, km) = ((k + 1).min(steps - 1), k.saturating_sub(1));
-        (v[kp * n + i] - v[km * n + i]) / ((kp - km).max(1) as f64 * dt)
-    };
-    let mut qds = vec![0.0; qs.len()];
-    for k in 0..steps {
-        for i in 0..n {
-            qds[k * n + i] = central(&qs, k, i);
-        }
-    }
-    let mut qdds = vec![0.0; qs.len()];
-    for k in 0..steps {
-        for i in 0..n {
-            qdds[k * n + i] = central(&qds, k, i);
-        }
-    }
+    let (qds, qdds) = central_derivatives(&qs, n, steps, dt);
     Ok(Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x: xs, duration })
 }
 

@@ -94,8 +94,12 @@ pub(crate) fn task_from(d: &Bound<'_, PyDict>, model: &Model, control_dt: f64) -
             let method = match opt::<String>(d, w, "ik")?.as_deref() {
                 None | Some("dls") => CartesianIk::Dls,
                 Some("pinv") => CartesianIk::PseudoInverse,
+                Some("hik") => CartesianIk::HumanLike { swivel: opt(d, w, "swivel")?.unwrap_or(0.0) },
+                Some("pik") => CartesianIk::PointToPoint,
                 Some(other) => {
-                    return Err(PyValueError::new_err(format!("task: ik '{other}' must be 'dls' or 'pinv'")));
+                    return Err(PyValueError::new_err(format!(
+                        "task: ik '{other}' must be 'dls', 'pinv', 'hik' or 'pik'"
+                    )));
                 }
             };
             let (speed, hold) = (get(d, w, "speed")?, get(d, w, "hold")?);
