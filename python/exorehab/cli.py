@@ -118,7 +118,20 @@ def benchmark(
         ratio = f"{row.python_ns / row.pinocchio_ns:.2f}" if row.pinocchio_ns else "n/a"
         table.add_row(row.algorithm, f"{row.native_ns / 1000:.3f}", f"{row.python_ns / 1000:.3f}", pin, ratio)
     console.print(table)
+    if robot == "ets_marse":
+        ik = dict(_core_ik_timings(robot, 2000 if quick else 20000))
+        console.print(
+            f"inverse kinematics per solve (document 002 Table 2.3): human-like {ik['hik']:.2f} µs; "
+            f"pseudo-inverse point-to-point {ik['pik_tracking']:.2f} µs seeded one sample away, "
+            f"{ik['pik_from_start']:.0f} µs from the start posture"
+        )
     console.print(f"machine: {benchmarks.machine()}")
+
+
+def _core_ik_timings(robot: str, solves: int):
+    from exorehab import _core, robots
+
+    return _core.ik_timings(robots.by_name(robot), solves)
 
 
 @app.command("bench-trial")

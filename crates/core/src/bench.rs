@@ -63,3 +63,58 @@ pub fn time_algorithms(model: &Model, iterations: usize) -> Vec<(&'static str, f
     }
     out
 }
+
+/// Mean microseconds per inverse-kinematics solve on ETS-MARSE-like models
+/// (document 002 Table 2.3's "execution time"): the human-like IK, and the
+/// pseudo-inverse point-to-point IK both seeded with a nearby posture (one
+/// sample of a 0.1 m/s path at 2 kHz away, as when following a task) and
+/// from the start posture. Targets are poses of random in-range postures.
+pub fn time_ik(model: &Model, solves: usize) -> crate::error::Result<Vec<(&'static str, f64)>> {
+    let n = model.dof();
+    let mut data = Data::new(model);
+    let ee = model.end_effector;
+    let solves = solves.max(1);
+    let raw = states(n, 64);
+    let targets: Vec<Vec<f64>> = raw
+        .iter()
+        .map(|x| {
+            model
+                .joints
+                .iter()
+                .zip(x)
+                .map(|(j, u)| {
+                    let (lo, hi) = (j.limits.lower + 0.1, j.limits.upper - 0.1);
+                    lo + (u + 1.0) * 0.5 * (hi - lo)
+                })
+                .collect()
+        })
+        .collect();
+    let mut poses = Vec::with_capacity(64);
+    let mut swivels = Vec::with_capacity(64);
+    for q in &targets {
+        poses.push(fk(model, &mut data, q, ee)?);
+        swivels.push(crate::ik::swivel_angle(model, &mut data, q)?);
+    }
+    // Seeds 50 µm of hand motion away (0.1 m/s for 0.5 ms).
+    let near: Vec<Vec<f64>> = targets.iter().map(|q| q.iter().map(|x| x - 1e-4).collect()).collect();
+    let mut home = vec![0.0; n];
+    home[3] = std::f64::consts::FRAC_PI_2;
+    let mut out = Vec::new();
+    let start = Instant::now();
+    for k in 0..solves {
+        black_box(crate::ik::hik(model, &poses[k % 64], swivels[k % 64], &targets[k % 64]).ok());
+    }
+    out.push(("hik", start.elapsed().as_secs_f64() * 1e6 / solves as f64));
+    let start = Instant::now();
+    for k in 0..solves {
+        black_box(crate::ik::pik(model, &mut data, &poses[k % 64], &near[k % 64], ee).ok());
+    }
+    out.push(("pik_tracking", start.elapsed().as_secs_f64() * 1e6 / solves as f64));
+    let cold = (solves / 20).max(1);
+    let start = Instant::now();
+    for k in 0..cold {
+        black_box(crate::ik::pik(model, &mut data, &poses[k % 64], &home, ee).ok());
+    }
+    out.push(("pik_from_start", start.elapsed().as_secs_f64() * 1e6 / cold as f64));
+    Ok(out)
+}

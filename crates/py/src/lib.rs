@@ -734,6 +734,13 @@ fn native_timings(py: Python<'_>, robot: &PyRobot, iterations: usize) -> Vec<(&'
     py.detach(move || core::bench::time_algorithms(&model, iterations))
 }
 
+/// Microseconds per IK solve (ETS-MARSE-like models): hik, pik_tracking, pik_from_start.
+#[pyfunction]
+fn ik_timings(py: Python<'_>, robot: &PyRobot, solves: usize) -> PyResult<Vec<(&'static str, f64)>> {
+    let model = robot.model.clone();
+    py.detach(move || core::bench::time_ik(&model, solves)).map_err(to_py_err)
+}
+
 /// The URDF text of a built-in robot (the file in `models/`, compiled in).
 #[pyfunction]
 fn builtin_urdf(name: &str) -> PyResult<&'static str> {
@@ -767,6 +774,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPamMuscle>()?;
     m.add_function(wrap_pyfunction!(pam4_muscles, m)?)?;
     m.add_function(wrap_pyfunction!(native_timings, m)?)?;
+    m.add_function(wrap_pyfunction!(ik_timings, m)?)?;
     m.add_function(wrap_pyfunction!(builtin_urdf, m)?)?;
     m.add_function(wrap_pyfunction!(sim::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(sim::truth_model, m)?)?;
