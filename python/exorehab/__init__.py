@@ -8,7 +8,7 @@ its Python face::
     r.mass_matrix(q); r.inverse_dynamics(q, qd, qdd)
 """
 
-from exorehab import controllers, kinematics, metrics, robots, subjects, tasks
+from exorehab import active, controllers, kinematics, metrics, robots, subjects, tasks
 from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot, Unreachable
 from exorehab.scenario import Scenario
 from exorehab.simulation import Trial, plant_model, simulate
@@ -23,6 +23,7 @@ __all__ = [
     "Subject",
     "Trial",
     "Unreachable",
+    "active",
     "controllers",
     "kinematics",
     "metrics",

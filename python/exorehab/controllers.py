@@ -30,6 +30,7 @@ __all__ = [
     "FSMC",
     "AFSMC",
     "OpenLoop",
+    "Transparent",
     "BITDER",
     "BITDE",
     "ABTDE",
@@ -219,6 +220,12 @@ class AFSMC(_Core):
         )
 
 
+class Transparent(_Core):
+    """Free motion: τ = G0(q) + nominal friction, no position feedback (the robot should not be felt)."""
+
+    kind = "transparent"
+
+
 class OpenLoop(_Core):
     """Nominal inverse dynamics along the reference, no feedback."""
 
@@ -399,6 +406,7 @@ _BY_NAME = {
     "FSMC": FSMC,
     "AFSMC": AFSMC,
     "OpenLoop": OpenLoop,
+    "Transparent": Transparent,
     "BITDE-R": BITDER,
     "BITDE": BITDE,
     "ABTDE": ABTDE,

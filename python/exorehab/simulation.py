@@ -24,7 +24,9 @@ class Trial:
     controller's raw output; ``x``: true end-effector position; ``wrench``:
     F/T reading (sensor axes); ``x_des``: Cartesian reference [x, ẋ, ẍ] (N, 9)
     of a Cartesian task, else None; ``camera``: the camera's end-effector
-    position (N, 3) when one is fitted, else None; ``log``: the controller's
+    position (N, 3) when one is fitted, else None; ``patient_force``,
+    ``intended``: a virtual patient's force at the handle (N, base axes) and
+    the path it intends, (N, 3) each, else None; ``log``: the controller's
     internal signals by name.
     """
 
@@ -46,6 +48,8 @@ class Trial:
     plant_rate_hz: float
     x_des: np.ndarray | None = None
     camera: np.ndarray | None = None
+    patient_force: np.ndarray | None = None
+    intended: np.ndarray | None = None
     log: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
@@ -59,9 +63,14 @@ class Trial:
         return metrics.tracking_summary(self.q_des, self.q, self.tau, self.joint_names)
 
 
-def simulate(robot, controller, task, subject: Subject | None = None, scenario=None, seed: int = 0) -> Trial:
+def simulate(
+    robot, controller, task, subject: Subject | None = None, scenario=None, seed: int = 0, mode=None, patient=None
+) -> Trial:
     """Run ``controller`` on ``robot`` (the nominal model the controller gets)
     following ``task``, with ``subject`` wearing it, under ``scenario``.
+    ``mode`` (``ex.active.Compliance`` / ``Intention``) makes the reference
+    follow the force at the handle (the task then gives the start posture and
+    the duration); ``patient`` (``ex.active.VirtualPatient``) pushes the handle.
 
     The same seed gives a bit-identical trial; noise, perturbations and the
     tremor phase all derive from it.
@@ -71,7 +80,14 @@ def simulate(robot, controller, task, subject: Subject | None = None, scenario=N
     scen = Scenario.load(scenario)
     ctl = controller.spec(robot) if hasattr(controller, "spec") and hasattr(controller, "kind") else controller
     out = _core.simulate(
-        robot, ctl, task.spec(robot), None if subject is None else subject.spec(), scen.spec(), int(seed)
+        robot,
+        ctl,
+        task.spec(robot),
+        None if subject is None else subject.spec(),
+        scen.spec(),
+        int(seed),
+        None if mode is None else mode.spec(),
+        None if patient is None else patient.spec(),
     )
     names = list(out.pop("log_names"))
     log_rows = out.pop("log")

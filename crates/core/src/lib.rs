@@ -15,6 +15,7 @@
 // Tree algorithms walk several index-parallel arrays (joints, data, q) at once.
 #![allow(clippy::needless_range_loop)]
 
+pub mod active;
 pub mod actuator;
 pub mod bench;
 pub mod control;
@@ -29,6 +30,7 @@ pub mod human;
 pub mod ik;
 pub mod kinematics;
 pub mod model;
+pub mod patient;
 pub mod plant;
 pub mod regressor;
 pub mod robots;

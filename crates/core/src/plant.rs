@@ -149,6 +149,9 @@ pub struct Plant {
     ytmp: Vec<f64>,
     tau: Vec<f64>,
     ext: Vec<ExternalWrench>,
+    /// A wrench someone applies (a virtual patient), base axes, held between
+    /// `set_interaction` calls: (frame, wrench).
+    interaction: Option<(FrameId, [f64; 6])>,
 }
 
 impl Plant {
@@ -207,7 +210,8 @@ impl Plant {
         });
         let len = y.len();
         Ok(Plant {
-            ext: Vec::with_capacity(config.disturbances.len()),
+            ext: Vec::with_capacity(config.disturbances.len() + 1),
+            interaction: None,
             model,
             data,
             nominal,
@@ -297,6 +301,15 @@ impl Plant {
                 self.ext.push(ExternalWrench { frame: d.frame(), wrench: w });
             }
         }
+        if let Some((frame, wrench)) = self.interaction {
+            self.ext.push(ExternalWrench { frame, wrench });
+        }
+    }
+
+    /// Hold `wrench` (base axes) at `frame` from now on (None: nobody pushes).
+    /// The F/T sensor at that frame measures it with the disturbances.
+    pub fn set_interaction(&mut self, interaction: Option<(FrameId, [f64; 6])>) {
+        self.interaction = interaction;
     }
 
     /// Sum of the disturbance wrenches acting at `frame` at time t, in that
@@ -306,6 +319,13 @@ impl Plant {
         for d in &self.config.disturbances {
             if d.frame() == frame {
                 let x = d.at(t);
+                for k in 0..6 {
+                    w[k] += x[k];
+                }
+            }
+        }
+        if let Some((f, x)) = self.interaction {
+            if f == frame {
                 for k in 0..6 {
                     w[k] += x[k];
                 }

@@ -4,11 +4,13 @@
 //! control sample. Allocation-free per step after set-up (the controller's
 //! own code aside).
 
+use crate::active::ActiveReference;
 use crate::control::{ControlInput, Controller, Output};
 use crate::data::Data;
 use crate::error::{Error, Result};
-use crate::kinematics::fk;
+use crate::kinematics::{fk, frame_jacobian};
 use crate::model::{FrameId, Model};
+use crate::patient::VirtualPatient;
 use crate::plant::{Actuator, Plant};
 use crate::sensors::Sensors;
 use crate::trajectory::Task;
@@ -70,6 +72,10 @@ pub struct TrialLog {
     pub x_des: Vec<f64>,
     /// Camera measurement, 3 per sample (empty without a camera).
     pub camera: Vec<f64>,
+    /// Virtual patient: its force at the handle (N, base axes) and intended
+    /// position, 3 each per sample (empty without a patient).
+    pub patient_force: Vec<f64>,
+    pub intended: Vec<f64>,
     pub log_names: Vec<String>,
     pub log: Vec<f64>,
 }
@@ -82,6 +88,14 @@ pub struct Probes {
     pub force_sensor: bool,
 }
 
+/// Someone at the handle: an active mode turning the measured force into
+/// the reference, a virtual patient pushing, or both.
+#[derive(Default)]
+pub struct Interaction<'a> {
+    pub active: Option<&'a mut ActiveReference>,
+    pub patient: Option<&'a mut VirtualPatient>,
+}
+
 /// Run one trial.
 pub fn run(
     nominal: &Model,
@@ -91,6 +105,24 @@ pub fn run(
     controller: &mut dyn Controller,
     timing: &Timing,
     probes: Probes,
+) -> Result<TrialLog> {
+    run_with(nominal, plant, sensors, task, controller, timing, probes, Interaction::default())
+}
+
+/// Run one trial with someone at the handle. With an active mode the task
+/// gives the start posture and the duration; the reference comes from the
+/// mode. The patient's force is applied at the end effector, held over each
+/// control period, and the F/T sensor (if fitted) measures it.
+#[allow(clippy::too_many_arguments)]
+pub fn run_with(
+    nominal: &Model,
+    plant: &mut Plant,
+    sensors: &mut Sensors,
+    task: &Task,
+    controller: &mut dyn Controller,
+    timing: &Timing,
+    probes: Probes,
+    mut interaction: Interaction<'_>,
 ) -> Result<TrialLog> {
     let n = nominal.dof();
     if plant.model.dof() != n {
@@ -121,6 +153,8 @@ pub fn run(
         wrench: vec![0.0; steps * 6],
         x_des: if task.cartesian(0.0).is_some() { vec![0.0; steps * 9] } else { Vec::new() },
         camera: if sensors.config().camera.is_some() { vec![0.0; steps * 3] } else { Vec::new() },
+        patient_force: if interaction.patient.is_some() { vec![0.0; steps * 3] } else { Vec::new() },
+        intended: if interaction.patient.is_some() { vec![0.0; steps * 3] } else { Vec::new() },
         log_names: names,
         log: vec![0.0; steps * nl],
     };
@@ -133,11 +167,26 @@ pub fn run(
         Actuator::Pam { muscles, .. } => Some(muscles.clone()),
         Actuator::Motor { .. } => None,
     };
+    if interaction.active.is_some() && !probes.force_sensor {
+        return Err(Error::argument(
+            "mode",
+            "an active mode needs the F/T sensor at the handle (scenario force_sensor)",
+        ));
+    }
     for k in 0..steps {
         let t = k as f64 * dt;
         task.sample(t, &mut qr, &mut qdr, &mut qddr);
         sensors.measure(plant.q(), plant.qd(), &mut qm, &mut qdm);
         let x_true = fk(&plant.model, &mut truth, plant.q(), probes.end_effector)?.trans;
+        if let Some(p) = interaction.patient.as_deref_mut() {
+            let j = frame_jacobian(&plant.model, &mut truth, plant.q(), probes.end_effector)?;
+            let qd = plant.qd();
+            let v = nalgebra::Vector3::from_fn(|r, _| (0..n).map(|c| j[(r, c)] * qd[c]).sum());
+            let f = p.push(t, &x_true, &v);
+            plant.set_interaction(Some((probes.end_effector, [f[0], f[1], f[2], 0.0, 0.0, 0.0])));
+            log.patient_force[3 * k..3 * k + 3].copy_from_slice(&f);
+            log.intended[3 * k..3 * k + 3].copy_from_slice(p.intention(t).0.as_slice());
+        }
         let ft = if probes.force_sensor {
             Some(sensors.force_torque(&plant.wrench_at(probes.end_effector, t)?))
         } else {
@@ -148,6 +197,20 @@ pub fn run(
             if !log.camera.is_empty() {
                 log.camera[3 * k..3 * k + 3].copy_from_slice(c);
             }
+        }
+        if let (Some(a), Some(w)) = (interaction.active.as_deref_mut(), ft.as_ref()) {
+            if k == 0 {
+                a.reset(nominal, &qm)?;
+            }
+            // The F/T reading in base axes, by the measured posture.
+            let rot = fk(nominal, &mut data, &qm, probes.end_effector)?.rot;
+            let f = rot * nalgebra::Vector3::new(w[0], w[1], w[2]);
+            let m = rot * nalgebra::Vector3::new(w[3], w[4], w[5]);
+            a.update(nominal, &mut data, &qm, &[f.x, f.y, f.z, m.x, m.y, m.z], dt)?;
+            let (q_a, qd_a, qdd_a) = a.get();
+            qr.copy_from_slice(q_a);
+            qdr.copy_from_slice(qd_a);
+            qddr.copy_from_slice(qdd_a);
         }
         let x_des = task.cartesian(t);
         if let (Some(x), false) = (&x_des, log.x_des.is_empty()) {

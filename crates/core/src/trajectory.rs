@@ -321,15 +321,15 @@ pub enum CartesianIk {
 
 /// A Cartesian path: straight segments through `waypoints` from the
 /// start, each a minimum-jerk move peaking at `speed`, `hold` s at each point.
-struct CartesianPath {
+pub(crate) struct CartesianPath {
     points: Vec<Vector3<f64>>,
     times: Vec<f64>,
     hold: f64,
-    duration: f64,
+    pub(crate) duration: f64,
 }
 
 impl CartesianPath {
-    fn new(start: Vector3<f64>, waypoints: &[[f64; 3]], speed: f64, dt: f64, hold: f64) -> CartesianPath {
+    pub(crate) fn new(start: Vector3<f64>, waypoints: &[[f64; 3]], speed: f64, dt: f64, hold: f64) -> CartesianPath {
         let mut points = vec![start];
         points.extend(waypoints.iter().map(|p| Vector3::new(p[0], p[1], p[2])));
         let mut times = vec![0.0];
@@ -343,7 +343,7 @@ impl CartesianPath {
     }
 
     /// (x_d, ẋ_d, ẍ_d) at time t.
-    fn sample(&self, t: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    pub(crate) fn sample(&self, t: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
         let times = &self.times;
         let seg = times.windows(2).position(|w| t < w[1]).unwrap_or(times.len() - 2);
         let (t0, t1) = (times[seg], times[seg + 1] - self.hold);
@@ -352,6 +352,29 @@ impl CartesianPath {
         let span = (t1 - t0).max(dt);
         (a + (b - a) * s, (b - a) * (sd / span), (b - a) * (sdd / (span * span)))
     }
+}
+
+/// Positions of a Cartesian path from the start posture's `frame` position
+/// through `waypoints` (min-jerk segments peaking at `speed`, `hold` s at
+/// each), sampled at `dt` — e.g. what a virtual patient intends.
+pub fn cartesian_path_positions(
+    model: &Model,
+    frame: FrameId,
+    q0: &[f64],
+    waypoints: &[[f64; 3]],
+    speed: f64,
+    dt: f64,
+    hold: f64,
+) -> Result<Vec<[f64; 3]>> {
+    crate::error::check_vector("q0", q0, model.dof())?;
+    if waypoints.is_empty() || !(speed > 0.0) || !(dt > 0.0) || !(hold >= 0.0) {
+        return Err(Error::argument("path", "needs waypoints, speed > 0, dt > 0 and hold ≥ 0"));
+    }
+    let mut data = Data::new(model);
+    let start = fk(model, &mut data, q0, frame)?.trans;
+    let path = CartesianPath::new(start, waypoints, speed, dt, hold);
+    let steps = (path.duration / dt).ceil() as usize + 1;
+    Ok((0..steps).map(|k| path.sample(k as f64 * dt, dt).0.into()).collect())
 }
 
 /// Position Jacobian (3 × n) and its damped pseudo-inverse with the smallest singular value.

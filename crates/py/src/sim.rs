@@ -5,7 +5,8 @@ use exorehab_core as core;
 use exorehab_core::control::tde::Velocity;
 use exorehab_core::control::{
     abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, ComputedTorque,
-    ControlInput, Controller, Fsmc, Nabsmc, OpenLoop, PdGravity, Pid, SecondOrderSmcTde, SlotineLi, SmcExp, ZeroTorque,
+    ControlInput, Controller, Fsmc, Nabsmc, OpenLoop, PdGravity, Pid, SecondOrderSmcTde, SlotineLi, SmcExp,
+    Transparent, ZeroTorque,
 };
 use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::plant::Disturbance;
@@ -349,6 +350,7 @@ fn rust_controller(
             ))
         }
         "open_loop" => Box::new(OpenLoop),
+        "transparent" => Box::new(Transparent),
         // Document 002: TDE controllers know how the velocity is measured (to
         // match it, `tde.rs`); defaults are the thesis's gains.
         "bitde_r" | "bitde" | "abtde" => {
@@ -439,6 +441,57 @@ fn rust_controller(
     })
 }
 
+/// An active mode from {kind: "compliance", kf_force, kf_moment, bandwidth_hz}
+/// or {kind: "intention", gain, damping, bandwidth_hz}.
+fn active_from(d: &Bound<'_, PyDict>) -> PyResult<core::active::ActiveReference> {
+    let w = "mode";
+    let kind: String = get(d, w, "kind")?;
+    let mode = match kind.as_str() {
+        "compliance" => {
+            core::active::Mode::Compliance { kf_force: get(d, w, "kf_force")?, kf_moment: get(d, w, "kf_moment")? }
+        }
+        "intention" => core::active::Mode::Intention { gain: get(d, w, "gain")?, damping: get(d, w, "damping")? },
+        other => {
+            return Err(PyValueError::new_err(format!("mode: kind '{other}' must be 'compliance' or 'intention'")))
+        }
+    };
+    Ok(core::active::ActiveReference::new(mode, get(d, w, "bandwidth_hz")?))
+}
+
+/// A virtual patient from {waypoints, speed, hold, stiffness, damping, max_force, delay, precision, stop_time}.
+fn patient_from(
+    d: &Bound<'_, PyDict>,
+    model: &Model,
+    q0: &[f64],
+    timing: &core::sim::Timing,
+    seed: u64,
+) -> PyResult<core::patient::VirtualPatient> {
+    let w = "patient";
+    let dt = 1.0 / timing.control_rate_hz;
+    let pts: Vec<[f64; 3]> = get(d, w, "waypoints")?;
+    let path = core::trajectory::cartesian_path_positions(
+        model,
+        model.end_effector,
+        q0,
+        &pts,
+        get(d, w, "speed")?,
+        dt,
+        get(d, w, "hold")?,
+    )
+    .map_err(to_py_err)?;
+    let cfg = core::patient::PatientConfig {
+        path,
+        dt,
+        stiffness: get(d, w, "stiffness")?,
+        damping: get(d, w, "damping")?,
+        max_force: get(d, w, "max_force")?,
+        delay: get(d, w, "delay")?,
+        precision: get(d, w, "precision")?,
+        stop_time: get(d, w, "stop_time")?,
+    };
+    core::patient::VirtualPatient::new(cfg, dt, seed).map_err(to_py_err)
+}
+
 /// The velocity measurement a TDE controller pairs its commands with: the
 /// trial's own, or a differenced one of cutoff `velocity_filter_hz` if given.
 fn tde_velocity(d: &Bound<'_, PyDict>, trial: Velocity) -> PyResult<Velocity> {
@@ -463,7 +516,8 @@ fn rows<'py>(py: Python<'py>, v: &[f64], width: usize) -> PyResult<Bound<'py, Py
 /// Run one trial. `controller` is a dict {kind, kp, kd} for a core controller
 /// or any object with `step(...)`.
 #[pyfunction]
-#[pyo3(signature = (robot, controller, task, subject, scenario, seed))]
+#[pyo3(signature = (robot, controller, task, subject, scenario, seed, mode = None, patient = None))]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn simulate<'py>(
     py: Python<'py>,
     robot: &PyRobot,
@@ -472,6 +526,8 @@ pub(crate) fn simulate<'py>(
     subject: Option<&Bound<'py, PyDict>>,
     scenario: &Bound<'py, PyDict>,
     seed: u64,
+    mode: Option<&Bound<'py, PyDict>>,
+    patient: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let model = robot.model.clone();
     let scen = scenario_from(scenario)?;
@@ -486,6 +542,8 @@ pub(crate) fn simulate<'py>(
     let (mut plant, mut sensors, timing, ft) =
         core::scenario::build(&model, subj.as_ref(), &scen, &q0, &qd0, seed).map_err(to_py_err)?;
     let probes = core::sim::Probes { end_effector: model.end_effector, force_sensor: ft };
+    let mut active = mode.map(active_from).transpose()?;
+    let mut patient = patient.map(|p| patient_from(p, &model, &q0, &timing, seed)).transpose()?;
     let log = if let Ok(d) = controller.downcast::<PyDict>() {
         let filter = if scen.ideal_sensors { None } else { defaults.sensors.butterworth };
         let fv = if scen.ideal_sensors {
@@ -494,8 +552,11 @@ pub(crate) fn simulate<'py>(
             Velocity::Differenced { cutoff_hz: sensors.config().velocity_cutoff_hz }
         };
         let mut c = rust_controller(d, &model, timing.control_rate_hz, filter, fv, &q0)?;
-        py.detach(|| core::sim::run(&model, &mut plant, &mut sensors, &task, c.as_mut(), &timing, probes))
-            .map_err(to_py_err)?
+        py.detach(|| {
+            let inter = core::sim::Interaction { active: active.as_mut(), patient: patient.as_mut() };
+            core::sim::run_with(&model, &mut plant, &mut sensors, &task, c.as_mut(), &timing, probes, inter)
+        })
+        .map_err(to_py_err)?
     } else {
         if !controller.hasattr("step")? {
             return Err(PyValueError::new_err(
@@ -503,7 +564,8 @@ pub(crate) fn simulate<'py>(
             ));
         }
         let mut c = PythonController { obj: controller.clone().unbind(), robot: None, error: None };
-        let r = core::sim::run(&model, &mut plant, &mut sensors, &task, &mut c, &timing, probes);
+        let inter = core::sim::Interaction { active: active.as_mut(), patient: patient.as_mut() };
+        let r = core::sim::run_with(&model, &mut plant, &mut sensors, &task, &mut c, &timing, probes, inter);
         if let Some(e) = c.error.take() {
             return Err(e);
         }
@@ -526,7 +588,12 @@ pub(crate) fn simulate<'py>(
     ] {
         out.set_item(name, rows(py, v, w)?)?;
     }
-    for (name, v, w) in [("x_des", &log.x_des, 9), ("camera", &log.camera, 3)] {
+    for (name, v, w) in [
+        ("x_des", &log.x_des, 9),
+        ("camera", &log.camera, 3),
+        ("patient_force", &log.patient_force, 3),
+        ("intended", &log.intended, 3),
+    ] {
         if v.is_empty() {
             out.set_item(name, py.None())?;
         } else {

@@ -22,6 +22,7 @@ pub mod pid;
 pub mod slotine_li;
 pub mod smc_exp;
 pub mod tde;
+pub mod transparent;
 pub mod visual;
 pub mod zero;
 
@@ -41,6 +42,7 @@ pub use pd_gravity::PdGravity;
 pub use pid::Pid;
 pub use slotine_li::SlotineLi;
 pub use smc_exp::SmcExp;
+pub use transparent::Transparent;
 pub use zero::ZeroTorque;
 
 use crate::data::Data;

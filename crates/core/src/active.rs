@@ -1,0 +1,130 @@
+//! Active rehabilitation modes: the joint reference follows the wearer's
+//! force at the handle instead of a predefined task (document 002):
+//!
+//! - **compliance** (ch. 3, eqs. 3.5–3.6): x_d = x_a + k_f·F, the measured
+//!   F/T wrench turned to base axes, x_a the measured handle pose (the
+//!   moment part rotates the orientation by k_f·M); x_d → q_d by the
+//!   human-like IK at the measured swivel angle;
+//! - **intention** (ch. 5, eqs. 5.6–5.10): η_d = η1 + Δη_d with
+//!   Δη_d = g·Jᵀ(JJᵀ + λ²I)⁻¹F (DLS; eq. 5.7 read per errata, a gain g
+//!   turning newtons into metres, the thesis's λ = 0.6 or 0.45).
+//!
+//! Both give a raw target q_raw at each control sample; a critically damped
+//! second-order filter (`bandwidth_hz`, ASSUMED 3 Hz: voluntary arm motion is
+//! below it) turns it into one consistent reference q_d, q̇_d, q̈_d — a raw
+//! target jumps when the force does. When the wearer stops pushing, F → 0,
+//! q_raw → the measured posture, and the robot comes to rest where it is.
+
+use nalgebra::{DMatrix, DVector, Rotation3, Vector3};
+
+use crate::data::Data;
+use crate::error::{Error, Result};
+use crate::kinematics::{fk, frame_jacobian};
+use crate::model::Model;
+use crate::spatial::SE3;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Mode {
+    /// k_f for forces (m/N) and moments (rad/(N·m)).
+    Compliance { kf_force: f64, kf_moment: f64 },
+    /// Gain g (m/N) and DLS damping λ.
+    Intention { gain: f64, damping: f64 },
+}
+
+pub struct ActiveReference {
+    pub mode: Mode,
+    pub bandwidth_hz: f64,
+    q_raw: Vec<f64>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    qdd: Vec<f64>,
+    /// Samples whose target the IK could not reach (the last target is held).
+    pub unreachable: usize,
+}
+
+impl ActiveReference {
+    pub fn new(mode: Mode, bandwidth_hz: f64) -> ActiveReference {
+        ActiveReference {
+            mode,
+            bandwidth_hz,
+            q_raw: Vec::new(),
+            q: Vec::new(),
+            qd: Vec::new(),
+            qdd: Vec::new(),
+            unreachable: 0,
+        }
+    }
+
+    pub fn reset(&mut self, model: &Model, q0: &[f64]) -> Result<()> {
+        crate::error::check_vector("q0", q0, model.dof())?;
+        if !(self.bandwidth_hz > 0.0 && self.bandwidth_hz.is_finite()) {
+            return Err(Error::argument("bandwidth_hz", format!("{} must be finite and > 0", self.bandwidth_hz)));
+        }
+        let check = |name: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(Error::argument(name, format!("{v} must be finite and ≥ 0")))
+            }
+        };
+        match self.mode {
+            Mode::Compliance { kf_force, kf_moment } => {
+                check("kf_force", kf_force)?;
+                check("kf_moment", kf_moment)?;
+                crate::ik::ArmGeometry::of(model)?;
+            }
+            Mode::Intention { gain, damping } => {
+                check("gain", gain)?;
+                check("damping", damping)?;
+            }
+        }
+        self.q_raw = q0.to_vec();
+        self.q = q0.to_vec();
+        self.qd = vec![0.0; q0.len()];
+        self.qdd = vec![0.0; q0.len()];
+        self.unreachable = 0;
+        Ok(())
+    }
+
+    /// Update with the measured posture and the wrench at the handle (base
+    /// axes), advance the filter by `dt`; read the reference with `get`.
+    pub fn update(&mut self, model: &Model, data: &mut Data, q: &[f64], wrench: &[f64; 6], dt: f64) -> Result<()> {
+        let n = model.dof();
+        match self.mode {
+            Mode::Compliance { kf_force, kf_moment } => {
+                let now = fk(model, data, q, model.end_effector)?;
+                let dx = Vector3::new(wrench[0], wrench[1], wrench[2]) * kf_force;
+                let dr = Vector3::new(wrench[3], wrench[4], wrench[5]) * kf_moment;
+                let rot = Rotation3::from_scaled_axis(dr).matrix() * now.rot;
+                let target = SE3::new(rot, now.trans + dx);
+                let swivel = crate::ik::swivel_angle(model, data, q)?;
+                match crate::ik::hik(model, &target, swivel, q) {
+                    Ok(sol) => self.q_raw.copy_from_slice(&sol),
+                    Err(Error::Unreachable(_)) => self.unreachable += 1,
+                    Err(e) => return Err(e),
+                }
+            }
+            Mode::Intention { gain, damping } => {
+                let j6 = frame_jacobian(model, data, q, model.end_effector)?;
+                let j = DMatrix::from_fn(6, n, |r, c| j6[(r, c)]);
+                let f = DVector::from_column_slice(wrench) * gain;
+                let dq = crate::ik::dls(&j, &f, damping)?;
+                for (i, jt) in model.joints.iter().enumerate() {
+                    self.q_raw[i] = (q[i] + dq[i]).clamp(jt.limits.lower, jt.limits.upper);
+                }
+            }
+        }
+        // q̈ = ω²(q_raw − q) − 2ω q̇, semi-implicit Euler: q_d, q̇_d, q̈_d agree.
+        let w = 2.0 * std::f64::consts::PI * self.bandwidth_hz;
+        for i in 0..n {
+            self.qdd[i] = w * w * (self.q_raw[i] - self.q[i]) - 2.0 * w * self.qd[i];
+            self.qd[i] += dt * self.qdd[i];
+            self.q[i] += dt * self.qd[i];
+        }
+        Ok(())
+    }
+
+    pub fn get(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.q, &self.qd, &self.qdd)
+    }
+}
