@@ -23,6 +23,19 @@ use crate::kinematics::{fk, frame_jacobian};
 use crate::model::Model;
 use crate::spatial::SE3;
 
+/// Force (N) and moment (N·m) magnitudes the modes ignore.
+pub const DEAD_BAND: [f64; 2] = [0.2, 0.01];
+
+/// v shrunk by `band` towards 0 (zero inside it): continuous, no creep.
+fn dead_band(v: Vector3<f64>, band: f64) -> Vector3<f64> {
+    let n = v.norm();
+    if n <= band {
+        Vector3::zeros()
+    } else {
+        v * (1.0 - band / n)
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Mode {
     /// k_f for forces (m/N) and moments (rad/(N·m)).
@@ -90,6 +103,9 @@ impl ActiveReference {
     /// axes), advance the filter by `dt`; read the reference with `get`.
     pub fn update(&mut self, model: &Model, data: &mut Data, q: &[f64], wrench: &[f64; 6], dt: f64) -> Result<()> {
         let n = model.dof();
+        let force = dead_band(Vector3::new(wrench[0], wrench[1], wrench[2]), DEAD_BAND[0]);
+        let moment = dead_band(Vector3::new(wrench[3], wrench[4], wrench[5]), DEAD_BAND[1]);
+        let wrench = &[force.x, force.y, force.z, moment.x, moment.y, moment.z];
         match self.mode {
             Mode::Compliance { kf_force, kf_moment } => {
                 let now = fk(model, data, q, model.end_effector)?;

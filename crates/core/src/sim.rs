@@ -167,6 +167,10 @@ pub fn run_with(
         Actuator::Pam { muscles, .. } => Some(muscles.clone()),
         Actuator::Motor { .. } => None,
     };
+    // The F/T reading at the first sample, subtracted in active modes (a tare,
+    // as is done before every session: the sensor's bias would otherwise
+    // make an admittance creep).
+    let mut tare = [0.0; 6];
     if interaction.active.is_some() && !probes.force_sensor {
         return Err(Error::argument(
             "mode",
@@ -201,11 +205,12 @@ pub fn run_with(
         if let (Some(a), Some(w)) = (interaction.active.as_deref_mut(), ft.as_ref()) {
             if k == 0 {
                 a.reset(nominal, &qm)?;
+                tare = *w;
             }
-            // The F/T reading in base axes, by the measured posture.
+            // The tared F/T reading in base axes, by the measured posture.
             let rot = fk(nominal, &mut data, &qm, probes.end_effector)?.rot;
-            let f = rot * nalgebra::Vector3::new(w[0], w[1], w[2]);
-            let m = rot * nalgebra::Vector3::new(w[3], w[4], w[5]);
+            let f = rot * nalgebra::Vector3::new(w[0] - tare[0], w[1] - tare[1], w[2] - tare[2]);
+            let m = rot * nalgebra::Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
             a.update(nominal, &mut data, &qm, &[f.x, f.y, f.z, m.x, m.y, m.z], dt)?;
             let (q_a, qd_a, qdd_a) = a.get();
             qr.copy_from_slice(q_a);
