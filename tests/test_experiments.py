@@ -19,6 +19,7 @@ METRICS = (
     | {"rms_ealpha_deg", "rms_ebeta_deg", "rms_egamma_deg"}
     | {f"ik_e{a}_cm" for a in "xyz"}
     | {f"ik_e{a}_deg" for a in ("alpha", "beta", "gamma")}
+    | {"intention_error_m", "interaction_force_rms_n", "patient_work_j"}
 )
 
 
@@ -45,7 +46,8 @@ def test_each_experiment_runs_in_short_form(path, tmp_path):
 def test_shipped_files_cite_their_gains_and_published_values():
     for path in FILES:
         exp = experiments.load(path)
-        assert exp.published or exp.path_spread is not None, path  # figures-only experiments publish paths
+        # Figures-only experiments publish paths, or say so.
+        assert exp.published or exp.path_spread is not None or "figures only" in exp.notes, path
         assert exp.claims or "no ranking claim" in exp.notes, path
         for c in exp.controllers:
             assert c.provenance, f"{path}: controller {c.key} has no provenance for its gains"

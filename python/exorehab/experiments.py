@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from exorehab import controllers, metrics, robots, subjects, tasks
+from exorehab import active, controllers, metrics, robots, subjects, tasks
 from exorehab.scenario import AddedMass, Scenario, load_toml
 from exorehab.simulation import Trial, simulate
 
@@ -55,6 +55,39 @@ class ImpulseSpec(_Strict):
     against: str
 
 
+class PatientSpec(_Strict):
+    """A virtual patient pushing the handle along an intended path (offsets, m,
+    from the start posture's hand; back to the start at the end)."""
+
+    preset: Literal["healthy", "weak"] = "healthy"
+    path_offset_m: list[tuple[float, float, float]] = Field(min_length=1)
+    speed_m_s: float = Field(default=0.08, gt=0)
+    hold: float = Field(default=0.5, ge=0)
+    delay_s: float | None = Field(default=None, ge=0, le=1)
+    max_force_n: float | None = Field(default=None, ge=0)
+    precision_m: float | None = Field(default=None, ge=0)
+    stop_time: float | None = Field(default=None, ge=0)
+    repeat: int = Field(default=1, ge=1, le=100, description="times the path is gone round")
+
+    def build(self, robot):
+        x0 = robot.fk(robots.home(robot))[:3, 3]
+        loop = [list(x0 + np.asarray(o)) for o in self.path_offset_m] + [list(x0)]
+        kw = {
+            k: v
+            for k, v in {
+                "speed": self.speed_m_s,
+                "hold": self.hold,
+                "delay": self.delay_s,
+                "max_force": self.max_force_n,
+                "precision": self.precision_m,
+                "stop_time": self.stop_time,
+            }.items()
+            if v is not None
+        }
+        make = active.VirtualPatient.weak if self.preset == "weak" else active.VirtualPatient.healthy
+        return make(loop * self.repeat, **kw)
+
+
 class TaskSpec(_Strict):
     name: str
     kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "ConstantSpeed", "CartesianWaypoints"]
@@ -81,6 +114,9 @@ class TaskSpec(_Strict):
     hold: float = Field(default=0.5, ge=0)
     ik: Literal["dls", "pinv", "hik", "pik"] = "pinv"
     swivel_deg: float = 0.0
+    # Active tasks: somebody pushing (the reference then comes from the
+    # controller's mode; the task holds the start posture for `duration`).
+    patient: PatientSpec | None = None
     joints: list[str] = Field(min_length=1, description="joints the task moves (metrics are reported for them)")
 
     @model_validator(mode="after")
@@ -134,6 +170,23 @@ class ControllerSpec(_Strict):
     # joint reference, overriding the task's (document 002 Table 2.3 compares
     # PB-HIK with B-PIK: the same controller behind two IKs).
     task_ik: Literal["dls", "pinv", "hik", "pik"] | None = None
+    # Active mode: {kind = "compliance", kf = …} or {kind = "intention", damping = …, gain = …}.
+    mode: dict | None = None
+
+    def build_mode(self):
+        if self.mode is None:
+            return None
+        m = dict(self.mode)
+        kind = m.pop("kind", None)
+        cls = {"compliance": active.Compliance, "intention": active.Intention}.get(kind)
+        if cls is None:
+            raise ValueError(f"controller {self.key}: mode kind {kind!r} must be 'compliance' or 'intention'")
+        try:
+            made = cls(**m)
+            made.spec()
+        except TypeError as e:
+            raise ValueError(f"controller {self.key}: mode {self.mode}: {e}") from None
+        return made
 
     @property
     def key(self) -> str:
@@ -207,6 +260,7 @@ class Experiment(_Strict):
         keys = {c.key for c in self.controllers}
         for c in self.controllers:
             controllers.by_name(c.name, **c.params)
+            c.build_mode()
         for p in self.published:
             if p.task not in names or p.controller not in keys:
                 raise ValueError(
@@ -310,6 +364,14 @@ def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial, robot=Non
     for joint in spec.joints:
         i = idx[joint]
         rows.append((joint, "chattering", float(metrics.chattering_index(trial.tau[:, i]))))
+    if trial.patient_force is not None:
+        # Active tasks: how well the robot followed the patient's intention,
+        # how much the patient felt, and the work the patient did.
+        rows.append(("all", "intention_error_m", metrics.rms_error_norm(trial.intended - trial.x)))
+        rows.append(("all", "interaction_force_rms_n", metrics.rms_error_norm(trial.patient_force)))
+        v = np.gradient(trial.x, trial.t, axis=0)
+        power = np.sum(trial.patient_force * v, axis=1)
+        rows.append(("all", "patient_work_j", float(np.sum(np.abs(power)) * (trial.t[1] - trial.t[0]))))
     return rows
 
 
@@ -451,8 +513,12 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
                 cspec = spec.model_copy(update={"ik": cs.task_ik}) if cs.task_ik and spec.cartesian else spec
                 ctask = cspec.build(robot) if cspec is not spec else task
                 per_rep = []
+                mode = cs.build_mode()
+                patient = cspec.patient.build(robot) if cspec.patient is not None else None
                 for rep in range(reps):
-                    trial = simulate(robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep)
+                    trial = simulate(
+                        robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep, mode=mode, patient=patient
+                    )
                     per_rep.append(trial_metrics(exp, cspec, ctask, trial, robot))
                 results[cs.key] = trial  # the last repetition is the one drawn
                 for k, (joint, metric, _) in enumerate(per_rep[0]):
