@@ -15,7 +15,7 @@
 //! target jumps when the force does. When the wearer stops pushing, F → 0,
 //! q_raw → the measured posture, and the robot comes to rest where it is.
 
-use nalgebra::{DMatrix, DVector, Rotation3, Vector3};
+use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
 
 use crate::data::Data;
 use crate::error::{Error, Result};
@@ -47,6 +47,7 @@ pub enum Mode {
 pub struct ActiveReference {
     pub mode: Mode,
     pub bandwidth_hz: f64,
+    solver: Option<crate::ik::HikSolver>,
     q_raw: Vec<f64>,
     q: Vec<f64>,
     qd: Vec<f64>,
@@ -60,6 +61,7 @@ impl ActiveReference {
         ActiveReference {
             mode,
             bandwidth_hz,
+            solver: None,
             q_raw: Vec::new(),
             q: Vec::new(),
             qd: Vec::new(),
@@ -84,7 +86,7 @@ impl ActiveReference {
             Mode::Compliance { kf_force, kf_moment } => {
                 check("kf_force", kf_force)?;
                 check("kf_moment", kf_moment)?;
-                crate::ik::ArmGeometry::of(model)?;
+                self.solver = Some(crate::ik::HikSolver::new(model)?);
             }
             Mode::Intention { gain, damping } => {
                 check("gain", gain)?;
@@ -113,20 +115,27 @@ impl ActiveReference {
                 let dr = Vector3::new(wrench[3], wrench[4], wrench[5]) * kf_moment;
                 let rot = Rotation3::from_scaled_axis(dr).matrix() * now.rot;
                 let target = SE3::new(rot, now.trans + dx);
-                let swivel = crate::ik::swivel_angle(model, data, q)?;
-                match crate::ik::hik(model, &target, swivel, q) {
-                    Ok(sol) => self.q_raw.copy_from_slice(&sol),
-                    Err(Error::Unreachable(_)) => self.unreachable += 1,
-                    Err(e) => return Err(e),
+                let solver = self.solver.as_mut().ok_or_else(|| Error::argument("mode", "used before reset"))?;
+                let swivel = crate::ik::swivel_angle_of(&solver.geometry, model, data, q)?;
+                match solver.try_solve(model, &target, swivel, q)? {
+                    Some(sol) => self.q_raw.copy_from_slice(&sol),
+                    None => self.unreachable += 1,
                 }
             }
             Mode::Intention { gain, damping } => {
-                let j6 = frame_jacobian(model, data, q, model.end_effector)?;
-                let j = DMatrix::from_fn(6, n, |r, c| j6[(r, c)]);
-                let f = DVector::from_column_slice(wrench) * gain;
-                let dq = crate::ik::dls(&j, &f, damping)?;
+                // Δη = Jᵀ(JJᵀ + λ²I)⁻¹·gF with fixed-size 6×6 algebra (no allocation).
+                let j = frame_jacobian(model, data, q, model.end_effector)?;
+                let jjt = Matrix6::from_fn(|r, c| {
+                    (0..n).map(|k| j[(r, k)] * j[(c, k)]).sum::<f64>() + if r == c { damping * damping } else { 0.0 }
+                });
+                let f = Vector6::from_column_slice(wrench) * gain;
+                let y = jjt
+                    .cholesky()
+                    .ok_or_else(|| Error::Numerical("intention: JJᵀ + λ²I is singular".into()))?
+                    .solve(&f);
                 for (i, jt) in model.joints.iter().enumerate() {
-                    self.q_raw[i] = (q[i] + dq[i]).clamp(jt.limits.lower, jt.limits.upper);
+                    let dq: f64 = (0..6).map(|r| j[(r, i)] * y[r]).sum();
+                    self.q_raw[i] = (q[i] + dq).clamp(jt.limits.lower, jt.limits.upper);
                 }
             }
         }

@@ -128,11 +128,15 @@ fn swivel_circle(g: &ArmGeometry, w: &Vector3<f64>) -> (Vector3<f64>, Vector3<f6
 /// Swivel angle φ of configuration q: the elbow's angle on its circle about
 /// the shoulder–wrist axis, from the lowest point (φ = 0) towards v̂ = n̂ × û.
 pub fn swivel_angle(model: &Model, data: &mut Data, q: &[f64]) -> Result<f64> {
-    let g = ArmGeometry::of(model)?;
+    swivel_angle_of(&ArmGeometry::of(model)?, model, data, q)
+}
+
+/// [`swivel_angle`] with the geometry already read (allocation-free).
+pub fn swivel_angle_of(g: &ArmGeometry, model: &Model, data: &mut Data, q: &[f64]) -> Result<f64> {
     forward_kinematics(model, data, q)?;
     let e = g.to_shoulder(&data.o_m_i[2].trans);
     let w = g.to_shoulder(&data.o_m_i[4].trans);
-    let (c, u, v, _) = swivel_circle(&g, &w);
+    let (c, u, v, _) = swivel_circle(g, &w);
     let d = e - c;
     Ok(d.dot(&v).atan2(d.dot(&u)))
 }
@@ -163,111 +167,171 @@ impl std::fmt::Display for Unreachable {
     }
 }
 
-/// Every HIK branch for the world `pose` of the end effector at swivel φ
-/// (joint values, limits not applied); `q_ref` fills the free angle at singular configurations.
-pub fn hik_branches(model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<Vec<[f64; 7]>> {
-    let g = ArmGeometry::of(model)?;
-    crate::error::check_vector("q_ref", q_ref, 7)?;
-    if !(swivel.is_finite() && pose.trans.iter().all(|x| x.is_finite()) && pose.rot.iter().all(|x| x.is_finite())) {
-        return Err(Error::argument("pose", "pose and swivel angle must be finite"));
+/// Up to four analytic branches, without heap allocation.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Branches {
+    pub q: [[f64; 7]; 4],
+    pub len: usize,
+}
+
+impl Branches {
+    pub fn as_slice(&self) -> &[[f64; 7]] {
+        &self.q[..self.len]
     }
-    let (de, dw) = (g.upper_arm, g.forearm);
-    let rot = g.shoulder.rot.transpose() * pose.rot; // R_07 R_7h in the shoulder frame
-    let r07 = rot * g.handle.rot.transpose();
-    let w = g.to_shoulder(&pose.trans) - r07 * g.handle.trans;
-    let r = w.norm();
-    let (rmin, rmax) = ((de - dw).abs(), de + dw);
-    if r > rmax + 1e-12 || r < rmin - 1e-12 || r < 1e-12 {
-        return Err(Error::Unreachable(Unreachable::Distance { wrist: r, min: rmin, max: rmax }.to_string()));
+}
+
+/// A reusable human-like IK solver: the model's geometry read once and a
+/// workspace for the FK checks, so a solve allocates nothing (a trial's
+/// compliance mode calls it at every sample).
+pub struct HikSolver {
+    pub geometry: ArmGeometry,
+    data: Data,
+}
+
+impl HikSolver {
+    pub fn new(model: &Model) -> Result<HikSolver> {
+        Ok(HikSolver { geometry: ArmGeometry::of(model)?, data: Data::new(model) })
     }
-    let c4 = ((r * r - de * de - dw * dw) / (2.0 * de * dw)).clamp(-1.0, 1.0);
-    let t4 = c4.acos();
-    let s4 = t4.sin();
-    let (c, u, v, radius) = swivel_circle(&g, &w);
-    let e = c + (u * swivel.cos() + v * swivel.sin()) * radius;
-    let ue = e / de;
-    let rho = (ue.x * ue.x + ue.y * ue.y).sqrt();
-    let mut out = Vec::new();
-    for sign2 in [1.0, -1.0] {
-        let t2 = (sign2 * rho).atan2(ue.z);
-        let t1 = if rho < SINGULAR { q_ref[0] } else { (sign2 * ue.y).atan2(sign2 * ue.x) };
-        let a = rz(t1) * rx(-std::f64::consts::FRAC_PI_2) * rz(t2) * rx(std::f64::consts::FRAC_PI_2);
-        let f = a.transpose() * (w - e) / dw;
-        let t3 = if s4 < SINGULAR { q_ref[2] } else { f.y.atan2(f.x) };
-        let r04 = a * rz(t3) * rx(-std::f64::consts::FRAC_PI_2) * rz(t4);
-        let n = rx(std::f64::consts::FRAC_PI_2).transpose() * r04.transpose() * r07 * rx(std::f64::consts::PI);
-        let sb = (n[(0, 2)].powi(2) + n[(1, 2)].powi(2)).sqrt();
-        for sign6 in [1.0, -1.0] {
-            let b = (sign6 * sb).atan2(n[(2, 2)]);
-            let (t5, t7) = if sb < SINGULAR {
-                // θ5 and θ7 share an axis: keep θ5, put the rest in θ7.
-                let t5 = q_ref[4];
-                let total = n[(1, 0)].atan2(n[(0, 0)]);
-                (t5, -(total - t5) * n[(2, 2)].signum())
-            } else {
-                ((sign6 * n[(1, 2)]).atan2(sign6 * n[(0, 2)]), -(sign6 * n[(2, 1)]).atan2(-sign6 * n[(2, 0)]))
-            };
-            out.push([t1, t2, t3, t4, t5, b + std::f64::consts::FRAC_PI_2, t7]);
-            if sb < SINGULAR {
+
+    /// Every branch for the world `pose` of the end effector at swivel φ
+    /// (limits not applied); `q_ref` fills the free angle at singular configurations.
+    pub fn branches(&mut self, model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<Branches> {
+        match self.branches_or_why(model, pose, swivel, q_ref)? {
+            Ok(b) => Ok(b),
+            Err(why) => Err(Error::Unreachable(why.to_string())),
+        }
+    }
+
+    /// `branches`, with an out-of-reach wrist as a value (no allocation).
+    fn branches_or_why(
+        &mut self,
+        model: &Model,
+        pose: &SE3,
+        swivel: f64,
+        q_ref: &[f64],
+    ) -> Result<std::result::Result<Branches, Unreachable>> {
+        let g = &self.geometry;
+        crate::error::check_vector("q_ref", q_ref, 7)?;
+        if !(swivel.is_finite() && pose.trans.iter().all(|x| x.is_finite()) && pose.rot.iter().all(|x| x.is_finite())) {
+            return Err(Error::argument("pose", "pose and swivel angle must be finite"));
+        }
+        let (de, dw) = (g.upper_arm, g.forearm);
+        let rot = g.shoulder.rot.transpose() * pose.rot; // R_07 R_7h in the shoulder frame
+        let r07 = rot * g.handle.rot.transpose();
+        let w = g.to_shoulder(&pose.trans) - r07 * g.handle.trans;
+        let r = w.norm();
+        let (rmin, rmax) = ((de - dw).abs(), de + dw);
+        if r > rmax + 1e-12 || r < rmin - 1e-12 || r < 1e-12 {
+            return Ok(Err(Unreachable::Distance { wrist: r, min: rmin, max: rmax }));
+        }
+        let c4 = ((r * r - de * de - dw * dw) / (2.0 * de * dw)).clamp(-1.0, 1.0);
+        let t4 = c4.acos();
+        let s4 = t4.sin();
+        let (c, u, v, radius) = swivel_circle(g, &w);
+        let e = c + (u * swivel.cos() + v * swivel.sin()) * radius;
+        let ue = e / de;
+        let rho = (ue.x * ue.x + ue.y * ue.y).sqrt();
+        let mut out = Branches::default();
+        for sign2 in [1.0, -1.0] {
+            let t2 = (sign2 * rho).atan2(ue.z);
+            let t1 = if rho < SINGULAR { q_ref[0] } else { (sign2 * ue.y).atan2(sign2 * ue.x) };
+            let a = rz(t1) * rx(-std::f64::consts::FRAC_PI_2) * rz(t2) * rx(std::f64::consts::FRAC_PI_2);
+            let f = a.transpose() * (w - e) / dw;
+            let t3 = if s4 < SINGULAR { q_ref[2] } else { f.y.atan2(f.x) };
+            let r04 = a * rz(t3) * rx(-std::f64::consts::FRAC_PI_2) * rz(t4);
+            let n = rx(std::f64::consts::FRAC_PI_2).transpose() * r04.transpose() * r07 * rx(std::f64::consts::PI);
+            let sb = (n[(0, 2)].powi(2) + n[(1, 2)].powi(2)).sqrt();
+            for sign6 in [1.0, -1.0] {
+                let b = (sign6 * sb).atan2(n[(2, 2)]);
+                let (t5, t7) = if sb < SINGULAR {
+                    // θ5 and θ7 share an axis: keep θ5, put the rest in θ7.
+                    let t5 = q_ref[4];
+                    let total = n[(1, 0)].atan2(n[(0, 0)]);
+                    (t5, -(total - t5) * n[(2, 2)].signum())
+                } else {
+                    ((sign6 * n[(1, 2)]).atan2(sign6 * n[(0, 2)]), -(sign6 * n[(2, 1)]).atan2(-sign6 * n[(2, 0)]))
+                };
+                out.q[out.len] = [t1, t2, t3, t4, t5, b + std::f64::consts::FRAC_PI_2, t7];
+                out.len += 1;
+                if sb < SINGULAR {
+                    break;
+                }
+            }
+            if rho < SINGULAR {
                 break;
             }
         }
-        if rho < SINGULAR {
-            break;
-        }
-    }
-    // Wrap into (−π, π] and keep only what forward kinematics confirms.
-    let mut data = Data::new(model);
-    let mut checked = Vec::new();
-    for mut q in out {
-        for x in q.iter_mut() {
-            *x = (*x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-        }
-        let got = fk(model, &mut data, &q, g.frame)?;
-        let dp = (got.trans - pose.trans).norm();
-        let dr = (got.rot.transpose() * pose.rot - Matrix3::identity()).norm();
-        if dp < 1e-9 && dr < 1e-9 {
-            checked.push(q);
-        } else {
-            return Err(Error::Numerical(format!(
-                "human-like IK: a branch misses the pose by {dp:.2e} m / {dr:.2e} (model is not ETS-MARSE-like?)"
-            )));
-        }
-    }
-    Ok(checked)
-}
-
-/// The human-like solution: the branch inside the joint limits closest to `q_ref`.
-pub fn hik(model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<[f64; 7]> {
-    let branches = hik_branches(model, pose, swivel, q_ref)?;
-    let dist = |q: &[f64; 7]| q.iter().zip(q_ref).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
-    let inside = |q: &[f64; 7]| model.joints.iter().zip(q).all(|(j, x)| *x >= j.limits.lower && *x <= j.limits.upper);
-    if let Some(best) = branches.iter().filter(|q| inside(q)).min_by(|a, b| dist(a).total_cmp(&dist(b))) {
-        return Ok(*best);
-    }
-    // Explain with the branch that is least outside its range.
-    let excess = |q: &[f64; 7]| -> (f64, usize) {
-        let mut worst = (0.0, 0);
-        for (i, (j, x)) in model.joints.iter().zip(q).enumerate() {
-            let over = (j.limits.lower - x).max(x - j.limits.upper).max(0.0);
-            if over > worst.0 {
-                worst = (over, i);
+        // Wrap into (−π, π] and check every branch by forward kinematics.
+        for q in out.q[..out.len].iter_mut() {
+            for x in q.iter_mut() {
+                *x = (*x + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+            }
+            let got = fk(model, &mut self.data, q, g.frame)?;
+            let dp = (got.trans - pose.trans).norm();
+            let dr = (got.rot.transpose() * pose.rot - Matrix3::identity()).norm();
+            if !(dp < 1e-9 && dr < 1e-9) {
+                return Err(Error::Numerical(format!(
+                    "human-like IK: a branch misses the pose by {dp:.2e} m / {dr:.2e} (model is not ETS-MARSE-like?)"
+                )));
             }
         }
-        worst
-    };
-    let closest = branches.iter().min_by(|a, b| excess(a).0.total_cmp(&excess(b).0)).copied().unwrap_or([0.0; 7]);
-    let i = excess(&closest).1;
-    let j = &model.joints[i];
-    Err(Error::Unreachable(
-        Unreachable::JointLimit {
-            joint: j.name.clone(),
-            value: closest[i],
-            lower: j.limits.lower,
-            upper: j.limits.upper,
+        Ok(Ok(out))
+    }
+
+    /// `solve` without the reason: None if the pose is unreachable (no
+    /// allocation either way; for loops that hold the last target).
+    pub fn try_solve(&mut self, model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<Option<[f64; 7]>> {
+        let Ok(branches) = self.branches_or_why(model, pose, swivel, q_ref)? else {
+            return Ok(None);
+        };
+        let dist = |q: &[f64; 7]| q.iter().zip(q_ref).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        let inside =
+            |q: &[f64; 7]| model.joints.iter().zip(q).all(|(j, x)| *x >= j.limits.lower && *x <= j.limits.upper);
+        Ok(branches.as_slice().iter().filter(|q| inside(q)).min_by(|a, b| dist(a).total_cmp(&dist(b))).copied())
+    }
+
+    /// The human-like solution: the branch inside the joint limits closest to `q_ref`.
+    pub fn solve(&mut self, model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<[f64; 7]> {
+        if let Some(q) = self.try_solve(model, pose, swivel, q_ref)? {
+            return Ok(q);
         }
-        .to_string(),
-    ))
+        let branches = self.branches(model, pose, swivel, q_ref)?;
+        let branches = branches.as_slice();
+        // Explain with the branch that is least outside its range.
+        let excess = |q: &[f64; 7]| -> (f64, usize) {
+            let mut worst = (0.0, 0);
+            for (i, (j, x)) in model.joints.iter().zip(q).enumerate() {
+                let over = (j.limits.lower - x).max(x - j.limits.upper).max(0.0);
+                if over > worst.0 {
+                    worst = (over, i);
+                }
+            }
+            worst
+        };
+        let closest = branches.iter().min_by(|a, b| excess(a).0.total_cmp(&excess(b).0)).copied().unwrap_or([0.0; 7]);
+        let i = excess(&closest).1;
+        let j = &model.joints[i];
+        Err(Error::Unreachable(
+            Unreachable::JointLimit {
+                joint: j.name.clone(),
+                value: closest[i],
+                lower: j.limits.lower,
+                upper: j.limits.upper,
+            }
+            .to_string(),
+        ))
+    }
+}
+
+/// Every HIK branch (see [`HikSolver::branches`]).
+pub fn hik_branches(model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<Vec<[f64; 7]>> {
+    Ok(HikSolver::new(model)?.branches(model, pose, swivel, q_ref)?.as_slice().to_vec())
+}
+
+/// The human-like solution (see [`HikSolver::solve`]); builds a solver per
+/// call — keep a [`HikSolver`] to solve many poses.
+pub fn hik(model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<[f64; 7]> {
+    HikSolver::new(model)?.solve(model, pose, swivel, q_ref)
 }
 
 /// J⁺ with the shared singular-value treatment: Jᵀ(JJᵀ + λ²I)⁻¹, with λ² =

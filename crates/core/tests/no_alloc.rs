@@ -222,3 +222,57 @@ fn document_002_controllers_do_not_allocate_per_step() {
         assert_eq!(a, b, "controller {k}: {} allocations in the extra second", b as i64 - a as i64);
     }
 }
+
+/// The active modes and the virtual patient allocate nothing per step.
+#[test]
+fn active_modes_and_the_patient_do_not_allocate_per_step() {
+    use exorehab_core::active::{ActiveReference, Mode};
+    use exorehab_core::control::tde::Velocity;
+    use exorehab_core::control::BacksteppingTde;
+    use exorehab_core::patient::{PatientConfig, VirtualPatient};
+    use exorehab_core::scenario::{build, Scenario};
+    use exorehab_core::sim::{run_with, Interaction, Probes};
+    use exorehab_core::trajectory::Task;
+
+    let model = robots::ets_marse();
+    let n = model.dof();
+    let q0 = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
+    let mut d = Data::new(&model);
+    let x0 = fk(&model, &mut d, &q0, model.end_effector).unwrap().trans;
+    let count = |mode: Mode, seconds: f64| -> usize {
+        let task = Task::Sinusoid {
+            amplitude: vec![0.0; n],
+            frequency: vec![0.0; n],
+            phase: vec![0.0; n],
+            offset: q0.clone(),
+            duration: seconds,
+        };
+        let path: Vec<[f64; 3]> = (0..4000).map(|k| [x0.x + 1e-5 * k as f64, x0.y - 1e-5 * k as f64, x0.z]).collect();
+        let cfg = PatientConfig {
+            path,
+            dt: 5e-4,
+            stiffness: 300.0,
+            damping: 30.0,
+            max_force: 25.0,
+            delay: 0.15,
+            precision: 0.005,
+            stop_time: f64::INFINITY,
+        };
+        let mut ctl = BacksteppingTde::bitde_r(n, Velocity::Differenced { cutoff_hz: 20.0 });
+        let before = allocations();
+        let mut patient = VirtualPatient::new(cfg, 5e-4, 1).unwrap();
+        let mut active = ActiveReference::new(mode, 3.0);
+        let (mut plant, mut sensors, timing, ft) =
+            build(&model, None, &Scenario::default(), &q0, &vec![0.0; n], 1).unwrap();
+        let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
+        let inter = Interaction { active: Some(&mut active), patient: Some(&mut patient) };
+        let log = run_with(&model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes, inter).unwrap();
+        assert!(log.q.iter().all(|v| v.is_finite()));
+        allocations() - before
+    };
+    for mode in [Mode::Intention { gain: 0.005, damping: 0.6 }, Mode::Compliance { kf_force: 0.002, kf_moment: 0.002 }]
+    {
+        let (a, b) = (count(mode, 1.0), count(mode, 2.0));
+        assert_eq!(a, b, "{mode:?}: {} allocations in the extra second", b as i64 - a as i64);
+    }
+}
