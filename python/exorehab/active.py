@@ -54,7 +54,12 @@ class Compliance:
     def spec(self) -> dict:
         kf = _check("kf", self.kf)
         km = kf if self.kf_moment is None else _check("kf_moment", self.kf_moment)
-        return {"kind": "compliance", "kf_force": kf, "kf_moment": km, "bandwidth_hz": _check("bandwidth_hz", self.bandwidth_hz, False)}
+        return {
+            "kind": "compliance",
+            "kf_force": kf,
+            "kf_moment": km,
+            "bandwidth_hz": _check("bandwidth_hz", self.bandwidth_hz, False),
+        }
 
 
 @dataclass(frozen=True)

@@ -517,7 +517,14 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
                 patient = cspec.patient.build(robot) if cspec.patient is not None else None
                 for rep in range(reps):
                     trial = simulate(
-                        robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep, mode=mode, patient=patient
+                        robot,
+                        ctl,
+                        ctask,
+                        subject=subject,
+                        scenario=scen,
+                        seed=exp.seed + rep,
+                        mode=mode,
+                        patient=patient,
                     )
                     per_rep.append(trial_metrics(exp, cspec, ctask, trial, robot))
                 results[cs.key] = trial  # the last repetition is the one drawn

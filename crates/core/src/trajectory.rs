@@ -367,7 +367,8 @@ pub fn cartesian_path_positions(
     hold: f64,
 ) -> Result<Vec<[f64; 3]>> {
     crate::error::check_vector("q0", q0, model.dof())?;
-    if waypoints.is_empty() || !(speed > 0.0) || !(dt > 0.0) || !(hold >= 0.0) {
+    let bad = |v: f64, zero_ok: bool| v.is_nan() || v < 0.0 || (!zero_ok && v == 0.0);
+    if waypoints.is_empty() || bad(speed, false) || bad(dt, false) || bad(hold, true) {
         return Err(Error::argument("path", "needs waypoints, speed > 0, dt > 0 and hold ≥ 0"));
     }
     let mut data = Data::new(model);
