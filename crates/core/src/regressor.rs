@@ -137,3 +137,27 @@ pub fn slotine_li_regressor(
     data.qd_sl = v;
     result
 }
+
+/// out += Y·π (Y an n × p regressor).
+pub fn add_regressor_torque(y: &DMatrix<f64>, pi: &[f64], out: &mut [f64]) {
+    for (col, p) in y.column_iter().zip(pi) {
+        for (o, v) in out.iter_mut().zip(col.iter()) {
+            *o += v * p;
+        }
+    }
+}
+
+/// The gradient adaptation π̂ ← π̂ − rate·Yᵀs (explicit Euler step of
+/// π̂̇ = −ΓYᵀs, Γ = γ·I, rate = γ·dt), masses kept ≥ 0 when `project_mass`
+/// (the Euclidean projection onto {m ≥ 0}, which never moves π̂ away from a
+/// physical π).
+pub fn adapt_parameters(y: &DMatrix<f64>, s: &[f64], rate: f64, project_mass: bool, pi: &mut [f64]) {
+    for (col, p) in y.column_iter().zip(pi.iter_mut()) {
+        *p -= rate * col.iter().zip(s).map(|(y, s)| y * s).sum::<f64>();
+    }
+    if project_mass {
+        for m in pi.iter_mut().step_by(10) {
+            *m = m.max(0.0);
+        }
+    }
+}

@@ -23,12 +23,11 @@
 use nalgebra::Vector3;
 
 use super::tde::{TdrEstimator, TimeDelayEstimator, Velocity};
-use super::visual::KinematicRegressor;
+use super::visual::{cartesian_errors, measured_position, CartesianErrors, KinematicRegressor};
 use super::{check_gains, ControlInput, Controller};
 use crate::data::Data;
 use crate::dynamics::rnea;
 use crate::error::{Error, Result};
-use crate::kinematics::fk;
 use crate::model::Model;
 
 /// Gains of (6.22)–(6.25) and the filter of (6.6).
@@ -132,23 +131,11 @@ impl Controller for Avsmc {
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
         let n = model.dof();
         let g = self.gains;
-        let xd = x
-            .x_des
-            .ok_or_else(|| Error::argument("task", "AVSMC tracks a Cartesian reference: give it a Cartesian task"))?;
-        let pos = match x.camera {
-            Some(c) => Vector3::new(c[0], c[1], c[2]),
-            None => fk(model, data, x.q, model.end_effector)?.trans,
-        };
+        let (pos, xd) = measured_position(model, data, x, "AVSMC")?;
         self.tde.estimate(model, data, x.qd, x.dt)?;
         let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "AVSMC used before reset"))?;
         kin.update(model, data, x.q, x.qd, &pos, g.filter, x.dt)?;
-        let (p_d, v_d, a_d) =
-            (Vector3::new(xd[0], xd[1], xd[2]), Vector3::new(xd[3], xd[4], xd[5]), Vector3::new(xd[6], xd[7], xd[8]));
-        // The path is followed relative to where the camera sees the hand at
-        // the start (targets are placed relative to the wearer's start
-        // posture), so the calibration offset is not a step at t = 0.
-        let offset = *self.start_offset.get_or_insert(pos - p_d);
-        let e_x = pos - p_d - offset;
+        let CartesianErrors { e_x, v_d, a_d, .. } = cartesian_errors(pos, &xd, &mut self.start_offset);
         let de_x = kin.xhat_dot - v_d;
         let v_r = v_d - e_x * g.beta;
         let a_r = a_d - de_x * g.beta;

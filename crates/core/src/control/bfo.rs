@@ -18,15 +18,12 @@
 //! is the chapter's point); it is rotated to base axes and logged beside
 //! f̂ (`ft_*`, `f_hat_*`) so the estimate can be checked against the sensor.
 
-use nalgebra::Vector3;
-
-use super::{check_gains, ControlInput, Controller};
+use super::{add_friction_compensation, check_gains, wrench_in_base, ControlInput, Controller};
 use crate::coriolis::coriolis_matrix;
 use crate::data::Data;
 use crate::dynamics::{crba, gravity};
 use crate::error::Result;
-use crate::filters::smooth_sign;
-use crate::kinematics::{forward_kinematics, frame_jacobian, frame_placement};
+use crate::kinematics::frame_jacobian;
 use crate::model::Model;
 
 pub struct BacksteppingForceObserver {
@@ -119,17 +116,10 @@ impl Controller for BacksteppingForceObserver {
             out[i] += g[i];
         }
         if self.friction {
-            for (i, j) in model.joints.iter().enumerate() {
-                let f = &j.drive.friction;
-                out[i] += f.coulomb * smooth_sign(x.qd[i], 1e-2) + f.viscous * x.qd[i];
-            }
+            add_friction_compensation(model, x.qd, out);
         }
         if let Some(w) = x.wrench {
-            forward_kinematics(model, data, x.q)?;
-            let r = frame_placement(model, data, model.end_effector)?.rot;
-            let f = r * Vector3::new(w[0], w[1], w[2]);
-            let t = r * Vector3::new(w[3], w[4], w[5]);
-            self.ft = [f.x, f.y, f.z, t.x, t.y, t.z];
+            self.ft = wrench_in_base(model, data, x.q, w)?;
         }
         let j = frame_jacobian(model, data, x.q, model.end_effector)?;
         for i in 0..n {

@@ -21,13 +21,12 @@
 
 use nalgebra::{DMatrix, Vector3};
 
-use super::visual::KinematicRegressor;
+use super::visual::{cartesian_errors, measured_position, CartesianErrors, KinematicRegressor};
 use super::{check_gains, ControlInput, Controller};
 use crate::data::Data;
 use crate::error::{Error, Result};
-use crate::kinematics::fk;
 use crate::model::Model;
-use crate::regressor::slotine_li_regressor;
+use crate::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CheahGains {
@@ -106,25 +105,10 @@ impl Controller for AdaptiveJacobian {
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
         let n = model.dof();
         let g = self.gains;
-        let xd = x.x_des.ok_or_else(|| {
-            Error::argument(
-                "task",
-                "the adaptive Jacobian controller tracks a Cartesian reference: give it a Cartesian task",
-            )
-        })?;
-        let pos = match x.camera {
-            Some(c) => Vector3::new(c[0], c[1], c[2]),
-            None => fk(model, data, x.q, model.end_effector)?.trans,
-        };
+        let (pos, xd) = measured_position(model, data, x, "the adaptive Jacobian controller")?;
         let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "used before reset"))?;
         kin.update(model, data, x.q, x.qd, &pos, g.filter, x.dt)?;
-        let (p_d, v_d, a_d) =
-            (Vector3::new(xd[0], xd[1], xd[2]), Vector3::new(xd[3], xd[4], xd[5]), Vector3::new(xd[6], xd[7], xd[8]));
-        // The path is followed relative to where the camera sees the hand at
-        // the start (targets are placed relative to the wearer's start
-        // posture), so the calibration offset is not a step at t = 0.
-        let offset = *self.start_offset.get_or_insert(pos - p_d);
-        let e_x = pos - p_d - offset;
+        let CartesianErrors { e_x, v_d, a_d, .. } = cartesian_errors(pos, &xd, &mut self.start_offset);
         let de_x = kin.xhat_dot - v_d;
         let v_r = v_d - e_x * g.alpha;
         let a_r = a_d - de_x * g.alpha;
@@ -136,19 +120,9 @@ impl Controller for AdaptiveJacobian {
             out[i] = -kin.jt(n, i, &cart) - self.k[i] * self.s[i];
         }
         slotine_li_regressor(model, data, x.q, x.qd, &self.qd_r, &self.qdd_r, &mut self.y)?;
-        for (col, p) in self.y.column_iter().zip(&self.pi) {
-            for i in 0..n {
-                out[i] += col[i] * p;
-            }
-        }
+        add_regressor_torque(&self.y, &self.pi, out);
         if g.gamma_d > 0.0 {
-            let rate = g.gamma_d * x.dt;
-            for (col, p) in self.y.column_iter().zip(self.pi.iter_mut()) {
-                *p -= rate * col.iter().zip(&self.s).map(|(y, s)| y * s).sum::<f64>();
-            }
-            for m in self.pi.iter_mut().step_by(10) {
-                *m = m.max(0.0);
-            }
+            adapt_parameters(&self.y, &self.s, g.gamma_d * x.dt, true, &mut self.pi);
         }
         kin.adapt(g.kf, g.kv, g.kp + g.alpha * g.kv, &e_x, x.dt);
         self.e_x = e_x;

@@ -118,3 +118,22 @@ pub(crate) fn check_gains(name: &str, gains: &[f64], n: usize) -> Result<()> {
     }
     Ok(())
 }
+
+/// Add the nominal drive friction F̂(q̇) (Coulomb with a smoothed sign,
+/// ε = 0.01 rad/s, plus viscous) to `out`: the compensation term of the laws
+/// that model friction (documents 000 and 002).
+pub(crate) fn add_friction_compensation(model: &Model, qd: &[f64], out: &mut [f64]) {
+    for (i, j) in model.joints.iter().enumerate() {
+        let f = &j.drive.friction;
+        out[i] += f.coulomb * crate::filters::smooth_sign(qd[i], 1e-2) + f.viscous * qd[i];
+    }
+}
+
+/// The F/T reading at the end effector (sensor axes) in base axes, `[f; m]`.
+pub(crate) fn wrench_in_base(model: &Model, data: &mut Data, q: &[f64], w: &[f64; 6]) -> Result<[f64; 6]> {
+    crate::kinematics::forward_kinematics(model, data, q)?;
+    let r = crate::kinematics::frame_placement(model, data, model.end_effector)?.rot;
+    let f = r * nalgebra::Vector3::new(w[0], w[1], w[2]);
+    let m = r * nalgebra::Vector3::new(w[3], w[4], w[5]);
+    Ok([f.x, f.y, f.z, m.x, m.y, m.z])
+}

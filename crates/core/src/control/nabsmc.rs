@@ -32,12 +32,11 @@
 //! OBSMC (the paper's baseline, ref. [36]) is this law without the observer
 //! (U = U_eq + U_hit, errata 000), see `obsmc.rs`.
 
-use super::{check_gains, ControlInput, Controller};
+use super::{add_friction_compensation, check_gains, wrench_in_base, ControlInput, Controller};
 use crate::data::Data;
 use crate::dynamics::{gravity, rnea};
 use crate::error::{Error, Result};
-use crate::filters::smooth_sign;
-use crate::kinematics::{forward_kinematics, frame_jacobian, frame_placement};
+use crate::kinematics::frame_jacobian;
 use crate::model::Model;
 
 /// sat(s) with dead-zone compensation (eq. 15, odd form of errata 000).
@@ -262,21 +261,14 @@ impl Controller for Nabsmc {
             }
         }
         if self.friction {
-            for (i, j) in model.joints.iter().enumerate() {
-                let f = &j.drive.friction;
-                out[i] += f.coulomb * smooth_sign(x.qd[i], 1e-2) + f.viscous * x.qd[i];
-            }
+            add_friction_compensation(model, x.qd, out);
         }
         if let Some(w) = x.wrench {
             // −J2ᵀΓ2 with Γ2 the handle wrench in base axes.
-            forward_kinematics(model, data, x.q)?;
-            let r = frame_placement(model, data, model.end_effector)?.rot;
-            let f = r * nalgebra::Vector3::new(w[0], w[1], w[2]);
-            let t = r * nalgebra::Vector3::new(w[3], w[4], w[5]);
+            let g2 = wrench_in_base(model, data, x.q, w)?;
             let j = frame_jacobian(model, data, x.q, model.end_effector)?;
             for i in 0..n {
-                let col = j.column(i);
-                out[i] -= col[0] * f.x + col[1] * f.y + col[2] * f.z + col[3] * t.x + col[4] * t.y + col[5] * t.z;
+                out[i] -= (0..6).map(|r| j[(r, i)] * g2[r]).sum::<f64>();
             }
         }
         if self.observer {

@@ -23,7 +23,7 @@ use super::{check_gains, ControlInput, Controller};
 use crate::data::Data;
 use crate::error::{check_vector, Error, Result};
 use crate::model::Model;
-use crate::regressor::slotine_li_regressor;
+use crate::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
 
 pub struct SlotineLi {
     /// Λ, per joint, 1/s.
@@ -115,21 +115,9 @@ impl Controller for SlotineLi {
         for i in 0..n {
             out[i] = model.joints[i].drive.armature * self.qdd_r[i] - self.kd[i] * self.s[i];
         }
-        for (col, p) in self.y.column_iter().zip(&self.pi) {
-            for i in 0..n {
-                out[i] += col[i] * p;
-            }
-        }
+        add_regressor_torque(&self.y, &self.pi, out);
         if self.gamma > 0.0 {
-            let rate = self.gamma * x.dt;
-            for (col, p) in self.y.column_iter().zip(self.pi.iter_mut()) {
-                *p -= rate * col.iter().zip(&self.s).map(|(y, s)| y * s).sum::<f64>();
-            }
-            if self.project_mass {
-                for m in self.pi.iter_mut().step_by(10) {
-                    *m = m.max(0.0);
-                }
-            }
+            adapt_parameters(&self.y, &self.s, self.gamma * x.dt, self.project_mass, &mut self.pi);
         }
         Ok(())
     }

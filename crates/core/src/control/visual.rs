@@ -264,3 +264,41 @@ impl KinematicRegressor {
         v[i] - (0..3).map(|c| self.pinv[i * 3 + c] * jv[c]).sum::<f64>()
     }
 }
+
+/// The Cartesian errors both visual laws start from: the hand position seen
+/// by the camera (the nominal FK without one), the reference, and the path
+/// followed relative to where the camera saw the hand at the start
+/// (targets are placed relative to the wearer's start posture, so the
+/// calibration offset is not a step at t = 0).
+pub struct CartesianErrors {
+    /// Measured position (camera or nominal FK).
+    pub position: Vector3<f64>,
+    pub e_x: Vector3<f64>,
+    pub v_d: Vector3<f64>,
+    pub a_d: Vector3<f64>,
+}
+
+/// The measured position for `x` and, after `kin.update`, the errors (see [`CartesianErrors`]).
+pub fn measured_position(
+    model: &Model,
+    data: &mut Data,
+    x: &super::ControlInput<'_>,
+    law: &str,
+) -> Result<(Vector3<f64>, [f64; 9])> {
+    let xd = *x.x_des.ok_or_else(|| {
+        Error::argument("task", format!("{law} tracks a Cartesian reference: give it a Cartesian task"))
+    })?;
+    let pos = match x.camera {
+        Some(c) => Vector3::new(c[0], c[1], c[2]),
+        None => crate::kinematics::fk(model, data, x.q, model.end_effector)?.trans,
+    };
+    Ok((pos, xd))
+}
+
+/// e_x = x − x_d − (x(0) − x_d(0)) with the start offset kept in `start`.
+pub fn cartesian_errors(pos: Vector3<f64>, xd: &[f64; 9], start: &mut Option<Vector3<f64>>) -> CartesianErrors {
+    let (p_d, v_d, a_d) =
+        (Vector3::new(xd[0], xd[1], xd[2]), Vector3::new(xd[3], xd[4], xd[5]), Vector3::new(xd[6], xd[7], xd[8]));
+    let offset = *start.get_or_insert(pos - p_d);
+    CartesianErrors { position: pos, e_x: pos - p_d - offset, v_d, a_d }
+}
