@@ -101,3 +101,14 @@ def test_a_pose_task_through_hik_is_exact_and_keeps_the_start_orientation():
         assert np.abs(t[:3, 3] - x[:3]).max() < 1e-9
         assert np.abs(t[:3, :3] - R.fk(home)[:3, :3]).max() < 1e-9
     assert np.all(s["q"] >= R.lower - 1e-12) and np.all(s["q"] <= R.upper + 1e-12)
+
+
+def test_the_thesis_fall_back_clamps_to_the_mechanical_limits():
+    q = np.array([0.3, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0])
+    pose = R.fk(q)
+    with pytest.raises(ex.Unreachable, match="joint range"):
+        K.hik(R, pose, swivel=np.pi, q_ref=q)
+    clamped = K.hik(R, pose, swivel=np.pi, q_ref=q, clamp=True)
+    assert np.all(clamped >= R.lower) and np.all(clamped <= R.upper)
+    assert len(K.hik_branches(R, pose, np.pi, q, within_limits=True)) == 0
+    assert len(K.hik_branches(R, pose, K.swivel_angle(R, q), q, within_limits=True)) >= 1

@@ -35,14 +35,31 @@ def _q_ref(robot, q_ref):
     return np.asarray(home(robot) if q_ref is None else q_ref, dtype=float)
 
 
-def hik(robot, pose, swivel: float | None = None, q_ref=None) -> np.ndarray:
-    """Human-like IK: joint angles (rad) reaching ``pose`` at swivel angle ``swivel``."""
-    return _core.hik(robot, pose, 0.0 if swivel is None else float(swivel), _q_ref(robot, q_ref))
+def hik(robot, pose, swivel: float | None = None, q_ref=None, clamp: bool = False) -> np.ndarray:
+    """Human-like IK: joint angles (rad) reaching ``pose`` at swivel angle ``swivel``.
+
+    ``clamp=True`` is the thesis's fall-back (Fig. 2.6: "if the angle values
+    are outside the joint angle limits, we will set them at the mechanical
+    limit"): when every branch leaves the range, the least-violating one is
+    returned clipped to the limits — it then no longer reaches ``pose``.
+    An out-of-reach wrist is refused either way."""
+    phi = 0.0 if swivel is None else float(swivel)
+    try:
+        return _core.hik(robot, pose, phi, _q_ref(robot, q_ref))
+    except Unreachable:
+        if not clamp:
+            raise
+        branches = _core.hik_branches(robot, pose, phi, _q_ref(robot, q_ref))  # raises if out of reach
+        excess = np.maximum(robot.lower - branches, 0.0) + np.maximum(branches - robot.upper, 0.0)
+        return np.clip(branches[np.argmin(excess.max(axis=1))], robot.lower, robot.upper)
 
 
-def hik_branches(robot, pose, swivel: float | None = None, q_ref=None) -> np.ndarray:
-    """Every analytic branch (rows), joint limits not applied."""
-    return _core.hik_branches(robot, pose, 0.0 if swivel is None else float(swivel), _q_ref(robot, q_ref))
+def hik_branches(robot, pose, swivel: float | None = None, q_ref=None, within_limits: bool = False) -> np.ndarray:
+    """Every analytic branch (rows); ``within_limits`` keeps the valid ones only."""
+    b = _core.hik_branches(robot, pose, 0.0 if swivel is None else float(swivel), _q_ref(robot, q_ref))
+    if within_limits:
+        b = b[np.all((b >= robot.lower) & (b <= robot.upper), axis=1)]
+    return b
 
 
 def pik(robot, pose, q0, frame: str | None = None) -> np.ndarray:
