@@ -134,6 +134,46 @@ def _core_ik_timings(robot: str, solves: int):
     return _core.ik_timings(robots.by_name(robot), solves)
 
 
+@app.command("bench")
+def bench(
+    suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),
+    out: str = typer.Option("out/bench", "--out", help="output folder (resumes if it has results)"),
+    workers: int = typer.Option(0, help="processes (0 = all cores)"),
+    quick: bool = typer.Option(False, help="reduced suite: 2 subjects, 2 tasks per robot, 2 s (CI, smoke checks)"),
+    scheduler: str = typer.Option("", help="a Dask scheduler address (tcp://HOST:PORT) to run on a cluster"),
+) -> None:
+    """Every controller on every task over a population of virtual patients: results.csv and leaderboard.md."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from exorehab import suite as S
+
+    spec = S.load(suite)
+    client = None
+    if scheduler:
+        from dask.distributed import Client
+
+        client = Client(scheduler)
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeRemainingColumn(),
+        console=console,
+    ) as bar:
+        job = bar.add_task(spec.name, total=None)
+
+        def progress(done, total, what):
+            bar.update(job, completed=done, total=total, description=f"{spec.name}: {what}")
+
+        res = S.run(spec, out, workers=workers or None, quick=quick, progress=progress, client=client)
+    console.print(f"{res['runs']} runs ({res['ran']} run now, the rest resumed); results in {res['out']}/results.csv")
+    import pathlib
+
+    board = (pathlib.Path(res["out"]) / "leaderboard.md").read_text().splitlines()
+    console.print("\n".join(board[:14]))
+    console.print(f"full leaderboard: {res['out']}/leaderboard.md")
+
+
 @app.command("bench-trial")
 def bench_trial(
     duration: float = typer.Option(10.0, help="trial length (s)"),

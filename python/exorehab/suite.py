@@ -1,0 +1,355 @@
+"""The benchmark suite: every controller on every task over a population of
+virtual patients (``exorehab bench SUITE --out DIR``).
+
+A suite file (TOML, validated like experiment files) names a seeded subject
+population (sex, stature, body mass, spasticity grade, tremor, drawn from
+distributions) and entries: a robot, its scenario, tasks (experiment-file
+task specs; ``held_out = true`` marks the tasks no document used) and
+controllers (built-ins by name, or a user's Python controller as
+``python = "module:Class"``). Runs are independent; they execute in a
+process pool (``workers``), each with a seed derived from its own key — so
+results do not depend on the number of workers or the order of completion.
+Every finished run is appended to ``DIR/results.csv`` at once, so an
+interrupted bench resumes with the missing runs only. A run that fails
+(an exception, a non-finite state) is recorded as ``failed = 1`` with its
+reason in ``DIR/failures.csv``, never dropped; torque saturation time and
+joint-limit violations are metrics of every run.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import importlib
+import math
+import os
+import pathlib
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from types import SimpleNamespace
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from exorehab import controllers, experiments, robots, subjects
+from exorehab.scenario import Scenario, load_toml
+from exorehab.simulation import simulate
+
+__all__ = ["Suite", "load", "population", "plan", "run", "leaderboard"]
+
+COLUMNS = ["suite", "robot", "task", "subject", "scenario", "controller", "joint", "metric", "value"]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Population(_Strict):
+    """Subjects drawn from distributions (ASSUMED defaults: adult statures by
+    sex, mean ± sd, truncated to 1.45–2.05 m; body mass from a uniform BMI;
+    Modified Ashworth grade and tremor by probability)."""
+
+    size: int = Field(default=12, ge=1, le=10_000)
+    female_fraction: float = Field(default=0.5, ge=0, le=1)
+    stature_f: tuple[float, float] = (1.63, 0.07)
+    stature_m: tuple[float, float] = (1.77, 0.07)
+    bmi: tuple[float, float] = (19.0, 30.0)
+    spasticity: dict[str, float] = {"0": 0.5, "1": 0.2, "1+": 0.15, "2": 0.1, "3": 0.05}
+    tremor_fraction: float = Field(default=0.2, ge=0, le=1)
+
+    @model_validator(mode="after")
+    def _check(self):
+        if abs(sum(self.spasticity.values()) - 1.0) > 1e-9 or any(p < 0 for p in self.spasticity.values()):
+            raise ValueError(f"population.spasticity: probabilities {self.spasticity} must be ≥ 0 and sum to 1")
+        unknown = set(self.spasticity) - set(subjects.ASHWORTH)
+        if unknown:
+            raise ValueError(
+                f"population.spasticity: unknown grades {sorted(unknown)}; known {sorted(subjects.ASHWORTH)}"
+            )
+        if not 0 < self.bmi[0] <= self.bmi[1]:
+            raise ValueError(f"population.bmi: {self.bmi} must be an increasing pair > 0")
+        return self
+
+
+class SuiteController(experiments.ControllerSpec):
+    """A built-in controller by name, or a Python one: ``python = "module:Class"``
+    (constructed with ``params``; it must be importable in the worker processes)."""
+
+    name: str = ""
+    python: str | None = None
+
+    @model_validator(mode="after")
+    def _named(self):
+        if not self.name and not self.python:
+            raise ValueError("a controller needs a name (built-in) or python = 'module:Class'")
+        return self
+
+    @property
+    def key(self) -> str:
+        return self.label or (self.python.rsplit(":", 1)[-1] if self.python else self.name)
+
+    def build(self):
+        if self.python:
+            module, _, cls = self.python.partition(":")
+            if not module or not cls:
+                raise ValueError(f"controller {self.key}: python = {self.python!r} must be 'module:Class'")
+            return getattr(importlib.import_module(module), cls)(**self.params)
+        return controllers.by_name(self.name, **self.params)
+
+
+class SuiteTask(experiments.TaskSpec):
+    held_out: bool = False
+
+
+class Entry(_Strict):
+    robot: str
+    scenario: dict = {}
+    tasks: list[SuiteTask] = Field(min_length=1)
+    controllers: list[SuiteController] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _check(self):
+        robots.by_name(self.robot)
+        Scenario.load(self.scenario)
+        keys = [c.key for c in self.controllers]
+        if len(set(keys)) != len(keys):
+            raise ValueError(f"{self.robot}: controller keys {keys} must be unique (use label)")
+        for c in self.controllers:
+            if not c.python:
+                controllers.by_name(c.name, **c.params)
+        return self
+
+
+class Suite(_Strict):
+    name: str
+    seed: int = Field(default=0, ge=0)
+    population: Population = Population()
+    entries: list[Entry] = Field(min_length=1)
+
+
+def load(path) -> Suite:
+    """A suite file, validated (errors name the file and the field)."""
+    return load_toml(Suite, path, "suite")
+
+
+def population(pop: Population, seed: int) -> list[subjects.Subject]:
+    """The suite's subjects, the same for a seed on every machine."""
+    rng = np.random.default_rng(seed)
+    grades, probs = zip(*sorted(pop.spasticity.items()), strict=True)
+    out = []
+    for i in range(pop.size):
+        female = rng.random() < pop.female_fraction
+        mean, sd = pop.stature_f if female else pop.stature_m
+        h = float(np.clip(rng.normal(mean, sd), 1.45, 2.05))
+        mass = float(rng.uniform(*pop.bmi) * h * h)
+        grade = str(rng.choice(grades, p=probs))
+        tremor = None
+        if rng.random() < pop.tremor_fraction:
+            tremor = subjects.Tremor(frequency=float(rng.uniform(4.0, 8.0)), amplitude=float(rng.uniform(0.1, 0.5)))
+        out.append(
+            subjects.Subject(
+                "F" if female else "M",
+                round(h, 3),
+                round(mass, 1),
+                name=f"P{i:03d}",
+                spasticity=None if grade == "0" else grade,
+                tremor=tremor,
+            )
+        )
+    return out
+
+
+def _seed(suite: Suite, key: tuple) -> int:
+    """A run's seed from its own key: independent of workers and order."""
+    h = hashlib.sha256(repr((suite.seed, *key)).encode()).digest()
+    return int.from_bytes(h[:8], "little") & ((1 << 63) - 1)
+
+
+def _quick_task(spec: SuiteTask) -> SuiteTask:
+    if spec.cartesian:
+        return spec.model_copy(update={"waypoints_offset_m": (spec.waypoints_offset_m or [])[:1]})
+    return spec.model_copy(update={"duration": min(spec.duration or 0.0, 2.0)})
+
+
+def plan(suite: Suite, quick: bool = False) -> list[dict]:
+    """Every run of the suite (a reduced one with ``quick``: two subjects,
+    the first document task and the first held-out task of each robot, 2 s —
+    still every robot and every controller)."""
+    people = population(suite.population, suite.seed)
+    if quick:
+        people = people[:2]
+    runs = []
+    for entry in suite.entries:
+        tasks = entry.tasks
+        if quick:
+            docs = [t for t in tasks if not t.held_out][:1]
+            held = [t for t in tasks if t.held_out][:1]
+            tasks = [_quick_task(t) for t in docs + held]
+        for task in tasks:
+            for subject in people:
+                for c in entry.controllers:
+                    key = (entry.robot, task.name, subject.name, "default", c.key)
+                    runs.append(
+                        {
+                            "key": key,
+                            "seed": _seed(suite, key),
+                            "robot": entry.robot,
+                            "scenario": entry.scenario,
+                            "task": task.model_dump(),
+                            "subject": subject,
+                            "controller": c.model_dump(),
+                        }
+                    )
+    return runs
+
+
+def _metrics(robot, spec, task, trial) -> list[tuple[str, str, float]]:
+    # The experiment files' metric rows (per-joint MAE/RMSE, norms, chattering, Cartesian errors).
+    exp = SimpleNamespace(measure="sensor", metrics=["mae_deg", "rmse_deg"])
+    rows = experiments.trial_metrics(exp, spec, task, trial, robot)
+    lim = np.asarray(robot.effort_limit)
+    saturated = np.any(np.abs(trial.command) >= lim - 1e-9, axis=1)
+    rows.append(("all", "saturation_time_s", float(saturated.mean() * trial.t[-1])))
+    outside = np.any((trial.q < np.asarray(robot.lower) - 1e-3) | (trial.q > np.asarray(robot.upper) + 1e-3), axis=1)
+    rows.append(("all", "limit_violation_s", float(outside.mean() * trial.t[-1])))
+    return rows
+
+
+def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
+    """One run (in a worker): (key, metric rows, failure reason or "")."""
+    robot = robots.by_name(run["robot"])
+    spec = SuiteTask(**run["task"])
+    c = SuiteController(**run["controller"])
+    try:
+        task = spec.build(robot)
+        trial = simulate(robot, c.build(), task, subject=run["subject"], scenario=run["scenario"], seed=run["seed"])
+        if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
+            raise FloatingPointError("non-finite state")
+        rows = _metrics(robot, spec, task, trial)
+        # Instability: the error ends above 0.5 rad (≈ 30°) on some joint.
+        unstable = float(np.abs(trial.q_des[-1] - trial.q[-1]).max() > 0.5)
+        return run["key"], [*rows, ("all", "unstable", unstable), ("all", "failed", 0.0)], ""
+    except Exception as e:  # recorded, never dropped
+        return run["key"], [("all", "failed", 1.0)], f"{type(e).__name__}: {e}"
+
+
+def _done(out: pathlib.Path) -> set[tuple]:
+    path = out / "runs.csv"
+    if not path.exists():
+        return set()
+    with open(path, newline="") as f:
+        return {tuple(r) for r in csv.reader(f) if len(r) == 5}
+
+
+def run(suite: Suite, out, workers: int | None = None, quick: bool = False, progress=None, client=None) -> dict:
+    """Run the suite into ``out`` (resuming), then write the leaderboard.
+
+    ``workers``: processes (default: all cores; 1 runs in this process);
+    ``client``: a ``dask.distributed.Client`` to run on a cluster instead."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = plan(suite, quick)
+    done = _done(out)
+    todo = [r for r in runs if r["key"] not in done]
+    results_path, runs_path, failures_path = out / "results.csv", out / "runs.csv", out / "failures.csv"
+    # Rows of a run that was cut off between writing its rows and recording
+    # it as done are dropped: the run is redone.
+    for p, width in ((results_path, 6), (failures_path, 5)):
+        if p.exists():
+            with open(p, newline="") as f:
+                rows = list(csv.reader(f))
+            first = 1 if width == 6 else 0
+            kept = [rows[0]] + [r for r in rows[1:] if tuple(r[first : first + 5]) in done]
+            with open(p, "w", newline="") as f:
+                csv.writer(f).writerows(kept)
+    for p, header in ((results_path, COLUMNS), (failures_path, [*COLUMNS[1:6], "reason"])):
+        if not p.exists():
+            with open(p, "w", newline="") as f:
+                csv.writer(f).writerow(header)
+    count = len(runs) - len(todo)
+
+    def record(key, rows, reason):
+        nonlocal count
+        robot, task, subject, scenario, ctl = key
+        with open(results_path, "a", newline="") as f:
+            w = csv.writer(f)
+            for joint, metric, value in rows:
+                w.writerow([suite.name, robot, task, subject, scenario, ctl, joint, metric, repr(float(value))])
+        if reason:
+            with open(failures_path, "a", newline="") as f:
+                csv.writer(f).writerow([*key, reason])
+        with open(runs_path, "a", newline="") as f:  # last: a run counts as done once its rows are written
+            csv.writer(f).writerow(key)
+        count += 1
+        if progress:
+            progress(count, len(runs), " ".join(key[:3] + key[4:]))
+
+    workers = workers or os.cpu_count() or 1
+    if client is not None:
+        futures = client.map(execute, todo, pure=False)
+        from dask.distributed import as_completed as dask_completed
+
+        for fut in dask_completed(futures):
+            record(*fut.result())
+    elif workers == 1 or len(todo) <= 1:
+        for r in todo:
+            record(*execute(r))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for fut in as_completed([pool.submit(execute, r) for r in todo]):
+                record(*fut.result())
+    _sort_results(results_path)
+    board = leaderboard(suite, results_path)
+    (out / "leaderboard.md").write_text(board)
+    return {"runs": len(runs), "ran": len(todo), "out": str(out)}
+
+
+def _sort_results(path: pathlib.Path) -> None:
+    """Rewrite results.csv in a canonical order (the same file whatever the workers)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    body.sort(key=lambda r: tuple(r[:8]))
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows(body)
+
+
+def leaderboard(suite: Suite, results_path) -> str:
+    """Per robot and task, controllers ranked by median tracking error over the population."""
+    with open(results_path, newline="") as f:
+        rows = [r for r in csv.DictReader(f)]
+    by: dict[tuple, dict[str, dict[str, list[float]]]] = {}
+    for r in rows:
+        if r["joint"] != "all" and r["metric"] != "chattering":
+            continue
+        cell = by.setdefault((r["robot"], r["task"]), {}).setdefault(r["controller"], {})
+        cell.setdefault(r["metric"], []).append(float(r["value"]))
+    held = {t.name: t.held_out for e in suite.entries for t in e.tasks}
+    lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
+    for (robot, task), ctls in sorted(by.items()):
+        tag = " (held out)" if held.get(task) else ""
+        lines += [
+            f"## {robot} — {task}{tag}",
+            "",
+            "| rank | controller | ‖e‖_RMS median (rad) | p95 | ‖τ‖_RMS median (N·m) | chattering median | saturation (s) | failed / unstable / runs |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+
+        def med(c, m):
+            v = c.get(m, [])
+            return float(np.median(v)) if v else math.nan
+
+        order = sorted(ctls.items(), key=lambda kv: (math.isnan(med(kv[1], "rms_error")), med(kv[1], "rms_error")))
+        for rank, (name, c) in enumerate(order, 1):
+            e = c.get("rms_error", [])
+            p95 = float(np.percentile(e, 95)) if e else math.nan
+            n = len(c.get("failed", []))
+            failed = int(sum(c.get("failed", [])))
+            unstable = int(sum(c.get("unstable", [])))
+            lines.append(
+                f"| {rank} | {name} | {med(c, 'rms_error'):.4g} | {p95:.4g} | {med(c, 'rms_torque'):.4g} | "
+                f"{med(c, 'chattering'):.4g} | {med(c, 'saturation_time_s'):.3g} | {failed} / {unstable} / {n} |"
+            )
+        lines.append("")
+    return "\n".join(lines)

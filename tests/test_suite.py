@@ -1,0 +1,135 @@
+"""The benchmark suite: population, determinism, resume, failures, user controllers."""
+
+import csv
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import ROOT
+
+from exorehab import suite as S
+
+TINY = """
+name = "tiny"
+seed = 3
+[population]
+size = 3
+[[entries]]
+robot = "nuaa7"
+scenario = { locked_joints = ["shoulder_aa", "elbow_fe", "forearm_ps", "wrist_fe", "wrist_ur"] }
+[[entries.tasks]]
+name = "sine"
+kind = "Sinusoid"
+joints = ["shoulder_fe"]
+duration = 1.0
+amplitude_deg = { shoulder_fe = 20.0 }
+frequency = 0.5
+offset_deg = { shoulder_fe = 40.0, elbow_fe = 90.0 }
+[[entries.tasks]]
+name = "held"
+held_out = true
+kind = "Sinusoid"
+joints = ["shoulder_fe"]
+duration = 1.0
+amplitude_deg = { shoulder_fe = 10.0 }
+frequency = 0.9
+offset_deg = { shoulder_fe = 40.0, elbow_fe = 90.0 }
+[[entries.controllers]]
+name = "PID"
+[[entries.controllers]]
+name = "CTC"
+[[entries.controllers]]
+python = "user_controller:MyPD"
+params = { kp = 150.0, kd = 15.0 }
+[[entries.controllers]]
+python = "user_controller:Broken"
+"""
+
+
+@pytest.fixture
+def tiny(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "tests"))
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return S.load(path)
+
+
+def read(path):
+    with open(path, newline="") as f:
+        return list(csv.reader(f))
+
+
+def test_population_is_seeded_and_spread():
+    pop = S.Population(size=200)
+    a, b = S.population(pop, 1), S.population(pop, 1)
+    assert [p.spec() for p in a] == [p.spec() for p in b]
+    heights = [p.height_m for p in a]
+    assert 1.45 <= min(heights) and max(heights) <= 2.05 and max(heights) - min(heights) > 0.2
+    assert {p.sex for p in a} == {"F", "M"}
+    assert any(p.spasticity for p in a) and any(p.tremor for p in a)
+    with pytest.raises(ValueError, match="sum to 1"):
+        S.Population(spasticity={"0": 0.5})
+
+
+def test_results_do_not_depend_on_the_number_of_workers_and_failures_are_kept(tiny, tmp_path):
+    one = S.run(tiny, tmp_path / "one", workers=1)
+    two = S.run(tiny, tmp_path / "two", workers=2)
+    assert one["runs"] == two["runs"] == 2 * 3 * 4
+    assert read(tmp_path / "one" / "results.csv") == read(tmp_path / "two" / "results.csv")
+    rows = read(tmp_path / "one" / "results.csv")[1:]
+    assert {r[5] for r in rows} == {"PID", "CTC", "MyPD", "Broken"}  # the user's controllers are benchmarked
+    failed = [r for r in rows if r[7] == "failed" and float(r[8]) == 1.0]
+    assert {r[5] for r in failed} == {"Broken"} and len(failed) == 6
+    reasons = read(tmp_path / "one" / "failures.csv")[1:]
+    assert len(reasons) == 6 and all("broken on purpose" in r[-1] for r in reasons)
+    board = (tmp_path / "one" / "leaderboard.md").read_text()
+    assert "MyPD" in board and "| 3 / 0 / 3 |" in board and "(held out)" in board
+
+
+def test_an_interrupted_bench_resumes_with_the_missing_runs_only(tiny, tmp_path):
+    S.run(tiny, tmp_path / "full", workers=1)
+    # Cut a run off mid-way: its rows written, its completion not recorded,
+    # plus three runs never started.
+    part = tmp_path / "part"
+    S.run(tiny, part, workers=1)
+    runs = read(part / "runs.csv")
+    with open(part / "runs.csv", "w", newline="") as f:
+        csv.writer(f).writerows(runs[:-4])
+    res = S.run(tiny, part, workers=2)
+    assert res["ran"] == 4
+    assert read(part / "results.csv") == read(tmp_path / "full" / "results.csv")
+
+
+def test_killing_the_command_and_rerunning_it_gives_the_same_results(tiny, tmp_path):
+    suite_file = tmp_path / "tiny.toml"
+    env = {"PYTHONPATH": str(ROOT / "tests")}
+    cmd = [sys.executable, "-m", "exorehab", "bench", str(suite_file), "--workers", "1"]
+    import os
+
+    proc = subprocess.Popen(
+        [*cmd, "--out", str(tmp_path / "killed")], env={**os.environ, **env}, stdout=subprocess.DEVNULL
+    )
+    runs = tmp_path / "killed" / "runs.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not runs.exists() or len(read(runs)) < 5):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    finished = len(read(runs))
+    assert 0 < finished < 24, "the kill should land mid-way"
+    subprocess.run(
+        [*cmd, "--out", str(tmp_path / "killed")], env={**os.environ, **env}, check=True, capture_output=True
+    )
+    subprocess.run([*cmd, "--out", str(tmp_path / "clean")], env={**os.environ, **env}, check=True, capture_output=True)
+    assert read(tmp_path / "killed" / "results.csv") == read(tmp_path / "clean" / "results.csv")
+
+
+def test_the_default_suite_is_valid_and_its_quick_form_covers_every_robot_and_controller():
+    suite = S.load(ROOT / "suites" / "default.toml")
+    runs = S.plan(suite, quick=True)
+    assert {r["robot"] for r in runs} == {"nuaa7", "pam4", "ets_marse"}
+    for e in suite.entries:
+        assert {r["controller"]["name"] for r in runs if r["robot"] == e.robot} == {c.name for c in e.controllers}
+        assert any(t.held_out for t in e.tasks)

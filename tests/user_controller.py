@@ -1,0 +1,24 @@
+"""A user-written Python controller, benchmarked against the built-ins (tests/test_suite.py)."""
+
+import numpy as np
+
+
+class MyPD:
+    """PD + gravity written in Python: τ = K_p e + K_d ė + G(q)."""
+
+    def __init__(self, kp=200.0, kd=20.0):
+        self.kp, self.kd = kp, kd
+        self.robot = None
+
+    def reset(self, robot):
+        self.robot = robot
+
+    def step(self, t, q, qd, q_des, qd_des, qdd_des, extras):
+        return self.kp * (np.asarray(q_des) - q) + self.kd * (np.asarray(qd_des) - qd) + self.robot.gravity(q)
+
+
+class Broken:
+    """Fails at its first step: the bench must record it, not drop it."""
+
+    def step(self, t, q, qd, q_des, qd_des, qdd_des, extras):
+        raise RuntimeError("this controller is broken on purpose")
