@@ -83,6 +83,24 @@ def demo() -> None:
             f"‖τ‖_RMS {m['rms_torque']:.2f} N·m  ({len(trial.t)} steps at {trial.control_rate_hz:.0f} Hz, "
             f"plant {trial.plant_rate_hz:.0f} Hz, {wall * 1000:.0f} ms)"
         )
+    console.rule("[bold]leaderboard: every controller over virtual patients (quick suite)")
+    import pathlib
+
+    from exorehab import suite as S
+
+    suite_file = pathlib.Path(__file__).resolve().parents[2] / "suites" / "default.toml"
+    if suite_file.exists():
+        import shutil
+
+        start = time.perf_counter()
+        shutil.rmtree("out/demo_bench", ignore_errors=True)  # fresh: the demo shows this build's results
+        res = S.run(S.load(suite_file), "out/demo_bench", quick=True)
+        board = (pathlib.Path(res["out"]) / "leaderboard.md").read_text().splitlines()
+        console.print("\n".join(board[4:13]))
+        console.print(
+            f"  {res['runs']} runs in {time.perf_counter() - start:.1f} s; the whole quick leaderboard: "
+            f"{res['out']}/leaderboard.md (full suite: exorehab bench suites/default.toml --out out/bench)"
+        )
     console.rule("[bold]benchmark (per call, ETS-MARSE, 7 DOF)")
     r = robots.ets_marse()
     t0 = time.perf_counter()

@@ -332,7 +332,8 @@ def leaderboard(suite: Suite, results_path) -> str:
         lines += [
             f"## {robot} — {task}{tag}",
             "",
-            "| rank | controller | ‖e‖_RMS median (rad) | p95 | ‖τ‖_RMS median (N·m) | chattering median | saturation (s) | failed / unstable / runs |",
+            "| rank | controller | ‖e‖_RMS median (rad) | p95 | ‖τ‖_RMS median (N·m) | chattering median "
+            "| saturation (s) | failed / unstable / runs |",
             "|---|---|---|---|---|---|---|---|",
         ]
 
