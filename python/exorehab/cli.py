@@ -183,8 +183,14 @@ def bench(
         def progress(done, total, what):
             bar.update(job, completed=done, total=total, description=f"{spec.name}: {what}")
 
+        start = time.perf_counter()
         res = S.run(spec, out, workers=workers or None, quick=quick, progress=progress, client=client)
-    console.print(f"{res['runs']} runs ({res['ran']} run now, the rest resumed); results in {res['out']}/results.csv")
+        wall = time.perf_counter() - start
+    rate = f", {res['ran'] / wall:.1f} runs/s" if res["ran"] else ""
+    console.print(
+        f"{res['runs']} runs ({res['ran']} run now in {wall:.1f} s{rate}, the rest resumed); "
+        f"results in {res['out']}/results.csv, failures in {res['out']}/failures.csv"
+    )
     import pathlib
 
     board = (pathlib.Path(res["out"]) / "leaderboard.md").read_text().splitlines()
