@@ -133,3 +133,24 @@ def test_the_default_suite_is_valid_and_its_quick_form_covers_every_robot_and_co
     for e in suite.entries:
         assert {r["controller"]["name"] for r in runs if r["robot"] == e.robot} == {c.name for c in e.controllers}
         assert any(t.held_out for t in e.tasks)
+
+
+def test_tuning_is_reproducible_from_its_seed_and_writes_a_usable_controller_entry(tiny, tmp_path):
+    import tomllib
+
+    from exorehab import controllers
+    from exorehab import tune as T
+
+    a = T.tune(tiny, "CTC", "nuaa7", "sine", trials=4, seed=5, train=1, test=1)
+    b = T.tune(tiny, "CTC", "nuaa7", "sine", trials=4, seed=5, train=1, test=1)
+    assert a == b
+    assert set(a["params"]) == set(T.SPACES["CTC"]) and not set(a["train_subjects"]) & set(a["test_subjects"])
+    # Re-running the best gains reproduces the best trial (gains rounded to 5 digits).
+    assert abs(a["train_tuned"] - a["best_trial"]) < 1e-3 * max(a["best_trial"], 1e-9)
+    entry = tomllib.loads(T.write(a, tmp_path / "ctc.toml").read_text())["controllers"][0]
+    assert entry["label"] == "CTC-tuned" and "test patients" in entry["provenance"]
+    controllers.by_name(entry["name"], **entry["params"])
+    with pytest.raises(ValueError, match="tunable"):
+        T.tune(tiny, "ZeroTorque", "nuaa7", "sine", trials=1)
+    with pytest.raises(ValueError, match="task"):
+        T.tune(tiny, "CTC", "nuaa7", "nope", trials=1)

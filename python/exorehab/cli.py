@@ -198,6 +198,46 @@ def bench(
     console.print(f"full leaderboard: {res['out']}/leaderboard.md")
 
 
+@app.command("tune")
+def tune_cmd(
+    controller: str = typer.Argument(..., help="controller name, e.g. BITDE-R"),
+    robot: str = typer.Option(..., help="robot of the suite entry"),
+    task: str = typer.Option(..., help="task name in that entry"),
+    suite: str = typer.Option("suites/default.toml", help="suite file (population, scenario, tasks)"),
+    trials: int = typer.Option(30, min=1, help="Optuna trials"),
+    seed: int = typer.Option(0, min=0, help="study seed (the study is reproducible from it)"),
+    train: int = typer.Option(4, min=1, help="training patients"),
+    test: int = typer.Option(8, min=1, help="test patients (disjoint from the training ones)"),
+    out: str = typer.Option("", help="file for the tuned controller entry (default tuned/CONTROLLER_ROBOT_TASK.toml)"),
+) -> None:
+    """Tune a controller's gains on a training population; score them on a disjoint test population."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from exorehab import suite as S
+    from exorehab import tune as T
+
+    spec = S.load(suite)
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeRemainingColumn(),
+        console=console,
+    ) as bar:
+        job = bar.add_task(f"tune {controller}", total=trials)
+
+        def progress(done, total, score):
+            bar.update(job, completed=done, total=total, description=f"tune {controller}: last {score:.4g} rad")
+
+        res = T.tune(spec, controller, robot, task, trials, seed, train, test, progress)
+    path = T.write(res, out or f"tuned/{controller}_{robot}_{task}.toml")
+    console.print(
+        f"{controller} on {robot}/{task}: test patients' mean RMS error {res['test_tuned']:.4g} rad tuned vs "
+        f"{res['test_default']:.4g} default (training {res['train_tuned']:.4g} vs {res['train_default']:.4g}); "
+        f"gains {res['params']} → {path}"
+    )
+
+
 @app.command("bench-trial")
 def bench_trial(
     duration: float = typer.Option(10.0, help="trial length (s)"),
