@@ -20,7 +20,8 @@ import pathlib
 
 import numpy as np
 
-from exorehab import controllers, suite as S
+from exorehab import controllers
+from exorehab import suite as S
 
 __all__ = ["SPACES", "tune", "evaluate"]
 
