@@ -154,3 +154,14 @@ def test_tuning_is_reproducible_from_its_seed_and_writes_a_usable_controller_ent
         T.tune(tiny, "ZeroTorque", "nuaa7", "sine", trials=1)
     with pytest.raises(ValueError, match="task"):
         T.tune(tiny, "CTC", "nuaa7", "nope", trials=1)
+
+
+def test_a_dask_cluster_gives_the_local_results(tiny, tmp_path):
+    from dask.distributed import Client, LocalCluster
+
+    S.run(tiny, tmp_path / "local", workers=1)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as client:
+            res = S.run(tiny, tmp_path / "dask", client=client)
+    assert res["ran"] == res["runs"]
+    assert read(tmp_path / "dask" / "results.csv") == read(tmp_path / "local" / "results.csv")
