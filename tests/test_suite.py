@@ -86,6 +86,8 @@ def test_results_do_not_depend_on_the_number_of_workers_and_failures_are_kept(ti
     assert len(reasons) == 6 and all("broken on purpose" in r[-1] for r in reasons)
     board = (tmp_path / "one" / "leaderboard.md").read_text()
     assert "MyPD" in board and "| 3 / 0 / 3 |" in board and "(held out)" in board
+    report = (tmp_path / "one" / "report.html").read_text()
+    assert report.count("data:image/png;base64,") == 2 and "MyPD" in report
 
 
 def test_an_interrupted_bench_resumes_with_the_missing_runs_only(tiny, tmp_path):

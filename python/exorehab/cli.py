@@ -195,7 +195,7 @@ def bench(
 
     board = (pathlib.Path(res["out"]) / "leaderboard.md").read_text().splitlines()
     console.print("\n".join(board[:14]))
-    console.print(f"full leaderboard: {res['out']}/leaderboard.md")
+    console.print(f"full leaderboard: {res['out']}/leaderboard.md; report with plots: {res['out']}/report.html")
 
 
 @app.command("tune")

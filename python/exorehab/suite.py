@@ -300,7 +300,67 @@ def run(suite: Suite, out, workers: int | None = None, quick: bool = False, prog
     _sort_results(results_path)
     board = leaderboard(suite, results_path)
     (out / "leaderboard.md").write_text(board)
+    html_report(suite, results_path, out / "report.html", board)
     return {"runs": len(runs), "ran": len(todo), "out": str(out)}
+
+
+def html_report(suite: Suite, results_path, path, board: str) -> None:
+    """report.html: the leaderboard tables and, per robot and task, the
+    distribution of ‖e‖_RMS and ‖τ‖_RMS over the population per controller
+    (box plots, images embedded)."""
+    import base64
+    import html
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(results_path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["joint"] == "all" and r["metric"] in ("rms_error", "rms_torque")]
+    by: dict[tuple, dict[str, dict[str, list[float]]]] = {}
+    for r in rows:
+        by.setdefault((r["robot"], r["task"]), {}).setdefault(r["metric"], {}).setdefault(r["controller"], []).append(
+            float(r["value"])
+        )
+    parts = [
+        "<!doctype html><meta charset='utf-8'><title>exorehab benchmark</title>",
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
+        "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}</style>",
+        f"<h1>Benchmark: {html.escape(suite.name)}</h1>",
+    ]
+    for (robot, task), metrics in sorted(by.items()):
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.2))
+        for ax, (metric, unit) in zip(axes, (("rms_error", "rad"), ("rms_torque", "N·m")), strict=True):
+            data = metrics.get(metric, {})
+            names = sorted(data, key=lambda k: np.median(data[k]))
+            ax.boxplot([data[k] for k in names], tick_labels=names)
+            ax.set_ylabel(f"‖{'e' if metric == 'rms_error' else 'τ'}‖_RMS ({unit})")
+            ax.tick_params(axis="x", rotation=30, labelsize=8)
+            ax.grid(alpha=0.3)
+        fig.suptitle(f"{robot} — {task}")
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=80)
+        plt.close(fig)
+        img = base64.b64encode(buf.getvalue()).decode()
+        parts.append(f"<h2>{html.escape(robot)} — {html.escape(task)}</h2><img src='data:image/png;base64,{img}'>")
+    table, rows_html = [], []
+    for line in board.splitlines():
+        if line.startswith("|") and not line.startswith("|---"):
+            cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
+            rows_html.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+        else:
+            if rows_html:
+                table.append("<table>" + "".join(rows_html) + "</table>")
+                rows_html = []
+            if line.startswith("## "):
+                table.append(f"<h3>{html.escape(line[3:])}</h3>")
+    if rows_html:
+        table.append("<table>" + "".join(rows_html) + "</table>")
+    parts += ["<h2>Leaderboard</h2>", *table]
+    pathlib.Path(path).write_text("\n".join(parts))
 
 
 def _sort_results(path: pathlib.Path) -> None:
