@@ -44,6 +44,7 @@ def ets_marse_dh() -> Robot:
 
 
 def by_name(name: str) -> Robot:
+    """A built-in robot by name: "ets_marse", "nuaa7" or "pam4"."""
     return Robot.builtin(name)
 
 
