@@ -83,6 +83,22 @@ def demo() -> None:
             f"‖τ‖_RMS {m['rms_torque']:.2f} N·m  ({len(trial.t)} steps at {trial.control_rate_hz:.0f} Hz, "
             f"plant {trial.plant_rate_hz:.0f} Hz, {wall * 1000:.0f} ms)"
         )
+    console.rule("[bold]the documents' experiments, shortened (one subject, 2 s; full runs: exorehab run FILE)")
+    import pathlib
+
+    from exorehab import experiments as E
+
+    exp_dir = pathlib.Path(__file__).resolve().parents[2] / "experiments"
+    start = time.perf_counter()
+    for path in sorted(exp_dir.glob("*.toml")):
+        exp = E.load(path)
+        res = E.run(exp, pathlib.Path("out/demo_experiments") / exp.name, quick=True)
+        verdicts = [f"{c['better']} > {c['worse']}: {c['held']}/{c['total']}" for c in res["claims"] if c["total"]]
+        console.print(f"  {exp.name:24s} {'; '.join(verdicts) or 'no claim'}")
+    console.print(
+        f"  ({time.perf_counter() - start:.0f} s; reports in out/demo_experiments/*/report.md; "
+        "the full runs and what holds: docs/experiments.md)"
+    )
     console.rule("[bold]leaderboard: every controller over virtual patients (quick suite)")
     import pathlib
 
