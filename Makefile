@@ -30,6 +30,8 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/exorehab benchmark
 	$(BIN)/exorehab bench-trial
+	rm -rf out/bench_speed && $(BIN)/exorehab bench suites/default.toml --quick --workers 1 --out out/bench_speed/w1
+	$(BIN)/exorehab bench suites/default.toml --quick --workers 2 --out out/bench_speed/w2
 	cargo bench -p exorehab-core --bench dynamics
 
 install: $(STAMP)

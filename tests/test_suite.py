@@ -167,3 +167,14 @@ def test_a_dask_cluster_gives_the_local_results(tiny, tmp_path):
             res = S.run(tiny, tmp_path / "dask", client=client)
     assert res["ran"] == res["runs"]
     assert read(tmp_path / "dask" / "results.csv") == read(tmp_path / "local" / "results.csv")
+
+
+def test_tuning_compares_with_an_experiment_files_gains_when_asked(tiny):
+    from exorehab import tune as T
+
+    base = T.baseline_from(ROOT / "experiments" / "wu2019_table1.toml", "OBSMC")
+    assert base["k"] == pytest.approx(20.9145)
+    res = T.tune(tiny, "OBSMC", "nuaa7", "sine", trials=2, seed=1, train=1, test=1, baseline=base)
+    assert res["baseline"] == base
+    with pytest.raises(ValueError, match="no controller"):
+        T.baseline_from(ROOT / "experiments" / "wu2019_table1.toml", "BFO")

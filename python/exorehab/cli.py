@@ -225,6 +225,9 @@ def tune_cmd(
     train: int = typer.Option(4, min=1, help="training patients"),
     test: int = typer.Option(8, min=1, help="test patients (disjoint from the training ones)"),
     out: str = typer.Option("", help="file for the tuned controller entry (default tuned/CONTROLLER_ROBOT_TASK.toml)"),
+    baseline_from: str = typer.Option(
+        "", help="compare with this experiment/suite file's gains for the controller (default: library defaults)"
+    ),
 ) -> None:
     """Tune a controller's gains on a training population; score them on a disjoint test population."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -245,11 +248,13 @@ def tune_cmd(
         def progress(done, total, score):
             bar.update(job, completed=done, total=total, description=f"tune {controller}: last {score:.4g} rad")
 
-        res = T.tune(spec, controller, robot, task, trials, seed, train, test, progress)
+        baseline = T.baseline_from(baseline_from, controller) if baseline_from else None
+        res = T.tune(spec, controller, robot, task, trials, seed, train, test, progress, baseline)
     path = T.write(res, out or f"tuned/{controller}_{robot}_{task}.toml")
     console.print(
         f"{controller} on {robot}/{task}: test patients' mean RMS error {res['test_tuned']:.4g} rad tuned vs "
-        f"{res['test_default']:.4g} default (training {res['train_tuned']:.4g} vs {res['train_default']:.4g}); "
+        f"{res['test_default']:.4g} {'baseline' if baseline else 'default'} "
+        f"(training {res['train_tuned']:.4g} vs {res['train_default']:.4g}); "
         f"gains {res['params']} → {path}"
     )
 

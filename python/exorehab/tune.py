@@ -89,8 +89,13 @@ def tune(
     train: int = 4,
     test: int = 8,
     progress=None,
+    baseline: dict | None = None,
 ) -> dict:
-    """Tune controller ``name`` on ``train`` patients; score tuned and default gains on ``test`` others."""
+    """Tune controller ``name`` on ``train`` patients; score tuned and baseline gains on ``test`` others.
+
+    ``baseline``: the gains to compare with (default: the library's defaults,
+    i.e. the thesis's for document 002; pass an experiment file's gains for
+    the controllers whose published gains are not the defaults)."""
     import optuna
 
     if name not in SPACES:
@@ -120,9 +125,10 @@ def tune(
         "params": best,
         "best_trial": float(study.best_value),
         "train_tuned": evaluate(suite, robot, task, name, best, train_people, seed),
-        "train_default": evaluate(suite, robot, task, name, {}, train_people, seed),
+        "train_default": evaluate(suite, robot, task, name, baseline or {}, train_people, seed),
         "test_tuned": evaluate(suite, robot, task, name, best, test_people, seed),
-        "test_default": evaluate(suite, robot, task, name, {}, test_people, seed),
+        "test_default": evaluate(suite, robot, task, name, baseline or {}, test_people, seed),
+        "baseline": dict(baseline or {}),
         "train_subjects": [p.name for p in train_people],
         "test_subjects": [p.name for p in test_people],
     }
@@ -144,8 +150,28 @@ def write(result: dict, path) -> pathlib.Path:
         f"params = {{ {params} }}\n"
         f'provenance = "Optuna TPE, seed {r["seed"]}, {r["trials"]} trials on {len(r["train_subjects"])} training '
         f"patients; mean RMS error (rad) on {len(r['test_subjects'])} disjoint test patients: tuned "
-        f"{r['test_tuned']:.4g}, defaults {r['test_default']:.4g} (training: {r['train_tuned']:.4g} vs "
+        f"{r['test_tuned']:.4g}, {'baseline' if r.get('baseline') else 'defaults'} {r['test_default']:.4g} "
+        f"(training: {r['train_tuned']:.4g} vs "
         f'{r["train_default"]:.4g})"\n'
     )
+    if r.get("baseline"):
+        base = ", ".join(f"{k} = {v!r}" for k, v in r["baseline"].items())
+        text = text.replace(
+            "[[controllers]]", f"# Baseline gains (compared on the test patients): {base}\n[[controllers]]", 1
+        )
     path.write_text(text)
     return path
+
+
+def baseline_from(path, name: str) -> dict:
+    """The gains of controller ``name`` in an experiment or suite file (its first entry of that name)."""
+    import tomllib
+
+    data = tomllib.loads(pathlib.Path(path).read_text())
+    entries = list(data.get("controllers", []))
+    for e in data.get("entries", []):
+        entries += e.get("controllers", [])
+    for c in entries:
+        if c.get("name") == name and not c.get("label", "").endswith("-tuned"):
+            return dict(c.get("params", {}))
+    raise ValueError(f"{path}: no controller named {name!r}")
