@@ -20,6 +20,20 @@ console = Console()
 if console.width < 110:  # pipes and CI logs: keep the tables readable
     console = Console(width=110)
 
+
+def _progress_bar():
+    """The progress bar of every long command: description, bar, count, time remaining."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeRemainingColumn(),
+        console=console,
+    )
+
+
 # A sample state per robot: the documents' start postures, moving.
 SAMPLE_POSTURE = {
     "ets_marse": robots.ETS_MARSE_HOME,  # elbow 90 deg, others 0 (002)
@@ -177,8 +191,6 @@ def bench(
     scheduler: str = typer.Option("", help="a Dask scheduler address (tcp://HOST:PORT) to run on a cluster"),
 ) -> None:
     """Every controller on every task over a population of virtual patients: results.csv and leaderboard.md."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
     from exorehab import suite as S
 
     spec = S.load(suite)
@@ -187,13 +199,7 @@ def bench(
         from dask.distributed import Client
 
         client = Client(scheduler)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeRemainingColumn(),
-        console=console,
-    ) as bar:
+    with _progress_bar() as bar:
         job = bar.add_task(spec.name, total=None)
 
         def progress(done, total, what):
@@ -230,19 +236,11 @@ def tune_cmd(
     ),
 ) -> None:
     """Tune a controller's gains on a training population; score them on a disjoint test population."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
     from exorehab import suite as S
     from exorehab import tune as T
 
     spec = S.load(suite)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeRemainingColumn(),
-        console=console,
-    ) as bar:
+    with _progress_bar() as bar:
         job = bar.add_task(f"tune {controller}", total=trials)
 
         def progress(done, total, score):
@@ -308,18 +306,10 @@ def run(
     quick: bool = typer.Option(False, help="one subject, 2 s per trial (smoke run)"),
 ) -> None:
     """Run an experiment file: metrics.csv, report.md and figures in OUT."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
     from exorehab import experiments
 
     exp = experiments.load(experiment)
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeRemainingColumn(),
-        console=console,
-    ) as bar:
+    with _progress_bar() as bar:
         job = bar.add_task(exp.name, total=None)
 
         def progress(done, total, label):

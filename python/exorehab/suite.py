@@ -187,19 +187,22 @@ def plan(suite: Suite, quick: bool = False) -> list[dict]:
         for task in tasks:
             for subject in people:
                 for c in entry.controllers:
-                    key = (entry.robot, task.name, subject.name, "default", c.key)
-                    runs.append(
-                        {
-                            "key": key,
-                            "seed": _seed(suite, key),
-                            "robot": entry.robot,
-                            "scenario": entry.scenario,
-                            "task": task.model_dump(),
-                            "subject": subject,
-                            "controller": c.model_dump(),
-                        }
-                    )
+                    runs.append(make_run(suite, entry, task, subject, c))
     return runs
+
+
+def make_run(suite: Suite, entry: Entry, task: SuiteTask, subject, c: SuiteController, scenario="default") -> dict:
+    """One run's description (plain data for a worker), its seed from its key."""
+    key = (entry.robot, task.name, subject.name, scenario, c.key)
+    return {
+        "key": key,
+        "seed": _seed(suite, key),
+        "robot": entry.robot,
+        "scenario": entry.scenario,
+        "task": task.model_dump(),
+        "subject": subject,
+        "controller": c.model_dump(),
+    }
 
 
 def _metrics(robot, spec, task, trial) -> list[tuple[str, str, float]]:
@@ -300,11 +303,11 @@ def run(suite: Suite, out, workers: int | None = None, quick: bool = False, prog
     _sort_results(results_path)
     board = leaderboard(suite, results_path)
     (out / "leaderboard.md").write_text(board)
-    html_report(suite, results_path, out / "report.html", board)
+    html_report(suite, results_path, out / "report.html")
     return {"runs": len(runs), "ran": len(todo), "out": str(out)}
 
 
-def html_report(suite: Suite, results_path, path, board: str) -> None:
+def html_report(suite: Suite, results_path, path) -> None:
     """report.html: the leaderboard tables and, per robot and task, the
     distribution of ‖e‖_RMS and ‖τ‖_RMS over the population per controller
     (box plots, images embedded)."""
@@ -346,20 +349,15 @@ def html_report(suite: Suite, results_path, path, board: str) -> None:
         plt.close(fig)
         img = base64.b64encode(buf.getvalue()).decode()
         parts.append(f"<h2>{html.escape(robot)} — {html.escape(task)}</h2><img src='data:image/png;base64,{img}'>")
-    table, rows_html = [], []
-    for line in board.splitlines():
-        if line.startswith("|") and not line.startswith("|---"):
-            cells = [html.escape(c.strip()) for c in line.strip("|").split("|")]
-            rows_html.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-        else:
-            if rows_html:
-                table.append("<table>" + "".join(rows_html) + "</table>")
-                rows_html = []
-            if line.startswith("## "):
-                table.append(f"<h3>{html.escape(line[3:])}</h3>")
-    if rows_html:
-        table.append("<table>" + "".join(rows_html) + "</table>")
-    parts += ["<h2>Leaderboard</h2>", *table]
+    parts.append("<h2>Leaderboard</h2>")
+
+    def cells(row, tag):
+        return "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
+
+    for title, body in _tables(suite, results_path):
+        rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in body)
+        parts.append(f"<h3>{html.escape(title)}</h3><table><tr>{cells(HEADER, 'th')}</tr>{rows_html}</table>")
+
     pathlib.Path(path).write_text("\n".join(parts))
 
 
@@ -375,8 +373,9 @@ def _sort_results(path: pathlib.Path) -> None:
         w.writerows(body)
 
 
-def leaderboard(suite: Suite, results_path) -> str:
-    """Per robot and task, controllers ranked by median tracking error over the population."""
+def _tables(suite: Suite, results_path) -> list[tuple[str, list[list[str]]]]:
+    """The leaderboard's tables: per robot and task, a title and the rows of
+    controllers ranked by median ‖e‖_RMS over the population."""
     with open(results_path, newline="") as f:
         rows = [r for r in csv.DictReader(f)]
     by: dict[tuple, dict[str, dict[str, list[float]]]] = {}
@@ -386,31 +385,53 @@ def leaderboard(suite: Suite, results_path) -> str:
         cell = by.setdefault((r["robot"], r["task"]), {}).setdefault(r["controller"], {})
         cell.setdefault(r["metric"], []).append(float(r["value"]))
     held = {t.name: t.held_out for e in suite.entries for t in e.tasks}
-    lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
+
+    def med(c, m):
+        v = c.get(m, [])
+        return float(np.median(v)) if v else math.nan
+
+    tables = []
     for (robot, task), ctls in sorted(by.items()):
-        tag = " (held out)" if held.get(task) else ""
-        lines += [
-            f"## {robot} — {task}{tag}",
-            "",
-            "| rank | controller | ‖e‖_RMS median (rad) | p95 | ‖τ‖_RMS median (N·m) | chattering median "
-            "| saturation (s) | failed / unstable / runs |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-
-        def med(c, m):
-            v = c.get(m, [])
-            return float(np.median(v)) if v else math.nan
-
         order = sorted(ctls.items(), key=lambda kv: (math.isnan(med(kv[1], "rms_error")), med(kv[1], "rms_error")))
+        body = []
         for rank, (name, c) in enumerate(order, 1):
             e = c.get("rms_error", [])
             p95 = float(np.percentile(e, 95)) if e else math.nan
-            n = len(c.get("failed", []))
-            failed = int(sum(c.get("failed", [])))
-            unstable = int(sum(c.get("unstable", [])))
-            lines.append(
-                f"| {rank} | {name} | {med(c, 'rms_error'):.4g} | {p95:.4g} | {med(c, 'rms_torque'):.4g} | "
-                f"{med(c, 'chattering'):.4g} | {med(c, 'saturation_time_s'):.3g} | {failed} / {unstable} / {n} |"
+            runs = len(c.get("failed", []))
+            failed, unstable = int(sum(c.get("failed", []))), int(sum(c.get("unstable", [])))
+            body.append(
+                [
+                    str(rank),
+                    name,
+                    f"{med(c, 'rms_error'):.4g}",
+                    f"{p95:.4g}",
+                    f"{med(c, 'rms_torque'):.4g}",
+                    f"{med(c, 'chattering'):.4g}",
+                    f"{med(c, 'saturation_time_s'):.3g}",
+                    f"{failed} / {unstable} / {runs}",
+                ]
             )
+        tables.append((f"{robot} — {task}" + (" (held out)" if held.get(task) else ""), body))
+    return tables
+
+
+HEADER = [
+    "rank",
+    "controller",
+    "‖e‖_RMS median (rad)",
+    "p95",
+    "‖τ‖_RMS median (N·m)",
+    "chattering median",
+    "saturation (s)",
+    "failed / unstable / runs",
+]
+
+
+def leaderboard(suite: Suite, results_path) -> str:
+    """Per robot and task, controllers ranked by median tracking error over the population (Markdown)."""
+    lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
+    for title, body in _tables(suite, results_path):
+        lines += [f"## {title}", "", "| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+        lines += ["| " + " | ".join(row) + " |" for row in body]
         lines.append("")
     return "\n".join(lines)

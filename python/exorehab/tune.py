@@ -62,16 +62,8 @@ def evaluate(suite: S.Suite, robot: str, task: str, name: str, params: dict, peo
     c = S.SuiteController(name=name, params=params)
     scores = []
     for person in people:
-        key = (robot, task, person.name, "tune", name)
-        run = {
-            "key": key,
-            "seed": S._seed(suite, key) ^ seed,
-            "robot": robot,
-            "scenario": entry.scenario,
-            "task": spec.model_dump(),
-            "subject": person,
-            "controller": c.model_dump(),
-        }
+        run = S.make_run(suite, entry, spec, person, c, scenario="tune")
+        run["seed"] ^= seed
         _, rows, reason = S.execute(run)
         values = {m: v for j, m, v in rows if j == "all"}
         bad = reason or values.get("unstable", 0.0) > 0 or not math.isfinite(values.get("rms_error", math.nan))

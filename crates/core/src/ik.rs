@@ -341,7 +341,7 @@ pub fn hik(model: &Model, pose: &SE3, swivel: f64, q_ref: &[f64]) -> Result<[f64
 pub fn damped_pseudo_inverse(j: &DMatrix<f64>, damping: f64, sigma_damp: f64) -> Result<DMatrix<f64>> {
     let m = j.nrows();
     let jjt = j * j.transpose();
-    let sigma = nalgebra::SymmetricEigen::new(jjt.clone()).eigenvalues.min().max(0.0).sqrt();
+    let sigma = smallest_singular_value(j);
     let mut l2 = damping * damping;
     if sigma < sigma_damp {
         l2 = l2.max(sigma_damp * sigma_damp - sigma * sigma);
@@ -350,6 +350,11 @@ pub fn damped_pseudo_inverse(j: &DMatrix<f64>, damping: f64, sigma_damp: f64) ->
         .try_inverse()
         .ok_or_else(|| Error::Numerical("singular Jacobian (give a damping > 0)".into()))?;
     Ok(j.transpose() * inv)
+}
+
+/// The smallest singular value of a wide matrix (√ of JJᵀ's smallest eigenvalue).
+pub fn smallest_singular_value(j: &DMatrix<f64>) -> f64 {
+    nalgebra::SymmetricEigen::new(j * j.transpose()).eigenvalues.min().max(0.0).sqrt()
 }
 
 /// Damped least squares Δ = Jᵀ(JJᵀ + λ²I)⁻¹·x (document 002 eq. 5.10).

@@ -208,10 +208,9 @@ pub fn run_with(
                 tare = *w;
             }
             // The tared F/T reading in base axes, by the measured posture.
-            let rot = fk(nominal, &mut data, &qm, probes.end_effector)?.rot;
-            let f = rot * nalgebra::Vector3::new(w[0] - tare[0], w[1] - tare[1], w[2] - tare[2]);
-            let m = rot * nalgebra::Vector3::new(w[3] - tare[3], w[4] - tare[4], w[5] - tare[5]);
-            a.update(nominal, &mut data, &qm, &[f.x, f.y, f.z, m.x, m.y, m.z], dt)?;
+            let tared: [f64; 6] = std::array::from_fn(|i| w[i] - tare[i]);
+            let base = crate::control::wrench_in_base(nominal, &mut data, &qm, &tared)?;
+            a.update(nominal, &mut data, &qm, &base, dt)?;
             let (q_a, qd_a, qdd_a) = a.get();
             qr.copy_from_slice(q_a);
             qdr.copy_from_slice(qd_a);

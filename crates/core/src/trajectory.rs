@@ -366,29 +366,41 @@ pub fn cartesian_path_positions(
     dt: f64,
     hold: f64,
 ) -> Result<Vec<[f64; 3]>> {
-    crate::error::check_vector("q0", q0, model.dof())?;
-    let bad = |v: f64, zero_ok: bool| v.is_nan() || v < 0.0 || (!zero_ok && v == 0.0);
-    if waypoints.is_empty() || bad(speed, false) || bad(dt, false) || bad(hold, true) {
-        return Err(Error::argument("path", "needs waypoints, speed > 0, dt > 0 and hold ≥ 0"));
-    }
-    let mut data = Data::new(model);
-    let start = fk(model, &mut data, q0, frame)?.trans;
-    let path = CartesianPath::new(start, waypoints, speed, dt, hold);
+    let (_, path) = start_path(model, frame, q0, waypoints, speed, dt, hold)?;
     let steps = (path.duration / dt).ceil() as usize + 1;
     Ok((0..steps).map(|k| path.sample(k as f64 * dt, dt).0.into()).collect())
 }
 
-/// Position Jacobian (3 × n) and its damped pseudo-inverse with the smallest singular value.
+/// Checked arguments of a Cartesian path, a workspace, and the path from
+/// the start posture's `frame` position through `waypoints`.
+fn start_path(
+    model: &Model,
+    frame: FrameId,
+    q0: &[f64],
+    waypoints: &[[f64; 3]],
+    speed: f64,
+    dt: f64,
+    hold: f64,
+) -> Result<(Data, CartesianPath)> {
+    crate::error::check_vector("q0", q0, model.dof())?;
+    let bad = |v: f64, zero_ok: bool| v.is_nan() || v < 0.0 || (!zero_ok && v == 0.0);
+    if waypoints.is_empty() || bad(speed, false) || bad(dt, false) || bad(hold, true) {
+        return Err(Error::argument("task", "Cartesian task needs waypoints, speed > 0, dt > 0 and hold ≥ 0"));
+    }
+    if let Some(p) = waypoints.iter().find(|p| p.iter().any(|v| !v.is_finite())) {
+        return Err(Error::argument("waypoints", format!("{p:?} is not a finite position")));
+    }
+    let mut data = Data::new(model);
+    let start = fk(model, &mut data, q0, frame)?.trans;
+    Ok((data, CartesianPath::new(start, waypoints, speed, dt, hold)))
+}
+
+/// Position Jacobian (3 × n), its pseudo-inverse with the shared
+/// singular-value treatment (`ik::damped_pseudo_inverse`), and σ_min.
 fn position_pinv(j6: &nalgebra::Matrix6xX<f64>, sigma_damp: f64) -> Result<(DMatrix<f64>, DMatrix<f64>, f64)> {
-    let n = j6.ncols();
-    let jl = DMatrix::from_fn(3, n, |r, c| j6[(r, c)]);
-    let jjt = &jl * jl.transpose();
-    let sigma = nalgebra::SymmetricEigen::new(jjt.clone()).eigenvalues.min().max(0.0).sqrt();
-    let lambda2 = if sigma < sigma_damp { sigma_damp * sigma_damp - sigma * sigma } else { 0.0 };
-    let inv = (jjt + DMatrix::identity(3, 3) * lambda2)
-        .try_inverse()
-        .ok_or_else(|| Error::Numerical("Cartesian task: singular Jacobian".into()))?;
-    let pinv = jl.transpose() * inv;
+    let jl = DMatrix::from_fn(3, j6.ncols(), |r, c| j6[(r, c)]);
+    let sigma = crate::ik::smallest_singular_value(&jl);
+    let pinv = crate::ik::damped_pseudo_inverse(&jl, 0.0, sigma_damp)?;
     Ok((jl, pinv, sigma))
 }
 
@@ -405,18 +417,7 @@ pub fn cartesian_waypoints(
     hold: f64,
     method: CartesianIk,
 ) -> Result<Task> {
-    let n = model.dof();
-    crate::error::check_vector("q0", q0, n)?;
-    if waypoints.is_empty() || speed.is_nan() || speed <= 0.0 || dt.is_nan() || dt <= 0.0 || hold.is_nan() || hold < 0.0
-    {
-        return Err(Error::argument("task", "Cartesian task needs waypoints, speed > 0, dt > 0 and hold ≥ 0"));
-    }
-    if let Some(p) = waypoints.iter().find(|p| p.iter().any(|v| !v.is_finite())) {
-        return Err(Error::argument("waypoints", format!("{p:?} is not a finite position")));
-    }
-    let mut data = Data::new(model);
-    let start = fk(model, &mut data, q0, frame)?.trans;
-    let path = CartesianPath::new(start, waypoints, speed, dt, hold);
+    let (mut data, path) = start_path(model, frame, q0, waypoints, speed, dt, hold)?;
     match method {
         CartesianIk::Dls => dls_reference(model, &mut data, frame, q0, &path, dt),
         CartesianIk::PseudoInverse => pinv_reference(model, &mut data, frame, q0, &path, dt),

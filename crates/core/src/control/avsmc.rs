@@ -135,7 +135,7 @@ impl Controller for Avsmc {
         self.tde.estimate(model, data, x.qd, x.dt)?;
         let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "AVSMC used before reset"))?;
         kin.update(model, data, x.q, x.qd, &pos, g.filter, x.dt)?;
-        let CartesianErrors { e_x, v_d, a_d, .. } = cartesian_errors(pos, &xd, &mut self.start_offset);
+        let CartesianErrors { e_x, v_d, a_d } = cartesian_errors(pos, &xd, &mut self.start_offset);
         let de_x = kin.xhat_dot - v_d;
         let v_r = v_d - e_x * g.beta;
         let a_r = a_d - de_x * g.beta;

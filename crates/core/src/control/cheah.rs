@@ -108,7 +108,7 @@ impl Controller for AdaptiveJacobian {
         let (pos, xd) = measured_position(model, data, x, "the adaptive Jacobian controller")?;
         let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "used before reset"))?;
         kin.update(model, data, x.q, x.qd, &pos, g.filter, x.dt)?;
-        let CartesianErrors { e_x, v_d, a_d, .. } = cartesian_errors(pos, &xd, &mut self.start_offset);
+        let CartesianErrors { e_x, v_d, a_d } = cartesian_errors(pos, &xd, &mut self.start_offset);
         let de_x = kin.xhat_dot - v_d;
         let v_r = v_d - e_x * g.alpha;
         let a_r = a_d - de_x * g.alpha;

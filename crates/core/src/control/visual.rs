@@ -49,7 +49,6 @@ pub struct KinematicRegressor {
     pub pinv_prev: Vec<f64>,
     pub pinv_dot: Vec<f64>,
     x_prev: Vector3<f64>,
-    dirs: Vec<Vector3<f64>>,
     samples: usize,
 }
 
@@ -85,7 +84,6 @@ impl KinematicRegressor {
         let p = theta0.len();
         let n = model.dof();
         Ok(KinematicRegressor {
-            dirs: vec![Vector3::zeros(); segments.len()],
             segments,
             theta: theta0.clone(),
             theta0,
@@ -139,7 +137,6 @@ impl KinematicRegressor {
         for (k, (j, r)) in self.segments.iter().enumerate() {
             let rot = data.o_m_i[*j].rot;
             let v = rot * (r / r.norm());
-            self.dirs[k] = v;
             // ω of the link carrying the segment, and Ĵ's columns from it.
             let mut omega = Vector3::zeros();
             let th = self.theta_k(k);
@@ -271,8 +268,6 @@ impl KinematicRegressor {
 /// (targets are placed relative to the wearer's start posture, so the
 /// calibration offset is not a step at t = 0).
 pub struct CartesianErrors {
-    /// Measured position (camera or nominal FK).
-    pub position: Vector3<f64>,
     pub e_x: Vector3<f64>,
     pub v_d: Vector3<f64>,
     pub a_d: Vector3<f64>,
@@ -300,5 +295,5 @@ pub fn cartesian_errors(pos: Vector3<f64>, xd: &[f64; 9], start: &mut Option<Vec
     let (p_d, v_d, a_d) =
         (Vector3::new(xd[0], xd[1], xd[2]), Vector3::new(xd[3], xd[4], xd[5]), Vector3::new(xd[6], xd[7], xd[8]));
     let offset = *start.get_or_insert(pos - p_d);
-    CartesianErrors { position: pos, e_x: pos - p_d - offset, v_d, a_d }
+    CartesianErrors { e_x: pos - p_d - offset, v_d, a_d }
 }
