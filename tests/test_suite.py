@@ -133,7 +133,7 @@ def test_the_default_suite_is_valid_and_its_quick_form_covers_every_robot_and_co
     runs = S.plan(suite, quick=True)
     assert {r["robot"] for r in runs} == {"nuaa7", "pam4", "ets_marse"}
     for e in suite.entries:
-        assert {r["controller"]["name"] for r in runs if r["robot"] == e.robot} == {c.name for c in e.controllers}
+        assert {r["key"][4] for r in runs if r["robot"] == e.robot} == {c.key for c in e.controllers}
         assert any(t.held_out for t in e.tasks)
 
 
@@ -178,3 +178,138 @@ def test_tuning_compares_with_an_experiment_files_gains_when_asked(tiny):
     assert res["baseline"] == base
     with pytest.raises(ValueError, match="no controller"):
         T.baseline_from(ROOT / "experiments" / "wu2019_table1.toml", "BFO")
+
+
+SCENARIOS = """
+name = "scenarios"
+[population]
+size = 2
+[[entries]]
+robot = "nuaa7"
+scenario = { perturbation = 0.05 }
+scenarios = { default = {}, heavy = { payload_kg = 1.0 } }
+[[entries.tasks]]
+name = "sine"
+kind = "Sinusoid"
+joints = ["shoulder_fe"]
+duration = 1.0
+amplitude_deg = { shoulder_fe = 20.0 }
+frequency = 0.5
+[[entries.tasks]]
+name = "heavy_sine"
+scenarios = ["heavy"]
+kind = "Sinusoid"
+joints = ["shoulder_fe"]
+duration = 1.0
+amplitude_deg = { shoulder_fe = 10.0 }
+frequency = 0.5
+[[entries.controllers]]
+name = "PID"
+[[entries.controllers]]
+name = "CTC"
+tasks = ["heavy_sine"]
+"""
+
+
+def test_named_scenarios_and_controller_tasks_decide_the_runs(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(SCENARIOS)
+    suite = S.load(path)
+    keys = {(r["key"][1], r["key"][3], r["key"][4]) for r in S.plan(suite)}
+    assert keys == {
+        ("sine", "default", "PID"),
+        ("sine", "heavy", "PID"),
+        ("heavy_sine", "heavy", "PID"),
+        ("heavy_sine", "heavy", "CTC"),
+    }
+    # Each named scenario is the base updated with its own fields.
+    runs = {(r["key"][1], r["key"][3]): r["scenario"] for r in S.plan(suite)}
+    assert runs[("sine", "default")] == {"perturbation": 0.05}
+    assert runs[("heavy_sine", "heavy")] == {"perturbation": 0.05, "payload_kg": 1.0}
+    # Quick mode keeps a controller that runs neither of the first tasks.
+    quick = {r["key"][4] for r in S.plan(suite, quick=True)}
+    assert quick == {"PID", "CTC"}
+    for bad, match in (
+        (SCENARIOS.replace('scenarios = ["heavy"]', 'scenarios = ["light"]'), "unknown scenarios.*light"),
+        (SCENARIOS.replace('tasks = ["heavy_sine"]', 'tasks = ["nope"]'), "unknown tasks.*nope"),
+        (SCENARIOS.replace("heavy = { payload_kg = 1.0 }", "heavy = { payload_kg = -1.0 }"), "heavy"),
+        (SCENARIOS + SCENARIOS[SCENARIOS.index("[[entries]]") :], "robots .* must be unique"),
+    ):
+        path.write_text(bad)
+        with pytest.raises(ValueError, match=match):
+            S.load(path)
+
+
+ACTIVE = """
+name = "active"
+[population]
+size = 1
+[[entries]]
+robot = "ets_marse"
+scenario = { perturbation = 0.05 }
+scenarios = { default = {}, camera = { camera = true } }
+[[entries.tasks]]
+name = "push"
+scenarios = ["default"]
+kind = "Sinusoid"
+duration = 1.5
+amplitude_deg = 0.0
+frequency = 0.0
+joints = ["shoulder_vertical_fe", "elbow_fe"]
+patient = { preset = "healthy", path_offset_m = [[0.0, -0.05, 0.05]] }
+[[entries.tasks]]
+name = "reach"
+scenarios = ["camera"]
+kind = "CartesianWaypoints"
+joints = ["shoulder_vertical_fe", "elbow_fe"]
+waypoints_offset_m = [[0.05, -0.12, 0.10]]
+speed_m_s = 0.15
+hold = 0.1
+[[entries.controllers]]
+name = "BITDE-R"
+mode = { kind = "intention", damping = 0.6, gain = 0.005 }
+tasks = ["push"]
+[[entries.controllers]]
+name = "AVSMC"
+params = { kf = 1000.0 }
+tasks = ["reach"]
+"""
+
+
+def test_a_suite_run_is_the_trial_its_specs_describe(tmp_path):
+    import numpy as np
+
+    import exorehab as ex
+    from exorehab import experiments
+
+    path = tmp_path / "a.toml"
+    path.write_text(ACTIVE)
+    suite = S.load(path)
+    runs = {r["key"][1]: r for r in S.plan(suite)}
+    # The active task: the controller's mode and the task's patient reach the simulation.
+    run = runs["push"]
+    _, rows, reason = S.execute(run)
+    assert not reason
+    robot = ex.robots.ets_marse()
+    spec = suite.entries[0].tasks[0]
+    trial = ex.simulate(
+        robot,
+        ex.controllers.BITDER(),
+        spec.build(robot),
+        subject=run["subject"],
+        scenario=run["scenario"],
+        seed=run["seed"],
+        mode=ex.active.Intention(damping=0.6, gain=0.005),
+        patient=spec.patient.build(robot),
+    )
+    got = {m: v for j, m, v in rows if j == "all"}
+    assert got["intention_error_m"] == experiments.metrics.rms_error_norm(trial.intended - trial.x)
+    assert np.isclose(got["rms_torque"], experiments.metrics.rms_torque_norm(trial.tau), rtol=0, atol=0)
+    # The named scenario's camera reaches the simulation too.
+    _, rows, reason = S.execute(runs["reach"])
+    assert not reason and "rms_camera_error_m" in {m for _, m, _ in rows}
+    # The leaderboard ranks each task by its own tracking error.
+    S.run(suite, tmp_path / "out", workers=1)
+    board = (tmp_path / "out" / "leaderboard.md").read_text()
+    assert "## ets_marse — push" in board and "intention error median (m)" in board
+    assert "## ets_marse (camera) — reach" in board and "‖e_x‖_RMS median (m)" in board

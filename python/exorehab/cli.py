@@ -232,8 +232,11 @@ def tune_cmd(
     test: int = typer.Option(8, min=1, help="test patients (disjoint from the training ones)"),
     out: str = typer.Option("", help="file for the tuned controller entry (default tuned/CONTROLLER_ROBOT_TASK.toml)"),
     baseline_from: str = typer.Option(
-        "", help="compare with this experiment/suite file's gains for the controller (default: library defaults)"
+        "",
+        help="compare with this experiment/suite file's gains for the controller, and hold those outside the "
+        "search space (default: library defaults)",
     ),
+    scenario: str = typer.Option("", help="the robot entry's named scenario (default: the task's first)"),
 ) -> None:
     """Tune a controller's gains on a training population; score them on a disjoint test population."""
     from exorehab import suite as S
@@ -244,13 +247,14 @@ def tune_cmd(
         job = bar.add_task(f"tune {controller}", total=trials)
 
         def progress(done, total, score):
-            bar.update(job, completed=done, total=total, description=f"tune {controller}: last {score:.4g} rad")
+            bar.update(job, completed=done, total=total, description=f"tune {controller}: last {score:.4g}")
 
         baseline = T.baseline_from(baseline_from, controller) if baseline_from else None
-        res = T.tune(spec, controller, robot, task, trials, seed, train, test, progress, baseline)
+        res = T.tune(spec, controller, robot, task, trials, seed, train, test, progress, baseline, scenario or None)
     path = T.write(res, out or f"tuned/{controller}_{robot}_{task}.toml")
     console.print(
-        f"{controller} on {robot}/{task}: test patients' mean RMS error {res['test_tuned']:.4g} rad tuned vs "
+        f"{controller} on {robot}/{task} ({res['scenario']}): test patients' mean {res['metric']} "
+        f"{res['test_tuned']:.4g} tuned vs "
         f"{res['test_default']:.4g} {'baseline' if baseline else 'default'} "
         f"(training {res['train_tuned']:.4g} vs {res['train_default']:.4g}); "
         f"gains {res['params']} → {path}"

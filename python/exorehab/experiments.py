@@ -302,8 +302,9 @@ def impulse_wrench(robot, q, spec: ImpulseSpec, step_sign: float) -> list[float]
     return [float(f[0]), float(f[1]), float(f[2]), 0.0, 0.0, 0.0]
 
 
-def _trial_scenario(exp: Experiment, spec: TaskSpec, robot, task) -> Scenario:
-    scen = dict(exp.scenario)
+def trial_scenario(scenario: dict, spec: TaskSpec, robot, task) -> Scenario:
+    """The scenario of one trial: ``scenario`` plus the task's impulse, if any."""
+    scen = dict(scenario)
     if spec.impulse is not None:
         j = robot.joint_names.index(spec.impulse.against)
         q_after = task.sample(robot, [spec.impulse.time])["q"][0]
@@ -313,6 +314,17 @@ def _trial_scenario(exp: Experiment, spec: TaskSpec, robot, task) -> Scenario:
             {"kind": "impulse", "time": spec.impulse.time, "duration": spec.impulse.duration, "wrench": w}
         ]
     return Scenario.load(scen)
+
+
+def controller_trial(robot, spec: TaskSpec, cs: ControllerSpec, task=None) -> tuple[TaskSpec, object, dict]:
+    """What controller ``cs`` runs on task ``spec``: the task spec as it runs
+    it (its own IK for a Cartesian path, ``task_ik``), that task (``task`` is
+    reused when unchanged), and the keywords ``mode`` and ``patient`` of
+    :func:`simulate`. Experiment files and suites both run trials this way."""
+    cspec = spec.model_copy(update={"ik": cs.task_ik}) if cs.task_ik and spec.cartesian else spec
+    ctask = task if task is not None and cspec is spec else cspec.build(robot)
+    patient = cspec.patient.build(robot) if cspec.patient is not None else None
+    return cspec, ctask, {"mode": cs.build_mode(), "patient": patient}
 
 
 def trial_metrics(exp: Experiment, spec: TaskSpec, task, trial: Trial, robot=None) -> list[tuple[str, str, float]]:
@@ -496,7 +508,7 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
                 spec = spec.model_copy(update={"time": 0.5, "impulse": spec.impulse.model_copy(update={"time": 1.5})})
             spec = spec.model_copy(update={"duration": duration})
         task = spec.build(robot)
-        base = _trial_scenario(exp, spec, robot, task)
+        base = trial_scenario(exp.scenario, spec, robot, task)
         subject = subject_by_ref(sref)
         sid = sref.split(":")[-1]
         variants = exp.variants or [Variant(name="")]
@@ -510,21 +522,11 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
             for cs in exp.controllers:
                 ctl = controllers.by_name(cs.name, **cs.params)
                 reps = 1 if quick else exp.repetitions
-                cspec = spec.model_copy(update={"ik": cs.task_ik}) if cs.task_ik and spec.cartesian else spec
-                ctask = cspec.build(robot) if cspec is not spec else task
+                cspec, ctask, active_args = controller_trial(robot, spec, cs, task)
                 per_rep = []
-                mode = cs.build_mode()
-                patient = cspec.patient.build(robot) if cspec.patient is not None else None
                 for rep in range(reps):
                     trial = simulate(
-                        robot,
-                        ctl,
-                        ctask,
-                        subject=subject,
-                        scenario=scen,
-                        seed=exp.seed + rep,
-                        mode=mode,
-                        patient=patient,
+                        robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep, **active_args
                     )
                     per_rep.append(trial_metrics(exp, cspec, ctask, trial, robot))
                 results[cs.key] = trial  # the last repetition is the one drawn

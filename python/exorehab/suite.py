@@ -72,10 +72,13 @@ class Population(_Strict):
 
 class SuiteController(experiments.ControllerSpec):
     """A built-in controller by name, or a Python one: ``python = "module:Class"``
-    (constructed with ``params``; it must be importable in the worker processes)."""
+    (constructed with ``params``; it must be importable in the worker processes).
+    ``tasks``: the entry's tasks it runs (default: all) — document 002's
+    visual laws need a Cartesian task, for instance."""
 
     name: str = ""
     python: str | None = None
+    tasks: list[str] | None = None
 
     @model_validator(mode="after")
     def _named(self):
@@ -97,25 +100,65 @@ class SuiteController(experiments.ControllerSpec):
 
 
 class SuiteTask(experiments.TaskSpec):
+    """An experiment-file task; ``held_out`` marks tasks no document used,
+    ``scenarios`` the entry's scenarios it runs in (default: all)."""
+
     held_out: bool = False
+    scenarios: list[str] | None = None
 
 
 class Entry(_Strict):
+    """A robot with its scenarios, tasks and controllers.
+
+    ``scenario`` alone: one scenario, named ``default``. With ``scenarios``
+    (name → scenario fields), each named one is ``scenario`` updated with its
+    own fields — e.g. the same perturbation with and without a camera."""
+
     robot: str
     scenario: dict = {}
+    scenarios: dict[str, dict] = {}
     tasks: list[SuiteTask] = Field(min_length=1)
     controllers: list[SuiteController] = Field(min_length=1)
+
+    @property
+    def named_scenarios(self) -> dict[str, dict]:
+        if not self.scenarios:
+            return {"default": dict(self.scenario)}
+        return {name: {**self.scenario, **fields} for name, fields in self.scenarios.items()}
+
+    def runs_of(self, task: SuiteTask, c: SuiteController) -> bool:
+        return c.tasks is None or task.name in c.tasks
 
     @model_validator(mode="after")
     def _check(self):
         robots.by_name(self.robot)
-        Scenario.load(self.scenario)
+        for name, scen in self.named_scenarios.items():
+            try:
+                Scenario.load(scen)
+            except ValueError as e:
+                raise ValueError(f"{self.robot}: scenario {name!r}: {e}") from None
         keys = [c.key for c in self.controllers]
         if len(set(keys)) != len(keys):
             raise ValueError(f"{self.robot}: controller keys {keys} must be unique (use label)")
+        names = [t.name for t in self.tasks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"{self.robot}: task names {names} must be unique")
+        for t in self.tasks:
+            unknown = set(t.scenarios or []) - set(self.named_scenarios)
+            if unknown:
+                raise ValueError(
+                    f"{self.robot}: task {t.name!r}: unknown scenarios {sorted(unknown)}; "
+                    f"the entry has {sorted(self.named_scenarios)}"
+                )
         for c in self.controllers:
             if not c.python:
                 controllers.by_name(c.name, **c.params)
+            c.build_mode()
+            unknown = set(c.tasks or []) - set(names)
+            if unknown:
+                raise ValueError(
+                    f"{self.robot}: controller {c.key!r}: unknown tasks {sorted(unknown)}; the entry has {names}"
+                )
         return self
 
 
@@ -124,6 +167,21 @@ class Suite(_Strict):
     seed: int = Field(default=0, ge=0)
     population: Population = Population()
     entries: list[Entry] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _one_entry_per_robot(self):
+        # A run is keyed by (robot, task, subject, scenario, controller): one
+        # entry per robot keeps the keys unique (scenarios vary within it).
+        robots_ = [e.robot for e in self.entries]
+        if len(set(robots_)) != len(robots_):
+            raise ValueError(f"entries: robots {robots_} must be unique (name several scenarios in one entry)")
+        return self
+
+    def entry(self, robot: str) -> Entry:
+        for e in self.entries:
+            if e.robot == robot:
+                return e
+        raise ValueError(f"robot {robot!r} is not in the suite; it has {[e.robot for e in self.entries]}")
 
 
 def load(path) -> Suite:
@@ -170,35 +228,56 @@ def _quick_task(spec: SuiteTask) -> SuiteTask:
     return spec.model_copy(update={"duration": min(spec.duration or 0.0, 2.0)})
 
 
+def _scenarios_of(entry: Entry, task: SuiteTask) -> list[str]:
+    return [n for n in entry.named_scenarios if task.scenarios is None or n in task.scenarios]
+
+
+def _quick_tasks(entry: Entry) -> list[SuiteTask]:
+    """The first document task and the first held-out one, plus, for a
+    controller that runs neither, its first task: every controller still runs."""
+    docs = [t for t in entry.tasks if not t.held_out][:1]
+    held = [t for t in entry.tasks if t.held_out][:1]
+    chosen = docs + held
+    for c in entry.controllers:
+        if not any(entry.runs_of(t, c) for t in chosen):
+            chosen.append(next(t for t in entry.tasks if entry.runs_of(t, c)))
+    return [_quick_task(t) for t in entry.tasks if t in chosen]
+
+
 def plan(suite: Suite, quick: bool = False) -> list[dict]:
     """Every run of the suite (a reduced one with ``quick``: two subjects,
-    the first document task and the first held-out task of each robot, 2 s —
-    still every robot and every controller)."""
+    the first document task and the first held-out task of each robot, 2 s or
+    one waypoint — still every robot and every controller)."""
     people = population(suite.population, suite.seed)
     if quick:
         people = people[:2]
     runs = []
     for entry in suite.entries:
-        tasks = entry.tasks
-        if quick:
-            docs = [t for t in tasks if not t.held_out][:1]
-            held = [t for t in tasks if t.held_out][:1]
-            tasks = [_quick_task(t) for t in docs + held]
-        for task in tasks:
-            for subject in people:
-                for c in entry.controllers:
-                    runs.append(make_run(suite, entry, task, subject, c))
+        for task in _quick_tasks(entry) if quick else entry.tasks:
+            for scenario in _scenarios_of(entry, task):
+                for subject in people:
+                    for c in entry.controllers:
+                        if entry.runs_of(task, c):
+                            runs.append(make_run(suite, entry, task, subject, c, scenario))
     return runs
 
 
-def make_run(suite: Suite, entry: Entry, task: SuiteTask, subject, c: SuiteController, scenario="default") -> dict:
-    """One run's description (plain data for a worker), its seed from its key."""
-    key = (entry.robot, task.name, subject.name, scenario, c.key)
+def make_run(
+    suite: Suite, entry: Entry, task: SuiteTask, subject, c: SuiteController, scenario="default", tag=None
+) -> dict:
+    """One run's description (plain data for a worker), its seed from its key.
+
+    ``scenario``: one of the entry's scenario names. ``tag`` replaces it in
+    the key (tuning keys its runs "tune", so its seeds differ from the bench's)."""
+    scenarios = entry.named_scenarios
+    if scenario not in scenarios:
+        raise ValueError(f"{entry.robot}: no scenario {scenario!r}; the entry has {sorted(scenarios)}")
+    key = (entry.robot, task.name, subject.name, tag or scenario, c.key)
     return {
         "key": key,
         "seed": _seed(suite, key),
         "robot": entry.robot,
-        "scenario": entry.scenario,
+        "scenario": scenarios[scenario],
         "task": task.model_dump(),
         "subject": subject,
         "controller": c.model_dump(),
@@ -224,10 +303,14 @@ def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
     c = SuiteController(**run["controller"])
     try:
         task = spec.build(robot)
-        trial = simulate(robot, c.build(), task, subject=run["subject"], scenario=run["scenario"], seed=run["seed"])
+        scenario = experiments.trial_scenario(run["scenario"], spec, robot, task)
+        cspec, ctask, active_args = experiments.controller_trial(robot, spec, c, task)
+        trial = simulate(
+            robot, c.build(), ctask, subject=run["subject"], scenario=scenario, seed=run["seed"], **active_args
+        )
         if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
             raise FloatingPointError("non-finite state")
-        rows = _metrics(robot, spec, task, trial)
+        rows = _metrics(robot, cspec, ctask, trial)
         # Instability: the error ends above 0.5 rad (≈ 30°) on some joint.
         unstable = float(np.abs(trial.q_des[-1] - trial.q[-1]).max() > 0.5)
         return run["key"], [*rows, ("all", "unstable", unstable), ("all", "failed", 0.0)], ""
@@ -307,10 +390,49 @@ def run(suite: Suite, out, workers: int | None = None, quick: bool = False, prog
     return {"runs": len(runs), "ran": len(todo), "out": str(out)}
 
 
+RANKED_BY = {
+    "rms_error": ("‖e‖_RMS", "rad"),
+    "rms_cartesian_error_m": ("‖e_x‖_RMS", "m"),
+    "intention_error_m": ("intention error", "m"),
+}
+
+
+def ranking_metric(spec: experiments.TaskSpec) -> str:
+    """The tracking error a task ranks controllers by (and tuning minimises):
+    the handle's distance to the patient's intended path for an active task,
+    the handle's true Cartesian error for a Cartesian path (so joint-space and
+    visual laws are judged alike), the joint error norm otherwise."""
+    if spec.patient is not None:
+        return "intention_error_m"
+    return "rms_cartesian_error_m" if spec.cartesian else "rms_error"
+
+
+def _task_specs(suite: Suite) -> dict[tuple[str, str], SuiteTask]:
+    return {(e.robot, t.name): t for e in suite.entries for t in e.tasks}
+
+
+def _read(results_path) -> dict[tuple, dict[str, dict[str, list[float]]]]:
+    """(robot, scenario, task) → controller → metric → values over the runs
+    (the "all" rows, and chattering over the task's joints)."""
+    by: dict[tuple, dict[str, dict[str, list[float]]]] = {}
+    with open(results_path, newline="") as f:
+        for r in csv.DictReader(f):
+            if r["joint"] != "all" and r["metric"] != "chattering":
+                continue
+            cell = by.setdefault((r["robot"], r["scenario"], r["task"]), {}).setdefault(r["controller"], {})
+            cell.setdefault(r["metric"], []).append(float(r["value"]))
+    return by
+
+
+def _title(robot: str, scenario: str, task: str, spec: SuiteTask | None) -> str:
+    where = f" ({scenario})" if scenario != "default" else ""
+    return f"{robot}{where} — {task}" + (" (held out)" if spec is not None and spec.held_out else "")
+
+
 def html_report(suite: Suite, results_path, path) -> None:
-    """report.html: the leaderboard tables and, per robot and task, the
-    distribution of ‖e‖_RMS and ‖τ‖_RMS over the population per controller
-    (box plots, images embedded)."""
+    """report.html: the leaderboard tables and, per robot, scenario and task,
+    the distribution of the ranked tracking error and of ‖τ‖_RMS over the
+    population per controller (box plots, images embedded)."""
     import base64
     import html
     import io
@@ -320,43 +442,47 @@ def html_report(suite: Suite, results_path, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with open(results_path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["joint"] == "all" and r["metric"] in ("rms_error", "rms_torque")]
-    by: dict[tuple, dict[str, dict[str, list[float]]]] = {}
-    for r in rows:
-        by.setdefault((r["robot"], r["task"]), {}).setdefault(r["metric"], {}).setdefault(r["controller"], []).append(
-            float(r["value"])
-        )
+    specs = _task_specs(suite)
     parts = [
         "<!doctype html><meta charset='utf-8'><title>exorehab benchmark</title>",
         "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
         "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}</style>",
         f"<h1>Benchmark: {html.escape(suite.name)}</h1>",
+        f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
+        "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
+        "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
+        "Failed and unstable runs are counted in the last column, never dropped.</p>",
     ]
-    for (robot, task), metrics in sorted(by.items()):
+    for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
+        spec = specs.get((robot, task))
+        ranked = ranking_metric(spec) if spec is not None else "rms_error"
+        label, unit = RANKED_BY[ranked]
         fig, axes = plt.subplots(1, 2, figsize=(11, 3.2))
-        for ax, (metric, unit) in zip(axes, (("rms_error", "rad"), ("rms_torque", "N·m")), strict=True):
-            data = metrics.get(metric, {})
+        for ax, (metric, ylabel) in zip(
+            axes, ((ranked, f"{label} ({unit})"), ("rms_torque", "‖τ‖_RMS (N·m)")), strict=True
+        ):
+            data = {k: v[metric] for k, v in ctls.items() if v.get(metric)}
             names = sorted(data, key=lambda k: np.median(data[k]))
             ax.boxplot([data[k] for k in names], tick_labels=names)
-            ax.set_ylabel(f"‖{'e' if metric == 'rms_error' else 'τ'}‖_RMS ({unit})")
+            ax.set_ylabel(ylabel)
             ax.tick_params(axis="x", rotation=30, labelsize=8)
             ax.grid(alpha=0.3)
-        fig.suptitle(f"{robot} — {task}")
+        title = _title(robot, scenario, task, spec)
+        fig.suptitle(title)
         fig.tight_layout()
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=80)
         plt.close(fig)
         img = base64.b64encode(buf.getvalue()).decode()
-        parts.append(f"<h2>{html.escape(robot)} — {html.escape(task)}</h2><img src='data:image/png;base64,{img}'>")
+        parts.append(f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{img}'>")
     parts.append("<h2>Leaderboard</h2>")
 
     def cells(row, tag):
         return "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
 
-    for title, body in _tables(suite, results_path):
+    for title, header, body in _tables(suite, results_path):
         rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in body)
-        parts.append(f"<h3>{html.escape(title)}</h3><table><tr>{cells(HEADER, 'th')}</tr>{rows_html}</table>")
+        parts.append(f"<h3>{html.escape(title)}</h3><table><tr>{cells(header, 'th')}</tr>{rows_html}</table>")
 
     pathlib.Path(path).write_text("\n".join(parts))
 
@@ -373,29 +499,25 @@ def _sort_results(path: pathlib.Path) -> None:
         w.writerows(body)
 
 
-def _tables(suite: Suite, results_path) -> list[tuple[str, list[list[str]]]]:
-    """The leaderboard's tables: per robot and task, a title and the rows of
-    controllers ranked by median ‖e‖_RMS over the population."""
-    with open(results_path, newline="") as f:
-        rows = [r for r in csv.DictReader(f)]
-    by: dict[tuple, dict[str, dict[str, list[float]]]] = {}
-    for r in rows:
-        if r["joint"] != "all" and r["metric"] != "chattering":
-            continue
-        cell = by.setdefault((r["robot"], r["task"]), {}).setdefault(r["controller"], {})
-        cell.setdefault(r["metric"], []).append(float(r["value"]))
-    held = {t.name: t.held_out for e in suite.entries for t in e.tasks}
+def _tables(suite: Suite, results_path) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The leaderboard's tables: per robot, scenario and task, a title, the
+    header and the rows of controllers ranked by median tracking error over
+    the population (failed runs last)."""
+    specs = _task_specs(suite)
 
     def med(c, m):
         v = c.get(m, [])
         return float(np.median(v)) if v else math.nan
 
     tables = []
-    for (robot, task), ctls in sorted(by.items()):
-        order = sorted(ctls.items(), key=lambda kv: (math.isnan(med(kv[1], "rms_error")), med(kv[1], "rms_error")))
+    for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
+        spec = specs.get((robot, task))
+        ranked = ranking_metric(spec) if spec is not None else "rms_error"
+        label, unit = RANKED_BY[ranked]
+        order = sorted(ctls.items(), key=lambda kv: (math.isnan(med(kv[1], ranked)), med(kv[1], ranked)))
         body = []
         for rank, (name, c) in enumerate(order, 1):
-            e = c.get("rms_error", [])
+            e = c.get(ranked, [])
             p95 = float(np.percentile(e, 95)) if e else math.nan
             runs = len(c.get("failed", []))
             failed, unstable = int(sum(c.get("failed", []))), int(sum(c.get("unstable", [])))
@@ -403,7 +525,7 @@ def _tables(suite: Suite, results_path) -> list[tuple[str, list[list[str]]]]:
                 [
                     str(rank),
                     name,
-                    f"{med(c, 'rms_error'):.4g}",
+                    f"{med(c, ranked):.4g}",
                     f"{p95:.4g}",
                     f"{med(c, 'rms_torque'):.4g}",
                     f"{med(c, 'chattering'):.4g}",
@@ -411,27 +533,25 @@ def _tables(suite: Suite, results_path) -> list[tuple[str, list[list[str]]]]:
                     f"{failed} / {unstable} / {runs}",
                 ]
             )
-        tables.append((f"{robot} — {task}" + (" (held out)" if held.get(task) else ""), body))
+        header = [
+            "rank",
+            "controller",
+            f"{label} median ({unit})",
+            "p95",
+            "‖τ‖_RMS median (N·m)",
+            "chattering median",
+            "saturation (s)",
+            "failed / unstable / runs",
+        ]
+        tables.append((_title(robot, scenario, task, spec), header, body))
     return tables
 
 
-HEADER = [
-    "rank",
-    "controller",
-    "‖e‖_RMS median (rad)",
-    "p95",
-    "‖τ‖_RMS median (N·m)",
-    "chattering median",
-    "saturation (s)",
-    "failed / unstable / runs",
-]
-
-
 def leaderboard(suite: Suite, results_path) -> str:
-    """Per robot and task, controllers ranked by median tracking error over the population (Markdown)."""
+    """Per robot, scenario and task, controllers ranked by median tracking error over the population (Markdown)."""
     lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
-    for title, body in _tables(suite, results_path):
-        lines += [f"## {title}", "", "| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+    for title, header, body in _tables(suite, results_path):
+        lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         lines += ["| " + " | ".join(row) + " |" for row in body]
         lines.append("")
     return "\n".join(lines)

@@ -5,8 +5,10 @@ The search space of each controller is a few scalar gains (a per-joint gain
 is tuned as one value broadcast to every joint — a handful of dimensions is
 what a few dozen trials can search), log-uniform over the ranges below
 (ASSUMED: an order of magnitude or more around the documents' and the
-library's defaults). The objective is the mean ‖e‖_RMS (rad) over the
-training patients; a run that fails or ends unstable costs 10 rad. The
+library's defaults). The objective is the leaderboard's ranking metric
+(``suite.ranking_metric``: ‖e‖_RMS in rad for a joint-space task, the
+handle's true Cartesian error in m for a Cartesian path), averaged over the
+training patients; a run that fails or ends unstable costs 10. The
 study's sampler (TPE) is seeded, so a study is reproducible from its seed.
 The tuned gains are written as a controller entry (TOML) that experiment
 and suite files can paste, with the training and test scores of the tuned
@@ -41,33 +43,56 @@ SPACES: dict[str, dict[str, tuple[float, float]]] = {
     "BITDE-R": {"k1": (2.0, 40.0), "k2": (5.0, 200.0), "k3": (0.001, 0.1)},
     "BITDE": {"k1": (2.0, 40.0), "k2": (5.0, 200.0)},
     "SlotineLi": {"lambda": (2.0, 40.0), "gamma": (0.001, 0.2)},
+    "SOSMC": {"lambda": (5.0, 80.0), "phi": (2.0, 40.0), "k0": (0.001, 5.0)},
+    # Visual laws (camera scenario): kf, the kinematic adaptation gain, is
+    # searched too — the thesis's value drives the estimate singular with a
+    # 30 Hz camera (experiments/brahmi2019_table6_4.toml).
+    "AVSMC-R": {"k1": (5.0, 60.0), "k2": (20.0, 200.0), "k3": (2.0, 50.0), "k4": (0.001, 0.1), "kf": (10.0, 5000.0)},
+    "AVSMC": {"k1": (5.0, 60.0), "k2": (20.0, 200.0), "k3": (2.0, 50.0), "kf": (10.0, 5000.0)},
+    "AdaptiveJacobian": {"kp_x": (50.0, 3000.0), "kv_x": (5.0, 300.0), "alpha": (1.0, 50.0), "kf": (10.0, 5000.0)},
 }
 
 FAILED = 10.0
 
 
 def _entry_and_task(suite: S.Suite, robot: str, task: str):
-    for e in suite.entries:
-        if e.robot == robot:
-            for t in e.tasks:
-                if t.name == task:
-                    return e, t
-            raise ValueError(f"task {task!r} is not in the suite's {robot} entry; it has {[t.name for t in e.tasks]}")
-    raise ValueError(f"robot {robot!r} is not in the suite; it has {[e.robot for e in suite.entries]}")
+    entry = suite.entry(robot)
+    for t in entry.tasks:
+        if t.name == task:
+            return entry, t
+    raise ValueError(f"task {task!r} is not in the suite's {robot} entry; it has {[t.name for t in entry.tasks]}")
 
 
-def evaluate(suite: S.Suite, robot: str, task: str, name: str, params: dict, people, seed: int) -> float:
-    """Mean ‖e‖_RMS over ``people`` (failed or unstable runs cost FAILED rad each)."""
+def _scenario_of(entry: S.Entry, spec: S.SuiteTask, scenario: str | None) -> str:
+    """The named scenario to tune in: the one given, else the task's first."""
+    allowed = [n for n in entry.named_scenarios if spec.scenarios is None or n in spec.scenarios]
+    if scenario is None:
+        return allowed[0]
+    if scenario not in allowed:
+        raise ValueError(f"task {spec.name!r} does not run in scenario {scenario!r}; it runs in {allowed}")
+    return scenario
+
+
+def evaluate(
+    suite: S.Suite, robot: str, task: str, name: str, params: dict, people, seed: int, scenario: str | None = None
+) -> float:
+    """Mean tracking error over ``people`` — the leaderboard's ranking metric
+    for the task (``suite.ranking_metric``) — with failed or unstable runs
+    costing FAILED each."""
     entry, spec = _entry_and_task(suite, robot, task)
+    scenario = _scenario_of(entry, spec, scenario)
+    # Tuning runs are keyed "tune" (seeds apart from the bench's); "tune:NAME" in a named scenario.
+    tag = "tune" if scenario == "default" else f"tune:{scenario}"
+    ranked = S.ranking_metric(spec)
     c = S.SuiteController(name=name, params=params)
     scores = []
     for person in people:
-        run = S.make_run(suite, entry, spec, person, c, scenario="tune")
+        run = S.make_run(suite, entry, spec, person, c, scenario=scenario, tag=tag)
         run["seed"] ^= seed
         _, rows, reason = S.execute(run)
         values = {m: v for j, m, v in rows if j == "all"}
-        bad = reason or values.get("unstable", 0.0) > 0 or not math.isfinite(values.get("rms_error", math.nan))
-        scores.append(FAILED if bad else values["rms_error"])
+        bad = reason or values.get("unstable", 0.0) > 0 or not math.isfinite(values.get(ranked, math.nan))
+        scores.append(FAILED if bad else values[ranked])
     return float(np.mean(scores))
 
 
@@ -82,44 +107,54 @@ def tune(
     test: int = 8,
     progress=None,
     baseline: dict | None = None,
+    scenario: str | None = None,
 ) -> dict:
     """Tune controller ``name`` on ``train`` patients; score tuned and baseline gains on ``test`` others.
 
     ``baseline``: the gains to compare with (default: the library's defaults,
     i.e. the thesis's for document 002; pass an experiment file's gains for
-    the controllers whose published gains are not the defaults)."""
+    the controllers whose published gains are not the defaults).
+    ``scenario``: one of the robot entry's named scenarios (default: the
+    task's first)."""
     import optuna
 
     if name not in SPACES:
         raise ValueError(f"no search space for controller {name!r}; tunable: {sorted(SPACES)}")
     controllers.by_name(name)  # an unknown name fails here, before any simulation
+    entry, spec = _entry_and_task(suite, robot, task)
+    scenario = _scenario_of(entry, spec, scenario)
     people = S.population(suite.population.model_copy(update={"size": train + test}), suite.seed + 7919 * (seed + 1))
     train_people, test_people = people[:train], people[train:]
     space = SPACES[name]
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
 
+    # Gains outside the search space stay at the baseline's values.
+    held = {k: v for k, v in (baseline or {}).items() if k not in space}
+
     def objective(trial):
-        params = {k: trial.suggest_float(k, lo, hi, log=True) for k, (lo, hi) in space.items()}
-        score = evaluate(suite, robot, task, name, params, train_people, seed)
+        params = {**held, **{k: trial.suggest_float(k, lo, hi, log=True) for k, (lo, hi) in space.items()}}
+        score = evaluate(suite, robot, task, name, params, train_people, seed, scenario)
         if progress:
             progress(trial.number + 1, trials, score)
         return score
 
     study.optimize(objective, n_trials=trials)
-    best = {k: float(f"{v:.5g}") for k, v in study.best_params.items()}
+    best = {**held, **{k: float(f"{v:.5g}") for k, v in study.best_params.items()}}
     result = {
         "controller": name,
         "robot": robot,
         "task": task,
+        "scenario": scenario,
+        "metric": S.ranking_metric(spec),
         "seed": seed,
         "trials": trials,
         "params": best,
         "best_trial": float(study.best_value),
-        "train_tuned": evaluate(suite, robot, task, name, best, train_people, seed),
-        "train_default": evaluate(suite, robot, task, name, baseline or {}, train_people, seed),
-        "test_tuned": evaluate(suite, robot, task, name, best, test_people, seed),
-        "test_default": evaluate(suite, robot, task, name, baseline or {}, test_people, seed),
+        "train_tuned": evaluate(suite, robot, task, name, best, train_people, seed, scenario),
+        "train_default": evaluate(suite, robot, task, name, baseline or {}, train_people, seed, scenario),
+        "test_tuned": evaluate(suite, robot, task, name, best, test_people, seed, scenario),
+        "test_default": evaluate(suite, robot, task, name, baseline or {}, test_people, seed, scenario),
         "baseline": dict(baseline or {}),
         "train_subjects": [p.name for p in train_people],
         "test_subjects": [p.name for p in test_people],
@@ -133,15 +168,19 @@ def write(result: dict, path) -> pathlib.Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     params = ", ".join(f'"{k}" = {v!r}' for k, v in result["params"].items())
     r = result
+    scenario = f"--scenario {r['scenario']} " if r.get("scenario", "default") != "default" else ""
+    unit = "m" if r.get("metric", "rms_error").endswith("_m") else "rad"
     text = (
         f"# Tuned by `exorehab tune {r['controller']} --robot {r['robot']} --task {r['task']} "
-        f"--trials {r['trials']} --seed {r['seed']}`\n"
+        f"{scenario}--trials {r['trials']} --seed {r['seed']} --train {len(r['train_subjects'])} "
+        f"--test {len(r['test_subjects'])}`\n"
         "[[controllers]]\n"
         f'name = "{r["controller"]}"\n'
         f'label = "{r["controller"]}-tuned"\n'
         f"params = {{ {params} }}\n"
         f'provenance = "Optuna TPE, seed {r["seed"]}, {r["trials"]} trials on {len(r["train_subjects"])} training '
-        f"patients; mean RMS error (rad) on {len(r['test_subjects'])} disjoint test patients: tuned "
+        f"patients; mean {r.get('metric', 'rms_error')} ({unit}) on {len(r['test_subjects'])} disjoint test "
+        "patients: tuned "
         f"{r['test_tuned']:.4g}, {'baseline' if r.get('baseline') else 'defaults'} {r['test_default']:.4g} "
         f"(training: {r['train_tuned']:.4g} vs "
         f'{r["train_default"]:.4g})"\n'
