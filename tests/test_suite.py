@@ -85,7 +85,15 @@ def test_results_do_not_depend_on_the_number_of_workers_and_failures_are_kept(ti
     reasons = read(tmp_path / "one" / "failures.csv")[1:]
     assert len(reasons) == 6 and all("broken on purpose" in r[-1] for r in reasons)
     board = (tmp_path / "one" / "leaderboard.md").read_text()
-    assert "MyPD" in board and "| 3 / 0 / 3 |" in board and "(held out)" in board
+    assert "MyPD" in board and "| 3 / 0 / 0 / 3 |" in board and "(held out)" in board
+    # The per-robot summary: each controller's mean rank over the two tasks' tables.
+    tables = S.tables(tiny, tmp_path / "one" / "results.csv")
+    assert [t.title for t in tables] == ["nuaa7 — held (held out)", "nuaa7 — sine"]
+    (overall,) = S.summary(tables)
+    ranks = {name: [int(r[0]) for t in tables for r in t.rows if r[1] == name] for name in ("PID", "Broken")}
+    by_name = {row[0]: row for row in overall.rows}
+    assert by_name["Broken"] == ["Broken", "4.00", "0", "2"]  # failed runs rank last
+    assert float(by_name["PID"][1]) == sum(ranks["PID"]) / 2 and "## nuaa7: overall" in board
     report = (tmp_path / "one" / "report.html").read_text()
     assert report.count("data:image/png;base64,") == 2 and "MyPD" in report
 

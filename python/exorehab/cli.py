@@ -101,36 +101,51 @@ def demo() -> None:
     import pathlib
 
     from exorehab import experiments as E
+    from exorehab import suite as S
 
-    exp_dir = pathlib.Path(__file__).resolve().parents[2] / "experiments"
+    root = pathlib.Path(__file__).resolve().parents[2]
     start = time.perf_counter()
-    for path in sorted(exp_dir.glob("*.toml")):
-        exp = E.load(path)
-        res = E.run(exp, pathlib.Path("out/demo_experiments") / exp.name, quick=True)
-        verdicts = [f"{c['better']} > {c['worse']}: {c['held']}/{c['total']}" for c in res["claims"] if c["total"]]
-        console.print(f"  {exp.name:24s} {'; '.join(verdicts) or 'no claim'}")
+    paths = sorted((root / "experiments").glob("*.toml"))
+    verdicts = []
+    with _progress_bar() as bar:
+        job = bar.add_task("experiments", total=len(paths))
+        for k, path in enumerate(paths):
+            exp = E.load(path)
+
+            def progress(done, total, label, k=k, name=exp.name):
+                bar.update(job, completed=k + done / total, description=f"{name}: {label}")
+
+            res = E.run(exp, pathlib.Path("out/demo_experiments") / exp.name, quick=True, progress=progress)
+            claims = [f"{c['better']} > {c['worse']}: {c['held']}/{c['total']}" for c in res["claims"] if c["total"]]
+            verdicts.append((exp.name, "; ".join(claims) or "no claim"))
+        bar.update(job, completed=len(paths), description="experiments")
+    for name, text in verdicts:
+        console.print(f"  {name:24s} {text}")
     console.print(
         f"  ({time.perf_counter() - start:.0f} s; reports in out/demo_experiments/*/report.md; "
         "the full runs and what holds: docs/experiments.md)"
     )
-    console.rule("[bold]leaderboard: every controller over virtual patients (quick suite)")
-    import pathlib
+    console.rule("[bold]leaderboard: every controller over virtual patients (quick suite, top 3 of each task)")
+    import shutil
 
-    from exorehab import suite as S
+    suite = S.load(root / "suites" / "default.toml")
+    start = time.perf_counter()
+    shutil.rmtree("out/demo_bench", ignore_errors=True)  # fresh: the demo shows this build's results
+    with _progress_bar() as bar:
+        job = bar.add_task("quick suite", total=None)
 
-    suite_file = pathlib.Path(__file__).resolve().parents[2] / "suites" / "default.toml"
-    if suite_file.exists():
-        import shutil
+        def progress(done, total, what):
+            bar.update(job, completed=done, total=total, description=f"quick suite: {what}")
 
-        start = time.perf_counter()
-        shutil.rmtree("out/demo_bench", ignore_errors=True)  # fresh: the demo shows this build's results
-        res = S.run(S.load(suite_file), "out/demo_bench", quick=True)
-        board = (pathlib.Path(res["out"]) / "leaderboard.md").read_text().splitlines()
-        console.print("\n".join(board[4:13]))
-        console.print(
-            f"  {res['runs']} runs in {time.perf_counter() - start:.1f} s; the whole quick leaderboard: "
-            f"{res['out']}/leaderboard.md (full suite: exorehab bench suites/default.toml --out out/bench)"
-        )
+        res = S.run(suite, "out/demo_bench", quick=True, progress=progress)
+    for t in S.tables(suite, pathlib.Path(res["out"]) / "results.csv"):
+        console.print(f"  [bold]{t.title}[/bold]  ({t.header[2]}, p95, failed / unstable / limit hits / runs)")
+        for row in t.rows[:3]:
+            console.print(f"    {row[0]}. {row[1]:20s} {row[2]:>10s} {row[3]:>10s}   {row[7]}")
+    console.print(
+        f"  {res['runs']} runs in {time.perf_counter() - start:.1f} s. Report with plots: {res['out']}/report.html; "
+        f"leaderboard: {res['out']}/leaderboard.md (full suite: exorehab bench suites/default.toml --out out/bench)"
+    )
     console.rule("[bold]benchmark (per call, ETS-MARSE, 7 DOF)")
     r = robots.ets_marse()
     t0 = time.perf_counter()
@@ -215,8 +230,13 @@ def bench(
     )
     import pathlib
 
-    board = (pathlib.Path(res["out"]) / "leaderboard.md").read_text().splitlines()
-    console.print("\n".join(board[:14]))
+    for t in S.summary(S.tables(spec, pathlib.Path(res["out"]) / "results.csv")):
+        table = Table(title=f"{t.title} (mean rank over its scenarios × tasks)", header_style="bold")
+        for col in t.header:
+            table.add_column(col, justify="left" if col == "controller" else "right")
+        for row in t.rows:
+            table.add_row(*row)
+        console.print(table)
     console.print(f"full leaderboard: {res['out']}/leaderboard.md; report with plots: {res['out']}/report.html")
 
 

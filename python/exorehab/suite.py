@@ -26,6 +26,7 @@ import os
 import pathlib
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from types import SimpleNamespace
+from typing import NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -34,7 +35,7 @@ from exorehab import controllers, experiments, robots, subjects
 from exorehab.scenario import Scenario, load_toml
 from exorehab.simulation import simulate
 
-__all__ = ["Suite", "load", "population", "plan", "run", "leaderboard"]
+__all__ = ["Suite", "load", "population", "plan", "run", "leaderboard", "tables", "summary", "ranking_metric"]
 
 COLUMNS = ["suite", "robot", "task", "subject", "scenario", "controller", "joint", "metric", "value"]
 
@@ -451,7 +452,8 @@ def html_report(suite: Suite, results_path, path) -> None:
         f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
         "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
         "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
-        "Failed and unstable runs are counted in the last column, never dropped.</p>",
+        "Failed runs, unstable ones (ending more than 0.5 rad off) and runs that left a joint's range are "
+        "counted in the last column, never dropped.</p>",
     ]
     for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
         spec = specs.get((robot, task))
@@ -480,9 +482,10 @@ def html_report(suite: Suite, results_path, path) -> None:
     def cells(row, tag):
         return "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
 
-    for title, header, body in _tables(suite, results_path):
-        rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in body)
-        parts.append(f"<h3>{html.escape(title)}</h3><table><tr>{cells(header, 'th')}</tr>{rows_html}</table>")
+    found = tables(suite, results_path)
+    for t in [*summary(found), *found]:
+        rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in t.rows)
+        parts.append(f"<h3>{html.escape(t.title)}</h3><table><tr>{cells(t.header, 'th')}</tr>{rows_html}</table>")
 
     pathlib.Path(path).write_text("\n".join(parts))
 
@@ -499,7 +502,14 @@ def _sort_results(path: pathlib.Path) -> None:
         w.writerows(body)
 
 
-def _tables(suite: Suite, results_path) -> list[tuple[str, list[str], list[list[str]]]]:
+class Table(NamedTuple):
+    robot: str
+    title: str
+    header: list[str]
+    rows: list[list[str]]
+
+
+def tables(suite: Suite, results_path) -> list[Table]:
     """The leaderboard's tables: per robot, scenario and task, a title, the
     header and the rows of controllers ranked by median tracking error over
     the population (failed runs last)."""
@@ -521,6 +531,7 @@ def _tables(suite: Suite, results_path) -> list[tuple[str, list[str], list[list[
             p95 = float(np.percentile(e, 95)) if e else math.nan
             runs = len(c.get("failed", []))
             failed, unstable = int(sum(c.get("failed", []))), int(sum(c.get("unstable", [])))
+            limit = sum(1 for v in c.get("limit_violation_s", []) if v > 0)
             body.append(
                 [
                     str(rank),
@@ -530,7 +541,7 @@ def _tables(suite: Suite, results_path) -> list[tuple[str, list[str], list[list[
                     f"{med(c, 'rms_torque'):.4g}",
                     f"{med(c, 'chattering'):.4g}",
                     f"{med(c, 'saturation_time_s'):.3g}",
-                    f"{failed} / {unstable} / {runs}",
+                    f"{failed} / {unstable} / {limit} / {runs}",
                 ]
             )
         header = [
@@ -541,17 +552,35 @@ def _tables(suite: Suite, results_path) -> list[tuple[str, list[str], list[list[
             "‖τ‖_RMS median (N·m)",
             "chattering median",
             "saturation (s)",
-            "failed / unstable / runs",
+            "failed / unstable / limit hits / runs",
         ]
-        tables.append((_title(robot, scenario, task, spec), header, body))
+        tables.append(Table(robot, _title(robot, scenario, task, spec), header, body))
     return tables
 
 
+def summary(tables_: list[Table]) -> list[Table]:
+    """Per robot, controllers by their mean rank over the robot's tables
+    (scenario × task), with how many tables each ran and won."""
+    out = []
+    for robot in dict.fromkeys(t.robot for t in tables_):
+        ranks: dict[str, list[int]] = {}
+        for t in tables_:
+            if t.robot == robot:
+                for row in t.rows:
+                    ranks.setdefault(row[1], []).append(int(row[0]))
+        order = sorted(ranks.items(), key=lambda kv: (np.mean(kv[1]), kv[0]))
+        rows = [[name, f"{np.mean(r):.2f}", str(r.count(1)), str(len(r))] for name, r in order]
+        out.append(Table(robot, f"{robot}: overall", ["controller", "mean rank", "wins", "tables"], rows))
+    return out
+
+
 def leaderboard(suite: Suite, results_path) -> str:
-    """Per robot, scenario and task, controllers ranked by median tracking error over the population (Markdown)."""
+    """Per robot, scenario and task, controllers ranked by median tracking
+    error over the population, after a per-robot summary (Markdown)."""
     lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
-    for title, header, body in _tables(suite, results_path):
-        lines += [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        lines += ["| " + " | ".join(row) + " |" for row in body]
+    found = tables(suite, results_path)
+    for t in [*summary(found), *found]:
+        lines += [f"## {t.title}", "", "| " + " | ".join(t.header) + " |", "|" + "---|" * len(t.header)]
+        lines += ["| " + " | ".join(row) + " |" for row in t.rows]
         lines.append("")
     return "\n".join(lines)
