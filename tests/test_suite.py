@@ -157,9 +157,21 @@ def test_tuning_is_reproducible_from_its_seed_and_writes_a_usable_controller_ent
     assert set(a["params"]) == set(T.SPACES["CTC"]) and not set(a["train_subjects"]) & set(a["test_subjects"])
     # Re-running the best gains reproduces the best trial (gains rounded to 5 digits).
     assert abs(a["train_tuned"] - a["best_trial"]) < 1e-3 * max(a["best_trial"], 1e-9)
-    entry = tomllib.loads(T.write(a, tmp_path / "ctc.toml").read_text())["controllers"][0]
+    written = tomllib.loads(T.write(a, tmp_path / "ctc.toml").read_text())
+    entry = written["controllers"][0]
     assert entry["label"] == "CTC-tuned" and "test patients" in entry["provenance"]
+    assert written["tuning"]["test_tuned"] == a["test_tuned"] and written["tuning"]["metric"] == "rms_error"
     controllers.by_name(entry["name"], **entry["params"])
+    # A suite (or experiment) file takes the tuned entry by reference, relative to itself.
+    (tmp_path / "suites").mkdir()
+    ref = TINY + '[[entries.controllers]]\nfrom = "../ctc.toml"\ntasks = ["held"]\n'
+    (tmp_path / "suites" / "ref.toml").write_text(ref)
+    tuned = S.load(tmp_path / "suites" / "ref.toml").entries[0].controllers[-1]
+    assert (tuned.key, tuned.params, tuned.tasks) == ("CTC-tuned", entry["params"], ["held"])
+    assert tuned.provenance.startswith("../ctc.toml: Optuna TPE")
+    (tmp_path / "suites" / "ref.toml").write_text(ref.replace("../ctc.toml", "../nope.toml"))
+    with pytest.raises(ValueError, match="nope.toml.*no such file"):
+        S.load(tmp_path / "suites" / "ref.toml")
     with pytest.raises(ValueError, match="tunable"):
         T.tune(tiny, "ZeroTorque", "nuaa7", "sine", trials=1)
     with pytest.raises(ValueError, match="task"):

@@ -271,6 +271,7 @@ def tune_cmd(
 
         baseline = T.baseline_from(baseline_from, controller) if baseline_from else None
         res = T.tune(spec, controller, robot, task, trials, seed, train, test, progress, baseline, scenario or None)
+    res["baseline_source"] = baseline_from or "library defaults"
     path = T.write(res, out or f"tuned/{controller}_{robot}_{task}.toml")
     console.print(
         f"{controller} on {robot}/{task} ({res['scenario']}): test patients' mean {res['metric']} "

@@ -30,10 +30,34 @@ def load_toml(model: type[BaseModel], path, what: str):
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ValueError(f"{path}: not valid TOML: {e}") from e
+    for holder in [data, *data.get("entries", [])] if isinstance(data, dict) else []:
+        if isinstance(holder, dict) and isinstance(holder.get("controllers"), list):
+            holder["controllers"] = [_included(c, path) for c in holder["controllers"]]
     try:
         return model.model_validate(data)
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from e
+
+
+def _included(entry, path: pathlib.Path):
+    """A controller entry ``{ from = "FILE" }`` is FILE's (first) controller
+    entry — a tuned-gains file written by ``exorehab tune`` — with the
+    entry's other keys overriding it; FILE is relative to the including file."""
+    if not isinstance(entry, dict) or "from" not in entry:
+        return entry
+    source = (path.parent / str(entry["from"])).resolve()
+    if not source.exists():
+        raise ValueError(f"{path}: controller from = {entry['from']!r}: no such file ({source})")
+    try:
+        found = tomllib.loads(source.read_text()).get("controllers", [])
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: controller from = {entry['from']!r}: not valid TOML: {e}") from e
+    if not found:
+        raise ValueError(f"{path}: controller from = {entry['from']!r}: the file has no [[controllers]] entry")
+    merged = {**found[0], **{k: v for k, v in entry.items() if k != "from"}}
+    if "provenance" not in entry:
+        merged["provenance"] = f"{entry['from']}: {found[0].get('provenance', '')}".rstrip(": ")
+    return merged
 
 
 class _Strict(BaseModel):

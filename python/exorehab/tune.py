@@ -190,8 +190,39 @@ def write(result: dict, path) -> pathlib.Path:
         text = text.replace(
             "[[controllers]]", f"# Baseline gains (compared on the test patients): {base}\n[[controllers]]", 1
         )
+    # The study, machine-readable (tools/make_tuned_readme.py tabulates it).
+    study = {k: r[k] for k in STUDY_FIELDS if k in r}
+    text += "\n[tuning]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in study.items())
     path.write_text(text)
     return path
+
+
+STUDY_FIELDS = (
+    "controller",
+    "robot",
+    "task",
+    "scenario",
+    "metric",
+    "seed",
+    "trials",
+    "train_subjects",
+    "test_subjects",
+    "train_tuned",
+    "train_default",
+    "test_tuned",
+    "test_default",
+    "baseline_source",
+)
+
+
+def _toml(v) -> str:
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v)
 
 
 def baseline_from(path, name: str) -> dict:
