@@ -333,3 +333,22 @@ def test_a_suite_run_is_the_trial_its_specs_describe(tmp_path):
     board = (tmp_path / "out" / "leaderboard.md").read_text()
     assert "## ets_marse — push" in board and "intention error median (m)" in board
     assert "## ets_marse (camera) — reach" in board and "‖e_x‖_RMS median (m)" in board
+
+
+def test_the_tuning_split_is_disjoint_and_spans_the_impairments():
+    from exorehab import subjects
+    from exorehab import tune as T
+
+    people = S.population(S.Population(size=18), 11)
+    train, test = T.split(people, 6)
+    assert len(train) == 6 and len(test) == 12
+    assert {p.name for p in train} | {p.name for p in test} == {p.name for p in people}
+    assert not {p.name for p in train} & {p.name for p in test}
+
+    def reflex(p):
+        return subjects.ASHWORTH[p.spasticity][0] if p.spasticity else 0.0
+
+    # Training patients reach from the mildest third to the most impaired third.
+    ordered = sorted(reflex(p) for p in people)
+    assert min(map(reflex, train)) <= ordered[5] and max(map(reflex, train)) >= ordered[12]
+    assert T.split(people, 6) == (train, test)

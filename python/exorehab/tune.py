@@ -22,10 +22,10 @@ import pathlib
 
 import numpy as np
 
-from exorehab import controllers
+from exorehab import controllers, subjects
 from exorehab import suite as S
 
-__all__ = ["SPACES", "tune", "evaluate"]
+__all__ = ["SPACES", "tune", "evaluate", "scores", "split"]
 
 # Scalar gains per controller (experiment-file names): (low, high), log-uniform.
 SPACES: dict[str, dict[str, tuple[float, float]]] = {
@@ -73,27 +73,49 @@ def _scenario_of(entry: S.Entry, spec: S.SuiteTask, scenario: str | None) -> str
     return scenario
 
 
-def evaluate(
+def scores(
     suite: S.Suite, robot: str, task: str, name: str, params: dict, people, seed: int, scenario: str | None = None
-) -> float:
-    """Mean tracking error over ``people`` — the leaderboard's ranking metric
-    for the task (``suite.ranking_metric``) — with failed or unstable runs
-    costing FAILED each."""
+) -> list[float]:
+    """Per person, the tracking error — the leaderboard's ranking metric for
+    the task (``suite.ranking_metric``) — or FAILED for a failed or unstable run."""
     entry, spec = _entry_and_task(suite, robot, task)
     scenario = _scenario_of(entry, spec, scenario)
     # Tuning runs are keyed "tune" (seeds apart from the bench's); "tune:NAME" in a named scenario.
     tag = "tune" if scenario == "default" else f"tune:{scenario}"
     ranked = S.ranking_metric(spec)
     c = S.SuiteController(name=name, params=params)
-    scores = []
+    out = []
     for person in people:
         run = S.make_run(suite, entry, spec, person, c, scenario=scenario, tag=tag)
         run["seed"] ^= seed
         _, rows, reason = S.execute(run)
         values = {m: v for j, m, v in rows if j == "all"}
         bad = reason or values.get("unstable", 0.0) > 0 or not math.isfinite(values.get(ranked, math.nan))
-        scores.append(FAILED if bad else values[ranked])
-    return float(np.mean(scores))
+        out.append(FAILED if bad else values[ranked])
+    return out
+
+
+def evaluate(
+    suite: S.Suite, robot: str, task: str, name: str, params: dict, people, seed: int, scenario: str | None = None
+) -> float:
+    """Mean of :func:`scores` over ``people``."""
+    return float(np.mean(scores(suite, robot, task, name, params, people, seed, scenario)))
+
+
+def split(people: list, train: int) -> tuple[list, list]:
+    """A stratified split: people ordered by impairment (spasticity grade,
+    then tremor amplitude), the training ones evenly spaced along that order
+    — so a few training patients still span mild to severe, and the test
+    patients are the others, from the same distribution."""
+
+    def severity(p):
+        grade = subjects.ASHWORTH[p.spasticity][0] if p.spasticity else 0.0
+        return (grade, p.tremor.amplitude if p.tremor else 0.0, p.name)
+
+    ordered = sorted(people, key=severity)
+    n = len(ordered)
+    picks = {min(n - 1, int((i + 0.5) * n / train)) for i in range(train)}
+    return [p for i, p in enumerate(ordered) if i in picks], [p for i, p in enumerate(ordered) if i not in picks]
 
 
 def tune(
@@ -124,7 +146,7 @@ def tune(
     entry, spec = _entry_and_task(suite, robot, task)
     scenario = _scenario_of(entry, spec, scenario)
     people = S.population(suite.population.model_copy(update={"size": train + test}), suite.seed + 7919 * (seed + 1))
-    train_people, test_people = people[:train], people[train:]
+    train_people, test_people = split(people, train)
     space = SPACES[name]
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
@@ -151,10 +173,13 @@ def tune(
         "trials": trials,
         "params": best,
         "best_trial": float(study.best_value),
-        "train_tuned": evaluate(suite, robot, task, name, best, train_people, seed, scenario),
-        "train_default": evaluate(suite, robot, task, name, baseline or {}, train_people, seed, scenario),
-        "test_tuned": evaluate(suite, robot, task, name, best, test_people, seed, scenario),
-        "test_default": evaluate(suite, robot, task, name, baseline or {}, test_people, seed, scenario),
+    }
+    for part, group in (("train", train_people), ("test", test_people)):
+        for which, gains in (("tuned", best), ("default", baseline or {})):
+            got = scores(suite, robot, task, name, gains, group, seed, scenario)
+            result[f"{part}_{which}"] = float(np.mean(got))
+            result[f"{part}_failed_{which}"] = sum(v == FAILED for v in got)
+    result |= {
         "baseline": dict(baseline or {}),
         "train_subjects": [p.name for p in train_people],
         "test_subjects": [p.name for p in test_people],
@@ -211,6 +236,10 @@ STUDY_FIELDS = (
     "train_default",
     "test_tuned",
     "test_default",
+    "train_failed_tuned",
+    "train_failed_default",
+    "test_failed_tuned",
+    "test_failed_default",
     "baseline_source",
 )
 
