@@ -130,6 +130,10 @@ class Entry(_Strict):
     def runs_of(self, task: SuiteTask, c: SuiteController) -> bool:
         return c.tasks is None or task.name in c.tasks
 
+    def scenarios_of(self, task: SuiteTask) -> list[str]:
+        """The names of the scenarios ``task`` runs in."""
+        return [n for n in self.named_scenarios if task.scenarios is None or n in task.scenarios]
+
     @model_validator(mode="after")
     def _check(self):
         robots.by_name(self.robot)
@@ -229,10 +233,6 @@ def _quick_task(spec: SuiteTask) -> SuiteTask:
     return spec.model_copy(update={"duration": min(spec.duration or 0.0, 2.0)})
 
 
-def _scenarios_of(entry: Entry, task: SuiteTask) -> list[str]:
-    return [n for n in entry.named_scenarios if task.scenarios is None or n in task.scenarios]
-
-
 def _quick_tasks(entry: Entry) -> list[SuiteTask]:
     """The first document task and the first held-out one, plus, for a
     controller that runs neither, its first task: every controller still runs."""
@@ -255,7 +255,7 @@ def plan(suite: Suite, quick: bool = False) -> list[dict]:
     runs = []
     for entry in suite.entries:
         for task in _quick_tasks(entry) if quick else entry.tasks:
-            for scenario in _scenarios_of(entry, task):
+            for scenario in entry.scenarios_of(task):
                 for subject in people:
                     for c in entry.controllers:
                         if entry.runs_of(task, c):

@@ -65,7 +65,7 @@ def _entry_and_task(suite: S.Suite, robot: str, task: str):
 
 def _scenario_of(entry: S.Entry, spec: S.SuiteTask, scenario: str | None) -> str:
     """The named scenario to tune in: the one given, else the task's first."""
-    allowed = [n for n in entry.named_scenarios if spec.scenarios is None or n in spec.scenarios]
+    allowed = entry.scenarios_of(spec)
     if scenario is None:
         return allowed[0]
     if scenario not in allowed:
