@@ -10,3 +10,27 @@ def test_the_api_reference_is_generated_from_the_current_docstrings():
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     assert (ROOT / "docs" / "api.md").read_text() == mod.render(), "run: python tools/make_api_docs.py"
+
+
+def _tool(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_tuned_gains_table_is_generated_from_the_tuned_files():
+    mod = _tool("make_tuned_readme")
+    current = (ROOT / "tuned" / "README.md").read_text()
+    assert current == mod.render(current), "run: python tools/make_tuned_readme.py"
+
+
+def test_the_default_suite_lists_every_tuned_set_with_its_gains():
+    from exorehab import suite as S
+
+    suite = S.load(ROOT / "suites" / "default.toml")
+    listed = {(e.robot, c.key): c for e in suite.entries for c in e.controllers}
+    for name, entry, study in _tool("make_tuned_readme").studies():
+        c = listed.get((study["robot"], entry["label"]))
+        assert c is not None, f"suites/default.toml does not list tuned/{name}"
+        assert c.name == study["controller"] and c.params == entry["params"]

@@ -157,7 +157,12 @@ def test_tuning_is_reproducible_from_its_seed_and_writes_a_usable_controller_ent
     assert set(a["params"]) == set(T.SPACES["CTC"]) and not set(a["train_subjects"]) & set(a["test_subjects"])
     # Re-running the best gains reproduces the best trial (gains rounded to 5 digits).
     assert abs(a["train_tuned"] - a["best_trial"]) < 1e-3 * max(a["best_trial"], 1e-9)
+    a["baseline_source"] = "library defaults"
     written = tomllib.loads(T.write(a, tmp_path / "ctc.toml").read_text())
+    # Scoring the written study again gives its recorded per-patient scores.
+    again = T.rescore(tiny, tmp_path / "ctc.toml")
+    assert again["test_scores_tuned"] == a["test_scores_tuned"] == written["tuning"]["test_scores_tuned"]
+    assert len(a["test_scores_tuned"]) == 1 and again["train_default"] == a["train_default"]
     entry = written["controllers"][0]
     assert entry["label"] == "CTC-tuned" and "test patients" in entry["provenance"]
     assert written["tuning"]["test_tuned"] == a["test_tuned"] and written["tuning"]["metric"] == "rms_error"
@@ -352,3 +357,19 @@ def test_the_tuning_split_is_disjoint_and_spans_the_impairments():
     ordered = sorted(reflex(p) for p in people)
     assert min(map(reflex, train)) <= ordered[5] and max(map(reflex, train)) >= ordered[12]
     assert T.split(people, 6) == (train, test)
+
+
+def test_a_cartesian_run_is_lost_by_its_handle_not_by_null_space_drift():
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    path = S.SuiteTask(name="c", kind="CartesianWaypoints", joints=["elbow_fe"], waypoints_offset_m=[(0, 0, 0.1)])
+    joints = S.SuiteTask(name="j", kind="Sinusoid", joints=["elbow_fe"], duration=1.0)
+    q_des, drifted = np.zeros((2, 7)), np.zeros((2, 7))
+    drifted[-1, 6] = 0.8  # the wrist far from the joint reference
+    x_des = np.zeros((2, 6))
+    on_target = SimpleNamespace(q_des=q_des, q=drifted, x_des=x_des, x=np.full((2, 3), 0.01))
+    off_target = SimpleNamespace(q_des=q_des, q=q_des, x_des=x_des, x=np.array([[0, 0, 0], [0.0, 0.0, 0.11]]))
+    assert not S._lost(path, on_target) and S._lost(path, off_target)
+    assert S._lost(joints, on_target) and not S._lost(joints, off_target)

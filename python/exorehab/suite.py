@@ -297,6 +297,21 @@ def _metrics(robot, spec, task, trial) -> list[tuple[str, str, float]]:
     return rows
 
 
+LOST_JOINT_RAD = 0.5  # ≈ 30°
+LOST_HANDLE_M = 0.10
+
+
+def _lost(spec: SuiteTask, trial) -> bool:
+    """An unstable run: it ends lost. On a Cartesian path, the handle more
+    than LOST_HANDLE_M from its reference — there the redundant arm's joints
+    may rightly drift in the null space (a visual law's wrist does); on
+    other tasks, some joint more than LOST_JOINT_RAD off. Both thresholds
+    ASSUMED: well beyond any tracking error of a working law here."""
+    if spec.cartesian:
+        return bool(np.linalg.norm(trial.x_des[-1, :3] - trial.x[-1]) > LOST_HANDLE_M)
+    return bool(np.abs(trial.q_des[-1] - trial.q[-1]).max() > LOST_JOINT_RAD)
+
+
 def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
     """One run (in a worker): (key, metric rows, failure reason or "")."""
     robot = robots.by_name(run["robot"])
@@ -312,8 +327,7 @@ def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
         if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
             raise FloatingPointError("non-finite state")
         rows = _metrics(robot, cspec, ctask, trial)
-        # Instability: the error ends above 0.5 rad (≈ 30°) on some joint.
-        unstable = float(np.abs(trial.q_des[-1] - trial.q[-1]).max() > 0.5)
+        unstable = float(_lost(cspec, trial))
         return run["key"], [*rows, ("all", "unstable", unstable), ("all", "failed", 0.0)], ""
     except Exception as e:  # recorded, never dropped
         return run["key"], [("all", "failed", 1.0)], f"{type(e).__name__}: {e}"
@@ -452,7 +466,8 @@ def html_report(suite: Suite, results_path, path) -> None:
         f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
         "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
         "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
-        "Failed runs, unstable ones (ending more than 0.5 rad off) and runs that left a joint's range are "
+        "Failed runs, unstable ones (ending more than 0.5 rad off on a joint, or 10 cm off on a Cartesian path) and "
+        "runs that left a joint's range are "
         "counted in the last column, never dropped.</p>",
     ]
     for (robot, scenario, task), ctls in sorted(_read(results_path).items()):

@@ -25,7 +25,7 @@ import numpy as np
 from exorehab import controllers, subjects
 from exorehab import suite as S
 
-__all__ = ["SPACES", "tune", "evaluate", "scores", "split"]
+__all__ = ["SPACES", "tune", "evaluate", "scores", "split", "score_study", "rescore"]
 
 # Scalar gains per controller (experiment-file names): (low, high), log-uniform.
 SPACES: dict[str, dict[str, tuple[float, float]]] = {
@@ -145,8 +145,7 @@ def tune(
     controllers.by_name(name)  # an unknown name fails here, before any simulation
     entry, spec = _entry_and_task(suite, robot, task)
     scenario = _scenario_of(entry, spec, scenario)
-    people = S.population(suite.population.model_copy(update={"size": train + test}), suite.seed + 7919 * (seed + 1))
-    train_people, test_people = split(people, train)
+    train_people, test_people = split(_people(suite, train + test, seed), train)
     space = SPACES[name]
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
@@ -174,17 +173,61 @@ def tune(
         "params": best,
         "best_trial": float(study.best_value),
     }
-    for part, group in (("train", train_people), ("test", test_people)):
-        for which, gains in (("tuned", best), ("default", baseline or {})):
-            got = scores(suite, robot, task, name, gains, group, seed, scenario)
-            result[f"{part}_{which}"] = float(np.mean(got))
-            result[f"{part}_failed_{which}"] = sum(v == FAILED for v in got)
     result |= {
         "baseline": dict(baseline or {}),
         "train_subjects": [p.name for p in train_people],
         "test_subjects": [p.name for p in test_people],
     }
-    return result
+    return result | score_study(suite, result)
+
+
+def score_study(suite: S.Suite, study: dict) -> dict:
+    """The tuned and the baseline gains of ``study`` scored per patient on
+    its training and test patients: ``{part}_scores_{tuned|default}`` (lists),
+    their means ``{part}_{tuned|default}`` and failure counts."""
+    people = {
+        p.name: p for p in _people(suite, len(study["train_subjects"]) + len(study["test_subjects"]), study["seed"])
+    }
+    out = {}
+    for part in ("train", "test"):
+        group = [people[n] for n in study[f"{part}_subjects"]]
+        for which, gains in (("tuned", study["params"]), ("default", study.get("baseline") or {})):
+            got = scores(
+                suite,
+                study["robot"],
+                study["task"],
+                study["controller"],
+                gains,
+                group,
+                study["seed"],
+                study["scenario"],
+            )
+            out[f"{part}_scores_{which}"] = got
+            out[f"{part}_{which}"] = float(np.mean(got))
+            out[f"{part}_failed_{which}"] = sum(v == FAILED for v in got)
+    return out
+
+
+def rescore(suite: S.Suite, path) -> dict:
+    """Score a tuned-gains file again (with this build): its gains and its
+    baseline on its own training and test patients; rewrites the file and
+    returns the study. Same build, same scores: a study is reproducible."""
+    import tomllib
+
+    data = tomllib.loads(pathlib.Path(path).read_text())
+    study = dict(data["tuning"])
+    study["params"] = dict(data["controllers"][0]["params"])
+    if "baseline" not in study:
+        source = study.get("baseline_source", "library defaults")
+        study["baseline"] = {} if source == "library defaults" else baseline_from(source, study["controller"])
+    study |= score_study(suite, study)
+    write(study, path)
+    return study
+
+
+def _people(suite: S.Suite, size: int, seed: int) -> list:
+    """A study's patients: the suite's distributions, drawn with the study's seed."""
+    return S.population(suite.population.model_copy(update={"size": size}), suite.seed + 7919 * (seed + 1))
 
 
 def write(result: dict, path) -> pathlib.Path:
@@ -240,6 +283,11 @@ STUDY_FIELDS = (
     "train_failed_default",
     "test_failed_tuned",
     "test_failed_default",
+    "train_scores_tuned",
+    "train_scores_default",
+    "test_scores_tuned",
+    "test_scores_default",
+    "baseline",
     "baseline_source",
 )
 
@@ -251,6 +299,8 @@ def _toml(v) -> str:
         return "[" + ", ".join(_toml(x) for x in v) + "]"
     if isinstance(v, bool):
         return "true" if v else "false"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f'"{k}" = {_toml(x)}' for k, x in v.items()) + " }"
     return repr(v)
 
 
