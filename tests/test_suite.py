@@ -158,6 +158,9 @@ def test_tuning_is_reproducible_from_its_seed_and_writes_a_usable_controller_ent
     # Re-running the best gains reproduces the best trial (gains rounded to 5 digits).
     assert abs(a["train_tuned"] - a["best_trial"]) < 1e-3 * max(a["best_trial"], 1e-9)
     a["baseline_source"] = "library defaults"
+    # Every TOML value type survives the file (booleans, lists, tables).
+    odd = T.write({**a, "params": {**a["params"], "flag": True, "gains": [1.0, 2.0]}}, tmp_path / "odd.toml")
+    assert tomllib.loads(odd.read_text())["controllers"][0]["params"]["flag"] is True
     written = tomllib.loads(T.write(a, tmp_path / "ctc.toml").read_text())
     # Scoring the written study again gives its recorded per-patient scores.
     again = T.rescore(tiny, tmp_path / "ctc.toml")

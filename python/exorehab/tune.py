@@ -234,7 +234,7 @@ def write(result: dict, path) -> pathlib.Path:
     """The tuned gains as a controller entry for experiment and suite files."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    params = ", ".join(f'"{k}" = {v!r}' for k, v in result["params"].items())
+    params = ", ".join(f'"{k}" = {_toml(v)}' for k, v in result["params"].items())
     r = result
     scenario = f"--scenario {r['scenario']} " if r.get("scenario", "default") != "default" else ""
     unit = "m" if r.get("metric", "rms_error").endswith("_m") else "rad"
@@ -254,7 +254,7 @@ def write(result: dict, path) -> pathlib.Path:
         f'{r["train_default"]:.4g})"\n'
     )
     if r.get("baseline"):
-        base = ", ".join(f"{k} = {v!r}" for k, v in r["baseline"].items())
+        base = ", ".join(f"{k} = {_toml(v)}" for k, v in r["baseline"].items())
         text = text.replace(
             "[[controllers]]", f"# Baseline gains (compared on the test patients): {base}\n[[controllers]]", 1
         )
