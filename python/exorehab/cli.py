@@ -34,6 +34,15 @@ def _progress_bar():
     )
 
 
+def _suite_file(path: str):
+    """A suite file; the default one is found from any directory (the repository's suites/)."""
+    import pathlib
+
+    given = pathlib.Path(path)
+    bundled = pathlib.Path(__file__).resolve().parents[2] / path
+    return given if given.exists() or given.is_absolute() or not bundled.exists() else bundled
+
+
 # A sample state per robot: the documents' start postures, moving.
 SAMPLE_POSTURE = {
     "ets_marse": robots.ETS_MARSE_HOME,  # elbow 90 deg, others 0 (002)
@@ -208,7 +217,7 @@ def bench(
     """Every controller on every task over a population of virtual patients: results.csv and leaderboard.md."""
     from exorehab import suite as S
 
-    spec = S.load(suite)
+    spec = S.load(_suite_file(suite))
     client = None
     if scheduler:
         from dask.distributed import Client
@@ -262,9 +271,9 @@ def tune_cmd(
     from exorehab import suite as S
     from exorehab import tune as T
 
-    spec = S.load(suite)
+    spec = S.load(_suite_file(suite))
     with _progress_bar() as bar:
-        job = bar.add_task(f"tune {controller}", total=trials)
+        job = bar.add_task(f"tune {controller}", total=trials + 4)
 
         def progress(done, total, score):
             bar.update(job, completed=done, total=total, description=f"tune {controller}: last {score:.4g}")

@@ -157,7 +157,7 @@ def tune(
         params = {**held, **{k: trial.suggest_float(k, lo, hi, log=True) for k, (lo, hi) in space.items()}}
         score = evaluate(suite, robot, task, name, params, train_people, seed, scenario)
         if progress:
-            progress(trial.number + 1, trials, score)
+            progress(trial.number + 1, trials + 4, score)
         return score
 
     study.optimize(objective, n_trials=trials)
@@ -172,39 +172,36 @@ def tune(
         "trials": trials,
         "params": best,
         "best_trial": float(study.best_value),
-    }
-    result |= {
         "baseline": dict(baseline or {}),
         "train_subjects": [p.name for p in train_people],
         "test_subjects": [p.name for p in test_people],
     }
-    return result | score_study(suite, result)
+    # The last four steps of the progress: tuned and baseline gains on the training and test patients.
+    step = (lambda k, score: progress(trials + k, trials + 4, score)) if progress else None
+    return result | score_study(suite, result, step)
 
 
-def score_study(suite: S.Suite, study: dict) -> dict:
+def score_study(suite: S.Suite, study: dict, progress=None) -> dict:
     """The tuned and the baseline gains of ``study`` scored per patient on
     its training and test patients: ``{part}_scores_{tuned|default}`` (lists),
-    their means ``{part}_{tuned|default}`` and failure counts."""
+    their means ``{part}_{tuned|default}`` and failure counts. ``progress(k,
+    mean)`` is called after each of the four groups."""
     people = {
         p.name: p for p in _people(suite, len(study["train_subjects"]) + len(study["test_subjects"]), study["seed"])
     }
     out = {}
-    for part in ("train", "test"):
+    groups = [(part, which) for part in ("train", "test") for which in ("tuned", "default")]
+    for k, (part, which) in enumerate(groups, 1):
+        gains = study["params"] if which == "tuned" else study.get("baseline") or {}
         group = [people[n] for n in study[f"{part}_subjects"]]
-        for which, gains in (("tuned", study["params"]), ("default", study.get("baseline") or {})):
-            got = scores(
-                suite,
-                study["robot"],
-                study["task"],
-                study["controller"],
-                gains,
-                group,
-                study["seed"],
-                study["scenario"],
-            )
-            out[f"{part}_scores_{which}"] = got
-            out[f"{part}_{which}"] = float(np.mean(got))
-            out[f"{part}_failed_{which}"] = sum(v == FAILED for v in got)
+        got = scores(
+            suite, study["robot"], study["task"], study["controller"], gains, group, study["seed"], study["scenario"]
+        )
+        out[f"{part}_scores_{which}"] = got
+        out[f"{part}_{which}"] = float(np.mean(got))
+        out[f"{part}_failed_{which}"] = sum(v == FAILED for v in got)
+        if progress:
+            progress(k, out[f"{part}_{which}"])
     return out
 
 
