@@ -2,6 +2,7 @@
 //! Run: `cargo bench -p exorehab-core --bench dynamics`
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
+use exorehab_core::multibody::robots;
 use exorehab_core::*;
 
 fn bench(c: &mut Criterion) {

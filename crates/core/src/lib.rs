@@ -4,7 +4,7 @@
 //! after `Data::new` no algorithm allocates.
 //!
 //! ```
-//! use exorehab_core::{robots, Data, rnea};
+//! use exorehab_core::{multibody::robots, Data, rnea};
 //! let model = robots::ets_marse();
 //! let mut data = Data::new(&model);
 //! let q = [0.0, 0.3, 0.0, 1.2, 0.0, 0.0, 0.0];
@@ -15,43 +15,26 @@
 // Tree algorithms walk several index-parallel arrays (joints, data, q) at once.
 #![allow(clippy::needless_range_loop)]
 
-pub mod active;
-pub mod actuator;
-pub mod bench;
 pub mod control;
-pub mod coriolis;
-pub mod data;
-pub mod dh;
-pub mod dynamics;
 pub mod error;
 pub mod filters;
-pub mod fuzzy;
-pub mod human;
-pub mod ik;
-pub mod kinematics;
-pub mod model;
-pub mod patient;
-pub mod plant;
-pub mod regressor;
-pub mod robots;
-pub mod scenario;
-pub mod sensors;
+pub mod multibody;
+pub mod perf;
+pub mod reference;
 pub mod sim;
-pub mod spatial;
-pub mod trajectory;
-pub mod urdf;
+pub mod world;
 
-pub use actuator::PamMuscle;
-pub use coriolis::coriolis_matrix;
-pub use data::Data;
-pub use dh::{dh_placement, model_from_dh, DhRow};
-pub use dynamics::{aba, crba, gravity, kinetic_energy, nonlinear_effects, potential_energy, rnea};
 pub use error::{Error, Result};
-pub use kinematics::{
+pub use multibody::coriolis::coriolis_matrix;
+pub use multibody::data::Data;
+pub use multibody::dh::{dh_placement, model_from_dh, DhRow};
+pub use multibody::dynamics::{aba, crba, gravity, kinetic_energy, nonlinear_effects, potential_energy, rnea};
+pub use multibody::kinematics::{
     fk, forward_kinematics, frame_jacobian, frame_jacobian_time_variation, frame_jdot_qdot, frame_placement,
     ExternalWrench,
 };
-pub use model::{Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model};
-pub use regressor::{joint_torque_regressor, slotine_li_regressor};
-pub use spatial::{Force, Inertia, Motion, SE3};
-pub use urdf::{model_from_urdf_file, model_from_urdf_str};
+pub use multibody::model::{Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model};
+pub use multibody::regressor::{joint_torque_regressor, slotine_li_regressor};
+pub use multibody::spatial::{Force, Inertia, Motion, SE3};
+pub use multibody::urdf::{model_from_urdf_file, model_from_urdf_str};
+pub use world::actuator::PamMuscle;

@@ -6,11 +6,12 @@ use exorehab_core::control::{
     AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, ComputedTorque,
     Controller, SecondOrderSmcTde,
 };
-use exorehab_core::human::{Sex, Subject};
-use exorehab_core::plant::Disturbance;
-use exorehab_core::scenario::{build, DisturbanceSpec, Scenario};
+use exorehab_core::multibody::robots;
+use exorehab_core::reference::trajectory::{cartesian_waypoints, CartesianIk, Task};
 use exorehab_core::sim::{run, Probes, TrialLog};
-use exorehab_core::trajectory::{cartesian_waypoints, CartesianIk, Task};
+use exorehab_core::world::human::{Sex, Subject};
+use exorehab_core::world::plant::Disturbance;
+use exorehab_core::world::scenario::{build, DisturbanceSpec, Scenario};
 use exorehab_core::*;
 
 fn sine(model: &Model, duration: f64) -> Task {
@@ -262,7 +263,7 @@ fn avsmc_with_recursive_term_tracks_best_without_noise() {
     let cheah = CheahGains { kp: 400.0, kv: 40.0, alpha: 10.0, kf: 1000.0, gamma_d: 0.05, filter: 20.0 };
     let mut data = Data::new(&m);
     let q0 = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
-    let mm = dynamics::crba(&m, &mut data, &q0).unwrap().clone();
+    let mm = crba(&m, &mut data, &q0).unwrap().clone();
     let conventional = cart(&mut AdaptiveJacobian::new(cheah, (0..n).map(|i| 20.0 * mm[(i, i)]).collect()));
     assert!(
         with < without && without < conventional,

@@ -5,6 +5,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
+use exorehab_core::multibody::robots;
 use exorehab_core::*;
 
 struct Counting;
@@ -117,11 +118,11 @@ fn slotine_li_step_does_not_allocate() {
 #[test]
 fn trial_loop_does_not_allocate_per_step() {
     use exorehab_core::control::ComputedTorque;
-    use exorehab_core::human::{Sex, Subject, Tremor};
-    use exorehab_core::plant::Disturbance;
-    use exorehab_core::scenario::{build, DisturbanceSpec, Scenario};
+    use exorehab_core::reference::trajectory::Task;
     use exorehab_core::sim::{run, Probes};
-    use exorehab_core::trajectory::Task;
+    use exorehab_core::world::human::{Sex, Subject, Tremor};
+    use exorehab_core::world::plant::Disturbance;
+    use exorehab_core::world::scenario::{build, DisturbanceSpec, Scenario};
 
     let count = |duration: f64, model: &Model| -> usize {
         let n = model.dof();
@@ -177,9 +178,9 @@ fn document_002_controllers_do_not_allocate_per_step() {
         abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, Controller,
         SecondOrderSmcTde, SlotineLi,
     };
-    use exorehab_core::scenario::{build, Scenario};
+    use exorehab_core::reference::trajectory::{cartesian_waypoints, CartesianIk};
     use exorehab_core::sim::{run, Probes};
-    use exorehab_core::trajectory::{cartesian_waypoints, CartesianIk};
+    use exorehab_core::world::scenario::{build, Scenario};
 
     let model = robots::ets_marse();
     let n = model.dof();
@@ -226,13 +227,13 @@ fn document_002_controllers_do_not_allocate_per_step() {
 /// The active modes and the virtual patient allocate nothing per step.
 #[test]
 fn active_modes_and_the_patient_do_not_allocate_per_step() {
-    use exorehab_core::active::{ActiveReference, Mode};
     use exorehab_core::control::tde::Velocity;
     use exorehab_core::control::BacksteppingTde;
-    use exorehab_core::patient::{PatientConfig, VirtualPatient};
-    use exorehab_core::scenario::{build, Scenario};
+    use exorehab_core::reference::active::{ActiveReference, Mode};
+    use exorehab_core::reference::trajectory::Task;
     use exorehab_core::sim::{run_with, Interaction, Probes};
-    use exorehab_core::trajectory::Task;
+    use exorehab_core::world::patient::{PatientConfig, VirtualPatient};
+    use exorehab_core::world::scenario::{build, Scenario};
 
     let model = robots::ets_marse();
     let n = model.dof();

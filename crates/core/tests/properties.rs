@@ -3,6 +3,7 @@
 //! test tree, over random states. The Pinocchio comparison lives in the
 //! Python suite (tests/test_pinocchio.py).
 
+use exorehab_core::multibody::robots;
 use exorehab_core::*;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 use rand::{rngs::StdRng, Rng, SeedableRng};

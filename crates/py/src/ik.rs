@@ -1,4 +1,4 @@
-//! Bindings of the inverse kinematics (`exorehab_core::ik`): poses as 4×4
+//! Bindings of the inverse kinematics (`exorehab_core::reference::ik`): poses as 4×4
 //! arrays, joint vectors as NumPy arrays, `Unreachable` with the reason.
 
 use exorehab_core as core;
@@ -28,7 +28,7 @@ pub(crate) fn hik<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let pose = se3_from_py(pose, "pose")?;
     let q_ref = q_of(py, q_ref, "q_ref", robot.model.dof())?;
-    let q = core::ik::hik(&robot.model, &pose, swivel, &q_ref).map_err(to_py_err)?;
+    let q = core::reference::ik::hik(&robot.model, &pose, swivel, &q_ref).map_err(to_py_err)?;
     Ok(PyArray1::from_slice(py, &q))
 }
 
@@ -43,7 +43,7 @@ pub(crate) fn hik_branches<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let pose = se3_from_py(pose, "pose")?;
     let q_ref = q_of(py, q_ref, "q_ref", robot.model.dof())?;
-    let b = core::ik::hik_branches(&robot.model, &pose, swivel, &q_ref).map_err(to_py_err)?;
+    let b = core::reference::ik::hik_branches(&robot.model, &pose, swivel, &q_ref).map_err(to_py_err)?;
     let flat: Vec<f64> = b.iter().flatten().copied().collect();
     PyArray1::from_slice(py, &flat).reshape([b.len(), 7])
 }
@@ -65,7 +65,7 @@ pub(crate) fn pik<'py>(
         Some(name) => robot.model.frame_id(name).map_err(to_py_err)?,
     };
     let mut data = core::Data::new(&robot.model);
-    let q = core::ik::pik(&robot.model, &mut data, &pose, &q0, f).map_err(to_py_err)?;
+    let q = core::reference::ik::pik(&robot.model, &mut data, &pose, &q0, f).map_err(to_py_err)?;
     Ok(PyArray1::from_slice(py, &q))
 }
 
@@ -91,7 +91,7 @@ pub(crate) fn dls<'py>(
     }
     let jm = DMatrix::from_fn(rows, cols, |r, c| a[[r, c]]);
     let xv = q_of(py, x, "x", rows)?;
-    let out = core::ik::dls(&jm, &DVector::from_vec(xv), damping).map_err(to_py_err)?;
+    let out = core::reference::ik::dls(&jm, &DVector::from_vec(xv), damping).map_err(to_py_err)?;
     Ok(PyArray1::from_slice(py, out.as_slice()))
 }
 
@@ -100,5 +100,5 @@ pub(crate) fn dls<'py>(
 pub(crate) fn swivel_angle(py: Python<'_>, robot: &PyRobot, q: &Bound<'_, PyAny>) -> PyResult<f64> {
     let q = q_of(py, q, "q", robot.model.dof())?;
     let mut data = core::Data::new(&robot.model);
-    core::ik::swivel_angle(&robot.model, &mut data, &q).map_err(to_py_err)
+    core::reference::ik::swivel_angle(&robot.model, &mut data, &q).map_err(to_py_err)
 }

@@ -341,10 +341,10 @@ impl PyRobot {
     /// A built-in robot: "ets_marse", "nuaa7" or "pam4".
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
-        core::robots::by_name(name).map(PyRobot::new).ok_or_else(|| {
+        core::multibody::robots::by_name(name).map(PyRobot::new).ok_or_else(|| {
             PyValueError::new_err(format!(
                 "unknown robot '{name}'; built-in robots: {}",
-                core::robots::NAMES.join(", ")
+                core::multibody::robots::NAMES.join(", ")
             ))
         })
     }
@@ -731,26 +731,26 @@ impl PyPamMuscle {
 #[pyo3(signature = (robot, iterations = 20000))]
 fn native_timings(py: Python<'_>, robot: &PyRobot, iterations: usize) -> Vec<(&'static str, f64)> {
     let model = robot.model.clone();
-    py.detach(move || core::bench::time_algorithms(&model, iterations))
+    py.detach(move || core::perf::time_algorithms(&model, iterations))
 }
 
 /// Microseconds per IK solve (ETS-MARSE-like models): hik, pik_tracking, pik_from_start.
 #[pyfunction]
 fn ik_timings(py: Python<'_>, robot: &PyRobot, solves: usize) -> PyResult<Vec<(&'static str, f64)>> {
     let model = robot.model.clone();
-    py.detach(move || core::bench::time_ik(&model, solves)).map_err(to_py_err)
+    py.detach(move || core::perf::time_ik(&model, solves)).map_err(to_py_err)
 }
 
 /// The URDF text of a built-in robot (the file in `models/`, compiled in).
 #[pyfunction]
 fn builtin_urdf(name: &str) -> PyResult<&'static str> {
     match name {
-        "ets_marse" => Ok(core::robots::ETS_MARSE_URDF),
-        "nuaa7" => Ok(core::robots::NUAA7_URDF),
-        "pam4" => Ok(core::robots::PAM4_URDF),
+        "ets_marse" => Ok(core::multibody::robots::ETS_MARSE_URDF),
+        "nuaa7" => Ok(core::multibody::robots::NUAA7_URDF),
+        "pam4" => Ok(core::multibody::robots::PAM4_URDF),
         _ => Err(PyValueError::new_err(format!(
             "unknown robot '{name}'; built-in robots: {}",
-            core::robots::NAMES.join(", ")
+            core::multibody::robots::NAMES.join(", ")
         ))),
     }
 }
@@ -758,7 +758,7 @@ fn builtin_urdf(name: &str) -> PyResult<&'static str> {
 /// The four muscles of `pam4`, joint order.
 #[pyfunction]
 fn pam4_muscles() -> Vec<PyPamMuscle> {
-    core::robots::pam4_muscles().into_iter().map(|m| PyPamMuscle { inner: m }).collect()
+    core::multibody::robots::pam4_muscles().into_iter().map(|m| PyPamMuscle { inner: m }).collect()
 }
 
 create_exception!(
@@ -787,6 +787,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ik::pik, m)?)?;
     m.add_function(wrap_pyfunction!(ik::dls, m)?)?;
     m.add_function(wrap_pyfunction!(ik::swivel_angle, m)?)?;
-    m.add("BUILTIN_ROBOTS", core::robots::NAMES.to_vec())?;
+    m.add("BUILTIN_ROBOTS", core::multibody::robots::NAMES.to_vec())?;
     Ok(())
 }

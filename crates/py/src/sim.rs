@@ -8,10 +8,10 @@ use exorehab_core::control::{
     ControlInput, Controller, Fsmc, Nabsmc, OpenLoop, PdGravity, Pid, SecondOrderSmcTde, SlotineLi, SmcExp,
     Transparent, ZeroTorque,
 };
-use exorehab_core::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
-use exorehab_core::plant::Disturbance;
-use exorehab_core::scenario::{AddedMass, DisturbanceSpec, Scenario};
-use exorehab_core::trajectory::{cartesian_waypoints, CartesianIk, SineSegment, Task};
+use exorehab_core::reference::trajectory::{cartesian_waypoints, CartesianIk, SineSegment, Task};
+use exorehab_core::world::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
+use exorehab_core::world::plant::Disturbance;
+use exorehab_core::world::scenario::{AddedMass, DisturbanceSpec, Scenario};
 use exorehab_core::{Data, FrameId, Model};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
@@ -443,19 +443,22 @@ fn rust_controller(
 
 /// An active mode from {kind: "compliance", kf_force, kf_moment, bandwidth_hz}
 /// or {kind: "intention", gain, damping, bandwidth_hz}.
-fn active_from(d: &Bound<'_, PyDict>) -> PyResult<core::active::ActiveReference> {
+fn active_from(d: &Bound<'_, PyDict>) -> PyResult<core::reference::active::ActiveReference> {
     let w = "mode";
     let kind: String = get(d, w, "kind")?;
     let mode = match kind.as_str() {
-        "compliance" => {
-            core::active::Mode::Compliance { kf_force: get(d, w, "kf_force")?, kf_moment: get(d, w, "kf_moment")? }
+        "compliance" => core::reference::active::Mode::Compliance {
+            kf_force: get(d, w, "kf_force")?,
+            kf_moment: get(d, w, "kf_moment")?,
+        },
+        "intention" => {
+            core::reference::active::Mode::Intention { gain: get(d, w, "gain")?, damping: get(d, w, "damping")? }
         }
-        "intention" => core::active::Mode::Intention { gain: get(d, w, "gain")?, damping: get(d, w, "damping")? },
         other => {
             return Err(PyValueError::new_err(format!("mode: kind '{other}' must be 'compliance' or 'intention'")))
         }
     };
-    Ok(core::active::ActiveReference::new(mode, get(d, w, "bandwidth_hz")?))
+    Ok(core::reference::active::ActiveReference::new(mode, get(d, w, "bandwidth_hz")?))
 }
 
 /// A virtual patient from {waypoints, speed, hold, stiffness, damping, max_force, delay, precision, stop_time}.
@@ -465,11 +468,11 @@ fn patient_from(
     q0: &[f64],
     timing: &core::sim::Timing,
     seed: u64,
-) -> PyResult<core::patient::VirtualPatient> {
+) -> PyResult<core::world::patient::VirtualPatient> {
     let w = "patient";
     let dt = 1.0 / timing.control_rate_hz;
     let pts: Vec<[f64; 3]> = get(d, w, "waypoints")?;
-    let path = core::trajectory::cartesian_path_positions(
+    let path = core::reference::trajectory::cartesian_path_positions(
         model,
         model.end_effector,
         q0,
@@ -479,7 +482,7 @@ fn patient_from(
         get(d, w, "hold")?,
     )
     .map_err(to_py_err)?;
-    let cfg = core::patient::PatientConfig {
+    let cfg = core::world::patient::PatientConfig {
         path,
         dt,
         stiffness: get(d, w, "stiffness")?,
@@ -489,7 +492,7 @@ fn patient_from(
         precision: get(d, w, "precision")?,
         stop_time: get(d, w, "stop_time")?,
     };
-    core::patient::VirtualPatient::new(cfg, dt, seed).map_err(to_py_err)
+    core::world::patient::VirtualPatient::new(cfg, dt, seed).map_err(to_py_err)
 }
 
 /// The velocity measurement a TDE controller pairs its commands with: the
@@ -504,7 +507,7 @@ fn tde_velocity(d: &Bound<'_, PyDict>, trial: Velocity) -> PyResult<Velocity> {
 /// Diagonal of the nominal mass matrix at q (default gain scaling).
 fn inertia_diagonal(model: &Model, q: &[f64]) -> PyResult<Vec<f64>> {
     let mut data = Data::new(model);
-    let m = core::dynamics::crba(model, &mut data, q).map_err(to_py_err)?;
+    let m = core::multibody::dynamics::crba(model, &mut data, q).map_err(to_py_err)?;
     Ok((0..model.dof()).map(|i| m[(i, i)]).collect())
 }
 
@@ -532,7 +535,7 @@ pub(crate) fn simulate<'py>(
     let model = robot.model.clone();
     let scen = scenario_from(scenario)?;
     let subj = subject.map(subject_from).transpose()?;
-    let defaults = core::scenario::robot_defaults(&model).map_err(to_py_err)?;
+    let defaults = core::world::scenario::robot_defaults(&model).map_err(to_py_err)?;
     let control_rate = scen.control_rate_hz.unwrap_or(defaults.control_rate_hz);
     let task = task_from(task, &model, 1.0 / control_rate)?;
     task.validate(&model).map_err(to_py_err)?;
@@ -540,7 +543,7 @@ pub(crate) fn simulate<'py>(
     let (mut q0, mut qd0, mut qdd0) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     task.sample(0.0, &mut q0, &mut qd0, &mut qdd0);
     let (mut plant, mut sensors, timing, ft) =
-        core::scenario::build(&model, subj.as_ref(), &scen, &q0, &qd0, seed).map_err(to_py_err)?;
+        core::world::scenario::build(&model, subj.as_ref(), &scen, &q0, &qd0, seed).map_err(to_py_err)?;
     let probes = core::sim::Probes { end_effector: model.end_effector, force_sensor: ft };
     let mut active = mode.map(active_from).transpose()?;
     let mut patient = patient.map(|p| patient_from(p, &model, &q0, &timing, seed)).transpose()?;
@@ -619,7 +622,7 @@ pub(crate) fn truth_model(
 ) -> PyResult<PyRobot> {
     let scen = scenario_from(scenario)?;
     let subj = subject.map(subject_from).transpose()?;
-    let m = core::scenario::truth_model(&robot.model, subj.as_ref(), &scen, seed).map_err(to_py_err)?;
+    let m = core::world::scenario::truth_model(&robot.model, subj.as_ref(), &scen, seed).map_err(to_py_err)?;
     Ok(PyRobot::new(m))
 }
 
@@ -655,7 +658,7 @@ pub(crate) fn sample_task<'py>(
 /// Per-robot simulation defaults (rates, actuator), for display and docs.
 #[pyfunction]
 pub(crate) fn robot_defaults<'py>(py: Python<'py>, robot: &PyRobot) -> PyResult<Bound<'py, PyDict>> {
-    let d = core::scenario::robot_defaults(&robot.model).map_err(to_py_err)?;
+    let d = core::world::scenario::robot_defaults(&robot.model).map_err(to_py_err)?;
     let out = PyDict::new(py);
     out.set_item("control_rate_hz", d.control_rate_hz)?;
     out.set_item("plant_rate_hz", d.plant_rate_hz)?;

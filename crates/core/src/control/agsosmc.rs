@@ -32,11 +32,11 @@
 
 use super::tde::{TimeDelayEstimator, Velocity};
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::rnea;
 use crate::error::{Error, Result};
 use crate::filters::{sign, smooth_sign};
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::rnea;
+use crate::multibody::model::Model;
 
 pub struct SecondOrderSmcTde {
     /// Λ of (3.8) and φ of (3.12), per joint (1/s).

@@ -25,10 +25,10 @@ use nalgebra::Vector3;
 use super::tde::{TdrEstimator, TimeDelayEstimator, Velocity};
 use super::visual::{cartesian_errors, measured_position, CartesianErrors, KinematicRegressor};
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::rnea;
 use crate::error::{Error, Result};
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::rnea;
+use crate::multibody::model::Model;
 
 /// Gains of (6.22)–(6.25) and the filter of (6.6).
 #[derive(Clone, Copy, Debug, PartialEq)]

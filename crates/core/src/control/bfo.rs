@@ -19,12 +19,12 @@
 //! f̂ (`ft_*`, `f_hat_*`) so the estimate can be checked against the sensor.
 
 use super::{add_friction_compensation, check_gains, wrench_in_base, ControlInput, Controller};
-use crate::coriolis::coriolis_matrix;
-use crate::data::Data;
-use crate::dynamics::{crba, gravity};
 use crate::error::Result;
-use crate::kinematics::frame_jacobian;
-use crate::model::Model;
+use crate::multibody::coriolis::coriolis_matrix;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::{crba, gravity};
+use crate::multibody::kinematics::frame_jacobian;
+use crate::multibody::model::Model;
 
 pub struct BacksteppingForceObserver {
     pub k1: Vec<f64>,

@@ -21,10 +21,10 @@
 
 use super::tde::{TdrEstimator, TimeDelayEstimator, Velocity};
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::rnea;
 use crate::error::Result;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::rnea;
+use crate::multibody::model::Model;
 
 const INTEGRAL_LIMIT: f64 = 0.5;
 

@@ -23,10 +23,10 @@ use nalgebra::{DMatrix, Vector3};
 
 use super::visual::{cartesian_errors, measured_position, CartesianErrors, KinematicRegressor};
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
 use crate::error::{Error, Result};
-use crate::model::Model;
-use crate::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
+use crate::multibody::data::Data;
+use crate::multibody::model::Model;
+use crate::multibody::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CheahGains {

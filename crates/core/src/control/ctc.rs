@@ -4,10 +4,10 @@
 //! M·v + C q̇ + G, half the cost of CRBA + nonlinear effects).
 
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::rnea;
 use crate::error::Result;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::rnea;
+use crate::multibody::model::Model;
 
 pub struct ComputedTorque {
     pub kp: Vec<f64>,

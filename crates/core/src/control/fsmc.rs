@@ -22,13 +22,13 @@
 //! normalised fuzzy input, not a derivative term).
 
 use super::{check_gains, ControlInput, Controller};
-use crate::coriolis::coriolis_matrix;
-use crate::data::Data;
-use crate::dynamics::{crba, gravity};
+use crate::control::fuzzy::{FuzzySystem, Inference};
 use crate::error::{Error, Result};
 use crate::filters::FirstOrder;
-use crate::fuzzy::{FuzzySystem, Inference};
-use crate::model::Model;
+use crate::multibody::coriolis::coriolis_matrix;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::{crba, gravity};
+use crate::multibody::model::Model;
 
 pub struct Fsmc {
     pub lambda: Vec<f64>,

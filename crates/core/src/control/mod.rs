@@ -14,6 +14,7 @@ pub mod bitde;
 pub mod cheah;
 pub mod ctc;
 pub mod fsmc;
+pub mod fuzzy;
 pub mod nabsmc;
 pub mod obsmc;
 pub mod open_loop;
@@ -45,9 +46,9 @@ pub use smc_exp::SmcExp;
 pub use transparent::Transparent;
 pub use zero::ZeroTorque;
 
-use crate::data::Data;
 use crate::error::Result;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::model::Model;
 
 /// What a controller's output means.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -131,8 +132,8 @@ pub(crate) fn add_friction_compensation(model: &Model, qd: &[f64], out: &mut [f6
 
 /// The F/T reading at the end effector (sensor axes) in base axes, `[f; m]`.
 pub(crate) fn wrench_in_base(model: &Model, data: &mut Data, q: &[f64], w: &[f64; 6]) -> Result<[f64; 6]> {
-    crate::kinematics::forward_kinematics(model, data, q)?;
-    let r = crate::kinematics::frame_placement(model, data, model.end_effector)?.rot;
+    crate::multibody::kinematics::forward_kinematics(model, data, q)?;
+    let r = crate::multibody::kinematics::frame_placement(model, data, model.end_effector)?.rot;
     let f = r * nalgebra::Vector3::new(w[0], w[1], w[2]);
     let m = r * nalgebra::Vector3::new(w[3], w[4], w[5]);
     Ok([f.x, f.y, f.z, m.x, m.y, m.z])

@@ -33,11 +33,11 @@
 //! (U = U_eq + U_hit, errata 000), see `obsmc.rs`.
 
 use super::{add_friction_compensation, check_gains, wrench_in_base, ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::{gravity, rnea};
 use crate::error::{Error, Result};
-use crate::kinematics::frame_jacobian;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::{gravity, rnea};
+use crate::multibody::kinematics::frame_jacobian;
+use crate::multibody::model::Model;
 
 /// sat(s) with dead-zone compensation (eq. 15, odd form of errata 000).
 #[inline]
@@ -352,7 +352,7 @@ mod tests {
 
     #[test]
     fn adaptation_laws_take_the_hand_computed_step() {
-        let model = crate::robots::pam4();
+        let model = crate::multibody::robots::pam4();
         let mut d = Data::new(&model);
         let mut c = Nabsmc::new(vec![2.0; 4], vec![3.0; 4], vec![1.0; 4], 0.1, 0.2, 4.0, 10.0, 3);
         c.reset(&model).unwrap();

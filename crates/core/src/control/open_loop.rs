@@ -3,10 +3,10 @@
 //! mass-variation comparison).
 
 use super::{ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::rnea;
 use crate::error::Result;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::rnea;
+use crate::multibody::model::Model;
 
 #[derive(Default)]
 pub struct OpenLoop;

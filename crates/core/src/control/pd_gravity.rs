@@ -2,10 +2,10 @@
 //! `τ = K_p (q_d − q) + K_d (q̇_d − q̇) + G(q)`.
 
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::{crba, gravity};
 use crate::error::Result;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::{crba, gravity};
+use crate::multibody::model::Model;
 
 pub struct PdGravity {
     pub kp: Vec<f64>,

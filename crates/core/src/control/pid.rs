@@ -5,10 +5,10 @@
 //! error would push it further.
 
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
 use crate::error::{Error, Result};
 use crate::filters::{sat, FirstOrder};
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::model::Model;
 
 pub struct Pid {
     pub kp: Vec<f64>,

@@ -20,10 +20,10 @@
 use nalgebra::DMatrix;
 
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
 use crate::error::{check_vector, Error, Result};
-use crate::model::Model;
-use crate::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
+use crate::multibody::data::Data;
+use crate::multibody::model::Model;
+use crate::multibody::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
 
 pub struct SlotineLi {
     /// Λ, per joint, 1/s.
@@ -137,8 +137,8 @@ impl Controller for SlotineLi {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::{aba, crba};
-    use crate::spatial::Inertia;
+    use crate::multibody::dynamics::{aba, crba};
+    use crate::multibody::spatial::Inertia;
     use std::f64::consts::PI;
 
     const DT: f64 = 1e-3;
@@ -267,7 +267,9 @@ mod tests {
 
     #[test]
     fn tracks_a_sinusoid_on_the_exact_model() {
-        for model in [crate::robots::pam4(), crate::robots::nuaa7(), crate::robots::ets_marse()] {
+        for model in
+            [crate::multibody::robots::pam4(), crate::multibody::robots::nuaa7(), crate::multibody::robots::ets_marse()]
+        {
             let mut ctl = controller(&model, 0.1);
             let run = simulate(&model, &model, &mut ctl, 5.0, 0.05);
             let (first, last) = (run.rms(0.0, 1.0), run.rms(4.0, 5.0));
@@ -286,7 +288,9 @@ mod tests {
 
     #[test]
     fn adaptation_beats_the_frozen_law_on_a_heavier_plant() {
-        for model in [crate::robots::pam4(), crate::robots::nuaa7(), crate::robots::ets_marse()] {
+        for model in
+            [crate::multibody::robots::pam4(), crate::multibody::robots::nuaa7(), crate::multibody::robots::ets_marse()]
+        {
             let plant = heavier(&model);
             let (mut adaptive, mut frozen) = (controller(&model, 0.1), controller(&model, 0.0));
             let a = simulate(&plant, &model, &mut adaptive, 10.0, 0.0);
@@ -299,7 +303,7 @@ mod tests {
 
     #[test]
     fn bad_parameters_are_errors() {
-        let model = crate::robots::pam4();
+        let model = crate::multibody::robots::pam4();
         let ok = SlotineLi::new(vec![5.0; 4], vec![1.0; 4], 0.1);
         let cases = [
             SlotineLi::new(vec![5.0; 3], vec![1.0; 4], 0.1),
@@ -322,7 +326,7 @@ mod tests {
         // A controller reset for another robot, or short inputs, are refused at step.
         let mut c = ok;
         c.reset(&model).unwrap();
-        let other = crate::robots::nuaa7();
+        let other = crate::multibody::robots::nuaa7();
         let mut d = Data::new(&other);
         let z = [0.0; 7];
         let mut out = [0.0; 7];
@@ -351,7 +355,7 @@ mod tests {
 
     #[test]
     fn logs_name_every_value_and_start_at_the_nominal_parameters() {
-        let model = crate::robots::pam4();
+        let model = crate::multibody::robots::pam4();
         let mut c = SlotineLi::new(vec![5.0; 4], vec![1.0; 4], 0.1);
         c.reset(&model).unwrap();
         let names = c.log_names();

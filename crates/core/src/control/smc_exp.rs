@@ -5,10 +5,10 @@
 //! The boundary layer φ replaces sign(s) to limit chattering.
 
 use super::{check_gains, ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::rnea;
 use crate::error::{Error, Result};
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::rnea;
+use crate::multibody::model::Model;
 
 pub struct SmcExp {
     pub lambda: Vec<f64>,

@@ -40,11 +40,11 @@
 //! hold, ½k⁻¹(ε̃(t)² − ε̃(t − td)²) = ε̃·σ − (k/2)σ², is +k: ε̂ then
 //! converges to the residual ε = H − Ĥ (tests in this file).
 
-use crate::data::Data;
-use crate::dynamics::aba;
 use crate::error::{Error, Result};
 use crate::filters::FirstOrder;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::aba;
+use crate::multibody::model::Model;
 
 /// How the velocity a controller receives was measured, which fixes what
 /// the applied command must be paired with.
@@ -222,9 +222,9 @@ impl TdrEstimator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dynamics::rnea;
     use crate::filters::Differentiator;
-    use crate::robots;
+    use crate::multibody::dynamics::rnea;
+    use crate::multibody::robots;
 
     /// A plant = the nominal model plus a constant joint-torque disturbance
     /// d = M0(q0)·h0, driven by exact computed torque (which knows nothing of
@@ -238,7 +238,7 @@ mod tests {
         let mut data = Data::new(&model);
         let q0 = vec![0.3, 0.5, 0.1, 1.2, 0.1, 0.05, 0.05];
         let (mut q, mut qd) = (q0.clone(), vec![0.0; n]);
-        let m0 = crate::dynamics::crba(&model, &mut data, &q0).unwrap().clone();
+        let m0 = crate::multibody::dynamics::crba(&model, &mut data, &q0).unwrap().clone();
         let d: Vec<f64> = (m0 * nalgebra::DVector::from_column_slice(h0)).iter().copied().collect();
         let mut tde = TimeDelayEstimator::new(Velocity::Differenced { cutoff_hz: velocity_hz }, f64::INFINITY);
         tde.reset(n).unwrap();

@@ -6,11 +6,11 @@
 //! admittance mode (`active::Mode::Intention`) hides the inertia as well.
 
 use super::{ControlInput, Controller};
-use crate::data::Data;
-use crate::dynamics::gravity;
 use crate::error::Result;
 use crate::filters::smooth_sign;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::gravity;
+use crate::multibody::model::Model;
 
 pub struct Transparent;
 

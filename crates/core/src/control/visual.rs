@@ -22,10 +22,10 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::data::Data;
 use crate::error::{Error, Result};
-use crate::kinematics::forward_kinematics;
-use crate::model::{FrameId, Model};
+use crate::multibody::data::Data;
+use crate::multibody::kinematics::forward_kinematics;
+use crate::multibody::model::{FrameId, Model};
 
 /// Damping onset of Ĵ⁺: below this smallest singular value (m) Ĵ⁺ is damped
 /// with λ² = σ_d² − σ² (as `trajectory::CartesianIk::PseudoInverse`).
@@ -285,7 +285,7 @@ pub fn measured_position(
     })?;
     let pos = match x.camera {
         Some(c) => Vector3::new(c[0], c[1], c[2]),
-        None => crate::kinematics::fk(model, data, x.q, model.end_effector)?.trans,
+        None => crate::multibody::kinematics::fk(model, data, x.q, model.end_effector)?.trans,
     };
     Ok((pos, xd))
 }

@@ -1,9 +1,9 @@
 //! Zero command: the robot is passive (for free-motion and transparency checks).
 
 use super::{ControlInput, Controller};
-use crate::data::Data;
 use crate::error::Result;
-use crate::model::Model;
+use crate::multibody::data::Data;
+use crate::multibody::model::Model;
 
 #[derive(Default)]
 pub struct ZeroTorque;

@@ -2,13 +2,13 @@
 //! `models/` are compiled in, so these constructors work anywhere; each file
 //! states its sources and every assumed value.
 
-use crate::actuator::PamMuscle;
-use crate::model::Model;
-use crate::urdf::model_from_urdf_str;
+use crate::multibody::model::Model;
+use crate::multibody::urdf::model_from_urdf_str;
+use crate::world::actuator::PamMuscle;
 
-pub const ETS_MARSE_URDF: &str = include_str!("../../../models/ets_marse.urdf");
-pub const NUAA7_URDF: &str = include_str!("../../../models/nuaa7.urdf");
-pub const PAM4_URDF: &str = include_str!("../../../models/pam4.urdf");
+pub const ETS_MARSE_URDF: &str = include_str!("../../../../models/ets_marse.urdf");
+pub const NUAA7_URDF: &str = include_str!("../../../../models/nuaa7.urdf");
+pub const PAM4_URDF: &str = include_str!("../../../../models/pam4.urdf");
 
 fn load(text: &str, name: &str) -> Model {
     // The embedded files are checked by the test suite; failing here is a build defect.

@@ -6,13 +6,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
-use crate::human::{attach, HumanTorques, Subject};
-use crate::model::{FrameId, Model};
-use crate::plant::{Actuator, Cable, Disturbance, Plant, PlantConfig};
-use crate::robots;
-use crate::sensors::{CameraConfig, SensorConfig, Sensors};
+use crate::multibody::model::{FrameId, Model};
+use crate::multibody::robots;
+use crate::multibody::spatial::Inertia;
 use crate::sim::Timing;
-use crate::spatial::Inertia;
+use crate::world::human::{attach, HumanTorques, Subject};
+use crate::world::plant::{Actuator, Cable, Disturbance, Plant, PlantConfig};
+use crate::world::sensors::{CameraConfig, SensorConfig, Sensors};
 use nalgebra::{Matrix3, Vector3};
 
 /// A point mass carried by a link (document 001's added masses, a payload).

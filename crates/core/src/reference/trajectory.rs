@@ -8,8 +8,8 @@ use std::f64::consts::PI;
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::error::{Error, Result};
-use crate::kinematics::{fk, frame_jacobian};
-use crate::model::{FrameId, Model};
+use crate::multibody::kinematics::{fk, frame_jacobian};
+use crate::multibody::model::{FrameId, Model};
 use crate::Data;
 
 /// Quintic smoothstep s(u) = 10u³ − 15u⁴ + 6u⁵ and its derivatives in u;
@@ -399,8 +399,8 @@ fn start_path(
 /// singular-value treatment (`ik::damped_pseudo_inverse`), and σ_min.
 fn position_pinv(j6: &nalgebra::Matrix6xX<f64>, sigma_damp: f64) -> Result<(DMatrix<f64>, DMatrix<f64>, f64)> {
     let jl = DMatrix::from_fn(3, j6.ncols(), |r, c| j6[(r, c)]);
-    let sigma = crate::ik::smallest_singular_value(&jl);
-    let pinv = crate::ik::damped_pseudo_inverse(&jl, 0.0, sigma_damp)?;
+    let sigma = crate::reference::ik::smallest_singular_value(&jl);
+    let pinv = crate::reference::ik::damped_pseudo_inverse(&jl, 0.0, sigma_damp)?;
     Ok((jl, pinv, sigma))
 }
 
@@ -447,15 +447,17 @@ fn pose_reference(
     for k in 0..steps {
         let t = k as f64 * dt;
         let (xd, vd, ad) = path.sample(t, dt);
-        let pose = crate::spatial::SE3::new(rot, xd);
+        let pose = crate::multibody::spatial::SE3::new(rot, xd);
         let at = |e: Error| match e {
             Error::Unreachable(why) => Error::Unreachable(format!("Cartesian task at t = {t:.3} s: {why}")),
             other => other,
         };
         q = match method {
-            CartesianIk::HumanLike { swivel } => crate::ik::hik(model, &pose, swivel, &q).map_err(at)?.to_vec(),
+            CartesianIk::HumanLike { swivel } => {
+                crate::reference::ik::hik(model, &pose, swivel, &q).map_err(at)?.to_vec()
+            }
             _ => {
-                let mut sol = crate::ik::pik(model, data, &pose, &q, frame).map_err(at)?;
+                let mut sol = crate::reference::ik::pik(model, data, &pose, &q, frame).map_err(at)?;
                 // The pseudo-inverse knows no joint range: like the thesis's
                 // algorithm, a solution outside is set at the mechanical limit.
                 for (x, j) in sol.iter_mut().zip(&model.joints) {
@@ -562,7 +564,7 @@ fn pinv_reference(
         let (xd, vd, ad) = path.sample(t, dt);
         let (qv, qdv) = (q.as_slice(), qd.as_slice());
         let x = fk(model, data, qv, frame)?.trans;
-        let jdqd = crate::kinematics::frame_jdot_qdot(model, data, qv, qdv, frame)?;
+        let jdqd = crate::multibody::kinematics::frame_jdot_qdot(model, data, qv, qdv, frame)?;
         let j6 = frame_jacobian(model, data, qv, frame)?;
         let (jl, pinv, sigma) = position_pinv(j6, SIGMA_DAMP)?;
         if sigma < SIGMA_MIN {

@@ -8,7 +8,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::error::{Error, Result};
-use crate::spatial::{Inertia, SE3};
+use crate::multibody::spatial::{Inertia, SE3};
 
 /// Position, velocity and effort limits of a joint, in joint (output) units.
 #[derive(Clone, Copy, Debug, PartialEq)]

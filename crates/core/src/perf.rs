@@ -93,7 +93,7 @@ pub fn time_ik(model: &Model, solves: usize) -> crate::error::Result<Vec<(&'stat
     let mut swivels = Vec::with_capacity(64);
     for q in &targets {
         poses.push(fk(model, &mut data, q, ee)?);
-        swivels.push(crate::ik::swivel_angle(model, &mut data, q)?);
+        swivels.push(crate::reference::ik::swivel_angle(model, &mut data, q)?);
     }
     // Seeds 50 µm of hand motion away (0.1 m/s for 0.5 ms).
     let near: Vec<Vec<f64>> = targets.iter().map(|q| q.iter().map(|x| x - 1e-4).collect()).collect();
@@ -102,18 +102,18 @@ pub fn time_ik(model: &Model, solves: usize) -> crate::error::Result<Vec<(&'stat
     let mut out = Vec::new();
     let start = Instant::now();
     for k in 0..solves {
-        black_box(crate::ik::hik(model, &poses[k % 64], swivels[k % 64], &targets[k % 64]).ok());
+        black_box(crate::reference::ik::hik(model, &poses[k % 64], swivels[k % 64], &targets[k % 64]).ok());
     }
     out.push(("hik", start.elapsed().as_secs_f64() * 1e6 / solves as f64));
     let start = Instant::now();
     for k in 0..solves {
-        black_box(crate::ik::pik(model, &mut data, &poses[k % 64], &near[k % 64], ee).ok());
+        black_box(crate::reference::ik::pik(model, &mut data, &poses[k % 64], &near[k % 64], ee).ok());
     }
     out.push(("pik_tracking", start.elapsed().as_secs_f64() * 1e6 / solves as f64));
     let cold = (solves / 20).max(1);
     let start = Instant::now();
     for k in 0..cold {
-        black_box(crate::ik::pik(model, &mut data, &poses[k % 64], &home, ee).ok());
+        black_box(crate::reference::ik::pik(model, &mut data, &poses[k % 64], &home, ee).ok());
     }
     out.push(("pik_from_start", start.elapsed().as_secs_f64() * 1e6 / cold as f64));
     Ok(out)

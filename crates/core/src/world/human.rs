@@ -14,9 +14,9 @@ use std::f64::consts::PI;
 use nalgebra::Vector3;
 
 use crate::error::{Error, Result};
-use crate::model::Model;
-use crate::spatial::Inertia;
-use crate::trajectory::min_jerk;
+use crate::multibody::model::Model;
+use crate::multibody::spatial::Inertia;
+use crate::reference::trajectory::min_jerk;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Sex {

@@ -19,8 +19,10 @@ use std::collections::HashMap;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::error::{Error, Result};
-use crate::model::{Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model, STANDARD_GRAVITY};
-use crate::spatial::{Inertia, SE3};
+use crate::multibody::model::{
+    Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model, STANDARD_GRAVITY,
+};
+use crate::multibody::spatial::{Inertia, SE3};
 
 /// Read a URDF file. Errors name the file and the problem.
 pub fn model_from_urdf_file(path: &str) -> Result<Model> {

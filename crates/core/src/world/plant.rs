@@ -11,14 +11,14 @@
 
 use nalgebra::Vector3;
 
-use crate::actuator::PamMuscle;
-use crate::data::Data;
-use crate::dynamics::{aba, gravity};
 use crate::error::{Error, Result};
 use crate::filters::{sat, smooth_sign};
-use crate::human::HumanTorques;
-use crate::kinematics::{forward_kinematics, frame_placement, ExternalWrench};
-use crate::model::{FrameId, Model};
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::{aba, gravity};
+use crate::multibody::kinematics::{forward_kinematics, frame_placement, ExternalWrench};
+use crate::multibody::model::{FrameId, Model};
+use crate::world::actuator::PamMuscle;
+use crate::world::human::HumanTorques;
 
 /// How commands become joint torques.
 #[derive(Clone, Debug, PartialEq)]
@@ -188,7 +188,7 @@ impl Plant {
         // Coulomb friction is smoothed by tanh(q̇/ε): ε is chosen so that the
         // friction's linearised time constant M_ii·ε/F_c is at least two
         // integration steps (RK4 stays stable), and never below 1 mrad/s.
-        let m = crate::dynamics::crba(&model, &mut data, q0)?.clone();
+        let m = crate::multibody::dynamics::crba(&model, &mut data, q0)?.clone();
         let eps = (0..n)
             .map(|i| {
                 let fc = model.joints[i].drive.friction.coulomb.max(model.joints[i].drive.friction.stribeck_torque);

@@ -17,11 +17,11 @@
 
 use nalgebra::{Matrix6, Rotation3, Vector3, Vector6};
 
-use crate::data::Data;
 use crate::error::{Error, Result};
-use crate::kinematics::{fk, frame_jacobian};
-use crate::model::Model;
-use crate::spatial::SE3;
+use crate::multibody::data::Data;
+use crate::multibody::kinematics::{fk, frame_jacobian};
+use crate::multibody::model::Model;
+use crate::multibody::spatial::SE3;
 
 /// Force (N) and moment (N·m) magnitudes the modes ignore.
 pub const DEAD_BAND: [f64; 2] = [0.2, 0.01];
@@ -47,7 +47,7 @@ pub enum Mode {
 pub struct ActiveReference {
     pub mode: Mode,
     pub bandwidth_hz: f64,
-    solver: Option<crate::ik::HikSolver>,
+    solver: Option<crate::reference::ik::HikSolver>,
     q_raw: Vec<f64>,
     q: Vec<f64>,
     qd: Vec<f64>,
@@ -86,7 +86,7 @@ impl ActiveReference {
             Mode::Compliance { kf_force, kf_moment } => {
                 check("kf_force", kf_force)?;
                 check("kf_moment", kf_moment)?;
-                self.solver = Some(crate::ik::HikSolver::new(model)?);
+                self.solver = Some(crate::reference::ik::HikSolver::new(model)?);
             }
             Mode::Intention { gain, damping } => {
                 check("gain", gain)?;
@@ -116,7 +116,7 @@ impl ActiveReference {
                 let rot = Rotation3::from_scaled_axis(dr).matrix() * now.rot;
                 let target = SE3::new(rot, now.trans + dx);
                 let solver = self.solver.as_mut().ok_or_else(|| Error::argument("mode", "used before reset"))?;
-                let swivel = crate::ik::swivel_angle_of(&solver.geometry, model, data, q)?;
+                let swivel = crate::reference::ik::swivel_angle_of(&solver.geometry, model, data, q)?;
                 match solver.try_solve(model, &target, swivel, q)? {
                     Some(sol) => self.q_raw.copy_from_slice(&sol),
                     None => self.unreachable += 1,

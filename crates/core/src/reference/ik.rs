@@ -33,11 +33,11 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 
-use crate::data::Data;
 use crate::error::{Error, Result};
-use crate::kinematics::{fk, forward_kinematics, frame_jacobian};
-use crate::model::{FrameId, Model};
-use crate::spatial::SE3;
+use crate::multibody::data::Data;
+use crate::multibody::kinematics::{fk, forward_kinematics, frame_jacobian};
+use crate::multibody::model::{FrameId, Model};
+use crate::multibody::spatial::SE3;
 
 /// Onset of B-PIK's singular-value damping (mixed m / rad units of the pose Jacobian).
 const PIK_SIGMA_DAMP: f64 = 0.01;
@@ -428,7 +428,7 @@ pub fn pik(model: &Model, data: &mut Data, pose: &SE3, q0: &[f64], frame: FrameI
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robots;
+    use crate::multibody::robots;
     use rand::{Rng, SeedableRng};
 
     fn random_q(model: &Model, rng: &mut rand_chacha::ChaCha8Rng) -> [f64; 7] {

@@ -24,11 +24,11 @@
 
 use nalgebra::{DMatrix, Matrix3, Vector3, Vector6};
 
-use crate::data::{check_workspace, Data};
 use crate::error::{check_vector, Result};
-use crate::kinematics::world_motion_unchecked;
-use crate::model::Model;
-use crate::spatial::{skew, Motion};
+use crate::multibody::data::{check_workspace, Data};
+use crate::multibody::kinematics::world_motion_unchecked;
+use crate::multibody::model::Model;
+use crate::multibody::spatial::{skew, Motion};
 
 /// B·s for a composite (a, D).
 #[inline]

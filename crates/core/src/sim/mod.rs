@@ -4,16 +4,16 @@
 //! control sample. Allocation-free per step after set-up (the controller's
 //! own code aside).
 
-use crate::active::ActiveReference;
 use crate::control::{ControlInput, Controller, Output};
-use crate::data::Data;
 use crate::error::{Error, Result};
-use crate::kinematics::{fk, frame_jacobian};
-use crate::model::{FrameId, Model};
-use crate::patient::VirtualPatient;
-use crate::plant::{Actuator, Plant};
-use crate::sensors::Sensors;
-use crate::trajectory::Task;
+use crate::multibody::data::Data;
+use crate::multibody::kinematics::{fk, frame_jacobian};
+use crate::multibody::model::{FrameId, Model};
+use crate::reference::active::ActiveReference;
+use crate::reference::trajectory::Task;
+use crate::world::patient::VirtualPatient;
+use crate::world::plant::{Actuator, Plant};
+use crate::world::sensors::Sensors;
 
 /// Control and plant rates.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -14,12 +14,12 @@
 
 use nalgebra::{DMatrix, Vector3};
 
-use crate::data::{check_workspace, Data};
-use crate::dynamics::{axis_motion, rnea_forward};
 use crate::error::{check_vector, Error, Result};
-use crate::kinematics::forward_kinematics_unchecked;
-use crate::model::Model;
-use crate::spatial::{Force, Motion};
+use crate::multibody::data::{check_workspace, Data};
+use crate::multibody::dynamics::{axis_motion, rnea_forward};
+use crate::multibody::kinematics::forward_kinematics_unchecked;
+use crate::multibody::model::Model;
+use crate::multibody::spatial::{Force, Motion};
 
 /// Columns of A(v, a) for the parameters `[m, hx, hy, hz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz]`.
 #[inline]

@@ -3,8 +3,8 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Matrix6xX, Vector3, Vector6};
 
-use crate::model::Model;
-use crate::spatial::{Force, Inertia, Motion, SE3};
+use crate::multibody::model::Model;
+use crate::multibody::spatial::{Force, Inertia, Motion, SE3};
 
 #[derive(Clone, Debug)]
 pub struct Data {

@@ -8,13 +8,13 @@
 
 use nalgebra::{DMatrix, DVector, Vector3};
 
-use crate::data::{check_workspace, Data};
 use crate::error::{check_vector, Error, Result};
-use crate::kinematics::{
+use crate::multibody::data::{check_workspace, Data};
+use crate::multibody::kinematics::{
     check_wrenches, forward_kinematics_unchecked, load_wrenches, world_motion_unchecked, ExternalWrench,
 };
-use crate::model::Model;
-use crate::spatial::Motion;
+use crate::multibody::model::Model;
+use crate::multibody::spatial::Motion;
 
 #[inline]
 pub(crate) fn axis_motion(axis: &Vector3<f64>) -> Motion {

@@ -11,8 +11,8 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::error::{Error, Result};
-use crate::model::{Drive, Frame, FrameId, Joint, JointLimits, LinkInertial, Model, STANDARD_GRAVITY};
-use crate::spatial::SE3;
+use crate::multibody::model::{Drive, Frame, FrameId, Joint, JointLimits, LinkInertial, Model, STANDARD_GRAVITY};
+use crate::multibody::spatial::SE3;
 
 /// One row of a modified DH table, with the link that joint i moves.
 #[derive(Clone, Debug, PartialEq)]

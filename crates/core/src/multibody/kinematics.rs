@@ -6,10 +6,10 @@
 
 use nalgebra::{Matrix6xX, Vector3, Vector6};
 
-use crate::data::{check_workspace, Data};
 use crate::error::{check_vector, Error, Result};
-use crate::model::{FrameId, Model};
-use crate::spatial::{axis_angle, Force, Motion, SE3};
+use crate::multibody::data::{check_workspace, Data};
+use crate::multibody::model::{FrameId, Model};
+use crate::multibody::spatial::{axis_angle, Force, Motion, SE3};
 
 /// Placement of joint i in its parent frame at angle `qi`:
 /// `placement · Rot(axis, qi)`. Axes along ±x, ±y, ±z (DH tables, most URDFs)

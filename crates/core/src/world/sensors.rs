@@ -79,7 +79,7 @@ impl Sensors {
         let (mut cam_rot, mut cam_trans, mut cam_scale) = (Matrix3::identity(), Vector3::zeros(), 1.0);
         if let (Some(c), false) = (cfg.camera, cfg.ideal) {
             let axis = Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)).normalize();
-            cam_rot = crate::spatial::axis_angle(&axis, c.rotation_error);
+            cam_rot = crate::multibody::spatial::axis_angle(&axis, c.rotation_error);
             cam_trans = Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)) * c.translation_error;
             cam_scale = 1.0 + c.scale_error;
         }
