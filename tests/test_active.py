@@ -36,14 +36,14 @@ def test_a_weak_patient_completes_the_task_only_with_assistance():
     corners = A.triangle(R)
     weak = A.VirtualPatient.weak(corners)
     alone = ex.simulate(R, ex.controllers.ZeroTorque(), HOLD, subject=SUBJECT, patient=weak, seed=0)
-    helped = ex.simulate(R, ex.controllers.BITDER(), HOLD, subject=SUBJECT, patient=weak, mode=A.Intention(0.6), seed=0)
+    helped = ex.simulate(R, ex.controllers.BITDE_R(), HOLD, subject=SUBJECT, patient=weak, mode=A.Intention(0.6), seed=0)
     assert not corners_reached(alone, corners, 0.05)
     assert corners_reached(helped, corners, 0.05)
     assert intention_error(helped) < 0.2 * intention_error(alone)
 
 
 @pytest.mark.parametrize(
-    "ctl, mode", [(ex.controllers.BITDER(), A.Intention(0.6)), (ex.controllers.AGSOSMC(), A.Compliance())]
+    "ctl, mode", [(ex.controllers.BITDE_R(), A.Intention(0.6)), (ex.controllers.AGSOSMC_TDE(), A.Compliance())]
 )
 def test_when_the_patient_stops_pushing_the_robot_rests_where_it_is(ctl, mode):
     patient = A.VirtualPatient.healthy(A.triangle(R), stop_time=2.0)
@@ -63,10 +63,10 @@ def test_intention_and_compliance_follow_a_healthy_patient_and_are_felt_less_tha
     runs = {
         "passive": ex.simulate(R, ex.controllers.ZeroTorque(), HOLD, subject=SUBJECT, patient=patient),
         "intention": ex.simulate(
-            R, ex.controllers.BITDER(), HOLD, subject=SUBJECT, patient=patient, mode=A.Intention(0.6)
+            R, ex.controllers.BITDE_R(), HOLD, subject=SUBJECT, patient=patient, mode=A.Intention(0.6)
         ),
         "compliance": ex.simulate(
-            R, ex.controllers.AGSOSMC(), HOLD, subject=SUBJECT, patient=patient, mode=A.Compliance()
+            R, ex.controllers.AGSOSMC_TDE(), HOLD, subject=SUBJECT, patient=patient, mode=A.Compliance()
         ),
     }
     force = {k: float(np.sqrt(np.mean(np.sum(t.patient_force**2, axis=1)))) for k, t in runs.items()}
@@ -87,4 +87,4 @@ def test_active_parameters_are_validated():
     with pytest.raises(ValueError, match="max_force"):
         A.VirtualPatient.healthy(A.triangle(R), max_force=-2.0).spec()
     with pytest.raises(ValueError, match="F/T"):
-        ex.simulate(R, ex.controllers.BITDER(), HOLD, scenario={"force_sensor": False}, mode=A.Intention())
+        ex.simulate(R, ex.controllers.BITDE_R(), HOLD, scenario={"force_sensor": False}, mode=A.Intention())

@@ -53,7 +53,7 @@ def test_nabsmc_lyapunov_function_is_non_increasing_with_an_exact_model():
 
 def test_nabsmc_without_adaptation_is_obsmc():
     task = sine(NUAA, 1.0)
-    params = {"c": 3.0, "lam": 3.0, "k": 5.0, "phi": 0.5}
+    params = {"c": 3.0, "lambda": 3.0, "k": 5.0, "phi": 0.5}
     a = ex.simulate(NUAA, ex.controllers.OBSMC(**params), task, subject=ex.subjects.wu2019("S1"))
     b = ex.simulate(NUAA, ex.controllers.NABSMC(**params, eta=1e-12, f=1e-12), task, subject=ex.subjects.wu2019("S1"))
     np.testing.assert_allclose(a.q, b.q, atol=1e-8)
@@ -65,7 +65,7 @@ def test_the_observer_removes_a_constant_disturbance():
     j = r.joint_names.index("elbow_fe")
     hold = ex.tasks.Sinusoid(r, amplitude=0.0, frequency=0.0, duration=8.0)
     scen = {"sensors": "ideal", "payload_kg": 1.5}
-    params = {"c": 10.0, "lam": 10.0, "k": 10.0, "phi": 0.1, "gravity": True}
+    params = {"c": 10.0, "lambda": 10.0, "k": 10.0, "phi": 0.1, "gravity": True}
     ob = ex.simulate(r, ex.controllers.OBSMC(**params), hold, scenario=scen)
     nb = ex.simulate(r, ex.controllers.NABSMC(**params, eta=20.0, f=10.0), hold, scenario=scen)
     late = ob.t > 6.0
@@ -136,8 +136,8 @@ def test_fsmc_and_afsmc_track_on_the_muscle_robot_with_bounded_adaptive_gains():
         duration=5.0,
     )
     subj = ex.subjects.chen2020()  # the gains of experiments/chen2020_rehab1.toml are for a wearer
-    f = ex.simulate(r, ex.controllers.FSMC(lam=10.0, kr=20.0, s_scale=1.0, sd_scale=5.0), task, subject=subj)
-    afsmc = ex.controllers.AFSMC(lam=10.0, kr=20.0, s_scale=1.0, sd_scale=5.0, e_scale=0.05, ed_scale=1.0)
+    f = ex.simulate(r, ex.controllers.FSMC(lambda_=10.0, kr=20.0, s_scale=1.0, sd_scale=5.0), task, subject=subj)
+    afsmc = ex.controllers.AFSMC(lambda_=10.0, kr=20.0, s_scale=1.0, sd_scale=5.0, e_scale=0.05, ed_scale=1.0)
     a = ex.simulate(r, afsmc, task, subject=subj)
     j = r.joint_names.index("elbow_fe")
     for trial in (f, a):
@@ -203,11 +203,11 @@ def test_tde_controllers_beat_computed_torque_on_the_wearer_with_realistic_senso
 
 def test_document_002_parameters_are_validated():
     with pytest.raises(ValueError, match="k1"):
-        ex.simulate(ETS, ex.controllers.BITDER(k1=[1.0, 2.0]), sine(ETS, 0.1))
+        ex.simulate(ETS, ex.controllers.BITDE_R(k1=[1.0, 2.0]), sine(ETS, 0.1))
     with pytest.raises(ValueError, match="k2"):
         ex.simulate(ETS, ex.controllers.ABTDE(k2=-1.0), sine(ETS, 0.1))
     with pytest.raises(ValueError, match="beta"):
-        ex.simulate(ETS, ex.controllers.AGSOSMC(beta=0.0), sine(ETS, 0.1))
+        ex.simulate(ETS, ex.controllers.AGSOSMC_TDE(beta=0.0), sine(ETS, 0.1))
     with pytest.raises(ValueError, match="k3"):
         ex.controllers.BFO(k3=[0.5, -1.0, 0.5, 0.5, 0.5, 0.5]).spec(ETS)
     with pytest.raises(ValueError, match="tde_smoothing_hz"):
@@ -217,12 +217,12 @@ def test_document_002_parameters_are_validated():
     with pytest.raises(ValueError, match="gamma"):
         ex.simulate(ETS, ex.controllers.SlotineLi(gamma=float("nan")), sine(ETS, 0.1))
     with pytest.raises(ValueError, match="unknown parameters"):
-        ex.controllers.AVSMCR(k5=1.0)
+        ex.controllers.AVSMC_R(k5=1.0)
 
 
 def test_document_002_trials_are_bit_identical_for_a_seed():
     subject = ex.subjects.brahmi2019(5, 1)
     task = cartesian_task(ETS)
-    for ctl in (ex.controllers.BITDER(), ex.controllers.AGSOSMC(), ex.controllers.AVSMCR(kf=1000.0, k4=0.01)):
+    for ctl in (ex.controllers.BITDE_R(), ex.controllers.AGSOSMC_TDE(), ex.controllers.AVSMC_R(kf=1000.0, k4=0.01)):
         a, b = (ex.simulate(ETS, ctl, task, subject=subject, scenario={"camera": True}, seed=7) for _ in range(2))
         assert np.array_equal(a.tau, b.tau) and np.array_equal(a.q, b.q), ctl

@@ -322,7 +322,7 @@ def test_a_suite_run_is_the_trial_its_specs_describe(tmp_path):
     spec = suite.entries[0].tasks[0]
     trial = ex.simulate(
         robot,
-        ex.controllers.BITDER(),
+        ex.controllers.BITDE_R(),
         spec.build(robot),
         subject=run["subject"],
         scenario=run["scenario"],

@@ -16,7 +16,7 @@ crates/core/src/patient.rs).
 
 Both filter the raw target by a critically damped second-order filter of
 ``bandwidth_hz`` (3 Hz, ASSUMED) into a consistent q_d, q̇_d, q̈_d. Use them
-with any controller: ``ex.simulate(robot, ex.controllers.BITDER(), task,
+with any controller: ``ex.simulate(robot, ex.controllers.BITDE_R(), task,
 mode=Intention(), patient=VirtualPatient.healthy(path))`` — the task gives
 the start posture and the duration.
 

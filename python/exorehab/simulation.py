@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from exorehab import _core, metrics
+from exorehab import _core, controllers, metrics
 from exorehab.scenario import Scenario
 from exorehab.subjects import Subject
 
@@ -78,7 +78,7 @@ def simulate(
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed: {seed!r} must be an integer ≥ 0")
     scen = Scenario.load(scenario)
-    ctl = controller.spec(robot) if hasattr(controller, "spec") and hasattr(controller, "kind") else controller
+    ctl = controller.spec(robot) if isinstance(controller, controllers.Controller) else controller
     out = _core.simulate(
         robot,
         ctl,

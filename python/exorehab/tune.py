@@ -3,9 +3,11 @@ disjoint test population (``exorehab tune CONTROLLER --robot R --task T``).
 
 The search space of each controller is a few scalar gains (a per-joint gain
 is tuned as one value broadcast to every joint — a handful of dimensions is
-what a few dozen trials can search), log-uniform over the ranges below
-(ASSUMED: an order of magnitude or more around the documents' and the
-library's defaults). The objective is the leaderboard's ranking metric
+what a few dozen trials can search), log-uniform over the ranges each
+controller declares (ASSUMED: an order of magnitude or more around the
+documents' and the library's defaults; the visual laws' kf is searched too —
+the thesis's value drives the estimate singular with a 30 Hz camera,
+experiments/brahmi2019_table6_4.toml). The objective is the leaderboard's ranking metric
 (``suite.ranking_metric``: ‖e‖_RMS in rad for a joint-space task, the
 handle's true Cartesian error in m for a Cartesian path), averaged over the
 training patients; a run that fails or ends unstable costs 10. The
@@ -27,29 +29,10 @@ from exorehab import suite as S
 
 __all__ = ["SPACES", "tune", "evaluate", "scores", "split", "score_study", "rescore"]
 
-# Scalar gains per controller (experiment-file names): (low, high), log-uniform.
+# Each controller's search space, from its registry declaration (the
+# `search` of each parameter, crates/core/src/control): {name: {param: (low, high)}}.
 SPACES: dict[str, dict[str, tuple[float, float]]] = {
-    "CTC": {"kp": (10.0, 4000.0), "kd": (2.0, 150.0)},
-    "PDGravity": {"kp": (5.0, 3000.0), "kd": (0.5, 100.0)},
-    "PID": {"kp": (5.0, 2000.0), "ki": (0.1, 5000.0), "kd": (0.5, 100.0)},
-    "SMCExp": {"lambda": (1.0, 60.0), "q": (1.0, 60.0), "k": (0.1, 50.0), "phi": (0.005, 1.0)},
-    "OBSMC": {"c": (0.5, 30.0), "lambda": (0.5, 30.0), "k": (1.0, 100.0), "phi": (0.01, 2.0)},
-    "NABSMC": {"c": (0.5, 30.0), "lambda": (0.5, 30.0), "k": (1.0, 100.0), "eta": (0.1, 50.0), "f": (1.0, 1000.0)},
-    "FSMC": {"lambda": (1.0, 30.0), "kr": (1.0, 100.0), "s_scale": (0.05, 5.0)},
-    "AFSMC": {"lambda": (1.0, 30.0), "kr": (1.0, 100.0), "s_scale": (0.05, 5.0), "e_scale": (0.01, 1.0)},
-    "BFO": {"k1": (2.0, 40.0), "k2": (10.0, 300.0)},
-    "AGSOSMC-TDE": {"lambda": (5.0, 80.0), "phi": (2.0, 40.0), "beta": (0.5, 20.0)},
-    "ABTDE": {"k1": (2.0, 40.0), "k2": (5.0, 300.0), "k3": (0.001, 0.5)},
-    "BITDE-R": {"k1": (2.0, 40.0), "k2": (5.0, 200.0), "k3": (0.001, 0.1)},
-    "BITDE": {"k1": (2.0, 40.0), "k2": (5.0, 200.0)},
-    "SlotineLi": {"lambda": (2.0, 40.0), "gamma": (0.001, 0.2)},
-    "SOSMC": {"lambda": (5.0, 80.0), "phi": (2.0, 40.0), "k0": (0.001, 5.0)},
-    # Visual laws (camera scenario): kf, the kinematic adaptation gain, is
-    # searched too — the thesis's value drives the estimate singular with a
-    # 30 Hz camera (experiments/brahmi2019_table6_4.toml).
-    "AVSMC-R": {"k1": (5.0, 60.0), "k2": (20.0, 200.0), "k3": (2.0, 50.0), "k4": (0.001, 0.1), "kf": (10.0, 5000.0)},
-    "AVSMC": {"k1": (5.0, 60.0), "k2": (20.0, 200.0), "k3": (2.0, 50.0), "kf": (10.0, 5000.0)},
-    "AdaptiveJacobian": {"kp_x": (50.0, 3000.0), "kv_x": (5.0, 300.0), "alpha": (1.0, 50.0), "kf": (10.0, 5000.0)},
+    name: space for name in controllers.names() if (space := controllers.search_space(name))
 }
 
 FAILED = 10.0

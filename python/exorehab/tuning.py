@@ -29,7 +29,7 @@ def obsmc_objective(exp, params: dict, duration: float | None = None) -> float:
         spec = spec.model_copy(update={"duration": duration})
     task = spec.build(robot)
     scen = {**exp.scenario, "perturbation": 0.0}
-    ctl = controllers.OBSMC(c=params["c"], lam=params["c"], k=params["k"], phi=params["phi"])
+    ctl = controllers.OBSMC(c=params["c"], lambda_=params["c"], k=params["k"], phi=params["phi"])
     try:
         trial = simulate(robot, ctl, task, scenario=scen, seed=exp.seed)
     except ValueError:

@@ -3,8 +3,7 @@
 
 use exorehab_core::control::tde::Velocity;
 use exorehab_core::control::{
-    AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, ComputedTorque,
-    Controller, SecondOrderSmcTde,
+    AdaptiveJacobian, AdaptiveJacobianGains, Agsosmc, Avsmc, AvsmcGains, Bfo, Bitde, BitdeGains, Controller, Ctc,
 };
 use exorehab_core::multibody::robots;
 use exorehab_core::reference::trajectory::{cartesian_waypoints, CartesianIk, Task};
@@ -73,17 +72,15 @@ fn tde_controllers_cancel_the_unknown_wearer() {
     let n = m.dof();
     let task = sine(&m, 3.0);
     let s = subject();
-    let ctc = rms_error(&trial(&m, &m, Some(&s), &exact(), &task, &mut ComputedTorque::with_bandwidth(n, 50.0)));
+    let ctc = rms_error(&trial(&m, &m, Some(&s), &exact(), &task, &mut Ctc::new(vec![2500.0; n], vec![100.0; n])));
     let mut laws: Vec<Box<dyn Controller>> = vec![
-        Box::new(BacksteppingTde::bitde_r(n, Velocity::Exact)),
-        Box::new(exorehab_core::control::abtde(
-            vec![15.0; n],
-            vec![150.0; n],
-            vec![0.12; n],
+        Box::new(Bitde::thesis(n, Velocity::Exact)),
+        Box::new(Bitde::abtde(
+            BitdeGains { k1: vec![15.0; n], k2: vec![150.0; n], k3: vec![0.12; n], gamma: vec![0.0; n] },
             Velocity::Exact,
             f64::INFINITY,
         )),
-        Box::new(SecondOrderSmcTde::thesis(n, Velocity::Exact)),
+        Box::new(Agsosmc::thesis(n, Velocity::Exact)),
     ];
     for c in laws.iter_mut() {
         let e = rms_error(&trial(&m, &m, Some(&s), &exact(), &task, c.as_mut()));
@@ -99,7 +96,7 @@ fn agsosmc_adaptive_gains_stay_bounded_and_converge() {
     let n = m.dof();
     let task = sine(&m, 6.0);
     let scen = Scenario { perturbation: 0.1, ..exact() };
-    let mut c = SecondOrderSmcTde::thesis(n, Velocity::Exact);
+    let mut c = Agsosmc::thesis(n, Velocity::Exact);
     let log = trial(&m, &m, Some(&subject()), &scen, &task, &mut c);
     let k_end = log.steps - 1;
     let k_5s = (5.0 * 2000.0) as usize;
@@ -127,7 +124,7 @@ fn bfo_observer_estimates_a_constant_handle_force() {
         }],
         ..exact()
     };
-    let mut c = BacksteppingForceObserver::thesis();
+    let mut c = Bfo::thesis();
     c.k3 = vec![0.0005; 6];
     c.friction = false;
     let log = trial(&m, &m, None, &scen, &task, &mut c);
@@ -224,7 +221,7 @@ fn avsmc_kinematic_adaptation_drives_the_prediction_error_to_zero() {
     let scen = Scenario { camera: true, ..exact() };
     let late = |kf: f64| {
         let mut c =
-            Avsmc::new(AvsmcGains { kf, ..AvsmcGains::thesis() }, vec![0.01; n], Velocity::Exact, f64::INFINITY);
+            Avsmc::avsmc_r(AvsmcGains { kf, ..AvsmcGains::thesis() }, vec![0.01; n], Velocity::Exact, f64::INFINITY);
         let log = trial(&nominal, &truth, None, &scen, &task, &mut c);
         let p = log_column(&log, "prediction_error");
         let tail = &p[p.len() * 3 / 4..];
@@ -258,9 +255,9 @@ fn avsmc_with_recursive_term_tracks_best_without_noise() {
     };
     // kf and k4 as in experiments/brahmi2019_table6_4.toml (the thesis's are unstable here).
     let gains = AvsmcGains { kf: 1000.0, ..AvsmcGains::thesis() };
-    let with = cart(&mut Avsmc::new(gains, vec![0.01; n], Velocity::Exact, f64::INFINITY));
-    let without = cart(&mut Avsmc::new(gains, vec![0.0; n], Velocity::Exact, f64::INFINITY));
-    let cheah = CheahGains { kp: 400.0, kv: 40.0, alpha: 10.0, kf: 1000.0, gamma_d: 0.05, filter: 20.0 };
+    let with = cart(&mut Avsmc::avsmc_r(gains, vec![0.01; n], Velocity::Exact, f64::INFINITY));
+    let without = cart(&mut Avsmc::avsmc(gains, n, Velocity::Exact, f64::INFINITY));
+    let cheah = AdaptiveJacobianGains { kp: 400.0, kv: 40.0, alpha: 10.0, kf: 1000.0, gamma_d: 0.05, filter: 20.0 };
     let mut data = Data::new(&m);
     let q0 = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
     let mm = crba(&m, &mut data, &q0).unwrap().clone();

@@ -85,7 +85,7 @@ fn slotine_li_step_does_not_allocate() {
         let n = model.dof();
         let mut data = Data::new(&model);
         let mut ctl = SlotineLi::new(vec![5.0; n], vec![1.0; n], 0.1);
-        ctl.reset(&model).unwrap();
+        exorehab_core::control::standalone(&mut ctl, &model, 1e-3).unwrap();
         let mut log = vec![0.0; ctl.log_names().len()];
         let (mut q, qd, q_des, zero) = (vec![0.3; n], vec![-0.7; n], vec![0.2; n], vec![0.0; n]);
         let mut out = vec![0.0; n];
@@ -117,7 +117,7 @@ fn slotine_li_step_does_not_allocate() {
 /// many allocations as a 1 s one (all of them at set-up).
 #[test]
 fn trial_loop_does_not_allocate_per_step() {
-    use exorehab_core::control::ComputedTorque;
+    use exorehab_core::control::Ctc;
     use exorehab_core::reference::trajectory::Task;
     use exorehab_core::sim::{run, Probes};
     use exorehab_core::world::human::{Sex, Subject, Tremor};
@@ -157,7 +157,7 @@ fn trial_loop_does_not_allocate_per_step() {
         task.sample(0.0, &mut q0, &mut qd0, &mut qdd0);
         let before = allocations();
         let (mut plant, mut sensors, timing, ft) = build(model, Some(&subject), &scenario, &q0, &qd0, 1).unwrap();
-        let mut ctl = ComputedTorque::with_bandwidth(n, 30.0);
+        let mut ctl = Ctc::new(vec![900.0; n], vec![60.0; n]);
         let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
         let log = run(model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes).unwrap();
         assert!(log.q.iter().all(|v| v.is_finite()));
@@ -173,11 +173,9 @@ fn trial_loop_does_not_allocate_per_step() {
 /// step either (same 1 s vs 2 s count, ETS-MARSE with camera and F/T).
 #[test]
 fn document_002_controllers_do_not_allocate_per_step() {
+    use exorehab_core::control::params::BuildContext;
     use exorehab_core::control::tde::Velocity;
-    use exorehab_core::control::{
-        abtde, AdaptiveJacobian, Avsmc, AvsmcGains, BacksteppingForceObserver, BacksteppingTde, CheahGains, Controller,
-        SecondOrderSmcTde, SlotineLi,
-    };
+    use exorehab_core::control::{registry, Controller, REGISTRY};
     use exorehab_core::reference::trajectory::{cartesian_waypoints, CartesianIk};
     use exorehab_core::sim::{run, Probes};
     use exorehab_core::world::scenario::{build, Scenario};
@@ -187,20 +185,20 @@ fn document_002_controllers_do_not_allocate_per_step() {
     let q0 = vec![0.0, 0.0, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
     let mut d = Data::new(&model);
     let x0 = fk(&model, &mut d, &q0, model.end_effector).unwrap().trans;
-    let v = Velocity::Differenced { cutoff_hz: 20.0 };
+    let ctx = BuildContext {
+        model: &model,
+        control_rate_hz: 2000.0,
+        filter_cutoff: None,
+        velocity: Velocity::Differenced { cutoff_hz: 20.0 },
+        q0: &q0,
+    };
+    // Every registered controller with its defaults; the visual laws with
+    // Table 6.4's stable kf (experiments/brahmi2019_table6_4.toml).
     let make = |k: usize| -> Box<dyn Controller> {
-        match k {
-            0 => Box::new(BacksteppingTde::bitde_r(n, v)),
-            1 => Box::new(abtde(vec![15.0; n], vec![150.0; n], vec![0.12; n], v, 5.0)),
-            2 => Box::new(SecondOrderSmcTde::thesis(n, v)),
-            3 => Box::new(BacksteppingForceObserver::thesis()),
-            4 => Box::new(SlotineLi::new(vec![15.0; n], vec![30.0; n], 0.05)),
-            5 => Box::new(Avsmc::new(AvsmcGains { kf: 1000.0, ..AvsmcGains::thesis() }, vec![0.01; n], v, 5.0)),
-            _ => Box::new(AdaptiveJacobian::new(
-                CheahGains { kp: 400.0, kv: 40.0, alpha: 10.0, kf: 1000.0, gamma_d: 0.05, filter: 20.0 },
-                vec![10.0; n],
-            )),
-        }
+        let spec = REGISTRY[k];
+        let given: Vec<(String, registry::Value)> =
+            if spec.param("kf").is_some() { vec![("kf".into(), registry::Value::Scalar(1000.0))] } else { Vec::new() };
+        spec.instantiate(&given, &ctx).unwrap()
     };
     let count = |k: usize, seconds: f64| -> usize {
         // A single move whose path (hence the sampled reference) is set up before counting.
@@ -218,9 +216,9 @@ fn document_002_controllers_do_not_allocate_per_step() {
         assert!(log.q.iter().all(|v| v.is_finite()), "{}", ctl.name());
         allocations() - before
     };
-    for k in 0..7 {
+    for k in 0..REGISTRY.len() {
         let (a, b) = (count(k, 1.0), count(k, 2.0));
-        assert_eq!(a, b, "controller {k}: {} allocations in the extra second", b as i64 - a as i64);
+        assert_eq!(a, b, "{}: {} allocations in the extra second", REGISTRY[k].name, b as i64 - a as i64);
     }
 }
 
@@ -228,7 +226,7 @@ fn document_002_controllers_do_not_allocate_per_step() {
 #[test]
 fn active_modes_and_the_patient_do_not_allocate_per_step() {
     use exorehab_core::control::tde::Velocity;
-    use exorehab_core::control::BacksteppingTde;
+    use exorehab_core::control::Bitde;
     use exorehab_core::reference::active::{ActiveReference, Mode};
     use exorehab_core::reference::trajectory::Task;
     use exorehab_core::sim::{run_with, Interaction, Probes};
@@ -259,7 +257,7 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
             precision: 0.005,
             stop_time: f64::INFINITY,
         };
-        let mut ctl = BacksteppingTde::bitde_r(n, Velocity::Differenced { cutoff_hz: 20.0 });
+        let mut ctl = Bitde::thesis(n, Velocity::Differenced { cutoff_hz: 20.0 });
         let before = allocations();
         let mut patient = VirtualPatient::new(cfg, 5e-4, 1).unwrap();
         let mut active = ActiveReference::new(mode, 3.0);

@@ -30,15 +30,114 @@
 //! (`adaptive = false`, `k0` = the constant gain), so the comparison isolates
 //! the adaptive gain; the thesis does not give its value (experiment files).
 
-use super::tde::{TimeDelayEstimator, Velocity};
-use super::{check_gains, ControlInput, Controller};
+use super::params::{Bounds, BuildContext, ParamSpec, Params, Shape};
+use super::registry::ControllerSpec;
+use super::tde::{velocity_of, TimeDelayEstimator, Velocity, TDE_SMOOTHING_HZ, VELOCITY_FILTER_HZ};
+use super::{check_gains, ControlContext, ControlInput, Controller, Needs};
 use crate::error::{Error, Result};
 use crate::filters::{sign, smooth_sign};
 use crate::multibody::data::Data;
 use crate::multibody::dynamics::rnea;
 use crate::multibody::model::Model;
 
-pub struct SecondOrderSmcTde {
+const LAMBDA: ParamSpec = ParamSpec {
+    search: Some((5.0, 80.0)),
+    meaning: "sliding-surface slope Λ",
+    equation: "(3.8), Table 3.3",
+    ..ParamSpec::new("lambda", "1/s", Shape::PerJoint, 42.2, Bounds::at_least(0.0))
+};
+const PHI: ParamSpec = ParamSpec {
+    search: Some((2.0, 40.0)),
+    meaning: "second-order surface gain φ",
+    equation: "(3.12), Table 3.3",
+    ..ParamSpec::new("phi", "1/s", Shape::PerJoint, 15.7, Bounds::at_least(0.0))
+};
+const BOUNDARY: ParamSpec = ParamSpec {
+    meaning: "ε of the smooth sign and of the adaptation dead zone (0 = the printed law; the exact sign makes K̂ grow on its own chattering at 2 kHz)",
+    ..ParamSpec::new("boundary", "rad/s²", Shape::Scalar, 0.5, Bounds::at_least(0.0))
+};
+
+/// Registry entry: AGSOSMC-TDE.
+pub const AGSOSMC_TDE: ControllerSpec = ControllerSpec {
+    name: "AGSOSMC-TDE",
+    file: file!(),
+    source: "document 002 ch. 3, eqs. (3.8)–(3.22)",
+    summary: "adaptive-gain second-order SMC with time-delay estimation",
+    params: &[
+        LAMBDA,
+        PHI,
+        ParamSpec {
+            search: Some((0.5, 20.0)),
+            meaning: "adaptation constant β of the switching gain",
+            equation: "(3.18), Table 3.3",
+            ..ParamSpec::new("beta", "", Shape::PerJoint, 2.82, Bounds::above(0.0))
+        },
+        ParamSpec {
+            meaning: "initial switching gain K̂(0)",
+            equation: "Table 3.3",
+            ..ParamSpec::new("k0", "rad/s³", Shape::PerJoint, 0.01, Bounds::at_least(0.0))
+        },
+        BOUNDARY,
+        VELOCITY_FILTER_HZ,
+        TDE_SMOOTHING_HZ,
+    ],
+    needs: Needs::JOINTS,
+    build: build_agsosmc,
+};
+
+/// Registry entry: SOSMC (document 002 ch. 3 scenario 1's constant-gain law).
+pub const SOSMC: ControllerSpec = ControllerSpec {
+    name: "SOSMC",
+    file: file!(),
+    source: "document 002 ch. 3 scenario 1 (constant-gain comparison)",
+    summary: "AGSOSMC-TDE with the switching gain fixed at k0",
+    params: &[
+        LAMBDA,
+        PHI,
+        ParamSpec {
+            search: Some((0.001, 5.0)),
+            meaning: "constant switching gain K (not in the thesis)",
+            ..ParamSpec::new("k0", "rad/s³", Shape::PerJoint, 5.0, Bounds::at_least(0.0))
+        },
+        BOUNDARY,
+        VELOCITY_FILTER_HZ,
+        TDE_SMOOTHING_HZ,
+    ],
+    needs: Needs::JOINTS,
+    build: build_sosmc,
+};
+
+fn build(p: &Params, ctx: &BuildContext<'_>, beta: Vec<f64>, adaptive: bool) -> Result<Box<dyn Controller>> {
+    let gains = AgsosmcGains { lambda: p.vector("lambda")?, phi: p.vector("phi")?, beta, k0: p.vector("k0")? };
+    let mut c = Agsosmc::new(gains, adaptive, velocity_of(p, ctx)?, p.scalar(TDE_SMOOTHING_HZ.name)?);
+    c.boundary = p.scalar("boundary")?;
+    Ok(Box::new(c))
+}
+
+fn build_agsosmc(p: &Params, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    build(p, ctx, p.vector("beta")?, true)
+}
+
+/// β is unused with a constant gain; it keeps AGSOSMC-TDE's default.
+fn build_sosmc(p: &Params, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    build(p, ctx, vec![2.82; ctx.model.dof()], false)
+}
+
+/// AGSOSMC-TDE / SOSMC gains (see [`AGSOSMC_TDE`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct AgsosmcGains {
+    /// Λ per joint.
+    pub lambda: Vec<f64>,
+    /// φ per joint.
+    pub phi: Vec<f64>,
+    /// β per joint.
+    pub beta: Vec<f64>,
+    /// Initial (AGSOSMC-TDE) or constant (SOSMC) switching gain per joint.
+    pub k0: Vec<f64>,
+}
+
+/// Second-order SMC with TDE (module docs).
+pub struct Agsosmc {
     /// Λ of (3.8) and φ of (3.12), per joint (1/s).
     pub lambda: Vec<f64>,
     pub phi: Vec<f64>,
@@ -56,17 +155,12 @@ pub struct SecondOrderSmcTde {
     a: Vec<f64>,
 }
 
-impl SecondOrderSmcTde {
-    pub fn new(
-        lambda: Vec<f64>,
-        phi: Vec<f64>,
-        beta: Vec<f64>,
-        k0: Vec<f64>,
-        adaptive: bool,
-        velocity: Velocity,
-        smoothing_hz: f64,
-    ) -> SecondOrderSmcTde {
-        SecondOrderSmcTde {
+impl Agsosmc {
+    /// The law with these gains; `adaptive` = AGSOSMC-TDE, else SOSMC;
+    /// `velocity` is how the velocity is measured, `smoothing_hz` the TDE low-pass.
+    pub fn new(gains: AgsosmcGains, adaptive: bool, velocity: Velocity, smoothing_hz: f64) -> Agsosmc {
+        let AgsosmcGains { lambda, phi, beta, k0 } = gains;
+        Agsosmc {
             lambda,
             phi,
             beta,
@@ -83,16 +177,9 @@ impl SecondOrderSmcTde {
     }
 
     /// The thesis's gains (Table 3.3): φ = 15.7, Λ = 42.2, β = 2.82, k̂(0) = 0.01.
-    pub fn thesis(n: usize, velocity: Velocity) -> SecondOrderSmcTde {
-        SecondOrderSmcTde::new(
-            vec![42.2; n],
-            vec![15.7; n],
-            vec![2.82; n],
-            vec![0.01; n],
-            true,
-            velocity,
-            f64::INFINITY,
-        )
+    pub fn thesis(n: usize, velocity: Velocity) -> Agsosmc {
+        let gains = AgsosmcGains { lambda: vec![42.2; n], phi: vec![15.7; n], beta: vec![2.82; n], k0: vec![0.01; n] };
+        Agsosmc::new(gains, true, velocity, f64::INFINITY)
     }
 
     /// Current switching gains K̂.
@@ -101,17 +188,17 @@ impl SecondOrderSmcTde {
     }
 }
 
-impl Controller for SecondOrderSmcTde {
+impl Controller for Agsosmc {
     fn name(&self) -> &str {
         if self.adaptive {
-            "AGSOSMC-TDE"
+            AGSOSMC_TDE.name
         } else {
-            "SOSMC-TDE"
+            SOSMC.name
         }
     }
 
-    fn reset(&mut self, model: &Model) -> Result<()> {
-        let n = model.dof();
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        let n = ctx.model.dof();
         check_gains("lambda", &self.lambda, n)?;
         check_gains("phi", &self.phi, n)?;
         check_gains("k0", &self.k0, n)?;
@@ -124,13 +211,21 @@ impl Controller for SecondOrderSmcTde {
         if !(self.boundary >= 0.0 && self.boundary.is_finite()) {
             return Err(Error::argument("boundary", format!("{} must be finite and ≥ 0", self.boundary)));
         }
-        self.tde.reset(n)?;
+        self.tde.configure(n)?;
         self.k = self.k0.clone();
         self.w = vec![0.0; n];
         self.s = vec![0.0; n];
         self.rho = vec![0.0; n];
         self.a = vec![0.0; n];
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.tde.clear();
+        self.k.copy_from_slice(&self.k0);
+        for v in [&mut self.w, &mut self.s, &mut self.rho, &mut self.a] {
+            v.fill(0.0);
+        }
     }
 
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {

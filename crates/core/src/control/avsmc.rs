@@ -22,25 +22,130 @@
 
 use nalgebra::Vector3;
 
-use super::tde::{TdrEstimator, TimeDelayEstimator, Velocity};
+use super::params::{Bounds, BuildContext, ParamSpec, Params, Shape};
+use super::registry::ControllerSpec;
+use super::tde::{velocity_of, TdrEstimator, TimeDelayEstimator, Velocity, TDE_SMOOTHING_HZ, VELOCITY_FILTER_HZ};
 use super::visual::{cartesian_errors, measured_position, CartesianErrors, KinematicRegressor};
-use super::{check_gains, ControlInput, Controller};
+use super::{check_gains, ControlContext, ControlInput, Controller, Interfaces, Needs};
 use crate::error::{Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::dynamics::rnea;
 use crate::multibody::model::Model;
 
-/// Gains of (6.22)–(6.25) and the filter of (6.6).
+const fn scalar(
+    name: &'static str,
+    unit: &'static str,
+    default: f64,
+    meaning: &'static str,
+    equation: &'static str,
+) -> ParamSpec {
+    ParamSpec { meaning, equation, ..ParamSpec::new(name, unit, Shape::Scalar, default, Bounds::at_least(0.0)) }
+}
+const K1: ParamSpec =
+    ParamSpec { search: Some((5.0, 60.0)), ..scalar("k1", "1/s", 20.0, "Cartesian error gain k1", "(6.13), § 6.4.1") };
+const K2: ParamSpec =
+    ParamSpec { search: Some((20.0, 200.0)), ..scalar("k2", "1/s", 70.0, "sliding gain k2", "(6.23), § 6.4.1") };
+const K3: ParamSpec =
+    ParamSpec { search: Some((2.0, 50.0)), ..scalar("k3", "", 18.0, "switching gain k3", "(6.23), § 6.4.1") };
+const KF: ParamSpec = ParamSpec {
+    search: Some((10.0, 5000.0)),
+    bounds: Bounds::above(0.0),
+    ..scalar("kf", "", 0.01, "kinematic adaptation gain k_f", "(6.22), § 6.4.1")
+};
+const BETA: ParamSpec = scalar("beta", "", 10.0, "dynamic adaptation constant β", "(6.24), § 6.4.1");
+const FILTER: ParamSpec = ParamSpec {
+    bounds: Bounds::above(0.0),
+    ..scalar("filter", "rad/s", 20.0, "Λ of the filtered regressor (not in the thesis: ASSUMED)", "(6.6)")
+};
+const K_NULL_P: ParamSpec = scalar("k_null_p", "1/s²", 25.0, "null-space posture stiffness (ours)", "");
+const K_NULL_D: ParamSpec = scalar("k_null_d", "1/s", 10.0, "null-space posture damping (ours)", "");
+
+/// Needs a Cartesian path; sees the hand through the camera when one is fitted, else by the nominal FK.
+const NEEDS: Needs = Needs {
+    required: Interfaces { wrench: false, camera: false, cartesian_reference: true },
+    optional: Interfaces { wrench: false, camera: true, cartesian_reference: false },
+};
+
+/// Registry entry: AVSMC-R.
+pub const AVSMC_R: ControllerSpec = ControllerSpec {
+    name: "AVSMC-R",
+    file: file!(),
+    source: "document 002 ch. 6, eqs. (6.6)–(6.27)",
+    summary: "adaptive visual sliding-mode control with TDE and the recursive TDR term",
+    params: &[
+        K1,
+        K2,
+        K3,
+        ParamSpec {
+            search: Some((0.001, 0.1)),
+            meaning: "recursive term's gain k4",
+            equation: "(6.25), § 6.4.1",
+            ..ParamSpec::new("k4", "", Shape::PerJoint, 0.5, Bounds::at_least(0.0))
+        },
+        KF,
+        BETA,
+        FILTER,
+        K_NULL_P,
+        K_NULL_D,
+        VELOCITY_FILTER_HZ,
+        TDE_SMOOTHING_HZ,
+    ],
+    needs: NEEDS,
+    build: build_avsmc_r,
+};
+
+/// Registry entry: AVSMC (Table 6.4's "without").
+pub const AVSMC: ControllerSpec = ControllerSpec {
+    name: "AVSMC",
+    file: file!(),
+    source: "document 002 ch. 6, Table 6.4's \"without\"",
+    summary: "AVSMC-R without the recursive term (k4 = 0)",
+    params: &[K1, K2, K3, KF, BETA, FILTER, K_NULL_P, K_NULL_D, VELOCITY_FILTER_HZ, TDE_SMOOTHING_HZ],
+    needs: NEEDS,
+    build: build_avsmc,
+};
+
+fn gains(p: &Params) -> Result<AvsmcGains> {
+    Ok(AvsmcGains {
+        k1: p.scalar("k1")?,
+        k2: p.scalar("k2")?,
+        k3: p.scalar("k3")?,
+        kf: p.scalar("kf")?,
+        beta: p.scalar("beta")?,
+        filter: p.scalar("filter")?,
+        k_null_p: p.scalar("k_null_p")?,
+        k_null_d: p.scalar("k_null_d")?,
+    })
+}
+
+fn build_avsmc_r(p: &Params, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    let (v, s) = (velocity_of(p, ctx)?, p.scalar(TDE_SMOOTHING_HZ.name)?);
+    Ok(Box::new(Avsmc::avsmc_r(gains(p)?, p.vector("k4")?, v, s)))
+}
+
+fn build_avsmc(p: &Params, ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    let (v, s) = (velocity_of(p, ctx)?, p.scalar(TDE_SMOOTHING_HZ.name)?);
+    Ok(Box::new(Avsmc::avsmc(gains(p)?, ctx.model.dof(), v, s)))
+}
+
+/// Gains of (6.22)–(6.25) and the filter of (6.6) (see [`AVSMC_R`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AvsmcGains {
+    /// k1.
     pub k1: f64,
+    /// k2.
     pub k2: f64,
+    /// k3.
     pub k3: f64,
+    /// k_f.
     pub kf: f64,
+    /// β.
     pub beta: f64,
     /// Λ of (6.6), rad/s (not given in the thesis: 20 rad/s, ASSUMED).
     pub filter: f64,
+    /// Null-space posture stiffness.
     pub k_null_p: f64,
+    /// Null-space posture damping.
     pub k_null_d: f64,
 }
 
@@ -51,8 +156,11 @@ impl AvsmcGains {
     }
 }
 
+/// AVSMC-R / AVSMC (module docs).
 pub struct Avsmc {
+    /// Its gains.
     pub gains: AvsmcGains,
+    name: &'static str,
     tde: TimeDelayEstimator,
     tdr: TdrEstimator,
     kin: Option<KinematicRegressor>,
@@ -65,10 +173,20 @@ pub struct Avsmc {
 }
 
 impl Avsmc {
-    /// `k4`: the recursive term's gain per joint (0 = without it).
-    pub fn new(gains: AvsmcGains, k4: Vec<f64>, velocity: Velocity, smoothing_hz: f64) -> Avsmc {
+    /// AVSMC-R; `k4`: the recursive term's gain per joint.
+    pub fn avsmc_r(gains: AvsmcGains, k4: Vec<f64>, velocity: Velocity, smoothing_hz: f64) -> Avsmc {
+        Avsmc::new(AVSMC_R.name, gains, k4, velocity, smoothing_hz)
+    }
+
+    /// AVSMC: the law without the recursive term, for `n` joints.
+    pub fn avsmc(gains: AvsmcGains, n: usize, velocity: Velocity, smoothing_hz: f64) -> Avsmc {
+        Avsmc::new(AVSMC.name, gains, vec![0.0; n], velocity, smoothing_hz)
+    }
+
+    fn new(name: &'static str, gains: AvsmcGains, k4: Vec<f64>, velocity: Velocity, smoothing_hz: f64) -> Avsmc {
         Avsmc {
             gains,
+            name,
             tde: TimeDelayEstimator::new(velocity, smoothing_hz),
             tdr: TdrEstimator::new(k4),
             kin: None,
@@ -83,23 +201,19 @@ impl Avsmc {
     pub fn kinematics(&self) -> Option<&KinematicRegressor> {
         self.kin.as_ref()
     }
-
-    fn recursive(&self) -> bool {
-        self.tdr.k.iter().any(|k| *k > 0.0)
-    }
 }
 
 impl Controller for Avsmc {
     fn name(&self) -> &str {
-        if self.recursive() {
-            "AVSMC-R"
-        } else {
-            "AVSMC"
-        }
+        self.name
     }
 
-    fn reset(&mut self, model: &Model) -> Result<()> {
-        let n = model.dof();
+    fn needs(&self) -> Needs {
+        NEEDS
+    }
+
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        let (model, n) = (ctx.model, ctx.model.dof());
         let g = &self.gains;
         for (name, v) in [
             ("k1", g.k1),
@@ -116,16 +230,26 @@ impl Controller for Avsmc {
                 return Err(Error::argument(name, format!("{v} must be finite and > 0")));
             }
         }
-        self.tdr.reset("k4", n)?;
-        self.tde.reset(n)?;
-        let mut kin = KinematicRegressor::new(model, model.end_effector)?;
-        kin.reset();
-        self.kin = Some(kin);
-        self.start_offset = None;
+        self.tdr.configure("k4", n)?;
+        self.tde.configure(n)?;
+        self.kin = Some(KinematicRegressor::new(model, model.end_effector)?);
         self.s = vec![0.0; n];
         self.a = vec![0.0; n];
         self.posture = vec![0.0; n];
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.tdr.clear();
+        self.tde.clear();
+        if let Some(kin) = &mut self.kin {
+            kin.reset();
+        }
+        self.start_offset = None;
+        self.e_x = Vector3::zeros();
+        for v in [&mut self.s, &mut self.a, &mut self.posture] {
+            v.fill(0.0);
+        }
     }
 
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
@@ -133,7 +257,7 @@ impl Controller for Avsmc {
         let g = self.gains;
         let (pos, xd) = measured_position(model, data, x, "AVSMC")?;
         self.tde.estimate(model, data, x.qd, x.dt)?;
-        let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "AVSMC used before reset"))?;
+        let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "AVSMC used before configure"))?;
         kin.update(model, data, x.q, x.qd, &pos, g.filter, x.dt)?;
         let CartesianErrors { e_x, v_d, a_d } = cartesian_errors(pos, &xd, &mut self.start_offset);
         let de_x = kin.xhat_dot - v_d;

@@ -18,7 +18,11 @@
 //! is the chapter's point); it is rotated to base axes and logged beside
 //! f̂ (`ft_*`, `f_hat_*`) so the estimate can be checked against the sensor.
 
-use super::{add_friction_compensation, check_gains, wrench_in_base, ControlInput, Controller};
+use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
+use super::registry::ControllerSpec;
+use super::{
+    add_friction_compensation, check_gains, wrench_in_base, ControlContext, ControlInput, Controller, Interfaces, Needs,
+};
 use crate::error::Result;
 use crate::multibody::coriolis::coriolis_matrix;
 use crate::multibody::data::Data;
@@ -26,7 +30,88 @@ use crate::multibody::dynamics::{crba, gravity};
 use crate::multibody::kinematics::frame_jacobian;
 use crate::multibody::model::Model;
 
-pub struct BacksteppingForceObserver {
+/// The thesis's gains (§ 2.4) for its 7 joints.
+const THESIS_K1: [f64; 7] = [18.0, 16.0, 18.0, 18.0, 18.0, 18.0, 18.0];
+const THESIS_K2: [f64; 7] = [80.0, 80.0, 64.0, 62.0, 80.0, 80.0, 80.0];
+
+/// Logs the F/T reading beside its estimate when the sensor is fitted.
+const NEEDS: Needs = Needs {
+    required: Interfaces::JOINTS,
+    optional: Interfaces { wrench: true, camera: false, cartesian_reference: false },
+};
+
+/// Registry entry.
+pub const SPEC: ControllerSpec = ControllerSpec {
+    name: "BFO",
+    file: file!(),
+    source: "document 002 ch. 2, eqs. (2.36)–(2.48)",
+    summary: "backstepping with a force observer f̂ of the wrench at the handle",
+    params: &[
+        ParamSpec {
+            default: ParamDefault::Rule {
+                rule: "the thesis's [18, 16, 18, 18, 18, 18, 18] on 7 joints, else 18",
+                of: k1_default,
+            },
+            search: Some((2.0, 40.0)),
+            meaning: "position error gain k1",
+            equation: "(2.37), § 2.4",
+            ..ParamSpec::new("k1", "1/s", Shape::PerJoint, 0.0, Bounds::at_least(0.0))
+        },
+        ParamSpec {
+            default: ParamDefault::Rule {
+                rule: "the thesis's [80, 80, 64, 62, 80, 80, 80] on 7 joints, else 80",
+                of: k2_default,
+            },
+            search: Some((10.0, 300.0)),
+            meaning: "velocity error gain k2",
+            equation: "(2.47), § 2.4",
+            ..ParamSpec::new("k2", "N·m·s/rad", Shape::PerJoint, 0.0, Bounds::at_least(0.0))
+        },
+        ParamSpec {
+            meaning: "observer gain k3 (diagonal: force then moment axes; k3⁻¹ is used)",
+            equation: "(2.48), § 2.4",
+            ..ParamSpec::new("k3", "", Shape::Fixed(6), 0.5, Bounds::above(0.0))
+        },
+        ParamSpec {
+            meaning: "add the nominal drive friction F(θ̇)",
+            equation: "(2.34)",
+            ..ParamSpec::new("friction", "", Shape::Flag, 1.0, Bounds::within(0.0, 1.0))
+        },
+    ],
+    needs: NEEDS,
+    build,
+};
+
+fn k1_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
+    let n = c.model.dof();
+    Ok(if n == THESIS_K1.len() { THESIS_K1.to_vec() } else { vec![18.0; n] })
+}
+
+fn k2_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
+    let n = c.model.dof();
+    Ok(if n == THESIS_K2.len() { THESIS_K2.to_vec() } else { vec![80.0; n] })
+}
+
+fn build(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    let mut c = Bfo::new(BfoGains { k1: p.vector("k1")?, k2: p.vector("k2")?, k3: p.vector("k3")? });
+    c.friction = p.flag("friction")?;
+    Ok(Box::new(c))
+}
+
+/// BFO gains (see [`SPEC`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct BfoGains {
+    /// k1 per joint.
+    pub k1: Vec<f64>,
+    /// k2 per joint.
+    pub k2: Vec<f64>,
+    /// Diagonal of k3 (6 values: force then moment axes).
+    pub k3: Vec<f64>,
+}
+
+/// Backstepping with a force observer (module docs).
+pub struct Bfo {
+    /// k1 per joint.
     pub k1: Vec<f64>,
     pub k2: Vec<f64>,
     /// Diagonal of k3 (6 values: force then moment axes).
@@ -39,9 +124,11 @@ pub struct BacksteppingForceObserver {
     e2: Vec<f64>,
 }
 
-impl BacksteppingForceObserver {
-    pub fn new(k1: Vec<f64>, k2: Vec<f64>, k3: Vec<f64>) -> BacksteppingForceObserver {
-        BacksteppingForceObserver {
+impl Bfo {
+    /// BFO with these gains (friction compensation on).
+    pub fn new(gains: BfoGains) -> Bfo {
+        let BfoGains { k1, k2, k3 } = gains;
+        Bfo {
             k1,
             k2,
             k3,
@@ -56,26 +143,22 @@ impl BacksteppingForceObserver {
 
     /// The thesis's gains (§ 2.4): k1 = [18, 16, 18, 18, 18, 18, 18],
     /// k2 = [80, 80, 64, 62, 80, 80, 80], k3 = 0.5·I6.
-    pub fn thesis() -> BacksteppingForceObserver {
-        BacksteppingForceObserver::new(
-            vec![18.0, 16.0, 18.0, 18.0, 18.0, 18.0, 18.0],
-            vec![80.0, 80.0, 64.0, 62.0, 80.0, 80.0, 80.0],
-            vec![0.5; 6],
-        )
-    }
-
-    pub fn force_estimate(&self) -> &[f64; 6] {
-        &self.f_hat
+    pub fn thesis() -> Bfo {
+        Bfo::new(BfoGains { k1: THESIS_K1.to_vec(), k2: THESIS_K2.to_vec(), k3: vec![0.5; 6] })
     }
 }
 
-impl Controller for BacksteppingForceObserver {
+impl Controller for Bfo {
     fn name(&self) -> &str {
-        "BFO"
+        SPEC.name
     }
 
-    fn reset(&mut self, model: &Model) -> Result<()> {
-        let n = model.dof();
+    fn needs(&self) -> Needs {
+        NEEDS
+    }
+
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        let n = ctx.model.dof();
         check_gains("k1", &self.k1, n)?;
         check_gains("k2", &self.k2, n)?;
         check_gains("k3", &self.k3, 6)?;
@@ -88,6 +171,14 @@ impl Controller for BacksteppingForceObserver {
         self.dgamma = vec![0.0; n];
         self.e2 = vec![0.0; n];
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.f_hat = [0.0; 6];
+        self.ft = [0.0; 6];
+        self.gamma.fill(0.0);
+        self.dgamma.fill(0.0);
+        self.e2.fill(0.0);
     }
 
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {

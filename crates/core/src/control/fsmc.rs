@@ -21,7 +21,9 @@
 //! ṡ is the backward difference of s low-passed at 10 Hz (it feeds a
 //! normalised fuzzy input, not a derivative term).
 
-use super::{check_gains, ControlInput, Controller};
+use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
+use super::registry::ControllerSpec;
+use super::{check_gains, ControlContext, ControlInput, Controller, Needs};
 use crate::control::fuzzy::{FuzzySystem, Inference};
 use crate::error::{Error, Result};
 use crate::filters::FirstOrder;
@@ -30,7 +32,106 @@ use crate::multibody::data::Data;
 use crate::multibody::dynamics::{crba, gravity};
 use crate::multibody::model::Model;
 
+const LAMBDA: ParamSpec = ParamSpec {
+    default: ParamDefault::Rule { rule: "ω_n", of: lambda_default },
+    search: Some((1.0, 30.0)),
+    meaning: "sliding-surface slope Λ",
+    equation: "(33)",
+    ..ParamSpec::new("lambda", "1/s", Shape::PerJoint, 0.0, Bounds::at_least(0.0))
+};
+const KR: ParamSpec = ParamSpec {
+    search: Some((1.0, 100.0)),
+    meaning: "reaching gain K_r (AFSMC: its upper bound k_max)",
+    equation: "(35)",
+    ..ParamSpec::new("kr", "N·m", Shape::PerJoint, 5.0, Bounds::at_least(0.0))
+};
+const S_SCALE: ParamSpec = ParamSpec {
+    search: Some((0.05, 5.0)),
+    meaning: "normalising scale of s for the fuzzy input",
+    equation: "Table 1",
+    ..ParamSpec::new("s_scale", "rad/s", Shape::Scalar, 0.5, Bounds::above(0.0))
+};
+const SD_SCALE: ParamSpec = ParamSpec {
+    meaning: "normalising scale of ṡ for the fuzzy input",
+    equation: "Table 1",
+    ..ParamSpec::new("sd_scale", "rad/s²", Shape::Scalar, 5.0, Bounds::above(0.0))
+};
+
+/// Registry entry: FSMC.
+pub const FSMC: ControllerSpec = ControllerSpec {
+    name: "FSMC",
+    file: file!(),
+    source: "document 001, eqs. (33)–(36), Table 1",
+    summary: "fuzzy sliding-mode control: equivalent control plus K_r·FSMC(s, ṡ)",
+    params: &[LAMBDA, KR, S_SCALE, SD_SCALE],
+    needs: Needs::JOINTS,
+    build: build_fsmc,
+};
+
+/// Registry entry: AFSMC.
+pub const AFSMC: ControllerSpec = ControllerSpec {
+    name: "AFSMC",
+    file: file!(),
+    source: "document 001, eqs. (33)–(36), Tables 1–2",
+    summary: "FSMC with adaptive fuzzy reaching gains k_r(i) = k_max(i)·|FIS₂(θ̃/e_scale, θ̃̇/ed_scale)|",
+    params: &[
+        LAMBDA,
+        KR,
+        S_SCALE,
+        SD_SCALE,
+        ParamSpec {
+            search: Some((0.01, 1.0)),
+            meaning: "normalising scale of θ̃ for the gain's fuzzy system",
+            equation: "Table 2",
+            ..ParamSpec::new("e_scale", "rad", Shape::Scalar, 0.1, Bounds::above(0.0))
+        },
+        ParamSpec {
+            meaning: "normalising scale of θ̃̇ for the gain's fuzzy system",
+            equation: "Table 2",
+            ..ParamSpec::new("ed_scale", "rad/s", Shape::Scalar, 0.5, Bounds::above(0.0))
+        },
+    ],
+    needs: Needs::JOINTS,
+    build: build_afsmc,
+};
+
+fn lambda_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
+    Ok(vec![c.bandwidth(); c.model.dof()])
+}
+
+fn gains(p: &Params) -> Result<FsmcGains> {
+    Ok(FsmcGains {
+        lambda: p.vector("lambda")?,
+        kr: p.vector("kr")?,
+        s_scale: p.scalar("s_scale")?,
+        sd_scale: p.scalar("sd_scale")?,
+    })
+}
+
+fn build_fsmc(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    Ok(Box::new(Fsmc::fsmc(gains(p)?)))
+}
+
+fn build_afsmc(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    Ok(Box::new(Fsmc::afsmc(gains(p)?, p.scalar("e_scale")?, p.scalar("ed_scale")?)))
+}
+
+/// FSMC gains (see [`FSMC`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FsmcGains {
+    /// Λ per joint.
+    pub lambda: Vec<f64>,
+    /// K_r per joint.
+    pub kr: Vec<f64>,
+    /// Scale of s.
+    pub s_scale: f64,
+    /// Scale of ṡ.
+    pub sd_scale: f64,
+}
+
+/// FSMC / AFSMC (module docs).
 pub struct Fsmc {
+    /// Λ per joint.
     pub lambda: Vec<f64>,
     /// Fixed reaching gains k_r (N·m), FSMC; the upper bound k_max for AFSMC.
     pub kr: Vec<f64>,
@@ -47,10 +148,22 @@ pub struct Fsmc {
     qd_r: Vec<f64>,
     qdd_r: Vec<f64>,
     started: bool,
+    dt: f64,
 }
 
 impl Fsmc {
-    pub fn new(lambda: Vec<f64>, kr: Vec<f64>, s_scale: f64, sd_scale: f64, adaptive: Option<(f64, f64)>) -> Fsmc {
+    /// FSMC with these gains.
+    pub fn fsmc(gains: FsmcGains) -> Fsmc {
+        Fsmc::new(gains, None)
+    }
+
+    /// AFSMC with these gains and the error scales (rad, rad/s) of its gain.
+    pub fn afsmc(gains: FsmcGains, e_scale: f64, ed_scale: f64) -> Fsmc {
+        Fsmc::new(gains, Some((e_scale, ed_scale)))
+    }
+
+    fn new(gains: FsmcGains, adaptive: Option<(f64, f64)>) -> Fsmc {
+        let FsmcGains { lambda, kr, s_scale, sd_scale } = gains;
         Fsmc {
             lambda,
             kr,
@@ -66,6 +179,7 @@ impl Fsmc {
             qd_r: Vec::new(),
             qdd_r: Vec::new(),
             started: false,
+            dt: 0.0,
         }
     }
 }
@@ -73,14 +187,14 @@ impl Fsmc {
 impl Controller for Fsmc {
     fn name(&self) -> &str {
         if self.adaptive.is_some() {
-            "AFSMC"
+            AFSMC.name
         } else {
-            "FSMC"
+            FSMC.name
         }
     }
 
-    fn reset(&mut self, model: &Model) -> Result<()> {
-        let n = model.dof();
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        let n = ctx.model.dof();
         check_gains("lambda", &self.lambda, n)?;
         check_gains("kr", &self.kr, n)?;
         let mut scales = vec![("s_scale", self.s_scale), ("sd_scale", self.sd_scale)];
@@ -95,19 +209,28 @@ impl Controller for Fsmc {
         }
         self.s = vec![0.0; n];
         self.s_last = vec![0.0; n];
-        self.sd.clear();
+        self.dt = ctx.dt;
+        self.sd = (0..n).map(|_| FirstOrder::new(10.0, ctx.dt)).collect();
         self.k_now = self.kr.clone();
         self.qd_r = vec![0.0; n];
         self.qdd_r = vec![0.0; n];
-        self.started = false;
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.s.fill(0.0);
+        self.s_last.fill(0.0);
+        for f in &mut self.sd {
+            *f = FirstOrder::new(10.0, self.dt);
+        }
+        self.k_now.copy_from_slice(&self.kr);
+        self.qd_r.fill(0.0);
+        self.qdd_r.fill(0.0);
+        self.started = false;
     }
 
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
         let n = model.dof();
-        if !self.started {
-            self.sd = (0..n).map(|_| FirstOrder::new(10.0, x.dt)).collect();
-        }
         for i in 0..n {
             let (e, ed) = (x.q[i] - x.q_des[i], x.qd[i] - x.qd_des[i]);
             self.qd_r[i] = x.qd_des[i] - self.lambda[i] * e;

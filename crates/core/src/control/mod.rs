@@ -1,25 +1,34 @@
-//! The controller interface. A controller is a small object with validated
-//! parameters, a `reset` that clears its internal state for a new trial, and
-//! a per-sample `step` that turns measurements and the reference into a
-//! command. It gets the *nominal* model and a workspace for it, never the
+//! The controller interface, with a lifecycle after ros2_control's:
+//!
+//! 1. a controller is built from its declared parameters (`registry`, one
+//!    `SPEC` per law next to it);
+//! 2. `configure` gets the nominal model and the control period, checks its
+//!    parameters' sizes and allocates everything it will need; the loop has
+//!    already checked the inputs the controller declares in `needs` against
+//!    what the trial or device provides, so an unmet need is refused before
+//!    the first sample;
+//! 3. `reset` clears the internal state for a new trial or session;
+//! 4. `step`, once per control sample, turns measurements and the reference
+//!    into a joint-torque command, allocation-free.
+//!
+//! A controller gets the *nominal* model and a workspace for it, never the
 //! plant. Internal signals (integrators, estimates, adaptive weights) are
 //! published through `log_names` / `log` so a trial can record them.
 
-pub mod abtde;
-pub mod afsmc;
+pub mod adaptive_jacobian;
 pub mod agsosmc;
 pub mod avsmc;
 pub mod bfo;
 pub mod bitde;
-pub mod cheah;
 pub mod ctc;
 pub mod fsmc;
 pub mod fuzzy;
 pub mod nabsmc;
-pub mod obsmc;
 pub mod open_loop;
+pub mod params;
 pub mod pd_gravity;
 pub mod pid;
+pub mod registry;
 pub mod slotine_li;
 pub mod smc_exp;
 pub mod tde;
@@ -27,50 +36,44 @@ pub mod transparent;
 pub mod visual;
 pub mod zero;
 
-pub use abtde::abtde;
-pub use afsmc::afsmc;
-pub use agsosmc::SecondOrderSmcTde;
+pub use adaptive_jacobian::{AdaptiveJacobian, AdaptiveJacobianGains};
+pub use agsosmc::{Agsosmc, AgsosmcGains};
 pub use avsmc::{Avsmc, AvsmcGains};
-pub use bfo::BacksteppingForceObserver;
-pub use bitde::BacksteppingTde;
-pub use cheah::{AdaptiveJacobian, CheahGains};
-pub use ctc::ComputedTorque;
-pub use fsmc::Fsmc;
-pub use nabsmc::Nabsmc;
-pub use obsmc::obsmc;
+pub use bfo::{Bfo, BfoGains};
+pub use bitde::{Bitde, BitdeGains};
+pub use ctc::Ctc;
+pub use fsmc::{Fsmc, FsmcGains};
+pub use nabsmc::{Nabsmc, NabsmcGains};
 pub use open_loop::OpenLoop;
+pub use params::{BuildContext, ParamDefault, Params, Value};
 pub use pd_gravity::PdGravity;
-pub use pid::Pid;
+pub use pid::{Pid, PidGains};
+pub use registry::{ControllerSpec, REGISTRY};
 pub use slotine_li::SlotineLi;
-pub use smc_exp::SmcExp;
+pub use smc_exp::{SmcExp, SmcExpGains};
 pub use transparent::Transparent;
 pub use zero::ZeroTorque;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::model::Model;
-
-/// What a controller's output means.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Output {
-    /// Joint torque, N·m (converted by the runner for non-torque actuators).
-    Torque,
-    /// The actuator's own input (e.g. muscle pressure in bar).
-    ActuatorInput,
-}
 
 /// Everything a controller may read at one control sample.
 #[derive(Debug)]
 pub struct ControlInput<'a> {
-    /// Time (s) and control period (s).
+    /// Time (s).
     pub t: f64,
+    /// Control period (s).
     pub dt: f64,
-    /// Measured joint positions and estimated velocities.
+    /// Measured joint positions (rad).
     pub q: &'a [f64],
+    /// Estimated joint velocities (rad/s).
     pub qd: &'a [f64],
-    /// Reference.
+    /// Reference position (rad).
     pub q_des: &'a [f64],
+    /// Reference velocity (rad/s).
     pub qd_des: &'a [f64],
+    /// Reference acceleration (rad/s²).
     pub qdd_des: &'a [f64],
     /// F/T sensor at the handle, `[f; τ]` in the sensor frame, if fitted.
     pub wrench: Option<&'a [f64; 6]>,
@@ -80,17 +83,95 @@ pub struct ControlInput<'a> {
     pub x_des: Option<&'a [f64; 9]>,
 }
 
+/// Inputs beyond the joint measurements and the joint reference, which
+/// every trial and device provides.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Interfaces {
+    /// The F/T sensor at the handle (`ControlInput::wrench`).
+    pub wrench: bool,
+    /// A camera measuring the end-effector position (`ControlInput::camera`).
+    pub camera: bool,
+    /// A Cartesian reference (`ControlInput::x_des`): a Cartesian task.
+    pub cartesian_reference: bool,
+}
+
+impl Interfaces {
+    /// No input beyond the joints.
+    pub const JOINTS: Interfaces = Interfaces { wrench: false, camera: false, cartesian_reference: false };
+
+    /// Names of the inputs set in `self` but not in `provided`.
+    pub fn missing_from(&self, provided: &Interfaces) -> Vec<&'static str> {
+        let mut out = Vec::new();
+        if self.wrench && !provided.wrench {
+            out.push("the F/T sensor at the handle (scenario force_sensor)");
+        }
+        if self.camera && !provided.camera {
+            out.push("a camera (scenario camera)");
+        }
+        if self.cartesian_reference && !provided.cartesian_reference {
+            out.push("a Cartesian reference (a Cartesian task)");
+        }
+        out
+    }
+}
+
+/// What a controller declares it reads: inputs it cannot run without, and
+/// inputs it uses when they are there.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Needs {
+    /// Refused without these.
+    pub required: Interfaces,
+    /// Used when provided.
+    pub optional: Interfaces,
+}
+
+impl Needs {
+    /// Joint measurements and reference only.
+    pub const JOINTS: Needs = Needs { required: Interfaces::JOINTS, optional: Interfaces::JOINTS };
+
+    /// An error naming the controller and every missing input, if any is missing.
+    pub fn check(&self, controller: &str, provided: &Interfaces) -> Result<()> {
+        let missing = self.required.missing_from(provided);
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(Error::argument(
+                "controller",
+                format!("{controller} needs {}, which this trial does not provide", missing.join(" and ")),
+            ))
+        }
+    }
+}
+
+/// What `configure` is given.
+#[derive(Clone, Copy, Debug)]
+pub struct ControlContext<'a> {
+    /// The nominal model (the controller's only model of the robot).
+    pub model: &'a Model,
+    /// Control period (s).
+    pub dt: f64,
+    /// The inputs the trial or device provides.
+    pub provided: Interfaces,
+}
+
+/// A control law with a lifecycle (module docs).
 pub trait Controller: Send {
+    /// Its registry name.
     fn name(&self) -> &str;
 
-    fn output(&self) -> Output {
-        Output::Torque
+    /// The inputs it reads beyond the joints.
+    fn needs(&self) -> Needs {
+        Needs::JOINTS
     }
 
-    /// Prepare for a trial on `model` (check sizes, clear state).
-    fn reset(&mut self, model: &Model) -> Result<()>;
+    /// Check parameter sizes against the model and allocate; called once
+    /// before the first `reset`.
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()>;
 
-    /// Compute the command for this sample into `out` (length = dof).
+    /// Clear the internal state for a new trial or session (allocation-free).
+    fn reset(&mut self);
+
+    /// Compute the command (joint torques, N·m) for this sample into `out` (length = dof).
     fn step(&mut self, input: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()>;
 
     /// Names of the internal signals `log` writes, one value each per sample.
@@ -98,6 +179,7 @@ pub trait Controller: Send {
         Vec::new()
     }
 
+    /// Write the internal signals of the last step.
     fn log(&self, _out: &mut [f64]) {}
 }
 
@@ -137,4 +219,23 @@ pub(crate) fn wrench_in_base(model: &Model, data: &mut Data, q: &[f64], w: &[f64
     let f = r * nalgebra::Vector3::new(w[0], w[1], w[2]);
     let m = r * nalgebra::Vector3::new(w[3], w[4], w[5]);
     Ok([f.x, f.y, f.z, m.x, m.y, m.z])
+}
+
+/// Take a controller through its lifecycle up to the first step: check its
+/// declared needs against what is provided (an error names the controller
+/// and every missing input), configure it, reset it.
+pub fn prepare(controller: &mut dyn Controller, ctx: &ControlContext<'_>) -> Result<()> {
+    controller.needs().check(controller.name(), &ctx.provided)?;
+    controller.configure(ctx)?;
+    controller.reset();
+    Ok(())
+}
+
+/// Every input provided: for tests and tools that drive a controller by hand.
+pub const ALL_INTERFACES: Interfaces = Interfaces { wrench: true, camera: true, cartesian_reference: true };
+
+/// Configure and reset a controller driven by hand (tests, tools) for
+/// `model` at control period `dt`, every input provided.
+pub fn standalone(controller: &mut dyn Controller, model: &Model, dt: f64) -> Result<()> {
+    prepare(controller, &ControlContext { model, dt, provided: ALL_INTERFACES })
 }

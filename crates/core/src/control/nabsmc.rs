@@ -32,12 +32,163 @@
 //! OBSMC (the paper's baseline, ref. [36]) is this law without the observer
 //! (U = U_eq + U_hit, errata 000), see `obsmc.rs`.
 
-use super::{add_friction_compensation, check_gains, wrench_in_base, ControlInput, Controller};
+use super::params::{Bounds, BuildContext, ParamSpec, Params, Shape};
+use super::registry::ControllerSpec;
+use super::{
+    add_friction_compensation, check_gains, wrench_in_base, ControlContext, ControlInput, Controller, Interfaces, Needs,
+};
 use crate::error::{Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::dynamics::{gravity, rnea};
 use crate::multibody::kinematics::frame_jacobian;
 use crate::multibody::model::Model;
+
+const C: ParamSpec = ParamSpec {
+    search: Some((0.5, 30.0)),
+    meaning: "backstepping gain C (with λ, the sliding slope λ + C)",
+    equation: "(11)",
+    ..ParamSpec::new("c", "1/s", Shape::PerJoint, 5.0, Bounds::at_least(0.0))
+};
+const LAMBDA: ParamSpec = ParamSpec {
+    search: Some((0.5, 30.0)),
+    meaning: "sliding-surface gain λ",
+    equation: "(12)",
+    ..ParamSpec::new("lambda", "1/s", Shape::PerJoint, 5.0, Bounds::at_least(0.0))
+};
+const K: ParamSpec = ParamSpec {
+    search: Some((1.0, 100.0)),
+    meaning: "hitting gain K",
+    equation: "(14)",
+    ..ParamSpec::new("k", "rad/s²", Shape::PerJoint, 2.0, Bounds::at_least(0.0))
+};
+const PHI: ParamSpec = ParamSpec {
+    meaning: "boundary layer φ of sat",
+    equation: "(15)",
+    ..ParamSpec::new("phi", "rad/s", Shape::Scalar, 0.05, Bounds::above(0.0))
+};
+const RHO: ParamSpec = ParamSpec {
+    meaning: "dead-zone compensation ρ of sat",
+    equation: "(15)",
+    ..ParamSpec::new("rho", "", Shape::Scalar, 0.2, Bounds::half_open(0.0, 1.0))
+};
+const GRAVITY: ParamSpec = ParamSpec {
+    meaning: "add the nominal gravity G (eq. 1 has none: the robot's springs balance it)",
+    ..ParamSpec::new("gravity", "", Shape::Flag, 0.0, Bounds::within(0.0, 1.0))
+};
+const FRICTION: ParamSpec = ParamSpec {
+    meaning: "add the nominal friction compensation τ_f",
+    equation: "(1)",
+    ..ParamSpec::new("friction", "", Shape::Flag, 1.0, Bounds::within(0.0, 1.0))
+};
+/// Uses the F/T sensor when fitted (−J2ᵀΓ2 of eq. 1).
+const NEEDS: Needs = Needs {
+    required: Interfaces::JOINTS,
+    optional: Interfaces { wrench: true, camera: false, cartesian_reference: false },
+};
+
+/// Registry entry: NABSMC.
+pub const NABSMC: ControllerSpec = ControllerSpec {
+    name: "NABSMC",
+    file: file!(),
+    source: "document 000, eqs. (3)–(28)",
+    summary: "neural adaptive backstepping SMC: backstepping SMC with an RBF-network uncertainty observer",
+    params: &[
+        C,
+        LAMBDA,
+        K,
+        PHI,
+        RHO,
+        ParamSpec {
+            search: Some((0.1, 50.0)),
+            meaning: "adaptation rate η of the observer's offset ε̂",
+            equation: "(26)",
+            ..ParamSpec::new("eta", "", Shape::Scalar, 5.0, Bounds::above(0.0))
+        },
+        ParamSpec {
+            search: Some((1.0, 1000.0)),
+            meaning: "adaptation rate f of the RBF weights (F = f·I)",
+            equation: "(27)",
+            ..ParamSpec::new("f", "", Shape::Scalar, 10.0, Bounds::above(0.0))
+        },
+        ParamSpec {
+            meaning: "RBF hidden nodes",
+            equation: "(19)–(20)",
+            ..ParamSpec::new("nodes", "", Shape::Count, 9.0, Bounds::within(1.0, 1000.0))
+        },
+        GRAVITY,
+        FRICTION,
+        ParamSpec {
+            meaning:
+                "one RBF layer per joint on its own [θ_i, θ̇_i, e1_i, ė1_i] (else one layer on the whole ξ, as printed)",
+            equation: "(19)–(20)",
+            ..ParamSpec::new("per_joint_basis", "", Shape::Flag, 1.0, Bounds::within(0.0, 1.0))
+        },
+    ],
+    needs: NEEDS,
+    build: build_nabsmc,
+};
+
+/// Registry entry: OBSMC, document 000's baseline.
+pub const OBSMC: ControllerSpec = ControllerSpec {
+    name: "OBSMC",
+    file: file!(),
+    source: "document 000's baseline (ref. [36]), errata 000",
+    summary: "the NABSMC law without the neural observer, U = U_eq + U_hit",
+    params: &[C, LAMBDA, K, ParamSpec { search: Some((0.01, 2.0)), ..PHI }, RHO, GRAVITY, FRICTION],
+    needs: NEEDS,
+    build: build_obsmc,
+};
+
+/// NABSMC / OBSMC gains (see [`NABSMC`] for units and meaning).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NabsmcGains {
+    /// C per joint.
+    pub c: Vec<f64>,
+    /// λ per joint.
+    pub lambda: Vec<f64>,
+    /// K per joint.
+    pub k: Vec<f64>,
+    /// Boundary layer φ.
+    pub phi: f64,
+    /// Dead-zone compensation ρ.
+    pub rho: f64,
+    /// Adaptation rate η.
+    pub eta: f64,
+    /// Adaptation rate f.
+    pub f: f64,
+    /// RBF nodes.
+    pub nodes: usize,
+}
+
+fn gains(p: &Params, eta: f64, f: f64, nodes: usize) -> Result<NabsmcGains> {
+    Ok(NabsmcGains {
+        c: p.vector("c")?,
+        lambda: p.vector("lambda")?,
+        k: p.vector("k")?,
+        phi: p.scalar("phi")?,
+        rho: p.scalar("rho")?,
+        eta,
+        f,
+        nodes,
+    })
+}
+
+fn options(mut c: Nabsmc, p: &Params, per_joint_basis: bool) -> Result<Box<dyn Controller>> {
+    c.gravity = p.flag("gravity")?;
+    c.friction = p.flag("friction")?;
+    c.per_joint_basis = per_joint_basis;
+    Ok(Box::new(c))
+}
+
+fn build_nabsmc(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    let g = gains(p, p.scalar("eta")?, p.scalar("f")?, p.count("nodes")?)?;
+    options(Nabsmc::nabsmc(g), p, p.flag("per_joint_basis")?)
+}
+
+/// OBSMC has no observer; η, f and the nodes keep NABSMC's defaults (unused).
+fn build_obsmc(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    options(Nabsmc::obsmc(gains(p, 5.0, 10.0, 9)?), p, true)
+}
 
 /// sat(s) with dead-zone compensation (eq. 15, odd form of errata 000).
 #[inline]
@@ -113,17 +264,9 @@ pub struct Nabsmc {
 }
 
 impl Nabsmc {
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        c: Vec<f64>,
-        lambda: Vec<f64>,
-        k: Vec<f64>,
-        phi: f64,
-        rho: f64,
-        eta: f64,
-        f: f64,
-        nodes: usize,
-    ) -> Nabsmc {
+    /// NABSMC with these gains.
+    pub fn nabsmc(gains: NabsmcGains) -> Nabsmc {
+        let NabsmcGains { c, lambda, k, phi, rho, eta, f, nodes } = gains;
         Nabsmc {
             c,
             lambda,
@@ -137,7 +280,7 @@ impl Nabsmc {
             gravity: false,
             friction: true,
             per_joint_basis: true,
-            name: "NABSMC",
+            name: NABSMC.name,
             rbfn: Rbfn::diagonal(1, vec![1.0]),
             w: Vec::new(),
             eps: Vec::new(),
@@ -150,10 +293,8 @@ impl Nabsmc {
     }
 
     /// The same law without the neural observer: OBSMC.
-    pub fn without_observer(mut self) -> Nabsmc {
-        self.observer = false;
-        self.name = "OBSMC";
-        self
+    pub fn obsmc(gains: NabsmcGains) -> Nabsmc {
+        Nabsmc { observer: false, name: OBSMC.name, ..Nabsmc::nabsmc(gains) }
     }
 
     /// V3 of eq. (24) when the model is exact and undisturbed (β = 0, so
@@ -187,8 +328,12 @@ impl Controller for Nabsmc {
         self.name
     }
 
-    fn reset(&mut self, model: &Model) -> Result<()> {
-        let n = model.dof();
+    fn needs(&self) -> Needs {
+        NEEDS
+    }
+
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        let n = ctx.model.dof();
         check_gains("C", &self.c, n)?;
         check_gains("lambda", &self.lambda, n)?;
         check_gains("K", &self.k, n)?;
@@ -218,6 +363,12 @@ impl Controller for Nabsmc {
         self.e1 = vec![0.0; n];
         self.a = vec![0.0; n];
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        for v in [&mut self.w, &mut self.eps, &mut self.basis, &mut self.xi, &mut self.s, &mut self.e1, &mut self.a] {
+            v.fill(0.0);
+        }
     }
 
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
@@ -354,8 +505,19 @@ mod tests {
     fn adaptation_laws_take_the_hand_computed_step() {
         let model = crate::multibody::robots::pam4();
         let mut d = Data::new(&model);
-        let mut c = Nabsmc::new(vec![2.0; 4], vec![3.0; 4], vec![1.0; 4], 0.1, 0.2, 4.0, 10.0, 3);
-        c.reset(&model).unwrap();
+        let gains = NabsmcGains {
+            c: vec![2.0; 4],
+            lambda: vec![3.0; 4],
+            k: vec![1.0; 4],
+            phi: 0.1,
+            rho: 0.2,
+            eta: 4.0,
+            f: 10.0,
+            nodes: 3,
+        };
+        let mut c = Nabsmc::nabsmc(gains);
+        let ctx = ControlContext { model: &model, dt: 0.01, provided: super::super::ALL_INTERFACES };
+        super::super::prepare(&mut c, &ctx).unwrap();
         let q = [0.2, 0.3, 0.1, 0.5];
         let q_des = [0.25, 0.3, 0.1, 0.5];
         let zero = [0.0; 4];

@@ -19,12 +19,56 @@
 
 use nalgebra::DMatrix;
 
-use super::{check_gains, ControlInput, Controller};
+use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
+use super::registry::ControllerSpec;
+use super::{check_gains, ControlContext, ControlInput, Controller, Needs};
 use crate::error::{check_vector, Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::model::Model;
 use crate::multibody::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
 
+/// Registry entry.
+pub const SPEC: ControllerSpec = ControllerSpec {
+    name: "SlotineLi",
+    file: file!(),
+    source: "document 002 ch. 4's conventional (stand-in for Khan et al. 2016): Slotine & Li 1987",
+    summary: "adaptive control on the joint-torque regressor, τ = Y π̂ − K_D s, π̂̇ = −Γ Yᵀ s",
+    params: &[
+        ParamSpec {
+            search: Some((2.0, 40.0)),
+            meaning: "sliding-surface slope Λ (ABTDE's k1)",
+            ..ParamSpec::new("lambda", "1/s", Shape::PerJoint, 15.0, Bounds::at_least(0.0))
+        },
+        ParamSpec {
+            default: ParamDefault::Rule { rule: "150·M0_ii(q0) (ABTDE's k2 in torque units)", of: kd_default },
+            meaning: "sliding gain K_D",
+            ..ParamSpec::new("kd", "N·m·s/rad", Shape::PerJoint, 0.0, Bounds::at_least(0.0))
+        },
+        ParamSpec {
+            search: Some((0.001, 0.2)),
+            meaning: "adaptation rate γ (Γ = γ·I; 0 freezes π̂ at the nominal parameters)",
+            ..ParamSpec::new("gamma", "", Shape::Scalar, 0.05, Bounds::at_least(0.0))
+        },
+        ParamSpec {
+            meaning: "keep every body's mass estimate ≥ 0",
+            ..ParamSpec::new("project_mass", "", Shape::Flag, 1.0, Bounds::within(0.0, 1.0))
+        },
+    ],
+    needs: Needs::JOINTS,
+    build,
+};
+
+fn kd_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
+    Ok(c.inertia_diagonal()?.iter().map(|mi| 150.0 * mi).collect())
+}
+
+fn build(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    let mut c = SlotineLi::new(p.vector("lambda")?, p.vector("kd")?, p.scalar("gamma")?);
+    c.project_mass = p.flag("project_mass")?;
+    Ok(Box::new(c))
+}
+
+/// Slotine–Li adaptive control (module docs).
 pub struct SlotineLi {
     /// Λ, per joint, 1/s.
     pub lambda: Vec<f64>,
@@ -49,6 +93,7 @@ pub struct SlotineLi {
 }
 
 impl SlotineLi {
+    /// The law with Λ and K_D per joint and the adaptation rate γ (mass projection on).
     pub fn new(lambda: Vec<f64>, kd: Vec<f64>, gamma: f64) -> SlotineLi {
         SlotineLi {
             lambda,
@@ -72,11 +117,11 @@ impl SlotineLi {
 
 impl Controller for SlotineLi {
     fn name(&self) -> &str {
-        "SlotineLi"
+        SPEC.name
     }
 
-    fn reset(&mut self, model: &Model) -> Result<()> {
-        let n = model.dof();
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        let (model, n) = (ctx.model, ctx.model.dof());
         check_gains("lambda", &self.lambda, n)?;
         check_gains("kd", &self.kd, n)?;
         if !(self.gamma.is_finite() && self.gamma >= 0.0) {
@@ -89,6 +134,13 @@ impl Controller for SlotineLi {
         self.qdd_r = vec![0.0; n];
         self.s = vec![0.0; n];
         Ok(())
+    }
+
+    fn reset(&mut self) {
+        self.pi.copy_from_slice(&self.pi0);
+        for v in [&mut self.qd_r, &mut self.qdd_r, &mut self.s] {
+            v.fill(0.0);
+        }
     }
 
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
@@ -206,7 +258,7 @@ mod tests {
         let mut qd = qdr.clone();
         let mut tau = vec![0.0; n];
         let truth = plant.inertial_parameters();
-        ctl.reset(nominal).unwrap();
+        crate::control::standalone(ctl, nominal, DT).unwrap();
         let mut run = Run { err: Vec::new(), v: Vec::new(), dissipated: Vec::new() };
         let mut dissipated = 0.0;
         let mut f =
@@ -316,7 +368,7 @@ mod tests {
         ];
         for mut c in cases {
             assert!(
-                matches!(c.reset(&model), Err(Error::Argument { .. })),
+                matches!(crate::control::standalone(&mut c, &model, 1e-3), Err(Error::Argument { .. })),
                 "λ {:?} K_D {:?} γ {}",
                 c.lambda,
                 c.kd,
@@ -325,7 +377,7 @@ mod tests {
         }
         // A controller reset for another robot, or short inputs, are refused at step.
         let mut c = ok;
-        c.reset(&model).unwrap();
+        crate::control::standalone(&mut c, &model, 1e-3).unwrap();
         let other = crate::multibody::robots::nuaa7();
         let mut d = Data::new(&other);
         let z = [0.0; 7];
@@ -357,7 +409,7 @@ mod tests {
     fn logs_name_every_value_and_start_at_the_nominal_parameters() {
         let model = crate::multibody::robots::pam4();
         let mut c = SlotineLi::new(vec![5.0; 4], vec![1.0; 4], 0.1);
-        c.reset(&model).unwrap();
+        crate::control::standalone(&mut c, &model, 1e-3).unwrap();
         let names = c.log_names();
         assert_eq!(names, ["pi_norm", "s_0", "s_1", "s_2", "s_3"]);
         assert_eq!(c.estimate(), model.inertial_parameters().as_slice());

@@ -27,7 +27,7 @@
 //! bandwidth. The thesis does not say how it differentiates; on ETS-MARSE's
 //! Hall sensors (0.04° counts at 2 kHz) each count puts a ≈180 rad/s² spike
 //! into the raw second difference and the loop goes unstable without it
-//! (measured with every TDE controller). The bindings default to 5 Hz: on
+//! (measured with every TDE controller). The default is 5 Hz (`TDE_SMOOTHING_HZ`): on
 //! the ETS-MARSE joint task it gives the same tracking as 10–50 Hz with half
 //! the torque noise (docs/experiments.md has the sweep); Ĥ is then a
 //! disturbance estimate of 5 Hz bandwidth rather than a one-sample copy.
@@ -40,6 +40,7 @@
 //! hold, ½k⁻¹(ε̃(t)² − ε̃(t − td)²) = ε̃·σ − (k/2)σ², is +k: ε̂ then
 //! converges to the residual ε = H − Ĥ (tests in this file).
 
+use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
 use crate::error::{Error, Result};
 use crate::filters::FirstOrder;
 use crate::multibody::data::Data;
@@ -58,6 +59,28 @@ pub enum Velocity {
     /// cutoff (Hz; ∞ = the raw difference): the difference of two such
     /// velocities is the low-passed mean of the last *two* periods.
     Differenced { cutoff_hz: f64 },
+}
+
+/// The parameter every TDE law takes for its velocity pairing.
+pub const VELOCITY_FILTER_HZ: ParamSpec = ParamSpec {
+    default: ParamDefault::Unset,
+    meaning: "velocity filter the TDE pairs its commands with (unset: the trial's own velocity measurement)",
+    ..ParamSpec::new("velocity_filter_hz", "Hz", Shape::Scalar, 0.0, Bounds::above_or_infinite(0.0))
+};
+
+/// The extra low-pass of both TDE terms (module docs: why 5 Hz).
+pub const TDE_SMOOTHING_HZ: ParamSpec = ParamSpec {
+    meaning: "first-order low-pass of both TDE terms (∞ = none)",
+    ..ParamSpec::new("tde_smoothing_hz", "Hz", Shape::Scalar, 5.0, Bounds::above_or_infinite(0.0))
+};
+
+/// The velocity measurement a TDE law pairs with: `velocity_filter_hz` if
+/// given, else the trial's.
+pub fn velocity_of(p: &Params, ctx: &BuildContext<'_>) -> Result<Velocity> {
+    Ok(match p.optional_scalar(VELOCITY_FILTER_HZ.name)? {
+        Some(cutoff_hz) => Velocity::Differenced { cutoff_hz },
+        None => ctx.velocity,
+    })
 }
 
 /// Ĥ(t) = H(t − td) from measured velocities and the applied commands.
@@ -87,9 +110,8 @@ impl TimeDelayEstimator {
         TimeDelayEstimator { velocity, smoothing_hz, ..Default::default() }
     }
 
-    /// Clear the state for a new trial of `n` joints (the filters are set
-    /// for the control period at the first `estimate`).
-    pub fn reset(&mut self, n: usize) -> Result<()> {
+    /// Check the filters and allocate for `n` joints, cleared.
+    pub fn configure(&mut self, n: usize) -> Result<()> {
         let cutoff = match self.velocity {
             Velocity::Exact => f64::INFINITY,
             Velocity::Differenced { cutoff_hz } => cutoff_hz,
@@ -113,12 +135,32 @@ impl TimeDelayEstimator {
         Ok(())
     }
 
+    /// Clear the state for a new trial (the filters are set for the control
+    /// period at the first `estimate`); allocation-free.
+    pub fn clear(&mut self) {
+        for v in [
+            &mut self.q_prev,
+            &mut self.qd_prev,
+            &mut self.tau_prev,
+            &mut self.cmd_prev,
+            &mut self.acc,
+            &mut self.acc_lp,
+            &mut self.h,
+        ] {
+            v.fill(0.0);
+        }
+        for f in self.cmd_lp.iter_mut().chain(self.acc_smooth.iter_mut()).chain(self.cmd_smooth.iter_mut()) {
+            *f = FirstOrder::new(1.0, 1.0);
+        }
+        self.samples = 0;
+    }
+
     /// Update with the current measurement and return Ĥ(t) (0 until a
     /// command has been applied: eq. 4.18's Ĥ = 0 for t ≤ 0).
     pub fn estimate(&mut self, model: &Model, data: &mut Data, qd: &[f64], dt: f64) -> Result<&[f64]> {
         let n = model.dof();
         if self.h.len() != n {
-            return Err(Error::argument("controller", "time-delay estimator used before reset"));
+            return Err(Error::argument("controller", "time-delay estimator used before configure"));
         }
         if self.samples == 0 {
             if !(dt > 0.0 && dt.is_finite()) {
@@ -200,10 +242,16 @@ impl TdrEstimator {
         TdrEstimator { k, eps: Vec::new() }
     }
 
-    pub fn reset(&mut self, name: &str, n: usize) -> Result<()> {
+    /// Check the gains (`name` in errors) and allocate for `n` joints.
+    pub fn configure(&mut self, name: &str, n: usize) -> Result<()> {
         super::check_gains(name, &self.k, n)?;
         self.eps = vec![0.0; n];
         Ok(())
+    }
+
+    /// ε̂ = 0.
+    pub fn clear(&mut self) {
+        self.eps.fill(0.0);
     }
 
     /// Advance with this sample's error signal and return ε̂(t).
@@ -241,7 +289,7 @@ mod tests {
         let m0 = crate::multibody::dynamics::crba(&model, &mut data, &q0).unwrap().clone();
         let d: Vec<f64> = (m0 * nalgebra::DVector::from_column_slice(h0)).iter().copied().collect();
         let mut tde = TimeDelayEstimator::new(Velocity::Differenced { cutoff_hz: velocity_hz }, f64::INFINITY);
-        tde.reset(n).unwrap();
+        tde.configure(n).unwrap();
         let mut diff: Vec<Differentiator> = (0..n).map(|_| Differentiator::new(velocity_hz, dt)).collect();
         for (i, f) in diff.iter_mut().enumerate() {
             f.reset(q[i], 0.0);

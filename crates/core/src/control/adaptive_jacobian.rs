@@ -21,31 +21,96 @@
 
 use nalgebra::{DMatrix, Vector3};
 
+use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
+use super::registry::ControllerSpec;
 use super::visual::{cartesian_errors, measured_position, CartesianErrors, KinematicRegressor};
-use super::{check_gains, ControlInput, Controller};
+use super::{check_gains, ControlContext, ControlInput, Controller, Interfaces, Needs};
 use crate::error::{Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::model::Model;
 use crate::multibody::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
 
+const fn scalar(name: &'static str, unit: &'static str, default: f64, meaning: &'static str) -> ParamSpec {
+    ParamSpec { meaning, ..ParamSpec::new(name, unit, Shape::Scalar, default, Bounds::at_least(0.0)) }
+}
+
+/// Needs a Cartesian path; sees the hand through the camera when one is fitted.
+const NEEDS: Needs = Needs {
+    required: Interfaces { wrench: false, camera: false, cartesian_reference: true },
+    optional: Interfaces { wrench: false, camera: true, cartesian_reference: false },
+};
+
+/// Registry entry.
+pub const SPEC: ControllerSpec = ControllerSpec {
+    name: "AdaptiveJacobian",
+    file: file!(),
+    source: "document 002 ch. 6's conventional: Cheah et al. 2006 (docs/controllers.md: how it differs)",
+    summary: "adaptive Jacobian tracking with kinematic and dynamic parameter adaptation",
+    params: &[
+        ParamSpec { search: Some((50.0, 3000.0)), ..scalar("kp_x", "N/m", 400.0, "Cartesian stiffness K_p") },
+        ParamSpec { search: Some((5.0, 300.0)), ..scalar("kv_x", "N·s/m", 40.0, "Cartesian damping K_v") },
+        ParamSpec { search: Some((1.0, 50.0)), ..scalar("alpha", "1/s", 10.0, "reference-velocity gain α") },
+        ParamSpec {
+            search: Some((10.0, 5000.0)),
+            bounds: Bounds::above(0.0),
+            ..scalar("kf", "", 0.01, "kinematic adaptation constant 1/L_k")
+        },
+        scalar("gamma_d", "", 0.05, "dynamic adaptation constant L_d"),
+        ParamSpec {
+            bounds: Bounds::above(0.0),
+            ..scalar("filter", "rad/s", 20.0, "filter Λ of the kinematic regressor")
+        },
+        ParamSpec {
+            default: ParamDefault::Rule { rule: "20·M0_ii(q0)", of: k_default },
+            meaning: "joint sliding gain K",
+            ..ParamSpec::new("k", "N·m·s/rad", Shape::PerJoint, 0.0, Bounds::at_least(0.0))
+        },
+    ],
+    needs: NEEDS,
+    build,
+};
+
+fn k_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
+    Ok(c.inertia_diagonal()?.iter().map(|mi| 20.0 * mi).collect())
+}
+
+fn build(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
+    let gains = AdaptiveJacobianGains {
+        kp: p.scalar("kp_x")?,
+        kv: p.scalar("kv_x")?,
+        alpha: p.scalar("alpha")?,
+        kf: p.scalar("kf")?,
+        gamma_d: p.scalar("gamma_d")?,
+        filter: p.scalar("filter")?,
+    };
+    Ok(Box::new(AdaptiveJacobian::new(gains, p.vector("k")?)))
+}
+
+/// Gains of the adaptive Jacobian law (see [`SPEC`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CheahGains {
-    /// Cartesian stiffness K_p (N/m) and damping K_v (N·s/m), α (1/s).
+pub struct AdaptiveJacobianGains {
+    /// Cartesian stiffness K_p (N/m).
     pub kp: f64,
+    /// Cartesian damping K_v (N·s/m).
     pub kv: f64,
+    /// α (1/s).
     pub alpha: f64,
-    /// Kinematic (1/L_k) and dynamic (L_d) adaptation constants.
+    /// Kinematic adaptation constant 1/L_k.
     pub kf: f64,
+    /// Dynamic adaptation constant L_d.
     pub gamma_d: f64,
     /// Filter Λ of the kinematic regressor (rad/s).
     pub filter: f64,
 }
 
+/// Adaptive Jacobian tracking (module docs).
 pub struct AdaptiveJacobian {
-    pub gains: CheahGains,
+    /// Its gains.
+    pub gains: AdaptiveJacobianGains,
     /// K, per joint, N·m·s/rad.
     pub k: Vec<f64>,
     kin: Option<KinematicRegressor>,
+    pi0: Vec<f64>,
     pi: Vec<f64>,
     y: DMatrix<f64>,
     qd_r: Vec<f64>,
@@ -57,11 +122,13 @@ pub struct AdaptiveJacobian {
 }
 
 impl AdaptiveJacobian {
-    pub fn new(gains: CheahGains, k: Vec<f64>) -> AdaptiveJacobian {
+    /// The law with these gains and joint sliding gains `k`.
+    pub fn new(gains: AdaptiveJacobianGains, k: Vec<f64>) -> AdaptiveJacobian {
         AdaptiveJacobian {
             gains,
             k,
             kin: None,
+            pi0: Vec::new(),
             pi: Vec::new(),
             y: DMatrix::zeros(0, 0),
             qd_r: Vec::new(),
@@ -75,11 +142,15 @@ impl AdaptiveJacobian {
 
 impl Controller for AdaptiveJacobian {
     fn name(&self) -> &str {
-        "AdaptiveJacobian"
+        SPEC.name
     }
 
-    fn reset(&mut self, model: &Model) -> Result<()> {
-        let n = model.dof();
+    fn needs(&self) -> Needs {
+        NEEDS
+    }
+
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        let (model, n) = (ctx.model, ctx.model.dof());
         let g = &self.gains;
         check_gains("k", &self.k, n)?;
         for (name, v) in [("kp", g.kp), ("kv", g.kv), ("alpha", g.alpha), ("gamma_d", g.gamma_d)] {
@@ -90,11 +161,9 @@ impl Controller for AdaptiveJacobian {
                 return Err(Error::argument(name, format!("{v} must be finite and > 0")));
             }
         }
-        let mut kin = KinematicRegressor::new(model, model.end_effector)?;
-        kin.reset();
-        self.kin = Some(kin);
-        self.start_offset = None;
-        self.pi = model.inertial_parameters();
+        self.kin = Some(KinematicRegressor::new(model, model.end_effector)?);
+        self.pi0 = model.inertial_parameters();
+        self.pi = self.pi0.clone();
         self.y = DMatrix::zeros(n, self.pi.len());
         self.qd_r = vec![0.0; n];
         self.qdd_r = vec![0.0; n];
@@ -102,11 +171,23 @@ impl Controller for AdaptiveJacobian {
         Ok(())
     }
 
+    fn reset(&mut self) {
+        if let Some(kin) = &mut self.kin {
+            kin.reset();
+        }
+        self.start_offset = None;
+        self.e_x = Vector3::zeros();
+        self.pi.copy_from_slice(&self.pi0);
+        for v in [&mut self.qd_r, &mut self.qdd_r, &mut self.s] {
+            v.fill(0.0);
+        }
+    }
+
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
         let n = model.dof();
         let g = self.gains;
         let (pos, xd) = measured_position(model, data, x, "the adaptive Jacobian controller")?;
-        let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "used before reset"))?;
+        let kin = self.kin.as_mut().ok_or_else(|| Error::argument("controller", "used before configure"))?;
         kin.update(model, data, x.q, x.qd, &pos, g.filter, x.dt)?;
         let CartesianErrors { e_x, v_d, a_d } = cartesian_errors(pos, &xd, &mut self.start_offset);
         let de_x = kin.xhat_dot - v_d;

@@ -1,0 +1,345 @@
+//! Declared controller parameters, after ros2_controllers' parameter files:
+//! each parameter is written once, next to its law, with its unit, shape,
+//! default (a value or a rule per robot), valid range, tuning search range,
+//! meaning and equation. Everything else — validation of a parameter set,
+//! the Python classes, the tuning spaces, the tables of docs/controllers.md —
+//! is derived from these declarations.
+
+use crate::error::{Error, Result};
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::crba;
+use crate::multibody::model::Model;
+
+use super::tde::Velocity;
+
+/// What a parameter's value is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shape {
+    /// One number.
+    Scalar,
+    /// One number per joint (a scalar given is broadcast).
+    PerJoint,
+    /// A fixed number of values (a scalar given is broadcast), e.g. the six
+    /// axes of a wrench.
+    Fixed(usize),
+    /// true or false.
+    Flag,
+    /// A whole number ≥ 1.
+    Count,
+}
+
+/// Where a parameter's value comes from when it is not given.
+#[derive(Clone, Copy)]
+pub enum ParamDefault {
+    /// This value (broadcast per joint for per-joint parameters; 0 / 1 for flags).
+    Value(f64),
+    /// Computed for the robot and trial; `rule` says how, in words.
+    Rule { rule: &'static str, of: fn(&BuildContext<'_>) -> Result<Vec<f64>> },
+    /// Left unset: the law then uses what the trial gives (`meaning` says what).
+    Unset,
+}
+
+/// The valid values of a parameter: `lo`..`hi`, each end closed or open.
+/// `hi` may be ∞ (closed: ∞ itself allowed, e.g. "no filter").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// Whether `lo` itself is valid.
+    pub lo_closed: bool,
+    /// Whether `hi` itself is valid.
+    pub hi_closed: bool,
+}
+
+impl Bounds {
+    /// x ≥ lo and finite.
+    pub const fn at_least(lo: f64) -> Bounds {
+        Bounds { lo, hi: f64::INFINITY, lo_closed: true, hi_closed: false }
+    }
+
+    /// x > lo and finite.
+    pub const fn above(lo: f64) -> Bounds {
+        Bounds { lo, hi: f64::INFINITY, lo_closed: false, hi_closed: false }
+    }
+
+    /// x > lo, ∞ allowed (a cutoff frequency where ∞ means "no filter").
+    pub const fn above_or_infinite(lo: f64) -> Bounds {
+        Bounds { lo, hi: f64::INFINITY, lo_closed: false, hi_closed: true }
+    }
+
+    /// lo ≤ x ≤ hi.
+    pub const fn within(lo: f64, hi: f64) -> Bounds {
+        Bounds { lo, hi, lo_closed: true, hi_closed: true }
+    }
+
+    /// lo ≤ x < hi.
+    pub const fn half_open(lo: f64, hi: f64) -> Bounds {
+        Bounds { lo, hi, lo_closed: true, hi_closed: false }
+    }
+
+    /// Whether `x` is valid.
+    pub fn contains(&self, x: f64) -> bool {
+        let lo_ok = if self.lo_closed { x >= self.lo } else { x > self.lo };
+        let hi_ok = if self.hi_closed { x <= self.hi } else { x < self.hi };
+        lo_ok && hi_ok
+    }
+
+    /// The range in interval notation, e.g. `[0, ∞)`.
+    pub fn describe(&self) -> String {
+        let num = |x: f64| if x.is_infinite() { "∞".to_string() } else { format!("{x}") };
+        format!(
+            "{}{}, {}{}",
+            if self.lo_closed { "[" } else { "(" },
+            num(self.lo),
+            num(self.hi),
+            if self.hi_closed { "]" } else { ")" }
+        )
+    }
+}
+
+/// One declared parameter.
+#[derive(Clone, Copy)]
+pub struct ParamSpec {
+    /// The one name (experiment files, Python keywords, tuning spaces).
+    pub name: &'static str,
+    /// Unit, e.g. "1/s", "N·m/rad", "" for a pure number.
+    pub unit: &'static str,
+    /// Scalar, per joint, fixed length, flag or count.
+    pub shape: Shape,
+    /// Value when not given.
+    pub default: ParamDefault,
+    /// Valid values.
+    pub bounds: Bounds,
+    /// Tuning search range (log-uniform, one value broadcast to every joint),
+    /// if the parameter is tuned.
+    pub search: Option<(f64, f64)>,
+    /// What it is, in one line.
+    pub meaning: &'static str,
+    /// Where it appears in its source (equation or table), "" if it is ours.
+    pub equation: &'static str,
+}
+
+impl ParamSpec {
+    /// A parameter with a plain default value and no search range (use the
+    /// struct-update syntax for the rest).
+    pub const fn new(name: &'static str, unit: &'static str, shape: Shape, default: f64, bounds: Bounds) -> ParamSpec {
+        ParamSpec {
+            name,
+            unit,
+            shape,
+            default: ParamDefault::Value(default),
+            bounds,
+            search: None,
+            meaning: "",
+            equation: "",
+        }
+    }
+}
+
+/// A parameter's value as given.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// A number (also a count).
+    Scalar(f64),
+    /// Several numbers (per joint or a fixed length).
+    Vector(Vec<f64>),
+    /// true or false.
+    Flag(bool),
+}
+
+/// What a default rule and a law's builder may look at: the nominal model,
+/// the control rate and how the trial measures position and velocity.
+pub struct BuildContext<'a> {
+    /// The nominal model the controller gets.
+    pub model: &'a Model,
+    /// Control rate (Hz).
+    pub control_rate_hz: f64,
+    /// Cutoff of the position filter (rad/s), if the sensors have one.
+    pub filter_cutoff: Option<f64>,
+    /// How the trial measures the velocity (TDE laws pair their commands with it).
+    pub velocity: Velocity,
+    /// Start posture (PD-type default gains scale with M0_ii there).
+    pub q0: &'a [f64],
+}
+
+impl BuildContext<'_> {
+    /// The default closed-loop bandwidth ω_n (rad/s), see [`super::default_bandwidth`].
+    pub fn bandwidth(&self) -> f64 {
+        super::default_bandwidth(self.control_rate_hz, self.filter_cutoff)
+    }
+
+    /// The diagonal of the nominal mass matrix at the start posture.
+    pub fn inertia_diagonal(&self) -> Result<Vec<f64>> {
+        let mut data = Data::new(self.model);
+        let m = crba(self.model, &mut data, self.q0)?;
+        Ok((0..self.model.dof()).map(|i| m[(i, i)]).collect())
+    }
+}
+
+/// A full, validated parameter set of one controller: every declared
+/// parameter with its given or default value.
+#[derive(Clone, Debug)]
+pub struct Params {
+    controller: &'static str,
+    values: Vec<(&'static str, Option<Value>)>,
+}
+
+impl Params {
+    /// Check `given` against `specs` (names, shapes, lengths, bounds) and fill
+    /// in the defaults. Errors name the controller, the parameter and the value.
+    pub fn resolve(
+        controller: &'static str,
+        specs: &'static [ParamSpec],
+        given: &[(String, Value)],
+        ctx: &BuildContext<'_>,
+    ) -> Result<Params> {
+        let n = ctx.model.dof();
+        check_names(controller, specs, given)?;
+        let mut values = Vec::with_capacity(specs.len());
+        for spec in specs {
+            let value = match given.iter().find(|(k, _)| k == spec.name) {
+                Some((_, v)) => Some(shaped(controller, spec, v, n)?),
+                None => match spec.default {
+                    ParamDefault::Value(x) => Some(default_value(spec, x, n)),
+                    ParamDefault::Rule { of, .. } => {
+                        let v = of(ctx)?;
+                        Some(if spec.shape == Shape::Scalar { Value::Scalar(v[0]) } else { Value::Vector(v) })
+                    }
+                    ParamDefault::Unset => None,
+                },
+            };
+            values.push((spec.name, value));
+        }
+        Ok(Params { controller, values })
+    }
+
+    fn get(&self, name: &str) -> Result<&Option<Value>> {
+        match self.values.iter().find(|(k, _)| *k == name) {
+            Some((_, v)) => Ok(v),
+            None => Err(Error::argument(
+                "controller",
+                format!("{}: parameter '{name}' is read but not declared", self.controller),
+            )),
+        }
+    }
+
+    /// A scalar (or count) parameter; NaN if it is unset.
+    pub fn scalar(&self, name: &str) -> Result<f64> {
+        Ok(self.optional_scalar(name)?.unwrap_or(f64::NAN))
+    }
+
+    /// A scalar parameter that may be unset ([`ParamDefault::Unset`]).
+    pub fn optional_scalar(&self, name: &str) -> Result<Option<f64>> {
+        Ok(match self.get(name)? {
+            Some(Value::Scalar(x)) => Some(*x),
+            _ => None,
+        })
+    }
+
+    /// A per-joint or fixed-length parameter.
+    pub fn vector(&self, name: &str) -> Result<Vec<f64>> {
+        Ok(match self.get(name)? {
+            Some(Value::Vector(v)) => v.clone(),
+            Some(Value::Scalar(x)) => vec![*x],
+            _ => Vec::new(),
+        })
+    }
+
+    /// A flag.
+    pub fn flag(&self, name: &str) -> Result<bool> {
+        Ok(matches!(self.get(name)?, Some(Value::Flag(true))))
+    }
+
+    /// A count.
+    pub fn count(&self, name: &str) -> Result<usize> {
+        Ok(self.scalar(name)? as usize)
+    }
+}
+
+/// Unknown names are errors listing the known ones.
+pub fn check_names(controller: &str, specs: &[ParamSpec], given: &[(String, Value)]) -> Result<()> {
+    for (k, _) in given {
+        if !specs.iter().any(|s| s.name == k) {
+            let known: Vec<&str> = specs.iter().map(|s| s.name).collect();
+            return Err(Error::argument(
+                "controller",
+                format!("{controller}: unknown parameter '{k}'; its parameters are {known:?}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Check one given value's kind and bounds without a robot (a per-joint
+/// vector's length is checked when the controller is built for one).
+pub fn check_value(controller: &str, spec: &ParamSpec, v: &Value) -> Result<()> {
+    let bad = |what: String| Error::argument("controller", format!("{controller}: parameter '{}' {what}", spec.name));
+    match (spec.shape, v) {
+        (Shape::Flag, Value::Flag(_)) => Ok(()),
+        (Shape::Flag, other) => Err(bad(format!("must be true or false, got {other:?}"))),
+        (_, Value::Flag(b)) => Err(bad(format!("must be a number, got {b}"))),
+        (Shape::Scalar | Shape::Count, Value::Vector(v)) => Err(bad(format!("must be one number, got {v:?}"))),
+        (Shape::Count, Value::Scalar(x)) if x.fract() != 0.0 || !spec.bounds.contains(*x) => {
+            Err(bad(format!("= {x} must be a whole number in {}", spec.bounds.describe())))
+        }
+        (_, Value::Scalar(x)) => in_bounds(spec, &[*x]).map_err(bad),
+        (_, Value::Vector(v)) => in_bounds(spec, v).map_err(bad),
+    }
+}
+
+fn in_bounds(spec: &ParamSpec, v: &[f64]) -> std::result::Result<(), String> {
+    match v.iter().position(|x| !spec.bounds.contains(*x)) {
+        None => Ok(()),
+        Some(i) if v.len() == 1 => Err(format!("= {} must be in {}{}", v[i], spec.bounds.describe(), unit(spec))),
+        Some(i) => Err(format!("value {i} = {} must be in {}{}", v[i], spec.bounds.describe(), unit(spec))),
+    }
+}
+
+fn unit(spec: &ParamSpec) -> String {
+    if spec.unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {}", spec.unit)
+    }
+}
+
+fn length(spec: &ParamSpec, n: usize) -> usize {
+    match spec.shape {
+        Shape::PerJoint => n,
+        Shape::Fixed(k) => k,
+        _ => 1,
+    }
+}
+
+fn shaped(controller: &str, spec: &ParamSpec, v: &Value, n: usize) -> Result<Value> {
+    check_value(controller, spec, v)?;
+    Ok(match (spec.shape, v) {
+        (Shape::PerJoint | Shape::Fixed(_), Value::Scalar(x)) => Value::Vector(vec![*x; length(spec, n)]),
+        (Shape::PerJoint | Shape::Fixed(_), Value::Vector(v)) => {
+            if v.len() != length(spec, n) {
+                let what = if spec.shape == Shape::PerJoint { " (one per joint)" } else { "" };
+                return Err(Error::argument(
+                    "controller",
+                    format!(
+                        "{controller}: parameter '{}' has {} values, expected {}{what}",
+                        spec.name,
+                        v.len(),
+                        length(spec, n)
+                    ),
+                ));
+            }
+            Value::Vector(v.clone())
+        }
+        _ => v.clone(),
+    })
+}
+
+fn default_value(spec: &ParamSpec, x: f64, n: usize) -> Value {
+    match spec.shape {
+        Shape::Scalar | Shape::Count => Value::Scalar(x),
+        Shape::Flag => Value::Flag(x != 0.0),
+        Shape::PerJoint | Shape::Fixed(_) => Value::Vector(vec![x; length(spec, n)]),
+    }
+}

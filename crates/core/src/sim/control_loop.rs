@@ -1,0 +1,269 @@
+//! One control sample in named stages (module docs of `sim`). The loop owns
+//! every buffer it needs, allocated in [`ControlLoop::new`]; a sample
+//! allocates nothing (the controller's own code aside).
+
+use crate::control::{prepare, wrench_in_base, ControlContext, ControlInput, Controller, Interfaces};
+use crate::error::{Error, Result};
+use crate::filters::sat;
+use crate::multibody::data::Data;
+use crate::multibody::model::Model;
+use crate::reference::active::ActiveReference;
+use crate::reference::trajectory::Task;
+use crate::world::actuator::PamMuscle;
+
+/// What the loop reads at one sample (filled by the sensors or the device).
+#[derive(Clone, Debug)]
+pub struct Measurement {
+    /// Time (s).
+    pub t: f64,
+    /// Joint positions (rad).
+    pub q: Vec<f64>,
+    /// Joint velocities, measured or estimated (rad/s).
+    pub qd: Vec<f64>,
+    /// F/T reading at the handle, `[f; τ]` in the sensor frame, if fitted.
+    pub wrench: Option<[f64; 6]>,
+    /// Camera measurement of the end-effector position, if fitted.
+    pub camera: Option<[f64; 3]>,
+}
+
+impl Measurement {
+    /// Zeros for `n` joints.
+    pub fn new(n: usize) -> Measurement {
+        Measurement { t: 0.0, q: vec![0.0; n], qd: vec![0.0; n], wrench: None, camera: None }
+    }
+}
+
+/// How the joints are driven: what the actuate stage turns the controller's
+/// joint torque into, and what the limit stage clamps.
+#[derive(Clone, Debug)]
+pub enum Actuation {
+    /// Torque-controlled drives (current loops): the command is the joint
+    /// torque, clamped to ±`effort` (N·m).
+    Torque {
+        /// Effort limit per joint (N·m).
+        effort: Vec<f64>,
+    },
+    /// Pneumatic muscles: the command is the pressure u = τ / f(θ) (document
+    /// 001's eq. 30 static inverse, on the measured angle), clamped to [0, u_max].
+    Muscles(Vec<PamMuscle>),
+}
+
+impl Actuation {
+    /// Torque drives with the model's effort limits.
+    pub fn torque(model: &Model) -> Actuation {
+        Actuation::Torque { effort: model.joints.iter().map(|j| j.limits.effort).collect() }
+    }
+}
+
+/// The per-sample control loop (module docs of `sim`).
+pub struct ControlLoop<'a> {
+    nominal: &'a Model,
+    controller: &'a mut dyn Controller,
+    task: &'a Task,
+    active: Option<&'a mut ActiveReference>,
+    actuation: Actuation,
+    data: Data,
+    dt: f64,
+    k: usize,
+    meas: Measurement,
+    q_des: Vec<f64>,
+    qd_des: Vec<f64>,
+    qdd_des: Vec<f64>,
+    x_des: Option<[f64; 9]>,
+    tare: [f64; 6],
+    command: Vec<f64>,
+    output: Vec<f64>,
+}
+
+impl<'a> ControlLoop<'a> {
+    /// A loop running `controller` on `task` at period `dt` with what
+    /// `provided` says the sensors give. The controller's declared needs
+    /// are checked against it here (an error names the controller and the
+    /// missing input), then it is configured and reset; an active mode
+    /// needs the F/T sensor.
+    pub fn new(
+        nominal: &'a Model,
+        controller: &'a mut dyn Controller,
+        task: &'a Task,
+        active: Option<&'a mut ActiveReference>,
+        actuation: Actuation,
+        dt: f64,
+        sensors: Interfaces,
+    ) -> Result<ControlLoop<'a>> {
+        let n = nominal.dof();
+        task.validate(nominal)?;
+        if active.is_some() && !sensors.wrench {
+            return Err(Error::argument(
+                "mode",
+                "an active mode needs the F/T sensor at the handle (scenario force_sensor)",
+            ));
+        }
+        let width = match &actuation {
+            Actuation::Torque { effort } => effort.len(),
+            Actuation::Muscles(m) => m.len(),
+        };
+        if width != n {
+            return Err(Error::argument("actuation", format!("{width} actuators for {n} joints")));
+        }
+        let provided = Interfaces { cartesian_reference: task.cartesian(0.0).is_some(), ..sensors };
+        prepare(controller, &ControlContext { model: nominal, dt, provided })?;
+        Ok(ControlLoop {
+            nominal,
+            controller,
+            task,
+            active,
+            actuation,
+            data: Data::new(nominal),
+            dt,
+            k: 0,
+            meas: Measurement::new(n),
+            q_des: vec![0.0; n],
+            qd_des: vec![0.0; n],
+            qdd_des: vec![0.0; n],
+            x_des: None,
+            tare: [0.0; 6],
+            command: vec![0.0; n],
+            output: vec![0.0; n],
+        })
+    }
+
+    /// The measurement buffer the sense stage reads: fill it before `step1`.
+    pub fn measurement_mut(&mut self) -> &mut Measurement {
+        &mut self.meas
+    }
+
+    /// The controller (its name, needs and logged signals).
+    pub fn controller(&self) -> &dyn Controller {
+        &*self.controller
+    }
+
+    /// Stages before the law: sense (sample `k` at time `t`), interact, reference.
+    pub fn step1(&mut self, k: usize, t: f64) -> Result<()> {
+        self.sense(k, t);
+        self.interact()?;
+        self.reference();
+        Ok(())
+    }
+
+    /// The law and what follows it: control, actuate, limit. Returns the
+    /// command to send, in the actuators' own units.
+    pub fn step2(&mut self) -> Result<&[f64]> {
+        self.control()?;
+        self.actuate();
+        self.limit();
+        Ok(&self.output)
+    }
+
+    fn sense(&mut self, k: usize, t: f64) {
+        self.k = k;
+        self.meas.t = t;
+    }
+
+    /// An active mode turns the tared F/T reading (in base axes, by the
+    /// measured posture) into its reference. The reading at the first sample
+    /// is the tare, as is done before every session: the sensor's bias would
+    /// otherwise make an admittance creep.
+    fn interact(&mut self) -> Result<()> {
+        let (Some(a), Some(w)) = (self.active.as_deref_mut(), self.meas.wrench.as_ref()) else {
+            return Ok(());
+        };
+        if self.k == 0 {
+            a.reset(self.nominal, &self.meas.q)?;
+            self.tare = *w;
+        }
+        let tared: [f64; 6] = std::array::from_fn(|i| w[i] - self.tare[i]);
+        let base = wrench_in_base(self.nominal, &mut self.data, &self.meas.q, &tared)?;
+        a.update(self.nominal, &mut self.data, &self.meas.q, &base, self.dt)
+    }
+
+    /// The reference: the active mode's when there is one (the task then
+    /// gives the start posture and the duration), else the task's.
+    fn reference(&mut self) {
+        let t = self.meas.t;
+        match self.active.as_deref() {
+            Some(a) => {
+                let (q, qd, qdd) = a.get();
+                self.q_des.copy_from_slice(q);
+                self.qd_des.copy_from_slice(qd);
+                self.qdd_des.copy_from_slice(qdd);
+            }
+            None => self.task.sample(t, &mut self.q_des, &mut self.qd_des, &mut self.qdd_des),
+        }
+        self.x_des = self.task.cartesian(t);
+    }
+
+    fn control(&mut self) -> Result<()> {
+        let m = &self.meas;
+        let input = ControlInput {
+            t: m.t,
+            dt: self.dt,
+            q: &m.q,
+            qd: &m.qd,
+            q_des: &self.q_des,
+            qd_des: &self.qd_des,
+            qdd_des: &self.qdd_des,
+            wrench: m.wrench.as_ref(),
+            camera: m.camera.as_ref(),
+            x_des: self.x_des.as_ref(),
+        };
+        self.controller.step(&input, self.nominal, &mut self.data, &mut self.command)
+    }
+
+    /// Joint torque → actuator input.
+    fn actuate(&mut self) {
+        match &self.actuation {
+            Actuation::Torque { .. } => self.output.copy_from_slice(&self.command),
+            Actuation::Muscles(m) => {
+                for i in 0..self.output.len() {
+                    let f = m[i].torque_gain(self.meas.q[i]);
+                    self.output[i] = if f > 0.0 { self.command[i] / f } else { 0.0 };
+                }
+            }
+        }
+    }
+
+    /// Clamp to what the actuators accept (the same bounds the drives
+    /// themselves apply, so a simulated plant sees no difference).
+    fn limit(&mut self) {
+        match &self.actuation {
+            Actuation::Torque { effort } => {
+                for (u, lim) in self.output.iter_mut().zip(effort) {
+                    *u = sat(*u, -lim, *lim);
+                }
+            }
+            Actuation::Muscles(m) => {
+                for (u, muscle) in self.output.iter_mut().zip(m) {
+                    *u = muscle.saturate(*u);
+                }
+            }
+        }
+    }
+
+    /// Write this sample's loop-side signals into row `k` of `log`: time,
+    /// measurements, reference, the controller's command and internal signals.
+    pub fn record(&self, log: &mut super::TrialLog, k: usize) {
+        let n = self.q_des.len();
+        let row = k * n..(k + 1) * n;
+        let m = &self.meas;
+        log.t[k] = m.t;
+        log.q_meas[row.clone()].copy_from_slice(&m.q);
+        log.qd_meas[row.clone()].copy_from_slice(&m.qd);
+        log.q_des[row.clone()].copy_from_slice(&self.q_des);
+        log.qd_des[row.clone()].copy_from_slice(&self.qd_des);
+        log.qdd_des[row.clone()].copy_from_slice(&self.qdd_des);
+        log.command[row].copy_from_slice(&self.command);
+        if let (Some(x), false) = (&self.x_des, log.x_des.is_empty()) {
+            log.x_des[9 * k..9 * k + 9].copy_from_slice(x);
+        }
+        if let (Some(c), false) = (&m.camera, log.camera.is_empty()) {
+            log.camera[3 * k..3 * k + 3].copy_from_slice(c);
+        }
+        if let Some(w) = &m.wrench {
+            log.wrench[6 * k..6 * k + 6].copy_from_slice(w);
+        }
+        let nl = log.log_names.len();
+        if nl > 0 {
+            self.controller.log(&mut log.log[k * nl..(k + 1) * nl]);
+        }
+    }
+}

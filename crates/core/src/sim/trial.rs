@@ -1,0 +1,238 @@
+//! The batch trial: a [`ControlLoop`] driven in lock-step with a
+//! [`SimulatedRobot`], and the builder that assembles one from a robot, a
+//! scenario, a subject, a task and, optionally, an active mode and a virtual
+//! patient — the start posture from the task, the plant and sensors from the
+//! scenario and the robot's defaults, what the controller's builder gets.
+
+use super::control_loop::ControlLoop;
+use super::log::{LogChannels, TrialLog};
+use super::simulated::{Probes, SimulatedRobot};
+use super::timing::Timing;
+use crate::control::params::BuildContext;
+use crate::control::tde::Velocity;
+use crate::control::Controller;
+use crate::error::Result;
+use crate::multibody::model::Model;
+use crate::reference::active::ActiveReference;
+use crate::reference::trajectory::{cartesian_path_positions, Task};
+use crate::world::human::Subject;
+use crate::world::patient::{PatientConfig, VirtualPatient};
+use crate::world::plant::Plant;
+use crate::world::scenario::{self, RobotDefaults, Scenario};
+use crate::world::sensors::Sensors;
+
+/// Someone at the handle: an active mode turning the measured force into
+/// the reference, a virtual patient pushing, or both.
+#[derive(Default)]
+pub struct Interaction<'a> {
+    /// The active mode, if any.
+    pub active: Option<&'a mut ActiveReference>,
+    /// The virtual patient, if any.
+    pub patient: Option<&'a mut VirtualPatient>,
+}
+
+/// Run one trial.
+pub fn run(
+    nominal: &Model,
+    plant: &mut Plant,
+    sensors: &mut Sensors,
+    task: &Task,
+    controller: &mut dyn Controller,
+    timing: &Timing,
+    probes: Probes,
+) -> Result<TrialLog> {
+    run_with(nominal, plant, sensors, task, controller, timing, probes, Interaction::default())
+}
+
+/// Run one trial with someone at the handle. With an active mode the task
+/// gives the start posture and the duration; the reference comes from the
+/// mode. The patient's force is applied at the end effector, held over each
+/// control period, and the F/T sensor (if fitted) measures it.
+#[allow(clippy::too_many_arguments)]
+pub fn run_with(
+    nominal: &Model,
+    plant: &mut Plant,
+    sensors: &mut Sensors,
+    task: &Task,
+    controller: &mut dyn Controller,
+    timing: &Timing,
+    probes: Probes,
+    interaction: Interaction<'_>,
+) -> Result<TrialLog> {
+    let n = nominal.dof();
+    let substeps = timing.substeps()?;
+    let dt = timing.control_dt();
+    let dt_plant = dt / substeps as f64;
+    let steps = (task.duration() / dt + 1e-9).floor() as usize + 1;
+    let mut robot = SimulatedRobot::new(plant, sensors, interaction.patient, probes, timing.delay);
+    robot.check_joints(n)?;
+    let channels = LogChannels {
+        cartesian_reference: task.cartesian(0.0).is_some(),
+        camera: robot.interfaces().camera,
+        patient: robot.has_patient(),
+    };
+    let (actuation, provided) = (robot.actuation(), robot.interfaces());
+    let mut lp = ControlLoop::new(nominal, controller, task, interaction.active, actuation, dt, provided)?;
+    let mut log = TrialLog::new(n, steps, lp.controller().log_names(), channels);
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        robot.sense(t, lp.measurement_mut())?;
+        lp.step1(k, t)?;
+        let command = lp.step2()?;
+        robot.actuate(k, command);
+        lp.record(&mut log, k);
+        robot.record(&mut log, k);
+        if k + 1 < steps {
+            robot.advance(substeps, dt_plant)?;
+        }
+    }
+    Ok(log)
+}
+
+/// A virtual patient's intention and manner: waypoints (m, base frame)
+/// walked at `speed` (m/s) with `hold` (s) at each, pushed with a saturated
+/// PD law (`world::patient`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatientSpec {
+    /// Intended waypoints after the start (m, base frame).
+    pub waypoints: Vec<[f64; 3]>,
+    /// Walking speed along the path (m/s).
+    pub speed: f64,
+    /// Pause at each waypoint (s).
+    pub hold: f64,
+    /// Push stiffness (N/m).
+    pub stiffness: f64,
+    /// Push damping (N·s/m).
+    pub damping: f64,
+    /// Largest force (N).
+    pub max_force: f64,
+    /// Reaction delay (s).
+    pub delay: f64,
+    /// Standard deviation of the wander about the path (m).
+    pub precision: f64,
+    /// Time after which the patient lets go (s).
+    pub stop_time: f64,
+}
+
+/// Assembles a [`Trial`]: create it with the robot, scenario, subject and
+/// seed; build a Cartesian task with [`TrialBuilder::control_dt`]; then
+/// [`TrialBuilder::build`].
+pub struct TrialBuilder<'a> {
+    model: &'a Model,
+    scenario: Scenario,
+    subject: Option<Subject>,
+    seed: u64,
+    defaults: RobotDefaults,
+}
+
+impl<'a> TrialBuilder<'a> {
+    /// A trial of `model` (the nominal model the controller gets) under
+    /// `scenario`, worn by `subject`, seeded by `seed`.
+    pub fn new(model: &'a Model, scenario: Scenario, subject: Option<Subject>, seed: u64) -> Result<TrialBuilder<'a>> {
+        let defaults = scenario::robot_defaults(model)?;
+        Ok(TrialBuilder { model, scenario, subject, seed, defaults })
+    }
+
+    /// The control period (s): the scenario's rate, else the robot's.
+    pub fn control_dt(&self) -> f64 {
+        1.0 / self.scenario.control_rate_hz.unwrap_or(self.defaults.control_rate_hz)
+    }
+
+    /// The trial of `task`, with an optional active mode and virtual patient.
+    pub fn build(self, task: Task, mode: Option<ActiveReference>, patient: Option<&PatientSpec>) -> Result<Trial<'a>> {
+        let model = self.model;
+        task.validate(model)?;
+        let n = model.dof();
+        let (mut q0, mut qd0, mut qdd0) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        task.sample(0.0, &mut q0, &mut qd0, &mut qdd0);
+        let (plant, sensors, timing, ft) =
+            scenario::build(model, self.subject.as_ref(), &self.scenario, &q0, &qd0, self.seed)?;
+        let dt = timing.control_dt();
+        let patient = match patient {
+            Some(p) => {
+                let path = cartesian_path_positions(model, model.end_effector, &q0, &p.waypoints, p.speed, dt, p.hold)?;
+                let cfg = PatientConfig {
+                    path,
+                    dt,
+                    stiffness: p.stiffness,
+                    damping: p.damping,
+                    max_force: p.max_force,
+                    delay: p.delay,
+                    precision: p.precision,
+                    stop_time: p.stop_time,
+                };
+                Some(VirtualPatient::new(cfg, dt, self.seed)?)
+            }
+            None => None,
+        };
+        let ideal = self.scenario.ideal_sensors;
+        let filter_cutoff = if ideal { None } else { self.defaults.sensors.butterworth };
+        let velocity = if ideal {
+            Velocity::Exact
+        } else {
+            Velocity::Differenced { cutoff_hz: sensors.config().velocity_cutoff_hz }
+        };
+        Ok(Trial {
+            model,
+            task,
+            plant,
+            sensors,
+            timing,
+            probes: Probes { end_effector: model.end_effector, force_sensor: ft },
+            active: mode,
+            patient,
+            filter_cutoff,
+            velocity,
+            q0,
+        })
+    }
+}
+
+/// One assembled trial, ready to run a controller.
+pub struct Trial<'a> {
+    model: &'a Model,
+    task: Task,
+    plant: Plant,
+    sensors: Sensors,
+    timing: Timing,
+    probes: Probes,
+    active: Option<ActiveReference>,
+    patient: Option<VirtualPatient>,
+    filter_cutoff: Option<f64>,
+    velocity: Velocity,
+    q0: Vec<f64>,
+}
+
+impl Trial<'_> {
+    /// What a controller's builder gets: the nominal model, the control rate,
+    /// how positions are filtered and velocities measured, the start posture.
+    pub fn controller_context(&self) -> BuildContext<'_> {
+        BuildContext {
+            model: self.model,
+            control_rate_hz: self.timing.control_rate_hz,
+            filter_cutoff: self.filter_cutoff,
+            velocity: self.velocity,
+            q0: &self.q0,
+        }
+    }
+
+    /// Control and plant rates.
+    pub fn timing(&self) -> &Timing {
+        &self.timing
+    }
+
+    /// Run `controller` through the trial.
+    pub fn run(&mut self, controller: &mut dyn Controller) -> Result<TrialLog> {
+        let interaction = Interaction { active: self.active.as_mut(), patient: self.patient.as_mut() };
+        run_with(
+            self.model,
+            &mut self.plant,
+            &mut self.sensors,
+            &self.task,
+            controller,
+            &self.timing,
+            self.probes,
+            interaction,
+        )
+    }
+}
