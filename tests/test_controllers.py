@@ -101,7 +101,7 @@ def test_smc_exponential_reaching_law_tracks_with_exact_model():
 
 
 def test_controller_parameters_are_validated():
-    with pytest.raises(ValueError, match="unknown parameters"):
+    with pytest.raises(ValueError, match="unknown parameter"):
         ex.controllers.NABSMC(gamma=1.0)
     with pytest.raises(ValueError, match="k"):
         ex.simulate(NUAA, ex.controllers.OBSMC(k=-1.0), sine(NUAA, 0.1))
@@ -216,7 +216,7 @@ def test_document_002_parameters_are_validated():
         ex.simulate(ETS, ex.controllers.AVSMC(kf=0.0), cartesian_task(ETS))
     with pytest.raises(ValueError, match="gamma"):
         ex.simulate(ETS, ex.controllers.SlotineLi(gamma=float("nan")), sine(ETS, 0.1))
-    with pytest.raises(ValueError, match="unknown parameters"):
+    with pytest.raises(ValueError, match="unknown parameter"):
         ex.controllers.AVSMC_R(k5=1.0)
 
 

@@ -34,3 +34,9 @@ def test_the_default_suite_lists_every_tuned_set_with_its_gains():
         c = listed.get((study["robot"], entry["label"]))
         assert c is not None, f"suites/default.toml does not list tuned/{name}"
         assert c.name == study["controller"] and c.params == entry["params"]
+
+
+def test_the_controller_tables_are_generated_from_the_registry():
+    mod = _tool("make_controller_docs")
+    current = mod.DOC.read_text()
+    assert current == mod.updated(current), "run: python tools/make_controller_docs.py"

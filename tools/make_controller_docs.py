@@ -37,7 +37,7 @@ def render() -> str:
         needs = ", ".join(s["requires"]) or "—"
         if s["uses"]:
             needs += f" (uses {', '.join(s['uses'])})"
-        file = s["file"].split("crates/core/")[-1]
+        file = s["file"]
         out.append(
             f"| {s['name']} | `{python_name(s['name'])}()` | {_cell(s['summary'])} | {_cell(s['source'])} "
             f"| {needs} | `{file}` |"

@@ -3,21 +3,39 @@
 
 use thiserror::Error;
 
+/// Error of any fallible operation in the core.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum Error {
     /// A model description (URDF file, DH table) is malformed or physically invalid.
     #[error("{source_name}: {message}")]
-    Model { source_name: String, message: String },
+    Model {
+        /// Where the description came from (file path or e.g. `DH table 'name'`).
+        source_name: String,
+        /// What is wrong, naming the offending element and value.
+        message: String,
+    },
 
     /// A joint type the rigid-body core does not model.
     #[error(
         "{source_name}: joint '{joint}' has unsupported joint type '{kind}' (supported: revolute, continuous, fixed)"
     )]
-    UnsupportedJoint { source_name: String, joint: String, kind: String },
+    UnsupportedJoint {
+        /// Where the description came from (file path or source name).
+        source_name: String,
+        /// Name of the joint.
+        joint: String,
+        /// Its joint type as written in the description (lower case).
+        kind: String,
+    },
 
     /// A numeric argument of an algorithm has the wrong size or a non-finite value.
     #[error("argument '{arg}': {message}")]
-    Argument { arg: String, message: String },
+    Argument {
+        /// Name of the argument.
+        arg: String,
+        /// What is wrong with it (expected size, offending entry).
+        message: String,
+    },
 
     /// The computation has no finite answer at this state (a singular mass
     /// matrix, inputs so large that the result overflows).
@@ -30,9 +48,15 @@ pub enum Error {
 
     /// A frame name or index that the model does not have.
     #[error("unknown frame '{name}'; the model has: {available}")]
-    UnknownFrame { name: String, available: String },
+    UnknownFrame {
+        /// The requested frame name, or `#index` for a frame index.
+        name: String,
+        /// The model's frame names (comma-separated), or its frame count.
+        available: String,
+    },
 }
 
+/// Result type of the core, with [`Error`] as the error.
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {

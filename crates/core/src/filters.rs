@@ -74,6 +74,7 @@ impl Biquad {
         self.z[0] = self.b[1] * x - self.a[0] * y + self.z[1];
     }
 
+    /// Filter one input sample `x`; returns the output sample.
     #[inline]
     pub fn step(&mut self, x: f64) -> f64 {
         let y = self.b[0] * x + self.z[0];
@@ -97,16 +98,19 @@ impl FirstOrder {
         FirstOrder { alpha, y: 0.0 }
     }
 
+    /// Restart with output `y` (steady state at input `y`).
     pub fn reset(&mut self, y: f64) {
         self.y = y;
     }
 
+    /// Filter one input sample `x`; returns the new output.
     #[inline]
     pub fn step(&mut self, x: f64) -> f64 {
         self.y += self.alpha * (x - self.y);
         self.y
     }
 
+    /// Current output, without stepping.
     pub fn value(&self) -> f64 {
         self.y
     }
@@ -122,6 +126,7 @@ pub struct Differentiator {
 }
 
 impl Differentiator {
+    /// Low-pass cutoff `cutoff_hz` in Hz at sample time `dt` (s); starts at rest at 0.
     pub fn new(cutoff_hz: f64, dt: f64) -> Differentiator {
         Differentiator { dt, last: 0.0, lp: FirstOrder::new(cutoff_hz, dt) }
     }
@@ -132,6 +137,7 @@ impl Differentiator {
         self.lp.reset(v);
     }
 
+    /// Take position sample `x`; returns the filtered velocity (position unit per s).
     #[inline]
     pub fn step(&mut self, x: f64) -> f64 {
         let raw = (x - self.last) / self.dt;

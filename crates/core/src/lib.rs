@@ -12,6 +12,7 @@
 //! assert_eq!(tau.len(), 7);
 //! ```
 
+#![warn(missing_docs)]
 // Tree algorithms walk several index-parallel arrays (joints, data, q) at once.
 #![allow(clippy::needless_range_loop)]
 

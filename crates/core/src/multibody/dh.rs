@@ -17,7 +17,9 @@ use crate::multibody::spatial::SE3;
 /// One row of a modified DH table, with the link that joint i moves.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DhRow {
+    /// Name of joint i.
     pub joint: String,
+    /// Name of the link (and frame) that joint i moves.
     pub link: String,
     /// α(i−1), rad.
     pub alpha: f64,
@@ -27,8 +29,11 @@ pub struct DhRow {
     pub d: f64,
     /// Constant offset added to the joint variable, rad (e.g. −π/2 for ETS-MARSE's θ6).
     pub theta_offset: f64,
+    /// Inertial data of the link, in joint frame i.
     pub inertial: LinkInertial,
+    /// Limits of joint i.
     pub limits: JointLimits,
+    /// Transmission and friction of joint i.
     pub drive: Drive,
 }
 

@@ -202,7 +202,9 @@ pub(crate) fn wrench_in_joint_frame(
 /// its joint-space effect is `Jᵀ·w`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ExternalWrench {
+    /// Frame at whose origin the wrench acts.
     pub frame: FrameId,
+    /// `[fx, fy, fz, tx, ty, tz]`, N and N·m, base-frame axes.
     pub wrench: [f64; 6],
 }
 

@@ -13,13 +13,13 @@ use crate::multibody::spatial::{Inertia, SE3};
 /// Position, velocity and effort limits of a joint, in joint (output) units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct JointLimits {
-    /// rad; `-inf` for a continuous joint.
+    /// Lower position limit, rad; `-inf` for a continuous joint.
     pub lower: f64,
-    /// rad; `+inf` for a continuous joint.
+    /// Upper position limit, rad; `+inf` for a continuous joint.
     pub upper: f64,
-    /// rad/s; `+inf` when not given.
+    /// Speed limit, rad/s; `+inf` when not given.
     pub velocity: f64,
-    /// N·m at the joint (after the gear); `+inf` when not given.
+    /// Torque limit, N·m at the joint (after the gear); `+inf` when not given.
     pub effort: f64,
 }
 
@@ -73,6 +73,7 @@ pub struct Drive {
     pub gear_ratio: f64,
     /// Reflected rotor inertia added to M's diagonal (Pinocchio's `armature`), kg·m².
     pub armature: f64,
+    /// Joint friction, at the joint (output) side.
     pub friction: Friction,
 }
 
@@ -85,6 +86,7 @@ impl Default for Drive {
 /// A revolute joint and the rigid body it moves.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Joint {
+    /// Joint name (URDF joint name or DH row `joint`).
     pub name: String,
     /// Index of the parent joint; `None` when the joint hangs from the fixed base.
     pub parent: Option<usize>,
@@ -92,7 +94,9 @@ pub struct Joint {
     pub placement: SE3,
     /// Unit rotation axis in the joint frame.
     pub axis: Vector3<f64>,
+    /// Position, velocity and effort limits.
     pub limits: JointLimits,
+    /// Transmission (gear ratio, armature) and friction.
     pub drive: Drive,
     /// Inertia of everything the joint moves rigidly (its link and the links
     /// attached to it by fixed joints), in the joint frame.
@@ -104,6 +108,7 @@ pub struct Joint {
 /// A named frame rigidly attached to a joint (or to the base).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
+    /// Frame name: the link name (or a DH table's world or tool frame name).
     pub name: String,
     /// Joint the frame moves with; `None` for frames on the fixed base.
     pub joint: Option<usize>,
@@ -118,6 +123,7 @@ pub struct FrameId(pub usize);
 /// Per-link inertial data as written in a model description.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LinkInertial {
+    /// Link mass, kg.
     pub mass: f64,
     /// Centre of mass in the link frame, m.
     pub com: Vector3<f64>,
@@ -168,6 +174,7 @@ impl LinkInertial {
         Ok(())
     }
 
+    /// The spatial inertia about the link-frame origin.
     pub fn spatial(&self) -> Inertia {
         Inertia::from_com(self.mass, self.com, self.inertia)
     }
@@ -177,8 +184,11 @@ impl LinkInertial {
 /// algorithms.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Model {
+    /// Robot name (URDF `<robot name>` or DH table name).
     pub name: String,
+    /// Revolute joints in depth-first order; index = position in q.
     pub joints: Vec<Joint>,
+    /// Every link frame (plus any extra world or tool frame), indexed by [`FrameId`].
     pub frames: Vec<Frame>,
     /// Default frame of `fk`/`jacobian` when none is named.
     pub end_effector: FrameId,
@@ -195,6 +205,7 @@ impl Model {
         self.joints.len()
     }
 
+    /// Joint names in joint (q) order.
     pub fn joint_names(&self) -> Vec<&str> {
         self.joints.iter().map(|j| j.name.as_str()).collect()
     }

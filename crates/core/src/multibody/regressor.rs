@@ -50,6 +50,9 @@ fn parameter_forces(v: &Motion, a: &Motion) -> [Force; 10] {
     out
 }
 
+/// Joint-torque regressor Y(q, q̇, q̈), n × 10n, into `data.y`:
+/// `Y·π = M(q)q̈ + C(q, q̇)q̇ + G(q)` without armature, π from
+/// [`Model::inertial_parameters`].
 pub fn joint_torque_regressor<'d>(
     model: &Model,
     data: &'d mut Data,

@@ -6,8 +6,11 @@ use crate::multibody::model::Model;
 use crate::multibody::urdf::model_from_urdf_str;
 use crate::world::actuator::PamMuscle;
 
+/// URDF text of ETS-MARSE (`models/ets_marse.urdf`).
 pub const ETS_MARSE_URDF: &str = include_str!("../../../../models/ets_marse.urdf");
+/// URDF text of the NUAA 7-DOF exoskeleton (`models/nuaa7.urdf`).
 pub const NUAA7_URDF: &str = include_str!("../../../../models/nuaa7.urdf");
+/// URDF text of the 4-DOF pneumatic-muscle exoskeleton (`models/pam4.urdf`).
 pub const PAM4_URDF: &str = include_str!("../../../../models/pam4.urdf");
 
 fn load(text: &str, name: &str) -> Model {

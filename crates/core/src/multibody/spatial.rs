@@ -16,15 +16,19 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 /// A rigid placement (rotation + translation) of a child frame in its parent.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SE3 {
+    /// Rotation matrix: child-frame axes expressed in the parent frame.
     pub rot: Matrix3<f64>,
+    /// Position of the child-frame origin in the parent frame, m.
     pub trans: Vector3<f64>,
 }
 
 impl SE3 {
+    /// The identity placement (child frame coincides with the parent).
     pub fn identity() -> Self {
         Self { rot: Matrix3::identity(), trans: Vector3::zeros() }
     }
 
+    /// From rotation `rot` and translation `trans` (m).
     pub fn new(rot: Matrix3<f64>, trans: Vector3<f64>) -> Self {
         Self { rot, trans }
     }
@@ -45,6 +49,7 @@ impl SE3 {
         SE3 { rot: self.rot * other.rot, trans: self.rot * other.trans + self.trans }
     }
 
+    /// Inverse placement: the parent in the child frame.
     pub fn inverse(&self) -> SE3 {
         let rt = self.rot.transpose();
         SE3 { rot: rt, trans: -(rt * self.trans) }
@@ -141,24 +146,30 @@ pub fn rot_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
 /// Spatial motion (twist or acceleration): linear part at the frame origin.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Motion {
+    /// Linear part, at the frame origin (m/s for a twist).
     pub lin: Vector3<f64>,
+    /// Angular part (rad/s for a twist).
     pub ang: Vector3<f64>,
 }
 
 impl Motion {
+    /// The zero motion.
     pub const fn zero() -> Self {
         Motion { lin: Vector3::new(0.0, 0.0, 0.0), ang: Vector3::new(0.0, 0.0, 0.0) }
     }
 
+    /// From linear part `lin` and angular part `ang`.
     pub fn new(lin: Vector3<f64>, ang: Vector3<f64>) -> Self {
         Self { lin, ang }
     }
 
+    /// Both parts multiplied by `s`.
     #[inline]
     pub fn scale(&self, s: f64) -> Motion {
         Motion { lin: self.lin * s, ang: self.ang * s }
     }
 
+    /// Sum `self + o` (both in the same frame).
     #[inline]
     pub fn add(&self, o: &Motion) -> Motion {
         Motion { lin: self.lin + o.lin, ang: self.ang + o.ang }
@@ -176,16 +187,19 @@ impl Motion {
         Force { lin: self.ang.cross(&f.lin), ang: self.ang.cross(&f.ang) + self.lin.cross(&f.lin) }
     }
 
+    /// Pairing `self · f` with a force (power, W, for a twist and a wrench).
     #[inline]
     pub fn dot(&self, f: &Force) -> f64 {
         self.lin.dot(&f.lin) + self.ang.dot(&f.ang)
     }
 
+    /// As a 6-vector `[linear; angular]`.
     #[inline]
     pub fn to_vector(&self) -> Vector6<f64> {
         Vector6::new(self.lin.x, self.lin.y, self.lin.z, self.ang.x, self.ang.y, self.ang.z)
     }
 
+    /// From a 6-vector `[linear; angular]`.
     #[inline]
     pub fn from_vector(v: &Vector6<f64>) -> Motion {
         Motion { lin: Vector3::new(v[0], v[1], v[2]), ang: Vector3::new(v[3], v[4], v[5]) }
@@ -205,30 +219,37 @@ impl Motion {
 /// Spatial force (wrench): torque about the frame origin.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Force {
+    /// Force, N.
     pub lin: Vector3<f64>,
+    /// Torque about the frame origin, N·m.
     pub ang: Vector3<f64>,
 }
 
 impl Force {
+    /// The zero force.
     pub const fn zero() -> Self {
         Force { lin: Vector3::new(0.0, 0.0, 0.0), ang: Vector3::new(0.0, 0.0, 0.0) }
     }
 
+    /// Sum `self + o` (both in the same frame).
     #[inline]
     pub fn add(&self, o: &Force) -> Force {
         Force { lin: self.lin + o.lin, ang: self.ang + o.ang }
     }
 
+    /// Difference `self − o` (both in the same frame).
     #[inline]
     pub fn sub(&self, o: &Force) -> Force {
         Force { lin: self.lin - o.lin, ang: self.ang - o.ang }
     }
 
+    /// As a 6-vector `[force; torque]`.
     #[inline]
     pub fn to_vector(&self) -> Vector6<f64> {
         Vector6::new(self.lin.x, self.lin.y, self.lin.z, self.ang.x, self.ang.y, self.ang.z)
     }
 
+    /// From a 6-vector `[force; torque]`.
     #[inline]
     pub fn from_vector(v: &Vector6<f64>) -> Force {
         Force { lin: Vector3::new(v[0], v[1], v[2]), ang: Vector3::new(v[3], v[4], v[5]) }
@@ -241,12 +262,16 @@ impl Force {
 /// then plain linear algebra.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inertia {
+    /// Mass m, kg.
     pub mass: f64,
+    /// First moment `h = m·c`, c the centre of mass in this frame, kg·m.
     pub h: Vector3<f64>,
+    /// Rotational inertia about the frame origin, kg·m².
     pub i_o: Matrix3<f64>,
 }
 
 impl Inertia {
+    /// The inertia of no body (all parameters zero).
     pub fn zero() -> Self {
         Inertia { mass: 0.0, h: Vector3::zeros(), i_o: Matrix3::zeros() }
     }
@@ -274,6 +299,7 @@ impl Inertia {
         self.i_o + sc * sc * self.mass
     }
 
+    /// Inertia of the two bodies together (both in the same frame).
     #[inline]
     pub fn add(&self, o: &Inertia) -> Inertia {
         Inertia { mass: self.mass + o.mass, h: self.h + o.h, i_o: self.i_o + o.i_o }

@@ -36,16 +36,31 @@ fn dead_band(v: Vector3<f64>, band: f64) -> Vector3<f64> {
     }
 }
 
+/// Which active mode turns the handle wrench into the raw joint target.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Mode {
-    /// k_f for forces (m/N) and moments (rad/(N·m)).
-    Compliance { kf_force: f64, kf_moment: f64 },
-    /// Gain g (m/N) and DLS damping λ.
-    Intention { gain: f64, damping: f64 },
+    /// Compliance (eqs. 3.5–3.6): handle pose target x_a + k_f·F, solved by the human-like IK.
+    Compliance {
+        /// k_f for forces, m/N.
+        kf_force: f64,
+        /// k_f for moments, rad/(N·m).
+        kf_moment: f64,
+    },
+    /// Intention (eqs. 5.6–5.10): joint step `g·Jᵀ(JJᵀ + λ²I)⁻¹F` from the measured posture.
+    Intention {
+        /// Gain g, m/N.
+        gain: f64,
+        /// DLS damping λ (the thesis uses 0.6 or 0.45).
+        damping: f64,
+    },
 }
 
+/// Joint reference of an active mode: raw target from the handle wrench,
+/// smoothed by a critically damped second-order filter.
 pub struct ActiveReference {
+    /// The active mode and its gains.
     pub mode: Mode,
+    /// Bandwidth of the reference filter, Hz (> 0).
     pub bandwidth_hz: f64,
     solver: Option<crate::reference::ik::HikSolver>,
     q_raw: Vec<f64>,
@@ -57,6 +72,7 @@ pub struct ActiveReference {
 }
 
 impl ActiveReference {
+    /// A reference for `mode` with filter bandwidth `bandwidth_hz` (Hz); call `reset` before use.
     pub fn new(mode: Mode, bandwidth_hz: f64) -> ActiveReference {
         ActiveReference {
             mode,
@@ -70,6 +86,7 @@ impl ActiveReference {
         }
     }
 
+    /// Check the gains and start at rest at posture `q0` (rad).
     pub fn reset(&mut self, model: &Model, q0: &[f64]) -> Result<()> {
         crate::error::check_vector("q0", q0, model.dof())?;
         if !(self.bandwidth_hz > 0.0 && self.bandwidth_hz.is_finite()) {
@@ -149,6 +166,7 @@ impl ActiveReference {
         Ok(())
     }
 
+    /// The filtered reference (q_d in rad, q̇_d in rad/s, q̈_d in rad/s²).
     pub fn get(&self) -> (&[f64], &[f64], &[f64]) {
         (&self.q, &self.qd, &self.qdd)
     }

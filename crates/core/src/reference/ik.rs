@@ -50,10 +50,13 @@ const SINGULAR: f64 = 1e-9;
 pub struct ArmGeometry {
     /// World placement of joint 1's frame at θ1 = 0 (the shoulder frame).
     pub shoulder: SE3,
+    /// Upper-arm length d_e, shoulder to elbow, m.
     pub upper_arm: f64,
+    /// Forearm length d_w, elbow to wrist centre, m.
     pub forearm: f64,
     /// Handle offset in frame 7 and its rotation.
     pub handle: SE3,
+    /// The end-effector (handle) frame the poses refer to.
     pub frame: FrameId,
 }
 
@@ -145,9 +148,25 @@ pub fn swivel_angle_of(g: &ArmGeometry, model: &Model, data: &mut Data, q: &[f64
 #[derive(Clone, Debug, PartialEq)]
 pub enum Unreachable {
     /// The wrist is farther from the shoulder than the arm reaches, or closer than it folds.
-    Distance { wrist: f64, min: f64, max: f64 },
+    Distance {
+        /// Distance from the shoulder to the wrist centre, m.
+        wrist: f64,
+        /// Shortest reachable distance |d_e − d_w|, m.
+        min: f64,
+        /// Longest reachable distance d_e + d_w, m.
+        max: f64,
+    },
     /// Every branch leaves the joint range; the closest branch's violation.
-    JointLimit { joint: String, value: f64, lower: f64, upper: f64 },
+    JointLimit {
+        /// Name of the violated joint.
+        joint: String,
+        /// The angle that branch needs, rad.
+        value: f64,
+        /// Lower limit of the joint, rad.
+        lower: f64,
+        /// Upper limit of the joint, rad.
+        upper: f64,
+    },
 }
 
 impl std::fmt::Display for Unreachable {
@@ -170,11 +189,14 @@ impl std::fmt::Display for Unreachable {
 /// Up to four analytic branches, without heap allocation.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Branches {
+    /// Joint angles of each branch, rad; only the first `len` are valid.
     pub q: [[f64; 7]; 4],
+    /// Number of valid branches.
     pub len: usize,
 }
 
 impl Branches {
+    /// The valid branches.
     pub fn as_slice(&self) -> &[[f64; 7]] {
         &self.q[..self.len]
     }
@@ -184,11 +206,13 @@ impl Branches {
 /// workspace for the FK checks, so a solve allocates nothing (a trial's
 /// compliance mode calls it at every sample).
 pub struct HikSolver {
+    /// Arm geometry read from the model.
     pub geometry: ArmGeometry,
     data: Data,
 }
 
 impl HikSolver {
+    /// A solver for `model`; fails unless it has ETS-MARSE's structure (see [`ArmGeometry::of`]).
     pub fn new(model: &Model) -> Result<HikSolver> {
         Ok(HikSolver { geometry: ArmGeometry::of(model)?, data: Data::new(model) })
     }

@@ -48,8 +48,11 @@ fn min_jerk_integral(u: f64) -> f64 {
 /// amplitude (rad) and frequency (Hz).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SineSegment {
+    /// Time at which the segment starts, s.
     pub start: f64,
+    /// Amplitude per joint, rad.
     pub amplitude: Vec<f64>,
+    /// Frequency per joint, Hz.
     pub frequency: Vec<f64>,
 }
 
@@ -57,27 +60,96 @@ pub struct SineSegment {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Task {
     /// q = offset + A·sin(2πf t + φ) per joint; A = 0 holds the offset.
-    Sinusoid { amplitude: Vec<f64>, frequency: Vec<f64>, phase: Vec<f64>, offset: Vec<f64>, duration: f64 },
+    Sinusoid {
+        /// Amplitude A per joint, rad.
+        amplitude: Vec<f64>,
+        /// Frequency f per joint, Hz.
+        frequency: Vec<f64>,
+        /// Phase φ per joint, rad.
+        phase: Vec<f64>,
+        /// Centre position per joint, rad.
+        offset: Vec<f64>,
+        /// Length of the task, s.
+        duration: f64,
+    },
     /// Amplitude and frequency switch at segment starts. The phase is carried
     /// across a switch (errata 000) and amplitude and frequency blend over
     /// `blend` seconds with a minimum-jerk profile, so q, q̇ and q̈ stay
     /// continuous (a bare switch would jump in position when sin φ ≠ 0).
-    PiecewiseSinusoid { segments: Vec<SineSegment>, phase: Vec<f64>, offset: Vec<f64>, blend: f64, duration: f64 },
+    PiecewiseSinusoid {
+        /// Segments in order of start time.
+        segments: Vec<SineSegment>,
+        /// Phase per joint at the first segment's start, rad.
+        phase: Vec<f64>,
+        /// Centre position per joint, rad.
+        offset: Vec<f64>,
+        /// Blend time of amplitude and frequency after a switch, s.
+        blend: f64,
+        /// Length of the task, s.
+        duration: f64,
+    },
     /// From `initial` to `target` at `time`; `rise` > 0 makes the transition a
     /// minimum-jerk move of that length, `rise` = 0 an ideal step (q̇_d = q̈_d = 0).
-    Step { initial: Vec<f64>, target: Vec<f64>, time: f64, rise: f64, duration: f64 },
+    Step {
+        /// Position per joint before the step, rad.
+        initial: Vec<f64>,
+        /// Position per joint after the step, rad.
+        target: Vec<f64>,
+        /// Time at which the step starts, s.
+        time: f64,
+        /// Duration of the minimum-jerk transition, s (0: ideal step).
+        rise: f64,
+        /// Length of the task, s.
+        duration: f64,
+    },
     /// Minimum-jerk point-to-point from `start` to `goal` over [t0, t0 + move_time].
-    MinJerk { start: Vec<f64>, goal: Vec<f64>, t0: f64, move_time: f64, duration: f64 },
+    MinJerk {
+        /// Start position per joint, rad.
+        start: Vec<f64>,
+        /// Goal position per joint, rad.
+        goal: Vec<f64>,
+        /// Time at which the move starts, s.
+        t0: f64,
+        /// Duration of the move, s.
+        move_time: f64,
+        /// Length of the task, s.
+        duration: f64,
+    },
     /// Back and forth between `low` and `high` at `speed` (rad/s) per joint,
     /// trapezoidal velocity with acceleration `accel` (rad/s²) at the turns;
     /// joints with speed 0 hold `low`. Starts at `low`, moving up.
-    ConstantSpeed { low: Vec<f64>, high: Vec<f64>, speed: Vec<f64>, accel: f64, duration: f64 },
+    ConstantSpeed {
+        /// Lower turning point per joint, rad.
+        low: Vec<f64>,
+        /// Upper turning point per joint, rad.
+        high: Vec<f64>,
+        /// Cruise speed per joint, rad/s (0: hold `low`).
+        speed: Vec<f64>,
+        /// Acceleration at the turns, rad/s² (all joints).
+        accel: f64,
+        /// Length of the task, s.
+        duration: f64,
+    },
     /// Joint trajectory sampled at `dt` (used for Cartesian tasks after IK),
     /// interpolated by quintic Hermite polynomials.
-    Sampled { dt: f64, q: Vec<f64>, qd: Vec<f64>, qdd: Vec<f64>, x: Vec<[f64; 9]>, duration: f64 },
+    Sampled {
+        /// Sample period, s.
+        dt: f64,
+        /// Joint positions, rad, sample-major (sample k, joint i at `k·n + i`).
+        q: Vec<f64>,
+        /// Joint velocities, rad/s, same layout as `q`.
+        qd: Vec<f64>,
+        /// Joint accelerations, rad/s², same layout as `q`.
+        qdd: Vec<f64>,
+        /// Desired frame position, velocity, acceleration per sample, `[x_d; ẋ_d; ẍ_d]` (m, m/s, m/s², base frame).
+        x: Vec<[f64; 9]>,
+        /// Length of the task, s.
+        duration: f64,
+    },
 }
 
 impl Task {
+    /// Length of the task, s.
     pub fn duration(&self) -> f64 {
         match self {
             Task::Sinusoid { duration, .. }
@@ -313,7 +385,10 @@ pub enum CartesianIk {
     /// Pose task (the start's orientation held): document 002's human-like
     /// analytic IK at every sample, elbow at swivel angle `swivel` (rad),
     /// each solve seeded with the previous sample (ETS-MARSE only).
-    HumanLike { swivel: f64 },
+    HumanLike {
+        /// Swivel angle φ of the elbow, rad (0: elbow at its lowest).
+        swivel: f64,
+    },
     /// Pose task (the start's orientation held): pseudo-inverse IK with
     /// point-to-point stepping at every sample (the thesis's B-PIK).
     PointToPoint,

@@ -18,7 +18,9 @@ pub struct PamMuscle {
     pub r0: f64,
     /// Nominal (uncontracted) length l0, m.
     pub l0: f64,
+    /// Constant α of eq. (1), 3/tan²θ0 (dimensionless).
     pub alpha: f64,
+    /// Constant β of eq. (1), 1/sin²θ0 (dimensionless).
     pub beta: f64,
     /// Largest contraction ratio ε (0.25 for the MAS-20).
     pub max_contraction: f64,

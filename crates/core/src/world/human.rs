@@ -18,9 +18,12 @@ use crate::multibody::model::Model;
 use crate::multibody::spatial::Inertia;
 use crate::reference::trajectory::min_jerk;
 
+/// Sex of a subject, which selects de Leva's segment table.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Sex {
+    /// de Leva's female table.
     Female,
+    /// de Leva's male table.
     Male,
 }
 
@@ -29,8 +32,11 @@ pub enum Sex {
 /// (sagittal, transverse, longitudinal) as fractions of segment length.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SegmentTable {
+    /// Segment mass as a fraction of body mass.
     pub mass: f64,
+    /// COM distance from the proximal joint as a fraction of segment length.
     pub com: f64,
+    /// Radii of gyration about the COM (sagittal, transverse, longitudinal), fractions of segment length.
     pub rg: [f64; 3],
 }
 
@@ -60,21 +66,24 @@ pub const LENGTH_FRACTIONS: [f64; 3] = [0.186, 0.146, 0.108];
 /// +1 or −1; −1 for elbow flexors, stretched by extension).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Spasticity {
+    /// Name of the spastic joint.
     pub joint: String,
-    /// N·m·s/rad.
+    /// Resistive gain above the threshold, N·m·s/rad.
     pub gain: f64,
-    /// rad/s.
+    /// Velocity threshold |q̇| of the stretch reflex, rad/s.
     pub threshold: f64,
+    /// Sign (+1 or −1) of the joint velocity that stretches the muscle group.
     pub stretch_direction: f64,
 }
 
 /// A sinusoidal tremor torque on some joints.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Tremor {
+    /// Names of the joints that tremble.
     pub joints: Vec<String>,
-    /// Hz, 4–12 for physiological or pathological tremor.
+    /// Tremor frequency, Hz (4–12 for physiological or pathological tremor).
     pub frequency: f64,
-    /// N·m.
+    /// Torque amplitude on each of those joints, N·m.
     pub amplitude: f64,
 }
 
@@ -83,30 +92,43 @@ pub struct Tremor {
 /// the trial's start posture to `target` over [start, start + move_time].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Voluntary {
+    /// The subject's target posture, one angle per joint, rad.
     pub target: Vec<f64>,
+    /// Time at which the movement starts, s.
     pub start: f64,
+    /// Duration of the intended movement, s.
     pub move_time: f64,
-    /// N·m/rad and N·m·s/rad.
+    /// Stiffness K of the push towards the intended posture, N·m/rad.
     pub stiffness: f64,
+    /// Damping D of the push towards the intended velocity, N·m·s/rad.
     pub damping: f64,
 }
 
 /// A virtual subject.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Subject {
+    /// Name of the subject.
     pub name: String,
+    /// Sex, which selects de Leva's segment table.
     pub sex: Sex,
+    /// Stature, m.
     pub height: f64,
+    /// Body mass, kg.
     pub mass: f64,
+    /// True for the right arm, false for the left.
     pub right_side: bool,
     /// Upper arm, forearm, hand lengths (m); stature fractions unless given.
     pub lengths: [f64; 3],
-    /// Passive joint stiffness (N·m/rad) and damping (N·m·s/rad), every joint,
-    /// about the robot's zero posture (arm hanging, elbow straight).
+    /// Passive joint stiffness, every joint, about the robot's zero posture
+    /// (arm hanging, elbow straight), N·m/rad.
     pub stiffness: f64,
+    /// Passive joint damping, every joint, N·m·s/rad.
     pub damping: f64,
+    /// Spastic joints (empty for a healthy subject).
     pub spasticity: Vec<Spasticity>,
+    /// Tremor, if any.
     pub tremor: Option<Tremor>,
+    /// Voluntary effort towards a target, if any.
     pub voluntary: Option<Voluntary>,
 }
 
@@ -154,8 +176,11 @@ impl Subject {
 /// centre in that link's frame and the unit segment axis (proximal → distal).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Attachment {
+    /// Name of the robot link that carries the segment.
     pub link: &'static str,
+    /// Proximal joint centre in that link's frame, m.
     pub proximal: [f64; 3],
+    /// Unit segment axis (proximal → distal) in that link's frame.
     pub axis: [f64; 3],
 }
 

@@ -22,20 +22,29 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::error::{Error, Result};
 use crate::filters::FirstOrder;
 
+/// Parameters of a virtual patient: the intended path and the push law.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PatientConfig {
     /// Intended path sampled at `dt`: positions (m, base frame).
     pub path: Vec<[f64; 3]>,
+    /// Sample period of `path`, s.
     pub dt: f64,
+    /// Position gain K_p of the push, N/m.
     pub stiffness: f64,
+    /// Velocity gain K_d of the push, N·s/m.
     pub damping: f64,
+    /// Largest push magnitude F_max, N.
     pub max_force: f64,
+    /// Reaction delay τ, s (rounded to whole control periods).
     pub delay: f64,
+    /// Standard deviation of the wander n(t) about the path, m.
     pub precision: f64,
+    /// Time from which the patient pushes nothing, s (`inf`: never).
     pub stop_time: f64,
 }
 
 impl PatientConfig {
+    /// Check that every value is in range and the path is non-empty and finite.
     pub fn validate(&self) -> Result<()> {
         let pos = |name: &str, v: f64, zero_ok: bool| {
             if v.is_nan() || v < 0.0 || (!zero_ok && v == 0.0) || v.is_infinite() && name != "stop_time" {
@@ -62,6 +71,7 @@ impl PatientConfig {
 
 /// The patient's state during a trial (allocation-free per step).
 pub struct VirtualPatient {
+    /// The patient's parameters.
     pub config: PatientConfig,
     /// Ring buffer of the hand's (position, velocity), one per control period.
     history: Vec<[f64; 6]>,
@@ -143,10 +153,12 @@ impl VirtualPatient {
         f
     }
 
+    /// The force returned by the last `push` (N, base axes).
     pub fn force(&self) -> [f64; 3] {
         self.force
     }
 
+    /// The reaction delay in control periods.
     pub fn lag_samples(&self) -> usize {
         self.lag
     }

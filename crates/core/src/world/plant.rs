@@ -25,29 +25,44 @@ use crate::world::human::HumanTorques;
 pub enum Actuator {
     /// Motor and current loop: torque command saturated to ±effort limit,
     /// first-order lag with time constant `lag` (s).
-    Motor { lag: f64 },
+    Motor {
+        /// Time constant of the torque lag, s.
+        lag: f64,
+    },
     /// One pneumatic muscle per joint (document 001): command u in bar,
     /// saturated to [0, u_max], pressure lag `lag` (s), τ = f(θ)·P.
     /// `cable_friction` μ: the cable's friction on its pulleys is
     /// μ·|τ_muscle| against the motion (tension-dependent, so the up and down
     /// strokes differ: hysteresis); `return_spring` (joint, N·m/rad) pulls
     /// that joint back to 0 (document 001 says J3 needs one).
-    Pam { muscles: Vec<PamMuscle>, lag: f64, cable_friction: f64, return_spring: Option<(usize, f64)> },
+    Pam {
+        /// One muscle per joint, in joint order.
+        muscles: Vec<PamMuscle>,
+        /// Time constant of the pressure lag, s.
+        lag: f64,
+        /// Friction coefficient μ of the cable on its pulleys (dimensionless).
+        cable_friction: f64,
+        /// (joint index, stiffness in N·m/rad) of a spring pulling that joint back to 0.
+        return_spring: Option<(usize, f64)>,
+    },
 }
 
 /// Bowden-cable transmission between motor and joint (document 000).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cable {
+    /// Indices of the joints driven through a cable.
     pub joints: Vec<usize>,
-    /// Cable stiffness (N·m/rad at the joint) and damping (N·m·s/rad).
+    /// Cable stiffness, N·m/rad at the joint.
     pub stiffness: f64,
+    /// Cable damping, N·m·s/rad at the joint.
     pub damping: f64,
     /// Total backlash (rad).
     pub backlash: f64,
     /// Reflected motor + reducer inertia (kg·m²).
     pub motor_inertia: f64,
-    /// Sheath friction on the motor side: Coulomb (N·m) and viscous (N·m·s/rad).
+    /// Coulomb sheath friction on the motor side, N·m.
     pub coulomb: f64,
+    /// Viscous sheath friction on the motor side, N·m·s/rad.
     pub viscous: f64,
 }
 
@@ -55,14 +70,44 @@ pub struct Cable {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Disturbance {
     /// Half-sine pulse of peak `wrench` over [time, time + duration].
-    Impulse { frame: FrameId, time: f64, duration: f64, wrench: [f64; 6] },
+    Impulse {
+        /// Frame at whose origin the wrench acts.
+        frame: FrameId,
+        /// Start of the pulse, s.
+        time: f64,
+        /// Length of the pulse, s.
+        duration: f64,
+        /// Peak wrench `[force; torque]`, N and N·m, base axes.
+        wrench: [f64; 6],
+    },
     /// Constant `wrench` over [start, end).
-    Constant { frame: FrameId, start: f64, end: f64, wrench: [f64; 6] },
+    Constant {
+        /// Frame at whose origin the wrench acts.
+        frame: FrameId,
+        /// Time it starts, s.
+        start: f64,
+        /// Time it ends, s.
+        end: f64,
+        /// Wrench `[force; torque]`, N and N·m, base axes.
+        wrench: [f64; 6],
+    },
     /// `amplitude`·sin(2π f (t − start)) over [start, end).
-    Sine { frame: FrameId, start: f64, end: f64, amplitude: [f64; 6], frequency: f64 },
+    Sine {
+        /// Frame at whose origin the wrench acts.
+        frame: FrameId,
+        /// Time it starts, s.
+        start: f64,
+        /// Time it ends, s.
+        end: f64,
+        /// Amplitude wrench `[force; torque]`, N and N·m, base axes.
+        amplitude: [f64; 6],
+        /// Frequency f, Hz.
+        frequency: f64,
+    },
 }
 
 impl Disturbance {
+    /// Frame at whose origin the wrench acts.
     pub fn frame(&self) -> FrameId {
         match self {
             Disturbance::Impulse { frame, .. }
@@ -105,15 +150,19 @@ impl Disturbance {
 pub struct PlantConfig {
     /// Joint friction from the model's drive parameters (Coulomb, viscous, Stribeck).
     pub friction: bool,
-    /// End stops: spring–damper beyond the joint limits (N·m/rad, N·m·s/rad); 0 = none.
+    /// End-stop spring stiffness beyond the joint limits, N·m/rad; 0 = no end stops.
     pub end_stop_stiffness: f64,
+    /// End-stop damping beyond the joint limits, N·m·s/rad.
     pub end_stop_damping: f64,
     /// Passive gravity-balance springs: (joint, fraction of the nominal
     /// robot's gravity torque they cancel), an ideal zero-free-length spring
     /// mechanism (document 000's "passive spring gravity balance").
     pub gravity_springs: Vec<(usize, f64)>,
+    /// Bowden-cable transmission, if any.
     pub cable: Option<Cable>,
+    /// How commands become joint torques.
     pub actuator: Actuator,
+    /// External wrenches over time.
     pub disturbances: Vec<Disturbance>,
     /// Joints whose drives run in position mode (document 000: "the other
     /// joints ... set to run in position control mode"): (joint, held angle).
@@ -123,23 +172,29 @@ pub struct PlantConfig {
     pub locked: Vec<(usize, f64)>,
 }
 
-/// Position-mode drive gains of locked joints (ASSUMED: stiff against the
-/// links' inertia and friction, overdamped, RK4-stable at the plant step).
+/// Position-mode drive stiffness of locked joints, N·m/rad (ASSUMED: stiff
+/// against the links' inertia and friction, overdamped, RK4-stable at the plant step).
 pub const LOCK_STIFFNESS: f64 = 500.0;
+/// Position-mode drive damping of locked joints, N·m·s/rad (ASSUMED, see [`LOCK_STIFFNESS`]).
 pub const LOCK_DAMPING: f64 = 5.0;
 
 /// The plant's state and workspace.
 pub struct Plant {
+    /// The truth model (robot + subject + payloads, perturbed).
     pub model: Model,
     data: Data,
     nominal: Option<(Model, Data)>,
+    /// The subject's joint torques, if a subject wears the robot.
     pub human: Option<HumanTorques>,
+    /// Non-idealities, actuator and disturbances.
     pub config: PlantConfig,
     n: usize,
     cable_of: Vec<Option<usize>>,
     eps: Vec<f64>,
-    /// Time (s), joint positions (rad) and velocities (rad/s).
+    /// Simulation time, s.
     pub t: f64,
+    /// State: joint positions (rad), joint velocities (rad/s), then the cables'
+    /// motor-side angles (rad) and velocities (rad/s), in joint units.
     pub y: Vec<f64>,
     /// Actuator output state per joint: torque (N·m) or pressure (bar).
     pub act: Vec<f64>,
@@ -230,10 +285,12 @@ impl Plant {
         })
     }
 
+    /// Joint positions, rad.
     pub fn q(&self) -> &[f64] {
         &self.y[..self.n]
     }
 
+    /// Joint velocities, rad/s.
     pub fn qd(&self) -> &[f64] {
         &self.y[self.n..2 * self.n]
     }

@@ -18,7 +18,9 @@ use nalgebra::{Matrix3, Vector3};
 /// A point mass carried by a link (document 001's added masses, a payload).
 #[derive(Clone, Debug, PartialEq)]
 pub struct AddedMass {
+    /// Name of the link that carries the mass.
     pub link: String,
+    /// Mass, kg.
     pub mass: f64,
     /// Position in the link frame (m).
     pub position: [f64; 3],
@@ -27,25 +29,39 @@ pub struct AddedMass {
 /// The conditions of a trial; `None` fields take the robot's defaults.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scenario {
+    /// Control rate, Hz.
     pub control_rate_hz: Option<f64>,
+    /// Plant integration rate, Hz; an integer multiple of the control rate.
     pub plant_rate_hz: Option<f64>,
+    /// Exact q, q̇, F/T and camera readings (for verification runs).
     pub ideal_sensors: bool,
+    /// Apply each command one control period late (computation delay).
     pub delay: bool,
     /// ±fraction by which every link's inertial parameters are scaled (uniform, seeded).
     pub perturbation: f64,
     /// Carried object at the end effector (kg), unknown to the controller.
     pub payload: f64,
+    /// Point masses carried by links, unknown to the controller.
     pub added_masses: Vec<AddedMass>,
+    /// Simulate joint friction (the model's drive parameters).
     pub friction: bool,
+    /// Simulate end stops (spring–damper beyond the joint limits).
     pub end_stops: bool,
+    /// Fit the robot's gravity-balance springs, if it has any (None = yes).
     pub gravity_springs: Option<bool>,
     /// Add the drives' inertia the nominal model leaves out (None = yes).
     pub drive_inertia: Option<bool>,
+    /// Simulate the robot's Bowden cables, if it has any (None = yes).
     pub cable: Option<bool>,
+    /// Actuator lag time constant, s.
     pub actuator_lag: Option<f64>,
+    /// Fit an F/T sensor at the end effector.
     pub force_sensor: Option<bool>,
+    /// Add a camera measuring the end-effector position (30 Hz, 5 mm noise).
     pub camera: bool,
+    /// Joint position noise standard deviation, rad.
     pub position_noise: Option<f64>,
+    /// External wrenches over time.
     pub disturbances: Vec<DisturbanceSpec>,
     /// Joints held by their drives in position mode at the start posture.
     pub locked_joints: Vec<String>,
@@ -82,19 +98,28 @@ impl Default for Scenario {
 /// A disturbance with its frame given by name (None = end effector).
 #[derive(Clone, Debug, PartialEq)]
 pub struct DisturbanceSpec {
+    /// Name of the frame the wrench acts at (None = end effector).
     pub frame: Option<String>,
+    /// The disturbance; its `frame` is replaced by the named frame.
     pub kind: Disturbance,
 }
 
 /// Per-robot hardware defaults.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RobotDefaults {
+    /// Control rate, Hz.
     pub control_rate_hz: f64,
+    /// Plant integration rate, Hz.
     pub plant_rate_hz: f64,
+    /// Sensor models.
     pub sensors: SensorConfig,
+    /// How commands become joint torques.
     pub actuator: Actuator,
+    /// Bowden-cable transmission, if any.
     pub cable: Option<Cable>,
+    /// Gravity-balance springs: (joint, fraction of the nominal gravity torque cancelled).
     pub gravity_springs: Vec<(usize, f64)>,
+    /// Whether an F/T sensor is fitted at the end effector.
     pub force_sensor: bool,
     /// Reflected drive inertia per joint (kg·m²) that the plant adds to the
     /// nominal model's armature (empty = none).

@@ -24,19 +24,27 @@ pub struct SensorConfig {
     pub butterworth: Option<f64>,
     /// Low-pass cutoff of the velocity differentiator (Hz); inf = raw difference.
     pub velocity_cutoff_hz: f64,
-    /// F/T sensor noise std: force (N), torque (N·m); bias std likewise (drawn once per trial).
+    /// F/T sensor noise standard deviation: force (N), torque (N·m).
     pub ft_noise: [f64; 2],
+    /// F/T sensor bias standard deviation, drawn once per trial: force (N), torque (N·m).
     pub ft_bias: [f64; 2],
-    /// Camera: (rate Hz, noise m, calibration rotation error rad, translation error m, scale error).
+    /// Camera measuring the end-effector position; None = no camera.
     pub camera: Option<CameraConfig>,
 }
 
+/// A camera measuring the end-effector position, with a calibration error
+/// drawn once per trial.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraConfig {
+    /// Frame rate, Hz (the measurement is held between frames).
     pub rate_hz: f64,
+    /// Position noise standard deviation per axis, m.
     pub noise: f64,
+    /// Calibration rotation error (angle about a random axis), rad.
     pub rotation_error: f64,
+    /// Calibration translation error standard deviation per axis, m.
     pub translation_error: f64,
+    /// Calibration scale error, as a fraction (0.02 = 2 %).
     pub scale_error: f64,
 }
 
@@ -61,6 +69,7 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
 }
 
 impl Sensors {
+    /// Sensors for `n` joints sampled every `dt` (s, the control period), random streams from `seed`.
     pub fn new(cfg: SensorConfig, n: usize, dt: f64, seed: u64) -> Sensors {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let filters = (0..n)
