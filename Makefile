@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SOURCES := pyproject.toml Cargo.toml $(wildcard Cargo.lock) $(shell find crates python models -type f \( -name '*.rs' -o -name '*.py' -o -name '*.toml' -o -name '*.urdf' \) 2>/dev/null)
 
-.PHONY: demo test test-rust test-python lint bench install clean
+.PHONY: demo test test-rust test-python lint perf bench install clean
 
 demo: $(STAMP)
 	$(BIN)/exorehab demo
@@ -24,15 +24,22 @@ test-python: $(STAMP)
 lint: $(STAMP)
 	cargo fmt --all -- --check
 	cargo clippy --workspace --all-targets --release -- -D warnings
+	RUSTDOCFLAGS="-D warnings" cargo doc -p exorehab-core --no-deps --release
 	$(BIN)/ruff check python tests tools
 	$(BIN)/ruff format --check python tests tools
+	$(BIN)/mypy
 
-bench: $(STAMP)
-	$(BIN)/exorehab benchmark
-	$(BIN)/exorehab bench-trial
-	rm -rf out/bench_speed && $(BIN)/exorehab bench suites/default.toml --quick --workers 1 --out out/bench_speed/w1
-	$(BIN)/exorehab bench suites/default.toml --quick --workers 2 --out out/bench_speed/w2
+# Speed figures (docs/performance.md): printed, never asserted.
+perf: $(STAMP)
+	$(BIN)/exorehab perf calls
+	$(BIN)/exorehab perf ik
+	$(BIN)/exorehab perf trial
+	$(BIN)/exorehab perf suite
 	cargo bench -p exorehab-core --bench dynamics
+
+# The quick leaderboard (docs/bench.md); the full one: exorehab bench suites/default.toml --out out/bench
+bench: $(STAMP)
+	$(BIN)/exorehab bench suites/default.toml --quick --out out/bench_quick
 
 install: $(STAMP)
 

@@ -36,7 +36,9 @@ def test_a_weak_patient_completes_the_task_only_with_assistance():
     corners = A.triangle(R)
     weak = A.VirtualPatient.weak(corners)
     alone = ex.simulate(R, ex.controllers.ZeroTorque(), HOLD, subject=SUBJECT, patient=weak, seed=0)
-    helped = ex.simulate(R, ex.controllers.BITDE_R(), HOLD, subject=SUBJECT, patient=weak, mode=A.Intention(0.6), seed=0)
+    helped = ex.simulate(
+        R, ex.controllers.BITDE_R(), HOLD, subject=SUBJECT, patient=weak, mode=A.Intention(0.6), seed=0
+    )
     assert not corners_reached(alone, corners, 0.05)
     assert corners_reached(helped, corners, 0.05)
     assert intention_error(helped) < 0.2 * intention_error(alone)

@@ -26,7 +26,7 @@ def test_the_tuned_gains_table_is_generated_from_the_tuned_files():
 
 
 def test_the_default_suite_lists_every_tuned_set_with_its_gains():
-    from exorehab import suite as S
+    from exorehab import bench as S
 
     suite = S.load(ROOT / "suites" / "default.toml")
     listed = {(e.robot, c.key): c for e in suite.entries for c in e.controllers}

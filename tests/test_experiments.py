@@ -8,12 +8,12 @@ import pytest
 from conftest import ROOT
 
 import exorehab as ex
-from exorehab import experiments
+from exorehab import experiments, metrics
 
 FILES = sorted((ROOT / "experiments").glob("*.toml"))
 METRICS = (
-    set(experiments.TRACKING)
-    | set(experiments.STEP)
+    set(metrics.TRACKING)
+    | set(metrics.STEP)
     | {"rms_error", "rms_torque", "chattering", "path_spread_m", "path_error_m"}
     | {"rms_cartesian_error_m", "rms_camera_error_m", "rms_ex_cm", "rms_ey_cm", "rms_ez_cm"}
     | {"rms_ealpha_deg", "rms_ebeta_deg", "rms_egamma_deg"}

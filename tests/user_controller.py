@@ -1,4 +1,4 @@
-"""A user-written Python controller, benchmarked against the built-ins (tests/test_suite.py)."""
+"""A user-written Python controller, benchmarked against the built-ins (tests/test_bench.py)."""
 
 import numpy as np
 

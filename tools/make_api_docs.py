@@ -21,7 +21,7 @@ MODULES = [
     "exorehab.active",
     "exorehab.metrics",
     "exorehab.experiments",
-    "exorehab.suite",
+    "exorehab.bench",
     "exorehab.tune",
 ]
 

@@ -1,11 +1,14 @@
-"""Regenerate the controller tables of docs/controllers.md from the registry.
+"""Regenerate what is derived from the controller registry: the tables of
+docs/controllers.md and the type stub python/exorehab/controllers.pyi (the
+classes are made at import time; the stub gives type checkers and editors
+their signatures and docstrings).
 
-    python tools/make_controller_docs.py          # rewrite the generated section
-    python tools/make_controller_docs.py --check  # exit 1 if it is not current
+    python tools/make_controller_docs.py          # rewrite both
+    python tools/make_controller_docs.py --check  # exit 1 if either is not current
 
-Everything between the two markers is derived from the declarations in
-crates/core/src/control (through ``exorehab.controllers.SPECS``); edit those,
-not the tables.
+Everything between the two markers of the docs, and the whole stub, is
+derived from the declarations in crates/core/src/control (through
+``exorehab.controllers.SPECS``); edit those, not the outputs.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "controllers.md"
+STUB = ROOT / "python" / "exorehab" / "controllers.pyi"
 BEGIN = "<!-- generated from the registry by tools/make_controller_docs.py: begin -->"
 END = "<!-- generated from the registry by tools/make_controller_docs.py: end -->"
 
@@ -70,18 +74,67 @@ def updated(text: str) -> str:
     return head + render() + tail
 
 
+_TYPES = {
+    "per_joint": "PerJoint",
+    "fixed": "float | Sequence[float]",
+    "scalar": "float",
+    "count": "int",
+    "flag": "bool",
+}
+
+_STUB_HEAD = """# Generated from the controller registry by tools/make_controller_docs.py; do not edit.
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+PerJoint = float | Sequence[float] | Mapping[str, float] | np.ndarray
+SPECS: dict[str, dict[str, Any]]
+
+def python_name(name: str) -> str: ...
+def names() -> list[str]: ...
+def search_space(name: str) -> dict[str, tuple[float, float]]: ...
+def by_name(name: str, **params: Any) -> Controller: ...
+
+class Controller:
+    name: str
+    params: dict[str, Any]
+    def __init__(self, **params: Any) -> None: ...
+    def spec(self, robot: Any) -> dict[str, Any]: ...
+"""
+
+QUOTES = '"' * 3
+
+
+def render_stub() -> str:
+    from exorehab.controllers import SPECS, _doc, python_name
+
+    out = [_STUB_HEAD]
+    for s in SPECS.values():
+        args = "".join(f", {python_name(p['name'])}: {_TYPES[p['shape']]} | None = None" for p in s["params"])
+        star = ", *" if s["params"] else ""
+        doc = "\n".join(("    " + line).rstrip() for line in _doc(s).replace(QUOTES, "'" * 3).split("\n")).lstrip()
+        out.append(
+            f"\nclass {python_name(s['name'])}(Controller):\n    {QUOTES}{doc}\n    {QUOTES}\n\n"
+            f"    def __init__(self{star}{args}) -> None: ...\n"
+        )
+    return "".join(out)
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--check", action="store_true")
     args = p.parse_args()
-    text = DOC.read_text()
-    new = updated(text)
-    if args.check:
-        if new != text:
-            print(f"{DOC} is not current: run python tools/make_controller_docs.py")
-            return 1
-        return 0
-    DOC.write_text(new)
+    stale = []
+    for path, new in ((DOC, updated(DOC.read_text())), (STUB, render_stub())):
+        if path.exists() and path.read_text() == new:
+            continue
+        stale.append(str(path))
+        if not args.check:
+            path.write_text(new)
+    if args.check and stale:
+        print(f"not current: {', '.join(stale)}; run python tools/make_controller_docs.py")
+        return 1
     return 0
 
 

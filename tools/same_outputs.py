@@ -7,6 +7,11 @@
         SHA-256 of every metrics.csv and of the suite's results.csv.
     python tools/same_outputs.py compare BEFORE.json AFTER.json
         lists every file whose digest differs (or is missing); exit 1 if any.
+    python tools/same_outputs.py rehash DIR
+        recomputes DIR/digests.json from the CSV files kept in DIR.
+
+Digests are of the CSV content with the columns added since (ADDED_COLUMNS)
+removed: every value and every other column must match byte for byte.
 
 To check a refactor: run ``digest`` on the commit before it (e.g. a copy of
 that tree imported through PYTHONPATH=COPY/python) and on the work tree,
@@ -18,7 +23,9 @@ suite) about 3 min.
 from __future__ import annotations
 
 import argparse
+import csv
 import hashlib
+import io
 import json
 import pathlib
 import subprocess
@@ -27,8 +34,21 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
+# Columns added since a baseline, dropped before hashing so that a digest
+# compares every value and every other column byte for byte: ``measured_on``
+# (what each row is computed on) joined metrics.csv and results.csv with the
+# architecture change.
+ADDED_COLUMNS = ("measured_on",)
+
+
 def _sha(path: pathlib.Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    """SHA-256 of the CSV with ADDED_COLUMNS removed, rewritten as csv.writer writes it."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    keep = [i for i, name in enumerate(rows[0]) if name not in ADDED_COLUMNS]
+    buf = io.StringIO()
+    csv.writer(buf).writerows([r[i] for i in keep] for r in rows)
+    return hashlib.sha256(buf.getvalue().encode()).hexdigest()
 
 
 def _exorehab(*args: str) -> None:
@@ -72,12 +92,19 @@ def main() -> int:
     d.add_argument("--quick", action="store_true")
     d.add_argument("--workers", type=int, default=2)
     d.add_argument("--root", type=pathlib.Path, default=ROOT, help="tree whose experiments/ and suites/ are run")
+    r = sub.add_parser("rehash")
+    r.add_argument("dir", type=pathlib.Path)
     c = sub.add_parser("compare")
     c.add_argument("before", type=pathlib.Path)
     c.add_argument("after", type=pathlib.Path)
     args = p.parse_args()
     if args.cmd == "digest":
         digest(args.out, args.quick, args.workers, args.root)
+        return 0
+    if args.cmd == "rehash":
+        digests = {str(p.relative_to(args.dir)): _sha(p) for p in sorted(args.dir.glob("experiments/*/metrics.csv"))}
+        digests["suite/results.csv"] = _sha(args.dir / "suite" / "results.csv")
+        (args.dir / "digests.json").write_text(json.dumps(digests, indent=1, sort_keys=True) + "\n")
         return 0
     return compare(args.before, args.after)
 

@@ -8,6 +8,8 @@ its Python face::
     r.mass_matrix(q); r.inverse_dynamics(q, qd, qdd)
 """
 
+from importlib.metadata import version as _version
+
 from exorehab import active, controllers, kinematics, metrics, robots, subjects, tasks
 from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot, Unreachable
 from exorehab.scenario import Scenario
@@ -33,4 +35,4 @@ __all__ = [
     "subjects",
     "tasks",
 ]
-__version__ = "0.1.0"
+__version__ = _version("exorehab")  # from the package metadata: Cargo.toml's workspace version

@@ -16,6 +16,11 @@ app = typer.Typer(
     no_args_is_help=True,
     help="Upper-limb rehabilitation exoskeletons: models, dynamics, control.",
 )
+perf_app = typer.Typer(
+    no_args_is_help=True,
+    help="Speed measurements (printed, never asserted): per-call dynamics, a whole trial, IK, the quick suite.",
+)
+app.add_typer(perf_app, name="perf")
 console = Console()
 if console.width < 110:  # pipes and CI logs: keep the tables readable
     console = Console(width=110)
@@ -57,7 +62,7 @@ def _fmt(v, digits=3) -> str:
 
 @app.command()
 def demo() -> None:
-    """Load the three robots of the documents, print their dynamics at a sample state and a benchmark line."""
+    """The three robots and their dynamics, a trial, the documents' experiments shortened, the quick leaderboard, speed."""
     console.rule("[bold]exorehab — the three exoskeletons of the source documents")
     for name in _core.BUILTIN_ROBOTS:
         r = robots.by_name(name)
@@ -100,17 +105,17 @@ def demo() -> None:
         start = time.perf_counter()
         trial = ex.simulate(r, ctl, task, subject=ex.subjects.brahmi2019(5, 1), seed=0)
         wall = time.perf_counter() - start
-        m = trial.metrics()
+        met = trial.metrics()
         console.print(
-            f"  {label:13s} MAE (deg) {_fmt(m['mae_deg'], 2)}  ‖e‖_RMS {m['rms_error']:.4f} rad  "
-            f"‖τ‖_RMS {m['rms_torque']:.2f} N·m  ({len(trial.t)} steps at {trial.control_rate_hz:.0f} Hz, "
+            f"  {label:13s} MAE (deg) {_fmt(met['mae_deg'], 2)}  ‖e‖_RMS {met['rms_error']:.4f} rad  "
+            f"‖τ‖_RMS {met['rms_torque']:.2f} N·m  ({len(trial.t)} steps at {trial.control_rate_hz:.0f} Hz, "
             f"plant {trial.plant_rate_hz:.0f} Hz, {wall * 1000:.0f} ms)"
         )
     console.rule("[bold]the documents' experiments, shortened (one subject, 2 s; full runs: exorehab run FILE)")
     import pathlib
 
+    from exorehab import bench as S
     from exorehab import experiments as E
-    from exorehab import suite as S
 
     root = pathlib.Path(__file__).resolve().parents[2]
     start = time.perf_counter()
@@ -143,10 +148,10 @@ def demo() -> None:
     with _progress_bar() as bar:
         job = bar.add_task("quick suite", total=None)
 
-        def progress(done, total, what):
+        def suite_progress(done, total, what):
             bar.update(job, completed=done, total=total, description=f"quick suite: {what}")
 
-        res = S.run(suite, "out/demo_bench", quick=True, progress=progress)
+        res = S.run(suite, "out/demo_bench", quick=True, progress=suite_progress)
     for t in S.tables(suite, pathlib.Path(res["out"]) / "results.csv"):
         console.print(f"  [bold]{t.title}[/bold]  ({t.header[2]}, p95, failed / unstable / limit hits / runs)")
         for row in t.rows[:3]:
@@ -155,7 +160,7 @@ def demo() -> None:
         f"  {res['runs']} runs in {time.perf_counter() - start:.1f} s. Report with plots: {res['out']}/report.html; "
         f"leaderboard: {res['out']}/leaderboard.md (full suite: exorehab bench suites/default.toml --out out/bench)"
     )
-    console.rule("[bold]benchmark (per call, ETS-MARSE, 7 DOF)")
+    console.rule("[bold]speed (per call, ETS-MARSE, 7 DOF)")
     r = robots.ets_marse()
     t0 = time.perf_counter()
     native = dict(_core.native_timings(r, 100000))
@@ -169,17 +174,17 @@ def demo() -> None:
         "Rust native: "
         + ", ".join(f"{k} {native[k] / 1000:.2f} µs" for k in ("rnea", "crba", "coriolis", "aba", "jacobian"))
         + f"; RNEA through Python {py_rnea / 1000:.2f} µs"
-        + f"  ({time.perf_counter() - t0:.1f} s; full table: exorehab benchmark)"
+        + f"  ({time.perf_counter() - t0:.1f} s; full table: exorehab perf calls)"
     )
 
 
-@app.command()
-def benchmark(
+@perf_app.command("calls")
+def perf_calls(
     robot: str = typer.Option("ets_marse", help="built-in robot"),
     quick: bool = typer.Option(False, help="fewer iterations (smoke run)"),
 ) -> None:
     """Per-call time of every algorithm: Rust native, through Python, and Pinocchio's Python binding."""
-    from exorehab import benchmarks
+    from exorehab.perf import calls as benchmarks
 
     rows = benchmarks.run(robot, quick=quick)
     table = Table(title=f"{robot}: mean time per call (µs)", header_style="bold")
@@ -190,14 +195,51 @@ def benchmark(
         ratio = f"{row.python_ns / row.pinocchio_ns:.2f}" if row.pinocchio_ns else "n/a"
         table.add_row(row.algorithm, f"{row.native_ns / 1000:.3f}", f"{row.python_ns / 1000:.3f}", pin, ratio)
     console.print(table)
-    if robot == "ets_marse":
-        ik = dict(_core_ik_timings(robot, 2000 if quick else 20000))
-        console.print(
-            f"inverse kinematics per solve (document 002 Table 2.3): human-like {ik['hik']:.2f} µs; "
-            f"pseudo-inverse point-to-point {ik['pik_tracking']:.2f} µs seeded one sample away, "
-            f"{ik['pik_from_start']:.0f} µs from the start posture"
-        )
     console.print(f"machine: {benchmarks.machine()}")
+
+
+@perf_app.command("ik")
+def perf_ik(solves: int = typer.Option(20000, min=1, help="solves timed")) -> None:
+    """Time per inverse-kinematics solve on ETS-MARSE (document 002 Table 2.3's IKs)."""
+    from exorehab.perf import calls
+
+    ik = dict(_core_ik_timings("ets_marse", solves))
+    console.print(
+        f"inverse kinematics per solve (document 002 Table 2.3): human-like {ik['hik']:.2f} µs; "
+        f"pseudo-inverse point-to-point {ik['pik_tracking']:.2f} µs seeded one sample away, "
+        f"{ik['pik_from_start']:.0f} µs from the start posture"
+    )
+    console.print(f"machine: {calls.machine()}")
+
+
+@perf_app.command("suite")
+def perf_suite(
+    suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),
+    out: str = typer.Option("out/perf_suite", "--out", help="output folder (emptied first)"),
+) -> None:
+    """The quick suite with 1 and 2 workers: runs per second of each, and whether their results are identical."""
+    import pathlib
+    import shutil
+
+    from exorehab import bench as S
+    from exorehab.perf import calls
+
+    spec = S.load(_suite_file(suite))
+    shutil.rmtree(out, ignore_errors=True)
+    walls = {}
+    for workers in (1, 2):
+        start = time.perf_counter()
+        res = S.run(spec, f"{out}/w{workers}", workers=workers, quick=True)
+        walls[workers] = (time.perf_counter() - start, res["runs"])
+    same = (pathlib.Path(out) / "w1" / "results.csv").read_bytes() == (
+        pathlib.Path(out) / "w2" / "results.csv"
+    ).read_bytes()
+    for workers, (wall, runs) in walls.items():
+        console.print(
+            f"{workers} worker{'s' if workers > 1 else ''}: {runs} runs in {wall:.1f} s ({runs / wall:.1f} runs/s)"
+        )
+    console.print(f"speed-up ×{walls[1][0] / walls[2][0]:.2f}; results.csv identical: {same}")
+    console.print(f"machine: {calls.machine()}")
 
 
 def _core_ik_timings(robot: str, solves: int):
@@ -215,7 +257,7 @@ def bench(
     scheduler: str = typer.Option("", help="a Dask scheduler address (tcp://HOST:PORT) to run on a cluster"),
 ) -> None:
     """Every controller on every task over a population of virtual patients: results.csv and leaderboard.md."""
-    from exorehab import suite as S
+    from exorehab import bench as S
 
     spec = S.load(_suite_file(suite))
     client = None
@@ -252,9 +294,14 @@ def bench(
 @app.command("tune")
 def tune_cmd(
     controller: str = typer.Argument(..., help="controller name, e.g. BITDE-R"),
-    robot: str = typer.Option(..., help="robot of the suite entry"),
-    task: str = typer.Option(..., help="task name in that entry"),
+    robot: str = typer.Option("", help="robot of the suite entry (required unless --nominal)"),
+    task: str = typer.Option("", help="task name in that entry (required unless --nominal)"),
     suite: str = typer.Option("suites/default.toml", help="suite file (population, scenario, tasks)"),
+    nominal: str = typer.Option(
+        "",
+        help="tune on the nominal model instead (no subject, no perturbation) over this experiment file's "
+        "first task, as document 000 optimised its baseline offline",
+    ),
     trials: int = typer.Option(30, min=1, help="Optuna trials"),
     seed: int = typer.Option(0, min=0, help="study seed (the study is reproducible from it)"),
     train: int = typer.Option(4, min=1, help="training patients"),
@@ -267,10 +314,16 @@ def tune_cmd(
     ),
     scenario: str = typer.Option("", help="the robot entry's named scenario (default: the task's first)"),
 ) -> None:
-    """Tune a controller's gains on a training population; score them on a disjoint test population."""
-    from exorehab import suite as S
+    """Tune a controller's gains on a training population; score them on a disjoint test population
+    (or, with --nominal, on the nominal model alone)."""
+    from exorehab import bench as S
     from exorehab import tune as T
 
+    if nominal:
+        _tune_nominal(controller, nominal, trials, seed, out)
+        return
+    if not robot or not task:
+        raise typer.BadParameter("--robot and --task are required (or --nominal EXPERIMENT)")
     spec = S.load(_suite_file(suite))
     with _progress_bar() as bar:
         job = bar.add_task(f"tune {controller}", total=trials + 4)
@@ -291,13 +344,13 @@ def tune_cmd(
     )
 
 
-@app.command("bench-trial")
-def bench_trial(
+@perf_app.command("trial")
+def perf_trial(
     duration: float = typer.Option(10.0, help="trial length (s)"),
     repeats: int = typer.Option(3, min=1, help="runs of each trial; the best is reported"),
 ) -> None:
     """One whole CTC trial on ETS-MARSE: compiled exorehab against the same loop in Python + Pinocchio."""
-    from exorehab import sim_benchmark
+    from exorehab.perf import trial as sim_benchmark
 
     res = sim_benchmark.run(duration=duration, repeats=repeats)
     table = Table(
@@ -356,18 +409,22 @@ def run(
     console.print(f"wrote {result['out']}/metrics.csv, report.md and figures")
 
 
-@app.command("tune-obsmc")
-def tune_obsmc(
-    experiment: str = typer.Argument(..., help="experiment file whose first task is used"),
-    trials: int = typer.Option(60, min=1),
-    seed: int = typer.Option(0, min=0),
-) -> None:
-    """Optimise OBSMC's gains offline on the nominal model (document 000's "optimal" baseline)."""
-    from exorehab import experiments, tuning
+def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out: str) -> None:
+    from exorehab import experiments
+    from exorehab import tune as T
 
     exp = experiments.load(experiment)
-    best = tuning.optimise_obsmc(exp, trials=trials, seed=seed)
-    console.print(best)
+    with _progress_bar() as bar:
+        job = bar.add_task(f"tune {controller} (nominal)", total=trials)
+
+        def progress(done, total, score):
+            bar.update(job, completed=done, total=total, description=f"tune {controller} (nominal): last {score:.4g}")
+
+        res = T.nominal.optimise(exp, controller, trials=trials, seed=seed, progress=progress)
+    path = T.nominal.write(res, out or f"tuned/{controller}_{exp.robot}_nominal.toml")
+    console.print(
+        f"{controller} on the nominal {exp.robot}: objective {res['objective']:.4g}, gains {res['params']} → {path}"
+    )
 
 
 def main() -> None:

@@ -158,8 +158,7 @@ def _doc(spec: dict) -> str:
 
 def _make(spec: dict) -> type:
     params = [
-        inspect.Parameter(python_name(p["name"]), inspect.Parameter.KEYWORD_ONLY, default=None)
-        for p in spec["params"]
+        inspect.Parameter(python_name(p["name"]), inspect.Parameter.KEYWORD_ONLY, default=None) for p in spec["params"]
     ]
 
     def __init__(self, **kw):
@@ -167,7 +166,9 @@ def _make(spec: dict) -> type:
 
     cls = type(python_name(spec["name"]), (Controller,), {"name": spec["name"], "__init__": __init__})
     cls.__doc__ = _doc(spec)
-    cls.__init__.__signature__ = inspect.Signature([inspect.Parameter("self", inspect.Parameter.POSITIONAL_ONLY), *params])
+    cls.__init__.__signature__ = inspect.Signature(
+        [inspect.Parameter("self", inspect.Parameter.POSITIONAL_ONLY), *params]
+    )
     cls.__module__ = __name__
     return cls
 
@@ -183,4 +184,3 @@ def by_name(name: str, **params) -> Controller:
     """A controller from its registry name and parameters (registry spellings)."""
     _spec(name)
     return globals()[python_name(name)](**params)
-

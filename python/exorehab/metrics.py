@@ -492,3 +492,190 @@ def tracking_summary(q_des, q, tau, joint_names: Sequence[str] | None = None) ->
         "peak_torque": peak_torque(c),
         "chattering": chattering_index(c),
     }
+
+
+# Trial metrics: the rows of csv and results.csv, computed here and
+# only here (experiment files, suites, tuning).
+
+TRACKING = ("mae_deg", "maxe_deg", "prmse_pct", "rmse_deg")
+STEP = ("rise_time", "settling_time", "overshoot_pct", "impulse_deviation_pct", "disturbance_recovery_time")
+
+
+def trial_metrics(exp, spec, task, trial, robot=None) -> list[tuple[str, str, float]]:
+    """(joint, metric, value) rows of one trial: ``exp`` gives ``measure``
+    ("sensor": the tracking error on the measured angle, as the documents
+    report; "true": on the true angle) and the per-joint ``metrics`` to
+    compute; ``spec`` is the task's schema (an experiment-file task)."""
+    y = trial.q_meas if exp.measure == "sensor" else trial.q
+    rows = []
+    idx = {n: i for i, n in enumerate(trial.joint_names)}
+    for joint in spec.joints:
+        i = idx[joint]
+        if spec.kind == "Step":
+            sm = step_metrics(
+                trial.t,
+                y[:, i],
+                spec.time,
+                task.initial[i],
+                task.target[i],
+                spec.impulse.time if spec.impulse else None,
+            )
+            rows += [(joint, k, float(sm[k])) for k in STEP if k in exp.metrics]
+        else:
+            for name in exp.metrics:
+                if name in TRACKING:
+                    rows.append((joint, name, float(globals()[name](trial.q_des[:, i], y[:, i]))))
+    e = trial.q_des - y
+    rows.append(("all", "rms_error", rms_error_norm(e)))
+    rows.append(("all", "rms_torque", rms_torque_norm(trial.tau)))
+    if spec.cartesian:
+        # End-effector error: the true position, and what the camera saw when one is fitted.
+        ex_true = trial.x_des[:, :3] - trial.x
+        rows.append(("all", "rms_cartesian_error_m", rms_error_norm(ex_true)))
+        for axis, col in zip("xyz", ex_true.T, strict=True):  # document 002 Table 2.3's e_x, e_y, e_z
+            rows.append(("all", f"rms_e{axis}_cm", 100.0 * float(rms(col))))
+        if spec.ik in ("hik", "pik") and robot is not None:
+            # Pose tasks (the start orientation held): Table 2.3's α, β, γ as
+            # roll/pitch/yaw of R_desᵀR of the true handle, and the IK's own
+            # error, FK(q_d) against the desired pose (ik_*).
+            r_des = robot.fk(trial.q_des[0])[:3, :3]
+            for prefix, q in (("rms", trial.q), ("ik", trial.q_des)):
+                pos, rot = pose_errors(robot, q, trial.x_des[:, :3], r_des)
+                if prefix == "ik":
+                    for axis, col in zip("xyz", pos.T, strict=True):
+                        rows.append(("all", f"ik_e{axis}_cm", 100.0 * float(rms(col))))
+                for name, col in zip(("alpha", "beta", "gamma"), rot.T, strict=True):
+                    rows.append(("all", f"{prefix}_e{name}_deg", float(np.degrees(rms(col)))))
+        if trial.camera is not None:
+            # What the camera-based controllers track: the path relative to where the camera saw the start.
+            seen = (trial.camera - trial.camera[0]) - (trial.x_des[:, :3] - trial.x_des[0, :3])
+            rows.append(("all", "rms_camera_error_m", rms_error_norm(seen)))
+    for joint in spec.joints:
+        i = idx[joint]
+        rows.append((joint, "chattering", float(chattering_index(trial.tau[:, i]))))
+    if trial.patient_force is not None:
+        # Active tasks: how well the robot followed the patient's intention,
+        # how much the patient felt, and the work the patient did.
+        rows.append(("all", "intention_error_m", rms_error_norm(trial.intended - trial.x)))
+        rows.append(("all", "interaction_force_rms_n", rms_error_norm(trial.patient_force)))
+        v = np.gradient(trial.x, trial.t, axis=0)
+        power = np.sum(trial.patient_force * v, axis=1)
+        rows.append(("all", "patient_work_j", float(np.sum(np.abs(power)) * (trial.t[1] - trial.t[0]))))
+    return rows
+
+
+def pose_errors(robot, q, x_des, r_des, stride: int = 10):
+    """Position (m) and roll/pitch/yaw (rad) errors of FK(q) against (x_des, r_des)
+    at every ``stride``-th sample: two (N, 3) arrays."""
+    pos, rot = [], []
+    for qk, xk in zip(q[::stride], x_des[::stride], strict=True):
+        t = robot.fk(qk)
+        r = r_des.T @ t[:3, :3]
+        pos.append(t[:3, 3] - xk)
+        rot.append([np.arctan2(r[2, 1], r[2, 2]), -np.arcsin(np.clip(r[2, 0], -1, 1)), np.arctan2(r[1, 0], r[0, 0])])
+    return np.asarray(pos), np.asarray(rot)
+
+
+def pam4_hand(q, l1: float, l2: float) -> np.ndarray:
+    """Document 001's end-effector position (eqs. 2–4): R1 = R_wN Rz(θ1)Ry(θ2)Rx(θ3),
+    elbow at R1·(l1, 0, 0), hand at elbow + R1 Ry(θ4)·(l2, 0, 0); (N, 3) for (N, 4) angles."""
+
+    def rz(a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+    def ry(a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+    def rx(a):
+        c, s = np.cos(a), np.sin(a)
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+    r_wn = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])
+    out = []
+    for t1, t2, t3, t4 in np.atleast_2d(q):
+        r1 = r_wn @ rz(t1) @ ry(t2) @ rx(t3)
+        out.append(r1 @ [l1, 0, 0] + r1 @ ry(t4) @ [l2, 0, 0])
+    return np.array(out)
+
+
+def path_spread(paths: list[np.ndarray]) -> float:
+    """Mean over time of the largest distance between any two paths (m)."""
+    p = np.stack(paths)  # (variants, N, 3)
+    d = np.linalg.norm(p[:, None, :, :] - p[None, :, :, :], axis=-1)  # (v, v, N)
+    return float(d.max(axis=(0, 1)).mean())
+
+
+LOST_JOINT_RAD = 0.5  # ≈ 30°
+LOST_HANDLE_M = 0.10
+
+
+def lost(spec, trial) -> bool:
+    """An unstable run: it ends lost. On a Cartesian path, the handle more
+    than LOST_HANDLE_M from its reference — there the redundant arm's joints
+    may rightly drift in the null space (a visual law's wrist does); on
+    other tasks, some joint more than LOST_JOINT_RAD off. Both thresholds
+    ASSUMED: well beyond any tracking error of a working law here."""
+    if spec.cartesian:
+        return bool(np.linalg.norm(trial.x_des[-1, :3] - trial.x[-1]) > LOST_HANDLE_M)
+    return bool(np.abs(trial.q_des[-1] - trial.q[-1]).max() > LOST_JOINT_RAD)
+
+
+def run_metrics(robot, spec, task, trial) -> list[tuple[str, str, float]]:
+    """A suite run's metric rows: the experiment files' rows (per-joint MAE and
+    RMSE on the measured angle, norms, chattering, Cartesian errors) plus the
+    time spent saturated and outside the joint limits."""
+    exp = _Measured()
+    rows = trial_metrics(exp, spec, task, trial, robot)
+    lim = np.asarray(robot.effort_limit)
+    saturated = np.any(np.abs(trial.command) >= lim - 1e-9, axis=1)
+    rows.append(("all", "saturation_time_s", float(saturated.mean() * trial.t[-1])))
+    outside = np.any((trial.q < np.asarray(robot.lower) - 1e-3) | (trial.q > np.asarray(robot.upper) + 1e-3), axis=1)
+    rows.append(("all", "limit_violation_s", float(outside.mean() * trial.t[-1])))
+    return rows
+
+
+#: A suite run's joint tracking error is on the measured angle, as the documents report.
+SUITE_MEASURE = "sensor"
+
+
+class _Measured:
+    """What a suite run measures: the experiment files' rows on the measured angle."""
+
+    measure = SUITE_MEASURE
+    metrics = ("mae_deg", "rmse_deg")
+
+
+# What each metric row is computed on: the column ``measured_on`` of
+# metrics.csv and results.csv. "sensor": what the controller's sensors saw
+# (the measured joint angle, the camera); "true": the plant's true state or
+# the torque actually applied; "command": the controller's raw output;
+# "reference": the reference itself (the IK's own error); "none": a flag.
+_ON_TRUE = {
+    "rms_torque",
+    "chattering",
+    "limit_violation_s",
+    "unstable",
+    "rms_cartesian_error_m",
+    "intention_error_m",
+    "interaction_force_rms_n",
+    "patient_work_j",
+    "path_error_m",
+    "path_spread_m",
+}
+_ON = {"saturation_time_s": "command", "rms_camera_error_m": "sensor", "failed": "none"}
+
+
+def measured_on(metric: str, measure: str) -> str:
+    """What ``metric`` is computed on when the joint tracking error is taken
+    on ``measure`` ("sensor": the measured angle; "true": the true angle)."""
+    if measure not in ("sensor", "true"):
+        raise ValueError(f"measure: {measure!r} must be 'sensor' or 'true'")
+    if metric in _ON:
+        return _ON[metric]
+    if metric in _ON_TRUE or metric.startswith("rms_e"):
+        return "true"
+    if metric.startswith("ik_e"):
+        return "reference"
+    return measure

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import math
 import pathlib
-import tomllib
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import Field
+
+from exorehab.schema import Strict, load_toml
 
 __all__ = ["Scenario", "Impulse", "ConstantWrench", "SineWrench", "AddedMass"]
 
@@ -21,50 +22,7 @@ Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
-def load_toml(model: type[BaseModel], path, what: str):
-    """Validate a TOML file into `model`; errors name the file (and pydantic the field)."""
-    path = pathlib.Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such {what} file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path}: not valid TOML: {e}") from e
-    for holder in [data, *data.get("entries", [])] if isinstance(data, dict) else []:
-        if isinstance(holder, dict) and isinstance(holder.get("controllers"), list):
-            holder["controllers"] = [_included(c, path) for c in holder["controllers"]]
-    try:
-        return model.model_validate(data)
-    except ValueError as e:
-        raise ValueError(f"{path}: {e}") from e
-
-
-def _included(entry, path: pathlib.Path):
-    """A controller entry ``{ from = "FILE" }`` is FILE's (first) controller
-    entry — a tuned-gains file written by ``exorehab tune`` — with the
-    entry's other keys overriding it; FILE is relative to the including file."""
-    if not isinstance(entry, dict) or "from" not in entry:
-        return entry
-    source = (path.parent / str(entry["from"])).resolve()
-    if not source.exists():
-        raise ValueError(f"{path}: controller from = {entry['from']!r}: no such file ({source})")
-    try:
-        found = tomllib.loads(source.read_text()).get("controllers", [])
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path}: controller from = {entry['from']!r}: not valid TOML: {e}") from e
-    if not found:
-        raise ValueError(f"{path}: controller from = {entry['from']!r}: the file has no [[controllers]] entry")
-    merged = {**found[0], **{k: v for k, v in entry.items() if k != "from"}}
-    if "provenance" not in entry:
-        merged["provenance"] = f"{entry['from']}: {found[0].get('provenance', '')}".rstrip(": ")
-    return merged
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class Impulse(_Strict):
+class Impulse(Strict):
     """Half-sine force pulse of peak ``wrench`` [f; τ] (N, N·m, base axes) at ``frame``
     (default end effector) over [time, time + duration] (document 000: ≈20 N at ≈10 s)."""
 
@@ -75,26 +33,28 @@ class Impulse(_Strict):
     frame: str | None = None
 
 
-class ConstantWrench(_Strict):
+class ConstantWrench(Strict):
+    """A constant ``wrench`` [f; τ] (N, N·m, base axes) at ``frame`` over [start, end] (s)."""
+
     kind: Literal["constant"] = "constant"
     start: float = Field(default=0.0, ge=0)
-    end: float = math.inf
+    end: float = Field(default=math.inf, allow_inf_nan=True, description="s; inf = until the trial ends")
     wrench: Vec6
     frame: str | None = None
 
 
-class SineWrench(_Strict):
+class SineWrench(Strict):
+    """``amplitude``·sin(2π·frequency·t) [f; τ] (N, N·m, base axes) at ``frame`` over [start, end] (s)."""
+
     kind: Literal["sine"] = "sine"
     start: float = Field(default=0.0, ge=0)
-    end: float = math.inf
+    end: float = Field(default=math.inf, allow_inf_nan=True, description="s; inf = until the trial ends")
     amplitude: Vec6
     frequency: float = Field(gt=0)
     frame: str | None = None
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=True)
 
-
-class AddedMass(_Strict):
+class AddedMass(Strict):
     """A point mass (document 001's added masses) at ``position`` in ``link``'s frame."""
 
     link: str
@@ -102,7 +62,7 @@ class AddedMass(_Strict):
     position: Vec3 = [0.0, 0.0, 0.0]
 
 
-class Scenario(_Strict):
+class Scenario(Strict):
     """Conditions of a trial. Every field has a default; see the module docs."""
 
     control_rate_hz: float | None = Field(default=None, gt=0, le=100_000)
@@ -124,11 +84,6 @@ class Scenario(_Strict):
     locked_joints: list[str] = []
     return_spring: tuple[str, float] | None = None  # pneumatic robots: (joint, N·m/rad), e.g. ("shoulder_ie", 2.0)
     disturbances: list[Annotated[Impulse | ConstantWrench | SineWrench, Field(discriminator="kind")]] = []
-
-    @field_validator("disturbances", mode="before")
-    @classmethod
-    def _default_kind(cls, v):
-        return v
 
     @classmethod
     def load(cls, source) -> Scenario:

@@ -57,10 +57,18 @@ class Trial:
         """q_des − q (true), rad."""
         return self.q_des - self.q
 
-    def metrics(self) -> dict:
+    def metrics(self, measure: str = "true") -> dict:
         """Tracking metrics per joint (mae_deg, maxe_deg, prmse_pct, rmse) and
-        norms over joints (rms_error, rms_torque), plus peak torque and chattering."""
-        return metrics.tracking_summary(self.q_des, self.q, self.tau, self.joint_names)
+        norms over joints (rms_error, rms_torque), plus peak torque and chattering.
+
+        ``measure`` says which angle the tracking error is taken on: "true"
+        (the plant's, what the patient's arm did) or "sensor" (the measured
+        angle, what the controller saw and what the documents, the experiment
+        files and the leaderboard report). Torques are the applied ones."""
+        if measure not in ("true", "sensor"):
+            raise ValueError(f"measure: {measure!r} must be 'true' or 'sensor'")
+        q = self.q if measure == "true" else self.q_meas
+        return {**metrics.tracking_summary(self.q_des, q, self.tau, self.joint_names), "measure": measure}
 
 
 def simulate(

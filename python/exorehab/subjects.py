@@ -146,7 +146,8 @@ class Subject:
     def lengths(self) -> tuple[float, float, float]:
         """Upper arm, forearm, hand lengths (m)."""
         given = (self.upper_arm_m, self.forearm_m, self.hand_m)
-        return tuple(g if g is not None else f * self.height_m for g, f in zip(given, LENGTH_FRACTIONS, strict=True))
+        a, b, c = (g if g is not None else f * self.height_m for g, f in zip(given, LENGTH_FRACTIONS, strict=True))
+        return (a, b, c)
 
     def spec(self) -> dict:
         """Plain data for the compiled core."""

@@ -35,7 +35,7 @@ def per_joint(robot, value, name: str, default: float | np.ndarray = 0.0) -> lis
                 raise ValueError(f"{name}: unknown joint {joint!r}; joints of {robot.name}: {robot.joint_names}")
             out[robot.joint_names.index(joint)] = float(v)
     elif np.isscalar(value):
-        out = np.full(n, float(value))
+        out = np.full(n, float(value))  # type: ignore[arg-type]  # np.isscalar: a number
     else:
         arr = np.asarray(value, dtype=float)
         if arr.shape != (n,):
@@ -51,6 +51,20 @@ def _duration(d) -> float:
     if not (math.isfinite(d) and d > 0):
         raise ValueError(f"duration: {d} s must be finite and > 0")
     return d
+
+
+# The defaults every task takes, in the Python API and in experiment and suite
+# files alike (experiments.spec.TaskSpec reads them from here).
+#: Cartesian paths: peak speed of each segment (m/s), the IK that turns the path
+#: into the joint reference (document 002 eq. 5.1), the pause at each waypoint (s).
+CARTESIAN_SPEED_M_S = 0.1
+CARTESIAN_IK = "pinv"
+HOLD_S = 0.5
+#: Step: the time of the step (s). Piecewise sinusoid: the blend at each switch (s).
+#: Constant speed: the acceleration at the turns (rad/s²).
+STEP_TIME_S = 2.0
+BLEND_S = 0.25
+TURN_ACCEL = 4.0
 
 
 class _Task(abc.ABC):
@@ -97,10 +111,10 @@ class PiecewiseSinusoid(_Task):
     profile, keeping q_d, q̇_d and q̈_d continuous.
     """
 
-    def __init__(self, robot, segments: Sequence, phase=0.0, offset=None, blend=0.25, duration=None):
+    def __init__(self, robot, segments: Sequence, phase=0.0, offset=None, blend=BLEND_S, duration=None):
         if not segments:
             raise ValueError("segments: at least one (start, amplitude, frequency) segment is needed")
-        self.segments = []
+        self.segments: list[dict] = []
         last = -math.inf
         for k, seg in enumerate(segments):
             start, amp, freq = seg
@@ -140,7 +154,7 @@ class Step(_Task):
     """From ``initial`` (default home) to ``target`` at ``time``; ``rise`` > 0 smooths
     the transition into a minimum-jerk move of that length (0: ideal step, q̇_d = q̈_d = 0)."""
 
-    def __init__(self, robot, target, time=2.0, initial=None, rise=0.0, duration=12.0):
+    def __init__(self, robot, target, time=STEP_TIME_S, initial=None, rise=0.0, duration=12.0):
         self.initial = per_joint(robot, initial, "initial", default=home(robot))
         self.target = per_joint(robot, target, "target", default=np.asarray(self.initial))
         self.time, self.rise = float(time), float(rise)
@@ -186,7 +200,7 @@ class ConstantSpeed(_Task):
     document 002 ch. 4), trapezoidal velocity with ``accel`` rad/s² at the turns;
     joints with speed 0 hold ``low`` (default home)."""
 
-    def __init__(self, robot, speed, low=None, high=None, accel=4.0, duration=10.0):
+    def __init__(self, robot, speed, low=None, high=None, accel=TURN_ACCEL, duration=10.0):
         self.low = per_joint(robot, low, "low", default=home(robot))
         self.high = per_joint(robot, high, "high", default=np.asarray(self.low))
         self.speed = per_joint(robot, speed, "speed")
@@ -221,7 +235,16 @@ class CartesianWaypoints(_Task):
     (crates/core/src/trajectory.rs)."""
 
     def __init__(
-        self, robot, waypoints, speed=0.05, start=None, frame=None, close=True, hold=0.5, ik="dls", swivel=0.0
+        self,
+        robot,
+        waypoints,
+        speed=CARTESIAN_SPEED_M_S,
+        start=None,
+        frame=None,
+        close=True,
+        hold=HOLD_S,
+        ik=CARTESIAN_IK,
+        swivel=0.0,
     ):
         if ik not in ("dls", "pinv", "hik", "pik"):
             raise ValueError(f"ik: {ik!r} must be 'dls', 'pinv', 'hik' or 'pik'")

@@ -56,7 +56,7 @@ pub enum Error {
     },
 }
 
-/// Result type of the core, with [`Error`] as the error.
+/// Result type of the core, with [`enum@Error`] as the error.
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {

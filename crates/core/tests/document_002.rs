@@ -10,7 +10,7 @@ use exorehab_core::reference::trajectory::{cartesian_waypoints, CartesianIk, Tas
 use exorehab_core::sim::{run, Probes, TrialLog};
 use exorehab_core::world::human::{Sex, Subject};
 use exorehab_core::world::plant::Disturbance;
-use exorehab_core::world::scenario::{build, DisturbanceSpec, Scenario};
+use exorehab_core::world::scenario::{build, DisturbanceSpec, Scenario, SensorModel};
 use exorehab_core::*;
 
 fn sine(model: &Model, duration: f64) -> Task {
@@ -22,10 +22,10 @@ fn sine(model: &Model, duration: f64) -> Task {
 
 fn exact() -> Scenario {
     Scenario {
-        ideal_sensors: true,
+        sensors: SensorModel::Ideal,
         friction: false,
         end_stops: false,
-        actuator_lag: Some(0.0),
+        actuator_lag_s: Some(0.0),
         drive_inertia: Some(false),
         ..Scenario::default()
     }
@@ -245,7 +245,7 @@ fn avsmc_with_recursive_term_tracks_best_without_noise() {
     let n = m.dof();
     let task = cartesian_task(&m);
     let s = subject();
-    let scen = Scenario { camera: true, payload: 0.5, ..exact() };
+    let scen = Scenario { camera: true, payload_kg: 0.5, ..exact() };
     let cart = |c: &mut dyn Controller| {
         let log = trial(&m, &m, Some(&s), &scen, &task, c);
         let sq: f64 = (0..log.steps)

@@ -216,9 +216,9 @@ fn document_002_controllers_do_not_allocate_per_step() {
         assert!(log.q.iter().all(|v| v.is_finite()), "{}", ctl.name());
         allocations() - before
     };
-    for k in 0..REGISTRY.len() {
+    for (k, spec) in REGISTRY.iter().enumerate() {
         let (a, b) = (count(k, 1.0), count(k, 2.0));
-        assert_eq!(a, b, "{}: {} allocations in the extra second", REGISTRY[k].name, b as i64 - a as i64);
+        assert_eq!(a, b, "{}: {} allocations in the extra second", spec.name, b as i64 - a as i64);
     }
 }
 

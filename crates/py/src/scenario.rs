@@ -4,7 +4,7 @@
 use exorehab_core as core;
 use exorehab_core::world::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::world::plant::Disturbance;
-use exorehab_core::world::scenario::{AddedMass, DisturbanceSpec, Scenario};
+use exorehab_core::world::scenario::{AddedMass, DisturbanceSpec, Scenario, SensorModel};
 use exorehab_core::FrameId;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -60,19 +60,27 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
     let mut s = Scenario {
         control_rate_hz: opt(d, w, "control_rate_hz")?,
         plant_rate_hz: opt(d, w, "plant_rate_hz")?,
-        ideal_sensors: get::<String>(d, w, "sensors")? == "ideal",
+        sensors: match get::<String>(d, w, "sensors")?.as_str() {
+            "ideal" => SensorModel::Ideal,
+            "realistic" => SensorModel::Realistic,
+            other => {
+                return Err(PyValueError::new_err(format!(
+                    "scenario: sensors '{other}' must be 'realistic' or 'ideal'"
+                )))
+            }
+        },
         delay: get(d, w, "delay")?,
         perturbation: get(d, w, "perturbation")?,
-        payload: get(d, w, "payload_kg")?,
+        payload_kg: get(d, w, "payload_kg")?,
         friction: get(d, w, "friction")?,
         end_stops: get(d, w, "end_stops")?,
         gravity_springs: opt(d, w, "gravity_springs")?,
         drive_inertia: opt(d, w, "drive_inertia")?,
         cable: opt(d, w, "cable")?,
-        actuator_lag: opt(d, w, "actuator_lag_s")?,
+        actuator_lag_s: opt(d, w, "actuator_lag_s")?,
         force_sensor: opt(d, w, "force_sensor")?,
         camera: get(d, w, "camera")?,
-        position_noise: opt(d, w, "position_noise_rad")?,
+        position_noise_rad: opt(d, w, "position_noise_rad")?,
         locked_joints: get(d, w, "locked_joints")?,
         return_spring: opt(d, w, "return_spring")?,
         ..Scenario::default()
@@ -80,7 +88,7 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
     for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {
         s.added_masses.push(AddedMass {
             link: get(&m, "added_masses", "link")?,
-            mass: get(&m, "added_masses", "mass_kg")?,
+            mass_kg: get(&m, "added_masses", "mass_kg")?,
             position: get(&m, "added_masses", "position")?,
         });
     }

@@ -138,12 +138,16 @@ pub struct AgsosmcGains {
 
 /// Second-order SMC with TDE (module docs).
 pub struct Agsosmc {
-    /// Λ of (3.8) and φ of (3.12), per joint (1/s).
+    /// Sliding-surface slope Λ of (3.8), per joint (1/s).
     pub lambda: Vec<f64>,
+    /// Second-order surface gain φ of (3.12), per joint (1/s).
     pub phi: Vec<f64>,
-    /// β of (3.18) (s·rad⁻¹… per joint) and the initial / constant gain.
+    /// Adaptation constant β of (3.18), per joint (a pure number, as in Table 3.3).
     pub beta: Vec<f64>,
+    /// Initial switching gain K̂(0) (AGSOSMC-TDE) or the constant gain
+    /// (SOSMC), per joint (rad/s³).
     pub k0: Vec<f64>,
+    /// Whether K̂ adapts by (3.18) (AGSOSMC-TDE) or stays at `k0` (SOSMC).
     pub adaptive: bool,
     /// Boundary layer ε of the switching and adaptation dead zone (rad/s²).
     pub boundary: f64,

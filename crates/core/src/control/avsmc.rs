@@ -179,6 +179,8 @@ impl Avsmc {
     }
 
     /// AVSMC: the law without the recursive term, for `n` joints.
+    // Named after the law it builds, beside its sibling laws' constructors.
+    #[allow(clippy::self_named_constructors)]
     pub fn avsmc(gains: AvsmcGains, n: usize, velocity: Velocity, smoothing_hz: f64) -> Avsmc {
         Avsmc::new(AVSMC.name, gains, vec![0.0; n], velocity, smoothing_hz)
     }
@@ -198,6 +200,7 @@ impl Avsmc {
         }
     }
 
+    /// The adaptive kinematic regressor (`visual.rs`), once configured.
     pub fn kinematics(&self) -> Option<&KinematicRegressor> {
         self.kin.as_ref()
     }

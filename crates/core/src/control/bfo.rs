@@ -111,11 +111,13 @@ pub struct BfoGains {
 
 /// Backstepping with a force observer (module docs).
 pub struct Bfo {
-    /// k1 per joint.
+    /// Position error gain k1 of (2.37), per joint (1/s).
     pub k1: Vec<f64>,
+    /// Velocity error gain k2 of (2.47), per joint (N·m·s/rad).
     pub k2: Vec<f64>,
-    /// Diagonal of k3 (6 values: force then moment axes).
+    /// Diagonal of the observer gain k3 of (2.48) (6 values: force then moment axes).
     pub k3: Vec<f64>,
+    /// Whether the nominal drive friction F(θ̇) of (2.34) is added to the command.
     pub friction: bool,
     f_hat: [f64; 6],
     ft: [f64; 6],

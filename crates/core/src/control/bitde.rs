@@ -145,7 +145,9 @@ pub struct BitdeGains {
 
 /// The backstepping TDE law of chs. 4–5 (module docs).
 pub struct Bitde {
+    /// Position error gain k1 of (5.12), per joint (1/s).
     pub k1: Vec<f64>,
+    /// Velocity error gain k2 of (5.27), per joint (1/s).
     pub k2: Vec<f64>,
     /// Γ of eq. (5.12), per joint (0 = no integral term: ch. 4).
     pub gamma: Vec<f64>,
@@ -165,6 +167,8 @@ impl Bitde {
     }
 
     /// BITDE: the law with k3 = 0 (the gains' k3 is ignored).
+    // Named after the law it builds, beside its sibling laws' constructors.
+    #[allow(clippy::self_named_constructors)]
     pub fn bitde(gains: BitdeGains, velocity: Velocity, smoothing_hz: f64) -> Bitde {
         let k3 = vec![0.0; gains.k1.len()];
         Bitde::new(BITDE.name, BitdeGains { k3, ..gains }, velocity, smoothing_hz)

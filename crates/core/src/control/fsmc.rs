@@ -135,7 +135,9 @@ pub struct Fsmc {
     pub lambda: Vec<f64>,
     /// Fixed reaching gains k_r (N·m), FSMC; the upper bound k_max for AFSMC.
     pub kr: Vec<f64>,
+    /// Normalising scale of s for the fuzzy input (rad/s).
     pub s_scale: f64,
+    /// Normalising scale of ṡ for the fuzzy input (rad/s²).
     pub sd_scale: f64,
     /// AFSMC: normalising scales of θ̃ and θ̃̇; None = FSMC (fixed gains).
     pub adaptive: Option<(f64, f64)>,
@@ -153,6 +155,8 @@ pub struct Fsmc {
 
 impl Fsmc {
     /// FSMC with these gains.
+    // Named after the law it builds, beside its sibling laws' constructors.
+    #[allow(clippy::self_named_constructors)]
     pub fn fsmc(gains: FsmcGains) -> Fsmc {
         Fsmc::new(gains, None)
     }

@@ -29,14 +29,17 @@ pub enum Inference {
 /// Evenly spaced triangular sets on [−1, 1].
 #[derive(Clone, Debug, PartialEq)]
 pub struct TriangularSets {
+    /// Number of sets (≥ 2); set 0 is centred at −1, set `count − 1` at +1.
     pub count: usize,
 }
 
 impl TriangularSets {
+    /// Centre of set k on [−1, 1].
     pub fn centre(&self, k: usize) -> f64 {
         -1.0 + 2.0 * k as f64 / (self.count - 1) as f64
     }
 
+    /// Half-width of every set's base: the spacing between adjacent centres.
     pub fn half_width(&self) -> f64 {
         2.0 / (self.count - 1) as f64
     }
@@ -52,9 +55,11 @@ impl TriangularSets {
 /// A two-input, one-output Mamdani system.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FuzzySystem {
+    /// The triangular sets shared by both inputs and the output.
     pub sets: TriangularSets,
     /// rules[row = input-2 set][col = input-1 set] = output set.
     pub rules: Vec<Vec<usize>>,
+    /// Firing strength and implication method.
     pub inference: Inference,
     grid: Vec<f64>,
     out_mu: Vec<Vec<f64>>,
@@ -73,6 +78,8 @@ pub const TABLE_001: [[usize; 7]; 7] = [
 ];
 
 impl FuzzySystem {
+    /// A system of `count` sets with rule table `rules` (`count`×`count`,
+    /// entries are output set indices < `count`); an error otherwise.
     pub fn new(count: usize, rules: Vec<Vec<usize>>, inference: Inference) -> crate::error::Result<FuzzySystem> {
         let bad = |m: String| Err(crate::error::Error::argument("fuzzy rules", m));
         if count < 2 {

@@ -29,8 +29,8 @@
 //! form; with the shared layer, the shoulder rotation's estimate follows the
 //! flexion joint's state and its tracking degrades (docs/experiments.md).
 //!
-//! OBSMC (the paper's baseline, ref. [36]) is this law without the observer
-//! (U = U_eq + U_hit, errata 000), see `obsmc.rs`.
+//! OBSMC (the paper's baseline, ref. \[36\]) is this law without the observer
+//! (U = U_eq + U_hit, errata 000), see [`OBSMC`] and [`Nabsmc::obsmc`].
 
 use super::params::{Bounds, BuildContext, ParamSpec, Params, Shape};
 use super::registry::ControllerSpec;
@@ -205,13 +205,19 @@ pub fn sat_dead_zone(s: f64, phi: f64, rho: f64) -> f64 {
 /// A Gaussian radial-basis-function layer (eqs. 19–20) with normalised inputs.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Rbfn {
+    /// c_j of each node: node j is centred at m_j = c_j·(1,…,1) in the
+    /// normalised input space.
     pub centres: Vec<f64>,
+    /// Common width b of the Gaussians, in normalised units.
     pub width: f64,
+    /// Normalising scale of each input component (that component's unit):
+    /// the layer sees ξ_k / scale_k.
     pub scale: Vec<f64>,
 }
 
 impl Rbfn {
-    /// `nodes` centres on the diagonal of the normalised input space of dimension `dim`.
+    /// `nodes` centres on the diagonal of the normalised input space of
+    /// dimension `scale.len()`, evenly spaced in [−1, 1], width ½√(dim).
     pub fn diagonal(nodes: usize, scale: Vec<f64>) -> Rbfn {
         let centres =
             (0..nodes).map(|j| if nodes == 1 { 0.0 } else { -1.0 + 2.0 * j as f64 / (nodes - 1) as f64 }).collect();
@@ -240,17 +246,30 @@ impl Rbfn {
 
 /// The backstepping sliding-mode law, with (NABSMC) or without (OBSMC) the RBFN observer.
 pub struct Nabsmc {
+    /// Backstepping gain C (α1 = C e1), per joint (1/s).
     pub c: Vec<f64>,
+    /// Sliding-surface gain λ (s = λ e1 + e2), per joint (1/s).
     pub lambda: Vec<f64>,
+    /// Hitting gain K of (14), per joint (rad/s²).
     pub k: Vec<f64>,
+    /// Boundary layer φ of sat, eq. (15) (rad/s, the unit of s).
     pub phi: f64,
+    /// Dead-zone compensation ρ of sat, eq. (15), in [0, 1).
     pub rho: f64,
+    /// Adaptation rate η of the offset ε̂, eq. (26): ε̂̇ = η s.
     pub eta: f64,
+    /// Adaptation rate f of the RBF weights, eq. (27) (F = f·I).
     pub f: f64,
+    /// Number of RBF hidden nodes.
     pub nodes: usize,
+    /// Whether the RBFN observer U_dis is used (NABSMC) or not (OBSMC).
     pub observer: bool,
+    /// Whether the nominal gravity G(θ) is added to U_eq (eq. 1 has none).
     pub gravity: bool,
+    /// Whether the nominal friction compensation τ_f is added.
     pub friction: bool,
+    /// One RBF layer per joint on its own ξ_i (true) or one shared layer on
+    /// the whole ξ (false, the equations as printed).
     pub per_joint_basis: bool,
     name: &'static str,
     rbfn: Rbfn,
@@ -265,6 +284,8 @@ pub struct Nabsmc {
 
 impl Nabsmc {
     /// NABSMC with these gains.
+    // Named after the law it builds, beside its sibling laws' constructors.
+    #[allow(clippy::self_named_constructors)]
     pub fn nabsmc(gains: NabsmcGains) -> Nabsmc {
         let NabsmcGains { c, lambda, k, phi, rho, eta, f, nodes } = gains;
         Nabsmc {
@@ -308,6 +329,7 @@ impl Nabsmc {
         v
     }
 
+    /// The RBF weights W, row-major n × `nodes` (W_ij at index i·nodes + j).
     pub fn weights(&self) -> &[f64] {
         &self.w
     }

@@ -34,7 +34,13 @@ pub enum ParamDefault {
     /// This value (broadcast per joint for per-joint parameters; 0 / 1 for flags).
     Value(f64),
     /// Computed for the robot and trial; `rule` says how, in words.
-    Rule { rule: &'static str, of: fn(&BuildContext<'_>) -> Result<Vec<f64>> },
+    Rule {
+        /// The rule in words, e.g. "2ω_n" (shown in the docs tables).
+        rule: &'static str,
+        /// Computes the value for a robot and trial: one number for a scalar
+        /// parameter, one per joint for a per-joint one.
+        of: fn(&BuildContext<'_>) -> Result<Vec<f64>>,
+    },
     /// Left unset: the law then uses what the trial gives (`meaning` says what).
     Unset,
 }

@@ -58,7 +58,10 @@ pub enum Velocity {
     /// Backward position difference through a first-order low-pass of this
     /// cutoff (Hz; ∞ = the raw difference): the difference of two such
     /// velocities is the low-passed mean of the last *two* periods.
-    Differenced { cutoff_hz: f64 },
+    Differenced {
+        /// Cutoff of the low-pass (Hz; ∞ = the raw difference).
+        cutoff_hz: f64,
+    },
 }
 
 /// The parameter every TDE law takes for its velocity pairing.
@@ -88,9 +91,11 @@ pub fn velocity_of(p: &Params, ctx: &BuildContext<'_>) -> Result<Velocity> {
 pub struct TimeDelayEstimator {
     velocity: Velocity,
     smoothing_hz: f64,
-    /// Measured state and applied torque at t − td.
+    /// Measured position at t − td.
     q_prev: Vec<f64>,
+    /// Measured velocity at t − td.
     qd_prev: Vec<f64>,
+    /// Applied (clamped) torque at t − td.
     tau_prev: Vec<f64>,
     /// Nominal f + U of the period before t − td (for the two-period mean).
     cmd_prev: Vec<f64>,
@@ -233,11 +238,13 @@ impl TimeDelayEstimator {
 /// ε̂(t) = ε̂(t − td) + k·σ(t), ε̂(0) = 0 (module doc for the sign).
 #[derive(Clone, Debug, Default)]
 pub struct TdrEstimator {
+    /// Gain k per joint (0 = no TDR term); its unit is that of ε̂ over σ's.
     pub k: Vec<f64>,
     eps: Vec<f64>,
 }
 
 impl TdrEstimator {
+    /// The estimator with gains `k` (allocated by `configure`).
     pub fn new(k: Vec<f64>) -> TdrEstimator {
         TdrEstimator { k, eps: Vec::new() }
     }
@@ -262,6 +269,7 @@ impl TdrEstimator {
         &self.eps
     }
 
+    /// ε̂ of the last `update`.
     pub fn value(&self) -> &[f64] {
         &self.eps
     }

@@ -31,22 +31,32 @@ use crate::multibody::model::{FrameId, Model};
 /// with λ² = σ_d² − σ² (as `trajectory::CartesianIk::PseudoInverse`).
 const SIGMA_DAMP: f64 = 0.03;
 
+/// The kinematic regressor of the end effector's chain (module docs): the
+/// estimate θ̂, the regressor Q and its filtered form φ, and the estimated
+/// Jacobian Ĵ with its pseudo-inverse.
 #[derive(Clone, Debug, Default)]
 pub struct KinematicRegressor {
     /// (joint carrying the segment, segment vector in that joint's frame).
     segments: Vec<(usize, Vector3<f64>)>,
-    /// θ̂ (9 per segment) and its initial value.
+    /// Estimate θ̂, 9 products θ_kab = C_ab γ_k per segment k (m).
     pub theta: Vec<f64>,
+    /// θ̂(0): the nominal segment lengths with a perfect camera (C = I) (m).
     pub theta0: Vec<f64>,
-    /// Q(q, q̇) (3 × 9K, row-major), φ (filtered Q), z, ẋ̂ = Qθ̂.
+    /// Regressor Q(q, q̇), 3 × 9K row-major, K segments (1/s).
     pub q_reg: Vec<f64>,
+    /// Filtered regressor φ = Λ/(s + Λ)·Q, laid out as `q_reg` (1/s).
     pub phi: Vec<f64>,
+    /// Filtered velocity z, (d/dt + Λ)z = Λẋ, from the difference of the measured position (m/s).
     pub z: [f64; 3],
+    /// Estimated hand velocity ẋ̂ = Qθ̂ (m/s).
     pub xhat_dot: Vector3<f64>,
-    /// Ĵ (3 × n, row-major) and Ĵ⁺ (n × 3, row-major), with Ĵ⁺ of the last sample.
+    /// Estimated Jacobian Ĵ, 3 × n row-major (m/rad).
     pub jac: Vec<f64>,
+    /// Damped pseudo-inverse Ĵ⁺, n × 3 row-major (rad/m).
     pub pinv: Vec<f64>,
+    /// Ĵ⁺ of the previous sample, laid out as `pinv` (rad/m).
     pub pinv_prev: Vec<f64>,
+    /// d/dt Ĵ⁺ by backward difference, laid out as `pinv` (rad/(m·s)); 0 at the first sample.
     pub pinv_dot: Vec<f64>,
     x_prev: Vector3<f64>,
     samples: usize,
@@ -100,10 +110,12 @@ impl KinematicRegressor {
         })
     }
 
+    /// Number of kinematic parameters (9 per segment).
     pub fn parameters(&self) -> usize {
         self.theta.len()
     }
 
+    /// Back to θ̂(0) with the filters cleared, for a new trial (allocation-free).
     pub fn reset(&mut self) {
         self.theta.copy_from_slice(&self.theta0);
         self.phi.fill(0.0);
@@ -268,8 +280,11 @@ impl KinematicRegressor {
 /// (targets are placed relative to the wearer's start posture, so the
 /// calibration offset is not a step at t = 0).
 pub struct CartesianErrors {
+    /// Position error e_x = x − x_d less its value at the start (m).
     pub e_x: Vector3<f64>,
+    /// Reference velocity ẋ_d (m/s).
     pub v_d: Vector3<f64>,
+    /// Reference acceleration ẍ_d (m/s²).
     pub a_d: Vector3<f64>,
 }
 

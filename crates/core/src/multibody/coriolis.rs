@@ -17,7 +17,7 @@
 //!
 //! B is never formed as a 6×6 matrix: with the world inertia written as
 //! `I = [[m·1, −[h]×], [[h]×, I_o]]` (h = m·c) and the twist v = (v, ω), the
-//! blocks of (v×*)I − I(v×) + (Iv)×̄ collapse (using [h]×[ω]× − [ω]×[h]× = [h×ω]×) to
+//! blocks of (v×*)I − I(v×) + (Iv)×̄ collapse (using `[h]×[ω]× − [ω]×[h]× = [h×ω]×`) to
 //! `B = [[0, [a]×], [0, D]]`, `a = h×ω − m·v`,
 //! `D = ½([ω]×I_o − I_o[ω]× − [v]×[h]× − [h]×[v]× − [I_oω + h×v]×)`,
 //! so a body costs one 3-vector and one 3×3 matrix, and composites are sums.

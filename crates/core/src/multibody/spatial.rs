@@ -353,7 +353,7 @@ impl Inertia {
 /// child frame, expressed in the parent frame of placement `x`: `Xᵀ·I·X` with
 /// X the motion map parent → child. Done in 3×3 blocks — with
 /// `I = [[A, B], [Bᵀ, D]]`, rotated blocks `A' = R A Rᵀ` (and B', D') and
-/// P = [p]×: `[[A', B' − A'P], [·, D' − P A' P + P B' − B'ᵀ P]]` — which
+/// `P = [p]×`: `[[A', B' − A'P], [·, D' − P A' P + P B' − B'ᵀ P]]` — which
 /// costs about half the two 6×6 products.
 pub fn congruence_to_parent(i: &Matrix6<f64>, x: &SE3) -> Matrix6<f64> {
     let r = &x.rot;

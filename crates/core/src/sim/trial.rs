@@ -165,7 +165,7 @@ impl<'a> TrialBuilder<'a> {
             }
             None => None,
         };
-        let ideal = self.scenario.ideal_sensors;
+        let ideal = self.scenario.sensors == scenario::SensorModel::Ideal;
         let filter_cutoff = if ideal { None } else { self.defaults.sensors.butterworth };
         let velocity = if ideal {
             Velocity::Exact

@@ -21,12 +21,25 @@ pub struct AddedMass {
     /// Name of the link that carries the mass.
     pub link: String,
     /// Mass, kg.
-    pub mass: f64,
+    pub mass_kg: f64,
     /// Position in the link frame (m).
     pub position: [f64; 3],
 }
 
-/// The conditions of a trial; `None` fields take the robot's defaults.
+/// What the controller's sensors are: the robot's realistic ones (its
+/// default noise, quantisation and filters) or ideal ones (the true state).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SensorModel {
+    /// The robot's sensors as modelled (noise, quantisation, filters).
+    #[default]
+    Realistic,
+    /// The true state, exactly.
+    Ideal,
+}
+
+/// The conditions of a trial; `None` fields take the robot's defaults. The
+/// field names, with their unit suffixes, are the scenario files' and the
+/// Python API's (`exorehab.scenario.Scenario`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scenario {
     /// Control rate, Hz.
@@ -34,13 +47,13 @@ pub struct Scenario {
     /// Plant integration rate, Hz; an integer multiple of the control rate.
     pub plant_rate_hz: Option<f64>,
     /// Exact q, q̇, F/T and camera readings (for verification runs).
-    pub ideal_sensors: bool,
+    pub sensors: SensorModel,
     /// Apply each command one control period late (computation delay).
     pub delay: bool,
     /// ±fraction by which every link's inertial parameters are scaled (uniform, seeded).
     pub perturbation: f64,
     /// Carried object at the end effector (kg), unknown to the controller.
-    pub payload: f64,
+    pub payload_kg: f64,
     /// Point masses carried by links, unknown to the controller.
     pub added_masses: Vec<AddedMass>,
     /// Simulate joint friction (the model's drive parameters).
@@ -54,13 +67,13 @@ pub struct Scenario {
     /// Simulate the robot's Bowden cables, if it has any (None = yes).
     pub cable: Option<bool>,
     /// Actuator lag time constant, s.
-    pub actuator_lag: Option<f64>,
+    pub actuator_lag_s: Option<f64>,
     /// Fit an F/T sensor at the end effector.
     pub force_sensor: Option<bool>,
     /// Add a camera measuring the end-effector position (30 Hz, 5 mm noise).
     pub camera: bool,
     /// Joint position noise standard deviation, rad.
-    pub position_noise: Option<f64>,
+    pub position_noise_rad: Option<f64>,
     /// External wrenches over time.
     pub disturbances: Vec<DisturbanceSpec>,
     /// Joints held by their drives in position mode at the start posture.
@@ -74,20 +87,20 @@ impl Default for Scenario {
         Scenario {
             control_rate_hz: None,
             plant_rate_hz: None,
-            ideal_sensors: false,
+            sensors: SensorModel::Realistic,
             delay: false,
             perturbation: 0.0,
-            payload: 0.0,
+            payload_kg: 0.0,
             added_masses: Vec::new(),
             friction: true,
             end_stops: true,
             gravity_springs: None,
             drive_inertia: None,
             cable: None,
-            actuator_lag: None,
+            actuator_lag_s: None,
             force_sensor: None,
             camera: false,
-            position_noise: None,
+            position_noise_rad: None,
             disturbances: Vec::new(),
             locked_joints: Vec::new(),
             return_spring: None,
@@ -301,11 +314,11 @@ pub fn truth_model(nominal: &Model, subject: Option<&Subject>, scenario: &Scenar
     };
     for a in &scenario.added_masses {
         let fid = model.frame_id(&a.link)?;
-        point(&mut model, fid, Vector3::from(a.position), a.mass, "added_masses")?;
+        point(&mut model, fid, Vector3::from(a.position), a.mass_kg, "added_masses")?;
     }
-    if scenario.payload > 0.0 {
+    if scenario.payload_kg > 0.0 {
         let ee = model.end_effector;
-        point(&mut model, ee, Vector3::zeros(), scenario.payload, "payload")?;
+        point(&mut model, ee, Vector3::zeros(), scenario.payload_kg, "payload_kg")?;
     }
     Ok(model)
 }
@@ -329,7 +342,7 @@ pub fn build(
     let dt_plant = 1.0 / timing.control_rate_hz / substeps as f64;
     let truth = truth_model(nominal, subject, scenario, seed)?;
     let mut actuator = d.actuator.clone();
-    if let Some(lag) = scenario.actuator_lag {
+    if let Some(lag) = scenario.actuator_lag_s {
         if !(lag.is_finite() && lag >= 0.0) {
             return Err(Error::argument("actuator_lag_s", format!("{lag} must be ≥ 0")));
         }
@@ -399,8 +412,8 @@ pub fn build(
         dt_plant,
     )?;
     let mut sc = d.sensors.clone();
-    sc.ideal = scenario.ideal_sensors;
-    if let Some(noise) = scenario.position_noise {
+    sc.ideal = scenario.sensors == SensorModel::Ideal;
+    if let Some(noise) = scenario.position_noise_rad {
         sc.noise = noise;
     }
     if scenario.camera {

@@ -24,8 +24,8 @@ import pathlib
 
 import numpy as np
 
+from exorehab import bench as S
 from exorehab import controllers, subjects
-from exorehab import suite as S
 
 __all__ = ["SPACES", "tune", "evaluate", "scores", "split", "score_study", "rescore"]
 
@@ -172,7 +172,7 @@ def score_study(suite: S.Suite, study: dict, progress=None) -> dict:
     people = {
         p.name: p for p in _people(suite, len(study["train_subjects"]) + len(study["test_subjects"]), study["seed"])
     }
-    out = {}
+    out: dict[str, object] = {}
     groups = [(part, which) for part in ("train", "test") for which in ("tuned", "default")]
     for k, (part, which) in enumerate(groups, 1):
         gains = study["params"] if which == "tuned" else study.get("baseline") or {}

@@ -17,7 +17,7 @@ Its Coulomb smoothing is tanh(q̇/1e-3) on every joint, where the compiled
 plant widens ε per joint to keep RK4 stable (max(2·F_c·dt/M_ii, 1e-3), 0.056
 rad/s on forearm_ps). With friction off and a subject without passive
 torques the two trials agree to rounding over 0.2 s (asserted in
-tests/test_sim_benchmark.py; over 10 s one quantisation level flipping leaves
+tests/test_perf_trial.py; over 10 s one quantisation level flipping leaves
 ≤ 2e-3 rad); with friction but no passive torques, the error norms agree to 2e-4 rad over
 10 s. In the full trial the subject's passive stiffness (1 N·m/rad about the
 zero posture: −1.6 N·m on the elbow at 90°) and damping, which the loop leaves
@@ -26,7 +26,7 @@ dominated by forearm_ps (≈ 0.13 rad): 0.3 N·m of Coulomb friction against
 CTC's nominal-model stiffness ω²·M_ii ≈ 2.6 N·m/rad (the subject's forearm
 and hand make the true M_ii ≈ 5× nominal).
 
-Run: ``exorehab bench-trial`` or ``python -m exorehab.sim_benchmark``.
+Run: ``exorehab perf trial`` or ``python -m exorehab.perf.trial``.
 Printed numbers only; nothing here is asserted on timing.
 """
 
@@ -38,7 +38,8 @@ import time
 import numpy as np
 
 import exorehab as ex
-from exorehab import _core, benchmarks
+from exorehab import _core
+from exorehab.perf import calls as benchmarks
 
 ROBOT = "ets_marse"
 AMPLITUDE = {"shoulder_ie": 0.3, "elbow_fe": 0.4, "forearm_ps": 0.3}

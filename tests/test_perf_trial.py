@@ -1,4 +1,4 @@
-"""The whole-trial benchmark (exorehab.sim_benchmark): structure and sanity of
+"""The whole-trial benchmark (exorehab.perf.trial): structure and sanity of
 a short run, the Pinocchio truth model, and the reference loop against the
 compiled trial. No timing is asserted."""
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import exorehab as ex
-from exorehab import sim_benchmark as sb
+from exorehab.perf import trial as sb
 
 # ‖e‖_RMS of this trial is ≈ 0.09 rad after 0.2 s (≈ 0.13 rad over 10 s) for
 # both implementations: forearm_ps's 0.3 N·m Coulomb friction against CTC's

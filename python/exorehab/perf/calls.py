@@ -1,7 +1,7 @@
 """Per-call timing of the dynamics algorithms: Rust native, through Python,
 and Pinocchio's Python binding on the same URDF in the same run.
 
-Run: ``exorehab benchmark`` (documented in docs/benchmarks.md).
+Run: ``exorehab perf calls`` (documented in docs/performance.md).
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ import time
 import pytest
 from conftest import ROOT
 
-from exorehab import suite as S
+from exorehab import bench as S
+from exorehab import metrics
 
 TINY = """
 name = "tiny"
@@ -308,7 +309,6 @@ def test_a_suite_run_is_the_trial_its_specs_describe(tmp_path):
     import numpy as np
 
     import exorehab as ex
-    from exorehab import experiments
 
     path = tmp_path / "a.toml"
     path.write_text(ACTIVE)
@@ -331,8 +331,8 @@ def test_a_suite_run_is_the_trial_its_specs_describe(tmp_path):
         patient=spec.patient.build(robot),
     )
     got = {m: v for j, m, v in rows if j == "all"}
-    assert got["intention_error_m"] == experiments.metrics.rms_error_norm(trial.intended - trial.x)
-    assert np.isclose(got["rms_torque"], experiments.metrics.rms_torque_norm(trial.tau), rtol=0, atol=0)
+    assert got["intention_error_m"] == metrics.rms_error_norm(trial.intended - trial.x)
+    assert np.isclose(got["rms_torque"], metrics.rms_torque_norm(trial.tau), rtol=0, atol=0)
     # The named scenario's camera reaches the simulation too.
     _, rows, reason = S.execute(runs["reach"])
     assert not reason and "rms_camera_error_m" in {m for _, m, _ in rows}
@@ -374,5 +374,5 @@ def test_a_cartesian_run_is_lost_by_its_handle_not_by_null_space_drift():
     x_des = np.zeros((2, 6))
     on_target = SimpleNamespace(q_des=q_des, q=drifted, x_des=x_des, x=np.full((2, 3), 0.01))
     off_target = SimpleNamespace(q_des=q_des, q=q_des, x_des=x_des, x=np.array([[0, 0, 0], [0.0, 0.0, 0.11]]))
-    assert not S._lost(path, on_target) and S._lost(path, off_target)
-    assert S._lost(joints, on_target) and not S._lost(joints, off_target)
+    assert not metrics.lost(path, on_target) and metrics.lost(path, off_target)
+    assert metrics.lost(joints, on_target) and not metrics.lost(joints, off_target)

@@ -1,0 +1,199 @@
+"""The leaderboard: per scenario × task, controllers ranked by the task's own
+tracking error over the population (median, p95, failures), a per-robot
+summary, leaderboard.md and report.html with box plots.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import pathlib
+from typing import NamedTuple
+
+import numpy as np
+
+from exorehab import experiments
+from exorehab.bench.spec import Suite, SuiteTask
+
+RANKED_BY = {
+    "rms_error": ("‖e‖_RMS", "rad"),
+    "rms_cartesian_error_m": ("‖e_x‖_RMS", "m"),
+    "intention_error_m": ("intention error", "m"),
+}
+
+
+def ranking_metric(spec: experiments.TaskSpec) -> str:
+    """The tracking error a task ranks controllers by (and tuning minimises):
+    the handle's distance to the patient's intended path for an active task,
+    the handle's true Cartesian error for a Cartesian path (so joint-space and
+    visual laws are judged alike), the joint error norm otherwise."""
+    if spec.patient is not None:
+        return "intention_error_m"
+    return "rms_cartesian_error_m" if spec.cartesian else "rms_error"
+
+
+def _task_specs(suite: Suite) -> dict[tuple[str, str], SuiteTask]:
+    return {(e.robot, t.name): t for e in suite.entries for t in e.tasks}
+
+
+def _read(results_path) -> dict[tuple, dict[str, dict[str, list[float]]]]:
+    """(robot, scenario, task) → controller → metric → values over the runs
+    (the "all" rows, and chattering over the task's joints)."""
+    by: dict[tuple, dict[str, dict[str, list[float]]]] = {}
+    with open(results_path, newline="") as f:
+        for r in csv.DictReader(f):
+            if r["joint"] != "all" and r["metric"] != "chattering":
+                continue
+            cell = by.setdefault((r["robot"], r["scenario"], r["task"]), {}).setdefault(r["controller"], {})
+            cell.setdefault(r["metric"], []).append(float(r["value"]))
+    return by
+
+
+def _title(robot: str, scenario: str, task: str, spec: SuiteTask | None) -> str:
+    where = f" ({scenario})" if scenario != "default" else ""
+    return f"{robot}{where} — {task}" + (" (held out)" if spec is not None and spec.held_out else "")
+
+
+def html_report(suite: Suite, results_path, path) -> None:
+    """report.html: the leaderboard tables and, per robot, scenario and task,
+    the distribution of the ranked tracking error and of ‖τ‖_RMS over the
+    population per controller (box plots, images embedded)."""
+    import base64
+    import html
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    specs = _task_specs(suite)
+    parts = [
+        "<!doctype html><meta charset='utf-8'><title>exorehab leaderboard</title>",
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
+        "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}</style>",
+        f"<h1>Benchmark: {html.escape(suite.name)}</h1>",
+        f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
+        "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
+        "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
+        "Failed runs, unstable ones (ending more than 0.5 rad off on a joint, or 10 cm off on a Cartesian path) and "
+        "runs that left a joint's range are "
+        "counted in the last column, never dropped.</p>",
+    ]
+    for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
+        spec = specs.get((robot, task))
+        ranked = ranking_metric(spec) if spec is not None else "rms_error"
+        label, unit = RANKED_BY[ranked]
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.2))
+        for ax, (metric, ylabel) in zip(
+            axes, ((ranked, f"{label} ({unit})"), ("rms_torque", "‖τ‖_RMS (N·m)")), strict=True
+        ):
+            data = {k: v[metric] for k, v in ctls.items() if v.get(metric)}
+            names = sorted(data, key=lambda k: np.median(data[k]))
+            ax.boxplot([data[k] for k in names], tick_labels=names)
+            ax.set_ylabel(ylabel)
+            ax.tick_params(axis="x", rotation=30, labelsize=8)
+            ax.grid(alpha=0.3)
+        title = _title(robot, scenario, task, spec)
+        fig.suptitle(title)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=80)
+        plt.close(fig)
+        img = base64.b64encode(buf.getvalue()).decode()
+        parts.append(f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{img}'>")
+    parts.append("<h2>Leaderboard</h2>")
+
+    def cells(row, tag):
+        return "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
+
+    found = tables(suite, results_path)
+    for t in [*summary(found), *found]:
+        rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in t.rows)
+        parts.append(f"<h3>{html.escape(t.title)}</h3><table><tr>{cells(t.header, 'th')}</tr>{rows_html}</table>")
+
+    pathlib.Path(path).write_text("\n".join(parts))
+
+
+class Table(NamedTuple):
+    robot: str
+    title: str
+    header: list[str]
+    rows: list[list[str]]
+
+
+def tables(suite: Suite, results_path) -> list[Table]:
+    """The leaderboard's tables: per robot, scenario and task, a title, the
+    header and the rows of controllers ranked by median tracking error over
+    the population (failed runs last)."""
+    specs = _task_specs(suite)
+
+    def med(c, m):
+        v = c.get(m, [])
+        return float(np.median(v)) if v else math.nan
+
+    tables = []
+    for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
+        spec = specs.get((robot, task))
+        ranked = ranking_metric(spec) if spec is not None else "rms_error"
+        label, unit = RANKED_BY[ranked]
+        order = sorted(ctls.items(), key=lambda kv: (math.isnan(med(kv[1], ranked)), med(kv[1], ranked)))
+        body = []
+        for rank, (name, c) in enumerate(order, 1):
+            e = c.get(ranked, [])
+            p95 = float(np.percentile(e, 95)) if e else math.nan
+            runs = len(c.get("failed", []))
+            failed, unstable = int(sum(c.get("failed", []))), int(sum(c.get("unstable", [])))
+            limit = sum(1 for v in c.get("limit_violation_s", []) if v > 0)
+            body.append(
+                [
+                    str(rank),
+                    name,
+                    f"{med(c, ranked):.4g}",
+                    f"{p95:.4g}",
+                    f"{med(c, 'rms_torque'):.4g}",
+                    f"{med(c, 'chattering'):.4g}",
+                    f"{med(c, 'saturation_time_s'):.3g}",
+                    f"{failed} / {unstable} / {limit} / {runs}",
+                ]
+            )
+        header = [
+            "rank",
+            "controller",
+            f"{label} median ({unit})",
+            "p95",
+            "‖τ‖_RMS median (N·m)",
+            "chattering median",
+            "saturation (s)",
+            "failed / unstable / limit hits / runs",
+        ]
+        tables.append(Table(robot, _title(robot, scenario, task, spec), header, body))
+    return tables
+
+
+def summary(tables_: list[Table]) -> list[Table]:
+    """Per robot, controllers by their mean rank over the robot's tables
+    (scenario × task), with how many tables each ran and won."""
+    out = []
+    for robot in dict.fromkeys(t.robot for t in tables_):
+        ranks: dict[str, list[int]] = {}
+        for t in tables_:
+            if t.robot == robot:
+                for row in t.rows:
+                    ranks.setdefault(row[1], []).append(int(row[0]))
+        order = sorted(ranks.items(), key=lambda kv: (np.mean(kv[1]), kv[0]))
+        rows = [[name, f"{np.mean(r):.2f}", str(r.count(1)), str(len(r))] for name, r in order]
+        out.append(Table(robot, f"{robot}: overall", ["controller", "mean rank", "wins", "tables"], rows))
+    return out
+
+
+def leaderboard(suite: Suite, results_path) -> str:
+    """Per robot, scenario and task, controllers ranked by median tracking
+    error over the population, after a per-robot summary (Markdown)."""
+    lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
+    found = tables(suite, results_path)
+    for t in [*summary(found), *found]:
+        lines += [f"## {t.title}", "", "| " + " | ".join(t.header) + " |", "|" + "---|" * len(t.header)]
+        lines += ["| " + " | ".join(row) + " |" for row in t.rows]
+        lines.append("")
+    return "\n".join(lines)

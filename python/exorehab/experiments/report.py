@@ -1,0 +1,68 @@
+"""An experiment's report.md: every published cell beside ours, each claimed
+ranking checked cell by cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+from exorehab.experiments.spec import Experiment
+
+_MEASURE = {"sensor": "measured (sensor) angle, as the document reports", "true": "true joint angle"}
+
+
+def report(exp: Experiment, rows, quick: bool) -> dict:
+    ours = {(r[1], r[2], r[3], r[4], r[5]): r[6] for r in rows}
+    lines = [
+        f"# {exp.name}: {exp.title}",
+        "",
+        f"Document {exp.document}; robot `{exp.robot}`; metrics on the {_MEASURE[exp.measure]}; seed {exp.seed}"
+        + (
+            f", mean of {exp.repetitions} repetitions (seeds {exp.seed}…{exp.seed + exp.repetitions - 1})."
+            if exp.repetitions > 1 and not quick
+            else "."
+        ),
+    ]
+    if quick:
+        lines += ["", "**Quick run** (one subject, 2 s): numbers are not comparable with the document."]
+    if exp.notes:
+        lines += ["", exp.notes.strip()]
+    lines += ["", "## Controllers", ""]
+    for c in exp.controllers:
+        lines.append(f"- **{c.key}** (`{c.name}`): `{c.params}`" + (f" — {c.provenance}" if c.provenance else ""))
+    lines += [
+        "",
+        "## Published cells beside ours",
+        "",
+        "| task | subject | controller | joint | metric | document | ours |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for p in exp.published:
+        v = ours.get((p.task, p.subject, p.controller, p.joint, p.metric))
+        lines.append(
+            f"| {p.task} | {p.subject} | {p.controller} | {p.joint} | {p.metric} | {p.value:g} | "
+            + ("—" if v is None else f"{v:.3g}")
+            + " |"
+        )
+    claims = []
+    lines += ["", "## Rankings", ""]
+    for cl in exp.claims:
+        held, total, failures = 0, 0, []
+        for (task, subj, ctl, joint, metric), v in ours.items():
+            if ctl != cl.better or metric not in cl.metrics or (cl.tasks and task not in cl.tasks):
+                continue
+            w = ours.get((task, subj, cl.worse, joint, metric))
+            if w is None or not (math.isfinite(v) or math.isfinite(w)):
+                continue
+            total += 1
+            ok = (v < w) if math.isfinite(v) and math.isfinite(w) else math.isfinite(v)
+            held += ok
+            if not ok:
+                failures.append(f"{task}/{subj}/{joint}/{metric}: {cl.better} {v:.3g} vs {cl.worse} {w:.3g}")
+        claims.append({"better": cl.better, "worse": cl.worse, "held": held, "total": total, "failures": failures})
+        verdict = "holds" if total and held == total else ("does not hold" if total else "not evaluated")
+        lines.append(
+            f"- {cl.better} better than {cl.worse} on {', '.join(cl.metrics)}: **{verdict}** ({held}/{total} cells)"
+        )
+        lines += [f"  - fails: {f}" for f in failures]
+    return {"text": "\n".join(lines) + "\n", "claims": claims}

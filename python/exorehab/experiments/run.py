@@ -1,0 +1,141 @@
+"""The experiment runner: every (task, subject, controller) with the same plant
+and seed for every controller; metrics.csv, report.md and figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import pathlib
+
+import numpy as np
+
+from exorehab import controllers, metrics, robots
+from exorehab.experiments.figures import figure, path_figure
+from exorehab.experiments.report import report
+from exorehab.experiments.spec import ControllerSpec, Experiment, ImpulseSpec, TaskSpec, Variant, subject_by_ref
+from exorehab.scenario import AddedMass, Scenario
+from exorehab.simulation import simulate
+
+
+def impulse_wrench(robot, q, spec: ImpulseSpec, step_sign: float) -> list[float]:
+    """A force at the end effector pushing joint `against` opposite to its step:
+    along −sign(step)·J_lin[:, joint] (the direction that torques the joint most)."""
+    j = robot.joint_names.index(spec.against)
+    col = robot.jacobian(q)[:3, j]
+    if np.linalg.norm(col) < 1e-9:
+        raise ValueError(f"impulse against {spec.against}: the end effector does not move with that joint")
+    f = -step_sign * spec.force_n * col / np.linalg.norm(col)
+    return [float(f[0]), float(f[1]), float(f[2]), 0.0, 0.0, 0.0]
+
+
+def trial_scenario(scenario: dict, spec: TaskSpec, robot, task) -> Scenario:
+    """The scenario of one trial: ``scenario`` plus the task's impulse, if any."""
+    scen = dict(scenario)
+    if spec.impulse is not None:
+        j = robot.joint_names.index(spec.impulse.against)
+        q_after = task.sample(robot, [spec.impulse.time])["q"][0]
+        step = task.target[j] - task.initial[j] if hasattr(task, "target") else 1.0
+        w = impulse_wrench(robot, q_after, spec.impulse, math.copysign(1.0, step))
+        scen["disturbances"] = list(scen.get("disturbances", [])) + [
+            {"kind": "impulse", "time": spec.impulse.time, "duration": spec.impulse.duration, "wrench": w}
+        ]
+    return Scenario.load(scen)
+
+
+def controller_trial(robot, spec: TaskSpec, cs: ControllerSpec, task=None) -> tuple[TaskSpec, object, dict]:
+    """What controller ``cs`` runs on task ``spec``: the task spec as it runs
+    it (its own IK for a Cartesian path, ``task_ik``), that task (``task`` is
+    reused when unchanged), and the keywords ``mode`` and ``patient`` of
+    :func:`simulate`. Experiment files and suites both run trials this way."""
+    cspec = spec.model_copy(update={"ik": cs.task_ik}) if cs.task_ik and spec.cartesian else spec
+    ctask = task if task is not None and cspec is spec else cspec.build(robot)
+    patient = cspec.patient.build(robot) if cspec.patient is not None else None
+    return cspec, ctask, {"mode": cs.build_mode(), "patient": patient}
+
+
+def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
+    """Run every trial; write metrics.csv, report.md and figures into `out`."""
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = robots.by_name(exp.robot)
+    subject_refs = exp.subjects[:1] if quick else exp.subjects
+    rows = []
+    plan = [(t, s) for t in exp.tasks for s in subject_refs]
+    total = len(plan) * len(exp.controllers)
+    done = 0
+    for spec, sref in plan:
+        if spec.cartesian:
+            if quick:  # start → A → start
+                spec = spec.model_copy(update={"waypoints_offset_m": (spec.waypoints_offset_m or [])[:1]})
+        else:
+            duration = min(spec.duration or 0.0, 2.0) if quick else spec.duration
+            if quick and spec.kind == "Step" and spec.impulse is not None:
+                spec = spec.model_copy(update={"time": 0.5, "impulse": spec.impulse.model_copy(update={"time": 1.5})})
+            spec = spec.model_copy(update={"duration": duration})
+        task = spec.build(robot)
+        base = trial_scenario(exp.scenario, spec, robot, task)
+        subject = subject_by_ref(sref)
+        sid = sref.split(":")[-1]
+        variants = exp.variants or [Variant(name="")]
+        paths: dict[str, dict[str, np.ndarray]] = {}
+        for var in variants:
+            scen = base.model_copy(
+                update={"added_masses": [*base.added_masses, *map(AddedMass.model_validate, var.added_masses)]}
+            )
+            tname = f"{spec.name}:{var.name}" if var.name else spec.name
+            results = {}
+            for cs in exp.controllers:
+                ctl = controllers.by_name(cs.name, **cs.params)
+                reps = 1 if quick else exp.repetitions
+                cspec, ctask, active_args = controller_trial(robot, spec, cs, task)
+                per_rep = []
+                for rep in range(reps):
+                    trial = simulate(
+                        robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep, **active_args
+                    )
+                    per_rep.append(metrics.trial_metrics(exp, cspec, ctask, trial, robot))
+                results[cs.key] = trial  # the last repetition is the one drawn
+                for k, (joint, metric, _) in enumerate(per_rep[0]):
+                    value = float(np.mean([r[k][2] for r in per_rep]))
+                    rows.append((exp.name, tname, sid, cs.key, joint, metric, value))
+                if exp.path_spread is not None:
+                    hand = metrics.pam4_hand(trial.q, exp.path_spread.l1, exp.path_spread.l2)
+                    desired = metrics.pam4_hand(trial.q_des, exp.path_spread.l1, exp.path_spread.l2)
+                    paths.setdefault(cs.key, {})[var.name] = hand
+                    rows.append(
+                        (
+                            exp.name,
+                            tname,
+                            sid,
+                            cs.key,
+                            "all",
+                            "path_error_m",
+                            float(np.linalg.norm(hand - desired, axis=1).mean()),
+                        )
+                    )
+                done += 1
+                if progress:
+                    progress(done, total * len(variants), f"{tname} {sid} {cs.key}")
+            figure(out / f"{exp.name}_{tname.replace(':', '_')}_{sid}.png", exp, spec, sid, results)
+        if exp.path_spread is not None:
+            for ctl_key, by_variant in paths.items():
+                rows.append(
+                    (
+                        exp.name,
+                        spec.name,
+                        sid,
+                        ctl_key,
+                        "all",
+                        "path_spread_m",
+                        metrics.path_spread(list(by_variant.values())),
+                    )
+                )
+            path_figure(out / f"{exp.name}_{spec.name}_{sid}_paths.png", exp, spec, sid, paths)
+    with open(out / "metrics.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["experiment", "task", "subject", "controller", "joint", "metric", "value", "measured_on"])
+        w.writerows([*r, metrics.measured_on(r[5], exp.measure)] for r in rows)
+    rendered = report(exp, rows, quick)
+    (out / "report.md").write_text(rendered["text"])
+    return {"rows": rows, "claims": rendered["claims"], "out": str(out)}

@@ -1,0 +1,272 @@
+"""The experiment-file schema: robot, subjects, scenario, tasks, controllers
+(with where their gains come from), metrics, published values and claims.
+Validated strictly (``exorehab.schema``); errors name the file and the field.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from exorehab import active, controllers, robots, subjects, tasks
+from exorehab.metrics import TRACKING
+from exorehab.scenario import Scenario
+from exorehab.schema import Strict, load_toml
+
+
+def _radians(d):
+    """Degrees → radians for a scalar, a {joint: value} dict or None."""
+    if d is None:
+        return None
+    if isinstance(d, dict):
+        return {k: math.radians(v) for k, v in d.items()}
+    return math.radians(d)
+
+
+class ImpulseSpec(Strict):
+    """≈ `force_n` N at the end effector at `time` for `duration` s, directed so
+    that it pushes joint `against` opposite to its step (document 000, protocol C)."""
+
+    time: float = Field(ge=0)
+    duration: float = Field(default=0.1, gt=0)
+    force_n: float = Field(gt=0)
+    against: str
+
+
+class PatientSpec(Strict):
+    """A virtual patient pushing the handle along an intended path (offsets, m,
+    from the start posture's hand; back to the start at the end)."""
+
+    preset: Literal["healthy", "weak"] = "healthy"
+    path_offset_m: list[tuple[float, float, float]] = Field(min_length=1)
+    speed_m_s: float = Field(default=0.08, gt=0)
+    hold: float = Field(default=0.5, ge=0)
+    delay_s: float | None = Field(default=None, ge=0, le=1)
+    max_force_n: float | None = Field(default=None, ge=0)
+    precision_m: float | None = Field(default=None, ge=0)
+    stop_time: float | None = Field(default=None, ge=0)
+    repeat: int = Field(default=1, ge=1, le=100, description="times the path is gone round")
+
+    def build(self, robot):
+        x0 = robot.fk(robots.home(robot))[:3, 3]
+        loop = [list(x0 + np.asarray(o)) for o in self.path_offset_m] + [list(x0)]
+        kw = {
+            k: v
+            for k, v in {
+                "speed": self.speed_m_s,
+                "hold": self.hold,
+                "delay": self.delay_s,
+                "max_force": self.max_force_n,
+                "precision": self.precision_m,
+                "stop_time": self.stop_time,
+            }.items()
+            if v is not None
+        }
+        make = active.VirtualPatient.weak if self.preset == "weak" else active.VirtualPatient.healthy
+        return make(loop * self.repeat, **kw)
+
+
+class TaskSpec(Strict):
+    name: str
+    kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "ConstantSpeed", "CartesianWaypoints"]
+    duration: float | None = Field(default=None, gt=0, description="s; Cartesian tasks last as long as their path")
+    amplitude_deg: dict[str, float] | float | None = None
+    frequency: dict[str, float] | float | None = None
+    phase: dict[str, float] | float = 0.0
+    offset_deg: dict[str, float] | None = None
+    segments: list[tuple[float, dict[str, float], dict[str, float] | float]] | None = None
+    blend: float = tasks.BLEND_S
+    target_deg: dict[str, float] | None = None
+    time: float = tasks.STEP_TIME_S
+    rise: float = 0.0
+    impulse: ImpulseSpec | None = None
+    # ConstantSpeed: back and forth between low and high at speed (deg/s).
+    speed_deg: dict[str, float] | None = None
+    low_deg: dict[str, float] | None = None
+    high_deg: dict[str, float] | None = None
+    accel: float = Field(default=tasks.TURN_ACCEL, gt=0)
+    # CartesianWaypoints: targets as offsets (m, base axes) from the start
+    # posture's end-effector position, then back to the start.
+    waypoints_offset_m: list[tuple[float, float, float]] | None = None
+    speed_m_s: float = Field(default=tasks.CARTESIAN_SPEED_M_S, gt=0)
+    hold: float = Field(default=tasks.HOLD_S, ge=0)
+    ik: Literal["dls", "pinv", "hik", "pik"] = tasks.CARTESIAN_IK  # type: ignore[assignment]
+    swivel_deg: float = 0.0
+    # Active tasks: somebody pushing (the reference then comes from the
+    # controller's mode; the task holds the start posture for `duration`).
+    patient: PatientSpec | None = None
+    joints: list[str] = Field(min_length=1, description="joints the task moves (metrics are reported for them)")
+
+    @model_validator(mode="after")
+    def _fields_of_kind(self):
+        need = {"ConstantSpeed": ("speed_deg", "duration"), "CartesianWaypoints": ("waypoints_offset_m",)}.get(
+            self.kind, ("duration",)
+        )
+        missing = [f for f in need if getattr(self, f) is None]
+        if missing:
+            raise ValueError(f"task {self.name!r} of kind {self.kind}: missing {missing}")
+        return self
+
+    @property
+    def cartesian(self) -> bool:
+        return self.kind == "CartesianWaypoints"
+
+    def build(self, robot):
+        rad = _radians
+        offset = (
+            tasks.per_joint(robot, rad(self.offset_deg), "offset_deg", default=robots.home(robot))
+            if self.offset_deg
+            else None
+        )
+        if self.kind == "Sinusoid":
+            return tasks.Sinusoid(robot, rad(self.amplitude_deg), self.frequency, self.phase, offset, self.duration)
+        if self.kind == "PiecewiseSinusoid":
+            segs = [(t0, rad(a), f) for t0, a, f in self.segments or []]
+            return tasks.PiecewiseSinusoid(robot, segs, self.phase, offset, self.blend, self.duration)
+        if self.kind == "Step":
+            return tasks.Step(robot, rad(self.target_deg), self.time, offset, self.rise, self.duration)
+        home = robots.home(robot)
+        if self.kind == "ConstantSpeed":
+            low = tasks.per_joint(robot, rad(self.low_deg), "low_deg", default=home) if self.low_deg else None
+            high = tasks.per_joint(robot, rad(self.high_deg), "high_deg", default=home) if self.high_deg else None
+            return tasks.ConstantSpeed(robot, rad(self.speed_deg), low, high, self.accel, self.duration)
+        if self.kind == "CartesianWaypoints":
+            x0 = robot.fk(home)[:3, 3]
+            pts = [list(x0 + np.asarray(o)) for o in self.waypoints_offset_m or []]
+            return tasks.CartesianWaypoints(
+                robot, pts, self.speed_m_s, hold=self.hold, ik=self.ik, swivel=math.radians(self.swivel_deg)
+            )
+        raise ValueError(f"task {self.name}: kind {self.kind} is not supported in experiment files yet")
+
+
+class ControllerSpec(Strict):
+    name: str
+    label: str | None = None
+    params: dict = {}
+    provenance: str = ""
+    # Cartesian tasks: the IK that turns the path into this controller's
+    # joint reference, overriding the task's (document 002 Table 2.3 compares
+    # PB-HIK with B-PIK: the same controller behind two IKs).
+    task_ik: Literal["dls", "pinv", "hik", "pik"] | None = None
+    # Active mode: {kind = "compliance", kf = …} or {kind = "intention", damping = …, gain = …}.
+    mode: dict | None = None
+
+    def build_mode(self):
+        if self.mode is None:
+            return None
+        m = dict(self.mode)
+        kind = m.pop("kind", None)
+        cls = {"compliance": active.Compliance, "intention": active.Intention}.get(kind)
+        if cls is None:
+            raise ValueError(f"controller {self.key}: mode kind {kind!r} must be 'compliance' or 'intention'")
+        try:
+            made = cls(**m)
+            made.spec()
+        except TypeError as e:
+            raise ValueError(f"controller {self.key}: mode {self.mode}: {e}") from None
+        return made
+
+    @property
+    def key(self) -> str:
+        return self.label or self.name
+
+
+class Published(Strict):
+    task: str
+    subject: str
+    controller: str
+    joint: str
+    metric: str
+    value: float
+
+
+class Claim(Strict):
+    """`better` beats `worse` (lower values) on `metrics` for every subject and task joint."""
+
+    better: str
+    worse: str
+    metrics: list[str]
+    tasks: list[str] | None = None
+
+
+class Variant(Strict):
+    """A plant variant run for every task (document 001's added masses)."""
+
+    name: str
+    added_masses: list[dict] = []
+
+
+class PathSpread(Strict):
+    """End-effector paths by the document's own FK (pam4: shoulder Z-Y-X +
+    elbow with lengths l1, l2) across the variants: ``path_spread_m`` = mean
+    over time of the largest distance between any two variants' paths (m);
+    ``path_error_m`` (per variant) = mean distance to the desired path."""
+
+    l1: float = Field(gt=0)
+    l2: float = Field(gt=0)
+
+
+class Experiment(Strict):
+    name: str
+    document: str
+    title: str
+    robot: str
+    subjects: list[str] = Field(min_length=1)
+    seed: int = Field(default=0, ge=0)
+    repetitions: int = Field(
+        default=1,
+        ge=1,
+        le=100,
+        description="trials per (task, subject, controller), seeds seed, seed+1, …; metrics are their mean",
+    )
+    measure: Literal["sensor", "true"] = "sensor"
+    scenario: dict = {}
+    tasks: list[TaskSpec] = Field(min_length=1)
+    controllers: list[ControllerSpec] = Field(min_length=1)
+    metrics: list[str] = list(TRACKING)
+    published: list[Published] = []
+    claims: list[Claim] = []
+    notes: str = ""
+    variants: list[Variant] = []
+    path_spread: PathSpread | None = None
+
+    @model_validator(mode="after")
+    def _check(self):
+        robots.by_name(self.robot)  # unknown robot → ValueError naming it
+        Scenario.load(self.scenario)
+        names = {t.name for t in self.tasks}
+        keys = {c.key for c in self.controllers}
+        for c in self.controllers:
+            controllers.by_name(c.name, **c.params)
+            c.build_mode()
+        for p in self.published:
+            if p.task not in names or p.controller not in keys:
+                raise ValueError(
+                    f"published value for task {p.task!r} / controller {p.controller!r}: no such task or controller"
+                )
+        for cl in self.claims:
+            if cl.better not in keys or cl.worse not in keys:
+                raise ValueError(f"claim {cl.better} > {cl.worse}: no such controller")
+        return self
+
+
+def load(path) -> Experiment:
+    """An experiment file, validated (errors name the file and the field)."""
+    return load_toml(Experiment, path, "experiment")
+
+
+def subject_by_ref(ref: str) -> subjects.Subject | None:
+    """ "wu2019:S1", "brahmi2019:5:1", "chen2020", or "none" (the robot alone)."""
+    if ref == "none":
+        return None
+    parts = ref.split(":")
+    if parts[0] == "wu2019" and len(parts) == 2:
+        return subjects.wu2019(parts[1])
+    if parts[0] == "brahmi2019" and len(parts) == 3:
+        return subjects.brahmi2019(parts[1], parts[2])
+    if parts[0] == "chen2020" and len(parts) == 1:
+        return subjects.chen2020()
+    raise ValueError(f"subject {ref!r}: expected 'wu2019:S1', 'brahmi2019:CHAPTER:ID', 'chen2020' or 'none'")
