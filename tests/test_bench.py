@@ -5,10 +5,12 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 
 import pytest
 from conftest import ROOT
 
+import exorehab as ex
 from exorehab import bench as S
 from exorehab import metrics
 
@@ -24,18 +26,18 @@ scenario = { locked_joints = ["shoulder_aa", "elbow_fe", "forearm_ps", "wrist_fe
 name = "sine"
 kind = "Sinusoid"
 joints = ["shoulder_fe"]
-duration = 1.0
+duration_s = 1.0
 amplitude_deg = { shoulder_fe = 20.0 }
-frequency = 0.5
+frequency_hz = 0.5
 offset_deg = { shoulder_fe = 40.0, elbow_fe = 90.0 }
 [[entries.tasks]]
 name = "held"
 held_out = true
 kind = "Sinusoid"
 joints = ["shoulder_fe"]
-duration = 1.0
+duration_s = 1.0
 amplitude_deg = { shoulder_fe = 10.0 }
-frequency = 0.9
+frequency_hz = 0.9
 offset_deg = { shoulder_fe = 40.0, elbow_fe = 90.0 }
 [[entries.controllers]]
 name = "PID"
@@ -221,17 +223,17 @@ scenarios = { default = {}, heavy = { payload_kg = 1.0 } }
 name = "sine"
 kind = "Sinusoid"
 joints = ["shoulder_fe"]
-duration = 1.0
+duration_s = 1.0
 amplitude_deg = { shoulder_fe = 20.0 }
-frequency = 0.5
+frequency_hz = 0.5
 [[entries.tasks]]
 name = "heavy_sine"
 scenarios = ["heavy"]
 kind = "Sinusoid"
 joints = ["shoulder_fe"]
-duration = 1.0
+duration_s = 1.0
 amplitude_deg = { shoulder_fe = 10.0 }
-frequency = 0.5
+frequency_hz = 0.5
 [[entries.controllers]]
 name = "PID"
 [[entries.controllers]]
@@ -281,9 +283,9 @@ scenarios = { default = {}, camera = { camera = true } }
 name = "push"
 scenarios = ["default"]
 kind = "Sinusoid"
-duration = 1.5
+duration_s = 1.5
 amplitude_deg = 0.0
-frequency = 0.0
+frequency_hz = 0.0
 joints = ["shoulder_vertical_fe", "elbow_fe"]
 patient = { preset = "healthy", path_offset_m = [[0.0, -0.05, 0.05]] }
 [[entries.tasks]]
@@ -293,7 +295,7 @@ kind = "CartesianWaypoints"
 joints = ["shoulder_vertical_fe", "elbow_fe"]
 waypoints_offset_m = [[0.05, -0.12, 0.10]]
 speed_m_s = 0.15
-hold = 0.1
+hold_s = 0.1
 [[entries.controllers]]
 name = "BITDE-R"
 mode = { kind = "intention", damping = 0.6, gain = 0.005 }
@@ -368,7 +370,7 @@ def test_a_cartesian_run_is_lost_by_its_handle_not_by_null_space_drift():
     import numpy as np
 
     path = S.SuiteTask(name="c", kind="CartesianWaypoints", joints=["elbow_fe"], waypoints_offset_m=[(0, 0, 0.1)])
-    joints = S.SuiteTask(name="j", kind="Sinusoid", joints=["elbow_fe"], duration=1.0)
+    joints = S.SuiteTask(name="j", kind="Sinusoid", joints=["elbow_fe"], duration_s=1.0)
     q_des, drifted = np.zeros((2, 7)), np.zeros((2, 7))
     drifted[-1, 6] = 0.8  # the wrist far from the joint reference
     x_des = np.zeros((2, 6))
@@ -376,3 +378,22 @@ def test_a_cartesian_run_is_lost_by_its_handle_not_by_null_space_drift():
     off_target = SimpleNamespace(q_des=q_des, q=q_des, x_des=x_des, x=np.array([[0, 0, 0], [0.0, 0.0, 0.11]]))
     assert not metrics.lost(path, on_target) and metrics.lost(path, off_target)
     assert metrics.lost(joints, on_target) and not metrics.lost(joints, off_target)
+
+
+def test_nominal_tuning_is_reproducible_and_writes_a_usable_entry(tmp_path):
+    """exorehab tune NAME --nominal: the registry's space, on the robot alone,
+    reproducible from its seed, written as a controller entry experiment files take."""
+    from exorehab import experiments
+    from exorehab import tune as T
+
+    exp = experiments.load(ROOT / "experiments" / "wu2019_table1.toml")
+    a = T.nominal.optimise(exp, "OBSMC", trials=3, seed=1, duration=0.5)
+    b = T.nominal.optimise(exp, "OBSMC", trials=3, seed=1, duration=0.5)
+    assert a == b and set(a["params"]) == set(ex.controllers.search_space("OBSMC"))
+    for k, (lo, hi) in ex.controllers.search_space("OBSMC").items():
+        assert lo <= a["params"][k] <= hi
+    path = T.nominal.write(a, tmp_path / "OBSMC_nominal.toml")
+    entry = experiments.ControllerSpec.model_validate(tomllib.loads(path.read_text())["controllers"][0])
+    assert entry.name == "OBSMC" and entry.params == a["params"]
+    with pytest.raises(ValueError, match="no search space"):
+        T.nominal.optimise(exp, "ZeroTorque", trials=1)

@@ -29,7 +29,7 @@ def test_each_experiment_runs_in_short_form(path, tmp_path):
     result = experiments.run(exp, tmp_path, quick=True)
     with open(tmp_path / "metrics.csv") as f:
         rows = list(csv.reader(f))
-    assert rows[0] == ["experiment", "task", "subject", "controller", "joint", "metric", "value"]
+    assert rows[0] == ["experiment", "task", "subject", "controller", "joint", "metric", "value", "measured_on"]
     robot = ex.robots.by_name(exp.robot)
     for r in rows[1:]:
         assert r[0] == exp.name and r[5] in METRICS
@@ -75,8 +75,42 @@ def test_bad_experiment_files_are_rejected_naming_the_problem(tmp_path):
 def test_impulse_pushes_against_the_step():
     r = ex.robots.nuaa7()
     q = ex.robots.home(r)
-    spec = experiments.ImpulseSpec(time=1.0, force_n=20.0, against="shoulder_fe")
+    spec = experiments.ImpulseSpec(time_s=1.0, force_n=20.0, against="shoulder_fe")
     w = experiments.impulse_wrench(r, q, spec, step_sign=1.0)
     j = r.joint_names.index("shoulder_fe")
     torque = r.jacobian(q)[:3, j] @ w[:3]
     assert torque < 0 and abs(sum(x * x for x in w[:3]) ** 0.5 - 20.0) < 1e-9
+
+
+def test_every_row_says_what_it_is_computed_on(tmp_path):
+    """metrics.csv's measured_on: the joint tracking rows follow the file's
+    measure; true quantities say true; nothing is left unclassified."""
+    exp = experiments.load(ROOT / "experiments" / "wu2019_table1.toml")
+    experiments.run(exp, tmp_path, quick=True)
+    with open(tmp_path / "metrics.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows and {r["measured_on"] for r in rows} <= {"sensor", "true", "command", "reference", "none"}
+    for r in rows:
+        if r["metric"] in metrics.TRACKING or r["metric"] == "rms_error":
+            assert r["measured_on"] == exp.measure, r
+        if r["metric"] in ("rms_torque", "chattering"):
+            assert r["measured_on"] == "true", r
+    with pytest.raises(ValueError, match="measure"):
+        metrics.measured_on("rms_error", "truth")
+
+
+def test_old_field_spellings_are_refused_naming_the_new_one(tmp_path):
+    """The unit-suffix migration: an old spelling is an error that names the
+    new one, and tools/migrate_files.py rewrites the file so it loads."""
+    import subprocess
+    import sys
+
+    old = (ROOT / "experiments" / "wu2019_table3.toml").read_text()
+    old = old.replace("duration_s = 12.0", "duration = 12.0").replace("impulse = { time_s", "impulse = { time")
+    path = tmp_path / "old.toml"
+    path.write_text(old)
+    with pytest.raises(ValueError, match="'duration' is now 'duration_s'"):
+        experiments.load(path)
+    done = subprocess.run([sys.executable, str(ROOT / "tools" / "migrate_files.py"), str(path)], capture_output=True)
+    assert done.returncode == 0, done.stderr
+    assert experiments.load(path) == experiments.load(ROOT / "experiments" / "wu2019_table3.toml")

@@ -1,22 +1,21 @@
 """Bad input never crashes the interpreter and always raises a clear error.
 
-1. Malformed or physically invalid URDF: explicit cases, each checking the
-   exception type and that the message names the problem (source, link, joint,
-   field or value); massless links and point masses are accepted.
-2. Invalid DH tables.
+1. Model errors reach Python: every malformed or physically invalid URDF and
+   DH case is tested against the core in Rust
+   (crates/core/tests/model_errors.rs); here a few representatives check that
+   they raise exorehab.ModelError (a ValueError) whose message still names the
+   source, element and value. Also the URDF descriptions that must be accepted
+   (massless links, point masses, long chains) and the bindings' own checks of
+   the URDF arguments.
+2. DH tables: the bindings' parsing of the rows (keys, types, shapes) and of
+   the world/tool frames.
 3. Argument checks of every numeric method on the three built-in robots.
 4. Hypothesis fuzzing (derandomized): random text into the URDF parser,
    random URDF trees with random invalid values and mutations, random arrays
    into every method.
-
-A crash (segfault, stack overflow) would take pytest down with it, so the
-inputs that could overflow the stack run in a subprocess.
 """
 
 import math
-import subprocess
-import sys
-import textwrap
 import warnings
 import xml.etree.ElementTree as ET
 
@@ -39,7 +38,7 @@ FUZZ = settings(
 )
 
 # --------------------------------------------------------------------------
-# URDF builders
+# URDF and DH builders
 # --------------------------------------------------------------------------
 
 LIMIT = '<limit lower="-1" upper="1" effort="10" velocity="2"/>'
@@ -79,407 +78,6 @@ def model_error(text, *needles, source="case.urdf"):
     return msg
 
 
-def check_finite_symmetric(m, n):
-    assert m.shape == (n, n)
-    assert np.all(np.isfinite(m))
-    assert np.allclose(m, m.T, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(m)))))
-
-
-# --------------------------------------------------------------------------
-# 1. Explicit URDF cases
-# --------------------------------------------------------------------------
-
-
-def test_model_error_is_a_value_error():
-    assert issubclass(ex.ModelError, ValueError)
-
-
-def test_valid_baseline_loads():
-    r = load(one_joint())
-    assert r.dof == 1 and r.joint_names == ["elbow"]
-
-
-def test_missing_file(tmp_path):
-    path = tmp_path / "does_not_exist.urdf"
-    with pytest.raises(FileNotFoundError) as info:
-        ex.Robot.from_urdf(path)
-    assert "does_not_exist.urdf" in str(info.value)
-    with pytest.raises(FileNotFoundError):
-        ex.Robot.from_urdf(str(path))
-
-
-def test_malformed_file_names_the_file(tmp_path):
-    path = tmp_path / "broken_robot.urdf"
-    path.write_text("<robot name='x'><link name='a'>")
-    with pytest.raises(ex.ModelError) as info:
-        ex.Robot.from_urdf(path)
-    assert "broken_robot.urdf" in str(info.value)
-    assert "XML" in str(info.value)
-
-
-def test_file_that_is_not_utf8(tmp_path):
-    path = tmp_path / "latin1_robot.urdf"
-    path.write_bytes(b'<robot name="\xe9\xff"><link name="a"/></robot>')
-    with pytest.raises(ex.ModelError) as info:
-        ex.Robot.from_urdf(path)
-    assert "latin1_robot.urdf" in str(info.value)
-
-
-def test_path_that_is_a_directory(tmp_path):
-    with pytest.raises((ex.ModelError, IsADirectoryError)) as info:
-        ex.Robot.from_urdf(tmp_path)
-    assert str(tmp_path) in str(info.value)
-
-
-def test_valid_file_loads(tmp_path):
-    path = tmp_path / "ok.urdf"
-    path.write_text(one_joint())
-    assert ex.Robot.from_urdf(path).dof == 1
-
-
-@pytest.mark.parametrize("text", ["hello", "", "   ", "<robot", "<robot></robt>", '<?xml version="1.0"?>', "a\x00b"])
-def test_not_xml(text):
-    model_error(text, "XML", source="garbage.urdf")
-
-
-def test_root_is_not_robot():
-    model_error('<model name="r"><link name="a"/></model>', "<model>", "<robot>")
-
-
-def test_robot_without_links():
-    model_error('<robot name="r"/>', "no link")
-
-
-def test_robot_without_revolute_joint():
-    text = (
-        '<robot name="r"><link name="base"/><joint name="weld" type="fixed"><parent link="base"/>'
-        '<child link="tip"/></joint><link name="tip"/></robot>'
-    )
-    model_error(text, "no revolute joint")
-
-
-def test_undeclared_parent_link():
-    text = one_joint(
-        extra='<joint name="wrist" type="fixed"><parent link="ghost_link"/><child link="forearm"/></joint>'
-    )
-    # 'forearm' already has a parent; the undeclared parent must still be what is reported.
-    model_error(text, "wrist", "ghost_link")
-
-
-def test_undeclared_child_link():
-    text = one_joint(
-        extra='<joint name="wrist" type="fixed"><parent link="forearm"/><child link="ghost_link"/></joint>'
-    )
-    model_error(text, "wrist", "ghost_link", "not declared")
-
-
-def test_duplicate_link_names():
-    model_error(one_joint(extra='<link name="forearm"/>'), "duplicate link", "forearm")
-
-
-def test_duplicate_joint_names():
-    text = one_joint(
-        extra='<joint name="elbow" type="fixed"><parent link="forearm"/><child link="hand"/></joint><link name="hand"/>'
-    )
-    model_error(text, "duplicate joint", "elbow")
-
-
-def test_link_child_of_two_joints():
-    text = one_joint(
-        extra='<joint name="second_parent" type="fixed"><parent link="base"/><child link="forearm"/></joint>'
-    )
-    model_error(text, "'forearm'", "'elbow'", "'second_parent'")
-
-
-def test_cycle_without_root():
-    text = (
-        '<robot name="r"><link name="upper_arm"/><link name="forearm"/>'
-        '<joint name="elbow" type="continuous"><parent link="upper_arm"/><child link="forearm"/></joint>'
-        '<joint name="closing" type="fixed"><parent link="forearm"/><child link="upper_arm"/></joint></robot>'
-    )
-    msg = model_error(text, "loop")
-    names = ("'upper_arm'", "'forearm'", "'elbow'", "'closing'")
-    assert any(n in msg for n in names), f"the loop's links/joints are not named: {msg!r}"
-
-
-def test_detached_cycle():
-    text = one_joint(
-        extra='<link name="ring_a"/><link name="ring_b"/>'
-        '<joint name="ring_1" type="fixed"><parent link="ring_a"/><child link="ring_b"/></joint>'
-        '<joint name="ring_2" type="fixed"><parent link="ring_b"/><child link="ring_a"/></joint>'
-    )
-    msg = model_error(text, "loop")
-    names = ("ring_a", "ring_b", "ring_1", "ring_2")
-    assert any(n in msg for n in names), f"the links not connected to the root are not named: {msg!r}"
-
-
-def test_several_root_links():
-    model_error(one_joint(extra='<link name="orphan"/>'), "several root links", "base", "orphan")
-
-
-@pytest.mark.parametrize("joint_type", ["prismatic", "floating", "planar", "spherical"])
-def test_unsupported_joint_type(joint_type):
-    model_error(one_joint(joint_type=joint_type), "unsupported joint type", "'elbow'", joint_type)
-
-
-def test_unknown_joint_type():
-    model_error(one_joint(joint_type="telescopic"), "telescopic")
-
-
-def test_revolute_without_limit():
-    model_error(one_joint(joint_body=""), "'elbow'", "<limit>")
-
-
-def test_continuous_without_limit_is_accepted():
-    r = load(one_joint(joint_type="continuous", joint_body=""))
-    assert r.dof == 1 and math.isinf(r.upper[0])
-
-
-def test_lower_above_upper():
-    model_error(one_joint(joint_body='<limit lower="2" upper="1" effort="1" velocity="1"/>'), "'elbow'", "lower 2", "1")
-
-
-def test_nan_limit():
-    model_error(one_joint(joint_body='<limit lower="nan" upper="1" effort="1" velocity="1"/>'), "'elbow'", "NaN")
-
-
-def test_negative_velocity_limit():
-    model_error(
-        one_joint(joint_body='<limit lower="-1" upper="1" effort="1" velocity="-3"/>'), "'elbow'", "velocity", "-3"
-    )
-
-
-def test_negative_effort_limit():
-    model_error(
-        one_joint(joint_body='<limit lower="-1" upper="1" effort="-4" velocity="1"/>'), "'elbow'", "effort", "-4"
-    )
-
-
-def test_negative_friction():
-    body = LIMIT + '<dynamics friction="-0.5" damping="0"/>'
-    model_error(one_joint(joint_body=body), "'elbow'", "coulomb", "-0.5")
-
-
-def test_negative_mass():
-    model_error(one_joint(link_body=inertial(mass=-2.5)), "'forearm'", "mass", "-2.5")
-
-
-@pytest.mark.parametrize("mass", ["nan", "inf"])
-def test_non_finite_mass(mass):
-    model_error(one_joint(link_body=inertial(mass=mass)), "'forearm'", "mass")
-
-
-def test_mass_zero_with_nonzero_inertia():
-    model_error(one_joint(link_body=inertial(mass=0.0)), "'forearm'", "mass 0", "inertia")
-
-
-def test_massless_link_is_accepted():
-    r = load(one_joint(link_body=inertial(mass=0.0, ixx=0.0, iyy=0.0, izz=0.0)))
-    check_finite_symmetric(r.mass_matrix([0.3]), 1)
-
-
-def test_point_mass_is_accepted():
-    r = load(one_joint(link_body=inertial(mass=2.0, ixx=0.0, iyy=0.0, izz=0.0, origin='<origin xyz="0.5 0 0"/>')))
-    m = r.mass_matrix([0.3])
-    check_finite_symmetric(m, 1)
-    assert m[0, 0] == pytest.approx(2.0 * 0.5**2)  # m r^2 about the z axis
-
-
-def test_link_without_inertial_is_accepted():
-    r = load(one_joint(link_body=""))
-    check_finite_symmetric(r.mass_matrix([0.0]), 1)
-
-
-def test_inertia_not_positive_definite():
-    model_error(one_joint(link_body=inertial(ixx=-1.0, iyy=1.0, izz=1.0)), "'forearm'", "positive definite")
-
-
-def test_inertia_not_positive_definite_off_diagonal():
-    model_error(one_joint(link_body=inertial(ixx=1.0, iyy=1.0, izz=1.0, ixy=2.0)), "'forearm'", "positive definite")
-
-
-def test_inertia_triangle_inequality():
-    model_error(one_joint(link_body=inertial(ixx=1.0, iyy=1.0, izz=5.0)), "'forearm'", "triangle inequality")
-
-
-def test_non_finite_inertia():
-    model_error(one_joint(link_body=inertial(ixx="nan")), "'forearm'", "inertia", "finite")
-
-
-def test_non_finite_inertial_origin():
-    model_error(one_joint(link_body=inertial(origin='<origin xyz="0 inf 0"/>')), "'forearm'", "finite")
-
-
-def test_zero_axis():
-    model_error(
-        one_joint(joint_body=LIMIT + '<axis xyz="0 0 0"/>').replace('<axis xyz="0 0 1"/>', ""), "'elbow'", "axis"
-    )
-
-
-def test_nan_axis():
-    text = one_joint(joint_body=LIMIT + '<axis xyz="nan 0 1"/>').replace('<axis xyz="0 0 1"/>', "")
-    model_error(text, "'elbow'", "axis")
-
-
-@pytest.mark.parametrize("where", ["xyz", "rpy"])
-def test_non_finite_joint_origin(where):
-    model_error(one_joint(joint_body=LIMIT + f'<origin {where}="0 nan 0"/>'), "'elbow'", "origin")
-
-
-@pytest.mark.parametrize(
-    "attribute, value",
-    [("joint origin xyz", "1 0"), ("joint axis xyz", "1 2 3 4"), ("inertial origin xyz", "a b c")],
-)
-def test_wrong_vector_length(attribute, value):
-    if attribute == "joint origin xyz":
-        text = one_joint(joint_body=LIMIT + f'<origin xyz="{value}"/>')
-    elif attribute == "joint axis xyz":
-        text = one_joint(joint_body=LIMIT + f'<axis xyz="{value}"/>').replace('<axis xyz="0 0 1"/>', "")
-    else:
-        text = one_joint(link_body=inertial(origin=f'<origin xyz="{value}"/>'))
-    model_error(text, value)
-
-
-SCALAR_ATTRIBUTES = {
-    "mass value": lambda v: one_joint(link_body=inertial(mass=v)),
-    "inertia ixx": lambda v: one_joint(link_body=inertial(ixx=v)),
-    "limit lower": lambda v: one_joint(joint_body=f'<limit lower="{v}" upper="1" effort="1" velocity="1"/>'),
-    "limit effort": lambda v: one_joint(joint_body=f'<limit lower="-1" upper="1" effort="{v}" velocity="1"/>'),
-    "dynamics damping": lambda v: one_joint(joint_body=LIMIT + f'<dynamics friction="0" damping="{v}"/>'),
-}
-
-
-@pytest.mark.parametrize("attribute", list(SCALAR_ATTRIBUTES))
-def test_non_numeric_scalar_attribute(attribute):
-    """A scalar attribute that is not a number: the message must say which (attribute name or value)."""
-    msg = model_error(SCALAR_ATTRIBUTES[attribute]("bogus7"))
-    field = attribute.split()[1]
-    assert "bogus7" in msg or f"'{field}'" in msg or f"`{field}`" in msg, f"neither value nor field named: {msg!r}"
-
-
-def test_missing_required_attribute():
-    model_error(one_joint().replace(' type="revolute"', ""), "type")
-    model_error(one_joint(joint_body='<limit lower="-1" upper="1" effort="1"/>'), "velocity")
-
-
-def test_drive_gear_ratio_not_a_number():
-    text = one_joint(extra='<exorehab><drive joint="elbow" gear_ratio="abc"/></exorehab>')
-    model_error(text, "'elbow'", "gear_ratio", "'abc'", "not a number")
-
-
-@pytest.mark.parametrize("value", ["0", "-3", "nan", "inf"])
-def test_drive_gear_ratio_invalid(value):
-    text = one_joint(extra=f'<exorehab><drive joint="elbow" gear_ratio="{value}"/></exorehab>')
-    model_error(text, "'elbow'", "gear_ratio")
-
-
-def test_drive_for_missing_joint():
-    text = one_joint(extra='<exorehab><drive joint="no_such_joint" gear_ratio="2"/></exorehab>')
-    model_error(text, "no_such_joint", "no such")
-
-
-def test_drive_for_fixed_joint():
-    text = one_joint(
-        extra='<joint name="weld" type="fixed"><parent link="forearm"/><child link="hand"/></joint><link name="hand"/>'
-        '<exorehab><drive joint="weld" gear_ratio="2"/></exorehab>'
-    )
-    model_error(text, "weld")
-
-
-def test_drive_unknown_attribute_and_element():
-    model_error(one_joint(extra='<exorehab><drive joint="elbow" torque="1"/></exorehab>'), "elbow", "torque")
-    model_error(one_joint(extra='<exorehab><motor joint="elbow"/></exorehab>'), "<motor>")
-    model_error(one_joint(extra='<exorehab><drive gear_ratio="1"/></exorehab>'), "joint")
-    model_error(
-        one_joint(extra='<exorehab><drive joint="elbow"/><drive joint="elbow"/></exorehab>'), "two <drive>", "elbow"
-    )
-
-
-def test_unknown_end_effector():
-    model_error(one_joint(extra='<exorehab end_effector="no_such_link"/>'), "no_such_link")
-
-
-def test_known_end_effector():
-    r = load(one_joint(extra='<exorehab end_effector="base"/>'))
-    assert r.end_effector == "base"
-
-
-def test_dtd_is_rejected():
-    text = '<!DOCTYPE robot [<!ENTITY a "aaaaaaaaaa"><!ENTITY b "&a;&a;&a;&a;&a;&a;">]><robot name="&b;"/>'
-    model_error(text, "DTD")
-
-
-def test_from_urdf_string_names_the_default_source():
-    with pytest.raises(ex.ModelError) as info:
-        ex.Robot.from_urdf_string("<nope/>")
-    assert "<string>" in str(info.value)
-
-
-def test_from_urdf_string_lone_surrogate():
-    """A Python str with a lone surrogate cannot be UTF-8: that is still malformed model text."""
-    with pytest.raises(ex.ModelError) as info:
-        ex.Robot.from_urdf_string('<robot name="\ud800"/>', source="surrogate.urdf")
-    assert "surrogate.urdf" in str(info.value)
-
-
-def test_from_urdf_string_rejects_bytes_naming_the_source():
-    with pytest.raises(ex.ModelError) as info:
-        ex.Robot.from_urdf_string(one_joint().encode(), source="b.urdf")
-    assert "b.urdf" in str(info.value) and "must be a str" in str(info.value)
-
-
-def run_isolated(code, timeout=120):
-    """Run `code` in a fresh interpreter (a crash must not take pytest down)."""
-    return subprocess.run(
-        [sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=timeout
-    )
-
-
-@pytest.mark.parametrize("where", ["inside_link", "inside_robot"])
-def test_deeply_nested_xml_does_not_crash(where):
-    """50 000 nested unknown elements: a ModelError (or acceptance), never a stack overflow."""
-    code = f"""
-        import exorehab as ex
-        depth = 50_000
-        nest = "<x>" * depth + "</x>" * depth
-        if "{where}" == "inside_link":
-            text = '<robot name="r"><link name="a">' + nest + '</link></robot>'
-        else:
-            text = '<robot name="r"><link name="a"/>' + nest + '</robot>'
-        try:
-            ex.Robot.from_urdf_string(text, source="deep.urdf")
-            print("accepted")
-        except ex.ModelError as e:
-            print("ModelError", e)
-        """
-    proc = run_isolated(code)
-    assert proc.returncode == 0, (
-        f"interpreter died (return code {proc.returncode}) on deeply nested XML; "
-        f"stdout={proc.stdout[-500:]!r} stderr={proc.stderr[-500:]!r}"
-    )
-    assert "ModelError deep.urdf:" in proc.stdout or "accepted" in proc.stdout, proc.stdout
-
-
-def test_long_chain_loads():
-    n = 300
-    parts = ['<robot name="snake"><link name="l0"/>']
-    body = inertial(mass=0.1, ixx=1e-4, iyy=1e-4, izz=1e-4)
-    for i in range(1, n + 1):
-        parts.append(
-            f'<joint name="j{i}" type="continuous"><parent link="l{i - 1}"/><child link="l{i}"/>'
-            f'<origin xyz="0 0 0.01"/></joint><link name="l{i}">{body}</link>'
-        )
-    parts.append("</robot>")
-    r = load("".join(parts))
-    assert r.dof == n
-    check_finite_symmetric(r.mass_matrix(np.zeros(n)), n)
-
-
-# --------------------------------------------------------------------------
-# 2. DH tables
-# --------------------------------------------------------------------------
-
-
 def dh_row(**overrides):
     row = dict(
         joint="shoulder",
@@ -509,6 +107,149 @@ def dh_error(rows, *needles, exc=ex.ModelError, **kwargs):
     return msg
 
 
+def check_finite_symmetric(m, n):
+    assert m.shape == (n, n)
+    assert np.all(np.isfinite(m))
+    assert np.allclose(m, m.T, rtol=1e-12, atol=1e-12 * max(1.0, float(np.max(np.abs(m)))))
+
+
+# --------------------------------------------------------------------------
+# 1. Model errors reach Python as ModelError
+#
+# The cases themselves (bad XML, tree structure, numbers, inertias, limits,
+# the <exorehab> block, DH tables) are tested against the core in
+# crates/core/tests/model_errors.rs; these check the mapping of its errors.
+# --------------------------------------------------------------------------
+
+
+def test_model_error_is_a_value_error():
+    assert issubclass(ex.ModelError, ValueError)
+
+
+def test_missing_file(tmp_path):
+    path = tmp_path / "does_not_exist.urdf"
+    with pytest.raises(FileNotFoundError) as info:
+        ex.Robot.from_urdf(path)
+    assert "does_not_exist.urdf" in str(info.value)
+    with pytest.raises(FileNotFoundError):
+        ex.Robot.from_urdf(str(path))
+
+
+def test_malformed_file_names_the_file(tmp_path):
+    path = tmp_path / "broken_robot.urdf"
+    path.write_text("<robot name='x'><link name='a'>")
+    with pytest.raises(ex.ModelError) as info:
+        ex.Robot.from_urdf(path)
+    assert "broken_robot.urdf" in str(info.value)
+    assert "XML" in str(info.value)
+
+
+def test_malformed_urdf_string_is_a_model_error():
+    model_error("<robot", "XML", source="garbage.urdf")
+
+
+def test_non_physical_inertia_is_a_model_error():
+    model_error(one_joint(link_body=inertial(ixx=1.0, iyy=1.0, izz=5.0)), "'forearm'", "triangle inequality")
+
+
+def test_unsupported_joint_type_is_a_model_error():
+    model_error(one_joint(joint_type="prismatic"), "unsupported joint type", "'elbow'", "prismatic")
+
+
+def test_bad_dh_table_from_the_core_is_a_model_error():
+    inertia = [[1, 0, 0], [0, 1, 0], [0, 0, 5]]
+    msg = dh_error([dh_row(inertia=inertia)], "'upper_arm'", "triangle inequality")
+    assert msg.startswith("DH table 'test_table': "), msg
+
+
+def test_bad_dh_dict_from_the_bindings_is_a_model_error():
+    msg = dh_error([dh_row(), dh_row(joint="j2", link="l2", mass="heavy")], "row 2", "'mass'", "must be a number")
+    assert msg.startswith("DH table 'test_table' row 2: "), msg
+    dh_error([dh_row(bogus_key=1.0)], "DH table 'test_table'", "row 1", "unknown key", "bogus_key")
+
+
+# --------------------------------------------------------------------------
+# 1b. URDF: descriptions that are accepted, and the bindings' own checks
+# --------------------------------------------------------------------------
+
+
+def test_valid_baseline_loads():
+    r = load(one_joint())
+    assert r.dof == 1 and r.joint_names == ["elbow"]
+
+
+def test_valid_file_loads(tmp_path):
+    path = tmp_path / "ok.urdf"
+    path.write_text(one_joint())
+    assert ex.Robot.from_urdf(path).dof == 1
+
+
+def test_continuous_without_limit_is_accepted():
+    r = load(one_joint(joint_type="continuous", joint_body=""))
+    assert r.dof == 1 and math.isinf(r.upper[0])
+
+
+def test_massless_link_is_accepted():
+    r = load(one_joint(link_body=inertial(mass=0.0, ixx=0.0, iyy=0.0, izz=0.0)))
+    check_finite_symmetric(r.mass_matrix([0.3]), 1)
+
+
+def test_point_mass_is_accepted():
+    r = load(one_joint(link_body=inertial(mass=2.0, ixx=0.0, iyy=0.0, izz=0.0, origin='<origin xyz="0.5 0 0"/>')))
+    m = r.mass_matrix([0.3])
+    check_finite_symmetric(m, 1)
+    assert m[0, 0] == pytest.approx(2.0 * 0.5**2)  # m r^2 about the z axis
+
+
+def test_link_without_inertial_is_accepted():
+    r = load(one_joint(link_body=""))
+    check_finite_symmetric(r.mass_matrix([0.0]), 1)
+
+
+def test_known_end_effector():
+    r = load(one_joint(extra='<exorehab end_effector="base"/>'))
+    assert r.end_effector == "base"
+
+
+def test_from_urdf_string_names_the_default_source():
+    with pytest.raises(ex.ModelError) as info:
+        ex.Robot.from_urdf_string("<nope/>")
+    assert "<string>" in str(info.value)
+
+
+def test_from_urdf_string_lone_surrogate():
+    """A Python str with a lone surrogate cannot be UTF-8: that is still malformed model text."""
+    with pytest.raises(ex.ModelError) as info:
+        ex.Robot.from_urdf_string('<robot name="\ud800"/>', source="surrogate.urdf")
+    assert "surrogate.urdf" in str(info.value)
+
+
+def test_from_urdf_string_rejects_bytes_naming_the_source():
+    with pytest.raises(ex.ModelError) as info:
+        ex.Robot.from_urdf_string(one_joint().encode(), source="b.urdf")
+    assert "b.urdf" in str(info.value) and "must be a str" in str(info.value)
+
+
+def test_long_chain_loads():
+    n = 300
+    parts = ['<robot name="snake"><link name="l0"/>']
+    body = inertial(mass=0.1, ixx=1e-4, iyy=1e-4, izz=1e-4)
+    for i in range(1, n + 1):
+        parts.append(
+            f'<joint name="j{i}" type="continuous"><parent link="l{i - 1}"/><child link="l{i}"/>'
+            f'<origin xyz="0 0 0.01"/></joint><link name="l{i}">{body}</link>'
+        )
+    parts.append("</robot>")
+    r = load("".join(parts))
+    assert r.dof == n
+    check_finite_symmetric(r.mass_matrix(np.zeros(n)), n)
+
+
+# --------------------------------------------------------------------------
+# 2. DH tables: the bindings' parsing of the rows and of world/tool
+# --------------------------------------------------------------------------
+
+
 def test_dh_valid_baseline():
     r = ex.Robot.from_dh([dh_row(), dh_row(joint="elbow", link="forearm")], name="test_table")
     assert r.dof == 2
@@ -533,12 +274,6 @@ def test_dh_non_number_value(field, value):
     dh_error([dh_row(**{field: value})], "row 1", f"'{field}'", "must be a number")
 
 
-@pytest.mark.parametrize("field", ["alpha", "a", "d", "theta_offset"])
-@pytest.mark.parametrize("value", [math.nan, math.inf])
-def test_dh_non_finite_geometry(field, value):
-    dh_error([dh_row(**{field: value})], "test_table", "row 1", field, "finite")
-
-
 def test_dh_ints_and_numpy_scalars_are_numbers():
     r = ex.Robot.from_dh([dh_row(alpha=0, a=np.float32(0.1), d=np.int64(0), inertia=np.eye(3) * 0.01)])
     assert r.dof == 1
@@ -559,23 +294,6 @@ def test_dh_table_may_be_any_sequence():
     assert ex.Robot.from_dh((dh_row(),), name="t").dof == 1
 
 
-def test_dh_empty_table():
-    dh_error([], "test_table", "no row")
-
-
-@pytest.mark.parametrize(
-    "inertia, needle",
-    [
-        ([[1, 0, 0], [0, 1, 0], [0, 0, 5]], "triangle inequality"),
-        ([[-1, 0, 0], [0, 1, 0], [0, 0, 1]], "positive definite"),
-        ([[1, 0.5, 0], [0, 1, 0], [0, 0, 1]], "not symmetric"),
-        ([[1, 0, 0], [0, math.nan, 0], [0, 0, 1]], "finite"),
-    ],
-)
-def test_dh_invalid_inertia(inertia, needle):
-    dh_error([dh_row(inertia=inertia)], "test_table", "'upper_arm'", needle)
-
-
 @pytest.mark.parametrize("inertia", [[[1, 0], [0, 1]], "eye", [[1, 0, 0], [0, 1, 0]], [[1, 0, 0], [0, 1], [0, 0, 1]]])
 def test_dh_inertia_not_3x3(inertia):
     dh_error([dh_row(inertia=inertia)], "row 1", "'inertia'", "3x3")
@@ -586,29 +304,10 @@ def test_dh_com_wrong_length():
     dh_error([dh_row(com="xyz")], "row 1", "'com'")
 
 
-def test_dh_mass_zero_with_inertia_and_negative_mass():
-    dh_error([dh_row(mass=0.0)], "'upper_arm'", "mass 0")
-    dh_error([dh_row(mass=-1.0)], "'upper_arm'", "mass -1")
-
-
 def test_dh_massless_and_point_mass_are_accepted():
     zero = [[0.0] * 3] * 3
     r = ex.Robot.from_dh([dh_row(mass=0.0, inertia=zero), dh_row(joint="j2", link="l2", mass=1.0, inertia=zero)])
     check_finite_symmetric(r.mass_matrix([0.0, 0.0]), 2)
-
-
-def test_dh_invalid_limits_and_drive():
-    dh_error([dh_row(lower=2.0, upper=1.0)], "'shoulder'", "lower 2")
-    dh_error([dh_row(velocity=-1.0)], "'shoulder'", "velocity")
-    dh_error([dh_row(gear_ratio=0.0)], "'shoulder'", "gear_ratio")
-    dh_error([dh_row(coulomb=-1.0)], "'shoulder'", "coulomb")
-    dh_error([dh_row(stribeck_velocity=0.0)], "'shoulder'", "stribeck_velocity")
-
-
-def test_dh_duplicate_names():
-    dh_error([dh_row(), dh_row(link="forearm")], "duplicate joint", "shoulder")
-    dh_error([dh_row(), dh_row(joint="elbow")], "duplicate link", "upper_arm")
-    dh_error([dh_row()], "duplicate link", "upper_arm", base="upper_arm")
 
 
 def test_dh_joint_and_link_names_must_be_strings():

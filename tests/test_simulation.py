@@ -9,6 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import exorehab as ex
+from exorehab import _core
 
 ETS = ex.robots.ets_marse()
 IDEAL = {"sensors": "ideal", "friction": False, "actuator_lag_s": 0.0, "drive_inertia": False}
@@ -380,3 +381,32 @@ def test_pam_return_spring_and_cable_hysteresis():
     assert sprung.q[-1, j] < free.q[-1, j] - 0.05  # the spring pulls J3 back towards 0
     with pytest.raises(ValueError, match="pneumatic"):
         ex.simulate(ETS, ex.controllers.ZeroTorque(), sine(ETS, 0.1), scenario={"return_spring": ["elbow_fe", 1.0]})
+
+
+def test_trial_metrics_say_which_angle_they_are_on():
+    task = ex.tasks.Sinusoid(ETS, amplitude={"elbow_fe": 0.3}, frequency=0.5, duration=1.0)
+    trial = ex.simulate(ETS, ex.controllers.CTC(), task)
+    true, seen = trial.metrics(), trial.metrics(measure="sensor")
+    assert true["measure"] == "true" and seen["measure"] == "sensor"
+    assert true["rms_error"] == ex.metrics.rms_error_norm(trial.q_des - trial.q)
+    assert seen["rms_error"] == ex.metrics.rms_error_norm(trial.q_des - trial.q_meas)
+    assert true["rms_error"] != seen["rms_error"]  # realistic sensors: quantised, filtered
+    with pytest.raises(ValueError, match="measure"):
+        trial.metrics(measure="measured")
+
+
+def test_the_core_reads_every_scenario_field():
+    """One vocabulary: each field of the Python scenario schema is read by the
+    compiled core under the same name (dropping it is an error naming it)."""
+    spec = ex.Scenario().spec()
+    robot, task = ETS, ex.tasks.Sinusoid(ETS, amplitude=0.0, frequency=0.0, duration=0.01).spec(ETS)
+    _core.simulate(robot, {"kind": "ZeroTorque"}, task, None, spec, 0)
+    for field in spec:
+        partial = {k: v for k, v in spec.items() if k != field}
+        with pytest.raises(ValueError, match=f"'{field}'"):
+            _core.simulate(robot, {"kind": "ZeroTorque"}, task, None, partial, 0)
+
+
+def test_a_controller_whose_needs_are_unmet_is_refused_before_the_first_sample():
+    with pytest.raises(ValueError, match="AVSMC-R needs a Cartesian reference"):
+        ex.simulate(ETS, ex.controllers.AVSMC_R(), ex.tasks.Sinusoid(ETS, 0.0, 0.0, duration=0.1))

@@ -27,8 +27,32 @@ MODULES = [
 
 
 def _doc(obj) -> str:
-    d = inspect.getdoc(obj) or ""
+    # A class's own docstring only: not one inherited from a base (pydantic's BaseModel has a long one).
+    d = obj.__dict__.get("__doc__") if inspect.isclass(obj) else inspect.getdoc(obj)
+    d = inspect.cleandoc(d or "")
     return d.split("\n\n")[0].replace("\n", " ").strip()
+
+
+def _robot() -> list[str]:
+    """Every method and property of the compiled Robot, with its signature and first doc line."""
+    from exorehab import Robot
+
+    lines = ["## `exorehab.Robot`", "", _doc(Robot), ""]
+    for name, member in sorted(vars(Robot).items()):
+        if name.startswith("_"):
+            continue
+        obj = getattr(Robot, name)
+        if inspect.isdatadescriptor(member):
+            lines.append(f"- **`{name}`** (property) — {_doc(member)}")
+            continue
+        sig = (getattr(obj, "__text_signature__", None) or "()").replace("($self, ", "(").replace("($self)", "()")
+        kind = (
+            "static method"
+            if isinstance(member, staticmethod) or "$self" not in (getattr(obj, "__text_signature__", "") or "")
+            else "method"
+        )
+        lines.append(f"- **`{name}{sig}`** ({kind}) — {_doc(obj)}")
+    return [*lines, ""]
 
 
 def _signature(obj) -> str:
@@ -44,8 +68,9 @@ def render() -> str:
         "",
         "Generated from the docstrings by `tools/make_api_docs.py`; the first paragraph of each.",
         "`exorehab` itself exports `Robot`, `Subject`, `Scenario`, `Trial`, `simulate`, `plant_model`,",
-        "`ModelError`, `Unreachable` and the modules below. `Robot` (compiled) methods: see `help(ex.Robot)`.",
+        "`ModelError`, `Unreachable` and the modules below.",
         "",
+        *_robot(),
     ]
     for name in MODULES:
         mod = importlib.import_module(name)

@@ -11,7 +11,7 @@ import tomllib
 
 import numpy as np
 
-from exorehab.tune import SPACES
+from exorehab.tune import FAILED, SPACES
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 README = ROOT / "tuned" / "README.md"
@@ -30,6 +30,12 @@ def studies() -> list[tuple[str, dict, dict]]:
         data = tomllib.loads(path.read_text())
         out.append((path.name, data["controllers"][0], data["tuning"]))
     return out
+
+
+def _ok(scores, stat=np.mean) -> str:
+    """``stat`` of the runs that did not fail; — if all failed."""
+    ok = [v for v in scores if v != FAILED]
+    return f"{float(stat(ok)):.4g}" if ok else "—"
 
 
 def table() -> str:
@@ -66,9 +72,9 @@ def table() -> str:
                     _gains(entry["params"], set(t.get("baseline", {})) - set(SPACES.get(t["controller"], {}))),
                     "library defaults" if source == "library defaults" else f"`{source}`",
                     t["metric"],
-                    f"{t['train_tuned']:.4g} / {t['train_default']:.4g}",
-                    f"{t['test_tuned']:.4g} / {t['test_default']:.4g}",
-                    f"{np.median(tuned):.4g} / {np.median(compared):.4g}",
+                    f"{_ok(t['train_scores_tuned'])} / {_ok(t['train_scores_default'])}",
+                    f"{_ok(t['test_scores_tuned'])} / {_ok(t['test_scores_default'])}",
+                    f"{_ok(t['test_scores_tuned'], np.median)} / {_ok(t['test_scores_default'], np.median)}",
                     f"{improved} / {len(tuned)}",
                     f"{t['test_failed_tuned']} / {t['test_failed_default']}",
                     "yes" if wins else "**no**",
@@ -79,7 +85,9 @@ def table() -> str:
     lines += [
         "",
         f"{better} of {len(rows)} tuned sets beat the gains they are compared with on most test patients; "
-        f"{by_median} of {len(rows)} by the median, {by_mean} of {len(rows)} by the mean.",
+        f"{by_median} of {len(rows)} by the median, {by_mean} of {len(rows)} by the mean (a failure costing "
+        f"{FAILED:g}). Means and medians in the table are over the runs that did not fail (the failures column "
+        "counts the others); — where every run failed.",
     ]
     return "\n".join(lines)
 

@@ -14,6 +14,7 @@ from exorehab import _core, robots
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
+    pretty_exceptions_enable=False,  # a user's mistake is one line (main), not a traceback
     help="Upper-limb rehabilitation exoskeletons: models, dynamics, control.",
 )
 perf_app = typer.Typer(
@@ -62,7 +63,7 @@ def _fmt(v, digits=3) -> str:
 
 @app.command()
 def demo() -> None:
-    """The three robots and their dynamics, a trial, the documents' experiments shortened, the quick leaderboard, speed."""
+    """The three robots' dynamics, a trial, the documents' experiments shortened, the quick leaderboard, speed."""
     console.rule("[bold]exorehab — the three exoskeletons of the source documents")
     for name in _core.BUILTIN_ROBOTS:
         r = robots.by_name(name)
@@ -428,7 +429,22 @@ def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out:
 
 
 def main() -> None:
-    app()
+    """The command line. A bad file, field or value (ValueError, a missing
+    file) is one line on stderr naming it, exit status 2; anything else is a
+    bug and keeps its traceback."""
+    import sys
+
+    try:
+        app()
+    except (ValueError, FileNotFoundError) as e:
+        import re
+
+        # pydantic's location lines and its "[type=…, input_value=…]" tails say nothing the message does not.
+        text = re.sub(r"\s*\[type=[^\]]*\]", "", str(e).strip())
+        first, *rest = text.split("\n")
+        detail = "; ".join(line.strip() for line in rest if line.strip() and "errors.pydantic.dev" not in line)
+        print(f"exorehab: error: {first}{': ' + detail if detail else ''}", file=sys.stderr)
+        sys.exit(2)
 
 
 if __name__ == "__main__":

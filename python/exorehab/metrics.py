@@ -22,6 +22,7 @@ the step metrics of 000 are defined in ``errata.md`` ("Step metrics").
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 
 import numpy as np
@@ -515,10 +516,10 @@ def trial_metrics(exp, spec, task, trial, robot=None) -> list[tuple[str, str, fl
             sm = step_metrics(
                 trial.t,
                 y[:, i],
-                spec.time,
+                spec.time_s,
                 task.initial[i],
                 task.target[i],
-                spec.impulse.time if spec.impulse else None,
+                spec.impulse.time_s if spec.impulse else None,
             )
             rows += [(joint, k, float(sm[k])) for k in STEP if k in exp.metrics]
         else:
@@ -664,6 +665,10 @@ _ON_TRUE = {
     "path_error_m",
     "path_spread_m",
 }
+# The handle's pose error per axis (document 002 Table 2.3), of the true
+# handle (rms_…) and of the IK's own solution (ik_…).
+_POSE = re.compile(r"rms_e[xyz]_cm|rms_e(alpha|beta|gamma)_deg")
+_IK_POSE = re.compile(r"ik_e[xyz]_cm|ik_e(alpha|beta|gamma)_deg")
 _ON = {"saturation_time_s": "command", "rms_camera_error_m": "sensor", "failed": "none"}
 
 
@@ -674,8 +679,8 @@ def measured_on(metric: str, measure: str) -> str:
         raise ValueError(f"measure: {measure!r} must be 'sensor' or 'true'")
     if metric in _ON:
         return _ON[metric]
-    if metric in _ON_TRUE or metric.startswith("rms_e"):
+    if metric in _ON_TRUE or _POSE.fullmatch(metric):
         return "true"
-    if metric.startswith("ik_e"):
+    if _IK_POSE.fullmatch(metric):
         return "reference"
     return measure

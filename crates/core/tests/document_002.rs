@@ -125,7 +125,7 @@ fn bfo_observer_estimates_a_constant_handle_force() {
         ..exact()
     };
     let mut c = Bfo::thesis();
-    c.k3 = vec![0.0005; 6];
+    c.gains.k3 = vec![0.0005; 6];
     c.friction = false;
     let log = trial(&m, &m, None, &scen, &task, &mut c);
     let fz = log_column(&log, "f_hat_fz");

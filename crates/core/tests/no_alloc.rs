@@ -230,7 +230,7 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
     use exorehab_core::reference::active::{ActiveReference, Mode};
     use exorehab_core::reference::trajectory::Task;
     use exorehab_core::sim::{run_with, Interaction, Probes};
-    use exorehab_core::world::patient::{PatientConfig, VirtualPatient};
+    use exorehab_core::world::patient::{PatientConfig, PatientManner, VirtualPatient};
     use exorehab_core::world::scenario::{build, Scenario};
 
     let model = robots::ets_marse();
@@ -250,12 +250,14 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
         let cfg = PatientConfig {
             path,
             dt: 5e-4,
-            stiffness: 300.0,
-            damping: 30.0,
-            max_force: 25.0,
-            delay: 0.15,
-            precision: 0.005,
-            stop_time: f64::INFINITY,
+            manner: PatientManner {
+                stiffness: 300.0,
+                damping: 30.0,
+                max_force: 25.0,
+                delay: 0.15,
+                precision: 0.005,
+                stop_time: f64::INFINITY,
+            },
         };
         let mut ctl = Bitde::thesis(n, Velocity::Differenced { cutoff_hz: 20.0 });
         let before = allocations();

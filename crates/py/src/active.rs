@@ -2,6 +2,7 @@
 
 use exorehab_core as core;
 use exorehab_core::sim::PatientSpec;
+use exorehab_core::world::patient::PatientManner;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -35,11 +36,13 @@ pub(crate) fn patient_from(d: &Bound<'_, PyDict>) -> PyResult<PatientSpec> {
         waypoints: get(d, w, "waypoints")?,
         speed: get(d, w, "speed")?,
         hold: get(d, w, "hold")?,
-        stiffness: get(d, w, "stiffness")?,
-        damping: get(d, w, "damping")?,
-        max_force: get(d, w, "max_force")?,
-        delay: get(d, w, "delay")?,
-        precision: get(d, w, "precision")?,
-        stop_time: get(d, w, "stop_time")?,
+        manner: PatientManner {
+            stiffness: get(d, w, "stiffness")?,
+            damping: get(d, w, "damping")?,
+            max_force: get(d, w, "max_force")?,
+            delay: get(d, w, "delay")?,
+            precision: get(d, w, "precision")?,
+            stop_time: get(d, w, "stop_time")?,
+        },
     })
 }

@@ -21,6 +21,18 @@ pub(crate) fn opt<'py, T: FromPyObject<'py>>(d: &Bound<'py, PyDict>, what: &str,
     }
 }
 
+/// Field `key` of `d`, which must be present; None (no value) allowed.
+pub(crate) fn nullable<'py, T: FromPyObject<'py>>(
+    d: &Bound<'py, PyDict>,
+    what: &str,
+    key: &str,
+) -> PyResult<Option<T>> {
+    if !d.contains(key)? {
+        return Err(PyValueError::new_err(format!("{what}: missing field '{key}'")));
+    }
+    opt(d, what, key)
+}
+
 /// A (steps, width) NumPy array from a row-major buffer.
 pub(crate) fn rows<'py>(py: Python<'py>, v: &[f64], width: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let steps = v.len().checked_div(width).unwrap_or(0);

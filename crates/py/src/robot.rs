@@ -211,14 +211,17 @@ impl PyRobot {
         })
     }
 
+    /// The robot's name (the URDF's robot name).
     #[getter]
     fn name(&self) -> String {
         self.model.name.clone()
     }
+    /// Number of joints n.
     #[getter]
     fn dof(&self) -> usize {
         self.model.dof()
     }
+    /// Joint names, in depth-first order (the order of every joint vector).
     #[getter]
     fn joint_names(&self) -> Vec<String> {
         self.model.joints.iter().map(|j| j.name.clone()).collect()
@@ -228,46 +231,57 @@ impl PyRobot {
     fn frame_names(&self) -> Vec<String> {
         self.model.frames.iter().map(|f| f.name.clone()).collect()
     }
+    /// Name of the end-effector frame (the handle).
     #[getter]
     fn end_effector(&self) -> String {
         self.model.frames[self.model.end_effector.0].name.clone()
     }
+    /// Lower joint limits (rad), (n,).
     #[getter]
     fn lower<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.limits.lower)
     }
+    /// Upper joint limits (rad), (n,).
     #[getter]
     fn upper<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.limits.upper)
     }
+    /// Joint velocity limits (rad/s), (n,).
     #[getter]
     fn velocity_limit<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.limits.velocity)
     }
+    /// Joint effort limits (N·m), (n,).
     #[getter]
     fn effort_limit<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.limits.effort)
     }
+    /// Drive gear ratios, (n,).
     #[getter]
     fn gear_ratio<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.drive.gear_ratio)
     }
+    /// Reflected rotor inertia per joint (kg·m²), added on M's diagonal, (n,).
     #[getter]
     fn armature<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.drive.armature)
     }
+    /// Coulomb friction per joint (N·m), (n,).
     #[getter]
     fn coulomb<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.drive.friction.coulomb)
     }
+    /// Viscous friction per joint (N·m·s/rad), (n,).
     #[getter]
     fn viscous<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.drive.friction.viscous)
     }
+    /// Stribeck (static) friction torque per joint (N·m), (n,).
     #[getter]
     fn stribeck_torque<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.drive.friction.stribeck_torque)
     }
+    /// Stribeck velocity per joint (rad/s), (n,).
     #[getter]
     fn stribeck_velocity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.joint_field(py, |j| j.drive.friction.stribeck_velocity)

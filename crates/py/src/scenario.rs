@@ -10,7 +10,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{get, opt};
+use crate::convert::{get, nullable, opt};
 use crate::{to_py_err, PyRobot};
 
 /// A subject from its dict.
@@ -54,12 +54,12 @@ pub(crate) fn subject_from(d: &Bound<'_, PyDict>) -> PyResult<Subject> {
     Ok(s)
 }
 
-/// A scenario from its dict.
+/// A scenario from its dict: every field of `exorehab.scenario.Scenario`, by the same name, must be present.
 pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
     let w = "scenario";
     let mut s = Scenario {
-        control_rate_hz: opt(d, w, "control_rate_hz")?,
-        plant_rate_hz: opt(d, w, "plant_rate_hz")?,
+        control_rate_hz: nullable(d, w, "control_rate_hz")?,
+        plant_rate_hz: nullable(d, w, "plant_rate_hz")?,
         sensors: match get::<String>(d, w, "sensors")?.as_str() {
             "ideal" => SensorModel::Ideal,
             "realistic" => SensorModel::Realistic,
@@ -74,15 +74,15 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
         payload_kg: get(d, w, "payload_kg")?,
         friction: get(d, w, "friction")?,
         end_stops: get(d, w, "end_stops")?,
-        gravity_springs: opt(d, w, "gravity_springs")?,
-        drive_inertia: opt(d, w, "drive_inertia")?,
-        cable: opt(d, w, "cable")?,
-        actuator_lag_s: opt(d, w, "actuator_lag_s")?,
-        force_sensor: opt(d, w, "force_sensor")?,
+        gravity_springs: nullable(d, w, "gravity_springs")?,
+        drive_inertia: nullable(d, w, "drive_inertia")?,
+        cable: nullable(d, w, "cable")?,
+        actuator_lag_s: nullable(d, w, "actuator_lag_s")?,
+        force_sensor: nullable(d, w, "force_sensor")?,
         camera: get(d, w, "camera")?,
-        position_noise_rad: opt(d, w, "position_noise_rad")?,
+        position_noise_rad: nullable(d, w, "position_noise_rad")?,
         locked_joints: get(d, w, "locked_joints")?,
-        return_spring: opt(d, w, "return_spring")?,
+        return_spring: nullable(d, w, "return_spring")?,
         ..Scenario::default()
     };
     for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {

@@ -32,7 +32,7 @@ def _seed(suite: Suite, key: tuple) -> int:
 def _quick_task(spec: SuiteTask) -> SuiteTask:
     if spec.cartesian:
         return spec.model_copy(update={"waypoints_offset_m": (spec.waypoints_offset_m or [])[:1]})
-    return spec.model_copy(update={"duration": min(spec.duration or 0.0, 2.0)})
+    return spec.model_copy(update={"duration_s": min(spec.duration_s or 0.0, 2.0)})
 
 
 def _quick_tasks(entry: Entry) -> list[SuiteTask]:

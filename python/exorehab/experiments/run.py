@@ -34,11 +34,11 @@ def trial_scenario(scenario: dict, spec: TaskSpec, robot, task) -> Scenario:
     scen = dict(scenario)
     if spec.impulse is not None:
         j = robot.joint_names.index(spec.impulse.against)
-        q_after = task.sample(robot, [spec.impulse.time])["q"][0]
+        q_after = task.sample(robot, [spec.impulse.time_s])["q"][0]
         step = task.target[j] - task.initial[j] if hasattr(task, "target") else 1.0
         w = impulse_wrench(robot, q_after, spec.impulse, math.copysign(1.0, step))
         scen["disturbances"] = list(scen.get("disturbances", [])) + [
-            {"kind": "impulse", "time": spec.impulse.time, "duration": spec.impulse.duration, "wrench": w}
+            {"kind": "impulse", "time": spec.impulse.time_s, "duration": spec.impulse.duration_s, "wrench": w}
         ]
     return Scenario.load(scen)
 
@@ -69,10 +69,11 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
             if quick:  # start → A → start
                 spec = spec.model_copy(update={"waypoints_offset_m": (spec.waypoints_offset_m or [])[:1]})
         else:
-            duration = min(spec.duration or 0.0, 2.0) if quick else spec.duration
+            duration = min(spec.duration_s or 0.0, 2.0) if quick else spec.duration_s
             if quick and spec.kind == "Step" and spec.impulse is not None:
-                spec = spec.model_copy(update={"time": 0.5, "impulse": spec.impulse.model_copy(update={"time": 1.5})})
-            spec = spec.model_copy(update={"duration": duration})
+                quick_impulse = spec.impulse.model_copy(update={"time_s": 1.5})
+                spec = spec.model_copy(update={"time_s": 0.5, "impulse": quick_impulse})
+            spec = spec.model_copy(update={"duration_s": duration})
         task = spec.build(robot)
         base = trial_scenario(exp.scenario, spec, robot, task)
         subject = subject_by_ref(sref)

@@ -30,10 +30,41 @@ class ImpulseSpec(Strict):
     """≈ `force_n` N at the end effector at `time` for `duration` s, directed so
     that it pushes joint `against` opposite to its step (document 000, protocol C)."""
 
-    time: float = Field(ge=0)
-    duration: float = Field(default=0.1, gt=0)
+    time_s: float = Field(ge=0)
+    duration_s: float = Field(default=0.1, gt=0)
     force_n: float = Field(gt=0)
     against: str
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data):
+        return _refuse_renamed(data, RENAMED_IMPULSE, "impulse")
+
+
+# Field renames of the unit-suffix migration: an old spelling is refused with
+# the new one named (tools/migrate_files.py rewrites old files).
+RENAMED = {
+    "duration": "duration_s",
+    "frequency": "frequency_hz",
+    "phase": "phase_rad",
+    "blend": "blend_s",
+    "time": "time_s",
+    "rise": "rise_s",
+    "accel": "accel_rad_s2",
+    "hold": "hold_s",
+    "speed_deg": "speed_deg_s",
+}
+RENAMED_IMPULSE = {"time": "time_s", "duration": "duration_s"}
+RENAMED_PATIENT = {"hold": "hold_s", "stop_time": "stop_time_s"}
+
+
+def _refuse_renamed(data, renamed: dict[str, str], what: str):
+    if isinstance(data, dict):
+        old = [k for k in data if k in renamed]
+        if old:
+            new = ", ".join(f"{k!r} is now {renamed[k]!r}" for k in old)
+            raise ValueError(f"{what}: {new} (unit suffixes; python tools/migrate_files.py FILE rewrites a file)")
+    return data
 
 
 class PatientSpec(Strict):
@@ -43,12 +74,17 @@ class PatientSpec(Strict):
     preset: Literal["healthy", "weak"] = "healthy"
     path_offset_m: list[tuple[float, float, float]] = Field(min_length=1)
     speed_m_s: float = Field(default=0.08, gt=0)
-    hold: float = Field(default=0.5, ge=0)
+    hold_s: float = Field(default=0.5, ge=0)
     delay_s: float | None = Field(default=None, ge=0, le=1)
     max_force_n: float | None = Field(default=None, ge=0)
     precision_m: float | None = Field(default=None, ge=0)
-    stop_time: float | None = Field(default=None, ge=0)
+    stop_time_s: float | None = Field(default=None, ge=0)
     repeat: int = Field(default=1, ge=1, le=100, description="times the path is gone round")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data):
+        return _refuse_renamed(data, RENAMED_PATIENT, "patient")
 
     def build(self, robot):
         x0 = robot.fk(robots.home(robot))[:3, 3]
@@ -57,11 +93,11 @@ class PatientSpec(Strict):
             k: v
             for k, v in {
                 "speed": self.speed_m_s,
-                "hold": self.hold,
+                "hold": self.hold_s,
                 "delay": self.delay_s,
                 "max_force": self.max_force_n,
                 "precision": self.precision_m,
-                "stop_time": self.stop_time,
+                "stop_time": self.stop_time_s,
             }.items()
             if v is not None
         }
@@ -72,38 +108,45 @@ class PatientSpec(Strict):
 class TaskSpec(Strict):
     name: str
     kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "ConstantSpeed", "CartesianWaypoints"]
-    duration: float | None = Field(default=None, gt=0, description="s; Cartesian tasks last as long as their path")
+    duration_s: float | None = Field(default=None, gt=0, description="Cartesian tasks last as long as their path")
     amplitude_deg: dict[str, float] | float | None = None
-    frequency: dict[str, float] | float | None = None
-    phase: dict[str, float] | float = 0.0
+    frequency_hz: dict[str, float] | float | None = None
+    phase_rad: dict[str, float] | float = 0.0
     offset_deg: dict[str, float] | None = None
+    # PiecewiseSinusoid: (start s, amplitude deg, frequency Hz) per segment.
     segments: list[tuple[float, dict[str, float], dict[str, float] | float]] | None = None
-    blend: float = tasks.BLEND_S
+    blend_s: float = tasks.BLEND_S
     target_deg: dict[str, float] | None = None
-    time: float = tasks.STEP_TIME_S
-    rise: float = 0.0
+    time_s: float = tasks.STEP_TIME_S
+    rise_s: float = 0.0
     impulse: ImpulseSpec | None = None
-    # ConstantSpeed: back and forth between low and high at speed (deg/s).
-    speed_deg: dict[str, float] | None = None
+    # ConstantSpeed: back and forth between low and high at speed.
+    speed_deg_s: dict[str, float] | None = None
     low_deg: dict[str, float] | None = None
     high_deg: dict[str, float] | None = None
-    accel: float = Field(default=tasks.TURN_ACCEL, gt=0)
+    accel_rad_s2: float = Field(default=tasks.TURN_ACCEL, gt=0)
     # CartesianWaypoints: targets as offsets (m, base axes) from the start
     # posture's end-effector position, then back to the start.
     waypoints_offset_m: list[tuple[float, float, float]] | None = None
     speed_m_s: float = Field(default=tasks.CARTESIAN_SPEED_M_S, gt=0)
-    hold: float = Field(default=tasks.HOLD_S, ge=0)
+    hold_s: float = Field(default=tasks.HOLD_S, ge=0)
     ik: Literal["dls", "pinv", "hik", "pik"] = tasks.CARTESIAN_IK  # type: ignore[assignment]
     swivel_deg: float = 0.0
     # Active tasks: somebody pushing (the reference then comes from the
-    # controller's mode; the task holds the start posture for `duration`).
+    # controller's mode; the task holds the start posture for `duration_s`).
     patient: PatientSpec | None = None
     joints: list[str] = Field(min_length=1, description="joints the task moves (metrics are reported for them)")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed(cls, data):
+        name = data.get("name", "?") if isinstance(data, dict) else "?"
+        return _refuse_renamed(data, RENAMED, f"task {name!r}")
+
     @model_validator(mode="after")
     def _fields_of_kind(self):
-        need = {"ConstantSpeed": ("speed_deg", "duration"), "CartesianWaypoints": ("waypoints_offset_m",)}.get(
-            self.kind, ("duration",)
+        need = {"ConstantSpeed": ("speed_deg_s", "duration_s"), "CartesianWaypoints": ("waypoints_offset_m",)}.get(
+            self.kind, ("duration_s",)
         )
         missing = [f for f in need if getattr(self, f) is None]
         if missing:
@@ -122,24 +165,25 @@ class TaskSpec(Strict):
             else None
         )
         if self.kind == "Sinusoid":
-            return tasks.Sinusoid(robot, rad(self.amplitude_deg), self.frequency, self.phase, offset, self.duration)
+            return tasks.Sinusoid(
+                robot, rad(self.amplitude_deg), self.frequency_hz, self.phase_rad, offset, self.duration_s
+            )
         if self.kind == "PiecewiseSinusoid":
             segs = [(t0, rad(a), f) for t0, a, f in self.segments or []]
-            return tasks.PiecewiseSinusoid(robot, segs, self.phase, offset, self.blend, self.duration)
+            return tasks.PiecewiseSinusoid(robot, segs, self.phase_rad, offset, self.blend_s, self.duration_s)
         if self.kind == "Step":
-            return tasks.Step(robot, rad(self.target_deg), self.time, offset, self.rise, self.duration)
+            return tasks.Step(robot, rad(self.target_deg), self.time_s, offset, self.rise_s, self.duration_s)
         home = robots.home(robot)
         if self.kind == "ConstantSpeed":
             low = tasks.per_joint(robot, rad(self.low_deg), "low_deg", default=home) if self.low_deg else None
             high = tasks.per_joint(robot, rad(self.high_deg), "high_deg", default=home) if self.high_deg else None
-            return tasks.ConstantSpeed(robot, rad(self.speed_deg), low, high, self.accel, self.duration)
-        if self.kind == "CartesianWaypoints":
-            x0 = robot.fk(home)[:3, 3]
-            pts = [list(x0 + np.asarray(o)) for o in self.waypoints_offset_m or []]
-            return tasks.CartesianWaypoints(
-                robot, pts, self.speed_m_s, hold=self.hold, ik=self.ik, swivel=math.radians(self.swivel_deg)
-            )
-        raise ValueError(f"task {self.name}: kind {self.kind} is not supported in experiment files yet")
+            return tasks.ConstantSpeed(robot, rad(self.speed_deg_s), low, high, self.accel_rad_s2, self.duration_s)
+        # CartesianWaypoints, the last kind `kind` allows.
+        x0 = robot.fk(home)[:3, 3]
+        pts = [list(x0 + np.asarray(o)) for o in self.waypoints_offset_m or []]
+        return tasks.CartesianWaypoints(
+            robot, pts, self.speed_m_s, hold=self.hold_s, ik=self.ik, swivel=math.radians(self.swivel_deg)
+        )
 
 
 class ControllerSpec(Strict):

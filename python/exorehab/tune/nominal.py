@@ -32,7 +32,7 @@ def objective(exp, name: str, params: dict, duration: float | None = None) -> fl
     robot = robots.by_name(exp.robot)
     spec = exp.tasks[0]
     if duration is not None:
-        spec = spec.model_copy(update={"duration": duration})
+        spec = spec.model_copy(update={"duration_s": duration})
     task = spec.build(robot)
     scen = {**exp.scenario, "perturbation": 0.0}
     try:

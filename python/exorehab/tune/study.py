@@ -210,6 +210,28 @@ def _people(suite: S.Suite, size: int, seed: int) -> list:
     return S.population(suite.population.model_copy(update={"size": size}), suite.seed + 7919 * (seed + 1))
 
 
+def score_text(scores) -> str:
+    """The mean of the runs that did not fail, and how many failed: a failure
+    costs FAILED in the objective, but FAILED is no tracking error."""
+    ok = [s for s in scores if s != FAILED]
+    failed = len(scores) - len(ok)
+    if not ok:
+        return f"failed on all {len(scores)}"
+    mean = f"{float(np.mean(ok)):.4g}"
+    return mean if not failed else f"{mean} ({failed} of {len(scores)} failed)"
+
+
+def provenance(r: dict, unit: str) -> str:
+    """A tuned entry's provenance line: the study and its test and training scores."""
+    compared = "baseline" if r.get("baseline") else "defaults"
+    return (
+        f"Optuna TPE, seed {r['seed']}, {r['trials']} trials on {len(r['train_subjects'])} training patients; "
+        f"mean {r.get('metric', 'rms_error')} ({unit}) on {len(r['test_subjects'])} disjoint test patients: "
+        f"tuned {score_text(r['test_scores_tuned'])}, {compared} {score_text(r['test_scores_default'])} "
+        f"(training: {score_text(r['train_scores_tuned'])} vs {score_text(r['train_scores_default'])})"
+    )
+
+
 def write(result: dict, path) -> pathlib.Path:
     """The tuned gains as a controller entry for experiment and suite files."""
     path = pathlib.Path(path)
@@ -226,12 +248,7 @@ def write(result: dict, path) -> pathlib.Path:
         f'name = "{r["controller"]}"\n'
         f'label = "{r["controller"]}-tuned"\n'
         f"params = {{ {params} }}\n"
-        f'provenance = "Optuna TPE, seed {r["seed"]}, {r["trials"]} trials on {len(r["train_subjects"])} training '
-        f"patients; mean {r.get('metric', 'rms_error')} ({unit}) on {len(r['test_subjects'])} disjoint test "
-        "patients: tuned "
-        f"{r['test_tuned']:.4g}, {'baseline' if r.get('baseline') else 'defaults'} {r['test_default']:.4g} "
-        f"(training: {r['train_tuned']:.4g} vs "
-        f'{r["train_default"]:.4g})"\n'
+        f'provenance = "{provenance(r, unit)}"\n'
     )
     if r.get("baseline"):
         base = ", ".join(f"{k} = {_toml(v)}" for k, v in r["baseline"].items())

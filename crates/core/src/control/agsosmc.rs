@@ -138,15 +138,8 @@ pub struct AgsosmcGains {
 
 /// Second-order SMC with TDE (module docs).
 pub struct Agsosmc {
-    /// Sliding-surface slope Λ of (3.8), per joint (1/s).
-    pub lambda: Vec<f64>,
-    /// Second-order surface gain φ of (3.12), per joint (1/s).
-    pub phi: Vec<f64>,
-    /// Adaptation constant β of (3.18), per joint (a pure number, as in Table 3.3).
-    pub beta: Vec<f64>,
-    /// Initial switching gain K̂(0) (AGSOSMC-TDE) or the constant gain
-    /// (SOSMC), per joint (rad/s³).
-    pub k0: Vec<f64>,
+    /// Its gains.
+    pub gains: AgsosmcGains,
     /// Whether K̂ adapts by (3.18) (AGSOSMC-TDE) or stays at `k0` (SOSMC).
     pub adaptive: bool,
     /// Boundary layer ε of the switching and adaptation dead zone (rad/s²).
@@ -163,12 +156,8 @@ impl Agsosmc {
     /// The law with these gains; `adaptive` = AGSOSMC-TDE, else SOSMC;
     /// `velocity` is how the velocity is measured, `smoothing_hz` the TDE low-pass.
     pub fn new(gains: AgsosmcGains, adaptive: bool, velocity: Velocity, smoothing_hz: f64) -> Agsosmc {
-        let AgsosmcGains { lambda, phi, beta, k0 } = gains;
         Agsosmc {
-            lambda,
-            phi,
-            beta,
-            k0,
+            gains,
             adaptive,
             boundary: 0.5,
             tde: TimeDelayEstimator::new(velocity, smoothing_hz),
@@ -203,12 +192,12 @@ impl Controller for Agsosmc {
 
     fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
         let n = ctx.model.dof();
-        check_gains("lambda", &self.lambda, n)?;
-        check_gains("phi", &self.phi, n)?;
-        check_gains("k0", &self.k0, n)?;
-        check_gains("beta", &self.beta, n)?;
+        check_gains("lambda", &self.gains.lambda, n)?;
+        check_gains("phi", &self.gains.phi, n)?;
+        check_gains("k0", &self.gains.k0, n)?;
+        check_gains("beta", &self.gains.beta, n)?;
         if self.adaptive {
-            if let Some(i) = self.beta.iter().position(|b| *b <= 0.0) {
+            if let Some(i) = self.gains.beta.iter().position(|b| *b <= 0.0) {
                 return Err(Error::argument("beta", format!("adaptation constant {i} must be > 0")));
             }
         }
@@ -216,7 +205,7 @@ impl Controller for Agsosmc {
             return Err(Error::argument("boundary", format!("{} must be finite and ≥ 0", self.boundary)));
         }
         self.tde.configure(n)?;
-        self.k = self.k0.clone();
+        self.k = self.gains.k0.clone();
         self.w = vec![0.0; n];
         self.s = vec![0.0; n];
         self.rho = vec![0.0; n];
@@ -226,7 +215,7 @@ impl Controller for Agsosmc {
 
     fn reset(&mut self) {
         self.tde.clear();
-        self.k.copy_from_slice(&self.k0);
+        self.k.copy_from_slice(&self.gains.k0);
         for v in [&mut self.w, &mut self.s, &mut self.rho, &mut self.a] {
             v.fill(0.0);
         }
@@ -242,17 +231,17 @@ impl Controller for Agsosmc {
             let de = x.qd[i] - x.qd_des[i];
             // At the first sample there is no measured acceleration yet: ë = 0.
             let dde = if x.t > 0.0 { acc[i] - x.qdd_des[i] } else { 0.0 };
-            let s = de + self.lambda[i] * e;
-            let ds = dde + self.lambda[i] * de;
-            let rho = ds + self.phi[i] * s;
+            let s = de + self.gains.lambda[i] * e;
+            let ds = dde + self.gains.lambda[i] * de;
+            let rho = ds + self.gains.phi[i] * s;
             self.s[i] = s;
             self.rho[i] = rho;
-            self.a[i] = -h[i] + x.qdd_des[i] - self.lambda[i] * de - self.phi[i] * s - self.w[i];
+            self.a[i] = -h[i] + x.qdd_des[i] - self.gains.lambda[i] * de - self.gains.phi[i] * s - self.w[i];
             // ẇ = K̂ sign(ρ); (3.18) — both after the command, explicit Euler.
             let switch = if self.boundary > 0.0 { smooth_sign(rho, self.boundary) } else { sign(rho) };
             self.w[i] += self.k[i] * switch * x.dt;
             if self.adaptive && rho.abs() > self.boundary {
-                self.k[i] += x.dt * (rho.abs() - v * self.k[i]) / self.beta[i];
+                self.k[i] += x.dt * (rho.abs() - v * self.k[i]) / self.gains.beta[i];
             }
         }
         let tau = rnea(model, data, x.q, x.qd, &self.a, &[])?;

@@ -111,12 +111,8 @@ pub struct BfoGains {
 
 /// Backstepping with a force observer (module docs).
 pub struct Bfo {
-    /// Position error gain k1 of (2.37), per joint (1/s).
-    pub k1: Vec<f64>,
-    /// Velocity error gain k2 of (2.47), per joint (N·m·s/rad).
-    pub k2: Vec<f64>,
-    /// Diagonal of the observer gain k3 of (2.48) (6 values: force then moment axes).
-    pub k3: Vec<f64>,
+    /// Its gains.
+    pub gains: BfoGains,
     /// Whether the nominal drive friction F(θ̇) of (2.34) is added to the command.
     pub friction: bool,
     f_hat: [f64; 6],
@@ -129,11 +125,8 @@ pub struct Bfo {
 impl Bfo {
     /// BFO with these gains (friction compensation on).
     pub fn new(gains: BfoGains) -> Bfo {
-        let BfoGains { k1, k2, k3 } = gains;
         Bfo {
-            k1,
-            k2,
-            k3,
+            gains,
             friction: true,
             f_hat: [0.0; 6],
             ft: [0.0; 6],
@@ -161,10 +154,10 @@ impl Controller for Bfo {
 
     fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
         let n = ctx.model.dof();
-        check_gains("k1", &self.k1, n)?;
-        check_gains("k2", &self.k2, n)?;
-        check_gains("k3", &self.k3, 6)?;
-        if let Some(i) = self.k3.iter().position(|k| *k <= 0.0) {
+        check_gains("k1", &self.gains.k1, n)?;
+        check_gains("k2", &self.gains.k2, n)?;
+        check_gains("k3", &self.gains.k3, 6)?;
+        if let Some(i) = self.gains.k3.iter().position(|k| *k <= 0.0) {
             return Err(crate::error::Error::argument("k3", format!("observer gain {i} must be > 0 (k3⁻¹ is used)")));
         }
         self.f_hat = [0.0; 6];
@@ -187,10 +180,10 @@ impl Controller for Bfo {
         let n = model.dof();
         for i in 0..n {
             let e1 = x.q[i] - x.q_des[i];
-            self.gamma[i] = x.qd_des[i] - self.k1[i] * e1;
-            self.dgamma[i] = x.qdd_des[i] - self.k1[i] * (x.qd[i] - x.qd_des[i]);
+            self.gamma[i] = x.qd_des[i] - self.gains.k1[i] * e1;
+            self.dgamma[i] = x.qdd_des[i] - self.gains.k1[i] * (x.qd[i] - x.qd_des[i]);
             self.e2[i] = x.qd[i] - self.gamma[i];
-            out[i] = -self.k2[i] * self.e2[i] - e1;
+            out[i] = -self.gains.k2[i] * self.e2[i] - e1;
         }
         {
             let m = crba(model, data, x.q)?;
@@ -221,7 +214,7 @@ impl Controller for Bfo {
         // (2.48) with the sign of its proof, after the command.
         for r in 0..6 {
             let je2: f64 = (0..n).map(|i| j[(r, i)] * self.e2[i]).sum();
-            self.f_hat[r] += x.dt * je2 / self.k3[r];
+            self.f_hat[r] += x.dt * je2 / self.gains.k3[r];
         }
         Ok(())
     }

@@ -131,14 +131,8 @@ pub struct FsmcGains {
 
 /// FSMC / AFSMC (module docs).
 pub struct Fsmc {
-    /// Λ per joint.
-    pub lambda: Vec<f64>,
-    /// Fixed reaching gains k_r (N·m), FSMC; the upper bound k_max for AFSMC.
-    pub kr: Vec<f64>,
-    /// Normalising scale of s for the fuzzy input (rad/s).
-    pub s_scale: f64,
-    /// Normalising scale of ṡ for the fuzzy input (rad/s²).
-    pub sd_scale: f64,
+    /// Its gains.
+    pub gains: FsmcGains,
     /// AFSMC: normalising scales of θ̃ and θ̃̇; None = FSMC (fixed gains).
     pub adaptive: Option<(f64, f64)>,
     fsmc: FuzzySystem,
@@ -167,12 +161,8 @@ impl Fsmc {
     }
 
     fn new(gains: FsmcGains, adaptive: Option<(f64, f64)>) -> Fsmc {
-        let FsmcGains { lambda, kr, s_scale, sd_scale } = gains;
         Fsmc {
-            lambda,
-            kr,
-            s_scale,
-            sd_scale,
+            gains,
             adaptive,
             fsmc: FuzzySystem::table_001(Inference::Product),
             gain: FuzzySystem::table_001(Inference::Minimum),
@@ -199,9 +189,9 @@ impl Controller for Fsmc {
 
     fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
         let n = ctx.model.dof();
-        check_gains("lambda", &self.lambda, n)?;
-        check_gains("kr", &self.kr, n)?;
-        let mut scales = vec![("s_scale", self.s_scale), ("sd_scale", self.sd_scale)];
+        check_gains("lambda", &self.gains.lambda, n)?;
+        check_gains("kr", &self.gains.kr, n)?;
+        let mut scales = vec![("s_scale", self.gains.s_scale), ("sd_scale", self.gains.sd_scale)];
         if let Some((e, ed)) = self.adaptive {
             scales.push(("e_scale", e));
             scales.push(("ed_scale", ed));
@@ -215,7 +205,7 @@ impl Controller for Fsmc {
         self.s_last = vec![0.0; n];
         self.dt = ctx.dt;
         self.sd = (0..n).map(|_| FirstOrder::new(10.0, ctx.dt)).collect();
-        self.k_now = self.kr.clone();
+        self.k_now = self.gains.kr.clone();
         self.qd_r = vec![0.0; n];
         self.qdd_r = vec![0.0; n];
         Ok(())
@@ -227,7 +217,7 @@ impl Controller for Fsmc {
         for f in &mut self.sd {
             *f = FirstOrder::new(10.0, self.dt);
         }
-        self.k_now.copy_from_slice(&self.kr);
+        self.k_now.copy_from_slice(&self.gains.kr);
         self.qd_r.fill(0.0);
         self.qdd_r.fill(0.0);
         self.started = false;
@@ -237,16 +227,16 @@ impl Controller for Fsmc {
         let n = model.dof();
         for i in 0..n {
             let (e, ed) = (x.q[i] - x.q_des[i], x.qd[i] - x.qd_des[i]);
-            self.qd_r[i] = x.qd_des[i] - self.lambda[i] * e;
-            self.qdd_r[i] = x.qdd_des[i] - self.lambda[i] * ed;
+            self.qd_r[i] = x.qd_des[i] - self.gains.lambda[i] * e;
+            self.qdd_r[i] = x.qdd_des[i] - self.gains.lambda[i] * ed;
             let s = x.qd[i] - self.qd_r[i];
             let sd = if self.started { self.sd[i].step((s - self.s_last[i]) / x.dt) } else { 0.0 };
             self.s_last[i] = s;
             self.s[i] = s;
             if let Some((es, eds)) = self.adaptive {
-                self.k_now[i] = self.kr[i] * self.gain.eval(e / es, ed / eds).abs();
+                self.k_now[i] = self.gains.kr[i] * self.gain.eval(e / es, ed / eds).abs();
             }
-            out[i] = self.k_now[i] * self.fsmc.eval(s / self.s_scale, sd / self.sd_scale);
+            out[i] = self.k_now[i] * self.fsmc.eval(s / self.gains.s_scale, sd / self.gains.sd_scale);
         }
         self.started = true;
         // Equivalent control M θ̈_r + H θ̇_r + G.

@@ -246,22 +246,8 @@ impl Rbfn {
 
 /// The backstepping sliding-mode law, with (NABSMC) or without (OBSMC) the RBFN observer.
 pub struct Nabsmc {
-    /// Backstepping gain C (α1 = C e1), per joint (1/s).
-    pub c: Vec<f64>,
-    /// Sliding-surface gain λ (s = λ e1 + e2), per joint (1/s).
-    pub lambda: Vec<f64>,
-    /// Hitting gain K of (14), per joint (rad/s²).
-    pub k: Vec<f64>,
-    /// Boundary layer φ of sat, eq. (15) (rad/s, the unit of s).
-    pub phi: f64,
-    /// Dead-zone compensation ρ of sat, eq. (15), in [0, 1).
-    pub rho: f64,
-    /// Adaptation rate η of the offset ε̂, eq. (26): ε̂̇ = η s.
-    pub eta: f64,
-    /// Adaptation rate f of the RBF weights, eq. (27) (F = f·I).
-    pub f: f64,
-    /// Number of RBF hidden nodes.
-    pub nodes: usize,
+    /// Its gains.
+    pub gains: NabsmcGains,
     /// Whether the RBFN observer U_dis is used (NABSMC) or not (OBSMC).
     pub observer: bool,
     /// Whether the nominal gravity G(θ) is added to U_eq (eq. 1 has none).
@@ -287,16 +273,8 @@ impl Nabsmc {
     // Named after the law it builds, beside its sibling laws' constructors.
     #[allow(clippy::self_named_constructors)]
     pub fn nabsmc(gains: NabsmcGains) -> Nabsmc {
-        let NabsmcGains { c, lambda, k, phi, rho, eta, f, nodes } = gains;
         Nabsmc {
-            c,
-            lambda,
-            k,
-            phi,
-            rho,
-            eta,
-            f,
-            nodes,
+            gains,
             observer: true,
             gravity: false,
             friction: true,
@@ -324,7 +302,7 @@ impl Nabsmc {
         let sq = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>();
         let mut v = 0.5 * sq(&self.e1) + 0.5 * sq(&self.s);
         if self.observer {
-            v += sq(&self.eps) / (2.0 * self.eta) + sq(&self.w) / (2.0 * self.f);
+            v += sq(&self.eps) / (2.0 * self.gains.eta) + sq(&self.w) / (2.0 * self.gains.f);
         }
         v
     }
@@ -336,7 +314,7 @@ impl Nabsmc {
 
     /// Basis values feeding output i.
     fn basis_of(&self, i: usize) -> &[f64] {
-        let m = self.nodes;
+        let m = self.gains.nodes;
         if self.per_joint_basis {
             &self.basis[i * m..(i + 1) * m]
         } else {
@@ -356,19 +334,19 @@ impl Controller for Nabsmc {
 
     fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
         let n = ctx.model.dof();
-        check_gains("C", &self.c, n)?;
-        check_gains("lambda", &self.lambda, n)?;
-        check_gains("K", &self.k, n)?;
-        for (name, v) in [("phi", self.phi), ("eta", self.eta), ("F", self.f)] {
+        check_gains("C", &self.gains.c, n)?;
+        check_gains("lambda", &self.gains.lambda, n)?;
+        check_gains("K", &self.gains.k, n)?;
+        for (name, v) in [("phi", self.gains.phi), ("eta", self.gains.eta), ("F", self.gains.f)] {
             if v.is_nan() || v <= 0.0 || v.is_infinite() {
                 return Err(Error::argument(name, format!("{v} must be finite and > 0")));
             }
         }
-        if !(0.0..1.0).contains(&self.rho) {
-            return Err(Error::argument("rho", format!("dead-zone compensation {} must be in [0, 1)", self.rho)));
+        if !(0.0..1.0).contains(&self.gains.rho) {
+            return Err(Error::argument("rho", format!("dead-zone compensation {} must be in [0, 1)", self.gains.rho)));
         }
-        if self.nodes == 0 || self.nodes > 1000 {
-            return Err(Error::argument("nodes", format!("{} must be in 1..=1000", self.nodes)));
+        if self.gains.nodes == 0 || self.gains.nodes > 1000 {
+            return Err(Error::argument("nodes", format!("{} must be in 1..=1000", self.gains.nodes)));
         }
         let scales = [std::f64::consts::FRAC_PI_2, 2.0, 0.2, 1.0];
         let scale: Vec<f64> = if self.per_joint_basis {
@@ -376,10 +354,10 @@ impl Controller for Nabsmc {
         } else {
             scales.iter().flat_map(|s| std::iter::repeat_n(*s, n)).collect()
         };
-        self.rbfn = Rbfn::diagonal(self.nodes, scale);
-        self.w = vec![0.0; n * self.nodes];
+        self.rbfn = Rbfn::diagonal(self.gains.nodes, scale);
+        self.w = vec![0.0; n * self.gains.nodes];
         self.eps = vec![0.0; n];
-        self.basis = vec![0.0; if self.per_joint_basis { n * self.nodes } else { self.nodes }];
+        self.basis = vec![0.0; if self.per_joint_basis { n * self.gains.nodes } else { self.gains.nodes }];
         self.xi = vec![0.0; 4 * n];
         self.s = vec![0.0; n];
         self.e1 = vec![0.0; n];
@@ -395,11 +373,11 @@ impl Controller for Nabsmc {
 
     fn step(&mut self, x: &ControlInput<'_>, model: &Model, data: &mut Data, out: &mut [f64]) -> Result<()> {
         let n = model.dof();
-        let m = self.nodes;
+        let m = self.gains.nodes;
         for i in 0..n {
             let e1 = x.q_des[i] - x.q[i];
             let de1 = x.qd_des[i] - x.qd[i];
-            let lc = self.lambda[i] + self.c[i];
+            let lc = self.gains.lambda[i] + self.gains.c[i];
             let s = lc * e1 + de1;
             self.e1[i] = e1;
             self.s[i] = s;
@@ -408,7 +386,8 @@ impl Controller for Nabsmc {
             self.xi[2 * n + i] = e1;
             self.xi[3 * n + i] = de1;
             // (13)+(14): acceleration part of U_eq + U_hit.
-            self.a[i] = lc * de1 + x.qdd_des[i] + e1 + self.k[i] * sat_dead_zone(s, self.phi, self.rho);
+            self.a[i] =
+                lc * de1 + x.qdd_des[i] + e1 + self.gains.k[i] * sat_dead_zone(s, self.gains.phi, self.gains.rho);
         }
         if self.observer {
             if self.per_joint_basis {
@@ -447,10 +426,10 @@ impl Controller for Nabsmc {
         if self.observer {
             // (26), (27) by explicit Euler.
             for i in 0..n {
-                self.eps[i] += self.eta * self.s[i] * x.dt;
+                self.eps[i] += self.gains.eta * self.s[i] * x.dt;
                 let start = if self.per_joint_basis { i * m } else { 0 };
                 for j in 0..m {
-                    self.w[i * m + j] += x.dt * self.f * self.s[i] * self.basis[start + j];
+                    self.w[i * m + j] += x.dt * self.gains.f * self.s[i] * self.basis[start + j];
                 }
             }
         }

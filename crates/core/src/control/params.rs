@@ -2,7 +2,7 @@
 //! each parameter is written once, next to its law, with its unit, shape,
 //! default (a value or a rule per robot), valid range, tuning search range,
 //! meaning and equation. Everything else — validation of a parameter set,
-//! the Python classes, the tuning spaces, the tables of docs/controllers.md —
+//! the classes that front the registry, the tuning spaces, the tables of docs/controllers.md —
 //! is derived from these declarations.
 
 use crate::error::{Error, Result};
@@ -108,7 +108,7 @@ impl Bounds {
 /// One declared parameter.
 #[derive(Clone, Copy)]
 pub struct ParamSpec {
-    /// The one name (experiment files, Python keywords, tuning spaces).
+    /// The one name (experiment and suite files, keywords, tuning spaces).
     pub name: &'static str,
     /// Unit, e.g. "1/s", "N·m/rad", "" for a pure number.
     pub unit: &'static str,

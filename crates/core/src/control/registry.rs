@@ -1,8 +1,9 @@
 //! The controller registry: every controller of the project, by its one
 //! name. Each law's file declares its [`ControllerSpec`] (name, source,
 //! parameters, needs and builder) next to the law; this list registers it
-//! with one line. Bindings, Python classes, tuning spaces and the parameter
-//! tables of docs/controllers.md are all derived from it.
+//! with one line. Whatever lists controllers or their parameters — building
+//! one by name, tuning spaces, the parameter tables of docs/controllers.md —
+//! is derived from it.
 //!
 //! Adding a controller: write its file (the law, its `SPEC` and a `build`
 //! function), add `pub mod` for it in `control/mod.rs` and one line below.
@@ -14,7 +15,7 @@ use crate::error::{Error, Result};
 
 /// A controller as registered: what it is, what it takes and how it is built.
 pub struct ControllerSpec {
-    /// The one name (experiment files, Python, the leaderboard, `name()`).
+    /// The one name (experiment and suite files, the leaderboard, `name()`).
     pub name: &'static str,
     /// The source file that declares it (`file!()`).
     pub file: &'static str,

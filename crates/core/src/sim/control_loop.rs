@@ -267,3 +267,85 @@ impl<'a> ControlLoop<'a> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{Needs, ZeroTorque};
+    use crate::multibody::robots;
+
+    /// A controller that cannot run without the F/T sensor.
+    struct NeedsForce(ZeroTorque);
+
+    impl Controller for NeedsForce {
+        fn name(&self) -> &str {
+            "NeedsForce"
+        }
+        fn needs(&self) -> Needs {
+            Needs { required: Interfaces { wrench: true, ..Interfaces::JOINTS }, optional: Interfaces::JOINTS }
+        }
+        fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+            self.0.configure(ctx)
+        }
+        fn reset(&mut self) {}
+        fn step(&mut self, x: &ControlInput<'_>, m: &Model, d: &mut Data, out: &mut [f64]) -> Result<()> {
+            self.0.step(x, m, d, out)
+        }
+    }
+
+    fn hold(model: &Model) -> Task {
+        let n = model.dof();
+        Task::Sinusoid {
+            amplitude: vec![0.0; n],
+            frequency: vec![0.0; n],
+            phase: vec![0.0; n],
+            offset: vec![0.0; n],
+            duration: 0.1,
+        }
+    }
+
+    #[test]
+    fn unmet_needs_are_refused_before_the_first_sample_naming_controller_and_input() {
+        let model = robots::pam4();
+        let task = hold(&model);
+        let mut c = NeedsForce(ZeroTorque);
+        let e = ControlLoop::new(&model, &mut c, &task, None, Actuation::torque(&model), 1e-3, Interfaces::JOINTS)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains("NeedsForce needs the F/T sensor"), "{e}");
+        let with = Interfaces { wrench: true, ..Interfaces::JOINTS };
+        assert!(ControlLoop::new(&model, &mut c, &task, None, Actuation::torque(&model), 1e-3, with).is_ok());
+    }
+
+    #[test]
+    fn the_limit_stage_clamps_to_the_drives_and_the_muscles() {
+        let model = robots::pam4();
+        let task = hold(&model);
+        let mut c = crate::control::Ctc::new(vec![1e9; 4], vec![0.0; 4]);
+        let mut lp =
+            ControlLoop::new(&model, &mut c, &task, None, Actuation::torque(&model), 1e-3, Interfaces::JOINTS).unwrap();
+        lp.measurement_mut().q.copy_from_slice(&[0.5, -0.5, 0.5, -0.5]);
+        lp.step1(0, 0.0).unwrap();
+        let out = lp.step2().unwrap().to_vec();
+        for (u, j) in out.iter().zip(&model.joints) {
+            assert!(u.abs() == j.limits.effort, "{u} vs ±{}", j.limits.effort);
+        }
+        let muscles = robots::pam4_muscles();
+        let u_max = muscles[0].u_max;
+        let mut c = crate::control::Ctc::new(vec![1e9; 4], vec![0.0; 4]);
+        let mut lp = ControlLoop::new(
+            &model,
+            &mut c,
+            &task,
+            None,
+            Actuation::Muscles(muscles.to_vec()),
+            1e-3,
+            Interfaces::JOINTS,
+        )
+        .unwrap();
+        lp.measurement_mut().q.copy_from_slice(&[0.5, -0.5, 0.5, -0.5]);
+        lp.step1(0, 0.0).unwrap();
+        assert!(lp.step2().unwrap().iter().all(|u| (0.0..=u_max).contains(u)));
+    }
+}

@@ -16,7 +16,7 @@ use crate::multibody::model::Model;
 use crate::reference::active::ActiveReference;
 use crate::reference::trajectory::{cartesian_path_positions, Task};
 use crate::world::human::Subject;
-use crate::world::patient::{PatientConfig, VirtualPatient};
+use crate::world::patient::{PatientConfig, PatientManner, VirtualPatient};
 use crate::world::plant::Plant;
 use crate::world::scenario::{self, RobotDefaults, Scenario};
 use crate::world::sensors::Sensors;
@@ -90,8 +90,8 @@ pub fn run_with(
 }
 
 /// A virtual patient's intention and manner: waypoints (m, base frame)
-/// walked at `speed` (m/s) with `hold` (s) at each, pushed with a saturated
-/// PD law (`world::patient`).
+/// walked at `speed` (m/s) with `hold` (s) at each, pushed as `manner` says
+/// (`world::patient`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PatientSpec {
     /// Intended waypoints after the start (m, base frame).
@@ -100,18 +100,8 @@ pub struct PatientSpec {
     pub speed: f64,
     /// Pause at each waypoint (s).
     pub hold: f64,
-    /// Push stiffness (N/m).
-    pub stiffness: f64,
-    /// Push damping (N·s/m).
-    pub damping: f64,
-    /// Largest force (N).
-    pub max_force: f64,
-    /// Reaction delay (s).
-    pub delay: f64,
-    /// Standard deviation of the wander about the path (m).
-    pub precision: f64,
-    /// Time after which the patient lets go (s).
-    pub stop_time: f64,
+    /// How the patient pushes.
+    pub manner: PatientManner,
 }
 
 /// Assembles a [`Trial`]: create it with the robot, scenario, subject and
@@ -151,16 +141,7 @@ impl<'a> TrialBuilder<'a> {
         let patient = match patient {
             Some(p) => {
                 let path = cartesian_path_positions(model, model.end_effector, &q0, &p.waypoints, p.speed, dt, p.hold)?;
-                let cfg = PatientConfig {
-                    path,
-                    dt,
-                    stiffness: p.stiffness,
-                    damping: p.damping,
-                    max_force: p.max_force,
-                    delay: p.delay,
-                    precision: p.precision,
-                    stop_time: p.stop_time,
-                };
+                let cfg = PatientConfig { path, dt, manner: p.manner };
                 Some(VirtualPatient::new(cfg, dt, self.seed)?)
             }
             None => None,

@@ -22,13 +22,9 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::error::{Error, Result};
 use crate::filters::FirstOrder;
 
-/// Parameters of a virtual patient: the intended path and the push law.
-#[derive(Clone, Debug, PartialEq)]
-pub struct PatientConfig {
-    /// Intended path sampled at `dt`: positions (m, base frame).
-    pub path: Vec<[f64; 3]>,
-    /// Sample period of `path`, s.
-    pub dt: f64,
+/// How a virtual patient pushes (the push law's parameters), whatever the path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PatientManner {
     /// Position gain K_p of the push, N/m.
     pub stiffness: f64,
     /// Velocity gain K_d of the push, N·s/m.
@@ -43,6 +39,17 @@ pub struct PatientConfig {
     pub stop_time: f64,
 }
 
+/// Parameters of a virtual patient: the intended path and the push law.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PatientConfig {
+    /// Intended path sampled at `dt`: positions (m, base frame).
+    pub path: Vec<[f64; 3]>,
+    /// Sample period of `path`, s.
+    pub dt: f64,
+    /// How the patient pushes.
+    pub manner: PatientManner,
+}
+
 impl PatientConfig {
     /// Check that every value is in range and the path is non-empty and finite.
     pub fn validate(&self) -> Result<()> {
@@ -54,12 +61,13 @@ impl PatientConfig {
             }
         };
         pos("dt", self.dt, false)?;
-        pos("stiffness", self.stiffness, true)?;
-        pos("damping", self.damping, true)?;
-        pos("max_force", self.max_force, true)?;
-        pos("delay", self.delay, true)?;
-        pos("precision", self.precision, true)?;
-        if self.stop_time.is_nan() {
+        let m = &self.manner;
+        pos("stiffness", m.stiffness, true)?;
+        pos("damping", m.damping, true)?;
+        pos("max_force", m.max_force, true)?;
+        pos("delay", m.delay, true)?;
+        pos("precision", m.precision, true)?;
+        if m.stop_time.is_nan() {
             return Err(Error::argument("stop_time", "must be a time or inf"));
         }
         if self.path.is_empty() || self.path.iter().flatten().any(|v| !v.is_finite()) {
@@ -87,7 +95,7 @@ impl VirtualPatient {
     /// `control_dt`: the period at which `push` is called.
     pub fn new(config: PatientConfig, control_dt: f64, seed: u64) -> Result<VirtualPatient> {
         config.validate()?;
-        let lag = (config.delay / control_dt).round() as usize;
+        let lag = (config.manner.delay / control_dt).round() as usize;
         // The wander is white noise through 0.5 Hz; its std is scaled to `precision`.
         let mut wander = [FirstOrder::new(0.5, control_dt); 3];
         for w in wander.iter_mut() {
@@ -128,25 +136,25 @@ impl VirtualPatient {
         // The perceived state: `lag` periods old (the oldest there is at the start).
         let idx = if self.filled < n { 0 } else { self.head };
         let seen = self.history[idx];
-        let scale = c.precision * (2.0 * 0.5 / (1.0 - (-2.0 * std::f64::consts::PI * 0.5 * c.dt).exp())).sqrt();
+        let scale = c.manner.precision * (2.0 * 0.5 / (1.0 - (-2.0 * std::f64::consts::PI * 0.5 * c.dt).exp())).sqrt();
         let mut noise = [0.0; 3];
         for (k, w) in self.wander.iter_mut().enumerate() {
             let g: f64 = StandardNormal.sample(&mut self.rng);
             noise[k] = w.step(g * scale);
         }
-        if t >= c.stop_time {
+        if t >= c.manner.stop_time {
             self.force = [0.0; 3];
             return self.force;
         }
         let (xi, vi) = self.intention(t);
         let mut f = [0.0; 3];
         for k in 0..3 {
-            f[k] = c.stiffness * (xi[k] + noise[k] - seen[k]) + c.damping * (vi[k] - seen[3 + k]);
+            f[k] = c.manner.stiffness * (xi[k] + noise[k] - seen[k]) + c.manner.damping * (vi[k] - seen[3 + k]);
         }
         let norm = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
-        if norm > c.max_force && norm > 0.0 {
+        if norm > c.manner.max_force && norm > 0.0 {
             for x in f.iter_mut() {
-                *x *= c.max_force / norm;
+                *x *= c.manner.max_force / norm;
             }
         }
         self.force = f;
@@ -172,12 +180,14 @@ mod tests {
         PatientConfig {
             path: (0..1000).map(|k| [k as f64 * 1e-4, 0.0, 0.0]).collect(),
             dt: 1e-3,
-            stiffness: 300.0,
-            damping: 0.0,
-            max_force: 25.0,
-            delay: 0.1,
-            precision: 0.0,
-            stop_time: 0.5,
+            manner: PatientManner {
+                stiffness: 300.0,
+                damping: 0.0,
+                max_force: 25.0,
+                delay: 0.1,
+                precision: 0.0,
+                stop_time: 0.5,
+            },
         }
     }
 
@@ -201,14 +211,14 @@ mod tests {
         }
         assert_eq!(last, [0.0; 3], "it stops pushing after stop_time");
         let mut bad = cfg();
-        bad.max_force = -1.0;
+        bad.manner.max_force = -1.0;
         assert!(VirtualPatient::new(bad, 1e-3, 1).is_err());
     }
 
     #[test]
     fn the_delay_is_in_the_perceived_hand_position() {
         let mut c = cfg();
-        c.stop_time = f64::INFINITY;
+        c.manner.stop_time = f64::INFINITY;
         let mut p = VirtualPatient::new(c, 1e-3, 1).unwrap();
         // The hand jumps to the intention at 0.3 s; the push reacts 0.1 s later.
         let mut f_before = 0.0;

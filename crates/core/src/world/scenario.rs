@@ -38,8 +38,8 @@ pub enum SensorModel {
 }
 
 /// The conditions of a trial; `None` fields take the robot's defaults. The
-/// field names, with their unit suffixes, are the scenario files' and the
-/// Python API's (`exorehab.scenario.Scenario`).
+/// field names, with their unit suffixes, are the scenario files' (one
+/// vocabulary from the files to the core).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scenario {
     /// Control rate, Hz.
