@@ -9,7 +9,7 @@ import exorehab as ex
 from exorehab import active as A
 
 R = ex.robots.ets_marse()
-HOLD = ex.tasks.Sinusoid(R, 0.0, 0.0, duration=8.0)
+HOLD = ex.tasks.Sinusoid(R, 0.0, 0.0, duration_s=8.0)
 SUBJECT = ex.subjects.brahmi2019(5, 1)
 
 

@@ -25,7 +25,7 @@ EXACT = {
 
 def sine(robot, duration=2.0):
     off = np.clip(ex.robots.home(robot) + 0.3, robot.lower + 0.1, robot.upper - 0.1)
-    return ex.tasks.Sinusoid(robot, amplitude=0.08, frequency=0.5, offset=off, duration=duration)
+    return ex.tasks.Sinusoid(robot, amplitude_rad=0.08, frequency_hz=0.5, offset_rad=off, duration_s=duration)
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -40,7 +40,7 @@ def test_nabsmc_lyapunov_function_is_non_increasing_with_an_exact_model():
     """Eq. (28): V̇3 ≤ 0 when the model is exact and undisturbed (β = 0)."""
     ctl = ex.controllers.NABSMC(gravity=True, friction=False)
     # A step of the reference puts the state off the sliding surface; from then on V3 must not grow.
-    step = ex.tasks.Step(NUAA, target={"shoulder_fe": 0.2}, time=0.05, duration=3.0)
+    step = ex.tasks.Step(NUAA, target_rad={"shoulder_fe": 0.2}, time_s=0.05, duration_s=3.0)
     trial = ex.simulate(NUAA, ctl, step, scenario=EXACT)
     v3 = trial.log["V3_exact"]
     after = trial.t > 0.06
@@ -63,7 +63,7 @@ def test_the_observer_removes_a_constant_disturbance():
     """A constant unknown torque (payload) is learnt: NABSMC's late error is below OBSMC's."""
     r = ex.robots.ets_marse()
     j = r.joint_names.index("elbow_fe")
-    hold = ex.tasks.Sinusoid(r, amplitude=0.0, frequency=0.0, duration=8.0)
+    hold = ex.tasks.Sinusoid(r, amplitude_rad=0.0, frequency_hz=0.0, duration_s=8.0)
     scen = {"sensors": "ideal", "payload_kg": 1.5}
     params = {"c": 10.0, "lambda": 10.0, "k": 10.0, "phi": 0.1, "gravity": True}
     ob = ex.simulate(r, ex.controllers.OBSMC(**params), hold, scenario=scen)
@@ -75,7 +75,7 @@ def test_the_observer_removes_a_constant_disturbance():
 def test_pid_tracks_and_holds_its_integrator_while_saturated():
     r = ex.robots.ets_marse()
     j = r.joint_names.index("elbow_fe")
-    step = ex.tasks.Step(r, target={"elbow_fe": 0.3}, time=0.2, duration=2.5)
+    step = ex.tasks.Step(r, target_rad={"elbow_fe": 0.3}, time_s=0.2, duration_s=2.5)
     # kd for the elbow's 0.51 kg·m² (rotor inertia included): about critical damping.
     pid = ex.controllers.PID(kp=400.0, ki=4000.0, kd=40.0)
     trial = ex.simulate(r, pid, step, scenario={"sensors": "ideal"})
@@ -129,11 +129,11 @@ def test_fsmc_and_afsmc_track_on_the_muscle_robot_with_bounded_adaptive_gains():
     d, ph = math.radians, {"shoulder_aa": -math.pi / 2, "shoulder_fe": -math.pi / 2, "elbow_fe": -math.pi / 2}
     task = ex.tasks.Sinusoid(  # rehabilitation 1 of document 001, one cycle
         r,
-        amplitude={"shoulder_aa": d(25), "shoulder_fe": d(25), "elbow_fe": d(50)},
-        frequency=0.2,
-        phase=ph,
-        offset={"shoulder_aa": d(25.5), "shoulder_fe": d(25.5), "elbow_fe": d(51)},
-        duration=5.0,
+        amplitude_rad={"shoulder_aa": d(25), "shoulder_fe": d(25), "elbow_fe": d(50)},
+        frequency_hz=0.2,
+        phase_rad=ph,
+        offset_rad={"shoulder_aa": d(25.5), "shoulder_fe": d(25.5), "elbow_fe": d(51)},
+        duration_s=5.0,
     )
     subj = ex.subjects.chen2020()  # the gains of experiments/chen2020_rehab1.toml are for a wearer
     f = ex.simulate(r, ex.controllers.FSMC(lambda_=10.0, kr=20.0, s_scale=1.0, sd_scale=5.0), task, subject=subj)
@@ -158,7 +158,7 @@ ETS = ex.robots.ets_marse()
 def cartesian_task(robot, k=1):
     x0 = robot.fk(ex.robots.home(robot))[:3, 3]
     offsets = [(0.05, -0.12, 0.10), (0.10, -0.02, 0.16), (0.02, -0.18, 0.04)][:k]
-    return ex.tasks.CartesianWaypoints(robot, [list(x0 + np.asarray(o)) for o in offsets], speed=0.1, ik="pinv")
+    return ex.tasks.CartesianWaypoints(robot, [list(x0 + np.asarray(o)) for o in offsets], speed_m_s=0.1, ik="pinv")
 
 
 @pytest.mark.parametrize("name", DOC002_JOINT)
@@ -188,10 +188,10 @@ def test_tde_controllers_beat_computed_torque_on_the_wearer_with_realistic_senso
     """The thesis's premise: the wearer's dynamics are unknown; TDE estimates them."""
     task = ex.tasks.ConstantSpeed(
         ETS,
-        speed={"elbow_fe": math.radians(48), "forearm_ps": math.radians(48)},
-        low={"elbow_fe": math.radians(30), "forearm_ps": math.radians(-60)},
-        high={"elbow_fe": math.radians(110), "forearm_ps": math.radians(60)},
-        duration=4.0,
+        speed_rad_s={"elbow_fe": math.radians(48), "forearm_ps": math.radians(48)},
+        low_rad={"elbow_fe": math.radians(30), "forearm_ps": math.radians(-60)},
+        high_rad={"elbow_fe": math.radians(110), "forearm_ps": math.radians(60)},
+        duration_s=4.0,
     )
     subject = ex.subjects.brahmi2019(4, 1)
     errs = {}

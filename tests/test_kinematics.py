@@ -93,7 +93,7 @@ def test_a_pose_task_through_hik_is_exact_and_keeps_the_start_orientation():
     home = ex.robots.home(R)
     x0 = R.fk(home)[:3, 3]
     task = ex.tasks.CartesianWaypoints(
-        R, [list(x0 + [0.05, -0.12, 0.10]), list(x0 + [0.10, -0.02, 0.16])], speed=0.1, ik="hik"
+        R, [list(x0 + [0.05, -0.12, 0.10]), list(x0 + [0.10, -0.02, 0.16])], speed_m_s=0.1, ik="hik"
     )
     s = task.sample(R, np.arange(0.0, 7.0, 0.01))
     for q, x in zip(s["q"][::10], s["x"][::10], strict=True):

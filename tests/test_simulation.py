@@ -17,7 +17,7 @@ IDEAL = {"sensors": "ideal", "friction": False, "actuator_lag_s": 0.0, "drive_in
 
 def sine(robot, duration=2.0, **amp):
     amp = amp or {"shoulder_ie": 0.3, "elbow_fe": 0.4}
-    return ex.tasks.Sinusoid(robot, amplitude=amp, frequency=0.5, duration=duration)
+    return ex.tasks.Sinusoid(robot, amplitude_rad=amp, frequency_hz=0.5, duration_s=duration)
 
 
 def test_free_motion_conserves_energy():
@@ -36,7 +36,7 @@ def test_free_motion_conserves_energy():
         }
         lo, hi = r.lower, r.upper
         mid = np.clip(ex.robots.home(r) + 0.1, lo, hi)
-        task = ex.tasks.Sinusoid(r, amplitude=0.05, frequency=0.5, offset=mid, duration=3.0)
+        task = ex.tasks.Sinusoid(r, amplitude_rad=0.05, frequency_hz=0.5, offset_rad=mid, duration_s=3.0)
         trial = ex.simulate(r, ex.controllers.ZeroTorque(), task, scenario=scen)
         truth = ex.plant_model(r, None, scen)
         energy = np.array(
@@ -96,7 +96,9 @@ def test_perturbation_and_payload_change_the_plant_only():
 
 def test_same_seed_is_bit_identical_and_seeds_differ():
     r = ex.robots.nuaa7()
-    task = ex.tasks.Sinusoid(r, amplitude={"shoulder_fe": 0.4, "shoulder_ie": 0.3}, frequency=0.5, duration=3.0)
+    task = ex.tasks.Sinusoid(
+        r, amplitude_rad={"shoulder_fe": 0.4, "shoulder_ie": 0.3}, frequency_hz=0.5, duration_s=3.0
+    )
     subj = ex.subjects.wu2019("S2")
     scen = {"perturbation": 0.1}
     a = ex.simulate(r, ex.controllers.PDGravity(), task, subject=subj, scenario=scen, seed=3)
@@ -135,7 +137,7 @@ def test_potentiometer_butterworth_lags_the_true_angle():
     """nuaa7: a 30 rad/s 2nd-order Butterworth delays a 0.5 Hz sine by about
     √2/ω_c (group delay at low frequency) ≈ 47 ms."""
     r = ex.robots.nuaa7()
-    task = ex.tasks.Sinusoid(r, amplitude={"shoulder_fe": 0.5}, frequency=0.5, duration=6.0)
+    task = ex.tasks.Sinusoid(r, amplitude_rad={"shoulder_fe": 0.5}, frequency_hz=0.5, duration_s=6.0)
     trial = ex.simulate(r, ex.controllers.PDGravity(), task, scenario={"position_noise_rad": 0.0})
     j = r.joint_names.index("shoulder_fe")
     x, y = trial.q[:, j] - trial.q[:, j].mean(), trial.q_meas[:, j] - trial.q_meas[:, j].mean()
@@ -154,7 +156,11 @@ def test_potentiometer_butterworth_lags_the_true_angle():
 def test_applied_torque_never_leaves_the_limits(robot, gain, mode):
     r = ex.robots.by_name(robot)
     task = ex.tasks.Sinusoid(
-        r, amplitude=0.05, frequency=1.0, offset=np.clip(ex.robots.home(r) + 0.2, r.lower, r.upper), duration=0.5
+        r,
+        amplitude_rad=0.05,
+        frequency_hz=1.0,
+        offset_rad=np.clip(ex.robots.home(r) + 0.2, r.lower, r.upper),
+        duration_s=0.5,
     )
 
     class Wild:
@@ -222,7 +228,7 @@ def test_python_controller_errors_propagate():
 
 
 def test_a_task_outside_the_range_is_rejected_before_the_trial():
-    task = ex.tasks.Sinusoid(ETS, amplitude={"elbow_fe": 1.2}, frequency=0.5)
+    task = ex.tasks.Sinusoid(ETS, amplitude_rad={"elbow_fe": 1.2}, frequency_hz=0.5)
     with pytest.raises(ValueError, match="elbow_fe.*t = "):
         ex.simulate(ETS, ex.controllers.CTC(), task)
 
@@ -247,19 +253,23 @@ def test_tasks_are_continuous_and_consistent():
             (4, {"shoulder_ie": 0.4, "elbow_fe": 0.4}, 0.5),
             (8, {"shoulder_ie": 0.3, "elbow_fe": 0.3}, 1.0),
         ],
-        phase={"elbow_fe": math.pi / 2},
-        duration=10.0,
+        phase_rad={"elbow_fe": math.pi / 2},
+        duration_s=10.0,
     )
     _derivatives_consistent(r, pw, 10.0)
-    _derivatives_consistent(r, ex.tasks.MinJerk(r, goal={"elbow_fe": 0.8}, move_time=1.5), 3.0)
-    _derivatives_consistent(r, ex.tasks.Step(r, target={"elbow_fe": 0.8}, time=1.0, rise=0.5, duration=3.0), 3.0)
-    cs = ex.tasks.ConstantSpeed(r, speed={"elbow_fe": math.radians(48)}, low={"elbow_fe": 0.3}, high={"elbow_fe": 1.8})
+    _derivatives_consistent(r, ex.tasks.MinJerk(r, goal_rad={"elbow_fe": 0.8}, move_time_s=1.5), 3.0)
+    _derivatives_consistent(
+        r, ex.tasks.Step(r, target_rad={"elbow_fe": 0.8}, time_s=1.0, rise_s=0.5, duration_s=3.0), 3.0
+    )
+    cs = ex.tasks.ConstantSpeed(
+        r, speed_rad_s={"elbow_fe": math.radians(48)}, low_rad={"elbow_fe": 0.3}, high_rad={"elbow_fe": 1.8}
+    )
     s = cs.sample(r, np.arange(0, 10, 1e-3))
     j = r.joint_names.index("elbow_fe")
     assert np.max(np.abs(s["qd"][:, j])) == pytest.approx(math.radians(48), rel=1e-6)
     assert s["q"][:, j].min() >= 0.3 - 1e-12 and s["q"][:, j].max() <= 1.8 + 1e-12
     # A step without smoothing jumps at its time and holds before/after.
-    st_ = ex.tasks.Step(r, target={"elbow_fe": 1.0}, time=2.0).sample(r, [1.999, 2.0])
+    st_ = ex.tasks.Step(r, target_rad={"elbow_fe": 1.0}, time_s=2.0).sample(r, [1.999, 2.0])
     assert st_["q"][0, j] == pytest.approx(math.pi / 2) and st_["q"][1, j] == pytest.approx(1.0)
 
 
@@ -267,7 +277,7 @@ def test_cartesian_waypoints_reach_their_targets():
     q0 = ex.robots.home(ETS)
     x0 = ETS.fk(q0)[:3, 3]
     pts = [ETS.fk(q0 + [0.3, 0.2, 0, 0, 0, 0, 0])[:3, 3], ETS.fk(q0 + [0.1, 0.4, 0, -0.3, 0, 0, 0])[:3, 3]]
-    task = ex.tasks.CartesianWaypoints(ETS, pts, speed=0.05)
+    task = ex.tasks.CartesianWaypoints(ETS, pts, speed_m_s=0.05)
     trial = ex.simulate(ETS, ex.controllers.CTC(), task, scenario=IDEAL)
     x_ref = np.array([ETS.fk(q)[:3, 3] for q in trial.q_des[::50]])
     for p in pts:
@@ -289,7 +299,7 @@ def test_impulse_disturbance_is_felt_and_measured():
 
 
 def test_spasticity_resists_stretch_and_tremor_shows_at_its_frequency():
-    task = ex.tasks.MinJerk(ETS, goal={"elbow_fe": 0.2}, move_time=0.6, t0=0.2, duration=1.5)
+    task = ex.tasks.MinJerk(ETS, goal_rad={"elbow_fe": 0.2}, move_time_s=0.6, t0_s=0.2, duration_s=1.5)
     healthy = ex.simulate(ETS, ex.controllers.CTC(), task, subject=ex.Subject("M", 1.75, 75), scenario=IDEAL)
     spastic = ex.simulate(
         ETS,
@@ -302,7 +312,7 @@ def test_spasticity_resists_stretch_and_tremor_shows_at_its_frequency():
     moving = (healthy.t > 0.3) & (healthy.t < 0.7)
     # The robot must push harder towards extension (negative torque) against the reflex.
     assert np.mean(spastic.tau[moving, j] - healthy.tau[moving, j]) < -0.05
-    hold = ex.tasks.Sinusoid(ETS, amplitude=0.0, frequency=0.0, duration=4.0)
+    hold = ex.tasks.Sinusoid(ETS, amplitude_rad=0.0, frequency_hz=0.0, duration_s=4.0)
 
     def spectrum(subject):
         trial = ex.simulate(ETS, ex.controllers.PDGravity(), hold, subject=subject, scenario=IDEAL)
@@ -325,7 +335,7 @@ def test_voluntary_effort_moves_a_passive_robot_towards_the_intended_target():
     subj = ex.Subject(
         "M", 1.75, 75, voluntary=ex.subjects.Voluntary(tuple(target), start=0.1, move_time=1.0, stiffness=30, damping=3)
     )
-    hold = ex.tasks.Sinusoid(ETS, amplitude=0.0, frequency=0.0, duration=2.0)
+    hold = ex.tasks.Sinusoid(ETS, amplitude_rad=0.0, frequency_hz=0.0, duration_s=2.0)
     # Gravity compensated by the robot at the start posture only: PD with zero gains = G(q).
     trial = ex.simulate(ETS, ex.controllers.PDGravity(kp=0.0, kd=0.0), hold, subject=subj, scenario=IDEAL)
     assert trial.q[-1, j] < ex.robots.home(ETS)[j] - 0.15  # moved towards 1.2 rad
@@ -371,7 +381,7 @@ def test_document_subjects_and_defaults():
 def test_pam_return_spring_and_cable_hysteresis():
     r = ex.robots.pam4()
     hold = ex.tasks.Sinusoid(
-        r, amplitude=0.0, frequency=0.0, offset={"shoulder_ie": 0.5, "shoulder_aa": 0.3}, duration=1.0
+        r, amplitude_rad=0.0, frequency_hz=0.0, offset_rad={"shoulder_ie": 0.5, "shoulder_aa": 0.3}, duration_s=1.0
     )
     j = r.joint_names.index("shoulder_ie")
     free = ex.simulate(r, ex.controllers.ZeroTorque(), hold, scenario={"sensors": "ideal"})
@@ -384,7 +394,7 @@ def test_pam_return_spring_and_cable_hysteresis():
 
 
 def test_trial_metrics_say_which_angle_they_are_on():
-    task = ex.tasks.Sinusoid(ETS, amplitude={"elbow_fe": 0.3}, frequency=0.5, duration=1.0)
+    task = ex.tasks.Sinusoid(ETS, amplitude_rad={"elbow_fe": 0.3}, frequency_hz=0.5, duration_s=1.0)
     trial = ex.simulate(ETS, ex.controllers.CTC(), task)
     true, seen = trial.metrics(), trial.metrics(measure="sensor")
     assert true["measure"] == "true" and seen["measure"] == "sensor"
@@ -399,7 +409,7 @@ def test_the_core_reads_every_scenario_field():
     """One vocabulary: each field of the Python scenario schema is read by the
     compiled core under the same name (dropping it is an error naming it)."""
     spec = ex.Scenario().spec()
-    robot, task = ETS, ex.tasks.Sinusoid(ETS, amplitude=0.0, frequency=0.0, duration=0.01).spec(ETS)
+    robot, task = ETS, ex.tasks.Sinusoid(ETS, amplitude_rad=0.0, frequency_hz=0.0, duration_s=0.01).spec(ETS)
     _core.simulate(robot, {"kind": "ZeroTorque"}, task, None, spec, 0)
     for field in spec:
         partial = {k: v for k, v in spec.items() if k != field}
@@ -409,4 +419,4 @@ def test_the_core_reads_every_scenario_field():
 
 def test_a_controller_whose_needs_are_unmet_is_refused_before_the_first_sample():
     with pytest.raises(ValueError, match="AVSMC-R needs a Cartesian reference"):
-        ex.simulate(ETS, ex.controllers.AVSMC_R(), ex.tasks.Sinusoid(ETS, 0.0, 0.0, duration=0.1))
+        ex.simulate(ETS, ex.controllers.AVSMC_R(), ex.tasks.Sinusoid(ETS, 0.0, 0.0, duration_s=0.1))

@@ -1,6 +1,6 @@
 """Active rehabilitation: modes that turn the wearer's force into the
-reference, and a virtual patient who pushes (crates/core/src/active.rs,
-crates/core/src/patient.rs).
+reference, and a virtual patient who pushes (crates/core/src/reference/active.rs,
+crates/core/src/world/patient.rs).
 
 - ``Compliance(kf=0.002)``: document 002 ch. 3, x_d = x_a + k_f·F (F/T in
   base axes, eqs. 3.5–3.6), x_d → q_d by the human-like IK at the measured

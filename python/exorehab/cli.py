@@ -101,7 +101,9 @@ def demo() -> None:
     import exorehab as ex
 
     r = robots.ets_marse()
-    task = ex.tasks.Sinusoid(r, amplitude={"shoulder_ie": 0.3, "elbow_fe": 0.4, "forearm_ps": 0.3}, frequency=0.5)
+    task = ex.tasks.Sinusoid(
+        r, amplitude_rad={"shoulder_ie": 0.3, "elbow_fe": 0.4, "forearm_ps": 0.3}, frequency_hz=0.5
+    )
     for label, ctl in (("CTC", ex.controllers.CTC()), ("PD + gravity", ex.controllers.PDGravity())):
         start = time.perf_counter()
         trial = ex.simulate(r, ctl, task, subject=ex.subjects.brahmi2019(5, 1), seed=0)

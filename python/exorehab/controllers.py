@@ -65,15 +65,22 @@ def _spec(name: str) -> dict:
     return SPECS[name]
 
 
-def _flat(value):
-    """A parameter value as the core checks it without a robot."""
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, dict):
-        return [float(v) for v in value.values()]
-    if np.isscalar(value):
-        return float(value)
-    return [float(v) for v in np.asarray(value, dtype=float).ravel()]
+def _flat(controller: str, name: str, value):
+    """A parameter value as the core checks it without a robot (a {joint:
+    value} dict as its values); a value that is no number is an error naming
+    the controller and the parameter."""
+    try:
+        if isinstance(value, (bool, np.bool_)):
+            return bool(value)
+        if isinstance(value, dict):
+            return [float(v) for v in value.values()]
+        if np.isscalar(value):
+            return float(value)
+        return [float(v) for v in np.asarray(value, dtype=float).ravel()]
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{controller}: parameter {name!r} must be a number, numbers or a flag, got {value!r}"
+        ) from None
 
 
 class Controller:
@@ -92,7 +99,7 @@ class Controller:
                 continue
             given[known.get(key, key)] = value
         try:
-            _core.check_controller(self.name, {k: _flat(v) for k, v in given.items()})
+            _core.check_controller(self.name, {k: _flat(self.name, k, v) for k, v in given.items()})
         except (TypeError, ValueError) as e:
             raise ValueError(str(e)) from None
         self.params = given
@@ -109,9 +116,8 @@ class Controller:
             value = self.params[p["name"]]
             if p["shape"] == "per_joint":
                 out[p["name"]] = per_joint(robot, value, p["name"])
-            elif p["shape"] == "fixed":
-                v = np.broadcast_to(np.asarray(value, dtype=float), (p["length"],))
-                out[p["name"]] = [float(x) for x in v]
+            elif p["shape"] == "fixed":  # a scalar or the values; the core broadcasts and checks the length
+                out[p["name"]] = _flat(self.name, p["name"], value)
             elif p["shape"] == "flag":
                 out[p["name"]] = bool(value)
             else:

@@ -1,4 +1,4 @@
-"""Inverse kinematics (crates/core/src/ik.rs).
+"""Inverse kinematics (crates/core/src/reference/ik.rs).
 
 - ``hik(robot, pose, swivel=None, q_ref=None)``: document 002's human-like
   analytic IK for ETS-MARSE. The elbow sits on the circle of possible elbow

@@ -517,8 +517,8 @@ def trial_metrics(exp, spec, task, trial, robot=None) -> list[tuple[str, str, fl
                 trial.t,
                 y[:, i],
                 spec.time_s,
-                task.initial[i],
-                task.target[i],
+                task.initial_rad[i],
+                task.target_rad[i],
                 spec.impulse.time_s if spec.impulse else None,
             )
             rows += [(joint, k, float(sm[k])) for k in STEP if k in exp.metrics]

@@ -4,7 +4,7 @@ A subject belongs to the truth plant only: the controller never sees these
 numbers. Segment masses, COM positions and radii of gyration follow de Leva
 (1996) and segment lengths Drillis & Contini (``../shared/reference/human-arm.md``);
 the compiled core attaches the segments to each robot (documented in
-``crates/core/src/human.rs`` and docs/simulation.md).
+``crates/core/src/world/human.rs`` and docs/simulation.md).
 """
 
 from __future__ import annotations

@@ -116,7 +116,7 @@ def ets_marse_rows() -> list[dict]:
                 # far above the links' own inertia on most joints. A
                 # manufacturer's model has it, so the nominal model does; the
                 # plant adds the harmonic drives' unlisted wave-generator
-                # inertia (crates/core/src/scenario.rs).
+                # inertia (crates/core/src/world/scenario.rs).
                 armature=round(motor["rotor_inertia"] * _ets_ratio[i] ** 2, 6),
                 coulomb=_ets_coulomb[i],
                 viscous=_ets_viscous[i],

@@ -80,40 +80,40 @@ class _Task(abc.ABC):
 class Sinusoid(_Task):
     """q_d = offset + A·sin(2πf t + φ); joints with zero amplitude hold their offset.
 
-    ``offset=None`` is the robot's home posture (``exorehab.robots.home``).
+    ``offset_rad=None`` is the robot's home posture (``exorehab.robots.home``).
     """
 
-    def __init__(self, robot, amplitude, frequency, phase=0.0, offset=None, duration=10.0):
+    def __init__(self, robot, amplitude_rad, frequency_hz, phase_rad=0.0, offset_rad=None, duration_s=10.0):
         self.robot_name = robot.name
-        self.amplitude = per_joint(robot, amplitude, "amplitude")
-        self.frequency = per_joint(robot, frequency, "frequency")
-        self.phase = per_joint(robot, phase, "phase")
-        self.offset = per_joint(robot, offset, "offset", default=home(robot))
-        self.duration = _duration(duration)
+        self.amplitude_rad = per_joint(robot, amplitude_rad, "amplitude_rad")
+        self.frequency_hz = per_joint(robot, frequency_hz, "frequency_hz")
+        self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
+        self.offset_rad = per_joint(robot, offset_rad, "offset_rad", default=home(robot))
+        self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
         return {
             "kind": "sinusoid",
-            "amplitude": self.amplitude,
-            "frequency": self.frequency,
-            "phase": self.phase,
-            "offset": self.offset,
-            "duration": self.duration,
+            "amplitude": self.amplitude_rad,
+            "frequency": self.frequency_hz,
+            "phase": self.phase_rad,
+            "offset": self.offset_rad,
+            "duration": self.duration_s,
         }
 
 
 class PiecewiseSinusoid(_Task):
     """Amplitude/frequency switch at segment starts (document 000 protocol B).
 
-    ``segments``: list of ``(start_s, amplitude, frequency)``, the first
+    ``segments``: list of ``(start_s, amplitude_rad, frequency_hz)``, the first
     starting at 0. The phase is carried across each switch (errata 000) and
-    amplitude and frequency blend over ``blend`` seconds with a minimum-jerk
+    amplitude and frequency blend over ``blend_s`` seconds with a minimum-jerk
     profile, keeping q_d, q̇_d and q̈_d continuous.
     """
 
-    def __init__(self, robot, segments: Sequence, phase=0.0, offset=None, blend=BLEND_S, duration=None):
+    def __init__(self, robot, segments: Sequence, phase_rad=0.0, offset_rad=None, blend_s=BLEND_S, duration_s=None):
         if not segments:
-            raise ValueError("segments: at least one (start, amplitude, frequency) segment is needed")
+            raise ValueError("segments: at least one (start_s, amplitude_rad, frequency_hz) segment is needed")
         self.segments: list[dict] = []
         last = -math.inf
         for k, seg in enumerate(segments):
@@ -127,150 +127,151 @@ class PiecewiseSinusoid(_Task):
             self.segments.append(
                 {
                     "start": start,
-                    "amplitude": per_joint(robot, amp, "amplitude"),
-                    "frequency": per_joint(robot, freq, "frequency"),
+                    "amplitude": per_joint(robot, amp, "amplitude_rad"),
+                    "frequency": per_joint(robot, freq, "frequency_hz"),
                 }
             )
         gaps = [b["start"] - a["start"] for a, b in zip(self.segments, self.segments[1:], strict=False)]
-        if blend < 0 or (gaps and blend > min(gaps)):
-            raise ValueError(f"blend: {blend} s must be ≥ 0 and not longer than the shortest segment")
-        self.phase = per_joint(robot, phase, "phase")
-        self.offset = per_joint(robot, offset, "offset", default=home(robot))
-        self.blend = float(blend)
-        self.duration = _duration(duration if duration is not None else last + 2.0)
+        if blend_s < 0 or (gaps and blend_s > min(gaps)):
+            raise ValueError(f"blend_s: {blend_s} s must be ≥ 0 and not longer than the shortest segment")
+        self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
+        self.offset_rad = per_joint(robot, offset_rad, "offset_rad", default=home(robot))
+        self.blend_s = float(blend_s)
+        self.duration_s = _duration(duration_s if duration_s is not None else last + 2.0)
 
     def spec(self, robot) -> dict:
         return {
             "kind": "piecewise_sinusoid",
             "segments": self.segments,
-            "phase": self.phase,
-            "offset": self.offset,
-            "blend": self.blend,
-            "duration": self.duration,
+            "phase": self.phase_rad,
+            "offset": self.offset_rad,
+            "blend": self.blend_s,
+            "duration": self.duration_s,
         }
 
 
 class Step(_Task):
-    """From ``initial`` (default home) to ``target`` at ``time``; ``rise`` > 0 smooths
-    the transition into a minimum-jerk move of that length (0: ideal step, q̇_d = q̈_d = 0)."""
+    """From ``initial_rad`` (default home) to ``target_rad`` at ``time_s``; ``rise_s`` > 0
+    smooths the transition into a minimum-jerk move of that length (0: ideal step, q̇_d = q̈_d = 0)."""
 
-    def __init__(self, robot, target, time=STEP_TIME_S, initial=None, rise=0.0, duration=12.0):
-        self.initial = per_joint(robot, initial, "initial", default=home(robot))
-        self.target = per_joint(robot, target, "target", default=np.asarray(self.initial))
-        self.time, self.rise = float(time), float(rise)
-        if self.rise < 0:
-            raise ValueError(f"rise: {rise} s must be ≥ 0")
-        self.duration = _duration(duration)
+    def __init__(self, robot, target_rad, time_s=STEP_TIME_S, initial_rad=None, rise_s=0.0, duration_s=12.0):
+        self.initial_rad = per_joint(robot, initial_rad, "initial_rad", default=home(robot))
+        self.target_rad = per_joint(robot, target_rad, "target_rad", default=np.asarray(self.initial_rad))
+        self.time_s, self.rise_s = float(time_s), float(rise_s)
+        if self.rise_s < 0:
+            raise ValueError(f"rise_s: {rise_s} s must be ≥ 0")
+        self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
         return {
             "kind": "step",
-            "initial": self.initial,
-            "target": self.target,
-            "time": self.time,
-            "rise": self.rise,
-            "duration": self.duration,
+            "initial": self.initial_rad,
+            "target": self.target_rad,
+            "time": self.time_s,
+            "rise": self.rise_s,
+            "duration": self.duration_s,
         }
 
 
 class MinJerk(_Task):
-    """Minimum-jerk point-to-point from ``start`` (default home) to ``goal`` over [t0, t0 + move_time]."""
+    """Minimum-jerk point-to-point from ``start_rad`` (default home) to ``goal_rad``
+    over [t0_s, t0_s + move_time_s]."""
 
-    def __init__(self, robot, goal, move_time=2.0, start=None, t0=0.0, duration=None):
-        self.start = per_joint(robot, start, "start", default=home(robot))
-        self.goal = per_joint(robot, goal, "goal", default=np.asarray(self.start))
-        if not move_time > 0:
-            raise ValueError(f"move_time: {move_time} s must be > 0")
-        self.t0, self.move_time = float(t0), float(move_time)
-        self.duration = _duration(duration if duration is not None else t0 + move_time + 1.0)
+    def __init__(self, robot, goal_rad, move_time_s=2.0, start_rad=None, t0_s=0.0, duration_s=None):
+        self.start_rad = per_joint(robot, start_rad, "start_rad", default=home(robot))
+        self.goal_rad = per_joint(robot, goal_rad, "goal_rad", default=np.asarray(self.start_rad))
+        if not move_time_s > 0:
+            raise ValueError(f"move_time_s: {move_time_s} s must be > 0")
+        self.t0_s, self.move_time_s = float(t0_s), float(move_time_s)
+        self.duration_s = _duration(duration_s if duration_s is not None else t0_s + move_time_s + 1.0)
 
     def spec(self, robot) -> dict:
         return {
             "kind": "min_jerk",
-            "start": self.start,
-            "goal": self.goal,
-            "t0": self.t0,
-            "move_time": self.move_time,
-            "duration": self.duration,
+            "start": self.start_rad,
+            "goal": self.goal_rad,
+            "t0": self.t0_s,
+            "move_time": self.move_time_s,
+            "duration": self.duration_s,
         }
 
 
 class ConstantSpeed(_Task):
-    """Back and forth between ``low`` and ``high`` at ``speed`` rad/s (e.g. 48°/s,
-    document 002 ch. 4), trapezoidal velocity with ``accel`` rad/s² at the turns;
-    joints with speed 0 hold ``low`` (default home)."""
+    """Back and forth between ``low_rad`` and ``high_rad`` at ``speed_rad_s`` (e.g.
+    48°/s, document 002 ch. 4), trapezoidal velocity with ``accel_rad_s2`` at the
+    turns; joints with speed 0 hold ``low_rad`` (default home)."""
 
-    def __init__(self, robot, speed, low=None, high=None, accel=TURN_ACCEL, duration=10.0):
-        self.low = per_joint(robot, low, "low", default=home(robot))
-        self.high = per_joint(robot, high, "high", default=np.asarray(self.low))
-        self.speed = per_joint(robot, speed, "speed")
-        if accel <= 0:
-            raise ValueError(f"accel: {accel} rad/s² must be > 0")
-        self.accel = float(accel)
-        self.duration = _duration(duration)
+    def __init__(self, robot, speed_rad_s, low_rad=None, high_rad=None, accel_rad_s2=TURN_ACCEL, duration_s=10.0):
+        self.low_rad = per_joint(robot, low_rad, "low_rad", default=home(robot))
+        self.high_rad = per_joint(robot, high_rad, "high_rad", default=np.asarray(self.low_rad))
+        self.speed_rad_s = per_joint(robot, speed_rad_s, "speed_rad_s")
+        if accel_rad_s2 <= 0:
+            raise ValueError(f"accel_rad_s2: {accel_rad_s2} rad/s² must be > 0")
+        self.accel_rad_s2 = float(accel_rad_s2)
+        self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
         return {
             "kind": "constant_speed",
-            "low": self.low,
-            "high": self.high,
-            "speed": self.speed,
-            "accel": self.accel,
-            "duration": self.duration,
+            "low": self.low_rad,
+            "high": self.high_rad,
+            "speed": self.speed_rad_s,
+            "accel": self.accel_rad_s2,
+            "duration": self.duration_s,
         }
 
 
 class CartesianWaypoints(_Task):
     """Straight segments through ``waypoints`` (m, base frame) and back to the
     start if ``close=True`` (start → A → B → C → start), each a minimum-jerk
-    move peaking at ``speed`` m/s, with ``hold`` s at each waypoint. The joint
+    move peaking at ``speed_m_s``, with ``hold_s`` at each waypoint. The joint
     reference (position task, null-space pull to the start posture, sampled
     at the control rate) comes from ``ik="dls"``: first-order damped least
     squares resolved rate, or ``ik="pinv"``: document 002 eq. (5.1),
     θ̇_d = J⁺ẋ_d, θ̈_d = J⁺(ẍ_d − J̇θ̇_d), integrated so q_d, q̇_d, q̈_d are
     consistent, refused if the path nears a singularity; or a pose task
     holding the start's orientation, solved at every sample by ``ik="hik"``:
-    document 002's human-like IK with the elbow at ``swivel`` (rad, 0 = the
+    document 002's human-like IK with the elbow at ``swivel_rad`` (0 = the
     lowest elbow), or ``ik="pik"``: pseudo-inverse point-to-point IK (B-PIK)
-    (crates/core/src/trajectory.rs)."""
+    (crates/core/src/reference/trajectory.rs)."""
 
     def __init__(
         self,
         robot,
         waypoints,
-        speed=CARTESIAN_SPEED_M_S,
-        start=None,
+        speed_m_s=CARTESIAN_SPEED_M_S,
+        start_rad=None,
         frame=None,
         close=True,
-        hold=HOLD_S,
+        hold_s=HOLD_S,
         ik=CARTESIAN_IK,
-        swivel=0.0,
+        swivel_rad=0.0,
     ):
         if ik not in ("dls", "pinv", "hik", "pik"):
             raise ValueError(f"ik: {ik!r} must be 'dls', 'pinv', 'hik' or 'pik'")
-        if not np.isfinite(swivel):
-            raise ValueError(f"swivel: {swivel} must be finite (rad)")
-        self.ik, self.swivel = ik, float(swivel)
+        if not np.isfinite(swivel_rad):
+            raise ValueError(f"swivel_rad: {swivel_rad} must be finite")
+        self.ik, self.swivel_rad = ik, float(swivel_rad)
         pts = np.asarray(waypoints, dtype=float)
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.all(np.isfinite(pts)):
             raise ValueError(f"waypoints: expected a finite (k, 3) array of positions, got shape {pts.shape}")
-        if not speed > 0:
-            raise ValueError(f"speed: {speed} m/s must be > 0")
-        self.q0 = per_joint(robot, start, "start", default=home(robot))
+        if not speed_m_s > 0:
+            raise ValueError(f"speed_m_s: {speed_m_s} m/s must be > 0")
+        self.q0 = per_joint(robot, start_rad, "start_rad", default=home(robot))
         if close:
             start_pos = robot.fk(self.q0, frame)[:3, 3]
             pts = np.vstack([pts, start_pos])
         self.waypoints = pts.tolist()
-        self.speed, self.frame, self.hold = float(speed), frame, float(hold)
+        self.speed_m_s, self.frame, self.hold_s = float(speed_m_s), frame, float(hold_s)
 
     def spec(self, robot) -> dict:
         return {
             "kind": "cartesian",
             "q0": self.q0,
             "waypoints": self.waypoints,
-            "speed": self.speed,
+            "speed": self.speed_m_s,
             "frame": self.frame,
-            "hold": self.hold,
+            "hold": self.hold_s,
             "ik": self.ik,
-            "swivel": self.swivel,
+            "swivel": self.swivel_rad,
         }

@@ -35,7 +35,7 @@ def trial_scenario(scenario: dict, spec: TaskSpec, robot, task) -> Scenario:
     if spec.impulse is not None:
         j = robot.joint_names.index(spec.impulse.against)
         q_after = task.sample(robot, [spec.impulse.time_s])["q"][0]
-        step = task.target[j] - task.initial[j] if hasattr(task, "target") else 1.0
+        step = task.target_rad[j] - task.initial_rad[j] if hasattr(task, "target_rad") else 1.0
         w = impulse_wrench(robot, q_after, spec.impulse, math.copysign(1.0, step))
         scen["disturbances"] = list(scen.get("disturbances", [])) + [
             {"kind": "impulse", "time": spec.impulse.time_s, "duration": spec.impulse.duration_s, "wrench": w}

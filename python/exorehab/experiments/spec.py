@@ -182,7 +182,7 @@ class TaskSpec(Strict):
         x0 = robot.fk(home)[:3, 3]
         pts = [list(x0 + np.asarray(o)) for o in self.waypoints_offset_m or []]
         return tasks.CartesianWaypoints(
-            robot, pts, self.speed_m_s, hold=self.hold_s, ik=self.ik, swivel=math.radians(self.swivel_deg)
+            robot, pts, self.speed_m_s, hold_s=self.hold_s, ik=self.ik, swivel_rad=math.radians(self.swivel_deg)
         )
 
 

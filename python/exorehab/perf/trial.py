@@ -47,7 +47,7 @@ FREQUENCY_HZ = 0.5
 CONTROL_RATE_HZ = 2000.0
 SCENARIO = {"plant_rate_hz": CONTROL_RATE_HZ}  # control 2 kHz (robot default), realistic sensors (default)
 OMEGA = 2.0 * math.pi * 8.0  # CTC bandwidth (rad/s), exorehab's default at 2 kHz
-VELOCITY_CUTOFF_HZ = 20.0  # ETS-MARSE velocity low-pass (the core default, crates/core/src/scenario.rs)
+VELOCITY_CUTOFF_HZ = 20.0  # ETS-MARSE velocity low-pass (the core default, crates/core/src/world/scenario.rs)
 TORQUE_LAG_S = 0.5e-3  # ETS-MARSE current-loop lag
 FRICTION_EPS = 1e-3  # rad/s, tanh smoothing of Coulomb friction
 
@@ -69,7 +69,7 @@ KEYS = (
 def _setup(duration: float):
     robot = ex.robots.ets_marse()
     subject = ex.subjects.brahmi2019(5, 1)
-    task = ex.tasks.Sinusoid(robot, amplitude=AMPLITUDE, frequency=FREQUENCY_HZ, duration=duration)
+    task = ex.tasks.Sinusoid(robot, amplitude_rad=AMPLITUDE, frequency_hz=FREQUENCY_HZ, duration_s=duration)
     return robot, subject, task
 
 
@@ -94,7 +94,7 @@ def pinocchio_models(truth):
     for i, p in enumerate(params):
         # Same order as Pinocchio's toDynamicParameters: m, m·c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz.
         plant.inertias[i + 1] = pin.Inertia.FromDynamicParameters(p)
-    # Rotor + unmodelled drive inertia (crates/core/src/scenario.rs): the plant's armature.
+    # Rotor + unmodelled drive inertia (crates/core/src/world/scenario.rs): the plant's armature.
     plant.armature = np.asarray(truth.armature, dtype=float)
     return nominal, plant
 
