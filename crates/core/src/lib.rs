@@ -22,6 +22,7 @@ pub mod filters;
 pub mod multibody;
 pub mod perf;
 pub mod reference;
+pub mod runtime;
 pub mod sim;
 pub mod world;
 

@@ -277,3 +277,36 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
         assert_eq!(a, b, "{mode:?}: {} allocations in the extra second", b as i64 - a as i64);
     }
 }
+
+/// A session's cycle — device read, loop stages, supervisor, device write —
+/// allocates nothing, also when the supervisor trips and holds.
+#[test]
+fn a_session_cycle_does_not_allocate() {
+    use exorehab_core::control::Ctc;
+    use exorehab_core::reference::trajectory::Task;
+    use exorehab_core::runtime::sim_device::SimFaults;
+    use exorehab_core::runtime::{Limits, Session, SimDevice};
+    use exorehab_core::world::scenario::Scenario;
+
+    let m = robots::ets_marse();
+    let n = m.dof();
+    let mut q0 = vec![0.5, 0.5, 0.0, std::f64::consts::FRAC_PI_2, 0.0, 0.0, 0.0];
+    q0.truncate(n);
+    let mut amplitude = vec![0.0; n];
+    amplitude[3] = 0.2;
+    let task =
+        Task::Sinusoid { amplitude, frequency: vec![0.5; n], phase: vec![0.0; n], offset: q0.clone(), duration: 2.0 };
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 3).unwrap();
+    dev.faults = SimFaults { stale_from: Some(1500), stale_cycles: 50, ..SimFaults::default() };
+    let mut ctl = Ctc::new(vec![2500.0; n], vec![100.0; n]);
+    let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, Limits::for_robot(&m, &q0).unwrap()).unwrap();
+    for _ in 0..10 {
+        s.cycle().unwrap();
+    }
+    let before = allocations();
+    for _ in 0..3000 {
+        s.cycle().unwrap();
+    }
+    assert_eq!(allocations() - before, 0, "allocations in 3000 cycles (ramp, running, fault, hold)");
+    assert!(s.supervisor().fault().is_some(), "the stale link tripped inside the counted cycles");
+}

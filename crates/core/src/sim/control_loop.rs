@@ -149,9 +149,47 @@ impl<'a> ControlLoop<'a> {
     /// command to send, in the actuators' own units.
     pub fn step2(&mut self) -> Result<&[f64]> {
         self.control()?;
+        Ok(self.output_stage())
+    }
+
+    /// `step2` in two halves, for a session that supervises the law's
+    /// torque in between: the control stage (the law's joint torque, see
+    /// [`ControlLoop::command`] and [`ControlLoop::command_mut`]) …
+    pub fn control_stage(&mut self) -> Result<()> {
+        self.control()
+    }
+
+    /// … and the actuate and limit stages on the (supervised) torque,
+    /// returning the command to send in the actuators' units.
+    pub fn output_stage(&mut self) -> &[f64] {
         self.actuate();
         self.limit();
-        Ok(&self.output)
+        &self.output
+    }
+
+    /// The joint torque of the last control stage (N·m).
+    pub fn command(&self) -> &[f64] {
+        &self.command
+    }
+
+    /// The joint torque the actuate stage will convert: a supervisor writes its verdict here.
+    pub fn command_mut(&mut self) -> &mut [f64] {
+        &mut self.command
+    }
+
+    /// The measurement of this sample.
+    pub fn measurement(&self) -> &Measurement {
+        &self.meas
+    }
+
+    /// The reference of this sample: (q_d, q̇_d, q̈_d).
+    pub fn desired(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.q_des, &self.qd_des, &self.qdd_des)
+    }
+
+    /// The nominal model.
+    pub fn nominal(&self) -> &Model {
+        self.nominal
     }
 
     fn sense(&mut self, k: usize, t: f64) {

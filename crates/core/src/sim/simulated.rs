@@ -3,6 +3,8 @@
 //! the control loop's measurements, takes its command and advances the
 //! plant between control samples.
 
+use std::borrow::BorrowMut;
+
 use super::control_loop::{Actuation, Measurement};
 use super::log::TrialLog;
 use crate::control::Interfaces;
@@ -25,10 +27,17 @@ pub struct Probes {
 }
 
 /// Truth plant + sensors + patient, advanced in lock-step with a control loop.
-pub struct SimulatedRobot<'a> {
-    plant: &'a mut Plant,
-    sensors: &'a mut Sensors,
-    patient: Option<&'a mut VirtualPatient>,
+/// It owns its parts or borrows them (`P`, `S`, `V` are the parts or `&mut`
+/// to them): a batch trial lends its own, a simulated device owns them.
+pub struct SimulatedRobot<P = Plant, S = Sensors, V = VirtualPatient>
+where
+    P: BorrowMut<Plant>,
+    S: BorrowMut<Sensors>,
+    V: BorrowMut<VirtualPatient>,
+{
+    plant: P,
+    sensors: S,
+    patient: Option<V>,
     probes: Probes,
     truth: Data,
     /// Apply each command one sample late (computation delay).
@@ -40,17 +49,16 @@ pub struct SimulatedRobot<'a> {
     intended: [f64; 3],
 }
 
-impl<'a> SimulatedRobot<'a> {
+impl<P, S, V> SimulatedRobot<P, S, V>
+where
+    P: BorrowMut<Plant>,
+    S: BorrowMut<Sensors>,
+    V: BorrowMut<VirtualPatient>,
+{
     /// The plant as seen through `sensors` at `probes`, with an optional patient.
-    pub fn new(
-        plant: &'a mut Plant,
-        sensors: &'a mut Sensors,
-        patient: Option<&'a mut VirtualPatient>,
-        probes: Probes,
-        delay: bool,
-    ) -> SimulatedRobot<'a> {
-        let n = plant.model.dof();
-        let truth = Data::new(&plant.model);
+    pub fn new(plant: P, sensors: S, patient: Option<V>, probes: Probes, delay: bool) -> SimulatedRobot<P, S, V> {
+        let n = plant.borrow().model.dof();
+        let truth = Data::new(&plant.borrow().model);
         SimulatedRobot {
             plant,
             sensors,
@@ -68,23 +76,23 @@ impl<'a> SimulatedRobot<'a> {
 
     /// The plant's joints.
     pub fn dof(&self) -> usize {
-        self.plant.model.dof()
+        self.plant.borrow().model.dof()
     }
 
     /// What the sensors provide beyond the joints.
     pub fn interfaces(&self) -> Interfaces {
         Interfaces {
             wrench: self.probes.force_sensor,
-            camera: self.sensors.config().camera.is_some(),
+            camera: self.sensors.borrow().config().camera.is_some(),
             cartesian_reference: false,
         }
     }
 
     /// How the plant's joints are driven (the control loop's actuate stage).
     pub fn actuation(&self) -> Actuation {
-        match &self.plant.config.actuator {
+        match &self.plant.borrow().config.actuator {
             Actuator::Pam { muscles, .. } => Actuation::Muscles(muscles.clone()),
-            Actuator::Motor { .. } => Actuation::torque(&self.plant.model),
+            Actuator::Motor { .. } => Actuation::torque(&self.plant.borrow().model),
         }
     }
 
@@ -98,25 +106,24 @@ impl<'a> SimulatedRobot<'a> {
     /// camera read.
     pub fn sense(&mut self, t: f64, m: &mut Measurement) -> Result<()> {
         let ee = self.probes.end_effector;
-        self.sensors.measure(self.plant.q(), self.plant.qd(), &mut m.q, &mut m.qd);
-        let x = fk(&self.plant.model, &mut self.truth, self.plant.q(), ee)?.trans;
+        let plant: &mut Plant = self.plant.borrow_mut();
+        let sensors: &mut Sensors = self.sensors.borrow_mut();
+        sensors.measure(plant.q(), plant.qd(), &mut m.q, &mut m.qd);
+        let x = fk(&plant.model, &mut self.truth, plant.q(), ee)?.trans;
         self.x_true = [x.x, x.y, x.z];
-        if let Some(p) = self.patient.as_deref_mut() {
-            let n = self.plant.model.dof();
-            let j = frame_jacobian(&self.plant.model, &mut self.truth, self.plant.q(), ee)?;
-            let qd = self.plant.qd();
+        if let Some(p) = self.patient.as_mut() {
+            let p: &mut VirtualPatient = p.borrow_mut();
+            let n = plant.model.dof();
+            let j = frame_jacobian(&plant.model, &mut self.truth, plant.q(), ee)?;
+            let qd = plant.qd();
             let v = nalgebra::Vector3::from_fn(|r, _| (0..n).map(|c| j[(r, c)] * qd[c]).sum());
             let f = p.push(t, &x, &v);
-            self.plant.set_interaction(Some((ee, [f[0], f[1], f[2], 0.0, 0.0, 0.0])));
+            plant.set_interaction(Some((ee, [f[0], f[1], f[2], 0.0, 0.0, 0.0])));
             self.patient_force = f;
             self.intended.copy_from_slice(p.intention(t).0.as_slice());
         }
-        m.wrench = if self.probes.force_sensor {
-            Some(self.sensors.force_torque(&self.plant.wrench_at(ee, t)?))
-        } else {
-            None
-        };
-        m.camera = self.sensors.camera(t, &self.x_true);
+        m.wrench = if self.probes.force_sensor { Some(sensors.force_torque(&plant.wrench_at(ee, t)?)) } else { None };
+        m.camera = sensors.camera(t, &self.x_true);
         Ok(())
     }
 
@@ -124,24 +131,36 @@ impl<'a> SimulatedRobot<'a> {
     /// one with a computation delay; at the first sample the actuators start
     /// settled at it.
     pub fn actuate(&mut self, k: usize, command: &[f64]) {
+        let plant: &mut Plant = self.plant.borrow_mut();
         if self.delay && k > 0 {
-            self.plant.set_command(&self.held);
+            plant.set_command(&self.held);
         } else {
-            self.plant.set_command(command);
+            plant.set_command(command);
         }
         self.held.copy_from_slice(command);
         if k == 0 {
-            self.plant.settle_actuators();
+            plant.settle_actuators();
         }
-        self.plant.applied_torque(&mut self.applied);
+        plant.applied_torque(&mut self.applied);
     }
 
     /// Integrate the plant over one control period in `substeps` steps of `dt` (s).
     pub fn advance(&mut self, substeps: usize, dt: f64) -> Result<()> {
+        let plant: &mut Plant = self.plant.borrow_mut();
         for _ in 0..substeps {
-            self.plant.step(dt)?;
+            plant.step(dt)?;
         }
         Ok(())
+    }
+
+    /// The truth plant.
+    pub fn plant(&self) -> &Plant {
+        self.plant.borrow()
+    }
+
+    /// The torque the actuators apply since the last `actuate` (N·m).
+    pub fn applied_torque(&self) -> &[f64] {
+        &self.applied
     }
 
     /// Write this sample's truth into row `k` of `log`: state, applied
@@ -149,8 +168,8 @@ impl<'a> SimulatedRobot<'a> {
     pub fn record(&self, log: &mut TrialLog, k: usize) {
         let n = self.applied.len();
         let row = k * n..(k + 1) * n;
-        log.q[row.clone()].copy_from_slice(self.plant.q());
-        log.qd[row.clone()].copy_from_slice(self.plant.qd());
+        log.q[row.clone()].copy_from_slice(self.plant.borrow().q());
+        log.qd[row.clone()].copy_from_slice(self.plant.borrow().qd());
         log.tau[row].copy_from_slice(&self.applied);
         log.x[3 * k..3 * k + 3].copy_from_slice(&self.x_true);
         if !log.patient_force.is_empty() {

@@ -1,0 +1,162 @@
+//! The device interface: what a robot's I/O layer provides and accepts,
+//! behind a lifecycle (after ros2_control's hardware interface:
+//! unconfigured → configure → inactive → activate → active → deactivate →
+//! inactive; any failure → error).
+//!
+//! A device declares its state interfaces (joint positions always;
+//! velocities, joint efforts, the F/T sensor and a camera if it has them;
+//! a status word and a timestamp always) and its command interface (joint
+//! torque, joint position, or the actuators' own input such as muscle
+//! pressure), and whether it has brakes. The session checks a controller's
+//! declared needs against it before the first sample.
+
+use crate::control::Interfaces;
+use crate::error::{Error, Result};
+use crate::sim::control_loop::Measurement;
+use crate::world::actuator::PamMuscle;
+
+/// Where a device is in its lifecycle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lifecycle {
+    /// Created, not configured.
+    Unconfigured,
+    /// Configured, not commanding.
+    Inactive,
+    /// Exchanging state and commands every cycle.
+    Active,
+    /// Failed; needs to be configured again.
+    Error,
+}
+
+/// What a device reads every cycle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StateInterfaces {
+    /// Joint velocities measured by the device (else the runtime differentiates).
+    pub velocity: bool,
+    /// Joint efforts (motor current or torque) measured by the device.
+    pub effort: bool,
+    /// An F/T sensor at the handle.
+    pub wrench: bool,
+    /// A camera measuring the handle's position.
+    pub camera: bool,
+}
+
+/// What a device accepts every cycle.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CommandInterface {
+    /// Joint torque (N·m), e.g. current-controlled motor drives.
+    Torque,
+    /// Joint position (rad), e.g. position-mode servo drives.
+    Position,
+    /// The actuators' own input: pneumatic muscles' pressure (bar), with the
+    /// muscle model that turns a joint torque into it (document 001, eq. 30).
+    MusclePressure(Vec<PamMuscle>),
+}
+
+/// A device's declaration, exchanged at configure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DeviceInfo {
+    /// Name, e.g. `sim:ets_marse`.
+    pub name: String,
+    /// Joint names, in the order of every vector.
+    pub joints: Vec<String>,
+    /// The device's control rate (Hz).
+    pub rate_hz: f64,
+    /// What it reads.
+    pub state: StateInterfaces,
+    /// What it accepts.
+    pub command: CommandInterface,
+    /// Whether it has brakes (then its safe state is torque off, brakes on).
+    pub brakes: bool,
+    /// The device's own effort limits (N·m), one per joint.
+    pub effort_limit: Vec<f64>,
+}
+
+impl DeviceInfo {
+    /// The control inputs it provides beyond the joints.
+    pub fn interfaces(&self) -> Interfaces {
+        Interfaces { wrench: self.state.wrench, camera: self.state.camera, cartesian_reference: false }
+    }
+
+    /// An error unless the device drives `joints` (same names, same order).
+    pub fn check_joints(&self, joints: &[String]) -> Result<()> {
+        if self.joints != joints {
+            return Err(Error::argument(
+                "device",
+                format!("{} drives joints {:?}, the robot has {:?}", self.name, self.joints, joints),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Status word bits a device reports.
+pub mod status {
+    /// The device reports a fault of its own (drive fault, over-temperature, …).
+    pub const FAULT: u32 = 1;
+    /// The device's own e-stop button is pressed.
+    pub const ESTOP: u32 = 1 << 1;
+    /// The brakes are engaged.
+    pub const BRAKES_ON: u32 = 1 << 2;
+}
+
+/// One cycle's reading.
+#[derive(Clone, Debug)]
+pub struct DeviceState {
+    /// Sequence number of the reading; consecutive cycles differ by 1.
+    pub seq: u64,
+    /// The device's timestamp (s).
+    pub timestamp_s: f64,
+    /// Status word (`status::*` bits).
+    pub status: u32,
+    /// Joint positions and velocities, F/T, camera.
+    pub measurement: Measurement,
+    /// Measured joint efforts (N·m), when the device has them (else zeros).
+    pub effort: Vec<f64>,
+}
+
+impl DeviceState {
+    /// Zeros for `n` joints.
+    pub fn new(n: usize) -> DeviceState {
+        DeviceState { seq: 0, timestamp_s: 0.0, status: 0, measurement: Measurement::new(n), effort: vec![0.0; n] }
+    }
+
+    /// Copy `other` into `self` without allocating (same joint count).
+    pub fn copy_from(&mut self, other: &DeviceState) {
+        self.seq = other.seq;
+        self.timestamp_s = other.timestamp_s;
+        self.status = other.status;
+        let (m, o) = (&mut self.measurement, &other.measurement);
+        m.t = o.t;
+        m.q.copy_from_slice(&o.q);
+        m.qd.copy_from_slice(&o.qd);
+        m.wrench = o.wrench;
+        m.camera = o.camera;
+        self.effort.copy_from_slice(&other.effort);
+    }
+}
+
+/// A robot's I/O layer (module docs). `read` and `write` run in the control
+/// loop and must not allocate.
+pub trait Device: Send {
+    /// Its declaration.
+    fn info(&self) -> &DeviceInfo;
+
+    /// Where it is in its lifecycle.
+    fn lifecycle(&self) -> Lifecycle;
+
+    /// Unconfigured → inactive: open, check, allocate.
+    fn configure(&mut self) -> Result<()>;
+
+    /// Inactive → active: start exchanging.
+    fn activate(&mut self) -> Result<()>;
+
+    /// Active → inactive: stop commanding (safe state first).
+    fn deactivate(&mut self) -> Result<()>;
+
+    /// This cycle's reading into `state`.
+    fn read(&mut self, state: &mut DeviceState) -> Result<()>;
+
+    /// This cycle's command, in the units of `info().command`.
+    fn write(&mut self, command: &[f64]) -> Result<()>;
+}

@@ -1,0 +1,549 @@
+//! The safety supervisor: independent of the controller, it runs after the
+//! controller every cycle, on the controller's joint torque, and what it
+//! returns is what goes to the actuators — the controller cannot bypass it.
+//!
+//! Every cycle it checks, in this order (the first fault found is the cause):
+//! e-stop (requested through the API or reported by the device), the
+//! device's fault flag, the link (the reading's sequence number repeating for
+//! more than `stale_periods` cycles, or jumping by more than `max_gap`), the
+//! sensors (a non-finite reading; a position jump larger than the velocity
+//! limit allows in `jump_periods` periods; a reading frozen for
+//! `frozen_periods` cycles while the tracking error grows by more than
+//! `frozen_error`), the controller
+//! (an error or a non-finite command), and
+//! the session's limits (position range — the patient's range of motion
+//! inside the robot's — and velocity).
+//!
+//! On any fault it enters the safe state in the same cycle: a
+//! gravity-compensated damped hold, τ = G0(q) − D q̇ (torque off on devices
+//! with brakes). Faults latch until [`Supervisor::reset`]. Torque ramps in
+//! over `ramp_in_s` at the start and after a reset, and out over
+//! `ramp_out_s` at a stop. Before each position limit, a soft zone of width
+//! `soft_zone_rad` adds a repulsive spring and damping that grow to the
+//! limit. Every command is clamped to the session's torque limit. Every mode
+//! change is recorded with its cycle, time and cause.
+//!
+//! Detection bounds (at control period T): e-stop, device fault, non-finite
+//! reading or command, controller error, position or velocity limit: the
+//! cycle they are seen in (≤ T); stale link: `stale_periods + 1` cycles
+//! after the last fresh reading; frozen reading: `frozen_periods` cycles; a
+//! position jump: the cycle it is read in.
+
+use crate::error::{Error, Result};
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::{crba, gravity};
+use crate::multibody::model::Model;
+
+use super::device::{status, DeviceState};
+
+/// What the supervisor enforces in one session. Defaults: [`Limits::for_robot`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Limits {
+    /// Lower joint positions (rad): the patient's range inside the robot's.
+    pub lower: Vec<f64>,
+    /// Upper joint positions (rad).
+    pub upper: Vec<f64>,
+    /// Joint speed limits (rad/s).
+    pub velocity: Vec<f64>,
+    /// Joint torque limits (N·m), never above the robot's effort limits.
+    pub torque: Vec<f64>,
+    /// Width of the soft zone inside each position limit (rad).
+    pub soft_zone_rad: f64,
+    /// Damping of the safe hold and of the soft zone, per joint (N·m·s/rad).
+    pub damping: Vec<f64>,
+    /// Stiffness of the soft zone's repulsion, per joint (N·m/rad).
+    pub soft_stiffness: Vec<f64>,
+    /// Readings that may repeat before the link counts as stale.
+    pub stale_periods: u32,
+    /// Largest sequence-number jump accepted (lost readings in a row).
+    pub max_gap: u64,
+    /// Periods of motion at the velocity limit a position may change by in one reading.
+    pub jump_periods: f64,
+    /// Cycles a reading may stay frozen while the mean command beyond gravity is large.
+    pub frozen_periods: u32,
+    /// Growth of the tracking error (rad) over a frozen stretch beyond which
+    /// the reading is implausible.
+    pub frozen_error: f64,
+    /// Torque ramp at the start and after a reset (s).
+    pub ramp_in_s: f64,
+    /// Torque ramp at a stop (s).
+    pub ramp_out_s: f64,
+}
+
+impl Limits {
+    /// The robot's own range, speed and effort limits; a 5° soft zone; hold
+    /// damping D_i = 2·M0_ii(q0)·ω_h with ω_h = 2π·5 Hz (a critically damped
+    /// stop within ~0.1 s); soft-zone stiffness M0_ii·ω_h². ASSUMED, chosen to
+    /// stop a joint within about a degree at 2 kHz; docs/runtime.md.
+    pub fn for_robot(model: &Model, q0: &[f64]) -> Result<Limits> {
+        let mut data = Data::new(model);
+        let m = crba(model, &mut data, q0)?;
+        let w = 2.0 * std::f64::consts::PI * 5.0;
+        let n = model.dof();
+        let j = &model.joints;
+        Ok(Limits {
+            lower: j.iter().map(|j| j.limits.lower).collect(),
+            upper: j.iter().map(|j| j.limits.upper).collect(),
+            velocity: j.iter().map(|j| j.limits.velocity).collect(),
+            torque: j.iter().map(|j| j.limits.effort).collect(),
+            soft_zone_rad: 5f64.to_radians(),
+            damping: (0..n).map(|i| 2.0 * m[(i, i)] * w).collect(),
+            soft_stiffness: (0..n).map(|i| m[(i, i)] * w * w).collect(),
+            stale_periods: 3,
+            max_gap: 3,
+            jump_periods: 4.0,
+            frozen_periods: 200,
+            frozen_error: 2f64.to_radians(),
+            ramp_in_s: 0.5,
+            ramp_out_s: 0.5,
+        })
+    }
+
+    /// An error naming the field unless these limits fit `model`: sizes,
+    /// finite values, ranges inside the robot's, torques within its efforts.
+    pub fn check(&self, model: &Model) -> Result<()> {
+        let n = model.dof();
+        for (name, v) in [
+            ("lower", &self.lower),
+            ("upper", &self.upper),
+            ("velocity", &self.velocity),
+            ("torque", &self.torque),
+            ("damping", &self.damping),
+            ("soft_stiffness", &self.soft_stiffness),
+        ] {
+            crate::error::check_vector(&format!("limits.{name}"), v, n)?;
+        }
+        for (i, j) in model.joints.iter().enumerate() {
+            let bad = |what: String| Err(Error::argument("limits", format!("joint {}: {what}", j.name)));
+            if self.lower[i] < j.limits.lower || self.upper[i] > j.limits.upper || self.lower[i] >= self.upper[i] {
+                return bad(format!(
+                    "range [{}, {}] rad must lie inside the robot's [{}, {}]",
+                    self.lower[i], self.upper[i], j.limits.lower, j.limits.upper
+                ));
+            }
+            if !(self.torque[i] > 0.0 && self.torque[i] <= j.limits.effort) {
+                return bad(format!("torque limit {} N·m must be in (0, {}]", self.torque[i], j.limits.effort));
+            }
+            if self.velocity[i] <= 0.0 || self.damping[i] < 0.0 || self.soft_stiffness[i] < 0.0 {
+                return bad("velocity must be > 0, damping and soft stiffness ≥ 0".into());
+            }
+        }
+        if !(self.soft_zone_rad >= 0.0 && self.ramp_in_s >= 0.0 && self.ramp_out_s >= 0.0) {
+            return Err(Error::argument("limits", "soft_zone_rad, ramp_in_s and ramp_out_s must be ≥ 0"));
+        }
+        Ok(())
+    }
+}
+
+/// Why the supervisor left normal operation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Fault {
+    /// E-stop requested through the API or the command line.
+    Estop,
+    /// The device's own e-stop.
+    DeviceEstop,
+    /// The device reported a fault (its status word).
+    DeviceFault {
+        /// The status word.
+        status: u32,
+    },
+    /// The reading did not change sequence number for this many cycles.
+    Stale {
+        /// Cycles without a fresh reading.
+        cycles: u32,
+    },
+    /// The sequence number jumped: this many readings were lost.
+    SequenceGap {
+        /// Readings missing.
+        missed: u64,
+    },
+    /// A joint's position or velocity reading is not finite.
+    SensorInvalid {
+        /// Joint index.
+        joint: usize,
+    },
+    /// A joint's position changed more than the velocity limit allows.
+    SensorJump {
+        /// Joint index.
+        joint: usize,
+        /// The change (rad).
+        delta: f64,
+    },
+    /// A joint's reading stayed frozen while a large torque was commanded.
+    SensorFrozen {
+        /// Joint index.
+        joint: usize,
+    },
+    /// The controller returned an error.
+    ControllerError,
+    /// The controller's command is not finite.
+    NonFiniteCommand {
+        /// Joint index.
+        joint: usize,
+    },
+    /// A joint left the session's position range.
+    PositionLimit {
+        /// Joint index.
+        joint: usize,
+        /// Its position (rad).
+        q: f64,
+    },
+    /// A joint moved faster than the session's velocity limit.
+    VelocityLimit {
+        /// Joint index.
+        joint: usize,
+        /// Its velocity (rad/s).
+        qd: f64,
+    },
+    /// The control cycle overran its period.
+    Overrun,
+}
+
+/// What the supervisor lets through.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Torque ramping in after the start or a reset.
+    RampIn,
+    /// The controller's command, limited.
+    Running,
+    /// Torque ramping out after a stop request.
+    RampOut,
+    /// Stopped on request: the safe hold, no fault.
+    Stopped,
+    /// A fault latched: the safe state until reset.
+    Safe,
+}
+
+/// One mode change.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transition {
+    /// Cycle index.
+    pub cycle: u64,
+    /// Time (s).
+    pub t: f64,
+    /// Mode before.
+    pub from: Mode,
+    /// Mode after.
+    pub to: Mode,
+    /// The fault that caused it, if one did.
+    pub cause: Option<Fault>,
+}
+
+/// The supervisor (module docs).
+pub struct Supervisor {
+    limits: Limits,
+    brakes: bool,
+    dt: f64,
+    data: Data,
+    mode: Mode,
+    fault: Option<Fault>,
+    ramp_start: f64,
+    started: bool,
+    fresh: bool,
+    estop: bool,
+    stop: bool,
+    last_seq: Option<u64>,
+    stale: u32,
+    last_q: Vec<f64>,
+    frozen: Vec<u32>,
+    frozen_sum: Vec<f64>,
+    hold_q: Vec<f64>,
+    transitions: Vec<Transition>,
+}
+
+/// Mode changes kept before the oldest are dropped (they are also recorded
+/// by the session's log).
+const TRANSITIONS: usize = 256;
+
+impl Supervisor {
+    /// A supervisor enforcing `limits` on `model` at control period `dt`
+    /// (s); `brakes`: the device's safe state is torque off with brakes on.
+    pub fn new(model: &Model, limits: Limits, dt: f64, brakes: bool) -> Result<Supervisor> {
+        limits.check(model)?;
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(Error::argument("dt", format!("control period {dt} must be > 0")));
+        }
+        let n = model.dof();
+        Ok(Supervisor {
+            limits,
+            brakes,
+            dt,
+            data: Data::new(model),
+            mode: Mode::RampIn,
+            fault: None,
+            ramp_start: 0.0,
+            started: false,
+            fresh: true,
+            estop: false,
+            stop: false,
+            last_seq: None,
+            stale: 0,
+            last_q: vec![0.0; n],
+            frozen: vec![0; n],
+            frozen_sum: vec![0.0; n],
+            hold_q: vec![0.0; n],
+            transitions: Vec::with_capacity(TRANSITIONS),
+        })
+    }
+
+    /// The mode now.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<Fault> {
+        self.fault
+    }
+
+    /// The mode changes so far (the latest `TRANSITIONS`).
+    pub fn transitions(&self) -> &[Transition] {
+        &self.transitions
+    }
+
+    /// The limits it enforces.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// Request an e-stop: the safe state from the next cycle's supervision on.
+    pub fn estop(&mut self) {
+        self.estop = true;
+    }
+
+    /// Request a stop: torque ramps out, then the hold.
+    pub fn stop(&mut self) {
+        self.stop = true;
+    }
+
+    /// Clear a latched fault and an e-stop: torque ramps in again from the
+    /// next cycle. Refused while the cause is still present is the caller's
+    /// check; the supervisor re-detects it on the next cycle.
+    pub fn reset(&mut self, cycle: u64, t: f64) {
+        self.estop = false;
+        self.stop = false;
+        self.fault = None;
+        self.stale = 0;
+        self.frozen.fill(0);
+        self.frozen_sum.fill(0.0);
+        self.ramp_start = t;
+        self.enter(Mode::RampIn, cycle, t, None);
+    }
+
+    /// The controller's overrun, reported by the session's timing.
+    pub fn report_overrun(&mut self, cycle: u64, t: f64) {
+        self.trip(Fault::Overrun, cycle, t);
+    }
+
+    fn enter(&mut self, to: Mode, cycle: u64, t: f64, cause: Option<Fault>) {
+        if self.mode == to {
+            return;
+        }
+        if self.transitions.len() == TRANSITIONS {
+            self.transitions.remove(0);
+        }
+        self.transitions.push(Transition { cycle, t, from: self.mode, to, cause });
+        self.mode = to;
+    }
+
+    fn trip(&mut self, fault: Fault, cycle: u64, t: f64) {
+        if self.fault.is_none() {
+            self.fault = Some(fault);
+            self.enter(Mode::Safe, cycle, t, Some(fault));
+        }
+    }
+
+    /// The first fault in this cycle's reading and command (module docs).
+    fn detect(&mut self, s: &DeviceState, q_des: &[f64], command: Option<&[f64]>) -> Option<Fault> {
+        let l = &self.limits;
+        let (q, qd) = (&s.measurement.q, &s.measurement.qd);
+        if self.estop {
+            return Some(Fault::Estop);
+        }
+        if s.status & status::ESTOP != 0 {
+            return Some(Fault::DeviceEstop);
+        }
+        if s.status & status::FAULT != 0 {
+            return Some(Fault::DeviceFault { status: s.status });
+        }
+        match self.last_seq {
+            Some(last) if s.seq == last => {
+                self.stale += 1;
+                if self.stale > l.stale_periods {
+                    return Some(Fault::Stale { cycles: self.stale });
+                }
+            }
+            Some(last) if s.seq > last + 1 + l.max_gap || s.seq < last => {
+                return Some(Fault::SequenceGap { missed: s.seq.saturating_sub(last + 1) });
+            }
+            _ => self.stale = 0,
+        }
+        if let Some(i) = (0..q.len()).find(|&i| !q[i].is_finite() || !qd[i].is_finite()) {
+            return Some(Fault::SensorInvalid { joint: i });
+        }
+        let fresh = self.last_seq.is_some_and(|last| s.seq != last);
+        if fresh {
+            for i in 0..q.len() {
+                let delta = q[i] - self.last_q[i];
+                if delta.abs() > l.velocity[i] * self.dt * l.jump_periods * (s.seq - self.last_seq.unwrap_or(0)) as f64
+                {
+                    return Some(Fault::SensorJump { joint: i, delta });
+                }
+            }
+        }
+        match command {
+            None => return Some(Fault::ControllerError),
+            Some(c) => {
+                if let Some(i) = c.iter().position(|v| !v.is_finite()) {
+                    return Some(Fault::NonFiniteCommand { joint: i });
+                }
+                if fresh {
+                    // A reading that does not move while the reference moves
+                    // away from it: the tracking error grows by more than
+                    // `frozen_error` over a frozen stretch. A joint held still
+                    // on purpose (constant reference) never trips it; a stuck
+                    // sensor or a blocked joint does, and both call for a stop.
+                    for i in 0..q.len() {
+                        let e = q_des[i] - q[i];
+                        if q[i] == self.last_q[i] {
+                            self.frozen[i] += 1;
+                        } else {
+                            self.frozen[i] = 0;
+                            self.frozen_sum[i] = e;
+                        }
+                        if self.frozen[i] >= l.frozen_periods && (e - self.frozen_sum[i]).abs() > l.frozen_error {
+                            return Some(Fault::SensorFrozen { joint: i });
+                        }
+                    }
+                }
+            }
+        }
+        for i in 0..q.len() {
+            if q[i] < l.lower[i] || q[i] > l.upper[i] {
+                return Some(Fault::PositionLimit { joint: i, q: q[i] });
+            }
+            if qd[i].abs() > l.velocity[i] {
+                return Some(Fault::VelocityLimit { joint: i, qd: qd[i] });
+            }
+        }
+        None
+    }
+
+    /// Supervise one cycle: `state` is the device's reading, `q_des` the
+    /// reference position (rad) the controller tracks, `command` the
+    /// controller's joint torque (None if the controller failed); `out`
+    /// receives the torque to send. `model` is the nominal model (for the
+    /// hold's gravity compensation).
+    pub fn supervise(
+        &mut self,
+        model: &Model,
+        cycle: u64,
+        state: &DeviceState,
+        q_des: &[f64],
+        command: Option<&[f64]>,
+        out: &mut [f64],
+    ) {
+        let t = state.measurement.t;
+        if !self.started {
+            self.started = true;
+            self.ramp_start = t;
+        }
+        if let Some(f) = self.detect(state, q_des, command) {
+            self.trip(f, cycle, t);
+        }
+        let valid = state.measurement.q.iter().all(|v| v.is_finite());
+        if valid {
+            self.hold_q.copy_from_slice(&state.measurement.q);
+        }
+        if state.seq != self.last_seq.unwrap_or(u64::MAX) && valid {
+            self.last_q.copy_from_slice(&state.measurement.q);
+        }
+        self.fresh = state.seq != self.last_seq.unwrap_or(u64::MAX);
+        self.last_seq = Some(state.seq);
+        if self.stop && matches!(self.mode, Mode::RampIn | Mode::Running) {
+            self.ramp_start = t;
+            self.enter(Mode::RampOut, cycle, t, None);
+        }
+        match self.mode {
+            Mode::Safe | Mode::Stopped => self.hold(model, state, out),
+            Mode::RampIn | Mode::Running | Mode::RampOut => {
+                // A missing command has tripped ControllerError above; the hold covers it anyway.
+                let Some(c) = command else {
+                    self.hold(model, state, out);
+                    return;
+                };
+                let mut scale = 1.0;
+                if self.mode == Mode::RampIn {
+                    scale = ramp(t - self.ramp_start, self.limits.ramp_in_s);
+                    if scale >= 1.0 {
+                        self.enter(Mode::Running, cycle, t, None);
+                    }
+                } else if self.mode == Mode::RampOut {
+                    scale = 1.0 - ramp(t - self.ramp_start, self.limits.ramp_out_s);
+                }
+                for i in 0..out.len() {
+                    out[i] = scale * c[i];
+                }
+                self.soft_zone(state, out);
+                if self.mode == Mode::RampOut && scale <= 0.0 {
+                    self.enter(Mode::Stopped, cycle, t, None);
+                    self.hold(model, state, out);
+                }
+            }
+        }
+        for (i, u) in out.iter_mut().enumerate() {
+            let lim = self.limits.torque[i];
+            *u = if u.is_finite() { u.clamp(-lim, lim) } else { 0.0 };
+        }
+    }
+
+    /// The safe state: torque off (brakes on) or a gravity-compensated damped
+    /// hold at the last valid posture.
+    fn hold(&mut self, model: &Model, state: &DeviceState, out: &mut [f64]) {
+        if self.brakes {
+            out.fill(0.0);
+            return;
+        }
+        let g = match gravity(model, &mut self.data, &self.hold_q) {
+            Ok(g) => g,
+            Err(_) => {
+                out.fill(0.0);
+                return;
+            }
+        };
+        // Damping acts on a fresh velocity only: a stale one would push the
+        // arm along for as long as the link is down.
+        for i in 0..out.len() {
+            let qd = state.measurement.qd[i];
+            out[i] = g[i] - if qd.is_finite() && self.fresh { self.limits.damping[i] * qd } else { 0.0 };
+        }
+    }
+
+    /// Inside the soft zone before a limit: a spring growing to the limit
+    /// and damping of the motion towards it.
+    fn soft_zone(&self, state: &DeviceState, out: &mut [f64]) {
+        let l = &self.limits;
+        if l.soft_zone_rad <= 0.0 {
+            return;
+        }
+        for i in 0..out.len() {
+            let (q, qd) = (state.measurement.q[i], state.measurement.qd[i]);
+            let below = l.lower[i] + l.soft_zone_rad - q;
+            let above = q - (l.upper[i] - l.soft_zone_rad);
+            if below > 0.0 {
+                out[i] += l.soft_stiffness[i] * below - if qd < 0.0 { l.damping[i] * qd } else { 0.0 };
+            } else if above > 0.0 {
+                out[i] -= l.soft_stiffness[i] * above + if qd > 0.0 { l.damping[i] * qd } else { 0.0 };
+            }
+        }
+    }
+}
+
+/// A smooth ramp 0 → 1 over `duration` s (minimum-jerk), 1 when duration is 0.
+fn ramp(elapsed: f64, duration: f64) -> f64 {
+    if duration <= 0.0 || elapsed >= duration {
+        return 1.0;
+    }
+    let s = (elapsed / duration).max(0.0);
+    s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
+}

@@ -1,0 +1,399 @@
+//! The runtime: a session drives the same control loop as a batch trial
+//! against the simulated device, behind the safety supervisor. Every fault
+//! is injected and the time to the safe state and the joint excursion after
+//! detection are measured against their documented bounds.
+
+use exorehab_core::control::{ControlContext, ControlInput, Controller, Ctc, Needs};
+use exorehab_core::multibody::robots;
+use exorehab_core::reference::trajectory::Task;
+use exorehab_core::runtime::device::{CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
+use exorehab_core::runtime::sim_device::SimFaults;
+use exorehab_core::runtime::supervisor::Fault;
+use exorehab_core::runtime::{Limits, Mode, Session, SimDevice};
+use exorehab_core::sim::{run, Probes};
+use exorehab_core::world::scenario::{build, Scenario};
+use exorehab_core::*;
+
+const RATE: f64 = 2000.0;
+
+fn home(m: &Model) -> Vec<f64> {
+    let mut q = vec![0.0; m.dof()];
+    q[0] = 0.5; // ETS-MARSE: both shoulder joints 29° clear of their 0° stops (and their soft zones)
+    q[1] = 0.5;
+    q[3] = std::f64::consts::FRAC_PI_2; // elbow at 90°
+    q
+}
+
+fn sine(m: &Model, duration: f64) -> Task {
+    let n = m.dof();
+    let mut amplitude = vec![0.0; n];
+    amplitude[3] = 0.2;
+    amplitude[1] = 0.15;
+    Task::Sinusoid { amplitude, frequency: vec![0.5; n], phase: vec![0.0; n], offset: home(m), duration }
+}
+
+fn ctc(n: usize) -> Ctc {
+    let w = 2.0 * std::f64::consts::PI * 8.0;
+    Ctc::new(vec![w * w; n], vec![2.0 * w; n])
+}
+
+/// Run `cycles` cycles; return per cycle: the true q, the supervised torque,
+/// the mode. Panics on a session error (none is expected).
+struct Run {
+    q: Vec<Vec<f64>>,
+    tau: Vec<Vec<f64>>,
+    modes: Vec<Mode>,
+    fault: Option<Fault>,
+    detected: Option<u64>,
+}
+
+fn session_run(
+    ctl: &mut dyn Controller,
+    faults: SimFaults,
+    cycles: u64,
+    limits: impl FnOnce(&Model, &[f64]) -> Limits,
+    estop_at: Option<u64>,
+) -> Run {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let task = sine(&m, cycles as f64 / RATE + 1.0);
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    dev.faults = faults;
+    let lim = limits(&m, &q0);
+    let torque = lim.torque.clone();
+    let mut run = Run { q: Vec::new(), tau: Vec::new(), modes: Vec::new(), fault: None, detected: None };
+    let mut s = Session::new(&m, ctl, &task, None, &mut dev, lim).unwrap();
+    for k in 0..cycles {
+        if estop_at == Some(k) {
+            s.estop();
+        }
+        let r = s.cycle().unwrap();
+        run.q.push(s.device().true_q().to_vec());
+        run.tau.push(s.supervised().to_vec());
+        run.modes.push(r.mode);
+        for (i, u) in s.supervised().iter().enumerate() {
+            assert!(u.is_finite() && u.abs() <= torque[i] + 1e-12, "cycle {k}: torque {u} over ±{}", torque[i]);
+        }
+        if run.detected.is_none() && r.mode == Mode::Safe {
+            run.detected = Some(k);
+            run.fault = s.supervisor().fault();
+        }
+    }
+    run
+}
+
+fn no_ramp(m: &Model, q0: &[f64]) -> Limits {
+    Limits { ramp_in_s: 0.0, ..Limits::for_robot(m, q0).unwrap() }
+}
+
+/// Largest joint excursion (deg) of the true arm from the detection cycle on.
+fn excursion_deg(run: &Run, from: u64) -> f64 {
+    let at = &run.q[from as usize];
+    run.q[from as usize..]
+        .iter()
+        .flat_map(|q| q.iter().zip(at).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max)
+        .to_degrees()
+}
+
+#[test]
+fn a_session_runs_the_batch_trial_loop_bit_for_bit_when_nothing_goes_wrong() {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let cycles = 2000u64;
+    let task = sine(&m, (cycles - 1) as f64 / RATE);
+    let (mut plant, mut sensors, timing, ft) = build(&m, None, &Scenario::default(), &q0, &[0.0; 7], 7).unwrap();
+    let log = run(
+        &m,
+        &mut plant,
+        &mut sensors,
+        &task,
+        &mut ctc(7),
+        &timing,
+        Probes { end_effector: m.end_effector, force_sensor: ft },
+    )
+    .unwrap();
+    let r = session_run(&mut ctc(7), SimFaults::default(), cycles, no_ramp, None);
+    assert!(r.modes.iter().all(|m| *m == Mode::Running), "no fault, no ramp: always running");
+    // The batch log holds q before each sample's advance; the session's q is after it.
+    for k in 0..(cycles - 1) as usize {
+        assert_eq!(&log.q[(k + 1) * 7..(k + 2) * 7], &r.q[k][..], "cycle {k}");
+    }
+}
+
+#[test]
+fn torque_ramps_in_from_zero() {
+    let r = session_run(&mut ctc(7), SimFaults::default(), 1200, |m, q| Limits::for_robot(m, q).unwrap(), None);
+    assert_eq!(r.modes[0], Mode::RampIn);
+    assert!(r.tau[0].iter().all(|u| *u == 0.0), "the first cycle sends nothing");
+    assert_eq!(*r.modes.last().unwrap(), Mode::Running, "after 0.5 s the controller's torque is through");
+    let switched = r.modes.iter().position(|m| *m == Mode::Running).unwrap();
+    assert!((switched as f64 / RATE - 0.5).abs() < 2.0 / RATE, "ramp ends at 0.5 s, not {switched}");
+}
+
+/// The fault injected at cycle `injected` is the cause, the safe state is
+/// entered by cycle `detected_by` and latched, and the arm moves less than
+/// `max_excursion_deg` after detection. Prints the measured figures
+/// (`cargo test --release --test runtime -- --nocapture`; docs/runtime.md).
+fn assert_safe(r: &Run, fault: impl Fn(&Fault) -> bool, injected: u64, detected_by: u64, max_excursion_deg: f64) {
+    let k = r.detected.expect("the fault was detected");
+    eprintln!(
+        "{:?}: safe state {} cycle(s) after injection ({:.2} ms at 2 kHz), excursion after detection {:.3}°",
+        r.fault.unwrap(),
+        k - injected,
+        (k - injected) as f64 / RATE * 1e3,
+        excursion_deg(r, k)
+    );
+    assert!(fault(r.fault.as_ref().unwrap()), "cause {:?}", r.fault);
+    assert!(k <= detected_by, "detected at cycle {k}, bound {detected_by}");
+    assert!(r.modes[k as usize..].iter().all(|m| *m == Mode::Safe), "latched until reset");
+    let e = excursion_deg(r, k);
+    assert!(e < max_excursion_deg, "excursion {e:.3}° after detection (bound {max_excursion_deg}°)");
+}
+
+#[test]
+fn a_stale_link_is_detected_within_its_bound_and_the_arm_stops() {
+    let faults = SimFaults { stale_from: Some(1000), stale_cycles: 400, ..SimFaults::default() };
+    let r = session_run(&mut ctc(7), faults, 2000, no_ramp, None);
+    // Last fresh reading at 999; stale_periods = 3 → safe state at 999 + 3 + 1.
+    assert_safe(&r, |f| matches!(f, Fault::Stale { .. }), 1000, 1003, 2.0);
+}
+
+#[test]
+fn a_non_finite_reading_is_caught_in_the_cycle_it_arrives() {
+    let faults = SimFaults { nan_at: Some(800), nan_joint: 3, ..SimFaults::default() };
+    let r = session_run(&mut ctc(7), faults, 1600, no_ramp, None);
+    assert_safe(&r, |f| matches!(f, Fault::SensorInvalid { joint: 3 }), 800, 800, 2.0);
+}
+
+#[test]
+fn a_spike_in_a_reading_is_caught_in_the_cycle_it_arrives() {
+    let faults = SimFaults { spike_at: Some(700), spike_joint: 1, spike_rad: 0.2, ..SimFaults::default() };
+    let r = session_run(&mut ctc(7), faults, 1400, no_ramp, None);
+    assert_safe(&r, |f| matches!(f, Fault::SensorJump { joint: 1, .. }), 700, 700, 2.0);
+}
+
+#[test]
+fn a_frozen_reading_under_a_large_command_is_caught() {
+    let faults = SimFaults { frozen_from: Some(600), frozen_joint: 3, ..SimFaults::default() };
+    let r = session_run(&mut ctc(7), faults, 2000, no_ramp, None);
+    // It takes the frozen stretch plus the time for the commanded speed to build up.
+    let bound =
+        600 + 2 * Limits::for_robot(&robots::ets_marse(), &home(&robots::ets_marse())).unwrap().frozen_periods as u64;
+    assert_safe(&r, |f| matches!(f, Fault::SensorFrozen { joint: 3 }), 600, bound, 3.0);
+}
+
+#[test]
+fn a_device_fault_and_an_estop_stop_the_arm_in_the_same_cycle() {
+    let faults = SimFaults { device_fault_at: Some(900), ..SimFaults::default() };
+    let r = session_run(&mut ctc(7), faults, 1500, no_ramp, None);
+    assert_safe(&r, |f| matches!(f, Fault::DeviceFault { .. }), 900, 900, 2.0);
+    let r = session_run(&mut ctc(7), SimFaults::default(), 1500, no_ramp, Some(500));
+    assert_safe(&r, |f| *f == Fault::Estop, 500, 500, 2.0);
+}
+
+/// A controller that fails from a given cycle: NaN, an error, or huge torques.
+struct Failing {
+    inner: Ctc,
+    from: usize,
+    how: u8,
+    k: usize,
+}
+
+impl Controller for Failing {
+    fn name(&self) -> &str {
+        "Failing"
+    }
+    fn needs(&self) -> Needs {
+        Needs::JOINTS
+    }
+    fn configure(&mut self, ctx: &ControlContext<'_>) -> Result<()> {
+        self.inner.configure(ctx)
+    }
+    fn reset(&mut self) {}
+    fn step(&mut self, x: &ControlInput<'_>, m: &Model, d: &mut Data, out: &mut [f64]) -> Result<()> {
+        self.k += 1;
+        self.inner.step(x, m, d, out)?;
+        if self.k > self.from {
+            match self.how {
+                0 => out[2] = f64::NAN,
+                1 => return Err(Error::Argument { arg: "controller".into(), message: "boom".into() }),
+                _ => out.iter_mut().for_each(|u| *u = 1e9),
+            }
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn a_controller_that_fails_is_taken_over_in_the_same_cycle() {
+    let mut c = Failing { inner: ctc(7), from: 600, how: 0, k: 0 };
+    let r = session_run(&mut c, SimFaults::default(), 1200, no_ramp, None);
+    assert_safe(&r, |f| matches!(f, Fault::NonFiniteCommand { joint: 2 }), 600, 600, 2.0);
+    let mut c = Failing { inner: ctc(7), from: 600, how: 1, k: 0 };
+    let r = session_run(&mut c, SimFaults::default(), 1200, no_ramp, None);
+    assert_safe(&r, |f| *f == Fault::ControllerError, 600, 600, 2.0);
+}
+
+#[test]
+fn huge_commands_never_pass_the_torque_limit() {
+    // session_run asserts |τ| ≤ limit every cycle; here the law asks for 1e9 N·m.
+    let mut c = Failing { inner: ctc(7), from: 100, how: 2, k: 0 };
+    let r = session_run(&mut c, SimFaults::default(), 400, no_ramp, None);
+    let lim = Limits::for_robot(&robots::ets_marse(), &home(&robots::ets_marse())).unwrap();
+    assert!(r.tau[300].iter().zip(&lim.torque).all(|(u, l)| (u.abs() - l).abs() < 1e-9 || u.abs() < *l));
+}
+
+#[test]
+fn leaving_the_patients_range_trips_after_the_soft_zone_pushed_back() {
+    // The patient's elbow range ends 0.1 rad above home; the task swings 0.2 rad.
+    let limits = |m: &Model, q: &[f64]| {
+        let mut l = no_ramp(m, q);
+        l.upper[3] = q[3] + 0.1;
+        l
+    };
+    let r = session_run(&mut ctc(7), SimFaults::default(), 3000, limits, None);
+    if let Some(k) = r.detected {
+        assert!(matches!(r.fault, Some(Fault::PositionLimit { joint: 3, .. })), "{:?}", r.fault);
+        assert!(excursion_deg(&r, k) < 2.0);
+    }
+    let top = r.q.iter().map(|q| q[3]).fold(f64::MIN, f64::max);
+    assert!(top < home(&robots::ets_marse())[3] + 0.1 + 2f64.to_radians(), "elbow reached {top}");
+}
+
+#[test]
+fn a_latched_fault_clears_only_on_reset_and_torque_ramps_in_again() {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let task = sine(&m, 5.0);
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    dev.faults = SimFaults { stale_from: Some(100), stale_cycles: 20, ..SimFaults::default() };
+    let mut ctl = ctc(7);
+    let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, no_ramp(&m, &q0)).unwrap();
+    for _ in 0..400 {
+        s.cycle().unwrap();
+    }
+    assert_eq!(s.supervisor().mode(), Mode::Safe, "still latched long after the link recovered");
+    s.reset_fault();
+    let mut modes = Vec::new();
+    for _ in 0..10 {
+        modes.push(s.cycle().unwrap().mode);
+    }
+    assert!(modes.iter().all(|m| *m == Mode::Running), "no ramp configured: running again, {modes:?}");
+    let causes: Vec<_> = s.supervisor().transitions().iter().map(|t| (t.from, t.to, t.cause)).collect();
+    assert!(
+        matches!(
+            causes[..],
+            [
+                (Mode::RampIn, Mode::Running, None),
+                (Mode::Running, Mode::Safe, Some(Fault::Stale { .. })),
+                (Mode::Safe, Mode::RampIn, None),
+                (Mode::RampIn, Mode::Running, None)
+            ]
+        ),
+        "{causes:?}"
+    );
+}
+
+#[test]
+fn a_stop_ramps_torque_out_and_holds() {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let task = sine(&m, 5.0);
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let mut ctl = ctc(7);
+    let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, no_ramp(&m, &q0)).unwrap();
+    for _ in 0..200 {
+        s.cycle().unwrap();
+    }
+    s.stop();
+    let mut modes = Vec::new();
+    for _ in 0..1200 {
+        modes.push(s.cycle().unwrap().mode);
+    }
+    assert_eq!(modes[0], Mode::RampOut);
+    assert_eq!(*modes.last().unwrap(), Mode::Stopped);
+    assert!(s.supervisor().fault().is_none(), "a stop is not a fault");
+}
+
+/// A device that accepts only joint positions.
+struct PositionOnly(DeviceInfo);
+
+impl Device for PositionOnly {
+    fn info(&self) -> &DeviceInfo {
+        &self.0
+    }
+    fn lifecycle(&self) -> Lifecycle {
+        Lifecycle::Inactive
+    }
+    fn configure(&mut self) -> Result<()> {
+        Ok(())
+    }
+    fn activate(&mut self) -> Result<()> {
+        Ok(())
+    }
+    fn deactivate(&mut self) -> Result<()> {
+        Ok(())
+    }
+    fn read(&mut self, _: &mut DeviceState) -> Result<()> {
+        Ok(())
+    }
+    fn write(&mut self, _: &[f64]) -> Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_session_refuses_what_does_not_fit_before_the_first_cycle() {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let task = sine(&m, 1.0);
+    let info = |joints: Vec<String>, command| DeviceInfo {
+        name: "fake".into(),
+        joints,
+        rate_hz: RATE,
+        state: StateInterfaces::default(),
+        command,
+        brakes: false,
+        effort_limit: vec![10.0; 7],
+    };
+    let names: Vec<String> = m.joints.iter().map(|j| j.name.clone()).collect();
+    let err = |dev: &mut dyn Device, limits: Limits| {
+        let mut ctl = ctc(7);
+        Session::new(&m, &mut ctl, &task, None, dev, limits).err().expect("refused").to_string()
+    };
+    let lim = Limits::for_robot(&m, &q0).unwrap();
+    let e = err(&mut PositionOnly(info(names.clone(), CommandInterface::Position)), lim.clone());
+    assert!(e.contains("accepts joint positions only"), "{e}");
+    let e = err(&mut PositionOnly(info(names[..6].to_vec(), CommandInterface::Torque)), lim.clone());
+    assert!(e.contains("drives joints"), "{e}");
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let mut wide = lim.clone();
+    wide.torque[0] *= 2.0;
+    let e = err(&mut dev, wide);
+    assert!(e.contains("shoulder") && e.contains("torque limit"), "{e}");
+    let mut wide = lim;
+    wide.upper[3] += 1.0;
+    let e = err(&mut dev, wide);
+    assert!(e.contains("must lie inside the robot's"), "{e}");
+    // A controller whose needs the device does not meet.
+    let mut avsmc = exorehab_core::control::registry::find("AVSMC-R")
+        .unwrap()
+        .instantiate(
+            &[],
+            &exorehab_core::control::BuildContext {
+                model: &m,
+                control_rate_hz: RATE,
+                filter_cutoff: None,
+                velocity: exorehab_core::control::tde::Velocity::Exact,
+                q0: &q0,
+            },
+        )
+        .unwrap();
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let e = Session::new(&m, avsmc.as_mut(), &task, None, &mut dev, Limits::for_robot(&m, &q0).unwrap())
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(e.contains("AVSMC-R needs a Cartesian reference"), "{e}");
+}
