@@ -35,6 +35,7 @@ perf: $(STAMP)
 	$(BIN)/exorehab perf ik
 	$(BIN)/exorehab perf trial
 	$(BIN)/exorehab perf suite
+	$(BIN)/exorehab perf rt
 	cargo bench -p exorehab-core --bench dynamics
 
 # The quick leaderboard (docs/bench.md); the full one: exorehab bench suites/default.toml --out out/bench

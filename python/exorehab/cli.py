@@ -215,6 +215,34 @@ def perf_ik(solves: int = typer.Option(20000, min=1, help="solves timed")) -> No
     console.print(f"machine: {calls.machine()}")
 
 
+@perf_app.command("rt")
+def perf_rt(
+    robot: str = typer.Option("ets_marse", help="built-in robot (its control rate: 2 kHz ETS-MARSE, 100 Hz NUAA-7)"),
+    seconds: float = typer.Option(60.0, min=0.1, max=3600.0, help="length of each run"),
+) -> None:
+    """A real-time session on the simulated robot, with and without SCHED_FIFO: wake-up jitter, cycle time, misses."""
+    from exorehab.perf import calls
+
+    r = robots.by_name(robot)
+    table = Table(title=f"{robot}: {seconds:g} s real-time session on the simulated device", header_style="bold")
+    for col in ("scheduler", "cycles", "jitter p50 / p99 / p99.9 / max (µs)", "cycle p50 / p99 / max (µs)", "misses"):
+        table.add_column(col, justify="right")
+    for fifo in (True, False):
+        d = _core.rt_timings(r, seconds, fifo)
+        for w in d["warnings"]:
+            console.print(f"[yellow]warning:[/yellow] {w}")
+        sched = ("SCHED_FIFO" if d["fifo"] else "default") + (" + mlockall" if d["memory_locked"] else "")
+        table.add_row(
+            sched,
+            str(d["cycles"]),
+            " / ".join(f"{d[f'jitter_{k}_us']:.1f}" for k in ("p50", "p99", "p999", "max")),
+            " / ".join(f"{d[f'cycle_{k}_us']:.1f}" for k in ("p50", "p99", "max")),
+            str(d["misses"]),
+        )
+    console.print(table)
+    console.print(f"machine: {calls.machine()}")
+
+
 @perf_app.command("suite")
 def perf_suite(
     suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),

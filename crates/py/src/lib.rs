@@ -177,6 +177,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(robot::builtin_urdf, m)?)?;
     m.add_function(wrap_pyfunction!(perf::native_timings, m)?)?;
     m.add_function(wrap_pyfunction!(perf::ik_timings, m)?)?;
+    m.add_function(wrap_pyfunction!(perf::rt_timings, m)?)?;
     m.add_function(wrap_pyfunction!(controller::controller_specs, m)?)?;
     m.add_function(wrap_pyfunction!(controller::check_controller, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;

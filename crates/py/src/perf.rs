@@ -20,3 +20,31 @@ pub(crate) fn ik_timings(py: Python<'_>, robot: &PyRobot, solves: usize) -> PyRe
     let model = robot.model.clone();
     py.detach(move || core::perf::time_ik(&model, solves)).map_err(to_py_err)
 }
+
+/// `seconds` of a real-time session on the simulated robot at its control
+/// rate (`exorehab perf rt`): wake-up jitter and cycle time percentiles
+/// (µs), deadline misses, whether SCHED_FIFO and locked memory were had.
+#[pyfunction]
+#[pyo3(signature = (robot, seconds, fifo))]
+pub(crate) fn rt_timings<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    seconds: f64,
+    fifo: bool,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use core::runtime::realtime::{benchmark, percentile};
+    let model = robot.model.clone();
+    let r = py.detach(move || benchmark(&model, seconds, fifo)).map_err(to_py_err)?;
+    let d = pyo3::types::PyDict::new(py);
+    for (name, v) in [("jitter", &r.wake_jitter_ns), ("cycle", &r.cycle_ns)] {
+        for (p, key) in [(50.0, "p50"), (99.0, "p99"), (99.9, "p999"), (100.0, "max")] {
+            d.set_item(format!("{name}_{key}_us"), percentile(v, p) as f64 / 1e3)?;
+        }
+    }
+    d.set_item("cycles", r.cycle_ns.len())?;
+    d.set_item("misses", r.misses)?;
+    d.set_item("fifo", r.fifo)?;
+    d.set_item("memory_locked", r.memory_locked)?;
+    d.set_item("warnings", r.warnings)?;
+    Ok(d)
+}
