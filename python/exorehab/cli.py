@@ -219,19 +219,22 @@ def perf_ik(solves: int = typer.Option(20000, min=1, help="solves timed")) -> No
 def perf_rt(
     robot: str = typer.Option("ets_marse", help="built-in robot (its control rate: 2 kHz ETS-MARSE, 100 Hz NUAA-7)"),
     seconds: float = typer.Option(60.0, min=0.1, max=3600.0, help="length of each run"),
+    spin_us: float = typer.Option(100.0, min=0.0, help="spin this long before each deadline (the first run)"),
 ) -> None:
-    """A real-time session on the simulated robot, with and without SCHED_FIFO: wake-up jitter, cycle time, misses."""
+    """A real-time session on the simulated robot: SCHED_FIFO with a spin before each deadline, SCHED_FIFO
+    sleeping only, the default scheduler: wake-up jitter, cycle time, misses."""
     from exorehab.perf import calls
 
     r = robots.by_name(robot)
     table = Table(title=f"{robot}: {seconds:g} s real-time session on the simulated device", header_style="bold")
     for col in ("scheduler", "cycles", "jitter p50 / p99 / p99.9 / max (µs)", "cycle p50 / p99 / max (µs)", "misses"):
         table.add_column(col, justify="right")
-    for fifo in (True, False):
-        d = _core.rt_timings(r, seconds, fifo)
+    for fifo, spin in ((True, spin_us), (True, 0.0), (False, 0.0)):
+        d = _core.rt_timings(r, seconds, fifo, spin)
         for w in d["warnings"]:
             console.print(f"[yellow]warning:[/yellow] {w}")
         sched = ("SCHED_FIFO" if d["fifo"] else "default") + (" + mlockall" if d["memory_locked"] else "")
+        sched += f", spin {spin:g} µs" if spin else ", sleep"
         table.add_row(
             sched,
             str(d["cycles"]),

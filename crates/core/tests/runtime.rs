@@ -403,7 +403,7 @@ fn the_real_time_runner_paces_every_cycle_and_measures_it() {
     use exorehab_core::runtime::realtime::{benchmark, percentile};
     // Short and without SCHED_FIFO: a structural check, no timing is asserted.
     let m = robots::ets_marse();
-    let r = benchmark(&m, 0.25, false).unwrap();
+    let r = benchmark(&m, 0.25, false, 0).unwrap();
     assert_eq!(r.cycle_ns.len(), 500, "0.25 s at 2 kHz");
     assert_eq!(r.wake_jitter_ns.len(), 500);
     assert!(!r.fifo && !r.memory_locked && r.warnings.is_empty());
@@ -411,5 +411,5 @@ fn the_real_time_runner_paces_every_cycle_and_measures_it() {
     assert_eq!(percentile(&[5, 1, 4, 2, 3], 50.0), 3);
     assert_eq!(percentile(&[5, 1, 4, 2, 3], 100.0), 5);
     assert_eq!(percentile(&[], 99.0), 0);
-    assert!(benchmark(&m, -1.0, false).is_err());
+    assert!(benchmark(&m, -1.0, false, 0).is_err());
 }

@@ -23,18 +23,21 @@ pub(crate) fn ik_timings(py: Python<'_>, robot: &PyRobot, solves: usize) -> PyRe
 
 /// `seconds` of a real-time session on the simulated robot at its control
 /// rate (`exorehab perf rt`): wake-up jitter and cycle time percentiles
-/// (µs), deadline misses, whether SCHED_FIFO and locked memory were had.
+/// (µs), deadline misses, whether SCHED_FIFO and locked memory were had;
+/// `spin_us`: spin that long before each deadline instead of sleeping.
 #[pyfunction]
-#[pyo3(signature = (robot, seconds, fifo))]
+#[pyo3(signature = (robot, seconds, fifo, spin_us = 0.0))]
 pub(crate) fn rt_timings<'py>(
     py: Python<'py>,
     robot: &PyRobot,
     seconds: f64,
     fifo: bool,
+    spin_us: f64,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
     use core::runtime::realtime::{benchmark, percentile};
     let model = robot.model.clone();
-    let r = py.detach(move || benchmark(&model, seconds, fifo)).map_err(to_py_err)?;
+    let spin = (spin_us * 1e3).round() as i64;
+    let r = py.detach(move || benchmark(&model, seconds, fifo, spin)).map_err(to_py_err)?;
     let d = pyo3::types::PyDict::new(py);
     for (name, v) in [("jitter", &r.wake_jitter_ns), ("cycle", &r.cycle_ns)] {
         for (p, key) in [(50.0, "p50"), (99.0, "p99"), (99.9, "p999"), (100.0, "max")] {

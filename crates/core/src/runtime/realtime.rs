@@ -24,6 +24,10 @@ pub struct RtConfig {
     pub priority: i32,
     /// Lock the process's memory (`mlockall`) so no page fault stalls a cycle.
     pub lock_memory: bool,
+    /// Sleep until this long (ns) before each deadline, then spin to it: a
+    /// virtual machine's timer wakes late by tens of µs; spinning the last
+    /// stretch trades that much CPU per cycle for the jitter (0 = sleep only).
+    pub spin_ns: i64,
 }
 
 /// What a real-time run measured, per cycle (nanoseconds).
@@ -93,17 +97,27 @@ pub fn run<D: Device + ?Sized>(session: &mut Session<'_, D>, rate_hz: f64, cfg: 
             ));
         }
     }
+    // Timer slack (50 µs by default for normal threads) delays every wake-up; 1 ns is the least.
+    // SAFETY: plain prctl on this thread.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
     let mut deadline = now();
     add_ns(&mut deadline, period);
+    let spin = cfg.spin_ns.clamp(0, period / 2);
     let mut result = Ok(());
     for _ in 0..n {
-        // SAFETY: a valid absolute deadline on CLOCK_MONOTONIC; an interrupted
+        let mut wake = deadline;
+        add_ns(&mut wake, -spin);
+        // SAFETY: a valid absolute time on CLOCK_MONOTONIC; an interrupted
         // sleep (EINTR) is retried.
-        while unsafe {
-            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &deadline, std::ptr::null_mut())
-        } == libc::EINTR
+        while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &wake, std::ptr::null_mut()) }
+            == libc::EINTR
         {}
-        let woke = now();
+        let target = ns(&deadline);
+        let mut woke = now();
+        while ns(&woke) < target {
+            std::hint::spin_loop();
+            woke = now();
+        }
         if let Err(e) = session.cycle() {
             result = Err(e);
             break;
@@ -148,7 +162,7 @@ pub fn percentile(values: &[u64], p: f64) -> u64 {
 /// simulated `model` (CTC with its registry defaults on a 0.5 Hz sinusoid
 /// of 0.1 rad about mid-range, the robot's default scenario) at its control
 /// rate, on a thread of its own.
-pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: bool) -> Result<RtReport> {
+pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: bool, spin_ns: i64) -> Result<RtReport> {
     use crate::control::params::BuildContext;
     use crate::control::registry;
     use crate::control::tde::Velocity;
@@ -173,7 +187,7 @@ pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: boo
     let ctx = BuildContext { model, control_rate_hz: rate, filter_cutoff: None, velocity: Velocity::Exact, q0: &q0 };
     let mut controller = registry::build("CTC", &[], &ctx)?;
     let limits = Limits::for_robot(model, &q0)?;
-    let cfg = RtConfig { cycles: (seconds * rate).round() as u64, fifo, priority: 80, lock_memory: fifo };
+    let cfg = RtConfig { cycles: (seconds * rate).round() as u64, fifo, priority: 80, lock_memory: fifo, spin_ns };
     std::thread::scope(|s| {
         s.spawn(|| {
             let mut session = Session::new(model, controller.as_mut(), &task, None, &mut device, limits)?;
