@@ -5,6 +5,7 @@
 //! trial runs) against a device, cycle by cycle.
 
 pub mod device;
+pub mod protocol;
 pub mod realtime;
 pub mod session;
 pub mod sim_device;

@@ -1,0 +1,449 @@
+//! The device protocol, version 1: fixed little-endian frames over UDP
+//! between the runtime and a robot's I/O layer (docs/protocol.md is the
+//! specification; this module is its reference implementation).
+//!
+//! Every frame is a 28-byte header, a payload, and a CRC-32 (IEEE 802.3,
+//! the zlib polynomial) of everything before it:
+//!
+//! | offset | size | field |
+//! |---|---|---|
+//! | 0 | 4 | magic `EXRH` |
+//! | 4 | 2 | protocol version (1) |
+//! | 6 | 1 | message type |
+//! | 7 | 1 | flags (0) |
+//! | 8 | 8 | sequence number |
+//! | 16 | 8 | device timestamp (ns) |
+//! | 24 | 2 | payload length (bytes) |
+//! | 26 | 2 | reserved (0) |
+//! | 28 | n | payload |
+//! | 28 + n | 4 | CRC-32 of bytes 0 … 27 + n |
+//!
+//! Encoding and decoding never allocate: frames are written into and read
+//! from caller-owned buffers, and decoded values into caller-owned vectors.
+
+use crate::error::{Error, Result};
+
+/// The bytes every frame starts with.
+pub const MAGIC: [u8; 4] = *b"EXRH";
+/// The protocol version this implementation speaks.
+pub const VERSION: u16 = 1;
+/// Header length (bytes).
+pub const HEADER: usize = 28;
+/// The largest frame (bytes): a UDP payload that fits an Ethernet MTU.
+pub const MAX_FRAME: usize = 1472;
+/// The most joints a frame carries.
+pub const MAX_JOINTS: usize = 16;
+
+/// What a frame is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MessageType {
+    /// Device → runtime: the device's declaration (joints, rate, interfaces, limits).
+    Hello = 1,
+    /// Runtime → device: the declaration accepted; exchange begins.
+    HelloAck = 2,
+    /// Device → runtime, every cycle: the reading.
+    State = 3,
+    /// Runtime → device, every cycle: the command.
+    Command = 4,
+    /// Either way, when there is nothing else to send: the link is alive.
+    Heartbeat = 5,
+    /// Either way: the sender stops (the device goes to its safe state).
+    Bye = 6,
+}
+
+impl MessageType {
+    fn from_u8(v: u8) -> Option<MessageType> {
+        Some(match v {
+            1 => MessageType::Hello,
+            2 => MessageType::HelloAck,
+            3 => MessageType::State,
+            4 => MessageType::Command,
+            5 => MessageType::Heartbeat,
+            6 => MessageType::Bye,
+            _ => return None,
+        })
+    }
+}
+
+/// A frame's header.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// What the frame is.
+    pub kind: MessageType,
+    /// The sender's sequence number: +1 per frame it sends.
+    pub seq: u64,
+    /// The device's clock (ns); the runtime echoes the state's in its command.
+    pub timestamp_ns: u64,
+    /// Payload length (bytes).
+    pub payload_len: u16,
+}
+
+fn bad(what: impl Into<String>) -> Error {
+    Error::argument("frame", what.into())
+}
+
+/// Write a frame of `kind` with `payload` into `buf`; returns its length.
+pub fn encode(buf: &mut [u8], kind: MessageType, seq: u64, timestamp_ns: u64, payload: &[u8]) -> Result<usize> {
+    let len = HEADER + payload.len() + 4;
+    if len > MAX_FRAME || len > buf.len() || payload.len() > u16::MAX as usize {
+        return Err(bad(format!("a {} byte frame does not fit (at most {MAX_FRAME})", len)));
+    }
+    buf[0..4].copy_from_slice(&MAGIC);
+    buf[4..6].copy_from_slice(&VERSION.to_le_bytes());
+    buf[6] = kind as u8;
+    buf[7] = 0;
+    buf[8..16].copy_from_slice(&seq.to_le_bytes());
+    buf[16..24].copy_from_slice(&timestamp_ns.to_le_bytes());
+    buf[24..26].copy_from_slice(&(payload.len() as u16).to_le_bytes());
+    buf[26..28].copy_from_slice(&[0, 0]);
+    buf[HEADER..HEADER + payload.len()].copy_from_slice(payload);
+    let crc = crc32fast::hash(&buf[..HEADER + payload.len()]);
+    buf[HEADER + payload.len()..len].copy_from_slice(&crc.to_le_bytes());
+    Ok(len)
+}
+
+/// Check and read a frame: its header and its payload (a slice of `frame`).
+/// Errors name what is wrong: length, magic, version, type, payload length, CRC.
+pub fn decode(frame: &[u8]) -> Result<(Header, &[u8])> {
+    if frame.len() < HEADER + 4 {
+        return Err(bad(format!("{} bytes is shorter than a header and its CRC ({} bytes)", frame.len(), HEADER + 4)));
+    }
+    if frame[0..4] != MAGIC {
+        return Err(bad(format!("magic {:02x?} is not {:02x?} (\"EXRH\")", &frame[0..4], MAGIC)));
+    }
+    let version = u16::from_le_bytes([frame[4], frame[5]]);
+    if version != VERSION {
+        return Err(bad(format!("protocol version {version}; this runtime speaks version {VERSION}")));
+    }
+    let kind = MessageType::from_u8(frame[6]).ok_or_else(|| bad(format!("unknown message type {}", frame[6])))?;
+    let payload_len = u16::from_le_bytes([frame[24], frame[25]]);
+    let end = HEADER + payload_len as usize;
+    if frame.len() != end + 4 {
+        return Err(bad(format!(
+            "payload length {payload_len} gives a {} byte frame, {} bytes arrived",
+            end + 4,
+            frame.len()
+        )));
+    }
+    let crc = u32::from_le_bytes([frame[end], frame[end + 1], frame[end + 2], frame[end + 3]]);
+    let actual = crc32fast::hash(&frame[..end]);
+    if crc != actual {
+        return Err(bad(format!("CRC-32 {crc:08x} does not match the content's {actual:08x}")));
+    }
+    let seq = u64::from_le_bytes(frame[8..16].try_into().expect("8 bytes"));
+    let timestamp_ns = u64::from_le_bytes(frame[16..24].try_into().expect("8 bytes"));
+    Ok((Header { kind, seq, timestamp_ns, payload_len }, &frame[HEADER..end]))
+}
+
+/// A little-endian writer over a caller's buffer.
+pub struct Writer<'a> {
+    buf: &'a mut [u8],
+    at: usize,
+}
+
+impl<'a> Writer<'a> {
+    /// Write into `buf` from its start.
+    pub fn new(buf: &'a mut [u8]) -> Writer<'a> {
+        Writer { buf, at: 0 }
+    }
+
+    fn put(&mut self, bytes: &[u8]) -> Result<()> {
+        let end = self.at + bytes.len();
+        if end > self.buf.len() {
+            return Err(bad("payload does not fit its buffer"));
+        }
+        self.buf[self.at..end].copy_from_slice(bytes);
+        self.at = end;
+        Ok(())
+    }
+
+    /// One byte.
+    pub fn u8(&mut self, v: u8) -> Result<()> {
+        self.put(&[v])
+    }
+
+    /// A u32.
+    pub fn u32(&mut self, v: u32) -> Result<()> {
+        self.put(&v.to_le_bytes())
+    }
+
+    /// A u64.
+    pub fn u64(&mut self, v: u64) -> Result<()> {
+        self.put(&v.to_le_bytes())
+    }
+
+    /// An f64 per value.
+    pub fn f64s(&mut self, v: &[f64]) -> Result<()> {
+        for x in v {
+            self.put(&x.to_le_bytes())?;
+        }
+        Ok(())
+    }
+
+    /// Bytes written so far.
+    pub fn len(&self) -> usize {
+        self.at
+    }
+
+    /// Whether nothing was written.
+    pub fn is_empty(&self) -> bool {
+        self.at == 0
+    }
+}
+
+/// A little-endian reader over a payload.
+pub struct Reader<'a> {
+    buf: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    /// Read `buf` from its start.
+    pub fn new(buf: &'a [u8]) -> Reader<'a> {
+        Reader { buf, at: 0 }
+    }
+
+    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8]> {
+        let end = self.at + n;
+        if end > self.buf.len() {
+            return Err(bad(format!("payload ends inside {what} (byte {}, length {})", self.at, self.buf.len())));
+        }
+        let s = &self.buf[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+
+    /// One byte.
+    pub fn u8(&mut self, what: &str) -> Result<u8> {
+        Ok(self.take(1, what)?[0])
+    }
+
+    /// A u32.
+    pub fn u32(&mut self, what: &str) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4, what)?.try_into().expect("4 bytes")))
+    }
+
+    /// A u64.
+    pub fn u64(&mut self, what: &str) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8, what)?.try_into().expect("8 bytes")))
+    }
+
+    /// `out.len()` f64 values into `out`.
+    pub fn f64s(&mut self, what: &str, out: &mut [f64]) -> Result<()> {
+        for x in out.iter_mut() {
+            *x = f64::from_le_bytes(self.take(8, what)?.try_into().expect("8 bytes"));
+        }
+        Ok(())
+    }
+
+    /// An error unless every byte was read.
+    pub fn finish(&self, what: &str) -> Result<()> {
+        if self.at != self.buf.len() {
+            return Err(bad(format!("{what}: {} bytes left over", self.buf.len() - self.at)));
+        }
+        Ok(())
+    }
+}
+
+/// The STATE payload's optional parts (`present` byte).
+pub mod present {
+    /// Measured joint velocities follow the positions.
+    pub const VELOCITY: u8 = 1;
+    /// Measured joint efforts follow.
+    pub const EFFORT: u8 = 1 << 1;
+    /// An F/T reading `[f; τ]` (6 values) follows.
+    pub const WRENCH: u8 = 1 << 2;
+    /// A camera reading (3 values) follows.
+    pub const CAMERA: u8 = 1 << 3;
+}
+
+/// Write a STATE payload: joint count, status word, present bits, positions,
+/// then velocities, efforts, wrench and camera as present.
+pub fn write_state(
+    w: &mut Writer<'_>,
+    status: u32,
+    q: &[f64],
+    qd: Option<&[f64]>,
+    effort: Option<&[f64]>,
+    wrench: Option<&[f64; 6]>,
+    camera: Option<&[f64; 3]>,
+) -> Result<()> {
+    if q.len() > MAX_JOINTS {
+        return Err(bad(format!("{} joints (at most {MAX_JOINTS})", q.len())));
+    }
+    let bits = qd.map_or(0, |_| present::VELOCITY)
+        | effort.map_or(0, |_| present::EFFORT)
+        | wrench.map_or(0, |_| present::WRENCH)
+        | camera.map_or(0, |_| present::CAMERA);
+    w.u8(q.len() as u8)?;
+    w.u32(status)?;
+    w.u8(bits)?;
+    w.f64s(q)?;
+    for v in [qd, effort].into_iter().flatten() {
+        if v.len() != q.len() {
+            return Err(bad("velocities and efforts need one value per joint"));
+        }
+        w.f64s(v)?;
+    }
+    if let Some(f) = wrench {
+        w.f64s(f)?;
+    }
+    if let Some(c) = camera {
+        w.f64s(c)?;
+    }
+    Ok(())
+}
+
+/// A decoded STATE into caller-owned buffers; returns (status, present bits).
+/// An error names a joint count other than `q.len()` (the hello's).
+pub fn read_state(
+    payload: &[u8],
+    q: &mut [f64],
+    qd: &mut [f64],
+    effort: &mut [f64],
+    wrench: &mut [f64; 6],
+    camera: &mut [f64; 3],
+) -> Result<(u32, u8)> {
+    let mut r = Reader::new(payload);
+    let n = r.u8("the joint count")? as usize;
+    if n != q.len() {
+        return Err(bad(format!("state for {n} joints; the device declared {}", q.len())));
+    }
+    let status = r.u32("the status word")?;
+    let bits = r.u8("the present bits")?;
+    r.f64s("the positions", q)?;
+    if bits & present::VELOCITY != 0 {
+        r.f64s("the velocities", qd)?;
+    }
+    if bits & present::EFFORT != 0 {
+        r.f64s("the efforts", effort)?;
+    }
+    if bits & present::WRENCH != 0 {
+        r.f64s("the wrench", wrench)?;
+    }
+    if bits & present::CAMERA != 0 {
+        r.f64s("the camera", camera)?;
+    }
+    r.finish("state")?;
+    Ok((status, bits))
+}
+
+/// The command interface codes of a COMMAND and a HELLO.
+pub mod command {
+    /// Joint torque (N·m).
+    pub const TORQUE: u8 = 1;
+    /// Joint position (rad).
+    pub const POSITION: u8 = 2;
+    /// Actuator input (e.g. muscle pressure, bar).
+    pub const ACTUATOR: u8 = 3;
+}
+
+/// Write a COMMAND payload: joint count, interface code, the sequence
+/// number of the state it answers, one value per joint.
+pub fn write_command(w: &mut Writer<'_>, interface: u8, answers: u64, values: &[f64]) -> Result<()> {
+    if values.len() > MAX_JOINTS {
+        return Err(bad(format!("{} joints (at most {MAX_JOINTS})", values.len())));
+    }
+    w.u8(values.len() as u8)?;
+    w.u8(interface)?;
+    w.u64(answers)?;
+    w.f64s(values)
+}
+
+/// A decoded COMMAND into `values`; returns (interface code, the state's
+/// sequence number it answers). Non-finite values are an error.
+pub fn read_command(payload: &[u8], values: &mut [f64]) -> Result<(u8, u64)> {
+    let mut r = Reader::new(payload);
+    let n = r.u8("the joint count")? as usize;
+    if n != values.len() {
+        return Err(bad(format!("command for {n} joints; the device has {}", values.len())));
+    }
+    let interface = r.u8("the interface")?;
+    let answers = r.u64("the answered sequence number")?;
+    r.f64s("the values", values)?;
+    r.finish("command")?;
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!("command value {i} is {}", values[i])));
+    }
+    Ok((interface, answers))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state_frame(buf: &mut [u8]) -> usize {
+        let mut payload = [0u8; 512];
+        let mut w = Writer::new(&mut payload);
+        let q = [0.1, 0.2, 0.3, 0.4];
+        write_state(&mut w, 5, &q, Some(&[1.0; 4]), None, Some(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), None).unwrap();
+        let n = w.len();
+        encode(buf, MessageType::State, 42, 1_000_000, &payload[..n]).unwrap()
+    }
+
+    #[test]
+    fn a_state_frame_round_trips() {
+        let mut buf = [0u8; MAX_FRAME];
+        let len = state_frame(&mut buf);
+        let (h, payload) = decode(&buf[..len]).unwrap();
+        assert_eq!((h.kind, h.seq, h.timestamp_ns), (MessageType::State, 42, 1_000_000));
+        let (mut q, mut qd, mut e, mut w, mut c) = ([0.0; 4], [0.0; 4], [9.0; 4], [0.0; 6], [0.0; 3]);
+        let (status, bits) = read_state(payload, &mut q, &mut qd, &mut e, &mut w, &mut c).unwrap();
+        assert_eq!((status, bits), (5, present::VELOCITY | present::WRENCH));
+        assert_eq!(q, [0.1, 0.2, 0.3, 0.4]);
+        assert_eq!(qd, [1.0; 4]);
+        assert_eq!(e, [9.0; 4], "absent efforts are left alone");
+        assert_eq!(w, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    }
+
+    #[test]
+    fn a_command_frame_round_trips_and_refuses_non_finite_values() {
+        let mut payload = [0u8; 256];
+        let mut w = Writer::new(&mut payload);
+        write_command(&mut w, command::TORQUE, 41, &[1.5, -2.0, 0.0]).unwrap();
+        let n = w.len();
+        let mut values = [0.0; 3];
+        assert_eq!(read_command(&payload[..n], &mut values).unwrap(), (command::TORQUE, 41));
+        assert_eq!(values, [1.5, -2.0, 0.0]);
+        let mut w = Writer::new(&mut payload);
+        write_command(&mut w, command::TORQUE, 41, &[1.5, f64::NAN, 0.0]).unwrap();
+        let n = w.len();
+        assert!(read_command(&payload[..n], &mut values).unwrap_err().to_string().contains("value 1 is NaN"));
+        assert!(read_command(&payload[..n], &mut [0.0; 4]).unwrap_err().to_string().contains("3 joints"));
+    }
+
+    #[test]
+    fn every_malformed_frame_is_refused_naming_what_is_wrong() {
+        let mut buf = [0u8; MAX_FRAME];
+        let len = state_frame(&mut buf);
+        let msg = |f: &[u8]| decode(f).unwrap_err().to_string();
+        assert!(msg(&buf[..10]).contains("shorter than a header"));
+        let mut b = buf;
+        b[0] = b'X';
+        assert!(msg(&b[..len]).contains("magic"));
+        let mut b = buf;
+        b[4] = 2;
+        assert!(msg(&b[..len]).contains("protocol version 2"));
+        let mut b = buf;
+        b[6] = 99;
+        assert!(msg(&b[..len]).contains("unknown message type 99"));
+        assert!(msg(&buf[..len - 1]).contains("bytes arrived"));
+        let mut b = buf;
+        b[HEADER + 3] ^= 0x40; // a flipped bit in the payload
+        assert!(msg(&b[..len]).contains("CRC-32"));
+        let (_, payload) = decode(&buf[..len]).unwrap();
+        let (mut q, mut qd, mut e, mut w, mut c) = ([0.0; 7], [0.0; 7], [0.0; 7], [0.0; 6], [0.0; 3]);
+        let e7 = read_state(payload, &mut q, &mut qd, &mut e, &mut w, &mut c).unwrap_err().to_string();
+        assert!(e7.contains("state for 4 joints; the device declared 7"), "{e7}");
+        assert!(read_state(&payload[..payload.len() - 8], &mut [0.0; 4], &mut [0.0; 4], &mut [0.0; 4], &mut w, &mut c)
+            .unwrap_err()
+            .to_string()
+            .contains("payload ends inside"));
+    }
+
+    #[test]
+    fn the_crc_is_the_ieee_polynomial() {
+        // The standard check value of CRC-32/ISO-HDLC (zlib's crc32).
+        assert_eq!(crc32fast::hash(b"123456789"), 0xCBF4_3926);
+    }
+}
