@@ -413,3 +413,50 @@ fn the_real_time_runner_paces_every_cycle_and_measures_it() {
     assert_eq!(percentile(&[], 99.0), 0);
     assert!(benchmark(&m, -1.0, false, 0).is_err());
 }
+
+#[test]
+fn a_session_runs_over_udp_against_the_emulator() {
+    use exorehab_core::runtime::udp::{Emulator, UdpDevice};
+    use std::time::Duration;
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let sim = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let emu = Emulator::start("127.0.0.1:0", &m, sim).unwrap();
+    let mut dev = UdpDevice::new(&emu.addr().to_string(), &m, Duration::from_millis(3)).unwrap();
+    let task = sine(&m, 2.0);
+    let mut ctl = ctc(7);
+    let cycles = 1000u64;
+    {
+        let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, no_ramp(&m, &q0)).unwrap();
+        assert_eq!(s.device().info().rate_hz, RATE, "the rate came with the HELLO");
+        for _ in 0..cycles {
+            s.cycle().unwrap();
+        }
+        s.close().unwrap();
+    }
+    let link = dev.stats();
+    let served = emu.stop().unwrap();
+    // Loopback on a loaded 2-core machine: most frames get through in time;
+    // nothing is asserted on timing, only that the exchange works and is counted.
+    assert!(link.states + link.timeouts == cycles, "{link:?}");
+    assert!(link.states > cycles * 8 / 10, "{link:?}");
+    assert!(served.commands > cycles * 7 / 10, "{served:?}");
+    assert_eq!(link.malformed, 0);
+}
+
+#[test]
+fn a_device_that_declares_another_robot_is_refused_at_the_handshake() {
+    use exorehab_core::runtime::udp::{Emulator, UdpDevice};
+    use std::time::Duration;
+    let pam = robots::pam4();
+    let sim = SimDevice::new(&pam, &Scenario::default(), None, &[0.5, 0.5, 0.5, 0.5], 1).unwrap();
+    let emu = Emulator::start("127.0.0.1:0", &pam, sim).unwrap();
+    let m = robots::ets_marse();
+    let mut dev = UdpDevice::new(&emu.addr().to_string(), &m, Duration::from_millis(3)).unwrap();
+    let e = dev.configure().unwrap_err().to_string();
+    assert!(e.contains("declares joints") && e.contains("elbow_fe"), "{e}");
+    assert_eq!(dev.lifecycle(), Lifecycle::Error);
+    let bad = UdpDevice::new("not-an-address", &m, Duration::from_millis(3)).err().expect("refused").to_string();
+    assert!(bad.contains("not an address"), "{bad}");
+    drop(emu);
+}

@@ -10,6 +10,7 @@ pub mod realtime;
 pub mod session;
 pub mod sim_device;
 pub mod supervisor;
+pub mod udp;
 
 pub use device::{CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
 pub use session::Session;

@@ -147,7 +147,8 @@ impl<'a> Writer<'a> {
         Writer { buf, at: 0 }
     }
 
-    fn put(&mut self, bytes: &[u8]) -> Result<()> {
+    /// Raw bytes.
+    pub fn put(&mut self, bytes: &[u8]) -> Result<()> {
         let end = self.at + bytes.len();
         if end > self.buf.len() {
             return Err(bad("payload does not fit its buffer"));
@@ -368,6 +369,81 @@ pub fn read_command(payload: &[u8], values: &mut [f64]) -> Result<(u8, u64)> {
     Ok((interface, answers))
 }
 
+/// The HELLO payload: the device's declaration. Joint names are UTF-8,
+/// at most 63 bytes each.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Hello {
+    /// Joint names, in order.
+    pub joints: Vec<String>,
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// State interfaces (`present` bits: velocity, effort, wrench, camera).
+    pub state_bits: u8,
+    /// Command interface (`command` code).
+    pub command: u8,
+    /// Whether the device has brakes.
+    pub brakes: bool,
+    /// Lower, upper position limits (rad), velocity (rad/s) and effort (N·m) limits, per joint.
+    pub limits: Vec<[f64; 4]>,
+}
+
+/// Write a HELLO payload (layout in docs/protocol.md).
+pub fn write_hello(w: &mut Writer<'_>, h: &Hello) -> Result<()> {
+    if h.joints.len() > MAX_JOINTS || h.limits.len() != h.joints.len() {
+        return Err(bad(format!(
+            "hello: {} joints, {} limit rows (at most {MAX_JOINTS}, one each)",
+            h.joints.len(),
+            h.limits.len()
+        )));
+    }
+    w.u8(h.joints.len() as u8)?;
+    w.f64s(&[h.rate_hz])?;
+    w.u8(h.state_bits)?;
+    w.u8(h.command)?;
+    w.u8(h.brakes as u8)?;
+    for (name, lim) in h.joints.iter().zip(&h.limits) {
+        if name.len() > 63 {
+            return Err(bad(format!("hello: joint name '{name}' is longer than 63 bytes")));
+        }
+        w.u8(name.len() as u8)?;
+        w.put(name.as_bytes())?;
+        w.f64s(lim)?;
+    }
+    Ok(())
+}
+
+/// Read a HELLO payload (this one allocates: it happens once, before the loop).
+pub fn read_hello(payload: &[u8]) -> Result<Hello> {
+    let mut r = Reader::new(payload);
+    let n = r.u8("the joint count")? as usize;
+    if n == 0 || n > MAX_JOINTS {
+        return Err(bad(format!("hello: {n} joints (1 to {MAX_JOINTS})")));
+    }
+    let mut rate = [0.0];
+    r.f64s("the rate", &mut rate)?;
+    if !(rate[0] > 0.0 && rate[0].is_finite()) {
+        return Err(bad(format!("hello: rate {} Hz must be > 0", rate[0])));
+    }
+    let state_bits = r.u8("the state interfaces")?;
+    let command = r.u8("the command interface")?;
+    let brakes = r.u8("the brakes flag")? != 0;
+    let (mut joints, mut limits) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for i in 0..n {
+        let len = r.u8("a joint name's length")? as usize;
+        let name = std::str::from_utf8(r.take(len, "a joint name")?)
+            .map_err(|_| bad(format!("hello: joint {i}'s name is not UTF-8")))?;
+        joints.push(name.to_string());
+        let mut lim = [0.0; 4];
+        r.f64s("a joint's limits", &mut lim)?;
+        if lim.iter().any(|v| v.is_nan()) || lim[0] >= lim[1] || lim[2] <= 0.0 || lim[3] <= 0.0 {
+            return Err(bad(format!("hello: joint '{name}' limits {lim:?} (lower < upper, velocity and effort > 0)")));
+        }
+        limits.push(lim);
+    }
+    r.finish("hello")?;
+    Ok(Hello { joints, rate_hz: rate[0], state_bits, command, brakes, limits })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -439,6 +515,30 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("payload ends inside"));
+    }
+
+    #[test]
+    fn a_hello_round_trips_and_bad_declarations_are_refused() {
+        let h = Hello {
+            joints: vec!["shoulder".into(), "elbow".into()],
+            rate_hz: 2000.0,
+            state_bits: present::VELOCITY | present::WRENCH,
+            command: command::TORQUE,
+            brakes: false,
+            limits: vec![[-1.0, 1.0, 3.0, 40.0], [0.0, 2.0, 3.0, 20.0]],
+        };
+        let mut payload = [0u8; 512];
+        let mut w = Writer::new(&mut payload);
+        write_hello(&mut w, &h).unwrap();
+        let n = w.len();
+        assert_eq!(read_hello(&payload[..n]).unwrap(), h);
+        let mut bad_h = h.clone();
+        bad_h.limits[1] = [2.0, 0.0, 3.0, 20.0];
+        let mut w = Writer::new(&mut payload);
+        write_hello(&mut w, &bad_h).unwrap();
+        let n = w.len();
+        assert!(read_hello(&payload[..n]).unwrap_err().to_string().contains("joint 'elbow' limits"));
+        assert!(read_hello(&payload[..n - 3]).unwrap_err().to_string().contains("payload ends inside"));
     }
 
     #[test]

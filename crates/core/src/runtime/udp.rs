@@ -1,0 +1,451 @@
+//! The device protocol over UDP: the runtime's client ([`UdpDevice`]) and
+//! the device emulator ([`Emulator`]), which runs the simulated device in
+//! real time behind the protocol, the way a robot's embedded controller
+//! would.
+//!
+//! Handshake: the client sends HEARTBEAT until the device answers HELLO (its
+//! declaration); the client checks it against the robot (joint names and
+//! count, limits inside the robot's) and answers HELLO_ACK; from then on the
+//! device sends a STATE every cycle and the client answers each with a
+//! COMMAND. A frame that fails a check (docs/protocol.md) is dropped and
+//! counted; duplicates and reordered frames (a sequence number not above the
+//! last) are dropped and counted; lost frames are counted from the gaps. A
+//! cycle with no STATE within `timeout` gives the last reading again, with
+//! its sequence number, so the supervisor's stale-link watchdog trips.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use super::device::{CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
+use super::protocol::{self, command, decode, encode, present, Hello, MessageType, Writer, MAX_FRAME};
+use super::sim_device::SimDevice;
+use crate::error::{Error, Result};
+use crate::multibody::model::Model;
+
+/// What the link has seen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// STATE frames accepted.
+    pub states: u64,
+    /// Frames dropped for failing a check.
+    pub malformed: u64,
+    /// Frames dropped as duplicates or out of order.
+    pub duplicates: u64,
+    /// Frames missing (sequence gaps).
+    pub lost: u64,
+    /// Cycles without a STATE in time.
+    pub timeouts: u64,
+}
+
+fn io(what: &str, e: std::io::Error) -> Error {
+    Error::argument("device", format!("{what}: {e}"))
+}
+
+/// The runtime's side of the protocol (module docs).
+pub struct UdpDevice {
+    addr: SocketAddr,
+    socket: Option<UdpSocket>,
+    info: DeviceInfo,
+    lifecycle: Lifecycle,
+    timeout: Duration,
+    last: DeviceState,
+    last_seq: Option<u64>,
+    seq: u64,
+    interface: u8,
+    buf: Vec<u8>,
+    out: Vec<u8>,
+    payload: Vec<u8>,
+    stats: LinkStats,
+    robot: Vec<(String, [f64; 4])>,
+}
+
+impl UdpDevice {
+    /// A client of the device at `addr` (e.g. `127.0.0.1:9870`) for the
+    /// robot `model`; a cycle waits at most `timeout` for a STATE.
+    pub fn new(addr: &str, model: &Model, timeout: Duration) -> Result<UdpDevice> {
+        let addr: SocketAddr =
+            addr.parse().map_err(|e| Error::argument("device", format!("'{addr}' is not an address:port ({e})")))?;
+        let n = model.dof();
+        Ok(UdpDevice {
+            addr,
+            socket: None,
+            info: DeviceInfo {
+                name: format!("udp://{addr}"),
+                joints: Vec::new(),
+                rate_hz: 0.0,
+                state: StateInterfaces::default(),
+                command: CommandInterface::Torque,
+                brakes: false,
+                effort_limit: Vec::new(),
+            },
+            lifecycle: Lifecycle::Unconfigured,
+            timeout,
+            last: DeviceState::new(n),
+            last_seq: None,
+            seq: 0,
+            interface: command::TORQUE,
+            buf: vec![0; MAX_FRAME],
+            out: vec![0; MAX_FRAME],
+            payload: vec![0; MAX_FRAME],
+            stats: LinkStats::default(),
+            robot: model
+                .joints
+                .iter()
+                .map(|j| (j.name.clone(), [j.limits.lower, j.limits.upper, j.limits.velocity, j.limits.effort]))
+                .collect(),
+        })
+    }
+
+    /// What the link has seen so far.
+    pub fn stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    fn send(&mut self, kind: MessageType, payload_len: usize, timestamp_ns: u64) -> Result<()> {
+        let socket = self.socket.as_ref().ok_or_else(|| Error::argument("device", "not configured"))?;
+        let len = encode(&mut self.out, kind, self.seq, timestamp_ns, &self.payload[..payload_len])?;
+        self.seq += 1;
+        socket.send(&self.out[..len]).map_err(|e| io(&self.info.name, e))?;
+        Ok(())
+    }
+
+    fn check_hello(&self, h: &Hello) -> Result<()> {
+        let name = &self.info.name;
+        let names: Vec<&str> = self.robot.iter().map(|(n, _)| n.as_str()).collect();
+        if h.joints.len() != self.robot.len() || h.joints.iter().zip(&names).any(|(a, b)| a != b) {
+            return Err(Error::argument(
+                "device",
+                format!("{name} declares joints {:?}; the robot has {names:?}", h.joints),
+            ));
+        }
+        for ((joint, robot), dev) in self.robot.iter().zip(&h.limits) {
+            if dev[0] < robot[0] - 1e-9 || dev[1] > robot[1] + 1e-9 || dev[3] > robot[3] + 1e-9 {
+                return Err(Error::argument(
+                    "device",
+                    format!("{name}: joint '{joint}' limits {dev:?} are outside the robot's {robot:?}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Device for UdpDevice {
+    fn info(&self) -> &DeviceInfo {
+        &self.info
+    }
+
+    fn lifecycle(&self) -> Lifecycle {
+        self.lifecycle
+    }
+
+    /// The handshake: HEARTBEAT until a HELLO arrives (at most 2 s), its
+    /// declaration checked against the robot, then HELLO_ACK.
+    fn configure(&mut self) -> Result<()> {
+        let name = self.info.name.clone();
+        let socket = UdpSocket::bind("127.0.0.1:0").map_err(|e| io(&name, e))?;
+        socket.connect(self.addr).map_err(|e| io(&name, e))?;
+        socket.set_read_timeout(Some(Duration::from_millis(50))).map_err(|e| io(&name, e))?;
+        self.socket = Some(socket);
+        let start = Instant::now();
+        let hello = loop {
+            if start.elapsed() > Duration::from_secs(2) {
+                self.lifecycle = Lifecycle::Error;
+                return Err(Error::argument("device", format!("{name}: no HELLO within 2 s")));
+            }
+            self.send(MessageType::Heartbeat, 0, 0)?;
+            let socket = self.socket.as_ref().expect("bound above");
+            let Ok(len) = socket.recv(&mut self.buf) else { continue };
+            match decode(&self.buf[..len]) {
+                Ok((h, payload)) if h.kind == MessageType::Hello => break protocol::read_hello(payload)?,
+                Ok(_) => {}
+                Err(e) => {
+                    self.lifecycle = Lifecycle::Error;
+                    return Err(Error::argument("device", format!("{name}: {e}")));
+                }
+            }
+        };
+        if let Err(e) = self.check_hello(&hello) {
+            self.lifecycle = Lifecycle::Error;
+            return Err(e);
+        }
+        let b = hello.state_bits;
+        self.info = DeviceInfo {
+            name,
+            joints: hello.joints.clone(),
+            rate_hz: hello.rate_hz,
+            state: StateInterfaces {
+                velocity: b & present::VELOCITY != 0,
+                effort: b & present::EFFORT != 0,
+                wrench: b & present::WRENCH != 0,
+                camera: b & present::CAMERA != 0,
+            },
+            command: match hello.command {
+                command::TORQUE => CommandInterface::Torque,
+                command::POSITION => CommandInterface::Position,
+                _ => {
+                    self.lifecycle = Lifecycle::Error;
+                    return Err(Error::argument(
+                        "device",
+                        format!(
+                            "{}: command interface {} is not supported over UDP yet",
+                            self.info.name, hello.command
+                        ),
+                    ));
+                }
+            },
+            brakes: hello.brakes,
+            effort_limit: hello.limits.iter().map(|l| l[3]).collect(),
+        };
+        self.interface = hello.command;
+        let socket = self.socket.as_ref().expect("bound above");
+        socket.set_read_timeout(Some(self.timeout)).map_err(|e| io(&self.info.name, e))?;
+        self.send(MessageType::HelloAck, 0, 0)?;
+        self.lifecycle = Lifecycle::Inactive;
+        Ok(())
+    }
+
+    fn activate(&mut self) -> Result<()> {
+        if self.lifecycle != Lifecycle::Inactive {
+            return Err(Error::argument("device", format!("{}: activate from {:?}", self.info.name, self.lifecycle)));
+        }
+        self.lifecycle = Lifecycle::Active;
+        Ok(())
+    }
+
+    fn deactivate(&mut self) -> Result<()> {
+        if self.socket.is_some() {
+            let _ = self.send(MessageType::Bye, 0, 0);
+        }
+        self.lifecycle = Lifecycle::Inactive;
+        Ok(())
+    }
+
+    fn read(&mut self, state: &mut DeviceState) -> Result<()> {
+        let deadline = Instant::now() + self.timeout;
+        loop {
+            let socket = self.socket.as_ref().ok_or_else(|| Error::argument("device", "not configured"))?;
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() || socket.set_read_timeout(Some(left)).is_err() {
+                self.stats.timeouts += 1;
+                state.copy_from(&self.last);
+                return Ok(());
+            }
+            let len = match socket.recv(&mut self.buf) {
+                Ok(len) => len,
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
+                    self.stats.timeouts += 1;
+                    state.copy_from(&self.last);
+                    return Ok(());
+                }
+                Err(e) => return Err(io(&self.info.name, e)),
+            };
+            let Ok((h, payload)) = decode(&self.buf[..len]) else {
+                self.stats.malformed += 1;
+                continue;
+            };
+            if h.kind != MessageType::State {
+                continue;
+            }
+            if self.last_seq.is_some_and(|last| h.seq <= last) {
+                self.stats.duplicates += 1;
+                continue;
+            }
+            let m = &mut state.measurement;
+            let (mut wrench, mut camera) = ([0.0; 6], [0.0; 3]);
+            let Ok((status, bits)) =
+                protocol::read_state(payload, &mut m.q, &mut m.qd, &mut state.effort, &mut wrench, &mut camera)
+            else {
+                self.stats.malformed += 1;
+                continue;
+            };
+            if let Some(last) = self.last_seq {
+                self.stats.lost += h.seq - last - 1;
+            }
+            self.last_seq = Some(h.seq);
+            self.stats.states += 1;
+            state.seq = h.seq;
+            state.timestamp_s = h.timestamp_ns as f64 * 1e-9;
+            state.status = status;
+            m.t = state.timestamp_s;
+            m.wrench = (bits & present::WRENCH != 0).then_some(wrench);
+            m.camera = (bits & present::CAMERA != 0).then_some(camera);
+            self.last.copy_from(state);
+            return Ok(());
+        }
+    }
+
+    fn write(&mut self, values: &[f64]) -> Result<()> {
+        let (answers, ts) = (self.last.seq, (self.last.timestamp_s * 1e9) as u64);
+        let n = {
+            let mut w = Writer::new(&mut self.payload);
+            protocol::write_command(&mut w, self.interface, answers, values)?;
+            w.len()
+        };
+        self.send(MessageType::Command, n, ts)
+    }
+}
+
+/// The device emulator: the simulated device in real time behind the
+/// protocol (module docs). It serves one client at a time.
+pub struct Emulator {
+    stop: Arc<AtomicBool>,
+    addr: SocketAddr,
+    thread: Option<std::thread::JoinHandle<Result<EmulatorStats>>>,
+}
+
+/// What the emulator saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EmulatorStats {
+    /// Cycles run (STATE frames sent).
+    pub cycles: u64,
+    /// COMMAND frames applied.
+    pub commands: u64,
+    /// Cycles with no command in time (the last one held).
+    pub held: u64,
+    /// Frames dropped for failing a check.
+    pub malformed: u64,
+}
+
+impl Emulator {
+    /// Serve `device` — the simulated `model` — on `bind` (e.g. `127.0.0.1:0`
+    /// for any free port) at its rate.
+    pub fn start(bind: &str, model: &Model, mut device: SimDevice) -> Result<Emulator> {
+        let socket = UdpSocket::bind(bind).map_err(|e| io(&format!("bind {bind}"), e))?;
+        let limits: Vec<[f64; 4]> =
+            model.joints.iter().map(|j| [j.limits.lower, j.limits.upper, j.limits.velocity, j.limits.effort]).collect();
+        let addr = socket.local_addr().map_err(|e| io("local address", e))?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || serve(&socket, &mut device, &limits, &flag));
+        Ok(Emulator { stop, addr, thread: Some(thread) })
+    }
+
+    /// The address it serves on.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Stop serving and return what it saw.
+    pub fn stop(mut self) -> Result<EmulatorStats> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread
+            .take()
+            .expect("joined once")
+            .join()
+            .unwrap_or_else(|_| Err(Error::argument("emulator", "the emulator thread panicked")))
+    }
+}
+
+impl Drop for Emulator {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn serve(socket: &UdpSocket, device: &mut SimDevice, limits: &[[f64; 4]], stop: &AtomicBool) -> Result<EmulatorStats> {
+    let info = device.info().clone();
+    let n = info.joints.len();
+    let period = Duration::from_secs_f64(1.0 / info.rate_hz);
+    let (mut buf, mut out, mut payload) = (vec![0u8; MAX_FRAME], vec![0u8; MAX_FRAME], vec![0u8; MAX_FRAME]);
+    let mut stats = EmulatorStats::default();
+    socket.set_read_timeout(Some(Duration::from_millis(20))).map_err(|e| io("emulator", e))?;
+    // Wait for a client's HEARTBEAT, answer HELLO until it acknowledges.
+    let hello = Hello {
+        joints: info.joints.clone(),
+        rate_hz: info.rate_hz,
+        state_bits: present::VELOCITY | present::EFFORT | if info.state.wrench { present::WRENCH } else { 0 },
+        command: command::TORQUE,
+        brakes: info.brakes,
+        limits: limits.to_vec(),
+    };
+    let client = loop {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(stats);
+        }
+        let Ok((len, from)) = socket.recv_from(&mut buf) else { continue };
+        match decode(&buf[..len]) {
+            Ok((h, _)) if h.kind == MessageType::HelloAck => break from,
+            Ok((h, _)) if h.kind == MessageType::Heartbeat => {
+                let mut w = Writer::new(&mut payload);
+                protocol::write_hello(&mut w, &hello)?;
+                let plen = w.len();
+                let len = encode(&mut out, MessageType::Hello, 0, 0, &payload[..plen])?;
+                let _ = socket.send_to(&out[..len], from);
+            }
+            Ok(_) => {}
+            Err(_) => stats.malformed += 1,
+        }
+    };
+    device.configure()?;
+    device.activate()?;
+    let mut state = DeviceState::new(n);
+    let mut command = vec![0.0; n];
+    let mut next = Instant::now();
+    let mut seq = 0u64;
+    while !stop.load(Ordering::Relaxed) {
+        device.read(&mut state)?;
+        let m = &state.measurement;
+        let plen = {
+            let mut w = Writer::new(&mut payload);
+            protocol::write_state(
+                &mut w,
+                state.status,
+                &m.q,
+                Some(&m.qd),
+                Some(&state.effort),
+                m.wrench.as_ref(),
+                None,
+            )?;
+            w.len()
+        };
+        let ts = (state.timestamp_s * 1e9) as u64;
+        let len = encode(&mut out, MessageType::State, seq, ts, &payload[..plen])?;
+        seq += 1;
+        let _ = socket.send_to(&out[..len], client);
+        stats.cycles += 1;
+        // The command for this cycle, until the period ends; else the last one holds.
+        next += period;
+        let mut got = false;
+        loop {
+            let left = next.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            if socket.set_read_timeout(Some(left)).is_err() {
+                break;
+            }
+            let Ok((len, from)) = socket.recv_from(&mut buf) else { break };
+            if from != client {
+                continue;
+            }
+            match decode(&buf[..len]) {
+                Ok((h, p)) if h.kind == MessageType::Command => {
+                    if protocol::read_command(p, &mut command).is_ok() {
+                        stats.commands += 1;
+                        got = true;
+                        break;
+                    }
+                    stats.malformed += 1;
+                }
+                Ok((h, _)) if h.kind == MessageType::Bye => return Ok(stats),
+                Ok(_) => {}
+                Err(_) => stats.malformed += 1,
+            }
+        }
+        if !got {
+            stats.held += 1;
+        }
+        device.write(&command)?;
+        let left = next.saturating_duration_since(Instant::now());
+        if !left.is_zero() {
+            std::thread::sleep(left);
+        }
+    }
+    Ok(stats)
+}
