@@ -22,6 +22,7 @@ MODULES = [
     "exorehab.metrics",
     "exorehab.experiments",
     "exorehab.bench",
+    "exorehab.runtime",
     "exorehab.tune",
 ]
 

@@ -10,7 +10,7 @@ its Python face::
 
 from importlib.metadata import version as _version
 
-from exorehab import active, controllers, kinematics, metrics, robots, subjects, tasks
+from exorehab import active, controllers, kinematics, metrics, robots, runtime, subjects, tasks
 from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot, Unreachable
 from exorehab.scenario import Scenario
 from exorehab.simulation import Trial, plant_model, simulate
@@ -31,6 +31,7 @@ __all__ = [
     "metrics",
     "plant_model",
     "robots",
+    "runtime",
     "simulate",
     "subjects",
     "tasks",

@@ -22,6 +22,10 @@ perf_app = typer.Typer(
     help="Speed measurements (printed, never asserted): per-call dynamics, a whole trial, IK, the quick suite.",
 )
 app.add_typer(perf_app, name="perf")
+session_app = typer.Typer(no_args_is_help=True, help="Sessions: a controller driving a device in real time.")
+app.add_typer(session_app, name="session")
+device_app = typer.Typer(no_args_is_help=True, help="The device emulator: the simulated robot behind the protocol.")
+app.add_typer(device_app, name="device")
 console = Console()
 if console.width < 110:  # pipes and CI logs: keep the tables readable
     console = Console(width=110)
@@ -441,6 +445,74 @@ def run(
         mark = "[green]holds[/green]" if c["total"] and c["held"] == c["total"] else "[red]does not hold[/red]"
         console.print(f"{c['better']} better than {c['worse']}: {mark} ({c['held']}/{c['total']} cells)")
     console.print(f"wrote {result['out']}/metrics.csv, report.md and figures")
+
+
+@session_app.command("run")
+def session_run(
+    robot: str = typer.Option("ets_marse", help="built-in robot"),
+    controller: str = typer.Option("CTC", help="controller name, e.g. BITDE-R"),
+    task: str = typer.Option("", help="a task of the default suite's robot entry (default: its first)"),
+    device: str = typer.Option("sim", help="sim, or udp://HOST:PORT (e.g. exorehab device serve)"),
+    seconds: float = typer.Option(10.0, min=0.01, max=86400.0, help="session length"),
+    fifo: bool = typer.Option(True, help="ask for SCHED_FIFO and locked memory"),
+) -> None:
+    """Run a controller on a device behind the safety supervisor, with a live status line; Ctrl-C stops safely."""
+    import exorehab as ex
+    from exorehab import bench as S
+
+    r = robots.by_name(robot)
+    suite = S.load(_suite_file("suites/default.toml"))
+    entry = suite.entry(robot)
+    names = [t.name for t in entry.tasks]
+    spec = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
+    if spec is None:
+        raise ValueError(f"task {task!r} is not in the default suite's {robot} entry; it has {names}")
+    ctl = ex.controllers.by_name(controller)
+    s = ex.runtime.Session(r, ctl, spec.build(r), device=device, seconds=seconds, fifo=fifo)
+    console.print(f"{controller} on {robot} ({device}), task {spec.name}, {seconds:g} s — Ctrl-C stops safely")
+    try:
+        while not (st := s.status())["done"]:
+            console.print(
+                f"  cycle {st['cycle']:>8d}  {st['mode']:<9s}  "
+                f"cycle {st['last_cycle_us']:6.1f} µs  misses {st['misses']}",
+                end="\r",
+            )
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        s.stop()
+        time.sleep(0.6)
+        s.quit()
+    out = s.wait()
+    console.print()
+    for cycle, t, frm, to, cause in out["transitions"]:
+        console.print(f"  {t:8.3f} s  cycle {cycle:>8d}  {frm} → {to}" + (f"  ({cause})" if cause else ""))
+    console.print(
+        f"ended {out['mode']}" + (f", fault {out['fault']}" if out["fault"] else "") + f"; misses {out['misses']}"
+    )
+
+
+@device_app.command("serve")
+def device_serve(
+    robot: str = typer.Option("ets_marse", help="built-in robot"),
+    host: str = typer.Option("127.0.0.1", help="address to serve on (loopback by default)"),
+    port: int = typer.Option(9870, min=0, max=65535, help="UDP port (0: any free one)"),
+    seconds: float = typer.Option(0.0, min=0.0, help="stop after this long (0: until Ctrl-C)"),
+) -> None:
+    """Serve the simulated robot in real time over the device protocol (docs/protocol.md)."""
+    import exorehab as ex
+
+    e = ex.runtime.DeviceEmulator(robots.by_name(robot), host, port)
+    console.print(f"serving {robot} on udp://{e.address} (protocol version 1) — Ctrl-C stops")
+    start = time.perf_counter()
+    try:
+        while seconds == 0.0 or time.perf_counter() - start < seconds:
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        pass
+    st = e.stop()
+    console.print(
+        f"served {st['cycles']} cycles, {st['commands']} commands, {st['held']} held, {st['malformed']} malformed"
+    )
 
 
 def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out: str) -> None:

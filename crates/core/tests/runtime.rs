@@ -460,3 +460,32 @@ fn a_device_that_declares_another_robot_is_refused_at_the_handshake() {
     assert!(bad.contains("not an address"), "{bad}");
     drop(emu);
 }
+
+#[test]
+fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
+    use exorehab_core::runtime::runner::{DeviceSpec, Runner};
+    use std::time::Duration;
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let limits = no_ramp(&m, &q0);
+    let task = sine(&m, 2.0);
+    let runner = Runner::spawn(
+        m.clone(),
+        Box::new(ctc(7)),
+        task,
+        DeviceSpec::Sim { scenario: Scenario::default(), seed: 1 },
+        limits,
+        0.6,
+        false,
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let mid = runner.status();
+    assert!(mid.cycle > 0 && !mid.done, "{mid:?}");
+    runner.estop();
+    let out = runner.wait().unwrap();
+    assert_eq!(out.fault, Some(Fault::Estop));
+    assert_eq!(out.mode, Mode::Safe);
+    assert!(out.timing.cycle_ns.len() as u64 >= 1000, "ran its 0.6 s at 2 kHz: {}", out.timing.cycle_ns.len());
+    assert!(out.transitions.iter().any(|t| t.to == Mode::Safe && t.cause == Some(Fault::Estop)));
+}

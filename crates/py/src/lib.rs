@@ -13,6 +13,7 @@ mod ik;
 mod perf;
 mod robot;
 mod scenario;
+mod session;
 mod simulate;
 mod task;
 
@@ -172,6 +173,8 @@ create_exception!(
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRobot>()?;
+    m.add_class::<session::PySession>()?;
+    m.add_class::<session::PyEmulator>()?;
     m.add_class::<robot::PyPamMuscle>()?;
     m.add_function(wrap_pyfunction!(robot::pam4_muscles, m)?)?;
     m.add_function(wrap_pyfunction!(robot::builtin_urdf, m)?)?;

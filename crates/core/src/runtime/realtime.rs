@@ -68,6 +68,18 @@ fn add_ns(ts: &mut libc::timespec, dt: i64) {
 /// A session error stops the run and is returned (the supervisor has put
 /// the arm in its safe state first).
 pub fn run<D: Device + ?Sized>(session: &mut Session<'_, D>, rate_hz: f64, cfg: &RtConfig) -> Result<RtReport> {
+    run_with(session, rate_hz, cfg, |_, _| true)
+}
+
+/// [`run`], calling `after` after every cycle with the session and the
+/// timing so far (to pass requests in and status out, lock-free); the loop
+/// ends early when it returns false.
+pub fn run_with<D: Device + ?Sized>(
+    session: &mut Session<'_, D>,
+    rate_hz: f64,
+    cfg: &RtConfig,
+    mut after: impl FnMut(&mut Session<'_, D>, &RtReport) -> bool,
+) -> Result<RtReport> {
     if !(rate_hz > 0.0 && rate_hz.is_finite()) {
         return Err(Error::argument("rate_hz", format!("{rate_hz} must be > 0")));
     }
@@ -133,6 +145,9 @@ pub fn run<D: Device + ?Sized>(session: &mut Session<'_, D>, rate_hz: f64, cfg: 
             while ns(&now()) > ns(&deadline) {
                 add_ns(&mut deadline, period);
             }
+        }
+        if !after(session, &report) {
+            break;
         }
     }
     if report.fifo {

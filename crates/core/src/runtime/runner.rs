@@ -1,0 +1,231 @@
+//! A session on a thread of its own: the real-time loop owns the robot, the
+//! controller, the task and the device for the session's life; the caller
+//! (the non-real-time side: Python, the command line, the console) reads
+//! the status and sends e-stop, stop and reset through atomics, so the loop
+//! never waits on a lock.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use super::device::Device;
+use super::realtime::{run_with, RtConfig, RtReport};
+use super::session::Session;
+use super::supervisor::{Fault, Limits, Mode, Transition};
+use super::udp::UdpDevice;
+use super::SimDevice;
+use crate::control::Controller;
+use crate::error::{Error, Result};
+use crate::multibody::model::Model;
+use crate::reference::trajectory::Task;
+use crate::world::scenario::Scenario;
+
+/// Which device a session drives.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DeviceSpec {
+    /// The simulated device with this scenario and seed.
+    Sim {
+        /// The scenario of the truth plant.
+        scenario: Scenario,
+        /// Its seed.
+        seed: u64,
+    },
+    /// A device speaking the protocol at this address (e.g. `127.0.0.1:9870`).
+    Udp {
+        /// Address and port.
+        addr: String,
+    },
+}
+
+/// The status the loop publishes every cycle.
+#[derive(Debug, Default)]
+struct Shared {
+    cycle: AtomicU64,
+    mode: AtomicU8,
+    misses: AtomicU64,
+    last_cycle_ns: AtomicU64,
+    estop: AtomicBool,
+    stop: AtomicBool,
+    reset: AtomicBool,
+    quit: AtomicBool,
+    done: AtomicBool,
+}
+
+fn mode_code(m: Mode) -> u8 {
+    match m {
+        Mode::RampIn => 0,
+        Mode::Running => 1,
+        Mode::RampOut => 2,
+        Mode::Stopped => 3,
+        Mode::Safe => 4,
+    }
+}
+
+fn mode_of(c: u8) -> Mode {
+    match c {
+        0 => Mode::RampIn,
+        1 => Mode::Running,
+        2 => Mode::RampOut,
+        3 => Mode::Stopped,
+        _ => Mode::Safe,
+    }
+}
+
+/// A snapshot of a running session.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Status {
+    /// Cycles done.
+    pub cycle: u64,
+    /// The supervisor's mode.
+    pub mode: Mode,
+    /// Deadline misses so far.
+    pub misses: u64,
+    /// The last cycle's work (ns).
+    pub last_cycle_ns: u64,
+    /// Whether the loop has ended.
+    pub done: bool,
+}
+
+/// What a session leaves when it ends.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// Timing of every cycle.
+    pub timing: RtReport,
+    /// The supervisor's mode changes with their causes.
+    pub transitions: Vec<Transition>,
+    /// The fault latched at the end, if any.
+    pub fault: Option<Fault>,
+    /// The mode at the end.
+    pub mode: Mode,
+}
+
+/// A session running on its own thread (module docs).
+pub struct Runner {
+    shared: Arc<Shared>,
+    thread: Option<JoinHandle<Result<Outcome>>>,
+}
+
+impl Runner {
+    /// Start `controller` on `model` following `task` against `device` for
+    /// `seconds`, behind `limits`; `fifo`: ask for SCHED_FIFO and locked
+    /// memory. The device is configured on the loop's thread before the
+    /// first cycle; an error there (a refused handshake, a mismatch) is what
+    /// `wait` returns.
+    pub fn spawn(
+        model: Model,
+        mut controller: Box<dyn Controller>,
+        task: Task,
+        device: DeviceSpec,
+        limits: Limits,
+        seconds: f64,
+        fifo: bool,
+    ) -> Result<Runner> {
+        if !(seconds > 0.0 && seconds.is_finite()) {
+            return Err(Error::argument("seconds", format!("{seconds} must be > 0")));
+        }
+        limits.check(&model)?;
+        let shared = Arc::new(Shared::default());
+        let s = shared.clone();
+        let thread = std::thread::spawn(move || {
+            let n = model.dof();
+            let mut q0 = vec![0.0; n];
+            let (mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n]);
+            task.sample(0.0, &mut q0, &mut qd, &mut qdd);
+            let mut dev: Box<dyn Device> = match &device {
+                DeviceSpec::Sim { scenario, seed } => Box::new(SimDevice::new(&model, scenario, None, &q0, *seed)?),
+                DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_millis(5))?),
+            };
+            let result = (|| {
+                let mut session = Session::new(&model, controller.as_mut(), &task, None, dev.as_mut(), limits)?;
+                let rate = session.device().info().rate_hz;
+                let cfg = RtConfig {
+                    cycles: (seconds * rate).round() as u64,
+                    fifo,
+                    priority: 80,
+                    lock_memory: fifo,
+                    spin_ns: 0,
+                };
+                let timing = run_with(&mut session, rate, &cfg, |session, report| {
+                    if s.estop.swap(false, Ordering::Relaxed) {
+                        session.estop();
+                    }
+                    if s.stop.swap(false, Ordering::Relaxed) {
+                        session.stop();
+                    }
+                    if s.reset.swap(false, Ordering::Relaxed) {
+                        session.reset_fault();
+                    }
+                    s.cycle.store(session.cycles(), Ordering::Relaxed);
+                    s.mode.store(mode_code(session.supervisor().mode()), Ordering::Relaxed);
+                    s.misses.store(report.misses, Ordering::Relaxed);
+                    s.last_cycle_ns.store(report.cycle_ns.last().copied().unwrap_or(0), Ordering::Relaxed);
+                    !s.quit.load(Ordering::Relaxed)
+                })?;
+                let sup = session.supervisor();
+                let outcome =
+                    Outcome { timing, transitions: sup.transitions().to_vec(), fault: sup.fault(), mode: sup.mode() };
+                session.close()?;
+                Ok(outcome)
+            })();
+            s.done.store(true, Ordering::Relaxed);
+            result
+        });
+        Ok(Runner { shared, thread: Some(thread) })
+    }
+
+    /// The latest status.
+    pub fn status(&self) -> Status {
+        let s = &self.shared;
+        Status {
+            cycle: s.cycle.load(Ordering::Relaxed),
+            mode: mode_of(s.mode.load(Ordering::Relaxed)),
+            misses: s.misses.load(Ordering::Relaxed),
+            last_cycle_ns: s.last_cycle_ns.load(Ordering::Relaxed),
+            done: s.done.load(Ordering::Relaxed),
+        }
+    }
+
+    /// E-stop: the safe state from the loop's next cycle.
+    pub fn estop(&self) {
+        self.shared.estop.store(true, Ordering::Relaxed);
+    }
+
+    /// Stop: torque ramps out, then the hold.
+    pub fn stop(&self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// Clear a latched fault: torque ramps in again.
+    pub fn reset_fault(&self) {
+        self.shared.reset.store(true, Ordering::Relaxed);
+    }
+
+    /// End the loop after its current cycle (after `estop` or `stop`, so the
+    /// device is left safe); the device is then deactivated.
+    pub fn quit(&self) {
+        self.shared.quit.store(true, Ordering::Relaxed);
+    }
+
+    /// Wait for the end and return what the session leaves.
+    pub fn wait(mut self) -> Result<Outcome> {
+        self.thread
+            .take()
+            .expect("waited once")
+            .join()
+            .unwrap_or_else(|_| Err(Error::argument("session", "the loop thread panicked")))
+    }
+}
+
+impl Drop for Runner {
+    /// A runner dropped while running stops safely: e-stop, a few cycles in
+    /// the safe state, then the loop ends and the device is deactivated.
+    fn drop(&mut self) {
+        if let Some(t) = self.thread.take() {
+            self.shared.estop.store(true, Ordering::Relaxed);
+            std::thread::sleep(Duration::from_millis(20));
+            self.shared.quit.store(true, Ordering::Relaxed);
+            let _ = t.join();
+        }
+    }
+}

@@ -1,0 +1,66 @@
+"""Sessions from Python: a controller on the simulated device or over UDP
+against the emulator, behind the supervisor; requests go in, the status and
+the end come out; bad input is refused before anything runs."""
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+import exorehab as ex
+
+R = ex.robots.ets_marse()
+Q0 = [0.5, 0.5, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+
+
+def _task(duration=2.0):
+    return ex.tasks.Sinusoid(R, amplitude_rad={"elbow_fe": 0.2}, frequency_hz=0.5, offset_rad=Q0, duration_s=duration)
+
+
+def test_a_session_takes_an_estop_and_reports_why_it_ended():
+    s = ex.runtime.Session(R, ex.controllers.CTC(), _task(), device="sim", seconds=0.5, fifo=False)
+    time.sleep(0.15)
+    st = s.status()
+    assert st["cycle"] > 0 and st["mode"] in ("ramp_in", "running") and not st["done"]
+    s.estop()
+    out = s.wait()
+    assert out["mode"] == "safe" and out["fault"] == "Estop"
+    assert out["cycles"] >= 900  # 0.5 s at 2 kHz
+    assert any(to == "safe" and cause == "Estop" for _, _, _, to, cause in out["transitions"])
+    with pytest.raises(ValueError, match="already waited"):
+        s.wait()
+
+
+def test_a_session_runs_over_udp_against_the_emulator():
+    emu = ex.runtime.DeviceEmulator(R, "127.0.0.1", 0)
+    s = ex.runtime.Session(R, ex.controllers.CTC(), _task(), device=f"udp://{emu.address}", seconds=0.3, fifo=False)
+    out = s.wait()
+    served = emu.stop()
+    assert out["cycles"] >= 500 and served["cycles"] >= 500 and served["commands"] > 0
+    assert served["malformed"] == 0
+
+
+def test_bad_sessions_are_refused_naming_the_problem():
+    with pytest.raises(ValueError, match="'tcp://x' must be 'sim' or 'udp://HOST:PORT'"):
+        ex.runtime.Session(R, ex.controllers.CTC(), _task(), device="tcp://x", seconds=0.1)
+    with pytest.raises(ValueError, match="registered controller"):
+        ex.runtime.Session(R, object(), _task(), seconds=0.1)
+    with pytest.raises(ValueError, match="torque limit"):
+        ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=0.1, limits={"torque": 1e6})
+    with pytest.raises(ValueError, match="unknown field 'speed'"):
+        ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=0.1, limits={"speed": 1.0})
+
+
+def test_the_command_line_runs_a_session_and_serves_a_device():
+    run = [sys.executable, "-m", "exorehab"]
+    done = subprocess.run(
+        [*run, "session", "run", "--seconds", "0.3", "--no-fifo"], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "ended" in done.stdout
+    done = subprocess.run(
+        [*run, "device", "serve", "--port", "0", "--seconds", "0.3"], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr
+    assert "served" in done.stdout
