@@ -497,11 +497,23 @@ def device_serve(
     host: str = typer.Option("127.0.0.1", help="address to serve on (loopback by default)"),
     port: int = typer.Option(9870, min=0, max=65535, help="UDP port (0: any free one)"),
     seconds: float = typer.Option(0.0, min=0.0, help="stop after this long (0: until Ctrl-C)"),
+    task: str = typer.Option("", help="rest at the start of this default-suite task (default: the home posture)"),
 ) -> None:
     """Serve the simulated robot in real time over the device protocol (docs/protocol.md)."""
     import exorehab as ex
+    from exorehab import bench as S
 
-    e = ex.runtime.DeviceEmulator(robots.by_name(robot), host, port)
+    r = robots.by_name(robot)
+    q0 = None
+    if task:
+        entry = S.load(_suite_file("suites/default.toml")).entry(robot)
+        spec = next((t for t in entry.tasks if t.name == task), None)
+        if spec is None:
+            raise ValueError(
+                f"task {task!r} is not in the default suite's {robot} entry; it has {[t.name for t in entry.tasks]}"
+            )
+        q0 = spec.build(r).sample(r, [0.0])["q"][0]
+    e = ex.runtime.DeviceEmulator(r, host, port, q0=q0)
     console.print(f"serving {robot} on udp://{e.address} (protocol version 1) — Ctrl-C stops")
     start = time.perf_counter()
     try:

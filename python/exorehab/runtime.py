@@ -89,11 +89,15 @@ class Session:
 
 
 class DeviceEmulator:
-    """The simulated robot served in real time over the device protocol on
-    ``host:port`` (port 0: any free port; ``address`` says which)."""
+    """The simulated robot, at rest at ``q0`` (default: the robot's home
+    posture, where tasks start), served in real time over the device protocol
+    on ``host:port`` (port 0: any free port; ``address`` says which)."""
 
-    def __init__(self, robot, host: str = "127.0.0.1", port: int = 9870, scenario=None, seed: int = 0):
-        self._e = _core.DeviceEmulator(robot, host, int(port), Scenario.load(scenario).spec(), int(seed))
+    def __init__(self, robot, host: str = "127.0.0.1", port: int = 9870, scenario=None, seed: int = 0, q0=None):
+        from exorehab.robots import home
+
+        start = home(robot) if q0 is None else q0
+        self._e = _core.DeviceEmulator(robot, host, int(port), Scenario.load(scenario).spec(), start, int(seed))
 
     @property
     def address(self) -> str:

@@ -489,3 +489,34 @@ fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
     assert!(out.timing.cycle_ns.len() as u64 >= 1000, "ran its 0.6 s at 2 kHz: {}", out.timing.cycle_ns.len());
     assert!(out.transitions.iter().any(|t| t.to == Mode::Safe && t.cause == Some(Fault::Estop)));
 }
+
+#[test]
+fn a_session_never_swings_the_arm_to_a_distant_start() {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let mut start = q0.clone();
+    start[3] -= 0.5; // the task starts 29° away from where the arm rests
+    let n = m.dof();
+    let task = Task::Sinusoid {
+        amplitude: vec![0.0; n],
+        frequency: vec![0.0; n],
+        phase: vec![0.0; n],
+        offset: start,
+        duration: 1.0,
+    };
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let mut ctl = ctc(7);
+    let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, Limits::for_robot(&m, &q0).unwrap()).unwrap();
+    let r = s.cycle().unwrap();
+    assert_eq!(r.mode, Mode::Safe);
+    assert!(
+        matches!(s.supervisor().fault(), Some(Fault::StartMismatch { joint: 3, .. })),
+        "{:?}",
+        s.supervisor().fault()
+    );
+    for _ in 0..400 {
+        s.cycle().unwrap();
+    }
+    let moved = (s.device().true_q()[3] - q0[3]).abs().to_degrees();
+    assert!(moved < 1.0, "held where it was: moved {moved:.2}°");
+}

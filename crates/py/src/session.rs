@@ -168,8 +168,8 @@ impl PySession {
     }
 }
 
-/// The device emulator: the simulated robot served over the device protocol
-/// on `host:port` (0 = any free port), in real time, until `stop()`.
+/// The device emulator: the simulated robot, at rest at `q0`, served over the
+/// device protocol on `host:port` (0 = any free port), in real time, until `stop()`.
 #[pyclass(name = "DeviceEmulator", module = "exorehab._core")]
 pub(crate) struct PyEmulator {
     emulator: Option<core::runtime::udp::Emulator>,
@@ -178,11 +178,21 @@ pub(crate) struct PyEmulator {
 #[pymethods]
 impl PyEmulator {
     #[new]
-    #[pyo3(signature = (robot, host, port, scenario, seed = 0))]
-    fn new(robot: &PyRobot, host: &str, port: u16, scenario: &Bound<'_, PyDict>, seed: u64) -> PyResult<Self> {
+    #[pyo3(signature = (robot, host, port, scenario, q0, seed = 0))]
+    fn new(
+        py: Python<'_>,
+        robot: &PyRobot,
+        host: &str,
+        port: u16,
+        scenario: &Bound<'_, PyDict>,
+        q0: &Bound<'_, PyAny>,
+        seed: u64,
+    ) -> PyResult<Self> {
         let model = &robot.model;
         let scen = scenario_from(scenario)?;
-        let q0: Vec<f64> = model.joints.iter().map(|j| 0.5 * (j.limits.lower + j.limits.upper)).collect();
+        let mut q0v = Vec::new();
+        crate::read_vector(py, q0, "q0", model.dof(), &mut q0v)?;
+        let q0 = q0v;
         let sim = core::runtime::SimDevice::new(model, &scen, None, &q0, seed).map_err(to_py_err)?;
         let emulator = core::runtime::udp::Emulator::start(&format!("{host}:{port}"), model, sim).map_err(to_py_err)?;
         Ok(PyEmulator { emulator: Some(emulator) })

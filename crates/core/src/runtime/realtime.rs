@@ -24,6 +24,10 @@ pub struct RtConfig {
     pub priority: i32,
     /// Lock the process's memory (`mlockall`) so no page fault stalls a cycle.
     pub lock_memory: bool,
+    /// The device paces the loop (its read blocks until its next reading, as
+    /// a UDP device's does): no sleeping to deadlines of our own, whose drift
+    /// against the device's clock would make commands late.
+    pub device_paced: bool,
     /// Sleep until this long (ns) before each deadline, then spin to it: a
     /// virtual machine's timer wakes late by tens of µs; spinning the last
     /// stretch trades that much CPU per cycle for the jitter (0 = sleep only).
@@ -117,18 +121,24 @@ pub fn run_with<D: Device + ?Sized>(
     let spin = cfg.spin_ns.clamp(0, period / 2);
     let mut result = Ok(());
     for _ in 0..n {
-        let mut wake = deadline;
-        add_ns(&mut wake, -spin);
-        // SAFETY: a valid absolute time on CLOCK_MONOTONIC; an interrupted
-        // sleep (EINTR) is retried.
-        while unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &wake, std::ptr::null_mut()) }
-            == libc::EINTR
-        {}
-        let target = ns(&deadline);
         let mut woke = now();
-        while ns(&woke) < target {
-            std::hint::spin_loop();
+        if cfg.device_paced {
+            deadline = woke;
+        } else {
+            let mut wake = deadline;
+            add_ns(&mut wake, -spin);
+            // SAFETY: a valid absolute time on CLOCK_MONOTONIC; an interrupted
+            // sleep (EINTR) is retried.
+            while unsafe {
+                libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &wake, std::ptr::null_mut())
+            } == libc::EINTR
+            {}
+            let target = ns(&deadline);
             woke = now();
+            while ns(&woke) < target {
+                std::hint::spin_loop();
+                woke = now();
+            }
         }
         if let Err(e) = session.cycle() {
             result = Err(e);
@@ -139,7 +149,8 @@ pub fn run_with<D: Device + ?Sized>(
         report.wake_jitter_ns.push(late.max(0) as u64);
         report.cycle_ns.push((ns(&done) - ns(&woke)).max(0) as u64);
         add_ns(&mut deadline, period);
-        if ns(&done) > ns(&deadline) {
+        // Paced by the device, a cycle's time includes waiting for its reading: no miss of ours to count.
+        if !cfg.device_paced && ns(&done) > ns(&deadline) {
             report.misses += 1;
             // Skip the deadlines already gone instead of running late cycles back to back.
             while ns(&now()) > ns(&deadline) {
@@ -202,7 +213,14 @@ pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: boo
     let ctx = BuildContext { model, control_rate_hz: rate, filter_cutoff: None, velocity: Velocity::Exact, q0: &q0 };
     let mut controller = registry::build("CTC", &[], &ctx)?;
     let limits = Limits::for_robot(model, &q0)?;
-    let cfg = RtConfig { cycles: (seconds * rate).round() as u64, fifo, priority: 80, lock_memory: fifo, spin_ns };
+    let cfg = RtConfig {
+        cycles: (seconds * rate).round() as u64,
+        fifo,
+        priority: 80,
+        lock_memory: fifo,
+        device_paced: false,
+        spin_ns,
+    };
     std::thread::scope(|s| {
         s.spawn(|| {
             let mut session = Session::new(model, controller.as_mut(), &task, None, &mut device, limits)?;

@@ -144,6 +144,7 @@ impl Runner {
                     fifo,
                     priority: 80,
                     lock_memory: fifo,
+                    device_paced: matches!(device, DeviceSpec::Udp { .. }),
                     spin_ns: 0,
                 };
                 let timing = run_with(&mut session, rate, &cfg, |session, report| {

@@ -3,7 +3,9 @@
 //! returns is what goes to the actuators — the controller cannot bypass it.
 //!
 //! Every cycle it checks, in this order (the first fault found is the cause):
-//! e-stop (requested through the API or reported by the device), the
+//! e-stop (requested through the API or reported by the device), at the
+//! first reading a start posture more than `start_tolerance_rad` from the
+//! task's (a session never swings the arm to its start), the
 //! device's fault flag, the link (the reading's sequence number repeating for
 //! more than `stale_periods` cycles, or jumping by more than `max_gap`), the
 //! sensors (a non-finite reading; a position jump larger than the velocity
@@ -64,6 +66,14 @@ pub struct Limits {
     /// Growth of the tracking error (rad) over a frozen stretch beyond which
     /// the reading is implausible.
     pub frozen_error: f64,
+    /// How far past a position limit a reading may go before it is a fault
+    /// (rad): sensor noise and quantisation at a start posture on a limit
+    /// (ETS-MARSE's home has the shoulder on its 0° stop); the soft zone
+    /// pushes the joint back meanwhile.
+    pub limit_tolerance_rad: f64,
+    /// Largest difference (rad) between the first reading and the task's
+    /// start posture: a session never swings the arm to its start.
+    pub start_tolerance_rad: f64,
     /// Torque ramp at the start and after a reset (s).
     pub ramp_in_s: f64,
     /// Torque ramp at a stop (s).
@@ -94,6 +104,8 @@ impl Limits {
             jump_periods: 4.0,
             frozen_periods: 200,
             frozen_error: 2f64.to_radians(),
+            start_tolerance_rad: 5f64.to_radians(),
+            limit_tolerance_rad: 1f64.to_radians(),
             ramp_in_s: 0.5,
             ramp_out_s: 0.5,
         })
@@ -197,6 +209,13 @@ pub enum Fault {
     },
     /// The control cycle overran its period.
     Overrun,
+    /// At the start, a joint is this far from the task's start posture.
+    StartMismatch {
+        /// Joint index.
+        joint: usize,
+        /// Reference minus reading (rad).
+        delta: f64,
+    },
 }
 
 /// What the supervisor lets through.
@@ -239,6 +258,7 @@ pub struct Supervisor {
     fault: Option<Fault>,
     ramp_start: f64,
     started: bool,
+    start_checked: bool,
     fresh: bool,
     estop: bool,
     stop: bool,
@@ -273,6 +293,7 @@ impl Supervisor {
             fault: None,
             ramp_start: 0.0,
             started: false,
+            start_checked: false,
             fresh: true,
             estop: false,
             stop: false,
@@ -381,6 +402,12 @@ impl Supervisor {
         if let Some(i) = (0..q.len()).find(|&i| !q[i].is_finite() || !qd[i].is_finite()) {
             return Some(Fault::SensorInvalid { joint: i });
         }
+        if !self.start_checked {
+            self.start_checked = true;
+            if let Some(i) = (0..q.len()).find(|&i| (q_des[i] - q[i]).abs() > l.start_tolerance_rad) {
+                return Some(Fault::StartMismatch { joint: i, delta: q_des[i] - q[i] });
+            }
+        }
         let fresh = self.last_seq.is_some_and(|last| s.seq != last);
         if fresh {
             for i in 0..q.len() {
@@ -397,7 +424,9 @@ impl Supervisor {
                 if let Some(i) = c.iter().position(|v| !v.is_finite()) {
                     return Some(Fault::NonFiniteCommand { joint: i });
                 }
-                if fresh {
+                // Only at full torque: while torque ramps in (or out) a joint
+                // may rightly lag a moving reference.
+                if fresh && self.mode == Mode::Running {
                     // A reading that does not move while the reference moves
                     // away from it: the tracking error grows by more than
                     // `frozen_error` over a frozen stretch. A joint held still
@@ -419,7 +448,7 @@ impl Supervisor {
             }
         }
         for i in 0..q.len() {
-            if q[i] < l.lower[i] || q[i] > l.upper[i] {
+            if q[i] < l.lower[i] - l.limit_tolerance_rad || q[i] > l.upper[i] + l.limit_tolerance_rad {
                 return Some(Fault::PositionLimit { joint: i, q: q[i] });
             }
             if qd[i].abs() > l.velocity[i] {

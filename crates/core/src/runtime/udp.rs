@@ -37,6 +37,9 @@ pub struct LinkStats {
     pub lost: u64,
     /// Cycles without a STATE in time.
     pub timeouts: u64,
+    /// Older STATEs skipped because a newer one was already waiting (the
+    /// loop always acts on the newest reading, never on a backlog).
+    pub skipped: u64,
 }
 
 fn io(what: &str, e: std::io::Error) -> Error {
@@ -109,6 +112,81 @@ impl UdpDevice {
         self.seq += 1;
         socket.send(&self.out[..len]).map_err(|e| io(&self.info.name, e))?;
         Ok(())
+    }
+
+    fn read_on(&mut self, socket: &UdpSocket, state: &mut DeviceState) -> Result<()> {
+        let mut got = false;
+        if socket.set_nonblocking(true).is_ok() {
+            while let Ok(len) = socket.recv(&mut self.buf) {
+                if self.accept(len, state) {
+                    if got {
+                        self.stats.skipped += 1;
+                    }
+                    got = true;
+                }
+            }
+            socket.set_nonblocking(false).map_err(|e| io(&self.info.name, e))?;
+        }
+        if got {
+            self.stats.states += 1;
+            return Ok(());
+        }
+        let deadline = Instant::now() + self.timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() || socket.set_read_timeout(Some(left)).is_err() {
+                break;
+            }
+            match socket.recv(&mut self.buf) {
+                Ok(len) => {
+                    if self.accept(len, state) {
+                        self.stats.states += 1;
+                        return Ok(());
+                    }
+                }
+                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => break,
+                Err(e) => return Err(io(&self.info.name, e)),
+            }
+        }
+        self.stats.timeouts += 1;
+        state.copy_from(&self.last);
+        Ok(())
+    }
+
+    /// Take the frame in `buf[..len]` into `state` if it is a valid STATE
+    /// newer than the last; count what it is otherwise.
+    fn accept(&mut self, len: usize, state: &mut DeviceState) -> bool {
+        let Ok((h, payload)) = decode(&self.buf[..len]) else {
+            self.stats.malformed += 1;
+            return false;
+        };
+        if h.kind != MessageType::State {
+            return false;
+        }
+        if self.last_seq.is_some_and(|last| h.seq <= last) {
+            self.stats.duplicates += 1;
+            return false;
+        }
+        let m = &mut state.measurement;
+        let (mut wrench, mut camera) = ([0.0; 6], [0.0; 3]);
+        let Ok((status, bits)) =
+            protocol::read_state(payload, &mut m.q, &mut m.qd, &mut state.effort, &mut wrench, &mut camera)
+        else {
+            self.stats.malformed += 1;
+            return false;
+        };
+        if let Some(last) = self.last_seq {
+            self.stats.lost += h.seq - last - 1;
+        }
+        self.last_seq = Some(h.seq);
+        state.seq = h.seq;
+        state.timestamp_s = h.timestamp_ns as f64 * 1e-9;
+        state.status = status;
+        m.t = state.timestamp_s;
+        m.wrench = (bits & present::WRENCH != 0).then_some(wrench);
+        m.camera = (bits & present::CAMERA != 0).then_some(camera);
+        self.last.copy_from(state);
+        true
     }
 
     fn check_hello(&self, h: &Hello) -> Result<()> {
@@ -223,58 +301,15 @@ impl Device for UdpDevice {
         Ok(())
     }
 
+    /// The newest STATE: whatever is already waiting is drained first (a
+    /// backlog would delay every command by its length; the older readings
+    /// are counted as skipped); if nothing is waiting, block for one until
+    /// the timeout.
     fn read(&mut self, state: &mut DeviceState) -> Result<()> {
-        let deadline = Instant::now() + self.timeout;
-        loop {
-            let socket = self.socket.as_ref().ok_or_else(|| Error::argument("device", "not configured"))?;
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() || socket.set_read_timeout(Some(left)).is_err() {
-                self.stats.timeouts += 1;
-                state.copy_from(&self.last);
-                return Ok(());
-            }
-            let len = match socket.recv(&mut self.buf) {
-                Ok(len) => len,
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
-                    self.stats.timeouts += 1;
-                    state.copy_from(&self.last);
-                    return Ok(());
-                }
-                Err(e) => return Err(io(&self.info.name, e)),
-            };
-            let Ok((h, payload)) = decode(&self.buf[..len]) else {
-                self.stats.malformed += 1;
-                continue;
-            };
-            if h.kind != MessageType::State {
-                continue;
-            }
-            if self.last_seq.is_some_and(|last| h.seq <= last) {
-                self.stats.duplicates += 1;
-                continue;
-            }
-            let m = &mut state.measurement;
-            let (mut wrench, mut camera) = ([0.0; 6], [0.0; 3]);
-            let Ok((status, bits)) =
-                protocol::read_state(payload, &mut m.q, &mut m.qd, &mut state.effort, &mut wrench, &mut camera)
-            else {
-                self.stats.malformed += 1;
-                continue;
-            };
-            if let Some(last) = self.last_seq {
-                self.stats.lost += h.seq - last - 1;
-            }
-            self.last_seq = Some(h.seq);
-            self.stats.states += 1;
-            state.seq = h.seq;
-            state.timestamp_s = h.timestamp_ns as f64 * 1e-9;
-            state.status = status;
-            m.t = state.timestamp_s;
-            m.wrench = (bits & present::WRENCH != 0).then_some(wrench);
-            m.camera = (bits & present::CAMERA != 0).then_some(camera);
-            self.last.copy_from(state);
-            return Ok(());
-        }
+        let socket = self.socket.take().ok_or_else(|| Error::argument("device", "not configured"))?;
+        let result = self.read_on(&socket, state);
+        self.socket = Some(socket);
+        result
     }
 
     fn write(&mut self, values: &[f64]) -> Result<()> {
