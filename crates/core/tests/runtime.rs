@@ -520,3 +520,63 @@ fn a_session_never_swings_the_arm_to_a_distant_start() {
     let moved = (s.device().true_q()[3] - q0[3]).abs().to_degrees();
     assert!(moved < 1.0, "held where it was: moved {moved:.2}°");
 }
+
+/// A session over UDP against the emulator with `faults` for `cycles`:
+/// the link's and the emulator's counts, and the supervisor's verdict.
+fn udp_with(
+    faults: exorehab_core::runtime::udp::NetFaults,
+    cycles: u64,
+) -> (exorehab_core::runtime::udp::LinkStats, exorehab_core::runtime::udp::EmulatorStats, Option<Fault>, Option<u64>) {
+    use exorehab_core::runtime::udp::{Emulator, UdpDevice};
+    use std::time::Duration;
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let sim = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let emu = Emulator::start_with_faults("127.0.0.1:0", &m, sim, faults).unwrap();
+    let mut dev = UdpDevice::new(&emu.addr().to_string(), &m, Duration::from_millis(5)).unwrap();
+    let task = sine(&m, 3.0);
+    let mut ctl = ctc(7);
+    let (fault, at) = {
+        let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, no_ramp(&m, &q0)).unwrap();
+        let mut at = None;
+        for k in 0..cycles {
+            let r = s.cycle().unwrap();
+            if at.is_none() && r.mode == Mode::Safe {
+                at = Some(k);
+            }
+            let lim = &s.supervisor().limits().torque;
+            assert!(s.supervised().iter().zip(lim).all(|(u, l)| u.is_finite() && u.abs() <= *l));
+        }
+        let f = s.supervisor().fault();
+        s.close().unwrap();
+        (f, at)
+    };
+    (dev.stats(), emu.stop().unwrap(), fault, at)
+}
+
+#[test]
+fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters() {
+    use exorehab_core::runtime::udp::NetFaults;
+    // Duplicates and reordering: counted and dropped, never acted on twice.
+    let (link, emu, _, _) = udp_with(NetFaults { duplicate: 0.1, reorder: 0.05, seed: 1, ..NetFaults::default() }, 600);
+    assert!(emu.duplicated > 0 && emu.reordered > 0, "{emu:?}");
+    assert!(link.duplicates > 0, "{link:?}");
+    // Random loss: every dropped frame is seen missing (skips and scheduling add more).
+    let (link, emu, fault, _) = udp_with(NetFaults { loss: 0.05, seed: 2, ..NetFaults::default() }, 600);
+    assert!(link.lost >= emu.dropped && emu.dropped > 0, "{link:?} {emu:?}");
+    if let Some(f) = fault {
+        assert!(matches!(f, Fault::SequenceGap { .. } | Fault::Stale { .. }), "{f:?}");
+    }
+    // A burst of 20 lost frames: the link watchdog trips within its bound.
+    let (_, _, fault, at) =
+        udp_with(NetFaults { burst_at: Some(300), burst_len: 20, seed: 3, ..NetFaults::default() }, 600);
+    assert!(matches!(fault, Some(Fault::SequenceGap { .. } | Fault::Stale { .. })), "{fault:?}");
+    assert!(at.unwrap() <= 300 + 20, "tripped at cycle {at:?}");
+    // The cable pulled: no reading any more; stale within stale_periods + 1 reads.
+    let (link, _, fault, at) = udp_with(NetFaults { disconnect_at: Some(200), seed: 4, ..NetFaults::default() }, 400);
+    // Stale, or a gap if this loaded machine stalled the loop long enough before it.
+    assert!(matches!(fault, Some(Fault::Stale { .. } | Fault::SequenceGap { .. })), "{fault:?}");
+    assert!(at.unwrap() <= 200 + 4 + 5, "tripped at cycle {at:?}");
+    assert!(link.timeouts > 0);
+    eprintln!("udp disconnect: safe state at cycle {:?} (disconnect at 200)", at);
+}

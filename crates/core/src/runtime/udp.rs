@@ -66,7 +66,8 @@ pub struct UdpDevice {
 
 impl UdpDevice {
     /// A client of the device at `addr` (e.g. `127.0.0.1:9870`) for the
-    /// robot `model`; a cycle waits at most `timeout` for a STATE.
+    /// robot `model`; a cycle waits at most `timeout`, and never more than two
+    /// of the device's periods, for a STATE.
     pub fn new(addr: &str, model: &Model, timeout: Duration) -> Result<UdpDevice> {
         let addr: SocketAddr =
             addr.parse().map_err(|e| Error::argument("device", format!("'{addr}' is not an address:port ({e})")))?;
@@ -278,6 +279,9 @@ impl Device for UdpDevice {
             effort_limit: hello.limits.iter().map(|l| l[3]).collect(),
         };
         self.interface = hello.command;
+        // A cycle waits at most two of the device's periods for its reading:
+        // longer would stretch the stale-link detection in time.
+        self.timeout = self.timeout.min(Duration::from_secs_f64(2.0 / hello.rate_hz));
         let socket = self.socket.as_ref().expect("bound above");
         socket.set_read_timeout(Some(self.timeout)).map_err(|e| io(&self.info.name, e))?;
         self.send(MessageType::HelloAck, 0, 0)?;
@@ -331,9 +335,35 @@ pub struct Emulator {
     thread: Option<std::thread::JoinHandle<Result<EmulatorStats>>>,
 }
 
+/// Network faults the emulator injects into its STATE stream, seeded: a
+/// bad link without a bad network.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NetFaults {
+    /// Probability of dropping each STATE.
+    pub loss: f64,
+    /// From this cycle, drop `burst_len` STATEs in a row.
+    pub burst_at: Option<u64>,
+    /// Length of the burst.
+    pub burst_len: u64,
+    /// Probability of sending a STATE twice.
+    pub duplicate: f64,
+    /// Probability of holding a STATE back and sending it after the next one.
+    pub reorder: f64,
+    /// From this cycle on, send nothing (the cable is pulled).
+    pub disconnect_at: Option<u64>,
+    /// Seed of the fault draws.
+    pub seed: u64,
+}
+
 /// What the emulator saw.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct EmulatorStats {
+    /// STATE frames it dropped on purpose (`NetFaults`).
+    pub dropped: u64,
+    /// STATE frames it sent twice on purpose.
+    pub duplicated: u64,
+    /// STATE frames it held back and sent late on purpose.
+    pub reordered: u64,
     /// Cycles run (STATE frames sent).
     pub cycles: u64,
     /// COMMAND frames applied.
@@ -347,14 +377,19 @@ pub struct EmulatorStats {
 impl Emulator {
     /// Serve `device` — the simulated `model` — on `bind` (e.g. `127.0.0.1:0`
     /// for any free port) at its rate.
-    pub fn start(bind: &str, model: &Model, mut device: SimDevice) -> Result<Emulator> {
+    pub fn start(bind: &str, model: &Model, device: SimDevice) -> Result<Emulator> {
+        Emulator::start_with_faults(bind, model, device, NetFaults::default())
+    }
+
+    /// [`Emulator::start`] with network faults injected.
+    pub fn start_with_faults(bind: &str, model: &Model, mut device: SimDevice, faults: NetFaults) -> Result<Emulator> {
         let socket = UdpSocket::bind(bind).map_err(|e| io(&format!("bind {bind}"), e))?;
         let limits: Vec<[f64; 4]> =
             model.joints.iter().map(|j| [j.limits.lower, j.limits.upper, j.limits.velocity, j.limits.effort]).collect();
         let addr = socket.local_addr().map_err(|e| io("local address", e))?;
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
-        let thread = std::thread::spawn(move || serve(&socket, &mut device, &limits, &flag));
+        let thread = std::thread::spawn(move || serve(&socket, &mut device, &limits, &faults, &flag));
         Ok(Emulator { stop, addr, thread: Some(thread) })
     }
 
@@ -383,7 +418,16 @@ impl Drop for Emulator {
     }
 }
 
-fn serve(socket: &UdpSocket, device: &mut SimDevice, limits: &[[f64; 4]], stop: &AtomicBool) -> Result<EmulatorStats> {
+fn serve(
+    socket: &UdpSocket,
+    device: &mut SimDevice,
+    limits: &[[f64; 4]],
+    faults: &NetFaults,
+    stop: &AtomicBool,
+) -> Result<EmulatorStats> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(faults.seed);
+    let mut held_back: Option<(Vec<u8>, usize)> = None;
     let info = device.info().clone();
     let n = info.joints.len();
     let period = Duration::from_secs_f64(1.0 / info.rate_hz);
@@ -442,7 +486,24 @@ fn serve(socket: &UdpSocket, device: &mut SimDevice, limits: &[[f64; 4]], stop: 
         let ts = (state.timestamp_s * 1e9) as u64;
         let len = encode(&mut out, MessageType::State, seq, ts, &payload[..plen])?;
         seq += 1;
-        let _ = socket.send_to(&out[..len], client);
+        let k = stats.cycles;
+        let burst = faults.burst_at.is_some_and(|b| k >= b && k < b + faults.burst_len);
+        let cut = faults.disconnect_at.is_some_and(|d| k >= d);
+        if cut || burst || rng.gen::<f64>() < faults.loss {
+            stats.dropped += 1;
+        } else if rng.gen::<f64>() < faults.reorder && held_back.is_none() {
+            held_back = Some((out[..len].to_vec(), len));
+            stats.reordered += 1;
+        } else {
+            let _ = socket.send_to(&out[..len], client);
+            if let Some((frame, n)) = held_back.take() {
+                let _ = socket.send_to(&frame[..n], client);
+            }
+            if rng.gen::<f64>() < faults.duplicate {
+                let _ = socket.send_to(&out[..len], client);
+                stats.duplicated += 1;
+            }
+        }
         stats.cycles += 1;
         // The command for this cycle, until the period ends; else the last one holds.
         next += period;
