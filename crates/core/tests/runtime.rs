@@ -580,3 +580,90 @@ fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters
     assert!(link.timeouts > 0);
     eprintln!("udp disconnect: safe state at cycle {:?} (disconnect at 200)", at);
 }
+
+/// A soak: 60 s of simulated session at 2 kHz with a fault every 2 s drawn
+/// from a seeded schedule (stale link, NaN, spike, device fault, e-stop,
+/// controller NaN is covered above), each reset 0.5 s after it tripped.
+/// Every fault is detected within its bound, none goes unnoticed, the
+/// torque never passes its limit, and the session runs every cycle.
+#[test]
+fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
+    use rand::{Rng, SeedableRng};
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let n = m.dof();
+    let mut amplitude = vec![0.0; n];
+    amplitude[3] = 0.2;
+    let task =
+        Task::Sinusoid { amplitude, frequency: vec![0.25; n], phase: vec![0.0; n], offset: q0.clone(), duration: 61.0 };
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 11).unwrap();
+    let mut ctl = ctc(7);
+    let limits = Limits { ramp_in_s: 0.2, ..Limits::for_robot(&m, &q0).unwrap() };
+    let torque = limits.torque.clone();
+    let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, limits).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(2026);
+    let (mut injected, mut detected) = (0u32, 0u32);
+    let mut pending: Option<(u64, u64)> = None; // (injected at, bound)
+    let mut reset_at: Option<u64> = None;
+    for k in 0..120_000u64 {
+        if k % 4000 == 1000 && pending.is_none() && s.supervisor().fault().is_none() {
+            let at = k + 1;
+            let f = &mut s.device_mut().faults;
+            *f = SimFaults::default();
+            let bound = match rng.gen_range(0..5) {
+                0 => {
+                    f.stale_from = Some(at);
+                    f.stale_cycles = 50;
+                    at + 3
+                }
+                1 => {
+                    f.nan_at = Some(at);
+                    f.nan_joint = rng.gen_range(0..7);
+                    at
+                }
+                2 => {
+                    f.spike_at = Some(at);
+                    f.spike_joint = rng.gen_range(0..7);
+                    f.spike_rad = 0.1;
+                    at
+                }
+                3 => {
+                    f.device_fault_at = Some(at);
+                    at
+                }
+                _ => {
+                    s.estop();
+                    at - 1
+                }
+            };
+            pending = Some((at, bound));
+            injected += 1;
+        }
+        let r = s.cycle().unwrap();
+        assert!(s.supervised().iter().zip(&torque).all(|(u, l)| u.abs() <= *l), "cycle {k}");
+        if let Some((_, bound)) = pending {
+            if r.mode == Mode::Safe {
+                assert!(k <= bound, "fault {:?} detected at {k}, bound {bound}", s.supervisor().fault());
+                detected += 1;
+                pending = None;
+                reset_at = Some(k + 1000);
+            } else {
+                assert!(k <= bound, "injected fault not detected by cycle {bound}");
+            }
+        } else {
+            assert!(
+                r.mode != Mode::Safe || reset_at.is_some(),
+                "a fault nobody injected at {k}: {:?}",
+                s.supervisor().fault()
+            );
+        }
+        if reset_at == Some(k) {
+            s.device_mut().faults = SimFaults::default();
+            s.reset_fault();
+            reset_at = None;
+        }
+    }
+    assert_eq!(s.cycles(), 120_000, "every cycle ran");
+    assert!(injected >= 25, "{injected} faults injected");
+    assert_eq!(detected, injected, "every fault detected");
+}

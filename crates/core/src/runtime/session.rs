@@ -162,6 +162,11 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         self.device
     }
 
+    /// The device, to reconfigure it between cycles (fault injection in tests and soaks).
+    pub fn device_mut(&mut self) -> &mut D {
+        self.device
+    }
+
     /// Deactivate the device (after a stop or a fault).
     pub fn close(self) -> Result<()> {
         self.device.deactivate()
