@@ -663,6 +663,7 @@ fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
             reset_at = None;
         }
     }
+    eprintln!("soak: {injected} faults injected, {detected} detected");
     assert_eq!(s.cycles(), 120_000, "every cycle ran");
     assert!(injected >= 25, "{injected} faults injected");
     assert_eq!(detected, injected, "every fault detected");
