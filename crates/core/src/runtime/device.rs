@@ -136,6 +136,17 @@ impl DeviceState {
     }
 }
 
+impl Lifecycle {
+    /// Inactive → active for the device called `name`; an error from any other state.
+    pub fn activate(&mut self, name: &str) -> Result<()> {
+        if *self != Lifecycle::Inactive {
+            return Err(Error::argument("device", format!("{name}: activate from {self:?}")));
+        }
+        *self = Lifecycle::Active;
+        Ok(())
+    }
+}
+
 /// A robot's I/O layer (module docs). `read` and `write` run in the control
 /// loop and must not allocate.
 pub trait Device: Send {

@@ -155,11 +155,7 @@ impl Device for SimDevice {
     }
 
     fn activate(&mut self) -> Result<()> {
-        if self.lifecycle != Lifecycle::Inactive {
-            return Err(Error::argument("device", format!("{}: activate from {:?}", self.info.name, self.lifecycle)));
-        }
-        self.lifecycle = Lifecycle::Active;
-        Ok(())
+        self.lifecycle.activate(&self.info.name)
     }
 
     fn deactivate(&mut self) -> Result<()> {

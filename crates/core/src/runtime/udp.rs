@@ -290,11 +290,7 @@ impl Device for UdpDevice {
     }
 
     fn activate(&mut self) -> Result<()> {
-        if self.lifecycle != Lifecycle::Inactive {
-            return Err(Error::argument("device", format!("{}: activate from {:?}", self.info.name, self.lifecycle)));
-        }
-        self.lifecycle = Lifecycle::Active;
-        Ok(())
+        self.lifecycle.activate(&self.info.name)
     }
 
     fn deactivate(&mut self) -> Result<()> {
