@@ -126,12 +126,7 @@ impl DeviceState {
         self.seq = other.seq;
         self.timestamp_s = other.timestamp_s;
         self.status = other.status;
-        let (m, o) = (&mut self.measurement, &other.measurement);
-        m.t = o.t;
-        m.q.copy_from_slice(&o.q);
-        m.qd.copy_from_slice(&o.qd);
-        m.wrench = o.wrench;
-        m.camera = o.camera;
+        self.measurement.copy_from(&other.measurement);
         self.effort.copy_from_slice(&other.effort);
     }
 }

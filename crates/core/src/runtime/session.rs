@@ -92,14 +92,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         let k = self.cycle;
         self.device.read(&mut self.state)?;
         let t = self.state.measurement.t;
-        {
-            let m = self.lp.measurement_mut();
-            let s = &self.state.measurement;
-            m.q.copy_from_slice(&s.q);
-            m.qd.copy_from_slice(&s.qd);
-            m.wrench = s.wrench;
-            m.camera = s.camera;
-        }
+        self.lp.measurement_mut().copy_from(&self.state.measurement);
         let ok = self.lp.step1(k as usize, t).and_then(|_| self.lp.control_stage()).is_ok();
         if ok {
             self.raw.copy_from_slice(self.lp.command());

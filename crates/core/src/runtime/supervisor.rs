@@ -61,7 +61,7 @@ pub struct Limits {
     pub max_gap: u64,
     /// Periods of motion at the velocity limit a position may change by in one reading.
     pub jump_periods: f64,
-    /// Cycles a reading may stay frozen while the mean command beyond gravity is large.
+    /// Cycles a reading may stay frozen while the tracking error grows.
     pub frozen_periods: u32,
     /// Growth of the tracking error (rad) over a frozen stretch beyond which
     /// the reading is implausible.
@@ -266,7 +266,8 @@ pub struct Supervisor {
     stale: u32,
     last_q: Vec<f64>,
     frozen: Vec<u32>,
-    frozen_sum: Vec<f64>,
+    /// Tracking error when each joint's reading last changed (rad).
+    frozen_error_at: Vec<f64>,
     hold_q: Vec<f64>,
     transitions: Vec<Transition>,
 }
@@ -301,7 +302,7 @@ impl Supervisor {
             stale: 0,
             last_q: vec![0.0; n],
             frozen: vec![0; n],
-            frozen_sum: vec![0.0; n],
+            frozen_error_at: vec![0.0; n],
             hold_q: vec![0.0; n],
             transitions: Vec::with_capacity(TRANSITIONS),
         })
@@ -346,7 +347,7 @@ impl Supervisor {
         self.fault = None;
         self.stale = 0;
         self.frozen.fill(0);
-        self.frozen_sum.fill(0.0);
+        self.frozen_error_at.fill(0.0);
         self.ramp_start = t;
         self.enter(Mode::RampIn, cycle, t, None);
     }
@@ -438,9 +439,9 @@ impl Supervisor {
                             self.frozen[i] += 1;
                         } else {
                             self.frozen[i] = 0;
-                            self.frozen_sum[i] = e;
+                            self.frozen_error_at[i] = e;
                         }
-                        if self.frozen[i] >= l.frozen_periods && (e - self.frozen_sum[i]).abs() > l.frozen_error {
+                        if self.frozen[i] >= l.frozen_periods && (e - self.frozen_error_at[i]).abs() > l.frozen_error {
                             return Some(Fault::SensorFrozen { joint: i });
                         }
                     }

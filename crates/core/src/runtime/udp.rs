@@ -423,7 +423,8 @@ fn serve(
 ) -> Result<EmulatorStats> {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(faults.seed);
-    let mut held_back: Option<(Vec<u8>, usize)> = None;
+    let mut held_back = vec![0u8; MAX_FRAME];
+    let mut held_len: Option<usize> = None;
     let info = device.info().clone();
     let n = info.joints.len();
     let period = Duration::from_secs_f64(1.0 / info.rate_hz);
@@ -487,13 +488,14 @@ fn serve(
         let cut = faults.disconnect_at.is_some_and(|d| k >= d);
         if cut || burst || rng.gen::<f64>() < faults.loss {
             stats.dropped += 1;
-        } else if rng.gen::<f64>() < faults.reorder && held_back.is_none() {
-            held_back = Some((out[..len].to_vec(), len));
+        } else if rng.gen::<f64>() < faults.reorder && held_len.is_none() {
+            held_back[..len].copy_from_slice(&out[..len]);
+            held_len = Some(len);
             stats.reordered += 1;
         } else {
             let _ = socket.send_to(&out[..len], client);
-            if let Some((frame, n)) = held_back.take() {
-                let _ = socket.send_to(&frame[..n], client);
+            if let Some(n) = held_len.take() {
+                let _ = socket.send_to(&held_back[..n], client);
             }
             if rng.gen::<f64>() < faults.duplicate {
                 let _ = socket.send_to(&out[..len], client);

@@ -31,6 +31,15 @@ impl Measurement {
     pub fn new(n: usize) -> Measurement {
         Measurement { t: 0.0, q: vec![0.0; n], qd: vec![0.0; n], wrench: None, camera: None }
     }
+
+    /// Copy `other` into `self` without allocating (same joint count).
+    pub fn copy_from(&mut self, other: &Measurement) {
+        self.t = other.t;
+        self.q.copy_from_slice(&other.q);
+        self.qd.copy_from_slice(&other.qd);
+        self.wrench = other.wrench;
+        self.camera = other.camera;
+    }
 }
 
 /// How the joints are driven: what the actuate stage turns the controller's
