@@ -10,7 +10,7 @@ its Python face::
 
 from importlib.metadata import version as _version
 
-from exorehab import active, controllers, kinematics, metrics, robots, runtime, subjects, tasks
+from exorehab import active, controllers, kinematics, log, metrics, robots, runtime, subjects, tasks
 from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot, Unreachable
 from exorehab.scenario import Scenario
 from exorehab.simulation import Trial, plant_model, simulate
@@ -28,6 +28,7 @@ __all__ = [
     "active",
     "controllers",
     "kinematics",
+    "log",
     "metrics",
     "plant_model",
     "robots",

@@ -26,6 +26,8 @@ session_app = typer.Typer(no_args_is_help=True, help="Sessions: a controller dri
 app.add_typer(session_app, name="session")
 device_app = typer.Typer(no_args_is_help=True, help="The device emulator: the simulated robot behind the protocol.")
 app.add_typer(device_app, name="device")
+log_app = typer.Typer(no_args_is_help=True, help="Session recordings (MCAP): summarise, export.")
+app.add_typer(log_app, name="log")
 console = Console()
 if console.width < 110:  # pipes and CI logs: keep the tables readable
     console = Console(width=110)
@@ -429,11 +431,29 @@ def run(
     experiment: str = typer.Argument(..., help="experiment file (TOML), e.g. experiments/wu2019_table1.toml"),
     out: str = typer.Option("out", "--out", help="output directory"),
     quick: bool = typer.Option(False, help="one subject, 2 s per trial (smoke run)"),
+    device: str = typer.Option("", help="run on a device instead (sim or udp://HOST:PORT), in real time, recorded"),
 ) -> None:
-    """Run an experiment file: metrics.csv, report.md and figures in OUT."""
+    """Run an experiment file: metrics.csv, report.md and figures in OUT (or, with --device, sessions on a device)."""
     from exorehab import experiments
 
     exp = experiments.load(experiment)
+    if device:
+        from exorehab.experiments.device import run_on_device
+
+        with _progress_bar() as bar:
+            job = bar.add_task(f"{exp.name} on {device}", total=None)
+
+            def on_device(done, total, label):
+                bar.update(job, completed=done, total=total, description=f"{exp.name} on {device}: {label}")
+
+            res = run_on_device(exp, out, device, quick=quick, progress=on_device)
+        for task_name, key, mode, fault, cycles, misses, dropped, rec in res["sessions"]:
+            console.print(
+                f"{task_name} {key}: ended {mode}{' (' + fault + ')' if fault else ''}, {cycles} cycles, "
+                f"misses {misses}, dropped {dropped} → {rec}"
+            )
+        console.print(f"wrote {res['out']}/metrics.csv and sessions.csv")
+        return
     with _progress_bar() as bar:
         job = bar.add_task(exp.name, total=None)
 
@@ -447,48 +467,225 @@ def run(
     console.print(f"wrote {result['out']}/metrics.csv, report.md and figures")
 
 
+def _session_task(robot: str, r, task: str):
+    """A task name of the default suite's robot entry (default: its first) or a task file (TOML, one task)."""
+    import pathlib
+
+    from exorehab import bench as S
+
+    if task.endswith(".toml"):
+        import tomllib
+
+        from exorehab.experiments import TaskSpec
+
+        path = pathlib.Path(task)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no such task file")
+        try:
+            data = tomllib.loads(path.read_text())
+            spec = TaskSpec.model_validate(data)
+        except (tomllib.TOMLDecodeError, ValueError) as e:
+            raise ValueError(f"{path}: {e}") from e
+        return spec
+    entry = S.load(_suite_file("suites/default.toml")).entry(robot)
+    names = [t.name for t in entry.tasks]
+    spec = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
+    if spec is None:
+        raise ValueError(
+            f"task {task!r} is not in the default suite's {robot} entry (nor a .toml file); it has {names}"
+        )
+    return spec
+
+
+class _Keys:
+    """Single keys from a terminal, without Enter (nothing when stdin is not one)."""
+
+    def __init__(self):
+        import sys
+
+        self.fd = sys.stdin.fileno() if sys.stdin and sys.stdin.isatty() else None
+        self.saved = None
+
+    def __enter__(self):
+        if self.fd is not None:
+            import termios
+            import tty
+
+            self.saved = termios.tcgetattr(self.fd)
+            tty.setcbreak(self.fd)
+        return self
+
+    def read(self, timeout: float) -> str:
+        import os
+        import select
+
+        if self.fd is None:
+            time.sleep(timeout)
+            return ""
+        ready, _, _ = select.select([self.fd], [], [], timeout)
+        return os.read(self.fd, 16).decode(errors="ignore") if ready else ""
+
+    def __exit__(self, *exc):
+        if self.saved is not None:
+            import termios
+
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, self.saved)
+
+
+# After an e-stop from a signal, the safe hold lasts this long before the loop
+# ends and the device is deactivated (the arm is held, not dropped, meanwhile).
+SIGNAL_HOLD_S = 0.3
+
+
 @session_app.command("run")
 def session_run(
     robot: str = typer.Option("ets_marse", help="built-in robot"),
     controller: str = typer.Option("CTC", help="controller name, e.g. BITDE-R"),
-    task: str = typer.Option("", help="a task of the default suite's robot entry (default: its first)"),
+    task: str = typer.Option("", help="a task of the default suite's robot entry (default: its first), or a task file"),
     device: str = typer.Option("sim", help="sim, or udp://HOST:PORT (e.g. exorehab device serve)"),
-    seconds: float = typer.Option(10.0, min=0.01, max=86400.0, help="session length"),
+    seconds: float = typer.Option(0.0, min=0.0, max=86400.0, help="session length (0: the task's duration)"),
+    record: str = typer.Option("", help="MCAP file to record every cycle to (must not exist)"),
+    live: str = typer.Option("", help="HOST:PORT of a Foxglove WebSocket server to stream to (e.g. 127.0.0.1:8765)"),
+    seed: int = typer.Option(0, min=0, help="seed of the simulated device"),
     fifo: bool = typer.Option(True, help="ask for SCHED_FIFO and locked memory"),
 ) -> None:
-    """Run a controller on a device behind the safety supervisor, with a live status line; Ctrl-C stops safely."""
+    """Run a controller on a device behind the safety supervisor, with a live status line.
+
+    Keys: e or space e-stop, s stop (torque ramps out), r reset a fault, q quit. Ctrl-C and SIGTERM
+    e-stop: the arm is held safe, then the device is deactivated."""
+    import signal
+
     import exorehab as ex
-    from exorehab import bench as S
 
     r = robots.by_name(robot)
-    suite = S.load(_suite_file("suites/default.toml"))
-    entry = suite.entry(robot)
-    names = [t.name for t in entry.tasks]
-    spec = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
-    if spec is None:
-        raise ValueError(f"task {task!r} is not in the default suite's {robot} entry; it has {names}")
+    spec = _session_task(robot, r, task)
     ctl = ex.controllers.by_name(controller)
-    s = ex.runtime.Session(r, ctl, spec.build(r), device=device, seconds=seconds, fifo=fifo)
-    console.print(f"{controller} on {robot} ({device}), task {spec.name}, {seconds:g} s — Ctrl-C stops safely")
+    s = ex.runtime.Session(
+        r,
+        ctl,
+        spec.build(r),
+        device=device,
+        seconds=seconds or None,
+        seed=seed,
+        fifo=fifo,
+        record=record or None,
+        live=live or None,
+        task_name=spec.name,
+    )
+    caught: list[int] = []
+
+    def on_signal(signum, frame):
+        caught.append(signum)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        while not (st := s.status())["done"]:
-            console.print(
-                f"  cycle {st['cycle']:>8d}  {st['mode']:<9s}  "
-                f"cycle {st['last_cycle_us']:6.1f} µs  misses {st['misses']}",
-                end="\r",
-            )
-            time.sleep(0.2)
-    except KeyboardInterrupt:
-        s.stop()
-        time.sleep(0.6)
-        s.quit()
+        s.start()
+        where = f", live on ws://{live.rsplit(':', 1)[0]}:{s.live_port}" if live else ""
+        console.print(
+            f"{controller} on {robot} ({device}), task {spec.name}{where} — e e-stop, s stop, r reset, q quit, "
+            "Ctrl-C e-stops"
+        )
+        estopped_at = None
+        with _Keys() as keys:
+            while not (st := s.status())["done"]:
+                console.print(
+                    f"  cycle {st['cycle']:>8d}  {st['mode']:<9s}  cycle {st['last_cycle_us']:6.1f} µs  "
+                    f"misses {st['misses']}  error {st['error_deg']:6.2f}°"
+                    + (f"  dropped {st['dropped']}" if st["dropped"] else ""),
+                    end="\r",
+                )
+                key = keys.read(0.1)
+                if caught and estopped_at is None:
+                    s.estop()
+                    estopped_at = time.monotonic()
+                    console.print(f"\n  {signal.Signals(caught[0]).name}: e-stop")
+                if estopped_at is not None and time.monotonic() - estopped_at > SIGNAL_HOLD_S:
+                    s.quit()
+                if key in ("e", " "):
+                    s.estop()
+                    console.print("\n  e-stop")
+                elif key == "s":
+                    s.stop()
+                elif key == "r":
+                    s.reset_fault()
+                elif key == "q":
+                    s.stop()
+                    estopped_at = time.monotonic()
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
     out = s.wait()
     console.print()
     for cycle, t, frm, to, cause in out["transitions"]:
         console.print(f"  {t:8.3f} s  cycle {cycle:>8d}  {frm} → {to}" + (f"  ({cause})" if cause else ""))
     console.print(
-        f"ended {out['mode']}" + (f", fault {out['fault']}" if out["fault"] else "") + f"; misses {out['misses']}"
+        f"ended {out['mode']}"
+        + (f", fault {out['fault']}" if out["fault"] else "")
+        + f"; {out['cycles']} cycles, misses {out['misses']}, cycle p99 {out['cycle_p99_us']:.1f} µs"
     )
+    if "record" in out:
+        rec = out["record"]
+        console.print(
+            f"recorded {rec['cycles']} cycles, {rec['transitions']} transitions to {record}"
+            + (f", [red]{rec['dropped']} dropped[/red]" if rec["dropped"] else "")
+        )
+    for w in out["warnings"]:
+        console.print(f"[yellow]warning:[/yellow] {w}")
+
+
+@log_app.command("show")
+def log_show(
+    path: str = typer.Argument(..., help="a session's MCAP file"),
+    csv: str = typer.Option("", "--csv", help="also export every cycle to this CSV file"),
+    parquet: str = typer.Option("", "--parquet", help="also export every cycle to this Parquet file"),
+) -> None:
+    """Summarise a recording: the session, its timing, every transition, the tracking; export CSV or Parquet."""
+    from exorehab import log
+
+    rec = log.read(path)
+    d = rec.describe()
+    table = Table(title=f"{path}", header_style="bold", show_header=False)
+    for k in (
+        "robot",
+        "controller",
+        "task",
+        "device",
+        "cycles",
+        "first_cycle",
+        "last_cycle",
+        "cycle_gaps",
+        "duration_s",
+        "misses",
+        "wake_jitter_p99_us",
+        "cycle_p99_us",
+        "cycle_max_us",
+        "final_mode",
+        "fault",
+        "dropped",
+        "complete",
+    ):
+        v = d[k]
+        table.add_row(k, f"{v:.3f}" if isinstance(v, float) else str(v))
+    console.print(table)
+    for p in d["problems"]:
+        console.print(f"[yellow]{p}[/yellow]")
+    for t in rec.transitions:
+        console.print(
+            f"  {t['t']:8.3f} s  cycle {t['cycle']:>8d}  {t['from']} → {t['to']}"
+            + (f"  ({t['cause']})" if t["cause"] else "")
+        )
+    if len(rec.t) >= 2:
+        m = rec.metrics()
+        jt = Table(title="tracking (measured angle)", header_style="bold")
+        for c in ("joint", "MAE (deg)", "max error (deg)", "RMS torque (N·m)"):
+            jt.add_column(c)
+        rms_tau = np.sqrt(np.mean(rec.tau**2, axis=0))
+        for j, name in enumerate(rec.joint_names):
+            jt.add_row(name, f"{m['mae_deg'][j]:.3f}", f"{m['maxe_deg'][j]:.3f}", f"{rms_tau[j]:.3f}")
+        console.print(jt)
+    for out in (csv, parquet):
+        if out:
+            console.print(f"wrote {log.export(rec, out)}")
 
 
 @device_app.command("serve")

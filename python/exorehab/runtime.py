@@ -1,13 +1,21 @@
 """Sessions: a controller driving a device in real time, behind the safety
 supervisor (docs/runtime.md).
 
-The loop runs in compiled code on a thread of its own; this object reads
-its status and sends e-stop, stop and reset::
+The loop runs in compiled code on a thread of its own; this object starts
+it, reads its status and sends e-stop, stop and reset::
 
-    s = ex.runtime.Session(robot, ex.controllers.BITDE_R(), task, device="sim", seconds=10)
-    s.status()        # {"cycle": …, "mode": "running", "misses": …, "last_cycle_us": …, "done": False}
+    s = ex.runtime.Session(robot, ex.controllers.BITDE_R(), task, device="sim", seconds=10,
+                           record="out/run.mcap", live="127.0.0.1:8765")
+    s.start()
+    s.status()        # {"cycle": …, "mode": "running", "misses": …, "last_cycle_us": …, "error_deg": …, ...}
     s.estop()         # the safe state from the next cycle
-    s.wait()          # {"mode": "safe", "fault": "Estop", "transitions": [...], ...}
+    s.wait()          # {"mode": "safe", "fault": "Estop", "transitions": [...], "record": {...}, ...}
+    log = ex.log.read("out/run.mcap")   # NumPy arrays named as a trial's
+
+``record``: an MCAP file every cycle is written to, crash-safe (a kill -9
+loses at most the last 0.1 s); it must not exist yet. ``live``: "HOST:PORT"
+of a Foxglove WebSocket server streaming the same topics while the session
+runs (port 0: any free port, see ``live_port``).
 
 ``device``: ``"sim"`` (the simulated robot under ``scenario``) or
 ``"udp://HOST:PORT"`` (a device speaking the protocol of docs/protocol.md,
@@ -18,6 +26,9 @@ limits by name (``lower``, ``upper``, ``velocity``, ``torque`` per joint;
 
 from __future__ import annotations
 
+import json
+import pathlib
+
 from exorehab import _core, controllers
 from exorehab.scenario import Scenario
 
@@ -25,7 +36,9 @@ __all__ = ["Session", "DeviceEmulator"]
 
 
 class Session:
-    """A session on its own thread (module docs). It starts when made."""
+    """A session on its own thread (module docs): made (everything checked),
+    then ``start()``; also a context manager that starts it and, on leaving,
+    stops it safely and waits."""
 
     def __init__(
         self,
@@ -33,16 +46,20 @@ class Session:
         controller,
         task,
         device: str = "sim",
-        seconds: float = 10.0,
+        seconds: float | None = None,
         scenario=None,
         seed: int = 0,
         limits: dict | None = None,
         fifo: bool = False,
+        spin_us: float = 0.0,
+        record=None,
+        live: str | None = None,
+        task_name: str | None = None,
     ):
         if not isinstance(controller, controllers.Controller):
             raise ValueError("controller: a registered controller (ex.controllers.…) is needed for a session")
-        if not (isinstance(seconds, (int, float)) and 0 < seconds <= 24 * 3600):
-            raise ValueError(f"seconds: {seconds!r} must be in (0, 86400]")
+        if seconds is not None and not (isinstance(seconds, (int, float)) and 0 < seconds <= 24 * 3600):
+            raise ValueError(f"seconds: {seconds!r} must be in (0, 86400] (None: the task's duration)")
         lim = None
         if limits is not None:
             from exorehab.tasks import per_joint
@@ -51,20 +68,77 @@ class Session:
                 k: (per_joint(robot, v, f"limits.{k}") if k in ("lower", "upper", "velocity", "torque") else float(v))
                 for k, v in limits.items()
             }
+        path = None
+        if record is not None:
+            path = pathlib.Path(record)
+            if path.exists():
+                raise ValueError(f"record: {path} exists; a recording is never overwritten")
+            if path.suffix != ".mcap":
+                raise ValueError(f"record: {path} should end in .mcap (an MCAP file)")
+        scen = Scenario.load(scenario)
+        ctl = controller.spec(robot)
+        tspec = task.spec(robot)
+        from exorehab import __version__
+
+        meta = {
+            "robot": robot.name,
+            "joint_names": json.dumps(robot.joint_names),
+            "controller": ctl["kind"],
+            "controller_params": json.dumps(ctl.get("params", {}), default=float),
+            "task": task_name or tspec.get("kind", ""),
+            "task_spec": json.dumps(tspec, default=float),
+            "device": device,
+            "seconds": "" if seconds is None else repr(float(seconds)),
+            "seed": str(int(seed)),
+            "scenario": json.dumps(scen.spec(), default=float) if device == "sim" else "",
+            "limits": json.dumps(lim or {}),
+            "exorehab": __version__,
+        }
+        self.record = None if path is None else str(path)
         self._s = _core.Session(
             robot,
-            controller.spec(robot),
-            task.spec(robot),
+            ctl,
+            tspec,
             device,
-            float(seconds),
-            Scenario.load(scenario).spec(),
+            None if seconds is None else float(seconds),
+            scen.spec(),
             int(seed),
             lim,
             bool(fifo),
+            float(spin_us),
+            None if path is None else str(path),
+            live,
+            meta,
         )
 
+    def start(self) -> Session:
+        """Start the loop; opens the recording and the live server first
+        (a path that cannot be written or a port in use is an error here)."""
+        self._s.start()
+        return self
+
+    @property
+    def live_port(self) -> int | None:
+        """The live server's port once started, when ``live`` was given."""
+        return self._s.live_port
+
+    def __enter__(self) -> Session:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        st = self._s.status()
+        if not st["done"]:
+            self._s.stop()
+            import time
+
+            while not self._s.status()["done"] and self._s.status()["mode"] not in ("stopped", "safe"):
+                time.sleep(0.01)
+            self._s.quit()
+        self.outcome = self._s.wait()
+
     def status(self) -> dict:
-        """The loop's latest cycle, mode, deadline misses and cycle time."""
+        """The loop's latest cycle, mode, deadline misses, cycle time (µs),
+        largest joint tracking error (deg) and records dropped."""
         return self._s.status()
 
     def estop(self) -> None:
@@ -84,7 +158,8 @@ class Session:
         self._s.quit()
 
     def wait(self) -> dict:
-        """Wait for the end: final mode, fault, cycles, misses, every mode change with its cause."""
+        """Wait for the end: final mode, fault, cycles, misses, timing
+        percentiles, every mode change with its cause, what was recorded."""
         return self._s.wait()
 
 

@@ -463,7 +463,7 @@ fn a_device_that_declares_another_robot_is_refused_at_the_handshake() {
 
 #[test]
 fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
-    use exorehab_core::runtime::runner::{DeviceSpec, Runner};
+    use exorehab_core::runtime::runner::{DeviceSpec, RunConfig, Runner};
     use std::time::Duration;
     let m = robots::ets_marse();
     let q0 = home(&m);
@@ -475,8 +475,7 @@ fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
         task,
         DeviceSpec::Sim { scenario: Scenario::default(), seed: 1 },
         limits,
-        0.6,
-        false,
+        RunConfig::seconds(0.6),
     )
     .unwrap();
     std::thread::sleep(Duration::from_millis(200));

@@ -5,8 +5,14 @@
 use exorehab_core as core;
 use exorehab_core::control::tde::Velocity;
 use exorehab_core::control::BuildContext;
-use exorehab_core::runtime::runner::{DeviceSpec, Outcome, Runner};
-use exorehab_core::runtime::supervisor::Mode;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use exorehab_core::control::Controller;
+use exorehab_core::multibody::model::Model;
+use exorehab_core::reference::trajectory::Task;
+use exorehab_core::runtime::record::{mode_name, RecordConfig};
+use exorehab_core::runtime::runner::{DeviceSpec, Outcome, RunConfig, Runner};
 use exorehab_core::runtime::Limits;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -18,20 +24,34 @@ use crate::scenario::scenario_from;
 use crate::task::task_from;
 use crate::{to_py_err, PyRobot};
 
-fn mode_name(m: Mode) -> &'static str {
-    match m {
-        Mode::RampIn => "ramp_in",
-        Mode::Running => "running",
-        Mode::RampOut => "ramp_out",
-        Mode::Stopped => "stopped",
-        Mode::Safe => "safe",
-    }
+/// Everything a session needs, checked, until `start`.
+struct Pending {
+    model: Model,
+    controller: Box<dyn Controller>,
+    task: Task,
+    device: DeviceSpec,
+    limits: Limits,
+    run: RunConfig,
 }
 
 /// A session on its own thread. `device`: "sim" or "udp://HOST:PORT".
 #[pyclass(name = "Session", module = "exorehab._core")]
 pub(crate) struct PySession {
+    // A Mutex only because a Python class must be Sync and a controller is
+    // Send alone; it is taken once, by start().
+    pending: std::sync::Mutex<Option<Pending>>,
     runner: Option<Runner>,
+}
+
+impl PySession {
+    fn runner(&self) -> PyResult<&Runner> {
+        let pending = self.pending.lock().map(|p| p.is_some()).unwrap_or(false);
+        match (&self.runner, pending) {
+            (Some(r), _) => Ok(r),
+            (None, true) => Err(PyValueError::new_err("session: not started (call start())")),
+            (None, false) => Err(PyValueError::new_err("session: already waited for")),
+        }
+    }
 }
 
 fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limits> {
@@ -62,21 +82,28 @@ fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limi
 
 #[pymethods]
 impl PySession {
-    /// Start `controller` ({kind, params}) on `robot` following `task`
-    /// against `device` for `seconds`; `scenario`: the simulated device's.
+    /// Check and hold `controller` ({kind, params}) on `robot` following
+    /// `task` against `device` for `seconds`; `scenario`: the simulated
+    /// device's; `record`: an MCAP file to write; `live`: "HOST:PORT" of a
+    /// Foxglove WebSocket server; `metadata`: the session's description.
     #[new]
-    #[pyo3(signature = (robot, controller, task, device, seconds, scenario, seed = 0, limits = None, fifo = false))]
+    #[pyo3(signature = (robot, controller, task, device, seconds, scenario, seed = 0, limits = None, fifo = false,
+                        spin_us = 0.0, record = None, live = None, metadata = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &PyRobot,
         controller: &Bound<'_, PyDict>,
         task: &Bound<'_, PyDict>,
         device: &str,
-        seconds: f64,
+        seconds: Option<f64>,
         scenario: &Bound<'_, PyDict>,
         seed: u64,
         limits: Option<&Bound<'_, PyDict>>,
         fifo: bool,
+        spin_us: f64,
+        record: Option<PathBuf>,
+        live: Option<String>,
+        metadata: Option<BTreeMap<String, String>>,
     ) -> PyResult<Self> {
         let model = robot.model.clone();
         let scen = scenario_from(scenario)?;
@@ -84,6 +111,8 @@ impl PySession {
         let rate = scen.control_rate_hz.unwrap_or(d.control_rate_hz);
         let task = task_from(task, &model, 1.0 / rate)?;
         task.validate(&model).map_err(to_py_err)?;
+        // No length given: the task's own.
+        let seconds = seconds.unwrap_or_else(|| task.duration());
         let n = model.dof();
         let (mut q0, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         task.sample(0.0, &mut q0, &mut qd, &mut qdd);
@@ -103,54 +132,74 @@ impl PySession {
         };
         let ctl = from_dict(controller, &ctx)?;
         let lim = limits_from(limits, Limits::for_robot(&model, &q0).map_err(to_py_err)?)?;
-        let runner = Runner::spawn(model, ctl, task, spec, lim, seconds, fifo).map_err(to_py_err)?;
-        Ok(PySession { runner: Some(runner) })
+        if !(0.0..=1e5).contains(&spin_us) {
+            return Err(PyValueError::new_err(format!("spin_us: {spin_us} must be in [0, 100000]")));
+        }
+        let urdf = crate::robot::builtin_urdf(&model.name).ok().map(str::to_string);
+        let record = RecordConfig { path: record, metadata: metadata.unwrap_or_default(), urdf, live };
+        let run = RunConfig { seconds, fifo, spin_ns: (spin_us * 1e3) as i64, record };
+        Ok(PySession {
+            pending: std::sync::Mutex::new(Some(Pending { model, controller: ctl, task, device: spec, limits: lim, run })),
+            runner: None,
+        })
     }
 
-    /// {cycle, mode, misses, last_cycle_us, done}.
+    /// Start the loop (and open the recording and the live server: an error names the path or the port).
+    fn start(&mut self) -> PyResult<()> {
+        let p = self.pending.lock().ok().and_then(|mut p| p.take()).ok_or_else(|| PyValueError::new_err("session: already started"))?;
+        let runner = Runner::spawn(p.model, p.controller, p.task, p.device, p.limits, p.run).map_err(to_py_err)?;
+        self.runner = Some(runner);
+        Ok(())
+    }
+
+    /// The live telemetry server's port, when one runs.
+    #[getter]
+    fn live_port(&self) -> Option<u16> {
+        self.runner.as_ref().and_then(|r| r.live_port())
+    }
+
+    /// {cycle, mode, misses, last_cycle_us, error_deg, dropped, done}.
     fn status<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let r = self.runner.as_ref().ok_or_else(|| PyValueError::new_err("session: already waited for"))?;
-        let s = r.status();
+        let s = self.runner()?.status();
         let d = PyDict::new(py);
         d.set_item("cycle", s.cycle)?;
         d.set_item("mode", mode_name(s.mode))?;
         d.set_item("misses", s.misses)?;
         d.set_item("last_cycle_us", s.last_cycle_ns as f64 / 1e3)?;
+        d.set_item("error_deg", s.error.to_degrees())?;
+        d.set_item("dropped", s.dropped)?;
         d.set_item("done", s.done)?;
         Ok(d)
     }
 
     /// E-stop: the safe state from the next cycle.
-    fn estop(&self) {
-        if let Some(r) = &self.runner {
-            r.estop();
-        }
+    fn estop(&self) -> PyResult<()> {
+        self.runner()?.estop();
+        Ok(())
     }
 
     /// Stop: torque ramps out, then the hold.
-    fn stop(&self) {
-        if let Some(r) = &self.runner {
-            r.stop();
-        }
+    fn stop(&self) -> PyResult<()> {
+        self.runner()?.stop();
+        Ok(())
     }
 
     /// Clear a latched fault.
-    fn reset_fault(&self) {
-        if let Some(r) = &self.runner {
-            r.reset_fault();
-        }
+    fn reset_fault(&self) -> PyResult<()> {
+        self.runner()?.reset_fault();
+        Ok(())
     }
 
     /// End the loop after the current cycle (after estop or stop).
-    fn quit(&self) {
-        if let Some(r) = &self.runner {
-            r.quit();
-        }
+    fn quit(&self) -> PyResult<()> {
+        self.runner()?.quit();
+        Ok(())
     }
 
     /// Wait for the end: {mode, fault, cycles, misses, transitions: [(cycle, t, from, to, cause)]}.
     fn wait<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let r = self.runner.take().ok_or_else(|| PyValueError::new_err("session: already waited for"))?;
+        self.runner()?;
+        let r = self.runner.take().expect("checked");
         let out: Outcome = py.detach(move || r.wait()).map_err(to_py_err)?;
         let d = PyDict::new(py);
         d.set_item("mode", mode_name(out.mode))?;
@@ -158,12 +207,26 @@ impl PySession {
         d.set_item("cycles", out.timing.cycle_ns.len())?;
         d.set_item("misses", out.timing.misses)?;
         d.set_item("warnings", out.timing.warnings.clone())?;
+        let pct = exorehab_core::runtime::realtime::percentile;
+        for (name, v) in [("wake_jitter", &out.timing.wake_jitter_ns), ("cycle", &out.timing.cycle_ns)] {
+            d.set_item(format!("{name}_p99_us"), pct(v, 99.0) as f64 / 1e3)?;
+            d.set_item(format!("{name}_max_us"), pct(v, 100.0) as f64 / 1e3)?;
+        }
+        d.set_item("fifo", out.timing.fifo)?;
         let tr: Vec<(u64, f64, &str, &str, Option<String>)> = out
             .transitions
             .iter()
             .map(|t| (t.cycle, t.t, mode_name(t.from), mode_name(t.to), t.cause.map(|c| format!("{c:?}"))))
             .collect();
         d.set_item("transitions", tr)?;
+        if let Some(r) = &out.record {
+            let rd = PyDict::new(py);
+            rd.set_item("cycles", r.cycles)?;
+            rd.set_item("transitions", r.transitions)?;
+            rd.set_item("dropped", r.dropped)?;
+            rd.set_item("flushes", r.flushes)?;
+            d.set_item("record", rd)?;
+        }
         Ok(d)
     }
 }

@@ -7,6 +7,7 @@
 pub mod device;
 pub mod protocol;
 pub mod realtime;
+pub mod record;
 pub mod runner;
 pub mod session;
 pub mod sim_device;

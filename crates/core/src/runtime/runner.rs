@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use super::device::Device;
 use super::realtime::{run_with, RtConfig, RtReport};
+use super::record::{CycleRecord, RecordConfig, RecordSummary, Recorder};
 use super::session::Session;
 use super::supervisor::{Fault, Limits, Mode, Transition};
 use super::udp::UdpDevice;
@@ -38,6 +39,26 @@ pub enum DeviceSpec {
     },
 }
 
+/// How a session runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunConfig {
+    /// Length (s).
+    pub seconds: f64,
+    /// Ask for SCHED_FIFO and locked memory.
+    pub fifo: bool,
+    /// Spin this long (ns) before each deadline (see [`RtConfig::spin_ns`]).
+    pub spin_ns: i64,
+    /// What to record and stream (nothing by default).
+    pub record: RecordConfig,
+}
+
+impl RunConfig {
+    /// `seconds` under the default scheduler, nothing recorded.
+    pub fn seconds(seconds: f64) -> RunConfig {
+        RunConfig { seconds, fifo: false, spin_ns: 0, record: RecordConfig::default() }
+    }
+}
+
 /// The status the loop publishes every cycle.
 #[derive(Debug, Default)]
 struct Shared {
@@ -45,6 +66,9 @@ struct Shared {
     mode: AtomicU8,
     misses: AtomicU64,
     last_cycle_ns: AtomicU64,
+    dropped: AtomicU64,
+    /// The largest |q_des − q_meas| over joints last cycle (f64 bits, rad).
+    error: AtomicU64,
     estop: AtomicBool,
     stop: AtomicBool,
     reset: AtomicBool,
@@ -83,6 +107,10 @@ pub struct Status {
     pub misses: u64,
     /// The last cycle's work (ns).
     pub last_cycle_ns: u64,
+    /// The largest joint tracking error last cycle, |q_des − q_meas| (rad).
+    pub error: f64,
+    /// Records the recorder dropped (0 unless the disk cannot keep up).
+    pub dropped: u64,
     /// Whether the loop has ended.
     pub done: bool,
 }
@@ -98,33 +126,42 @@ pub struct Outcome {
     pub fault: Option<Fault>,
     /// The mode at the end.
     pub mode: Mode,
+    /// What the recording holds, when there is one.
+    pub record: Option<RecordSummary>,
 }
 
 /// A session running on its own thread (module docs).
 pub struct Runner {
     shared: Arc<Shared>,
     thread: Option<JoinHandle<Result<Outcome>>>,
+    live_port: Option<u16>,
 }
 
 impl Runner {
-    /// Start `controller` on `model` following `task` against `device` for
-    /// `seconds`, behind `limits`; `fifo`: ask for SCHED_FIFO and locked
-    /// memory. The device is configured on the loop's thread before the
-    /// first cycle; an error there (a refused handshake, a mismatch) is what
-    /// `wait` returns.
+    /// Start `controller` on `model` following `task` against `device`
+    /// behind `limits`, as `run` says. The recording's file and live server
+    /// are opened here, so a path that cannot be written or a port in use
+    /// is an error before anything runs. The device is configured on the
+    /// loop's thread before the first cycle; an error there (a refused
+    /// handshake, a mismatch) is what `wait` returns.
     pub fn spawn(
         model: Model,
         mut controller: Box<dyn Controller>,
         task: Task,
         device: DeviceSpec,
         limits: Limits,
-        seconds: f64,
-        fifo: bool,
+        run: RunConfig,
     ) -> Result<Runner> {
+        let seconds = run.seconds;
         if !(seconds > 0.0 && seconds.is_finite()) {
             return Err(Error::argument("seconds", format!("{seconds} must be > 0")));
         }
         limits.check(&model)?;
+        let record = match (&run.record.path, &run.record.live) {
+            (None, None) => None,
+            _ => Some(Recorder::open(run.record.clone())?),
+        };
+        let live_port = record.as_ref().and_then(|r| r.live_port());
         let shared = Arc::new(Shared::default());
         let s = shared.clone();
         let thread = std::thread::spawn(move || {
@@ -132,21 +169,27 @@ impl Runner {
             let mut q0 = vec![0.0; n];
             let (mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n]);
             task.sample(0.0, &mut q0, &mut qd, &mut qdd);
-            let mut dev: Box<dyn Device> = match &device {
-                DeviceSpec::Sim { scenario, seed } => Box::new(SimDevice::new(&model, scenario, None, &q0, *seed)?),
-                DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_millis(5))?),
-            };
             let result = (|| {
+                let mut dev: Box<dyn Device> = match &device {
+                    DeviceSpec::Sim { scenario, seed } => Box::new(SimDevice::new(&model, scenario, None, &q0, *seed)?),
+                    DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_millis(5))?),
+                };
                 let mut session = Session::new(&model, controller.as_mut(), &task, None, dev.as_mut(), limits)?;
                 let rate = session.device().info().rate_hz;
+                let mut recorder = match record {
+                    Some(r) => Some(r.start(&model, rate)?),
+                    None => None,
+                };
                 let cfg = RtConfig {
                     cycles: (seconds * rate).round() as u64,
-                    fifo,
+                    fifo: run.fifo,
                     priority: 80,
-                    lock_memory: fifo,
+                    lock_memory: run.fifo,
                     device_paced: matches!(device, DeviceSpec::Udp { .. }),
-                    spin_ns: 0,
+                    spin_ns: run.spin_ns,
                 };
+                let mut rec = CycleRecord::default();
+                let (mut misses, mut transitions) = (0u64, 0usize);
                 let timing = run_with(&mut session, rate, &cfg, |session, report| {
                     if s.estop.swap(false, Ordering::Relaxed) {
                         session.estop();
@@ -157,22 +200,53 @@ impl Runner {
                     if s.reset.swap(false, Ordering::Relaxed) {
                         session.reset_fault();
                     }
+                    rec.capture(session);
+                    rec.wake_jitter_ns = report.wake_jitter_ns.last().copied().unwrap_or(0);
+                    rec.cycle_ns = report.cycle_ns.last().copied().unwrap_or(0);
+                    rec.miss = report.misses > misses;
+                    misses = report.misses;
+                    if let Some(r) = recorder.as_mut() {
+                        let all = session.supervisor().transitions();
+                        for t in &all[transitions.min(all.len())..] {
+                            r.push_transition(t);
+                        }
+                        transitions = all.len();
+                        r.push(&rec);
+                        s.dropped.store(r.dropped(), Ordering::Relaxed);
+                    }
+                    let err = (0..rec.n).map(|j| (rec.q_des[j] - rec.q_meas[j]).abs()).fold(0.0, f64::max);
+                    s.error.store(err.to_bits(), Ordering::Relaxed);
                     s.cycle.store(session.cycles(), Ordering::Relaxed);
                     s.mode.store(mode_code(session.supervisor().mode()), Ordering::Relaxed);
                     s.misses.store(report.misses, Ordering::Relaxed);
-                    s.last_cycle_ns.store(report.cycle_ns.last().copied().unwrap_or(0), Ordering::Relaxed);
+                    s.last_cycle_ns.store(rec.cycle_ns, Ordering::Relaxed);
                     !s.quit.load(Ordering::Relaxed)
-                })?;
+                });
+                // The recording is closed whatever the loop's end: what was
+                // queued before a device error is written too.
+                let summary = recorder.map(|r| r.finish()).transpose();
+                let timing = timing?;
+                let record = summary?;
                 let sup = session.supervisor();
-                let outcome =
-                    Outcome { timing, transitions: sup.transitions().to_vec(), fault: sup.fault(), mode: sup.mode() };
+                let outcome = Outcome {
+                    timing,
+                    transitions: sup.transitions().to_vec(),
+                    fault: sup.fault(),
+                    mode: sup.mode(),
+                    record,
+                };
                 session.close()?;
                 Ok(outcome)
             })();
             s.done.store(true, Ordering::Relaxed);
             result
         });
-        Ok(Runner { shared, thread: Some(thread) })
+        Ok(Runner { shared, thread: Some(thread), live_port })
+    }
+
+    /// The port of the live telemetry server, when one runs.
+    pub fn live_port(&self) -> Option<u16> {
+        self.live_port
     }
 
     /// The latest status.
@@ -183,6 +257,8 @@ impl Runner {
             mode: mode_of(s.mode.load(Ordering::Relaxed)),
             misses: s.misses.load(Ordering::Relaxed),
             last_cycle_ns: s.last_cycle_ns.load(Ordering::Relaxed),
+            error: f64::from_bits(s.error.load(Ordering::Relaxed)),
+            dropped: s.dropped.load(Ordering::Relaxed),
             done: s.done.load(Ordering::Relaxed),
         }
     }

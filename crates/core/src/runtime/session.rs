@@ -39,6 +39,7 @@ pub struct Session<'a, D: Device + ?Sized = dyn Device> {
     supervised: Vec<f64>,
     raw: Vec<f64>,
     cycle: u64,
+    failed: bool,
 }
 
 impl<'a, D: Device + ?Sized> Session<'a, D> {
@@ -82,6 +83,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             supervised: vec![0.0; n],
             raw: vec![0.0; n],
             cycle: 0,
+            failed: false,
         })
     }
 
@@ -106,6 +108,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         let out = self.lp.output_stage();
         self.device.write(out)?;
         self.cycle += 1;
+        self.failed = !ok;
         Ok(CycleReport { cycle: k, t, mode: self.supervisor.mode(), controller_failed: !ok })
     }
 
@@ -138,6 +141,16 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
     /// The controller's torque last cycle (N·m; NaN where it failed).
     pub fn controller_command(&self) -> &[f64] {
         &self.raw
+    }
+
+    /// Whether the controller failed last cycle.
+    pub fn controller_failed(&self) -> bool {
+        self.failed
+    }
+
+    /// Last cycle's reference: position, velocity, acceleration.
+    pub fn desired(&self) -> (&[f64], &[f64], &[f64]) {
+        self.lp.desired()
     }
 
     /// Last cycle's reading.

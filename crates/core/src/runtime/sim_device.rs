@@ -50,6 +50,7 @@ pub struct SimDevice {
     k: u64,
     last: DeviceState,
     frozen: f64,
+    status: u32,
     /// Faults to inject.
     pub faults: SimFaults,
 }
@@ -99,6 +100,7 @@ impl SimDevice {
             k: 0,
             last: DeviceState::new(n),
             frozen: 0.0,
+            status: 0,
             faults: SimFaults::default(),
         })
     }
@@ -140,6 +142,14 @@ impl SimDevice {
     }
 }
 
+impl SimDevice {
+    /// Status bits every reading carries from now on (an emulator's own
+    /// safe state sets FAULT and BRAKES_ON).
+    pub fn set_status(&mut self, bits: u32) {
+        self.status = bits;
+    }
+}
+
 impl Device for SimDevice {
     fn info(&self) -> &DeviceInfo {
         &self.info
@@ -172,7 +182,7 @@ impl Device for SimDevice {
         state.measurement.t = t;
         state.seq = self.k;
         state.timestamp_s = t;
-        state.status = 0;
+        state.status = self.status;
         state.effort.copy_from_slice(self.robot.applied_torque());
         self.inject(state);
         self.last.copy_from(state);

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use super::device::{CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
+use super::device::{status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
 use super::protocol::{self, command, decode, encode, present, Hello, MessageType, Writer, MAX_FRAME};
 use super::sim_device::SimDevice;
 use crate::error::{Error, Result};
@@ -347,9 +347,76 @@ pub struct NetFaults {
     pub reorder: f64,
     /// From this cycle on, send nothing (the cable is pulled).
     pub disconnect_at: Option<u64>,
+    /// Added latency of every STATE (µs): the frame leaves this long after
+    /// its reading, as behind a slow switch or a busy gateway.
+    pub latency_us: f64,
+    /// Added jitter (µs): a uniform draw in [0, jitter] on top of the latency.
+    pub jitter_us: f64,
     /// Seed of the fault draws.
     pub seed: u64,
 }
+
+impl NetFaults {
+    /// Parse `KEY=VALUE,…` (the `--faults` option of `exorehab device
+    /// serve`): `loss`, `duplicate`, `reorder` (probabilities), `burst_at`,
+    /// `burst_len`, `disconnect_at` (cycles), `latency_us`, `jitter_us`,
+    /// `seed`. An unknown key or a bad value is an error naming it.
+    pub fn parse(text: &str) -> Result<NetFaults> {
+        let mut f = NetFaults::default();
+        for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let (k, v) = item
+                .split_once('=')
+                .ok_or_else(|| Error::argument("faults", format!("'{item}' is not KEY=VALUE")))?;
+            let bad = || Error::argument("faults", format!("{k}: '{v}' is not a valid value"));
+            let prob = |v: &str| -> Result<f64> {
+                let x: f64 = v.parse().map_err(|_| bad())?;
+                if (0.0..=1.0).contains(&x) {
+                    Ok(x)
+                } else {
+                    Err(Error::argument("faults", format!("{k}: {x} must be a probability in [0, 1]")))
+                }
+            };
+            let count = |v: &str| -> Result<u64> { v.parse().map_err(|_| bad()) };
+            let micros = |v: &str| -> Result<f64> {
+                let x: f64 = v.parse().map_err(|_| bad())?;
+                if (0.0..=1e6).contains(&x) {
+                    Ok(x)
+                } else {
+                    Err(Error::argument("faults", format!("{k}: {x} µs must be in [0, 1e6]")))
+                }
+            };
+            match k {
+                "loss" => f.loss = prob(v)?,
+                "duplicate" => f.duplicate = prob(v)?,
+                "reorder" => f.reorder = prob(v)?,
+                "burst_at" => f.burst_at = Some(count(v)?),
+                "burst_len" => f.burst_len = count(v)?,
+                "disconnect_at" => f.disconnect_at = Some(count(v)?),
+                "latency_us" => f.latency_us = micros(v)?,
+                "jitter_us" => f.jitter_us = micros(v)?,
+                "seed" => f.seed = count(v)?,
+                _ => {
+                    return Err(Error::argument(
+                        "faults",
+                        format!(
+                            "unknown fault '{k}'; known: loss, duplicate, reorder, burst_at, burst_len, \
+                             disconnect_at, latency_us, jitter_us, seed"
+                        ),
+                    ))
+                }
+            }
+        }
+        if f.burst_at.is_some() && f.burst_len == 0 {
+            return Err(Error::argument("faults", "burst_at needs burst_len > 0"));
+        }
+        Ok(f)
+    }
+}
+
+/// Periods without a COMMAND after which the emulator, like a device's own
+/// firmware, stops holding the last one and goes to its safe state: FAULT
+/// and BRAKES_ON set, the joints held where they are (docs/protocol.md).
+pub const COMMAND_WATCHDOG_PERIODS: u64 = 20;
 
 /// What the emulator saw.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -364,6 +431,8 @@ pub struct EmulatorStats {
     pub cycles: u64,
     /// COMMAND frames applied.
     pub commands: u64,
+    /// Cycles the emulator spent in its own safe state (its command watchdog tripped).
+    pub watchdog: u64,
     /// Cycles with no command in time (the last one held).
     pub held: u64,
     /// Frames dropped for failing a check.
@@ -464,6 +533,8 @@ fn serve(
     let mut command = vec![0.0; n];
     let mut next = Instant::now();
     let mut seq = 0u64;
+    let mut silent = 0u64;
+    let mut hold: Option<Vec<f64>> = None;
     while !stop.load(Ordering::Relaxed) {
         device.read(&mut state)?;
         let m = &state.measurement;
@@ -483,6 +554,13 @@ fn serve(
         let ts = (state.timestamp_s * 1e9) as u64;
         let len = encode(&mut out, MessageType::State, seq, ts, &payload[..plen])?;
         seq += 1;
+        if faults.latency_us > 0.0 || faults.jitter_us > 0.0 {
+            let extra = faults.latency_us + faults.jitter_us * rng.gen::<f64>();
+            let until = Instant::now() + Duration::from_secs_f64(extra * 1e-6);
+            while Instant::now() < until {
+                std::hint::spin_loop();
+            }
+        }
         let k = stats.cycles;
         let burst = faults.burst_at.is_some_and(|b| k >= b && k < b + faults.burst_len);
         let cut = faults.disconnect_at.is_some_and(|d| k >= d);
@@ -532,8 +610,24 @@ fn serve(
                 Err(_) => stats.malformed += 1,
             }
         }
-        if !got {
+        if got {
+            silent = 0;
+        } else {
             stats.held += 1;
+            silent += 1;
+        }
+        if silent >= COMMAND_WATCHDOG_PERIODS && hold.is_none() {
+            hold = Some(state.measurement.q.clone());
+            device.set_status(status::FAULT | status::BRAKES_ON);
+        }
+        if let Some(q_hold) = &hold {
+            // Brakes, as a stiff damped hold where the watchdog tripped.
+            for j in 0..n {
+                let k = limits[j][3] / 0.02; // full effort at 0.02 rad (1.1°)
+                let u = k * (q_hold[j] - state.measurement.q[j]) - 0.05 * k * state.measurement.qd[j];
+                command[j] = u.clamp(-limits[j][3], limits[j][3]);
+            }
+            stats.watchdog += 1;
         }
         device.write(&command)?;
         let left = next.saturating_duration_since(Instant::now());

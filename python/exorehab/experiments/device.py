@@ -1,0 +1,150 @@
+"""An experiment file against a device: ``exorehab run FILE --device DEV``.
+
+Every (task, controller) of the file runs as a real-time session on the
+device ("sim": the simulated robot under the file's scenario and seed;
+"udp://HOST:PORT": a device speaking the protocol), behind the supervisor,
+recorded to ``OUT/sessions/TASK__CONTROLLER.mcap``. The metrics are the
+file's, on the measured angle (a device's true angle is not known), from
+the recordings; ``OUT/metrics.csv`` has the batch runner's columns with
+subject ``device``, and ``OUT/sessions.csv`` says how each session ended.
+
+What a device cannot do is refused before anything runs, naming the task:
+active tasks (a virtual patient pushing), impulses (a simulated push), and
+the file's subjects (whoever wears the device is the subject). On a UDP
+device every task must start where the arm rests (the supervisor refuses a
+distant start rather than swinging the arm): serve the emulator with
+``--task`` or order the tasks so each starts where the last ended.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import pathlib
+import time
+
+import numpy as np
+
+from exorehab import controllers, metrics, robots
+from exorehab.experiments.run import controller_trial
+from exorehab.experiments.spec import Experiment
+from exorehab.log import read
+from exorehab.runtime import Session
+from exorehab.scenario import Scenario
+from exorehab.simulation import Trial
+
+
+def _check(exp: Experiment) -> None:
+    for spec in exp.tasks:
+        if spec.patient is not None:
+            raise ValueError(f"{exp.name}: task {spec.name!r} is active (a virtual patient); a device cannot run it")
+        if spec.impulse is not None:
+            raise ValueError(f"{exp.name}: task {spec.name!r} has a simulated impulse; a device cannot run it")
+    for cs in exp.controllers:
+        if cs.build_mode() is not None:
+            raise ValueError(f"{exp.name}: controller {cs.key!r} runs an active mode; a device session cannot yet")
+
+
+def _trial(robot, log) -> Trial:
+    """A recording as a Trial (true angle = measured: all a device knows)."""
+    n = len(log.t)
+    return Trial(
+        robot=robot.name,
+        joint_names=log.joint_names,
+        t=log.t - log.t[0],
+        q=log.q_meas,
+        qd=log.qd_meas,
+        q_meas=log.q_meas,
+        qd_meas=log.qd_meas,
+        q_des=log.q_des,
+        qd_des=log.qd_des,
+        qdd_des=log.qdd_des,
+        tau=log.tau,
+        command=log.command,
+        x=np.full((n, 3), np.nan),
+        wrench=log.wrench if log.wrench is not None else np.zeros((n, 6)),
+        control_rate_hz=float("nan"),
+        plant_rate_hz=float("nan"),
+    )
+
+
+def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: bool = False, progress=None) -> dict:
+    """Run every (task, controller) of ``exp`` on ``device`` (module docs)."""
+    _check(exp)
+    out = pathlib.Path(out)
+    sessions_dir = out / "sessions"
+    sessions_dir.mkdir(parents=True, exist_ok=True)
+    robot = robots.by_name(exp.robot)
+    scen = Scenario.load(exp.scenario)
+    rows, ends = [], []
+    total = len(exp.tasks) * len(exp.controllers)
+    done = 0
+    for spec in exp.tasks:
+        if quick and not spec.cartesian:
+            spec = spec.model_copy(update={"duration_s": min(spec.duration_s or 0.0, 2.0)})
+        task = spec.build(robot)
+        for cs in exp.controllers:
+            ctl = controllers.by_name(cs.name, **cs.params)
+            cspec, ctask, _ = controller_trial(robot, spec, cs, task)
+            path = sessions_dir / f"{spec.name}__{cs.key}.mcap"
+            if path.exists():
+                path.unlink()  # this folder is the runner's output; a rerun replaces it whole
+            s = Session(
+                robot,
+                ctl,
+                ctask,
+                device=device,
+                seconds=None,  # the task's duration
+                scenario=scen,
+                seed=exp.seed,
+                fifo=fifo,
+                record=path,
+                task_name=spec.name,
+            ).start()
+            outcome = s.wait()
+            log = read(path)
+            ends.append(
+                (
+                    spec.name,
+                    cs.key,
+                    outcome["mode"],
+                    outcome["fault"] or "",
+                    outcome["cycles"],
+                    outcome["misses"],
+                    outcome["record"]["dropped"],
+                    str(path.relative_to(out)),
+                )
+            )
+            trial = _trial(robot, log)
+            if spec.cartesian:  # joint metrics only: the handle's path needs the true pose
+                y = trial.q_meas
+                for joint in spec.joints:
+                    i = trial.joint_names.index(joint)
+                    for name in exp.metrics:
+                        if name in metrics.TRACKING:
+                            value = float(getattr(metrics, name)(trial.q_des[:, i], y[:, i]))
+                            rows.append((exp.name, spec.name, "device", cs.key, joint, name, value))
+            else:
+                for joint, metric, value in metrics.trial_metrics(exp, cspec, ctask, trial, robot):
+                    rows.append((exp.name, spec.name, "device", cs.key, joint, metric, value))
+            done += 1
+            if progress:
+                progress(done, total, f"{spec.name} {cs.key}: {outcome['mode']}")
+            if device != "sim":
+                time.sleep(0.2)  # the device's own watchdog settles before the next handshake
+    _write(
+        out / "metrics.csv",
+        ["experiment", "task", "subject", "controller", "joint", "metric", "value", "measured_on"],
+        [[*r, "sensor"] for r in rows],
+    )
+    _write(out / "sessions.csv", ["task", "controller", "mode", "fault", "cycles", "misses", "dropped", "record"], ends)
+    return {"rows": rows, "sessions": ends, "out": str(out)}
+
+
+def _write(path: pathlib.Path, header, rows) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows([(f"{v:.12g}" if isinstance(v, float) and math.isfinite(v) else v) for v in r] for r in rows)
+    tmp.replace(path)
