@@ -20,6 +20,11 @@ def _task(duration=2.0):
 
 def test_a_session_takes_an_estop_and_reports_why_it_ended():
     s = ex.runtime.Session(R, ex.controllers.CTC(), _task(), device="sim", seconds=0.5, fifo=False)
+    with pytest.raises(ValueError, match="not started"):
+        s.status()
+    s.start()
+    with pytest.raises(ValueError, match="already started"):
+        s.start()
     time.sleep(0.15)
     st = s.status()
     assert st["cycle"] > 0 and st["mode"] in ("ramp_in", "running") and not st["done"]
@@ -35,7 +40,7 @@ def test_a_session_takes_an_estop_and_reports_why_it_ended():
 def test_a_session_runs_over_udp_against_the_emulator():
     emu = ex.runtime.DeviceEmulator(R, "127.0.0.1", 0)
     s = ex.runtime.Session(R, ex.controllers.CTC(), _task(), device=f"udp://{emu.address}", seconds=0.3, fifo=False)
-    out = s.wait()
+    out = s.start().wait()
     served = emu.stop()
     assert out["cycles"] >= 500 and served["cycles"] >= 500 and served["commands"] > 0
     assert served["malformed"] == 0

@@ -575,7 +575,12 @@ def session_run(
     caught: list[int] = []
 
     def on_signal(signum, frame):
+        # E-stop at once, from the handler: the loop takes it on its next cycle.
         caught.append(signum)
+        try:
+            s.estop()
+        except ValueError:  # not started yet: nothing moves
+            pass
 
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -695,10 +700,16 @@ def device_serve(
     port: int = typer.Option(9870, min=0, max=65535, help="UDP port (0: any free one)"),
     seconds: float = typer.Option(0.0, min=0.0, help="stop after this long (0: until Ctrl-C)"),
     task: str = typer.Option("", help="rest at the start of this default-suite task (default: the home posture)"),
+    subject: str = typer.Option("none", help="who wears it: wu2019:S1, brahmi2019:CHAPTER:ID, chen2020 or none"),
+    faults: str = typer.Option(
+        "", help="injected faults, KEY=VALUE,… (e.g. loss=0.01,latency_us=100; docs/runtime.md)"
+    ),
+    seed: int = typer.Option(0, min=0, help="seed of the plant's noise"),
 ) -> None:
     """Serve the simulated robot in real time over the device protocol (docs/protocol.md)."""
     import exorehab as ex
     from exorehab import bench as S
+    from exorehab.experiments import subject_by_ref
 
     r = robots.by_name(robot)
     q0 = None
@@ -710,8 +721,8 @@ def device_serve(
                 f"task {task!r} is not in the default suite's {robot} entry; it has {[t.name for t in entry.tasks]}"
             )
         q0 = spec.build(r).sample(r, [0.0])["q"][0]
-    e = ex.runtime.DeviceEmulator(r, host, port, q0=q0)
-    console.print(f"serving {robot} on udp://{e.address} (protocol version 1) — Ctrl-C stops")
+    e = ex.runtime.DeviceEmulator(r, host, port, q0=q0, subject=subject_by_ref(subject), faults=faults, seed=seed)
+    console.print(f"serving {robot} on udp://{e.address} (protocol version 1) — Ctrl-C stops", highlight=False)
     start = time.perf_counter()
     try:
         while seconds == 0.0 or time.perf_counter() - start < seconds:
@@ -720,7 +731,9 @@ def device_serve(
         pass
     st = e.stop()
     console.print(
-        f"served {st['cycles']} cycles, {st['commands']} commands, {st['held']} held, {st['malformed']} malformed"
+        f"served {st['cycles']} cycles, {st['commands']} commands, {st['held']} held, {st['malformed']} malformed, "
+        f"{st['watchdog']} in its own safe state",
+        highlight=False,
     )
 
 

@@ -165,14 +165,43 @@ class Session:
 
 class DeviceEmulator:
     """The simulated robot, at rest at ``q0`` (default: the robot's home
-    posture, where tasks start), served in real time over the device protocol
-    on ``host:port`` (port 0: any free port; ``address`` says which)."""
+    posture, where tasks start), worn by ``subject`` (an ``ex.Subject``;
+    default none), served in real time over the device protocol on
+    ``host:port`` (port 0: any free port; ``address`` says which).
 
-    def __init__(self, robot, host: str = "127.0.0.1", port: int = 9870, scenario=None, seed: int = 0, q0=None):
+    ``faults``: ``"KEY=VALUE,…"`` injected faults (docs/runtime.md, "Fault
+    injection"): network ``loss``, ``duplicate``, ``reorder``
+    (probabilities), ``burst_at``/``burst_len``, ``disconnect_at`` (cycles),
+    ``latency_us``, ``jitter_us``, ``seed``; sensor ``nan_at``,
+    ``frozen_from``, ``spike_at`` with ``spike_rad``, ``device_fault_at``,
+    with ``joint``. Like a device's firmware, the emulator goes to its own
+    safe state (FAULT and BRAKES_ON, joints held) when no command has come
+    for 20 periods."""
+
+    def __init__(
+        self,
+        robot,
+        host: str = "127.0.0.1",
+        port: int = 9870,
+        scenario=None,
+        seed: int = 0,
+        q0=None,
+        subject=None,
+        faults: str = "",
+    ):
         from exorehab.robots import home
 
         start = home(robot) if q0 is None else q0
-        self._e = _core.DeviceEmulator(robot, host, int(port), Scenario.load(scenario).spec(), start, int(seed))
+        self._e = _core.DeviceEmulator(
+            robot,
+            host,
+            int(port),
+            Scenario.load(scenario).spec(),
+            start,
+            int(seed),
+            None if subject is None else subject.spec(),
+            str(faults),
+        )
 
     @property
     def address(self) -> str:
@@ -180,5 +209,6 @@ class DeviceEmulator:
         return self._e.address
 
     def stop(self) -> dict:
-        """Stop serving: cycles run, commands applied, cycles held, malformed frames."""
+        """Stop serving: cycles run, commands applied, cycles held, malformed
+        frames, frames dropped/duplicated/reordered on purpose, cycles in its own safe state."""
         return self._e.stop()

@@ -285,6 +285,7 @@ fn a_session_cycle_does_not_allocate() {
     use exorehab_core::control::Ctc;
     use exorehab_core::reference::trajectory::Task;
     use exorehab_core::runtime::sim_device::SimFaults;
+    use exorehab_core::runtime::record::{CycleRecord, RecordConfig, Recorder};
     use exorehab_core::runtime::{Limits, Session, SimDevice};
     use exorehab_core::world::scenario::Scenario;
 
@@ -300,13 +301,30 @@ fn a_session_cycle_does_not_allocate() {
     dev.faults = SimFaults { stale_from: Some(1500), stale_cycles: 50, ..SimFaults::default() };
     let mut ctl = Ctc::new(vec![2500.0; n], vec![100.0; n]);
     let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, Limits::for_robot(&m, &q0).unwrap()).unwrap();
+    // The recorder's side of the loop too: capture and push (its writer thread allocates, on its own thread).
+    let path = std::env::temp_dir().join(format!("exorehab-noalloc-{}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let config = RecordConfig { path: Some(path.clone()), ..RecordConfig::default() };
+    let mut recorder = Recorder::start(&m, 2000.0, config).unwrap();
+    let mut rec = CycleRecord::default();
+    let mut pushed = 0;
     for _ in 0..10 {
         s.cycle().unwrap();
     }
     let before = allocations();
     for _ in 0..3000 {
         s.cycle().unwrap();
+        rec.capture(&s);
+        recorder.push(&rec);
+        let all = s.supervisor().transitions();
+        for t in &all[pushed..] {
+            recorder.push_transition(t);
+        }
+        pushed = all.len();
     }
-    assert_eq!(allocations() - before, 0, "allocations in 3000 cycles (ramp, running, fault, hold)");
+    assert_eq!(allocations() - before, 0, "allocations in 3000 cycles (ramp, running, fault, hold), recorded");
+    let summary = recorder.finish().unwrap();
+    assert_eq!((summary.cycles, summary.dropped), (3000, 0));
+    let _ = std::fs::remove_file(&path);
     assert!(s.supervisor().fault().is_some(), "the stale link tripped inside the counted cycles");
 }

@@ -122,10 +122,16 @@ fn a_session_runs_the_batch_trial_loop_bit_for_bit_when_nothing_goes_wrong() {
 }
 
 #[test]
-fn torque_ramps_in_from_zero() {
+fn torque_ramps_in_from_the_gravity_compensated_hold() {
     let r = session_run(&mut ctc(7), SimFaults::default(), 1200, |m, q| Limits::for_robot(m, q).unwrap(), None);
     assert_eq!(r.modes[0], Mode::RampIn);
-    assert!(r.tau[0].iter().all(|u| *u == 0.0), "the first cycle sends nothing");
+    // The first cycle sends the hold alone: gravity compensation at the rest posture (the arm does not sag).
+    let m = robots::ets_marse();
+    let mut data = Data::new(&m);
+    let g = gravity(&m, &mut data, &home(&m)).unwrap().clone();
+    for (i, u) in r.tau[0].iter().enumerate() {
+        assert!((u - g[i]).abs() < 0.5, "joint {i}: first torque {u}, gravity {}", g[i]);
+    }
     assert_eq!(*r.modes.last().unwrap(), Mode::Running, "after 0.5 s the controller's torque is through");
     let switched = r.modes.iter().position(|m| *m == Mode::Running).unwrap();
     assert!((switched as f64 / RATE - 0.5).abs() < 2.0 / RATE, "ramp ends at 0.5 s, not {switched}");
@@ -666,4 +672,30 @@ fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
     assert_eq!(s.cycles(), 120_000, "every cycle ran");
     assert!(injected >= 25, "{injected} faults injected");
     assert_eq!(detected, injected, "every fault detected");
+}
+
+#[test]
+fn the_soft_zone_does_not_fight_a_task_that_holds_a_joint_on_its_stop() {
+    // ETS-MARSE's home rests the shoulder on its 0° stop: inside the soft
+    // zone, where the reference is. The zone lets the task hold it there.
+    let m = robots::ets_marse();
+    let mut q0 = vec![0.0; 7];
+    q0[3] = std::f64::consts::FRAC_PI_2;
+    let mut amplitude = vec![0.0; 7];
+    amplitude[3] = 0.2;
+    let task = Task::Sinusoid { amplitude, frequency: vec![0.5; 7], phase: vec![0.0; 7], offset: q0.clone(), duration: 2.0 };
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let mut ctl = ctc(7);
+    let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, no_ramp(&m, &q0)).unwrap();
+    let mut worst = 0.0f64;
+    for k in 0..2000 {
+        s.cycle().unwrap();
+        assert_eq!(s.supervisor().fault(), None);
+        if k > 200 {
+            worst = worst.max((s.device().true_q()[0] - q0[0]).abs());
+            let (sup, cmd) = (s.supervised()[0], s.controller_command()[0]);
+            assert!((sup - cmd).abs() < 1.0, "cycle {k}: the zone added {} N·m to the shoulder", sup - cmd);
+        }
+    }
+    assert!(worst.to_degrees() < 0.5, "the shoulder left its stop by {:.2}°", worst.to_degrees());
 }

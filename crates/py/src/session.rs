@@ -240,8 +240,10 @@ pub(crate) struct PyEmulator {
 
 #[pymethods]
 impl PyEmulator {
+    /// `subject`: who wears it (a subject dict); `faults`: `KEY=VALUE,…` (`parse_faults`).
     #[new]
-    #[pyo3(signature = (robot, host, port, scenario, q0, seed = 0))]
+    #[pyo3(signature = (robot, host, port, scenario, q0, seed = 0, subject = None, faults = ""))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         robot: &PyRobot,
@@ -250,14 +252,20 @@ impl PyEmulator {
         scenario: &Bound<'_, PyDict>,
         q0: &Bound<'_, PyAny>,
         seed: u64,
+        subject: Option<&Bound<'_, PyDict>>,
+        faults: &str,
     ) -> PyResult<Self> {
         let model = &robot.model;
         let scen = scenario_from(scenario)?;
+        let subject = subject.map(crate::scenario::subject_from).transpose()?;
+        let (net, sensor) = core::runtime::udp::parse_faults(faults).map_err(to_py_err)?;
         let mut q0v = Vec::new();
         crate::read_vector(py, q0, "q0", model.dof(), &mut q0v)?;
         let q0 = q0v;
-        let sim = core::runtime::SimDevice::new(model, &scen, None, &q0, seed).map_err(to_py_err)?;
-        let emulator = core::runtime::udp::Emulator::start(&format!("{host}:{port}"), model, sim).map_err(to_py_err)?;
+        let mut sim = core::runtime::SimDevice::new(model, &scen, subject.as_ref(), &q0, seed).map_err(to_py_err)?;
+        sim.faults = sensor;
+        let emulator = core::runtime::udp::Emulator::start_with_faults(&format!("{host}:{port}"), model, sim, net)
+            .map_err(to_py_err)?;
         Ok(PyEmulator { emulator: Some(emulator) })
     }
 
@@ -276,6 +284,10 @@ impl PyEmulator {
         d.set_item("commands", s.commands)?;
         d.set_item("held", s.held)?;
         d.set_item("malformed", s.malformed)?;
+        d.set_item("dropped", s.dropped)?;
+        d.set_item("duplicated", s.duplicated)?;
+        d.set_item("reordered", s.reordered)?;
+        d.set_item("watchdog", s.watchdog)?;
         Ok(d)
     }
 }

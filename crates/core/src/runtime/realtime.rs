@@ -92,8 +92,13 @@ pub fn run_with<D: Device + ?Sized>(
     let mut report =
         RtReport { wake_jitter_ns: Vec::with_capacity(n), cycle_ns: Vec::with_capacity(n), ..RtReport::default() };
     if cfg.lock_memory {
+        // MCL_CURRENT only: everything the loop touches exists before it
+        // starts (it allocates nothing). MCL_FUTURE would make every later
+        // allocation of the other threads (the recorder, Python) fault its
+        // pages in under the address-space lock, and stalled this loop by up
+        // to 50 ms on the UDP path (measured, docs/performance.md).
         // SAFETY: plain syscall; failure is reported, not fatal.
-        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
+        if unsafe { libc::mlockall(libc::MCL_CURRENT) } == 0 {
             report.memory_locked = true;
         } else {
             report

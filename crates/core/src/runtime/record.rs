@@ -320,6 +320,10 @@ fn open_mcap(path: &Path) -> Result<(McapFile, File)> {
     let sync = f.try_clone().map_err(|e| err(format!("cannot be written ({e})")))?;
     let opts = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
+        // Compression on the writer thread itself: zstd's worker threads (the
+        // crate's default, one per core) stalled the real-time loop by up to
+        // 50 ms under SCHED_FIFO (measured; docs/runtime.md).
+        .compression_threads(0)
         .chunk_size(Some(8 << 20))
         .profile("")
         .library(format!("exorehab {}", env!("CARGO_PKG_VERSION")));

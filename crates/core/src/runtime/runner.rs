@@ -162,6 +162,7 @@ impl Runner {
             _ => Some(Recorder::open(run.record.clone())?),
         };
         let live_port = record.as_ref().and_then(|r| r.live_port());
+        let ramp_out_s = limits.ramp_out_s;
         let shared = Arc::new(Shared::default());
         let s = shared.clone();
         let thread = std::thread::spawn(move || {
@@ -172,7 +173,8 @@ impl Runner {
             let result = (|| {
                 let mut dev: Box<dyn Device> = match &device {
                     DeviceSpec::Sim { scenario, seed } => Box::new(SimDevice::new(&model, scenario, None, &q0, *seed)?),
-                    DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_millis(5))?),
+                    // The wait per reading: two of the device's periods, learnt at the handshake.
+                    DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_secs(1))?),
                 };
                 let mut session = Session::new(&model, controller.as_mut(), &task, None, dev.as_mut(), limits)?;
                 let rate = session.device().info().rate_hz;
@@ -180,8 +182,12 @@ impl Runner {
                     Some(r) => Some(r.start(&model, rate)?),
                     None => None,
                 };
+                // The session's time, then the ramp out: a session that runs
+                // its course ends stopped, never with torque cut mid-motion.
+                let planned = (seconds * rate).round() as u64;
+                let tail = (ramp_out_s * rate).ceil() as u64 + 2;
                 let cfg = RtConfig {
-                    cycles: (seconds * rate).round() as u64,
+                    cycles: planned + tail,
                     fifo: run.fifo,
                     priority: 80,
                     lock_memory: run.fifo,
@@ -200,6 +206,11 @@ impl Runner {
                     if s.reset.swap(false, Ordering::Relaxed) {
                         session.reset_fault();
                     }
+                    if session.cycles() == planned {
+                        session.stop();
+                    }
+                    let ended = session.cycles() > planned
+                        && matches!(session.supervisor().mode(), Mode::Stopped | Mode::Safe);
                     rec.capture(session);
                     rec.wake_jitter_ns = report.wake_jitter_ns.last().copied().unwrap_or(0);
                     rec.cycle_ns = report.cycle_ns.last().copied().unwrap_or(0);
@@ -220,7 +231,7 @@ impl Runner {
                     s.mode.store(mode_code(session.supervisor().mode()), Ordering::Relaxed);
                     s.misses.store(report.misses, Ordering::Relaxed);
                     s.last_cycle_ns.store(rec.cycle_ns, Ordering::Relaxed);
-                    !s.quit.load(Ordering::Relaxed)
+                    !s.quit.load(Ordering::Relaxed) && !ended
                 });
                 // The recording is closed whatever the loop's end: what was
                 // queued before a device error is written too.

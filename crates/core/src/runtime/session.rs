@@ -40,6 +40,7 @@ pub struct Session<'a, D: Device + ?Sized = dyn Device> {
     raw: Vec<f64>,
     cycle: u64,
     failed: bool,
+    t0: Option<f64>,
 }
 
 impl<'a, D: Device + ?Sized> Session<'a, D> {
@@ -84,6 +85,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             raw: vec![0.0; n],
             cycle: 0,
             failed: false,
+            t0: None,
         })
     }
 
@@ -93,6 +95,10 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
     pub fn cycle(&mut self) -> Result<CycleReport> {
         let k = self.cycle;
         self.device.read(&mut self.state)?;
+        // Session time: from the first reading, whatever the device's clock
+        // (an embedded controller's uptime); the device's own stays in `timestamp_s`.
+        let t0 = *self.t0.get_or_insert(self.state.measurement.t);
+        self.state.measurement.t -= t0;
         let t = self.state.measurement.t;
         self.lp.measurement_mut().copy_from(&self.state.measurement);
         let ok = self.lp.step1(k as usize, t).and_then(|_| self.lp.control_stage()).is_ok();

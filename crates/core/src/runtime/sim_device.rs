@@ -39,6 +39,19 @@ pub struct SimFaults {
     pub spike_rad: f64,
 }
 
+impl SimFaults {
+    /// Every joint a fault names exists on a device of `n` joints.
+    pub fn check(&self, device: &str, n: usize) -> Result<()> {
+        for (name, j) in [("nan_joint", self.nan_joint), ("frozen_joint", self.frozen_joint), ("spike_joint", self.spike_joint)]
+        {
+            if j >= n {
+                return Err(Error::argument("faults", format!("{name} = {j}: {device} has joints 0–{}", n - 1)));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The truth plant as a device (module docs).
 pub struct SimDevice {
     info: DeviceInfo,
@@ -160,6 +173,10 @@ impl Device for SimDevice {
     }
 
     fn configure(&mut self) -> Result<()> {
+        if let Err(e) = self.faults.check(&self.info.name, self.info.joints.len()) {
+            self.lifecycle = Lifecycle::Error;
+            return Err(e);
+        }
         self.lifecycle = Lifecycle::Inactive;
         Ok(())
     }

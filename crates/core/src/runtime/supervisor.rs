@@ -20,9 +20,13 @@
 //! gravity-compensated damped hold, τ = G0(q) − D q̇ (torque off on devices
 //! with brakes). Faults latch until [`Supervisor::reset`]. Torque ramps in
 //! over `ramp_in_s` at the start and after a reset, and out over
-//! `ramp_out_s` at a stop. Before each position limit, a soft zone of width
-//! `soft_zone_rad` adds a repulsive spring and damping that grow to the
-//! limit. Every command is clamped to the session's torque limit. Every mode
+//! `ramp_out_s` at a stop, blended with the safe hold's torque (the arm is
+//! never left to sag under gravity during a ramp). Before each position limit, a soft zone of width
+//! `soft_zone_rad` adds damping of motion towards the limit and a repulsive
+//! spring that grows to it; the spring acts on the depth beyond the task
+//! reference's own (a task may hold a joint on its stop, as ETS-MARSE's home
+//! holds the shoulder on 0°, without the zone fighting it; the reference is
+//! the task's, checked against the limits, never the controller's). Every command is clamped to the session's torque limit. Every mode
 //! change is recorded with its cycle, time and cause.
 //!
 //! Detection bounds (at control period T): e-stop, device fault, non-finite
@@ -269,6 +273,8 @@ pub struct Supervisor {
     /// Tracking error when each joint's reading last changed (rad).
     frozen_error_at: Vec<f64>,
     hold_q: Vec<f64>,
+    /// The hold's torque while a ramp blends it in or out.
+    blend: Vec<f64>,
     transitions: Vec<Transition>,
 }
 
@@ -304,6 +310,7 @@ impl Supervisor {
             frozen: vec![0; n],
             frozen_error_at: vec![0.0; n],
             hold_q: vec![0.0; n],
+            blend: vec![0.0; n],
             transitions: Vec::with_capacity(TRANSITIONS),
         })
     }
@@ -511,10 +518,20 @@ impl Supervisor {
                 } else if self.mode == Mode::RampOut {
                     scale = 1.0 - ramp(t - self.ramp_start, self.limits.ramp_out_s);
                 }
-                for i in 0..out.len() {
-                    out[i] = scale * c[i];
+                // Ramps blend the controller's torque with the safe hold's (gravity
+                // compensation, damping), never with zero: the arm does not sag
+                // while the torque comes in or goes out.
+                if scale < 1.0 {
+                    let mut h = std::mem::take(&mut self.blend);
+                    self.hold(model, state, &mut h);
+                    for i in 0..out.len() {
+                        out[i] = scale * c[i] + (1.0 - scale) * h[i];
+                    }
+                    self.blend = h;
+                } else {
+                    out.copy_from_slice(c);
                 }
-                self.soft_zone(state, out);
+                self.soft_zone(state, q_des, out);
                 if self.mode == Mode::RampOut && scale <= 0.0 {
                     self.enter(Mode::Stopped, cycle, t, None);
                     self.hold(model, state, out);
@@ -550,20 +567,36 @@ impl Supervisor {
     }
 
     /// Inside the soft zone before a limit: a spring growing to the limit
-    /// and damping of the motion towards it.
-    fn soft_zone(&self, state: &DeviceState, out: &mut [f64]) {
+    /// (on the depth beyond the reference's own depth in the zone) and
+    /// damping of the motion towards it.
+    fn soft_zone(&self, state: &DeviceState, q_des: &[f64], out: &mut [f64]) {
         let l = &self.limits;
         if l.soft_zone_rad <= 0.0 {
             return;
         }
         for i in 0..out.len() {
             let (q, qd) = (state.measurement.q[i], state.measurement.qd[i]);
-            let below = l.lower[i] + l.soft_zone_rad - q;
-            let above = q - (l.upper[i] - l.soft_zone_rad);
+            let (zone_lo, zone_hi) = (l.lower[i] + l.soft_zone_rad, l.upper[i] - l.soft_zone_rad);
+            // The reference's own depth in the zone is allowed; a reference
+            // beyond the limit (outside the patient's range) loses that
+            // allowance over one zone width, continuously.
+            let allowed = |past_zone: f64| {
+                let z = l.soft_zone_rad;
+                if past_zone <= z {
+                    past_zone.max(0.0)
+                } else {
+                    (2.0 * z - past_zone).max(0.0)
+                }
+            };
+            let r = if q_des[i].is_finite() { q_des[i] } else { q };
+            let below = zone_lo - q;
+            let above = q - zone_hi;
             if below > 0.0 {
-                out[i] += l.soft_stiffness[i] * below - if qd < 0.0 { l.damping[i] * qd } else { 0.0 };
+                let depth = (below - allowed(zone_lo - r)).max(0.0);
+                out[i] += l.soft_stiffness[i] * depth - if qd < 0.0 { l.damping[i] * qd } else { 0.0 };
             } else if above > 0.0 {
-                out[i] -= l.soft_stiffness[i] * above + if qd > 0.0 { l.damping[i] * qd } else { 0.0 };
+                let depth = (above - allowed(r - zone_hi)).max(0.0);
+                out[i] -= l.soft_stiffness[i] * depth + if qd > 0.0 { l.damping[i] * qd } else { 0.0 };
             }
         }
     }

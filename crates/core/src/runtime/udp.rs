@@ -20,8 +20,10 @@ use std::time::{Duration, Instant};
 
 use super::device::{status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
 use super::protocol::{self, command, decode, encode, present, Hello, MessageType, Writer, MAX_FRAME};
-use super::sim_device::SimDevice;
+use super::sim_device::{SimDevice, SimFaults};
 use crate::error::{Error, Result};
+use crate::multibody::data::Data;
+use crate::multibody::dynamics::{crba, gravity};
 use crate::multibody::model::Model;
 
 /// What the link has seen.
@@ -356,67 +358,77 @@ pub struct NetFaults {
     pub seed: u64,
 }
 
-impl NetFaults {
-    /// Parse `KEY=VALUE,…` (the `--faults` option of `exorehab device
-    /// serve`): `loss`, `duplicate`, `reorder` (probabilities), `burst_at`,
-    /// `burst_len`, `disconnect_at` (cycles), `latency_us`, `jitter_us`,
-    /// `seed`. An unknown key or a bad value is an error naming it.
-    pub fn parse(text: &str) -> Result<NetFaults> {
-        let mut f = NetFaults::default();
-        for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
-            let (k, v) = item
-                .split_once('=')
-                .ok_or_else(|| Error::argument("faults", format!("'{item}' is not KEY=VALUE")))?;
-            let bad = || Error::argument("faults", format!("{k}: '{v}' is not a valid value"));
-            let prob = |v: &str| -> Result<f64> {
-                let x: f64 = v.parse().map_err(|_| bad())?;
-                if (0.0..=1.0).contains(&x) {
-                    Ok(x)
-                } else {
-                    Err(Error::argument("faults", format!("{k}: {x} must be a probability in [0, 1]")))
-                }
-            };
-            let count = |v: &str| -> Result<u64> { v.parse().map_err(|_| bad()) };
-            let micros = |v: &str| -> Result<f64> {
-                let x: f64 = v.parse().map_err(|_| bad())?;
-                if (0.0..=1e6).contains(&x) {
-                    Ok(x)
-                } else {
-                    Err(Error::argument("faults", format!("{k}: {x} µs must be in [0, 1e6]")))
-                }
-            };
-            match k {
-                "loss" => f.loss = prob(v)?,
-                "duplicate" => f.duplicate = prob(v)?,
-                "reorder" => f.reorder = prob(v)?,
-                "burst_at" => f.burst_at = Some(count(v)?),
-                "burst_len" => f.burst_len = count(v)?,
-                "disconnect_at" => f.disconnect_at = Some(count(v)?),
-                "latency_us" => f.latency_us = micros(v)?,
-                "jitter_us" => f.jitter_us = micros(v)?,
-                "seed" => f.seed = count(v)?,
-                _ => {
-                    return Err(Error::argument(
-                        "faults",
-                        format!(
-                            "unknown fault '{k}'; known: loss, duplicate, reorder, burst_at, burst_len, \
-                             disconnect_at, latency_us, jitter_us, seed"
-                        ),
-                    ))
-                }
+/// Parse `KEY=VALUE,…`, the `--faults` of `exorehab device serve`, into
+/// network faults and the simulated device's sensor faults:
+/// `loss`, `duplicate`, `reorder` (probabilities), `burst_at`, `burst_len`,
+/// `disconnect_at` (cycles), `latency_us`, `jitter_us`, `seed`; and
+/// `nan_at`, `frozen_from`, `spike_at`, `device_fault_at` (cycles) with
+/// `joint` (the joint they hit, default 0) and `spike_rad`. An unknown key
+/// or a bad value is an error naming it.
+pub fn parse_faults(text: &str) -> Result<(NetFaults, SimFaults)> {
+    const KNOWN: &str = "loss, duplicate, reorder, burst_at, burst_len, disconnect_at, latency_us, jitter_us, seed, \
+                         nan_at, frozen_from, spike_at, spike_rad, device_fault_at, joint";
+    let (mut f, mut s) = (NetFaults::default(), SimFaults::default());
+    let mut joint = 0usize;
+    for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let (k, v) =
+            item.split_once('=').ok_or_else(|| Error::argument("faults", format!("'{item}' is not KEY=VALUE")))?;
+        let (k, v) = (k.trim(), v.trim());
+        let bad = || Error::argument("faults", format!("{k}: '{v}' is not a valid value"));
+        let number = || -> Result<f64> { v.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(bad) };
+        let prob = || -> Result<f64> {
+            let x = number()?;
+            if (0.0..=1.0).contains(&x) {
+                Ok(x)
+            } else {
+                Err(Error::argument("faults", format!("{k}: {x} must be a probability in [0, 1]")))
             }
+        };
+        let count = || -> Result<u64> { v.parse().map_err(|_| bad()) };
+        let micros = || -> Result<f64> {
+            let x = number()?;
+            if (0.0..=1e6).contains(&x) {
+                Ok(x)
+            } else {
+                Err(Error::argument("faults", format!("{k}: {x} µs must be in [0, 1e6]")))
+            }
+        };
+        match k {
+            "loss" => f.loss = prob()?,
+            "duplicate" => f.duplicate = prob()?,
+            "reorder" => f.reorder = prob()?,
+            "burst_at" => f.burst_at = Some(count()?),
+            "burst_len" => f.burst_len = count()?,
+            "disconnect_at" => f.disconnect_at = Some(count()?),
+            "latency_us" => f.latency_us = micros()?,
+            "jitter_us" => f.jitter_us = micros()?,
+            "seed" => f.seed = count()?,
+            "nan_at" => s.nan_at = Some(count()?),
+            "frozen_from" => s.frozen_from = Some(count()?),
+            "spike_at" => s.spike_at = Some(count()?),
+            "spike_rad" => s.spike_rad = number()?,
+            "device_fault_at" => s.device_fault_at = Some(count()?),
+            "joint" => joint = count()? as usize,
+            _ => return Err(Error::argument("faults", format!("unknown fault '{k}'; known: {KNOWN}"))),
         }
-        if f.burst_at.is_some() && f.burst_len == 0 {
-            return Err(Error::argument("faults", "burst_at needs burst_len > 0"));
-        }
-        Ok(f)
     }
+    if f.burst_at.is_some() && f.burst_len == 0 {
+        return Err(Error::argument("faults", "burst_at needs burst_len > 0"));
+    }
+    if s.spike_at.is_some() && s.spike_rad == 0.0 {
+        return Err(Error::argument("faults", "spike_at needs spike_rad ≠ 0"));
+    }
+    (s.nan_joint, s.frozen_joint, s.spike_joint) = (joint, joint, joint);
+    Ok((f, s))
 }
 
 /// Periods without a COMMAND after which the emulator, like a device's own
 /// firmware, stops holding the last one and goes to its safe state: FAULT
 /// and BRAKES_ON set, the joints held where they are (docs/protocol.md).
 pub const COMMAND_WATCHDOG_PERIODS: u64 = 20;
+
+/// Bandwidth of the emulator's brake hold (Hz).
+const BRAKE_HZ: f64 = 10.0;
 
 /// What the emulator saw.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -448,13 +460,15 @@ impl Emulator {
 
     /// [`Emulator::start`] with network faults injected.
     pub fn start_with_faults(bind: &str, model: &Model, mut device: SimDevice, faults: NetFaults) -> Result<Emulator> {
+        device.faults.check(&model.name, model.dof())?;
         let socket = UdpSocket::bind(bind).map_err(|e| io(&format!("bind {bind}"), e))?;
         let limits: Vec<[f64; 4]> =
             model.joints.iter().map(|j| [j.limits.lower, j.limits.upper, j.limits.velocity, j.limits.effort]).collect();
         let addr = socket.local_addr().map_err(|e| io("local address", e))?;
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
-        let thread = std::thread::spawn(move || serve(&socket, &mut device, &limits, &faults, &flag));
+        let model = model.clone();
+        let thread = std::thread::spawn(move || serve(&socket, &model, &mut device, &limits, &faults, &flag));
         Ok(Emulator { stop, addr, thread: Some(thread) })
     }
 
@@ -485,6 +499,7 @@ impl Drop for Emulator {
 
 fn serve(
     socket: &UdpSocket,
+    model: &Model,
     device: &mut SimDevice,
     limits: &[[f64; 4]],
     faults: &NetFaults,
@@ -533,7 +548,9 @@ fn serve(
     let mut command = vec![0.0; n];
     let mut next = Instant::now();
     let mut seq = 0u64;
+    let mut data = Data::new(model);
     let mut silent = 0u64;
+    let (mut commanded, mut tripped) = (false, false);
     let mut hold: Option<Vec<f64>> = None;
     while !stop.load(Ordering::Relaxed) {
         device.read(&mut state)?;
@@ -612,22 +629,40 @@ fn serve(
         }
         if got {
             silent = 0;
+            commanded = true;
+            if !tripped {
+                hold = None; // the brakes release on the first command
+            }
         } else {
             stats.held += 1;
             silent += 1;
         }
-        if silent >= COMMAND_WATCHDOG_PERIODS && hold.is_none() {
+        if !commanded && hold.is_none() {
+            // Until the first command the brakes hold the arm where it rests (no fault).
+            hold = Some(state.measurement.q.clone());
+        }
+        if commanded && silent >= COMMAND_WATCHDOG_PERIODS && !tripped {
+            tripped = true;
             hold = Some(state.measurement.q.clone());
             device.set_status(status::FAULT | status::BRAKES_ON);
         }
         if let Some(q_hold) = &hold {
-            // Brakes, as a stiff damped hold where the watchdog tripped.
+            // Brakes, emulated as the firmware's hold where they engaged:
+            // gravity compensation plus a PD of BRAKE_HZ on each joint's own
+            // inertia (stiff, yet stable at the device's period for the
+            // lightest joint), within the effort limits.
+            let m = crba(model, &mut data, q_hold)?;
+            let w = 2.0 * std::f64::consts::PI * BRAKE_HZ;
+            let diag: Vec<f64> = (0..n).map(|j| m[(j, j)]).collect();
+            let g = gravity(model, &mut data, &state.measurement.q)?;
             for j in 0..n {
-                let k = limits[j][3] / 0.02; // full effort at 0.02 rad (1.1°)
-                let u = k * (q_hold[j] - state.measurement.q[j]) - 0.05 * k * state.measurement.qd[j];
+                let (k, d) = (diag[j] * w * w, 2.0 * diag[j] * w);
+                let u = g[j] + k * (q_hold[j] - state.measurement.q[j]) - d * state.measurement.qd[j];
                 command[j] = u.clamp(-limits[j][3], limits[j][3]);
             }
-            stats.watchdog += 1;
+            if tripped {
+                stats.watchdog += 1;
+            }
         }
         device.write(&command)?;
         let left = next.saturating_duration_since(Instant::now());

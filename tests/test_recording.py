@@ -1,0 +1,268 @@
+"""Recording, telemetry and the command line's stops: a session's MCAP file
+reads back (with the independent `mcap` reader) as a trial's arrays, every
+cycle once; a kill -9 loses at most the last flushed chunk's worth; SIGINT,
+SIGTERM and the e key e-stop; the live stream carries the recorded topics;
+a killed emulator is detected and recorded; a UDP session's tracking agrees
+with the batch trial of the same controller, task and seed."""
+
+import asyncio
+import csv
+import json
+import os
+import pty
+import re
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import exorehab as ex
+import exorehab.bench
+
+R = ex.robots.ets_marse()
+Q0 = [0.5, 0.5, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0]
+CLI = [sys.executable, "-m", "exorehab"]
+RATE = 2000.0
+# What a kill -9 may lose: the flush period (0.1 s) plus one drain of the
+# ring and the status line's own lag (0.2 s), at 2 kHz.
+KILL_LOSS_BOUND_CYCLES = int(0.25 * RATE)
+
+
+def _task(duration=2.0, amplitude=0.2):
+    return ex.tasks.Sinusoid(
+        R, amplitude_rad={"elbow_fe": amplitude}, frequency_hz=0.5, offset_rad=Q0, duration_s=duration
+    )
+
+
+def test_a_recording_reads_back_as_a_trials_arrays_and_exports(tmp_path):
+    path = tmp_path / "run.mcap"
+    s = ex.runtime.Session(R, ex.controllers.CTC(), _task(1.0), record=path, limits={"ramp_out_s": 0.1}).start()
+    out = s.wait()
+    assert out["mode"] == "stopped" and out["record"]["dropped"] == 0
+    log = ex.log.read(path)
+    n = out["cycles"]
+    assert log.complete and not log.problems
+    assert log.q_meas.shape == (n, 7) and log.q_des.shape == (n, 7) and log.tau.shape == (n, 7)
+    assert np.array_equal(log.cycle, np.arange(n)), "every cycle once, in order"
+    assert np.allclose(np.diff(log.t), 1 / RATE)
+    assert log.joint_names == R.joint_names and log.robot == "ets_marse"
+    assert [t["to"] for t in log.transitions] == ["running", "ramp_out", "stopped"]
+    assert set(log.mode) == {"ramp_in", "running", "ramp_out", "stopped"}
+    # The metrics are the trial's metrics on the same arrays.
+    m = log.metrics()
+    ref = ex.metrics.tracking_summary(log.q_des, log.q_meas, log.tau, R.joint_names)
+    assert np.allclose(m["mae_deg"], ref["mae_deg"]) and m["measure"] == "sensor"
+    assert log.metrics(since_s=0.5)["mae_deg"][3] < m["mae_deg"][3], "tracking tightens once the torque is in"
+    # Exports: every cycle, the same numbers.
+    import pyarrow.parquet as pq
+
+    pq_path = ex.log.export(log, tmp_path / "run.parquet")
+    table = pq.read_table(pq_path)
+    assert table.num_rows == n
+    assert np.array_equal(table.column("q_meas.elbow_fe").to_numpy(), log.q_meas[:, 3])
+    csv_path = ex.log.export(log, tmp_path / "run.csv")
+    with open(csv_path) as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == n and float(rows[5]["tau.elbow_fe"]) == pytest.approx(log.tau[5, 3], rel=1e-12)
+    with pytest.raises(ValueError, match=r"run\.txt must end in \.csv or \.parquet"):
+        ex.log.export(log, tmp_path / "run.txt")
+    # The same file is never overwritten.
+    with pytest.raises(ValueError, match="never overwritten"):
+        ex.runtime.Session(R, ex.controllers.CTC(), _task(1.0), record=path)
+
+
+def _read_until(proc, pattern: str, timeout: float) -> re.Match:
+    """Read the process's output until `pattern` matches (the last match of it); fail after `timeout`."""
+    buf, end, last = b"", time.monotonic() + timeout, None
+    os.set_blocking(proc.stdout.fileno(), False)
+    while time.monotonic() < end:
+        chunk = proc.stdout.read() or b""
+        buf += chunk
+        found = list(re.finditer(pattern.encode(), buf))
+        if found:
+            last = found[-1]
+            return last
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    raise AssertionError(f"{pattern!r} not seen in {timeout} s; output: {buf[-2000:]!r}")
+
+
+def _session_cli(path, *extra, seconds=30, **kw):
+    return subprocess.Popen(
+        [*CLI, "session", "run", "--no-fifo", "--seconds", str(seconds), "--record", str(path), *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        **kw,
+    )
+
+
+def test_kill_9_of_a_running_session_leaves_every_flushed_cycle_readable(tmp_path):
+    path = tmp_path / "killed.mcap"
+    proc = _session_cli(path)
+    try:
+        m = _read_until(proc, r"cycle\s+([3-9]\d{3}|\d{5,})\s", timeout=60)
+        seen = int(m.group(1))
+        proc.kill()  # SIGKILL: no handler, no flush, no footer
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    log = ex.log.read(path)
+    assert not log.complete and log.problems, "a killed session's file has no summary"
+    n = len(log.t)
+    assert n >= seen - KILL_LOSS_BOUND_CYCLES, f"status showed cycle {seen}, the file holds {n}"
+    assert np.array_equal(log.cycle, np.arange(n)), "no cycle lost inside the file, none twice"
+    assert np.all(np.isfinite(log.q_meas)) and np.all(np.isfinite(log.tau)), "nothing corrupt"
+    # The independent reader agrees message by message.
+    from mcap.stream_reader import StreamReader
+
+    count = 0
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f, validate_crcs=True).records:
+                count += type(rec).__name__ == "Message" and b'"q_meas"' in rec.data
+        except Exception:
+            pass  # the chunk being written when the process died
+    assert count == n
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "key"])
+def test_the_command_line_estops_on_sigterm_sigint_and_the_e_key(tmp_path, how):
+    path = tmp_path / f"{how}.mcap"
+    if how == "key":
+        leader, follower = pty.openpty()
+        proc = _session_cli(path, stdin=follower)
+    else:
+        proc = _session_cli(path)
+    try:
+        _read_until(proc, r"cycle\s+(\d{4,})\s", timeout=60)
+        sent = time.monotonic()
+        if how == "key":
+            os.write(leader, b"e")
+            time.sleep(0.3)
+            os.write(leader, b"q")
+        else:
+            proc.send_signal(getattr(signal, how))
+        rc = proc.wait(timeout=20)
+        ended = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    out = proc.stdout.read().decode(errors="replace")
+    assert rc == 0, out
+    assert ended < 5.0, f"the command took {ended:.1f} s to end after the {how}"
+    log = ex.log.read(path)
+    assert log.complete, log.problems
+    safe = [t for t in log.transitions if t["to"] == "safe"]
+    assert safe and safe[0]["cause"] == "Estop", log.transitions
+    assert log.mode[-1] == "safe"
+    # After the e-stop, the torque is the supervisor's hold, within the limits.
+    after = log.cycle >= safe[0]["cycle"]
+    assert np.all(np.abs(log.tau[after]) <= np.asarray(R.effort_limit) + 1e-9)
+
+
+def test_the_live_stream_carries_the_recorded_topics():
+    websockets = pytest.importorskip("websockets")
+    s = ex.runtime.Session(R, ex.controllers.CTC(), _task(3.0), live="127.0.0.1:0").start()
+    got: dict[str, list[bytes]] = {}
+
+    async def watch():
+        url = f"ws://127.0.0.1:{s.live_port}"
+        async with websockets.connect(url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]) as ws:
+            subscribed: dict[int, str] = {}
+            end = time.monotonic() + 1.5
+            while time.monotonic() < end:
+                m = await asyncio.wait_for(ws.recv(), 2)
+                if isinstance(m, str):
+                    d = json.loads(m)
+                    if d["op"] == "advertise":
+                        subs = []
+                        for c in d["channels"]:
+                            subscribed[len(subs)] = c["topic"]
+                            subs.append({"id": len(subs), "channelId": c["id"]})
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                else:
+                    _, sub, _ = struct.unpack_from("<BIQ", m)
+                    got.setdefault(subscribed[sub], []).append(m[13:])
+
+    asyncio.run(watch())
+    s.quit()
+    s.wait()
+    assert {"/exorehab/cycle", "/tf", "/exorehab/handle", "/robot_description"} <= set(got)
+    # 1.5 s at the live rate of 100 Hz (the file has every cycle); /tf at 50 Hz.
+    assert 100 <= len(got["/exorehab/cycle"]) <= 200, len(got["/exorehab/cycle"])
+    assert 50 <= len(got["/tf"]) <= 100
+    cycle = json.loads(got["/exorehab/cycle"][-1])
+    assert len(cycle["q_meas"]) == 7 and cycle["mode"] in ("ramp_in", "running")
+    frames = {t["child_frame_id"] for t in json.loads(got["/tf"][-1])["transforms"]}
+    assert {"upper_arm", "forearm"} <= frames or len(frames) >= 7, frames
+    assert "<robot" in json.loads(got["/robot_description"][0])["data"]
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_a_killed_emulator_is_detected_within_its_bound_and_recorded(tmp_path):
+    port = _free_udp_port()
+    suite_task = ex.bench.load("suites/default.toml").entry("ets_marse").tasks[0]
+    emu = subprocess.Popen(
+        [*CLI, "device", "serve", "--port", str(port), "--task", suite_task.name],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    path = tmp_path / "emu_killed.mcap"
+    try:
+        _read_until(emu, r"serving ets_marse", timeout=60)
+        s = ex.runtime.Session(
+            R, ex.controllers.CTC(), suite_task.build(R), device=f"udp://127.0.0.1:{port}", record=path
+        ).start()
+        end = time.monotonic() + 20
+        while s.status()["cycle"] < 2000 and time.monotonic() < end:
+            time.sleep(0.05)
+        emu.kill()  # the robot's controller dies: no BYE, no more frames
+        end = time.monotonic() + 10
+        while s.status()["mode"] != "safe" and time.monotonic() < end:
+            time.sleep(0.01)
+        s.quit()
+        out = s.wait()
+    finally:
+        if emu.poll() is None:
+            emu.kill()
+    assert out["mode"] == "safe" and out["fault"].startswith("Stale"), out["fault"]
+    log = ex.log.read(path)
+    assert log.complete
+    safe = next(t for t in log.transitions if t["to"] == "safe")
+    last_fresh = int(np.nonzero(np.diff(log.seq) != 0)[0][-1]) + 1  # the last cycle with a new reading
+    # docs/runtime.md: a stale link is a fault after 3 cycles without a new reading.
+    assert safe["cycle"] - last_fresh <= 4, (safe, last_fresh)
+
+
+def test_a_udp_session_tracks_as_the_batch_trial_of_the_same_controller_task_and_seed(tmp_path):
+    """Timing differs (a real-time link), physics does not: with the emulator
+    at real-time pace and no faults, the session's tracking metrics agree with
+    the batch trial's within 5 % (or 0.02°), joint by joint."""
+    task = _task(3.0, amplitude=0.3)
+    ctl = ex.controllers.CTC()
+    trial = ex.simulate(R, ctl, task, seed=11)
+    emu = ex.runtime.DeviceEmulator(R, "127.0.0.1", 0, q0=Q0, seed=11)
+    path = tmp_path / "udp.mcap"
+    s = ex.runtime.Session(R, ctl, task, device=f"udp://{emu.address}", limits={"ramp_in_s": 0.0}, record=path).start()
+    out = s.wait()
+    served = emu.stop()
+    assert out["fault"] is None, out
+    log = ex.log.read(path)
+    k = min(len(trial.t), int(3.0 * RATE))  # the task's 3 s; the ramp out follows
+    session = ex.metrics.tracking_summary(log.q_des[:k], log.q_meas[:k], log.tau[:k], R.joint_names)
+    batch = ex.metrics.tracking_summary(trial.q_des[:k], trial.q_meas[:k], trial.tau[:k], R.joint_names)
+    for j, name in enumerate(R.joint_names):
+        a, b = session["mae_deg"][j], batch["mae_deg"][j]
+        assert abs(a - b) <= max(0.05 * b, 0.02), f"{name}: session {a:.4f}°, batch {b:.4f}° ({served})"
