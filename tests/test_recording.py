@@ -249,20 +249,85 @@ def test_a_killed_emulator_is_detected_within_its_bound_and_recorded(tmp_path):
 def test_a_udp_session_tracks_as_the_batch_trial_of_the_same_controller_task_and_seed(tmp_path):
     """Timing differs (a real-time link), physics does not: with the emulator
     at real-time pace and no faults, the session's tracking metrics agree with
-    the batch trial's within 5 % (or 0.02°), joint by joint."""
-    task = _task(3.0, amplitude=0.3)
-    ctl = ex.controllers.CTC()
-    trial = ex.simulate(R, ctl, task, seed=11)
-    emu = ex.runtime.DeviceEmulator(R, "127.0.0.1", 0, q0=Q0, seed=11)
+    the batch trial's within 1 % (or 0.01°), joint by joint. NUAA-7 at its
+    100 Hz: this machine's scheduling hiccups (a few ms) stay inside one
+    period; at ETS-MARSE's 2 kHz they hold commands over (docs/runtime.md
+    gives that comparison, measured)."""
+    r = ex.robots.nuaa7()
+    j = r.joint_names[3]
+    task = ex.tasks.Sinusoid(r, amplitude_rad={j: 0.3}, frequency_hz=0.25, phase_rad={j: np.pi / 2}, duration_s=4.0)
+    start = task.sample(r, [0.0])["q"][0]  # at rest, as the batch trial starts
+    ctl = ex.controllers.PDGravity()
+    trial = ex.simulate(r, ctl, task, seed=11)
+    emu = ex.runtime.DeviceEmulator(r, "127.0.0.1", 0, q0=start, seed=11)
     path = tmp_path / "udp.mcap"
-    s = ex.runtime.Session(R, ctl, task, device=f"udp://{emu.address}", limits={"ramp_in_s": 0.0}, record=path).start()
-    out = s.wait()
+    s = ex.runtime.Session(r, ctl, task, device=f"udp://{emu.address}", limits={"ramp_in_s": 0.0}, record=path)
+    out = s.start().wait()
     served = emu.stop()
     assert out["fault"] is None, out
     log = ex.log.read(path)
-    k = min(len(trial.t), int(3.0 * RATE))  # the task's 3 s; the ramp out follows
-    session = ex.metrics.tracking_summary(log.q_des[:k], log.q_meas[:k], log.tau[:k], R.joint_names)
-    batch = ex.metrics.tracking_summary(trial.q_des[:k], trial.q_meas[:k], trial.tau[:k], R.joint_names)
-    for j, name in enumerate(R.joint_names):
-        a, b = session["mae_deg"][j], batch["mae_deg"][j]
-        assert abs(a - b) <= max(0.05 * b, 0.02), f"{name}: session {a:.4f}°, batch {b:.4f}° ({served})"
+    w, wb = log.t < 4.0 - 1e-9, trial.t < 4.0 - 1e-9  # the task's 4 s; the ramp out follows
+    assert w.sum() == wb.sum() == 400
+    session = ex.metrics.tracking_summary(log.q_des[w], log.q_meas[w], log.tau[w], r.joint_names)
+    batch = ex.metrics.tracking_summary(trial.q_des[wb], trial.q_meas[wb], trial.tau[wb], r.joint_names)
+    for k, name in enumerate(r.joint_names):
+        a, b = session["mae_deg"][k], batch["mae_deg"][k]
+        assert abs(a - b) <= max(0.01 * b, 0.01), f"{name}: session {a:.4f}°, batch {b:.4f}° ({served})"
+
+
+def test_an_experiment_file_runs_on_a_device_and_log_show_summarises_its_sessions(tmp_path):
+    out = tmp_path / "dev"
+    done = subprocess.run(
+        [*CLI, "run", "experiments/brahmi2019_ch3.toml", "--device", "sim", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    with open(out / "sessions.csv") as f:
+        sessions = list(csv.DictReader(f))
+    assert [s["controller"] for s in sessions] == ["AGSOSMC-TDE", "SOSMC"]
+    assert all(s["mode"] == "stopped" and not s["fault"] and s["dropped"] == "0" for s in sessions), sessions
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    mae = {r["controller"]: float(r["value"]) for r in rows if r["metric"] == "mae_deg"}
+    assert set(mae) == {"AGSOSMC-TDE", "SOSMC"} and all(0 < v < 10 for v in mae.values()), mae
+    # The metrics are the recording's over the task's 2 s.
+    log = ex.log.read(out / sessions[0]["record"])
+    keep = log.t < 2.0 - 1e-9
+    j = log.joint_names.index("forearm_ps")
+    expected = ex.metrics.mae_deg(log.q_des[keep, j], log.q_meas[keep, j])
+    assert mae["AGSOSMC-TDE"] == pytest.approx(expected, rel=1e-9)
+    shown = subprocess.run(
+        [*CLI, "log", "show", str(out / sessions[0]["record"]), "--csv", str(tmp_path / "s.csv")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert shown.returncode == 0, shown.stderr
+    assert "AGSOSMC-TDE" in shown.stdout and "complete" in shown.stdout and "ramp_in → running" in shown.stdout
+    assert (tmp_path / "s.csv").stat().st_size > 0
+    # Bad input: one line naming it.
+    bad = subprocess.run([*CLI, "log", "show", str(tmp_path / "nope.mcap")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "nope.mcap: no such recording" in bad.stderr
+    active = subprocess.run(
+        [*CLI, "run", "experiments/brahmi2019_ch3_active.toml", "--device", "sim", "--out", str(tmp_path / "a")],
+        capture_output=True,
+        text=True,
+    )
+    assert active.returncode == 2 and "a device cannot run it" in active.stderr, active.stderr
+
+
+def test_bad_faults_and_task_files_are_refused_naming_the_problem(tmp_path):
+    with pytest.raises(ValueError, match="unknown fault 'lossy'"):
+        ex.runtime.DeviceEmulator(R, "127.0.0.1", 0, faults="lossy=0.1")
+    with pytest.raises(ValueError, match="loss: 2 must be a probability"):
+        ex.runtime.DeviceEmulator(R, "127.0.0.1", 0, faults="loss=2")
+    with pytest.raises(ValueError, match="nan_joint = 9"):
+        ex.runtime.DeviceEmulator(R, "127.0.0.1", 0, faults="nan_at=10,joint=9")
+    bad = tmp_path / "task.toml"
+    bad.write_text('name = "x"\nkind = "Sinusoid"\njoints = ["elbow_fe"]\namplitude = 3\n')
+    done = subprocess.run(
+        [*CLI, "session", "run", "--task", str(bad), "--seconds", "0.1", "--no-fifo"], capture_output=True, text=True
+    )
+    assert done.returncode == 2 and "task.toml" in done.stderr, done.stderr

@@ -118,6 +118,11 @@ class Session:
         return self
 
     @property
+    def seconds(self) -> float:
+        """The session's length before its ramp out (s): as given, or the task's duration."""
+        return self._s.seconds
+
+    @property
     def live_port(self) -> int | None:
         """The live server's port once started, when ``live`` was given."""
         return self._s.live_port

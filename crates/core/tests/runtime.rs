@@ -570,20 +570,40 @@ fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters
     let (link, emu, fault, _) = udp_with(NetFaults { loss: 0.05, seed: 2, ..NetFaults::default() }, 600);
     assert!(link.lost >= emu.dropped && emu.dropped > 0, "{link:?} {emu:?}");
     if let Some(f) = fault {
-        assert!(matches!(f, Fault::SequenceGap { .. } | Fault::Stale { .. }), "{f:?}");
+        assert!(matches!(f, Fault::SequenceGap { .. } | Fault::Stale { .. } | Fault::LateReading), "{f:?}");
     }
     // A burst of 20 lost frames: the link watchdog trips within its bound.
     let (_, _, fault, at) =
         udp_with(NetFaults { burst_at: Some(300), burst_len: 20, seed: 3, ..NetFaults::default() }, 600);
-    assert!(matches!(fault, Some(Fault::SequenceGap { .. } | Fault::Stale { .. })), "{fault:?}");
+    assert!(matches!(fault, Some(Fault::SequenceGap { .. } | Fault::Stale { .. } | Fault::LateReading)), "{fault:?}");
     assert!(at.unwrap() <= 300 + 20, "tripped at cycle {at:?}");
     // The cable pulled: no reading any more; stale within stale_periods + 1 reads.
     let (link, _, fault, at) = udp_with(NetFaults { disconnect_at: Some(200), seed: 4, ..NetFaults::default() }, 400);
     // Stale, or a gap if this loaded machine stalled the loop long enough before it.
-    assert!(matches!(fault, Some(Fault::Stale { .. } | Fault::SequenceGap { .. })), "{fault:?}");
+    assert!(matches!(fault, Some(Fault::Stale { .. } | Fault::SequenceGap { .. } | Fault::LateReading)), "{fault:?}");
     assert!(at.unwrap() <= 200 + 4 + 5, "tripped at cycle {at:?}");
     assert!(link.timeouts > 0);
     eprintln!("udp disconnect: safe state at cycle {:?} (disconnect at 200)", at);
+}
+
+#[test]
+fn added_latency_and_jitter_within_a_period_pass_and_beyond_it_trip_the_link_watchdog() {
+    use exorehab_core::runtime::udp::NetFaults;
+    // 150 µs late, ±100 µs: inside the 500 µs period; the readings come on
+    // time (a late one here is this machine stalling the loop, rare).
+    let (link, emu, fault, _) =
+        udp_with(NetFaults { latency_us: 150.0, jitter_us: 100.0, seed: 5, ..NetFaults::default() }, 1000);
+    eprintln!("latency 150 µs + jitter 100 µs: {link:?} {emu:?} {fault:?}");
+    assert!(link.states > 900 && link.late <= 10, "{link:?}");
+    assert!(!matches!(fault, Some(Fault::DeviceFault { .. })), "{fault:?}");
+    // 1.5 ms late with 1.5 ms of jitter: readings stop coming every period;
+    // one more than 3 periods after the last is late, and the supervisor trips on it.
+    let (link, _, fault, at) =
+        udp_with(NetFaults { latency_us: 1500.0, jitter_us: 1500.0, seed: 6, ..NetFaults::default() }, 400);
+    eprintln!("latency 1.5 ms + jitter 1.5 ms: safe at cycle {at:?}, {fault:?}, {link:?}");
+    assert!(matches!(fault, Some(Fault::LateReading | Fault::Stale { .. } | Fault::SequenceGap { .. })), "{fault:?}");
+    assert!(link.late > 0 || link.timeouts > 0, "{link:?}");
+    assert!(at.unwrap() <= 10, "tripped at cycle {at:?}");
 }
 
 /// A soak: 60 s of simulated session at 2 kHz with a fault every 2 s drawn

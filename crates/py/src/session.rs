@@ -41,6 +41,7 @@ pub(crate) struct PySession {
     // Send alone; it is taken once, by start().
     pending: std::sync::Mutex<Option<Pending>>,
     runner: Option<Runner>,
+    seconds: f64,
 }
 
 impl PySession {
@@ -135,12 +136,14 @@ impl PySession {
         if !(0.0..=1e5).contains(&spin_us) {
             return Err(PyValueError::new_err(format!("spin_us: {spin_us} must be in [0, 100000]")));
         }
+        lim.check(&model).map_err(to_py_err)?;
         let urdf = crate::robot::builtin_urdf(&model.name).ok().map(str::to_string);
         let record = RecordConfig { path: record, metadata: metadata.unwrap_or_default(), urdf, live };
         let run = RunConfig { seconds, fifo, spin_ns: (spin_us * 1e3) as i64, record };
         Ok(PySession {
             pending: std::sync::Mutex::new(Some(Pending { model, controller: ctl, task, device: spec, limits: lim, run })),
             runner: None,
+            seconds,
         })
     }
 
@@ -150,6 +153,12 @@ impl PySession {
         let runner = Runner::spawn(p.model, p.controller, p.task, p.device, p.limits, p.run).map_err(to_py_err)?;
         self.runner = Some(runner);
         Ok(())
+    }
+
+    /// The session's length before its ramp out (s): as given, or the task's duration.
+    #[getter]
+    fn seconds(&self) -> f64 {
+        self.seconds
     }
 
     /// The live telemetry server's port, when one runs.

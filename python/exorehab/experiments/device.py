@@ -45,9 +45,12 @@ def _check(exp: Experiment) -> None:
             raise ValueError(f"{exp.name}: controller {cs.key!r} runs an active mode; a device session cannot yet")
 
 
-def _trial(robot, log) -> Trial:
-    """A recording as a Trial (true angle = measured: all a device knows)."""
-    n = len(log.t)
+def _trial(robot, log, seconds: float) -> Trial:
+    """The task's time of a recording (its torque ramp in included, the ramp
+    out after it not) as a Trial (true angle = measured: all a device knows)."""
+    keep = log.t < seconds - 1e-9
+    n = int(keep.sum())
+    log = _cut(log, keep)
     return Trial(
         robot=robot.name,
         joint_names=log.joint_names,
@@ -66,6 +69,17 @@ def _trial(robot, log) -> Trial:
         control_rate_hz=float("nan"),
         plant_rate_hz=float("nan"),
     )
+
+
+def _cut(log, keep):
+    import dataclasses
+
+    arrays = {
+        f.name: getattr(log, f.name)[keep]
+        for f in dataclasses.fields(log)
+        if isinstance(getattr(log, f.name), np.ndarray) and len(getattr(log, f.name)) == len(keep)
+    }
+    return dataclasses.replace(log, **arrays)
 
 
 def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: bool = False, progress=None) -> dict:
@@ -115,7 +129,7 @@ def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: 
                     str(path.relative_to(out)),
                 )
             )
-            trial = _trial(robot, log)
+            trial = _trial(robot, log, s.seconds)
             if spec.cartesian:  # joint metrics only: the handle's path needs the true pose
                 y = trial.q_meas
                 for joint in spec.joints:

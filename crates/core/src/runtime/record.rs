@@ -56,6 +56,8 @@ pub const RING_SECONDS: f64 = 8.0;
 pub const TF_RATE_HZ: f64 = 50.0;
 /// Rate of `/exorehab/cycle` on the live stream (Hz; the file has every cycle).
 pub const LIVE_RATE_HZ: f64 = 100.0;
+/// The writer thread's nice value (it yields to every other thread).
+const WRITER_NICE: libc::c_int = 10;
 /// The writer's idle wait when the ring is empty.
 const IDLE: Duration = Duration::from_millis(2);
 
@@ -292,7 +294,17 @@ impl Opened {
         let d = dropped.clone();
         let thread = std::thread::Builder::new()
             .name("exorehab-recorder".into())
-            .spawn(move || writer.run(cc, tc, &d))
+            .spawn(move || {
+                // The writer yields to everything else on the machine (the
+                // device's I/O, an emulator, the console): it has seconds of
+                // ring to catch up with. Nice 10 on this thread only (Linux).
+                // SAFETY: plain syscalls on the calling thread.
+                unsafe {
+                    let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+                    libc::setpriority(libc::PRIO_PROCESS, tid, WRITER_NICE);
+                }
+                writer.run(cc, tc, &d)
+            })
             .map_err(|e| Error::argument("record", format!("cannot start the writer thread: {e}")))?;
         Ok(Recorder { cycles: Some(cp), transitions: Some(tp), dropped, thread: Some(thread), live_port })
     }

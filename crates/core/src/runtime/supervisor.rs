@@ -213,6 +213,9 @@ pub enum Fault {
     },
     /// The control cycle overran its period.
     Overrun,
+    /// A reading came more than `udp::LATE_PERIODS` periods after the one
+    /// before it (the link or the loop stalled).
+    LateReading,
     /// At the start, a joint is this far from the task's start posture.
     StartMismatch {
         /// Joint index.
@@ -388,6 +391,9 @@ impl Supervisor {
         let (q, qd) = (&s.measurement.q, &s.measurement.qd);
         if self.estop {
             return Some(Fault::Estop);
+        }
+        if s.status & status::LATE != 0 {
+            return Some(Fault::LateReading);
         }
         if s.status & status::ESTOP != 0 {
             return Some(Fault::DeviceEstop);

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use super::device::{status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
+use super::device::{status, status as device_status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
 use super::protocol::{self, command, decode, encode, present, Hello, MessageType, Writer, MAX_FRAME};
 use super::sim_device::{SimDevice, SimFaults};
 use crate::error::{Error, Result};
@@ -42,7 +42,16 @@ pub struct LinkStats {
     /// Older STATEs skipped because a newer one was already waiting (the
     /// loop always acts on the newest reading, never on a backlog).
     pub skipped: u64,
+    /// Readings that came more than [`LATE_PERIODS`] periods after the one before.
+    pub late: u64,
 }
+
+/// A reading that comes more than this many device periods (wall time, as
+/// read) after the one before it is late: the link or the loop stalled. It
+/// carries `status::LATE`, and the supervisor faults on it. 4 periods: the
+/// time a sequence gap of the supervisor's default `max_gap` (3) takes, so a
+/// stall trips the same way whether the device's frames were lost or late.
+pub const LATE_PERIODS: f64 = 4.0;
 
 fn io(what: &str, e: std::io::Error) -> Error {
     Error::argument("device", format!("{what}: {e}"))
@@ -55,6 +64,8 @@ pub struct UdpDevice {
     info: DeviceInfo,
     lifecycle: Lifecycle,
     timeout: Duration,
+    started: bool,
+    last_fresh_at: Option<Instant>,
     last: DeviceState,
     last_seq: Option<u64>,
     seq: u64,
@@ -88,6 +99,8 @@ impl UdpDevice {
             },
             lifecycle: Lifecycle::Unconfigured,
             timeout,
+            started: false,
+            last_fresh_at: None,
             last: DeviceState::new(n),
             last_seq: None,
             seq: 0,
@@ -119,7 +132,21 @@ impl UdpDevice {
 
     fn read_on(&mut self, socket: &UdpSocket, state: &mut DeviceState) -> Result<()> {
         let mut got = false;
-        if socket.set_nonblocking(true).is_ok() {
+        if !self.started {
+            // The first reading is a fresh one: what queued up since the
+            // handshake is thrown away (a full socket buffer keeps the oldest
+            // frames and drops the newest, so the newest queued is not the
+            // current one), then the next frame is waited for.
+            self.started = true;
+            if socket.set_nonblocking(true).is_ok() {
+                while let Ok(len) = socket.recv(&mut self.buf) {
+                    if self.accept(len, state) {
+                        self.stats.skipped += 1;
+                    }
+                }
+                socket.set_nonblocking(false).map_err(|e| io(&self.info.name, e))?;
+            }
+        } else if socket.set_nonblocking(true).is_ok() {
             while let Ok(len) = socket.recv(&mut self.buf) {
                 if self.accept(len, state) {
                     if got {
@@ -184,7 +211,16 @@ impl UdpDevice {
         self.last_seq = Some(h.seq);
         state.seq = h.seq;
         state.timestamp_s = h.timestamp_ns as f64 * 1e-9;
-        state.status = status;
+        // Bit 31 is the runtime's own: whatever a device puts there is cleared.
+        state.status = status & !device_status::LATE;
+        let now = Instant::now();
+        if let Some(prev) = self.last_fresh_at {
+            if now.duration_since(prev).as_secs_f64() > LATE_PERIODS / self.info.rate_hz {
+                state.status |= device_status::LATE;
+                self.stats.late += 1;
+            }
+        }
+        self.last_fresh_at = Some(now);
         m.t = state.timestamp_s;
         m.wrench = (bits & present::WRENCH != 0).then_some(wrench);
         m.camera = (bits & present::CAMERA != 0).then_some(camera);
