@@ -212,21 +212,25 @@ def _free_udp_port() -> int:
 
 
 def test_a_killed_emulator_is_detected_within_its_bound_and_recorded(tmp_path):
+    # NUAA-7 at its 100 Hz: this machine's scheduling hiccups (a few ms) stay
+    # inside a period, so the one fault is the one injected.
+    r = ex.robots.nuaa7()
     port = _free_udp_port()
-    suite_task = ex.bench.load("suites/default.toml").entry("ets_marse").tasks[0]
+    # The emulator rests at the robot's home posture, where this task starts.
+    task = ex.tasks.Sinusoid(r, amplitude_rad={"elbow_fe": 0.3}, frequency_hz=0.25, duration_s=10.0)
     emu = subprocess.Popen(
-        [*CLI, "device", "serve", "--port", str(port), "--task", suite_task.name],
+        [*CLI, "device", "serve", "--robot", "nuaa7", "--port", str(port)],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
     )
     path = tmp_path / "emu_killed.mcap"
     try:
-        _read_until(emu, r"serving ets_marse", timeout=60)
+        _read_until(emu, r"serving nuaa7", timeout=60)
         s = ex.runtime.Session(
-            R, ex.controllers.CTC(), suite_task.build(R), device=f"udp://127.0.0.1:{port}", record=path
+            r, ex.controllers.PDGravity(), task, device=f"udp://127.0.0.1:{port}", record=path
         ).start()
         end = time.monotonic() + 20
-        while s.status()["cycle"] < 2000 and time.monotonic() < end:
+        while s.status()["cycle"] < 100 and time.monotonic() < end:
             time.sleep(0.05)
         emu.kill()  # the robot's controller dies: no BYE, no more frames
         end = time.monotonic() + 10
