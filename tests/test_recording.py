@@ -116,6 +116,7 @@ def test_kill_9_of_a_running_session_leaves_every_flushed_cycle_readable(tmp_pat
     log = ex.log.read(path)
     assert not log.complete and log.problems, "a killed session's file has no summary"
     n = len(log.t)
+    print(f"kill -9: the status line showed cycle {seen}; the file holds {n} whole cycles ({log.problems[0]})")
     assert n >= seen - KILL_LOSS_BOUND_CYCLES, f"status showed cycle {seen}, the file holds {n}"
     assert np.array_equal(log.cycle, np.arange(n)), "no cycle lost inside the file, none twice"
     assert np.all(np.isfinite(log.q_meas)) and np.all(np.isfinite(log.tau)), "nothing corrupt"
@@ -157,6 +158,7 @@ def test_the_command_line_estops_on_sigterm_sigint_and_the_e_key(tmp_path, how):
     out = proc.stdout.read().decode(errors="replace")
     assert rc == 0, out
     assert ended < 5.0, f"the command took {ended:.1f} s to end after the {how}"
+    print(f"{how}: the command ended {ended:.2f} s after it (safe hold {0.3 if how != 'key' else 0.3} s first)")
     log = ex.log.read(path)
     assert log.complete, log.problems
     safe = [t for t in log.transitions if t["to"] == "safe"]
@@ -247,6 +249,7 @@ def test_a_killed_emulator_is_detected_within_its_bound_and_recorded(tmp_path):
     safe = next(t for t in log.transitions if t["to"] == "safe")
     last_fresh = int(np.nonzero(np.diff(log.seq) != 0)[0][-1]) + 1  # the last cycle with a new reading
     # docs/runtime.md: a stale link is a fault after 3 cycles without a new reading.
+    print(f"emulator killed: safe {safe['cycle'] - last_fresh} cycle(s) after the last fresh reading ({safe['cause']})")
     assert safe["cycle"] - last_fresh <= 4, (safe, last_fresh)
 
 

@@ -23,6 +23,7 @@ MODULES = [
     "exorehab.experiments",
     "exorehab.bench",
     "exorehab.runtime",
+    "exorehab.log",
     "exorehab.tune",
 ]
 

@@ -228,7 +228,8 @@ def perf_rt(
     spin_us: float = typer.Option(100.0, min=0.0, help="spin this long before each deadline (the first run)"),
 ) -> None:
     """A real-time session on the simulated robot: SCHED_FIFO with a spin before each deadline, SCHED_FIFO
-    sleeping only, the default scheduler: wake-up jitter, cycle time, misses."""
+    sleeping only, the default scheduler: wake-up jitter, cycle time, misses. Then the same session over UDP
+    against the device emulator on loopback, with and without SCHED_FIFO: cycle time and round trip."""
     from exorehab.perf import calls
 
     r = robots.by_name(robot)
@@ -249,6 +250,23 @@ def perf_rt(
             str(d["misses"]),
         )
     console.print(table)
+    udp = Table(
+        title=f"{robot}: {seconds:g} s over UDP against the emulator (loopback, paced by the device)",
+        header_style="bold",
+    )
+    for col in ("scheduler", "cycles", "round trip p50 / p99 / p99.9 / max (µs)", "cycle p50 / p99 / max (µs)"):
+        udp.add_column(col, justify="right")
+    for fifo in (True, False):
+        d = _core.rt_udp_timings(r, seconds, fifo)
+        for w in d["warnings"]:
+            console.print(f"[yellow]warning:[/yellow] {w}")
+        udp.add_row(
+            ("SCHED_FIFO" if d["fifo"] else "default") + (" + mlockall" if d["memory_locked"] else ""),
+            f"{d['cycles']} ({d['round_trips']} answered in time)",
+            " / ".join(f"{d[f'rtt_{k}_us']:.1f}" for k in ("p50", "p99", "p999", "max")),
+            " / ".join(f"{d[f'cycle_{k}_us']:.1f}" for k in ("p50", "p99", "max")),
+        )
+    console.print(udp)
     console.print(f"machine: {calls.machine()}")
 
 
@@ -483,18 +501,17 @@ def _session_task(robot: str, r, task: str):
             raise FileNotFoundError(f"{path}: no such task file")
         try:
             data = tomllib.loads(path.read_text())
-            spec = TaskSpec.model_validate(data)
+            return TaskSpec.model_validate(data)
         except (tomllib.TOMLDecodeError, ValueError) as e:
             raise ValueError(f"{path}: {e}") from e
-        return spec
     entry = S.load(_suite_file("suites/default.toml")).entry(robot)
     names = [t.name for t in entry.tasks]
-    spec = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
-    if spec is None:
+    found = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
+    if found is None:
         raise ValueError(
             f"task {task!r} is not in the default suite's {robot} entry (nor a .toml file); it has {names}"
         )
-    return spec
+    return found
 
 
 class _Keys:

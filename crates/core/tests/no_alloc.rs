@@ -284,8 +284,8 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
 fn a_session_cycle_does_not_allocate() {
     use exorehab_core::control::Ctc;
     use exorehab_core::reference::trajectory::Task;
-    use exorehab_core::runtime::sim_device::SimFaults;
     use exorehab_core::runtime::record::{CycleRecord, RecordConfig, Recorder};
+    use exorehab_core::runtime::sim_device::SimFaults;
     use exorehab_core::runtime::{Limits, Session, SimDevice};
     use exorehab_core::world::scenario::Scenario;
 

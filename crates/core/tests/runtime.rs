@@ -703,7 +703,8 @@ fn the_soft_zone_does_not_fight_a_task_that_holds_a_joint_on_its_stop() {
     q0[3] = std::f64::consts::FRAC_PI_2;
     let mut amplitude = vec![0.0; 7];
     amplitude[3] = 0.2;
-    let task = Task::Sinusoid { amplitude, frequency: vec![0.5; 7], phase: vec![0.0; 7], offset: q0.clone(), duration: 2.0 };
+    let task =
+        Task::Sinusoid { amplitude, frequency: vec![0.5; 7], phase: vec![0.0; 7], offset: q0.clone(), duration: 2.0 };
     let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
     let mut ctl = ctc(7);
     let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, no_ramp(&m, &q0)).unwrap();

@@ -181,6 +181,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(perf::native_timings, m)?)?;
     m.add_function(wrap_pyfunction!(perf::ik_timings, m)?)?;
     m.add_function(wrap_pyfunction!(perf::rt_timings, m)?)?;
+    m.add_function(wrap_pyfunction!(perf::rt_udp_timings, m)?)?;
     m.add_function(wrap_pyfunction!(controller::controller_specs, m)?)?;
     m.add_function(wrap_pyfunction!(controller::check_controller, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;

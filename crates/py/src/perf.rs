@@ -51,3 +51,31 @@ pub(crate) fn rt_timings<'py>(
     d.set_item("warnings", r.warnings)?;
     Ok(d)
 }
+
+/// `seconds` of the same session over UDP against the device emulator on
+/// loopback (`exorehab perf rt`): the loop's cycle time (µs, including the
+/// wait for each reading), and the round trip STATE → COMMAND as the
+/// emulator saw it (µs), p50 / p99 / p99.9 / max.
+#[pyfunction]
+pub(crate) fn rt_udp_timings<'py>(
+    py: Python<'py>,
+    robot: &PyRobot,
+    seconds: f64,
+    fifo: bool,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use core::runtime::realtime::{benchmark_udp, percentile};
+    let model = robot.model.clone();
+    let (r, rtt) = py.detach(move || benchmark_udp(&model, seconds, fifo)).map_err(to_py_err)?;
+    let d = pyo3::types::PyDict::new(py);
+    for (name, v) in [("cycle", &r.cycle_ns), ("rtt", &rtt)] {
+        for (p, key) in [(50.0, "p50"), (99.0, "p99"), (99.9, "p999"), (100.0, "max")] {
+            d.set_item(format!("{name}_{key}_us"), percentile(v, p) as f64 / 1e3)?;
+        }
+    }
+    d.set_item("cycles", r.cycle_ns.len())?;
+    d.set_item("round_trips", rtt.len())?;
+    d.set_item("fifo", r.fifo)?;
+    d.set_item("memory_locked", r.memory_locked)?;
+    d.set_item("warnings", r.warnings)?;
+    Ok(d)
+}

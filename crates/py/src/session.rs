@@ -141,7 +141,14 @@ impl PySession {
         let record = RecordConfig { path: record, metadata: metadata.unwrap_or_default(), urdf, live };
         let run = RunConfig { seconds, fifo, spin_ns: (spin_us * 1e3) as i64, record };
         Ok(PySession {
-            pending: std::sync::Mutex::new(Some(Pending { model, controller: ctl, task, device: spec, limits: lim, run })),
+            pending: std::sync::Mutex::new(Some(Pending {
+                model,
+                controller: ctl,
+                task,
+                device: spec,
+                limits: lim,
+                run,
+            })),
             runner: None,
             seconds,
         })
@@ -149,7 +156,12 @@ impl PySession {
 
     /// Start the loop (and open the recording and the live server: an error names the path or the port).
     fn start(&mut self) -> PyResult<()> {
-        let p = self.pending.lock().ok().and_then(|mut p| p.take()).ok_or_else(|| PyValueError::new_err("session: already started"))?;
+        let p = self
+            .pending
+            .lock()
+            .ok()
+            .and_then(|mut p| p.take())
+            .ok_or_else(|| PyValueError::new_err("session: already started"))?;
         let runner = Runner::spawn(p.model, p.controller, p.task, p.device, p.limits, p.run).map_err(to_py_err)?;
         self.runner = Some(runner);
         Ok(())

@@ -189,18 +189,15 @@ pub fn percentile(values: &[u64], p: f64) -> u64 {
     v[rank.clamp(1, v.len()) - 1]
 }
 
-/// The benchmark behind `exorehab perf rt`: `seconds` of a session on the
-/// simulated `model` (CTC with its registry defaults on a 0.5 Hz sinusoid
-/// of 0.1 rad about mid-range, the robot's default scenario) at its control
-/// rate, on a thread of its own.
-pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: bool, spin_ns: i64) -> Result<RtReport> {
+/// The session `benchmark` runs, on any device.
+fn benchmark_setup(
+    model: &crate::multibody::model::Model,
+    seconds: f64,
+) -> Result<(Vec<f64>, crate::reference::trajectory::Task, Box<dyn crate::control::Controller>)> {
     use crate::control::params::BuildContext;
     use crate::control::registry;
     use crate::control::tde::Velocity;
     use crate::reference::trajectory::Task;
-    use crate::runtime::{Limits, SimDevice};
-    use crate::world::scenario::Scenario;
-
     if !(seconds > 0.0 && seconds <= 3600.0) {
         return Err(Error::argument("seconds", format!("{seconds} must be in (0, 3600]")));
     }
@@ -213,10 +210,60 @@ pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: boo
         offset: q0.clone(),
         duration: seconds + 1.0,
     };
+    let rate = crate::world::scenario::robot_defaults(model)?.control_rate_hz;
+    let ctx = BuildContext { model, control_rate_hz: rate, filter_cutoff: None, velocity: Velocity::Exact, q0: &q0 };
+    let controller = registry::build("CTC", &[], &ctx)?;
+    Ok((q0, task, controller))
+}
+
+/// The UDP half of `exorehab perf rt`: the benchmark's session against the
+/// device emulator on loopback (in this process, on a thread of its own),
+/// paced by the device. Returns the loop's timing and every cycle's round
+/// trip as the emulator saw it, STATE sent to COMMAND received (ns).
+pub fn benchmark_udp(model: &crate::multibody::model::Model, seconds: f64, fifo: bool) -> Result<(RtReport, Vec<u64>)> {
+    use crate::runtime::udp::{Emulator, UdpDevice};
+    use crate::runtime::{Limits, SimDevice};
+    use crate::world::scenario::Scenario;
+    let (q0, task, mut controller) = benchmark_setup(model, seconds)?;
+    let sim = SimDevice::new(model, &Scenario::default(), None, &q0, 0)?;
+    let emulator = Emulator::start("127.0.0.1:0", model, sim)?;
+    let addr = emulator.addr().to_string();
+    let limits = Limits::for_robot(model, &q0)?;
+    let report = std::thread::scope(|s| {
+        s.spawn(|| {
+            let mut device = UdpDevice::new(&addr, model, std::time::Duration::from_secs(1))?;
+            let mut session = Session::new(model, controller.as_mut(), &task, None, &mut device, limits)?;
+            let rate = session.device().info().rate_hz;
+            let cfg = RtConfig {
+                cycles: (seconds * rate).round() as u64,
+                fifo,
+                priority: 80,
+                lock_memory: fifo,
+                device_paced: true,
+                spin_ns: 0,
+            };
+            let r = run(&mut session, rate, &cfg);
+            session.close()?;
+            r
+        })
+        .join()
+        .unwrap_or_else(|_| Err(Error::argument("realtime", "the loop thread panicked")))
+    })?;
+    let (_, round_trips) = emulator.stop_timed()?;
+    Ok((report, round_trips))
+}
+
+/// The benchmark behind `exorehab perf rt`: `seconds` of a session on the
+/// simulated `model` (CTC with its registry defaults on a 0.5 Hz sinusoid
+/// of 0.1 rad about mid-range, the robot's default scenario) at its control
+/// rate, on a thread of its own.
+pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: bool, spin_ns: i64) -> Result<RtReport> {
+    use crate::runtime::{Limits, SimDevice};
+    use crate::world::scenario::Scenario;
+
+    let (q0, task, mut controller) = benchmark_setup(model, seconds)?;
     let mut device = SimDevice::new(model, &Scenario::default(), None, &q0, 0)?;
     let rate = crate::runtime::Device::info(&device).rate_hz;
-    let ctx = BuildContext { model, control_rate_hz: rate, filter_cutoff: None, velocity: Velocity::Exact, q0: &q0 };
-    let mut controller = registry::build("CTC", &[], &ctx)?;
     let limits = Limits::for_robot(model, &q0)?;
     let cfg = RtConfig {
         cycles: (seconds * rate).round() as u64,

@@ -320,15 +320,10 @@ fn open_mcap(path: &Path) -> Result<(McapFile, File)> {
     }
     // create_new: an existing recording is never overwritten, and two
     // sessions cannot write one file.
-    let f = File::options()
-        .write(true)
-        .read(true)
-        .create_new(true)
-        .open(path)
-        .map_err(|e| match e.kind() {
-            std::io::ErrorKind::AlreadyExists => err("exists; a recording is never overwritten".into()),
-            _ => err(format!("cannot be written ({e})")),
-        })?;
+    let f = File::options().write(true).read(true).create_new(true).open(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::AlreadyExists => err("exists; a recording is never overwritten".into()),
+        _ => err(format!("cannot be written ({e})")),
+    })?;
     let sync = f.try_clone().map_err(|e| err(format!("cannot be written ({e})")))?;
     let opts = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
@@ -579,12 +574,8 @@ impl Writer {
         let handle = topic("/exorehab/handle", "foxglove.PoseInFrame", POSE_SCHEMA)?;
         let description = topic("/robot_description", "std_msgs/String", STRING_SCHEMA)?;
         let start_unix_ns = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
-        let root = model
-            .frames
-            .iter()
-            .find(|f| f.joint.is_none())
-            .map(|f| f.name.clone())
-            .unwrap_or_else(|| "base".into());
+        let root =
+            model.frames.iter().find(|f| f.joint.is_none()).map(|f| f.name.clone()).unwrap_or_else(|| "base".into());
         let frames = (0..model.frames.len()).map(FrameId).filter(|f| model.frames[f.0].name != root).collect();
         let mut w = Writer {
             file,
@@ -635,7 +626,8 @@ impl Writer {
     /// Write `self.buf` as a message of `id` at `ns`, and on the live channel when `live_too`.
     fn emit(&mut self, id: u16, live: Option<&Arc<foxglove::RawChannel>>, ns: u64, live_too: bool) -> Result<()> {
         if let Some((f, _)) = &mut self.file {
-            let header = mcap::records::MessageHeader { channel_id: id, sequence: self.seq, log_time: ns, publish_time: ns };
+            let header =
+                mcap::records::MessageHeader { channel_id: id, sequence: self.seq, log_time: ns, publish_time: ns };
             f.write_to_known_channel(&header, &self.buf).map_err(mcap_err)?;
         }
         self.seq = self.seq.wrapping_add(1);

@@ -209,8 +209,8 @@ impl Runner {
                     if session.cycles() == planned {
                         session.stop();
                     }
-                    let ended = session.cycles() > planned
-                        && matches!(session.supervisor().mode(), Mode::Stopped | Mode::Safe);
+                    let ended =
+                        session.cycles() > planned && matches!(session.supervisor().mode(), Mode::Stopped | Mode::Safe);
                     rec.capture(session);
                     rec.wake_jitter_ns = report.wake_jitter_ns.last().copied().unwrap_or(0);
                     rec.cycle_ns = report.cycle_ns.last().copied().unwrap_or(0);

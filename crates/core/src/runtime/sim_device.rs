@@ -42,7 +42,8 @@ pub struct SimFaults {
 impl SimFaults {
     /// Every joint a fault names exists on a device of `n` joints.
     pub fn check(&self, device: &str, n: usize) -> Result<()> {
-        for (name, j) in [("nan_joint", self.nan_joint), ("frozen_joint", self.frozen_joint), ("spike_joint", self.spike_joint)]
+        for (name, j) in
+            [("nan_joint", self.nan_joint), ("frozen_joint", self.frozen_joint), ("spike_joint", self.spike_joint)]
         {
             if j >= n {
                 return Err(Error::argument("faults", format!("{name} = {j}: {device} has joints 0–{}", n - 1)));

@@ -18,7 +18,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use super::device::{status, status as device_status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
+use super::device::{
+    status, status as device_status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces,
+};
 use super::protocol::{self, command, decode, encode, present, Hello, MessageType, Writer, MAX_FRAME};
 use super::sim_device::{SimDevice, SimFaults};
 use crate::error::{Error, Result};
@@ -366,7 +368,7 @@ impl Device for UdpDevice {
 pub struct Emulator {
     stop: Arc<AtomicBool>,
     addr: SocketAddr,
-    thread: Option<std::thread::JoinHandle<Result<EmulatorStats>>>,
+    thread: Option<std::thread::JoinHandle<Result<Served>>>,
 }
 
 /// Network faults the emulator injects into its STATE stream, seeded: a
@@ -466,6 +468,9 @@ pub const COMMAND_WATCHDOG_PERIODS: u64 = 20;
 /// Bandwidth of the emulator's brake hold (Hz).
 const BRAKE_HZ: f64 = 10.0;
 
+/// What the emulator's thread returns: its counts and every round trip (ns).
+pub type Served = (EmulatorStats, Vec<u64>);
+
 /// What the emulator saw.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct EmulatorStats {
@@ -514,7 +519,13 @@ impl Emulator {
     }
 
     /// Stop serving and return what it saw.
-    pub fn stop(mut self) -> Result<EmulatorStats> {
+    pub fn stop(self) -> Result<EmulatorStats> {
+        self.stop_timed().map(|(s, _)| s)
+    }
+
+    /// Stop serving; also return every cycle's round trip, STATE sent to its
+    /// COMMAND received (ns; cycles whose command came late are not in it).
+    pub fn stop_timed(mut self) -> Result<Served> {
         self.stop.store(true, Ordering::Relaxed);
         self.thread
             .take()
@@ -540,7 +551,7 @@ fn serve(
     limits: &[[f64; 4]],
     faults: &NetFaults,
     stop: &AtomicBool,
-) -> Result<EmulatorStats> {
+) -> Result<Served> {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(faults.seed);
     let mut held_back = vec![0u8; MAX_FRAME];
@@ -562,7 +573,7 @@ fn serve(
     };
     let client = loop {
         if stop.load(Ordering::Relaxed) {
-            return Ok(stats);
+            return Ok((stats, Vec::new()));
         }
         let Ok((len, from)) = socket.recv_from(&mut buf) else { continue };
         match decode(&buf[..len]) {
@@ -585,6 +596,8 @@ fn serve(
     let mut next = Instant::now();
     let mut seq = 0u64;
     let mut data = Data::new(model);
+    let mut round_trips: Vec<u64> = Vec::with_capacity(1 << 18); // 131 s at 2 kHz
+    let mut sent_at = Instant::now();
     let mut silent = 0u64;
     let (mut commanded, mut tripped) = (false, false);
     let mut hold: Option<Vec<f64>> = None;
@@ -625,6 +638,7 @@ fn serve(
             stats.reordered += 1;
         } else {
             let _ = socket.send_to(&out[..len], client);
+            sent_at = Instant::now();
             if let Some(n) = held_len.take() {
                 let _ = socket.send_to(&held_back[..n], client);
             }
@@ -654,11 +668,14 @@ fn serve(
                     if protocol::read_command(p, &mut command).is_ok() {
                         stats.commands += 1;
                         got = true;
+                        if round_trips.len() < round_trips.capacity() {
+                            round_trips.push(sent_at.elapsed().as_nanos() as u64);
+                        }
                         break;
                     }
                     stats.malformed += 1;
                 }
-                Ok((h, _)) if h.kind == MessageType::Bye => return Ok(stats),
+                Ok((h, _)) if h.kind == MessageType::Bye => return Ok((stats, round_trips)),
                 Ok(_) => {}
                 Err(_) => stats.malformed += 1,
             }
@@ -706,5 +723,5 @@ fn serve(
             std::thread::sleep(left);
         }
     }
-    Ok(stats)
+    Ok((stats, round_trips))
 }
