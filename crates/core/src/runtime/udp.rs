@@ -48,12 +48,39 @@ pub struct LinkStats {
     pub late: u64,
 }
 
+/// How long the first read of a session waits for its reading.
+pub const FIRST_READING_TIMEOUT: Duration = Duration::from_secs(1);
+
 /// A reading that comes more than this many device periods (wall time, as
 /// read) after the one before it is late: the link or the loop stalled. It
 /// carries `status::LATE`, and the supervisor faults on it. 4 periods: the
 /// time a sequence gap of the supervisor's default `max_gap` (3) takes, so a
 /// stall trips the same way whether the device's frames were lost or late.
 pub const LATE_PERIODS: f64 = 4.0;
+
+/// Wait until `socket` has a datagram or `until` passes; true if it has one.
+/// `ppoll` takes a nanosecond timeout on a high-resolution timer; a socket's
+/// receive timeout (`SO_RCVTIMEO`) is kept in jiffies and a sub-millisecond
+/// wait becomes a whole tick, which made the emulator's cycles late by up to
+/// a tick and then burst to catch up (measured: a constant backlog of ~19
+/// commands).
+fn wait_readable(socket: &UdpSocket, until: Instant) -> bool {
+    use std::os::fd::AsRawFd;
+    let mut fd = libc::pollfd { fd: socket.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+    loop {
+        let left = until.saturating_duration_since(Instant::now());
+        let ts =
+            libc::timespec { tv_sec: left.as_secs() as libc::time_t, tv_nsec: left.subsec_nanos() as libc::c_long };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask.
+        let r = unsafe { libc::ppoll(&mut fd, 1, &ts, std::ptr::null()) };
+        if r > 0 {
+            return true;
+        }
+        if r == 0 || std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted {
+            return false;
+        }
+    }
+}
 
 fn io(what: &str, e: std::io::Error) -> Error {
     Error::argument("device", format!("{what}: {e}"))
@@ -133,56 +160,62 @@ impl UdpDevice {
     }
 
     fn read_on(&mut self, socket: &UdpSocket, state: &mut DeviceState) -> Result<()> {
-        let mut got = false;
+        // The socket is non-blocking once configured: drain what waits, then
+        // wait (precisely, `wait_readable`) for one more until the timeout.
+        let mut wait = self.timeout;
         if !self.started {
             // The first reading is a fresh one: what queued up since the
             // handshake is thrown away (a full socket buffer keeps the oldest
             // frames and drops the newest, so the newest queued is not the
-            // current one), then the next frame is waited for.
+            // current one), then the next frame is waited for, up to
+            // FIRST_READING_TIMEOUT: there is no earlier reading to repeat.
             self.started = true;
-            if socket.set_nonblocking(true).is_ok() {
-                while let Ok(len) = socket.recv(&mut self.buf) {
-                    if self.accept(len, state) {
-                        self.stats.skipped += 1;
-                    }
-                }
-                socket.set_nonblocking(false).map_err(|e| io(&self.info.name, e))?;
-            }
-        } else if socket.set_nonblocking(true).is_ok() {
             while let Ok(len) = socket.recv(&mut self.buf) {
                 if self.accept(len, state) {
-                    if got {
-                        self.stats.skipped += 1;
-                    }
-                    got = true;
+                    self.stats.skipped += 1;
                 }
             }
-            socket.set_nonblocking(false).map_err(|e| io(&self.info.name, e))?;
-        }
-        if got {
+            wait = FIRST_READING_TIMEOUT;
+            let deadline = Instant::now() + wait;
+            while wait_readable(socket, deadline) {
+                if self.drain(socket, state) {
+                    self.stats.states += 1;
+                    return Ok(());
+                }
+            }
+            return Err(Error::argument(
+                "device",
+                format!("{}: no STATE within {} s of the handshake", self.info.name, wait.as_secs_f64()),
+            ));
+        } else if self.drain(socket, state) {
             self.stats.states += 1;
             return Ok(());
         }
-        let deadline = Instant::now() + self.timeout;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() || socket.set_read_timeout(Some(left)).is_err() {
-                break;
-            }
-            match socket.recv(&mut self.buf) {
-                Ok(len) => {
-                    if self.accept(len, state) {
-                        self.stats.states += 1;
-                        return Ok(());
-                    }
-                }
-                Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => break,
-                Err(e) => return Err(io(&self.info.name, e)),
+        let deadline = Instant::now() + wait;
+        while wait_readable(socket, deadline) {
+            if self.drain(socket, state) {
+                self.stats.states += 1;
+                return Ok(());
             }
         }
         self.stats.timeouts += 1;
         state.copy_from(&self.last);
         Ok(())
+    }
+
+    /// Accept every frame waiting; true if one of them was a new STATE (the
+    /// newest is in `state`, the older ones are counted as skipped).
+    fn drain(&mut self, socket: &UdpSocket, state: &mut DeviceState) -> bool {
+        let mut got = false;
+        while let Ok(len) = socket.recv(&mut self.buf) {
+            if self.accept(len, state) {
+                if got {
+                    self.stats.skipped += 1;
+                }
+                got = true;
+            }
+        }
+        got
     }
 
     /// Take the frame in `buf[..len]` into `state` if it is a valid STATE
@@ -323,7 +356,8 @@ impl Device for UdpDevice {
         // longer would stretch the stale-link detection in time.
         self.timeout = self.timeout.min(Duration::from_secs_f64(2.0 / hello.rate_hz));
         let socket = self.socket.as_ref().expect("bound above");
-        socket.set_read_timeout(Some(self.timeout)).map_err(|e| io(&self.info.name, e))?;
+        socket.set_nonblocking(true).map_err(|e| io(&self.info.name, e))?;
+        self.started = false;
         self.send(MessageType::HelloAck, 0, 0)?;
         self.lifecycle = Lifecycle::Inactive;
         Ok(())
@@ -486,6 +520,8 @@ pub struct EmulatorStats {
     pub commands: u64,
     /// Cycles the emulator spent in its own safe state (its command watchdog tripped).
     pub watchdog: u64,
+    /// Times the emulator fell more than a period behind and skipped ahead.
+    pub overruns: u64,
     /// Cycles with no command in time (the last one held).
     pub held: u64,
     /// Frames dropped for failing a check.
@@ -589,6 +625,7 @@ fn serve(
             Err(_) => stats.malformed += 1,
         }
     };
+    socket.set_nonblocking(true).map_err(|e| io("emulator", e))?;
     device.configure()?;
     device.activate()?;
     let mut state = DeviceState::new(n);
@@ -597,6 +634,8 @@ fn serve(
     let mut seq = 0u64;
     let mut data = Data::new(model);
     let mut round_trips: Vec<u64> = Vec::with_capacity(1 << 18); // 131 s at 2 kHz
+    let mut incoming = vec![0.0; n];
+    let mut newest: Option<u64> = None;
     let mut sent_at = Instant::now();
     let mut silent = 0u64;
     let (mut commanded, mut tripped) = (false, false);
@@ -648,36 +687,51 @@ fn serve(
             }
         }
         stats.cycles += 1;
-        // The command for this cycle, until the period ends; else the last one holds.
+        // The command for this cycle, until the period ends; else the last
+        // one holds. Every command waiting is taken, the newest wins: a
+        // backlog of commands never builds up.
         next += period;
+        let now = Instant::now();
+        if now > next + period {
+            // More than a period behind (this process was not scheduled):
+            // start again from now rather than run the lost cycles back to back.
+            stats.overruns += 1;
+            next = now + period;
+        }
         let mut got = false;
         loop {
-            let left = next.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                break;
-            }
-            if socket.set_read_timeout(Some(left)).is_err() {
-                break;
-            }
-            let Ok((len, from)) = socket.recv_from(&mut buf) else { break };
-            if from != client {
-                continue;
-            }
-            match decode(&buf[..len]) {
-                Ok((h, p)) if h.kind == MessageType::Command => {
-                    if protocol::read_command(p, &mut command).is_ok() {
-                        stats.commands += 1;
-                        got = true;
-                        if round_trips.len() < round_trips.capacity() {
-                            round_trips.push(sent_at.elapsed().as_nanos() as u64);
-                        }
-                        break;
-                    }
-                    stats.malformed += 1;
+            while let Ok((len, from)) = socket.recv_from(&mut buf) {
+                if from != client {
+                    continue;
                 }
-                Ok((h, _)) if h.kind == MessageType::Bye => return Ok((stats, round_trips)),
-                Ok(_) => {}
-                Err(_) => stats.malformed += 1,
+                match decode(&buf[..len]) {
+                    Ok((h, p)) if h.kind == MessageType::Command => {
+                        let Ok((_, answers)) = protocol::read_command(p, &mut incoming) else {
+                            stats.malformed += 1;
+                            continue;
+                        };
+                        stats.commands += 1;
+                        if newest.is_some_and(|a| answers <= a) {
+                            continue; // an older answer than one applied: dropped
+                        }
+                        newest = Some(answers);
+                        command.copy_from_slice(&incoming);
+                        // A round trip is the answer to this cycle's STATE; an
+                        // answer to an earlier one is a late command, not a fast one.
+                        if answers + 1 == seq {
+                            got = true;
+                            if round_trips.len() < round_trips.capacity() {
+                                round_trips.push(sent_at.elapsed().as_nanos() as u64);
+                            }
+                        }
+                    }
+                    Ok((h, _)) if h.kind == MessageType::Bye => return Ok((stats, round_trips)),
+                    Ok(_) => {}
+                    Err(_) => stats.malformed += 1,
+                }
+            }
+            if got || !wait_readable(socket, next) {
+                break;
             }
         }
         if got {
