@@ -158,7 +158,7 @@ def test_the_command_line_estops_on_sigterm_sigint_and_the_e_key(tmp_path, how):
     out = proc.stdout.read().decode(errors="replace")
     assert rc == 0, out
     assert ended < 5.0, f"the command took {ended:.1f} s to end after the {how}"
-    print(f"{how}: the command ended {ended:.2f} s after it (safe hold {0.3 if how != 'key' else 0.3} s first)")
+    print(f"{how}: the command ended {ended:.2f} s after it")
     log = ex.log.read(path)
     assert log.complete, log.problems
     safe = [t for t in log.transitions if t["to"] == "safe"]
