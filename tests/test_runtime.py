@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 import exorehab as ex
@@ -69,3 +70,21 @@ def test_the_command_line_runs_a_session_and_serves_a_device():
     )
     assert done.returncode == 0, done.stderr
     assert "served" in done.stdout
+
+
+def test_a_session_runs_an_active_mode_as_the_batch_trial_does(tmp_path):
+    """A compliance-mode session on the simulated device: the reference comes
+    from the F/T reading, through the same loop as a trial's, so with no ramp
+    it is the batch trial's reference, cycle for cycle."""
+    mode = ex.active.Compliance(kf=0.002)
+    task = ex.tasks.Sinusoid(R, amplitude_rad=0.0, frequency_hz=0.0, offset_rad=Q0, duration_s=1.0)
+    path = tmp_path / "active.mcap"
+    s = ex.runtime.Session(R, ex.controllers.CTC(), task, mode=mode, limits={"ramp_in_s": 0.0}, record=path, seed=4)
+    out = s.start().wait()
+    assert out["fault"] is None, out
+    log = ex.log.read(path)
+    trial = ex.simulate(R, ex.controllers.CTC(), task, mode=mode, seed=4)
+    k = int(1.0 * 2000)
+    assert np.array_equal(log.q_des[:k], trial.q_des[:k]), "the active reference is the trial's"
+    assert np.array_equal(log.q_meas[:k], trial.q_meas[:k])
+    assert log.metadata["mode"] and '"compliance"' in log.metadata["mode"]

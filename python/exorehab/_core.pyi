@@ -146,6 +146,7 @@ class Session:
         record: str | None = None,
         live: str | None = None,
         metadata: dict[str, str] | None = None,
+        mode: dict[str, Any] | None = None,
     ) -> None: ...
     def start(self) -> None: ...
     @property

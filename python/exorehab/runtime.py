@@ -15,7 +15,10 @@ it, reads its status and sends e-stop, stop and reset::
 ``record``: an MCAP file every cycle is written to, crash-safe (a kill -9
 loses at most the last 0.1 s); it must not exist yet. ``live``: "HOST:PORT"
 of a Foxglove WebSocket server streaming the same topics while the session
-runs (port 0: any free port, see ``live_port``).
+runs (port 0: any free port, see ``live_port``). ``mode``
+(``ex.active.Compliance`` / ``Intention``): the reference follows the force
+at the handle, as in a trial; the task gives the start posture and the
+duration. The F/T reading comes from the device.
 
 ``device``: ``"sim"`` (the simulated robot under ``scenario``) or
 ``"udp://HOST:PORT"`` (a device speaking the protocol of docs/protocol.md,
@@ -55,6 +58,7 @@ class Session:
         record=None,
         live: str | None = None,
         task_name: str | None = None,
+        mode=None,
     ):
         if not isinstance(controller, controllers.Controller):
             raise ValueError("controller: a registered controller (ex.controllers.…) is needed for a session")
@@ -92,6 +96,7 @@ class Session:
             "seed": str(int(seed)),
             "scenario": json.dumps(scen.spec(), default=float) if device == "sim" else "",
             "limits": json.dumps(lim or {}),
+            "mode": "" if mode is None else json.dumps(mode.spec(), default=float),
             "exorehab": __version__,
         }
         self.record = None if path is None else str(path)
@@ -109,6 +114,7 @@ class Session:
             None if path is None else str(path),
             live,
             meta,
+            None if mode is None else mode.spec(),
         )
 
     def start(self) -> Session:

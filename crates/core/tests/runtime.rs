@@ -479,6 +479,7 @@ fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
         m.clone(),
         Box::new(ctc(7)),
         task,
+        None,
         DeviceSpec::Sim { scenario: Scenario::default(), seed: 1 },
         limits,
         RunConfig::seconds(0.6),

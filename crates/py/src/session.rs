@@ -29,6 +29,7 @@ struct Pending {
     model: Model,
     controller: Box<dyn Controller>,
     task: Task,
+    active: Option<exorehab_core::reference::active::ActiveReference>,
     device: DeviceSpec,
     limits: Limits,
     run: RunConfig,
@@ -89,7 +90,7 @@ impl PySession {
     /// Foxglove WebSocket server; `metadata`: the session's description.
     #[new]
     #[pyo3(signature = (robot, controller, task, device, seconds, scenario, seed = 0, limits = None, fifo = false,
-                        spin_us = 0.0, record = None, live = None, metadata = None))]
+                        spin_us = 0.0, record = None, live = None, metadata = None, mode = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &PyRobot,
@@ -105,7 +106,9 @@ impl PySession {
         record: Option<PathBuf>,
         live: Option<String>,
         metadata: Option<BTreeMap<String, String>>,
+        mode: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let active = mode.map(crate::active::active_from).transpose()?;
         let model = robot.model.clone();
         let scen = scenario_from(scenario)?;
         let d = core::world::scenario::robot_defaults(&model).map_err(to_py_err)?;
@@ -145,6 +148,7 @@ impl PySession {
                 model,
                 controller: ctl,
                 task,
+                active,
                 device: spec,
                 limits: lim,
                 run,
@@ -162,7 +166,8 @@ impl PySession {
             .ok()
             .and_then(|mut p| p.take())
             .ok_or_else(|| PyValueError::new_err("session: already started"))?;
-        let runner = Runner::spawn(p.model, p.controller, p.task, p.device, p.limits, p.run).map_err(to_py_err)?;
+        let runner =
+            Runner::spawn(p.model, p.controller, p.task, p.active, p.device, p.limits, p.run).map_err(to_py_err)?;
         self.runner = Some(runner);
         Ok(())
     }

@@ -9,8 +9,9 @@ the recordings; ``OUT/metrics.csv`` has the batch runner's columns with
 subject ``device``, and ``OUT/sessions.csv`` says how each session ended.
 
 What a device cannot do is refused before anything runs, naming the task:
-active tasks (a virtual patient pushing), impulses (a simulated push), and
-the file's subjects (whoever wears the device is the subject). On a UDP
+active tasks (a virtual patient pushing) and impulses (a simulated push);
+the file's subjects are not used (whoever wears the device is the
+subject). A controller's active mode runs, on the device's F/T reading. On a UDP
 device every task must start where the arm rests (the supervisor refuses a
 distant start rather than swinging the arm): serve the emulator with
 ``--task`` or order the tasks so each starts where the last ended.
@@ -40,9 +41,6 @@ def _check(exp: Experiment) -> None:
             raise ValueError(f"{exp.name}: task {spec.name!r} is active (a virtual patient); a device cannot run it")
         if spec.impulse is not None:
             raise ValueError(f"{exp.name}: task {spec.name!r} has a simulated impulse; a device cannot run it")
-    for cs in exp.controllers:
-        if cs.build_mode() is not None:
-            raise ValueError(f"{exp.name}: controller {cs.key!r} runs an active mode; a device session cannot yet")
 
 
 def _trial(robot, log, seconds: float) -> Trial:
@@ -99,7 +97,7 @@ def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: 
         task = spec.build(robot)
         for cs in exp.controllers:
             ctl = controllers.by_name(cs.name, **cs.params)
-            cspec, ctask, _ = controller_trial(robot, spec, cs, task)
+            cspec, ctask, active = controller_trial(robot, spec, cs, task)
             path = sessions_dir / f"{spec.name}__{cs.key}.mcap"
             if path.exists():
                 path.unlink()  # this folder is the runner's output; a rerun replaces it whole
@@ -114,6 +112,7 @@ def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: 
                 fifo=fifo,
                 record=path,
                 task_name=spec.name,
+                mode=active["mode"],
             ).start()
             outcome = s.wait()
             log = read(path)

@@ -19,6 +19,7 @@ use super::SimDevice;
 use crate::control::Controller;
 use crate::error::{Error, Result};
 use crate::multibody::model::Model;
+use crate::reference::active::ActiveReference;
 use crate::reference::trajectory::Task;
 use crate::world::scenario::Scenario;
 
@@ -138,8 +139,10 @@ pub struct Runner {
 }
 
 impl Runner {
-    /// Start `controller` on `model` following `task` against `device`
-    /// behind `limits`, as `run` says. The recording's file and live server
+    /// Start `controller` on `model` following `task` (or, with `active`,
+    /// the reference an active mode makes from the force at the handle, the
+    /// task giving the start posture) against `device` behind `limits`, as
+    /// `run` says. The recording's file and live server
     /// are opened here, so a path that cannot be written or a port in use
     /// is an error before anything runs. The device is configured on the
     /// loop's thread before the first cycle; an error there (a refused
@@ -148,6 +151,7 @@ impl Runner {
         model: Model,
         mut controller: Box<dyn Controller>,
         task: Task,
+        active: Option<ActiveReference>,
         device: DeviceSpec,
         limits: Limits,
         run: RunConfig,
@@ -176,7 +180,9 @@ impl Runner {
                     // The wait per reading: two of the device's periods, learnt at the handshake.
                     DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_secs(1))?),
                 };
-                let mut session = Session::new(&model, controller.as_mut(), &task, None, dev.as_mut(), limits)?;
+                let mut active = active;
+                let mut session =
+                    Session::new(&model, controller.as_mut(), &task, active.as_mut(), dev.as_mut(), limits)?;
                 let rate = session.device().info().rate_hz;
                 let mut recorder = match record {
                     Some(r) => Some(r.start(&model, rate)?),
