@@ -54,6 +54,10 @@ def test_bad_sessions_are_refused_naming_the_problem():
         ex.runtime.Session(R, object(), _task(), seconds=0.1)
     with pytest.raises(ValueError, match="torque limit"):
         ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=0.1, limits={"torque": 1e6})
+    with pytest.raises(ValueError, match=r"limits\.handle_box: .* must be \[\[xmin"):
+        ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=0.1, limits={"handle_box": [[0, 0], [1, 1]]})
+    with pytest.raises(ValueError, match="handle_box .* each min must be finite and below its max"):
+        ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=0.1, limits={"handle_box": [[1, 0, 0], [0, 1, 1]]})
     with pytest.raises(ValueError, match="unknown field 'speed'"):
         ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=0.1, limits={"speed": 1.0})
 

@@ -24,7 +24,9 @@ duration. The F/T reading comes from the device.
 ``"udp://HOST:PORT"`` (a device speaking the protocol of docs/protocol.md,
 e.g. ``exorehab device serve``). ``limits``: overrides of the session's
 limits by name (``lower``, ``upper``, ``velocity``, ``torque`` per joint;
-``ramp_in_s``, ``ramp_out_s``); the rest are the robot's.
+``ramp_in_s``, ``ramp_out_s``; ``handle_box``: ``[[xmin, ymin, zmin], [xmax,
+ymax, zmax]]`` (m, base frame), a box the handle must stay in); the rest
+are the robot's.
 """
 
 from __future__ import annotations
@@ -68,10 +70,19 @@ class Session:
         if limits is not None:
             from exorehab.tasks import per_joint
 
-            lim = {
-                k: (per_joint(robot, v, f"limits.{k}") if k in ("lower", "upper", "velocity", "torque") else float(v))
-                for k, v in limits.items()
-            }
+            def field(k, v):
+                if k in ("lower", "upper", "velocity", "torque"):
+                    return per_joint(robot, v, f"limits.{k}")
+                if k == "handle_box":
+                    box = [[float(x) for x in corner] for corner in v]
+                    if len(box) != 2 or any(len(c) != 3 for c in box):
+                        raise ValueError(
+                            f"limits.handle_box: {v!r} must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] (m)"
+                        )
+                    return box
+                return float(v)
+
+            lim = {k: field(k, v) for k, v in limits.items()}
         path = None
         if record is not None:
             path = pathlib.Path(record)

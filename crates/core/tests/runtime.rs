@@ -721,3 +721,35 @@ fn the_soft_zone_does_not_fight_a_task_that_holds_a_joint_on_its_stop() {
     }
     assert!(worst.to_degrees() < 0.5, "the shoulder left its stop by {:.2}°", worst.to_degrees());
 }
+
+#[test]
+fn the_handle_leaving_its_box_trips_the_supervisor_and_a_wide_box_does_not() {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let mut data = Data::new(&m);
+    let x0 = fk(&m, &mut data, &q0, m.end_effector).unwrap().trans;
+    // The elbow swings 0.2 rad: the handle moves by centimetres. A box 1 cm
+    // around the start posture is left within the first second.
+    let tight = move |mm: &Model, q: &[f64]| {
+        let mut l = no_ramp(mm, q);
+        l.handle_box = Some([[x0.x - 0.01, x0.y - 0.01, x0.z - 0.01], [x0.x + 0.01, x0.y + 0.01, x0.z + 0.01]]);
+        l
+    };
+    let r = session_run(&mut ctc(7), SimFaults::default(), 2000, tight, None);
+    let k = r.detected.expect("left the box");
+    assert!(matches!(r.fault, Some(Fault::HandleOutOfBox { .. })), "{:?}", r.fault);
+    eprintln!("handle out of a 1 cm box: safe at cycle {k}, excursion after {:.3}°", excursion_deg(&r, k));
+    assert!(excursion_deg(&r, k) < 2.0);
+    let wide = move |mm: &Model, q: &[f64]| {
+        let mut l = no_ramp(mm, q);
+        l.handle_box = Some([[x0.x - 1.0, x0.y - 1.0, x0.z - 1.0], [x0.x + 1.0, x0.y + 1.0, x0.z + 1.0]]);
+        l
+    };
+    let r = session_run(&mut ctc(7), SimFaults::default(), 2000, wide, None);
+    assert_eq!(r.fault, None);
+    // A box inside out is refused naming it.
+    let mut l = Limits::for_robot(&m, &q0).unwrap();
+    l.handle_box = Some([[0.1, 0.0, 0.0], [0.0, 1.0, 1.0]]);
+    let e = l.check(&m).unwrap_err().to_string();
+    assert!(e.contains("handle_box"), "{e}");
+}

@@ -73,9 +73,12 @@ fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limi
     if let Some(v) = opt::<f64>(d, w, "ramp_out_s")? {
         l.ramp_out_s = v;
     }
+    if let Some(b) = opt::<[[f64; 3]; 2]>(d, w, "handle_box")? {
+        l.handle_box = Some(b);
+    }
     for k in d.keys() {
         let k: String = k.extract()?;
-        if !["lower", "upper", "velocity", "torque", "ramp_in_s", "ramp_out_s"].contains(&k.as_str()) {
+        if !["lower", "upper", "velocity", "torque", "ramp_in_s", "ramp_out_s", "handle_box"].contains(&k.as_str()) {
             return Err(PyValueError::new_err(format!("limits: unknown field '{k}'")));
         }
     }

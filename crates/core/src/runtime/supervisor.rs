@@ -57,6 +57,9 @@ pub struct Limits {
     pub soft_zone_rad: f64,
     /// Damping of the safe hold and of the soft zone, per joint (N·m·s/rad).
     pub damping: Vec<f64>,
+    /// Optional box the handle (the model's end effector) must stay in:
+    /// `[min, max]` corners (m, base frame). Checked on the measured angles.
+    pub handle_box: Option<[[f64; 3]; 2]>,
     /// Stiffness of the soft zone's repulsion, per joint (N·m/rad).
     pub soft_stiffness: Vec<f64>,
     /// Readings that may repeat before the link counts as stale.
@@ -110,6 +113,7 @@ impl Limits {
             frozen_error: 2f64.to_radians(),
             start_tolerance_rad: 5f64.to_radians(),
             limit_tolerance_rad: 1f64.to_radians(),
+            handle_box: None,
             ramp_in_s: 0.5,
             ramp_out_s: 0.5,
         })
@@ -142,6 +146,14 @@ impl Limits {
             }
             if self.velocity[i] <= 0.0 || self.damping[i] < 0.0 || self.soft_stiffness[i] < 0.0 {
                 return bad("velocity must be > 0, damping and soft stiffness ≥ 0".into());
+            }
+        }
+        if let Some([lo, hi]) = &self.handle_box {
+            if (0..3).any(|k| !(lo[k].is_finite() && hi[k].is_finite() && lo[k] < hi[k])) {
+                return Err(Error::argument(
+                    "limits",
+                    format!("handle_box {lo:?}..{hi:?}: each min must be finite and below its max (m)"),
+                ));
             }
         }
         if !(self.soft_zone_rad >= 0.0 && self.ramp_in_s >= 0.0 && self.ramp_out_s >= 0.0) {
@@ -213,6 +225,11 @@ pub enum Fault {
     },
     /// The control cycle overran its period.
     Overrun,
+    /// The handle left the session's Cartesian box.
+    HandleOutOfBox {
+        /// Its position (m, base frame).
+        x: [f64; 3],
+    },
     /// A reading came more than `udp::LATE_PERIODS` periods after the one
     /// before it (the link or the loop stalled).
     LateReading,
@@ -472,6 +489,19 @@ impl Supervisor {
         None
     }
 
+    /// The handle's position when the session has a box and it is outside it.
+    fn outside_box(&mut self, model: &Model, state: &DeviceState) -> Option<Fault> {
+        let [lo, hi] = self.limits.handle_box?;
+        let q = &state.measurement.q;
+        if q.iter().any(|v| !v.is_finite()) {
+            return None; // SensorInvalid has it
+        }
+        crate::multibody::kinematics::forward_kinematics(model, &mut self.data, q).ok()?;
+        let x = crate::multibody::kinematics::frame_placement(model, &self.data, model.end_effector).ok()?.trans;
+        let x = [x.x, x.y, x.z];
+        (0..3).any(|k| x[k] < lo[k] || x[k] > hi[k]).then_some(Fault::HandleOutOfBox { x })
+    }
+
     /// Supervise one cycle: `state` is the device's reading, `q_des` the
     /// reference position (rad) the controller tracks, `command` the
     /// controller's joint torque (None if the controller failed); `out`
@@ -491,7 +521,7 @@ impl Supervisor {
             self.started = true;
             self.ramp_start = t;
         }
-        if let Some(f) = self.detect(state, q_des, command) {
+        if let Some(f) = self.detect(state, q_des, command).or_else(|| self.outside_box(model, state)) {
             self.trip(f, cycle, t);
         }
         let valid = state.measurement.q.iter().all(|v| v.is_finite());
