@@ -224,11 +224,28 @@ impl Controller for Failing {
             match self.how {
                 0 => out[2] = f64::NAN,
                 1 => return Err(Error::Argument { arg: "controller".into(), message: "boom".into() }),
+                3 if self.k == self.from + 1 => {
+                    // 3 ms of computation (CPU time: the check ignores preemption).
+                    let t = std::time::Instant::now();
+                    let mut x = 0.0f64;
+                    while t.elapsed() < std::time::Duration::from_millis(3) {
+                        x = std::hint::black_box(x + 1.0);
+                    }
+                }
+                3 => {}
                 _ => out.iter_mut().for_each(|u| *u = 1e9),
             }
         }
         Ok(())
     }
+}
+
+#[test]
+fn a_controller_that_overruns_is_taken_over_in_the_same_cycle() {
+    // One control stage of 3 ms of CPU, six 2 kHz periods: over the 2-period budget.
+    let mut c = Failing { inner: ctc(7), from: 600, how: 3, k: 0 };
+    let r = session_run(&mut c, SimFaults::default(), 1200, no_ramp, None);
+    assert_safe(&r, |f| *f == Fault::Overrun, 600, 600, 2.0);
 }
 
 #[test]

@@ -17,6 +17,18 @@ use crate::reference::active::ActiveReference;
 use crate::reference::trajectory::Task;
 use crate::sim::control_loop::{Actuation, ControlLoop};
 
+/// This thread's CPU time (s). The overrun check times the control stage
+/// on it, not on the wall clock: a law too slow for its rate is a fault of
+/// the session; the thread being preempted (a virtual machine's stalls, a
+/// loaded test machine) is not the law's and is caught by the deadline
+/// accounting and the link checks instead.
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: a valid pointer to a timespec; the clock exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
 /// One cycle's outcome, for the caller's status line and record.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CycleReport {
@@ -41,6 +53,8 @@ pub struct Session<'a, D: Device + ?Sized = dyn Device> {
     cycle: u64,
     failed: bool,
     t0: Option<f64>,
+    /// The control stage's budget (s; 0: unchecked).
+    overrun: f64,
 }
 
 impl<'a, D: Device + ?Sized> Session<'a, D> {
@@ -72,6 +86,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             }
         };
         let dt = 1.0 / info.rate_hz;
+        let overrun = limits.overrun_periods * dt;
         let supervisor = Supervisor::new(nominal, limits, dt, info.brakes)?;
         let lp = ControlLoop::new(nominal, controller, task, active, actuation, dt, info.interfaces())?;
         device.activate()?;
@@ -86,6 +101,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             cycle: 0,
             failed: false,
             t0: None,
+            overrun,
         })
     }
 
@@ -101,7 +117,11 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         self.state.measurement.t -= t0;
         let t = self.state.measurement.t;
         self.lp.measurement_mut().copy_from(&self.state.measurement);
+        let started = thread_cpu_s();
         let ok = self.lp.step1(k as usize, t).and_then(|_| self.lp.control_stage()).is_ok();
+        if self.overrun > 0.0 && thread_cpu_s() - started > self.overrun {
+            self.supervisor.report_overrun(k, t);
+        }
         if ok {
             self.raw.copy_from_slice(self.lp.command());
         } else {

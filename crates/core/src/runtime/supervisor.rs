@@ -57,6 +57,9 @@ pub struct Limits {
     pub soft_zone_rad: f64,
     /// Damping of the safe hold and of the soft zone, per joint (N·m·s/rad).
     pub damping: Vec<f64>,
+    /// A control stage (reference and control law) using more than this
+    /// many periods of the thread's CPU time is an overrun (0: not checked).
+    pub overrun_periods: f64,
     /// Optional box the handle (the model's end effector) must stay in:
     /// `[min, max]` corners (m, base frame). Checked on the measured angles.
     pub handle_box: Option<[[f64; 3]; 2]>,
@@ -114,6 +117,7 @@ impl Limits {
             start_tolerance_rad: 5f64.to_radians(),
             limit_tolerance_rad: 1f64.to_radians(),
             handle_box: None,
+            overrun_periods: 2.0,
             ramp_in_s: 0.5,
             ramp_out_s: 0.5,
         })
@@ -156,8 +160,15 @@ impl Limits {
                 ));
             }
         }
-        if !(self.soft_zone_rad >= 0.0 && self.ramp_in_s >= 0.0 && self.ramp_out_s >= 0.0) {
-            return Err(Error::argument("limits", "soft_zone_rad, ramp_in_s and ramp_out_s must be ≥ 0"));
+        if !(self.soft_zone_rad >= 0.0
+            && self.ramp_in_s >= 0.0
+            && self.ramp_out_s >= 0.0
+            && self.overrun_periods >= 0.0)
+        {
+            return Err(Error::argument(
+                "limits",
+                "soft_zone_rad, ramp_in_s, ramp_out_s and overrun_periods must be ≥ 0",
+            ));
         }
         Ok(())
     }
@@ -223,7 +234,8 @@ pub enum Fault {
         /// Its velocity (rad/s).
         qd: f64,
     },
-    /// The control cycle overran its period.
+    /// The control stage (reference and law) took longer than
+    /// `overrun_periods` periods.
     Overrun,
     /// The handle left the session's Cartesian box.
     HandleOutOfBox {
@@ -379,8 +391,13 @@ impl Supervisor {
         self.enter(Mode::RampIn, cycle, t, None);
     }
 
-    /// The controller's overrun, reported by the session's timing.
+    /// The controller's overrun, reported by the session's timing: the
+    /// safe state from this cycle's output on.
     pub fn report_overrun(&mut self, cycle: u64, t: f64) {
+        if !self.started {
+            self.started = true;
+            self.ramp_start = t;
+        }
         self.trip(Fault::Overrun, cycle, t);
     }
 
