@@ -628,7 +628,8 @@ fn added_latency_and_jitter_within_a_period_pass_and_beyond_it_trip_the_link_wat
 /// from a seeded schedule (stale link, NaN, spike, device fault, e-stop,
 /// controller NaN is covered above), each reset 0.5 s after it tripped.
 /// Every fault is detected within its bound, none goes unnoticed, the
-/// torque never passes its limit, and the session runs every cycle.
+/// torque never passes its limit, the session runs every cycle, and the
+/// recording holds every cycle once and every fault's transition.
 #[test]
 fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
     use rand::{Rng, SeedableRng};
@@ -644,6 +645,13 @@ fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
     let limits = Limits { ramp_in_s: 0.2, ..Limits::for_robot(&m, &q0).unwrap() };
     let torque = limits.torque.clone();
     let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, limits).unwrap();
+    // Every cycle and transition recorded, as a session on its runner records them.
+    use exorehab_core::runtime::record::{CycleRecord, RecordConfig, Recorder};
+    let path = std::env::temp_dir().join(format!("exorehab-soak-{}.mcap", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let mut recorder =
+        Recorder::start(&m, RATE, RecordConfig { path: Some(path.clone()), ..RecordConfig::default() }).unwrap();
+    let (mut rec, mut pushed) = (CycleRecord::default(), 0usize);
     let mut rng = rand::rngs::StdRng::seed_from_u64(2026);
     let (mut injected, mut detected) = (0u32, 0u32);
     let mut pending: Option<(u64, u64)> = None; // (injected at, bound)
@@ -683,6 +691,16 @@ fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
             injected += 1;
         }
         let r = s.cycle().unwrap();
+        rec.capture(&s);
+        // This loop runs far faster than real time; let the writer keep up.
+        while recorder.room() < 1000 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        recorder.push(&rec);
+        for t in &s.supervisor().transitions()[pushed..] {
+            recorder.push_transition(t);
+        }
+        pushed = s.supervisor().transitions().len();
         assert!(s.supervised().iter().zip(&torque).all(|(u, l)| u.abs() <= *l), "cycle {k}");
         if let Some((_, bound)) = pending {
             if r.mode == Mode::Safe {
@@ -706,10 +724,33 @@ fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
             reset_at = None;
         }
     }
-    eprintln!("soak: {injected} faults injected, {detected} detected");
+    let summary = recorder.finish().unwrap();
+    eprintln!("soak: {injected} faults injected, {detected} detected, {} cycles recorded", summary.cycles);
     assert_eq!(s.cycles(), 120_000, "every cycle ran");
     assert!(injected >= 25, "{injected} faults injected");
     assert_eq!(detected, injected, "every fault detected");
+    // The recording: every cycle once, in order; every transition with its cause.
+    assert_eq!((summary.cycles, summary.dropped), (120_000, 0));
+    let bytes = std::fs::read(&path).unwrap();
+    let (mut next, mut safe_with_cause) = (0u64, 0u32);
+    for msg in mcap::MessageStream::new(&bytes).unwrap() {
+        let msg = msg.unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&msg.data).unwrap();
+        match msg.channel.topic.as_str() {
+            "/exorehab/cycle" => {
+                assert_eq!(v["cycle"].as_u64(), Some(next));
+                next += 1;
+            }
+            "/exorehab/transition" if v["to"] == "safe" => {
+                assert!(v["cause"].is_string(), "{v}");
+                safe_with_cause += 1;
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(next, 120_000);
+    assert_eq!(safe_with_cause, injected, "every fault's transition recorded with its cause");
+    let _ = std::fs::remove_file(&path);
 }
 
 #[test]

@@ -236,6 +236,11 @@ impl Recorder {
         }
     }
 
+    /// Cycles the ring can still take before it drops.
+    pub fn room(&self) -> usize {
+        self.cycles.as_ref().map_or(0, |p| p.slots())
+    }
+
     /// Records dropped so far.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
