@@ -68,6 +68,22 @@ TURN_ACCEL = 4.0
 
 
 class _Task(abc.ABC):
+    robot_name: str
+    joint_names: list[str]
+
+    def _built_for(self, robot) -> None:
+        """Remember the robot this task is for: its joint values are that robot's, in its order."""
+        self.robot_name, self.joint_names = robot.name, list(robot.joint_names)
+
+    def _check_robot(self, robot) -> None:
+        """A task built for one robot is refused on another, even with as many joints (its
+        values would drive the wrong joints)."""
+        if robot.name != self.robot_name or list(robot.joint_names) != self.joint_names:
+            raise ValueError(
+                f"task {type(self).__name__}: built for robot '{self.robot_name}' (joints {self.joint_names}); "
+                f"this robot is '{robot.name}' (joints {list(robot.joint_names)}); build the task for it"
+            )
+
     @abc.abstractmethod
     def spec(self, robot) -> dict:
         """Plain data for the compiled core."""
@@ -84,7 +100,7 @@ class Sinusoid(_Task):
     """
 
     def __init__(self, robot, amplitude_rad, frequency_hz, phase_rad=0.0, offset_rad=None, duration_s=10.0):
-        self.robot_name = robot.name
+        self._built_for(robot)
         self.amplitude_rad = per_joint(robot, amplitude_rad, "amplitude_rad")
         self.frequency_hz = per_joint(robot, frequency_hz, "frequency_hz")
         self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
@@ -92,6 +108,7 @@ class Sinusoid(_Task):
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
+        self._check_robot(robot)
         return {
             "kind": "sinusoid",
             "amplitude": self.amplitude_rad,
@@ -112,6 +129,7 @@ class PiecewiseSinusoid(_Task):
     """
 
     def __init__(self, robot, segments: Sequence, phase_rad=0.0, offset_rad=None, blend_s=BLEND_S, duration_s=None):
+        self._built_for(robot)
         if not segments:
             raise ValueError("segments: at least one (start_s, amplitude_rad, frequency_hz) segment is needed")
         self.segments: list[dict] = []
@@ -140,6 +158,7 @@ class PiecewiseSinusoid(_Task):
         self.duration_s = _duration(duration_s if duration_s is not None else last + 2.0)
 
     def spec(self, robot) -> dict:
+        self._check_robot(robot)
         return {
             "kind": "piecewise_sinusoid",
             "segments": self.segments,
@@ -155,6 +174,7 @@ class Step(_Task):
     smooths the transition into a minimum-jerk move of that length (0: ideal step, q̇_d = q̈_d = 0)."""
 
     def __init__(self, robot, target_rad, time_s=STEP_TIME_S, initial_rad=None, rise_s=0.0, duration_s=12.0):
+        self._built_for(robot)
         self.initial_rad = per_joint(robot, initial_rad, "initial_rad", default=home(robot))
         self.target_rad = per_joint(robot, target_rad, "target_rad", default=np.asarray(self.initial_rad))
         self.time_s, self.rise_s = float(time_s), float(rise_s)
@@ -163,6 +183,7 @@ class Step(_Task):
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
+        self._check_robot(robot)
         return {
             "kind": "step",
             "initial": self.initial_rad,
@@ -178,6 +199,7 @@ class MinJerk(_Task):
     over [t0_s, t0_s + move_time_s]."""
 
     def __init__(self, robot, goal_rad, move_time_s=2.0, start_rad=None, t0_s=0.0, duration_s=None):
+        self._built_for(robot)
         self.start_rad = per_joint(robot, start_rad, "start_rad", default=home(robot))
         self.goal_rad = per_joint(robot, goal_rad, "goal_rad", default=np.asarray(self.start_rad))
         if not move_time_s > 0:
@@ -186,6 +208,7 @@ class MinJerk(_Task):
         self.duration_s = _duration(duration_s if duration_s is not None else t0_s + move_time_s + 1.0)
 
     def spec(self, robot) -> dict:
+        self._check_robot(robot)
         return {
             "kind": "min_jerk",
             "start": self.start_rad,
@@ -202,6 +225,7 @@ class ConstantSpeed(_Task):
     turns; joints with speed 0 hold ``low_rad`` (default home)."""
 
     def __init__(self, robot, speed_rad_s, low_rad=None, high_rad=None, accel_rad_s2=TURN_ACCEL, duration_s=10.0):
+        self._built_for(robot)
         self.low_rad = per_joint(robot, low_rad, "low_rad", default=home(robot))
         self.high_rad = per_joint(robot, high_rad, "high_rad", default=np.asarray(self.low_rad))
         self.speed_rad_s = per_joint(robot, speed_rad_s, "speed_rad_s")
@@ -211,6 +235,7 @@ class ConstantSpeed(_Task):
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
+        self._check_robot(robot)
         return {
             "kind": "constant_speed",
             "low": self.low_rad,
@@ -247,6 +272,7 @@ class CartesianWaypoints(_Task):
         ik=CARTESIAN_IK,
         swivel_rad=0.0,
     ):
+        self._built_for(robot)
         if ik not in ("dls", "pinv", "hik", "pik"):
             raise ValueError(f"ik: {ik!r} must be 'dls', 'pinv', 'hik' or 'pik'")
         if not np.isfinite(swivel_rad):
@@ -265,6 +291,7 @@ class CartesianWaypoints(_Task):
         self.speed_m_s, self.frame, self.hold_s = float(speed_m_s), frame, float(hold_s)
 
     def spec(self, robot) -> dict:
+        self._check_robot(robot)
         return {
             "kind": "cartesian",
             "q0": self.q0,
