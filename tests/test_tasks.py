@@ -16,3 +16,18 @@ def test_a_task_built_for_one_robot_is_refused_on_another_with_as_many_joints():
     with pytest.raises(ValueError, match="built for robot 'nuaa7'"):
         ex.runtime.Session(ets, ex.controllers.CTC(), task)
     assert ex.simulate(nuaa, ex.controllers.PDGravity(), task).q.shape[1] == 7  # on its own robot it runs
+
+
+@pytest.mark.parametrize("name", ["../../x", "a/b", "..", "", " padded", "tab\there"])
+def test_names_that_would_write_outside_the_output_folder_are_refused_before_any_work(tmp_path, name):
+    """Issue 15, item 9: an experiment's names become file names under --out."""
+    from exorehab.experiments import TaskSpec
+
+    with pytest.raises(ValueError, match="it becomes a file name"):
+        TaskSpec.model_validate({"name": name, "kind": "Sinusoid", "joints": ["elbow_fe"], "duration_s": 1.0})
+    text = open("experiments/brahmi2019_ch3.toml").read().replace('name = "brahmi2019_ch3"', f"name = '{name}'", 1)
+    path = tmp_path / "bad.toml"
+    path.write_text(text)  # a TOML literal string: the name exactly as given
+    with pytest.raises(ValueError, match="bad.toml"):
+        ex.experiments.load(path)
+    assert not any(tmp_path.glob("*.png")), "nothing ran"

@@ -8,6 +8,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import pathlib
+import re
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MODULES = [
@@ -57,9 +58,17 @@ def _robot() -> list[str]:
     return [*lines, ""]
 
 
+def _readable(sig: str) -> str:
+    # Validated name fields are `SafeName` (exorehab.schema); pydantic spells
+    # them out with the validator's address, which changes from run to run.
+    return re.sub(
+        r"(?:typing\.)?Annotated\[str, AfterValidator\(func=<function _safe_name at 0x[0-9a-f]+>\)\]", "SafeName", sig
+    )
+
+
 def _signature(obj) -> str:
     try:
-        return str(inspect.signature(obj))
+        return _readable(str(inspect.signature(obj)))
     except (TypeError, ValueError):
         return ""
 

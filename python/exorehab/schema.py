@@ -10,11 +10,30 @@ with ``Field(allow_inf_nan=True)``.
 from __future__ import annotations
 
 import pathlib
+import re
 import tomllib
+from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import AfterValidator, BaseModel, ConfigDict
 
-__all__ = ["Strict", "load_toml"]
+__all__ = ["SafeName", "Strict", "load_toml"]
+
+_UNSAFE = re.compile(r"[/\\\x00-\x1f]")
+
+
+def _safe_name(v: str) -> str:
+    # Names become file names under --out (figures, recordings): a "/" or
+    # ".." would write outside it (issue 15, item 9).
+    if not v or len(v) > 100 or v in (".", "..") or v != v.strip() or _UNSAFE.search(v):
+        raise ValueError(
+            f"name {v!r} must be 1–100 characters without '/', '\\', control characters or surrounding spaces, "
+            "and not '.' or '..' (it becomes a file name)"
+        )
+    return v
+
+
+#: A name that becomes part of a file name: no path separators, no '..'.
+SafeName = Annotated[str, AfterValidator(_safe_name)]
 
 
 class Strict(BaseModel):

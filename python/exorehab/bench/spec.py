@@ -11,7 +11,7 @@ from pydantic import Field, model_validator
 
 from exorehab import controllers, experiments, robots, subjects
 from exorehab.scenario import Scenario
-from exorehab.schema import Strict, load_toml
+from exorehab.schema import SafeName, Strict, load_toml
 
 
 class Population(Strict):
@@ -138,7 +138,7 @@ class Entry(Strict):
 
 
 class Suite(Strict):
-    name: str
+    name: SafeName
     seed: int = Field(default=0, ge=0)
     population: Population = Population()
     entries: list[Entry] = Field(min_length=1)

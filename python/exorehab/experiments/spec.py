@@ -14,7 +14,7 @@ from pydantic import Field, model_validator
 from exorehab import active, controllers, robots, subjects, tasks
 from exorehab.metrics import TRACKING
 from exorehab.scenario import Scenario
-from exorehab.schema import Strict, load_toml
+from exorehab.schema import SafeName, Strict, load_toml
 
 
 def _radians(d):
@@ -106,7 +106,7 @@ class PatientSpec(Strict):
 
 
 class TaskSpec(Strict):
-    name: str
+    name: SafeName
     kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "ConstantSpeed", "CartesianWaypoints"]
     duration_s: float | None = Field(default=None, gt=0, description="Cartesian tasks last as long as their path")
     amplitude_deg: dict[str, float] | float | None = None
@@ -187,8 +187,8 @@ class TaskSpec(Strict):
 
 
 class ControllerSpec(Strict):
-    name: str
-    label: str | None = None
+    name: SafeName
+    label: SafeName | None = None
     params: dict = {}
     provenance: str = ""
     # Cartesian tasks: the IK that turns the path into this controller's
@@ -239,7 +239,7 @@ class Claim(Strict):
 class Variant(Strict):
     """A plant variant run for every task (document 001's added masses)."""
 
-    name: str
+    name: Literal[""] | SafeName  # "": the plant as it is (the runner's default variant)
     added_masses: list[dict] = []
 
 
@@ -254,7 +254,7 @@ class PathSpread(Strict):
 
 
 class Experiment(Strict):
-    name: str
+    name: SafeName
     document: str
     title: str
     robot: str
