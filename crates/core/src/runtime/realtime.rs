@@ -34,6 +34,21 @@ pub struct RtConfig {
     pub spin_ns: i64,
 }
 
+impl RtConfig {
+    /// `seconds` at `rate_hz` under SCHED_FIFO (priority 80) with locked
+    /// memory when `fifo`, else the default scheduler.
+    pub fn for_seconds(seconds: f64, rate_hz: f64, fifo: bool, device_paced: bool, spin_ns: i64) -> RtConfig {
+        RtConfig {
+            cycles: (seconds * rate_hz).round() as u64,
+            fifo,
+            priority: 80,
+            lock_memory: fifo,
+            device_paced,
+            spin_ns,
+        }
+    }
+}
+
 /// What a real-time run measured, per cycle (nanoseconds).
 #[derive(Clone, Debug, Default)]
 pub struct RtReport {
@@ -234,14 +249,7 @@ pub fn benchmark_udp(model: &crate::multibody::model::Model, seconds: f64, fifo:
             let mut device = UdpDevice::new(&addr, model, std::time::Duration::from_secs(1))?;
             let mut session = Session::new(model, controller.as_mut(), &task, None, &mut device, limits)?;
             let rate = session.device().info().rate_hz;
-            let cfg = RtConfig {
-                cycles: (seconds * rate).round() as u64,
-                fifo,
-                priority: 80,
-                lock_memory: fifo,
-                device_paced: true,
-                spin_ns: 0,
-            };
+            let cfg = RtConfig::for_seconds(seconds, rate, fifo, true, 0);
             let r = run(&mut session, rate, &cfg);
             session.close()?;
             r
@@ -265,14 +273,7 @@ pub fn benchmark(model: &crate::multibody::model::Model, seconds: f64, fifo: boo
     let mut device = SimDevice::new(model, &Scenario::default(), None, &q0, 0)?;
     let rate = crate::runtime::Device::info(&device).rate_hz;
     let limits = Limits::for_robot(model, &q0)?;
-    let cfg = RtConfig {
-        cycles: (seconds * rate).round() as u64,
-        fifo,
-        priority: 80,
-        lock_memory: fifo,
-        device_paced: false,
-        spin_ns,
-    };
+    let cfg = RtConfig::for_seconds(seconds, rate, fifo, false, spin_ns);
     std::thread::scope(|s| {
         s.spawn(|| {
             let mut session = Session::new(model, controller.as_mut(), &task, None, &mut device, limits)?;

@@ -448,23 +448,17 @@ pub fn parse_faults(text: &str) -> Result<(NetFaults, SimFaults)> {
         let (k, v) = (k.trim(), v.trim());
         let bad = || Error::argument("faults", format!("{k}: '{v}' is not a valid value"));
         let number = || -> Result<f64> { v.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(bad) };
-        let prob = || -> Result<f64> {
+        let within = |lo: f64, hi: f64, what: &str| -> Result<f64> {
             let x = number()?;
-            if (0.0..=1.0).contains(&x) {
+            if (lo..=hi).contains(&x) {
                 Ok(x)
             } else {
-                Err(Error::argument("faults", format!("{k}: {x} must be a probability in [0, 1]")))
+                Err(Error::argument("faults", format!("{k}: {x} {what}")))
             }
         };
+        let prob = || within(0.0, 1.0, "must be a probability in [0, 1]");
         let count = || -> Result<u64> { v.parse().map_err(|_| bad()) };
-        let micros = || -> Result<f64> {
-            let x = number()?;
-            if (0.0..=1e6).contains(&x) {
-                Ok(x)
-            } else {
-                Err(Error::argument("faults", format!("{k}: {x} µs must be in [0, 1e6]")))
-            }
-        };
+        let micros = || within(0.0, 1e6, "µs must be in [0, 1e6]");
         match k {
             "loss" => f.loss = prob()?,
             "duplicate" => f.duplicate = prob()?,
