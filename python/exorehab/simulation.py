@@ -16,7 +16,8 @@ __all__ = ["Trial", "simulate", "plant_model"]
 
 @dataclass
 class Trial:
-    """The record of one trial, sampled at the control rate.
+    """The record of one trial, sampled at the control rate (every
+    ``record_every``-th control sample when ``simulate`` was asked to decimate).
 
     ``q``, ``qd``: true plant state; ``q_meas``, ``qd_meas``: what the
     controller saw; ``q_des``…: the reference; ``tau``: the joint torque the
@@ -51,6 +52,7 @@ class Trial:
     patient_force: np.ndarray | None = None
     intended: np.ndarray | None = None
     log: dict[str, np.ndarray] = field(default_factory=dict)
+    record_every: int = 1
 
     @property
     def error(self) -> np.ndarray:
@@ -72,7 +74,15 @@ class Trial:
 
 
 def simulate(
-    robot, controller, task, subject: Subject | None = None, scenario=None, seed: int = 0, mode=None, patient=None
+    robot,
+    controller,
+    task,
+    subject: Subject | None = None,
+    scenario=None,
+    seed: int = 0,
+    mode=None,
+    patient=None,
+    record_every: int = 1,
 ) -> Trial:
     """Run ``controller`` on ``robot`` (the nominal model the controller gets)
     following ``task``, with ``subject`` wearing it, under ``scenario``.
@@ -82,7 +92,16 @@ def simulate(
 
     The same seed gives a bit-identical trial; noise, perturbations and the
     tremor phase all derive from it.
+
+    ``record_every``: keep every k-th control sample in the record (the
+    controller still runs at every step) — for long trials, whose full record
+    would not fit: a log larger than 4 GiB is refused before it is allocated,
+    with the smallest ``record_every`` that fits. Metrics are then computed on
+    the kept samples (a chattering spectrum only up to their Nyquist rate).
+    Ctrl-C stops a compiled trial within a few thousand steps.
     """
+    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+        raise ValueError(f"record_every: {record_every!r} must be an integer ≥ 1")
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed: {seed!r} must be an integer ≥ 0")
     scen = Scenario.load(scenario)
@@ -96,6 +115,7 @@ def simulate(
         int(seed),
         None if mode is None else mode.spec(),
         None if patient is None else patient.spec(),
+        int(record_every),
     )
     names = list(out.pop("log_names"))
     log_rows = out.pop("log")
@@ -103,6 +123,7 @@ def simulate(
         robot=robot.name,
         joint_names=robot.joint_names,
         log={k: log_rows[:, i] for i, k in enumerate(names)},
+        record_every=int(record_every),
         **out,
     )
 

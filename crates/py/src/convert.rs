@@ -38,3 +38,9 @@ pub(crate) fn rows<'py>(py: Python<'py>, v: &[f64], width: usize) -> PyResult<Bo
     let steps = v.len().checked_div(width).unwrap_or(0);
     PyArray1::from_slice(py, v).reshape([steps, width])
 }
+
+/// A (steps, width) NumPy array that takes over a row-major buffer (no copy).
+pub(crate) fn rows_owned(py: Python<'_>, v: Vec<f64>, width: usize) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    let steps = v.len().checked_div(width).unwrap_or(0);
+    PyArray1::from_vec(py, v).reshape([steps, width])
+}

@@ -178,6 +178,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<robot::PyPamMuscle>()?;
     m.add_function(wrap_pyfunction!(robot::pam4_muscles, m)?)?;
     m.add_function(wrap_pyfunction!(robot::builtin_urdf, m)?)?;
+    m.add_function(wrap_pyfunction!(robot::_robot_from_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(robot::_pam_muscle_from_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(perf::native_timings, m)?)?;
     m.add_function(wrap_pyfunction!(perf::ik_timings, m)?)?;
     m.add_function(wrap_pyfunction!(perf::rt_timings, m)?)?;

@@ -3,6 +3,7 @@
 //! and document 001's pneumatic muscle.
 
 use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard};
 
 use exorehab_core as core;
 use exorehab_core::{Data, ExternalWrench, FrameId, Model};
@@ -10,29 +11,81 @@ use nalgebra::{Matrix3, Vector3};
 use numpy::{PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::exceptions::{PyFileNotFoundError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 use crate::{check_finite, colmajor_to_py, matrix_to_py, read_vector, se3_from_py, se3_to_py, to_py_err, ModelError};
 
 /// A robot model with its workspace. Create with `Robot.from_urdf`,
 /// `Robot.from_dh` or `exorehab.robots.*`.
-#[pyclass(name = "Robot", module = "exorehab._core")]
+///
+/// Immutable and safe to share: the model never changes, and each call
+/// borrows the robot's workspace or, when another thread (or a Python
+/// controller inside `simulate`) holds it at that moment, uses a fresh one.
+#[pyclass(name = "Robot", module = "exorehab._core", frozen)]
 pub(crate) struct PyRobot {
     pub(crate) model: Model,
+    work: Mutex<Work>,
+}
+
+/// The scratch space of one call: the algorithms' `Data` and the argument buffers.
+struct Work {
     data: Data,
     buf: [Vec<f64>; 3],
     wrench: Vec<f64>,
 }
 
-impl PyRobot {
-    pub(crate) fn new(model: Model) -> Self {
-        let data = Data::new(&model);
+impl Work {
+    fn new(model: &Model) -> Work {
         let n = model.dof();
-        PyRobot {
-            model,
-            data,
+        Work {
+            data: Data::new(model),
             buf: [Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n)],
             wrench: Vec::with_capacity(6),
+        }
+    }
+
+    fn read(&mut self, py: Python<'_>, n: usize, k: usize, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
+        read_vector(py, obj, name, n, &mut self.buf[k])
+    }
+}
+
+/// The robot's own workspace, or a fresh one when it is in use.
+enum WorkGuard<'a> {
+    Shared(MutexGuard<'a, Work>),
+    Own(Box<Work>),
+}
+
+impl std::ops::Deref for WorkGuard<'_> {
+    type Target = Work;
+    fn deref(&self) -> &Work {
+        match self {
+            WorkGuard::Shared(g) => g,
+            WorkGuard::Own(w) => w,
+        }
+    }
+}
+
+impl std::ops::DerefMut for WorkGuard<'_> {
+    fn deref_mut(&mut self) -> &mut Work {
+        match self {
+            WorkGuard::Shared(g) => g,
+            WorkGuard::Own(w) => w,
+        }
+    }
+}
+
+impl PyRobot {
+    pub(crate) fn new(model: Model) -> Self {
+        let work = Mutex::new(Work::new(&model));
+        PyRobot { model, work }
+    }
+
+    /// The workspace for one call. Never blocks: a workspace in use (or one
+    /// left by a call that panicked) is replaced by a fresh one for this call.
+    fn work(&self) -> WorkGuard<'_> {
+        match self.work.try_lock() {
+            Ok(g) => WorkGuard::Shared(g),
+            Err(_) => WorkGuard::Own(Box::new(Work::new(&self.model))),
         }
     }
 
@@ -43,14 +96,10 @@ impl PyRobot {
         }
     }
 
-    fn read(&mut self, py: Python<'_>, k: usize, obj: &Bound<'_, PyAny>, name: &str) -> PyResult<()> {
-        let n = self.model.dof();
-        read_vector(py, obj, name, n, &mut self.buf[k])
-    }
-
     fn external(
-        &mut self,
+        &self,
         py: Python<'_>,
+        w: &mut Work,
         wrench: Option<&Bound<'_, PyAny>>,
         frame: Option<&str>,
     ) -> PyResult<Option<ExternalWrench>> {
@@ -61,10 +110,10 @@ impl PyRobot {
                 }
                 Ok(None)
             }
-            Some(w) => {
-                read_vector(py, w, "wrench", 6, &mut self.wrench)?;
+            Some(x) => {
+                read_vector(py, x, "wrench", 6, &mut w.wrench)?;
                 let mut arr = [0.0; 6];
-                arr.copy_from_slice(&self.wrench);
+                arr.copy_from_slice(&w.wrench);
                 Ok(Some(ExternalWrench { frame: self.frame(frame)?, wrench: arr }))
             }
         }
@@ -139,12 +188,13 @@ fn dh_row_from_dict(table: &str, i: usize, d: &Bound<'_, PyDict>) -> PyResult<co
 impl PyRobot {
     /// Load a URDF file (revolute, continuous and fixed joints).
     #[staticmethod]
-    fn from_urdf(path: PathBuf) -> PyResult<Self> {
+    fn from_urdf(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let p = path.to_string_lossy().to_string();
         if !path.exists() {
             return Err(PyFileNotFoundError::new_err(format!("{p}: no such URDF file")));
         }
-        core::model_from_urdf_file(&p).map(PyRobot::new).map_err(to_py_err)
+        // Read outside the interpreter lock: a large file does not stall other threads.
+        py.detach(|| core::model_from_urdf_file(&p)).map(PyRobot::new).map_err(to_py_err)
     }
 
     /// Parse URDF text; `source` names it in error messages.
@@ -183,6 +233,13 @@ impl PyRobot {
             rows.try_iter().map_err(|_| ModelError::new_err(format!("{table}: rows must be a list of dicts")))?;
         let mut parsed = Vec::new();
         for (i, r) in iter.enumerate() {
+            if i >= core::multibody::model::MAX_DOF {
+                return Err(ModelError::new_err(format!(
+                    "{table}: more than {} rows; at most {} joints are supported",
+                    core::multibody::model::MAX_DOF,
+                    core::multibody::model::MAX_DOF
+                )));
+            }
             let r = r?;
             let d = r
                 .downcast::<PyDict>()
@@ -338,14 +395,16 @@ impl PyRobot {
     /// Pose (4x4) of `frame` (default: the end effector) in the base frame.
     #[pyo3(signature = (q, frame = None))]
     fn fk<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let f = self.frame(frame)?;
-        self.read(py, 0, q, "q")?;
-        let x = core::fk(&self.model, &mut self.data, &self.buf[0], f).map_err(to_py_err)?;
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        let x = core::fk(&self.model, &mut w.data, &w.buf[0], f).map_err(to_py_err)?;
         check_finite("fk", x.trans.as_slice())?;
         Ok(se3_to_py(py, &x))
     }
@@ -353,14 +412,16 @@ impl PyRobot {
     /// Geometric Jacobian (6, n) of `frame`: [linear; angular], base-frame axes, at the frame origin.
     #[pyo3(signature = (q, frame = None))]
     fn jacobian<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let f = self.frame(frame)?;
-        self.read(py, 0, q, "q")?;
-        let j = core::frame_jacobian(&self.model, &mut self.data, &self.buf[0], f).map_err(to_py_err)?;
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        let j = core::frame_jacobian(&self.model, &mut w.data, &w.buf[0], f).map_err(to_py_err)?;
         check_finite("jacobian", j.as_slice())?;
         Ok(colmajor_to_py(py, 6, j.ncols(), j.as_slice()))
     }
@@ -368,16 +429,18 @@ impl PyRobot {
     /// Time derivative J̇ (6, n) of `jacobian`.
     #[pyo3(signature = (q, qd, frame = None))]
     fn jacobian_dot<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let f = self.frame(frame)?;
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        let j = core::frame_jacobian_time_variation(&self.model, &mut self.data, &self.buf[0], &self.buf[1], f)
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        let j = core::frame_jacobian_time_variation(&self.model, &mut w.data, &w.buf[0], &w.buf[1], f)
             .map_err(to_py_err)?;
         check_finite("jacobian_dot", j.as_slice())?;
         Ok(colmajor_to_py(py, 6, j.ncols(), j.as_slice()))
@@ -386,60 +449,70 @@ impl PyRobot {
     /// J̇·q̇ (6,): the frame's classical acceleration [linear; angular] at q̈ = 0.
     #[pyo3(signature = (q, qd, frame = None))]
     fn jdot_qdot<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let f = self.frame(frame)?;
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        let a = core::frame_jdot_qdot(&self.model, &mut self.data, &self.buf[0], &self.buf[1], f).map_err(to_py_err)?;
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        let a = core::frame_jdot_qdot(&self.model, &mut w.data, &w.buf[0], &w.buf[1], f).map_err(to_py_err)?;
         check_finite("jdot_qdot", a.as_slice())?;
         Ok(Self::vec_out(py, a.as_slice()))
     }
 
     /// Joint-space mass matrix M(q), (n, n).
-    fn mass_matrix<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        self.read(py, 0, q, "q")?;
-        let m = core::crba(&self.model, &mut self.data, &self.buf[0]).map_err(to_py_err)?;
+    fn mass_matrix<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        let m = core::crba(&self.model, &mut w.data, &w.buf[0]).map_err(to_py_err)?;
         check_finite("mass_matrix", m.as_slice())?;
         Ok(colmajor_to_py(py, m.nrows(), m.ncols(), m.as_slice()))
     }
 
     /// Coriolis matrix C(q, q̇) from the Christoffel symbols of M (Ṁ − 2C skew), (n, n).
     fn coriolis_matrix<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        let c = core::coriolis_matrix(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)?;
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        let c = core::coriolis_matrix(&self.model, &mut w.data, &w.buf[0], &w.buf[1]).map_err(to_py_err)?;
         check_finite("coriolis_matrix", c.as_slice())?;
         Ok(colmajor_to_py(py, c.nrows(), c.ncols(), c.as_slice()))
     }
 
     /// Generalized gravity G(q), (n,).
-    fn gravity<'py>(&mut self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.read(py, 0, q, "q")?;
-        let g = core::gravity(&self.model, &mut self.data, &self.buf[0]).map_err(to_py_err)?;
+    fn gravity<'py>(&self, py: Python<'py>, q: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        let g = core::gravity(&self.model, &mut w.data, &w.buf[0]).map_err(to_py_err)?;
         check_finite("gravity", g.as_slice())?;
         Ok(Self::vec_out(py, g.as_slice()))
     }
 
     /// C(q, q̇)·q̇ + G(q), (n,).
     fn nonlinear_effects<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        let h = core::nonlinear_effects(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)?;
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        let h = core::nonlinear_effects(&self.model, &mut w.data, &w.buf[0], &w.buf[1]).map_err(to_py_err)?;
         check_finite("nonlinear_effects", h.as_slice())?;
         Ok(Self::vec_out(py, h.as_slice()))
     }
@@ -448,7 +521,7 @@ impl PyRobot {
     /// robot at `frame`'s origin (default end effector), base-frame axes.
     #[pyo3(signature = (q, qd, qdd, wrench = None, frame = None))]
     fn inverse_dynamics<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
@@ -456,20 +529,23 @@ impl PyRobot {
         wrench: Option<&Bound<'py, PyAny>>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        self.read(py, 2, qdd, "qdd")?;
-        let ext = self.external(py, wrench, frame)?;
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        w.read(py, n, 2, qdd, "qdd")?;
+        let ext = self.external(py, w, wrench, frame)?;
         let ext = ext.as_slice();
-        let tau = core::rnea(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2], ext)
+        let tau = core::rnea(&self.model, &mut w.data, &w.buf[0], &w.buf[1], &w.buf[2], ext)
             .map_err(to_py_err)?;
+        check_finite("inverse_dynamics", tau.as_slice())?;
         Ok(Self::vec_out(py, tau.as_slice()))
     }
 
     /// q̈ = M⁻¹(τ − C q̇ − G + Jᵀ·wrench) (articulated-body algorithm).
     #[pyo3(signature = (q, qd, tau, wrench = None, frame = None))]
     fn forward_dynamics<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
@@ -477,54 +553,85 @@ impl PyRobot {
         wrench: Option<&Bound<'py, PyAny>>,
         frame: Option<&str>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        self.read(py, 2, tau, "tau")?;
-        let ext = self.external(py, wrench, frame)?;
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        w.read(py, n, 2, tau, "tau")?;
+        let ext = self.external(py, w, wrench, frame)?;
         let ext = ext.as_slice();
         let qdd =
-            core::aba(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2], ext).map_err(to_py_err)?;
+            core::aba(&self.model, &mut w.data, &w.buf[0], &w.buf[1], &w.buf[2], ext).map_err(to_py_err)?;
         check_finite("forward_dynamics", qdd.as_slice())?;
         Ok(Self::vec_out(py, qdd.as_slice()))
     }
 
     /// Joint-torque regressor Y (n, 10n) with τ = Y·π (π = `inertial_parameters`; armature excluded).
     fn regressor<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         qd: &Bound<'py, PyAny>,
         qdd: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        self.read(py, 2, qdd, "qdd")?;
-        let y = core::joint_torque_regressor(&self.model, &mut self.data, &self.buf[0], &self.buf[1], &self.buf[2])
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        w.read(py, n, 2, qdd, "qdd")?;
+        let y = core::joint_torque_regressor(&self.model, &mut w.data, &w.buf[0], &w.buf[1], &w.buf[2])
             .map_err(to_py_err)?;
         check_finite("regressor", y.as_slice())?;
         Ok(colmajor_to_py(py, y.nrows(), y.ncols(), y.as_slice()))
     }
 
     /// Joint friction torque (Coulomb + viscous + Stribeck) at joint velocities `qd`, (n,).
-    fn friction_torque<'py>(&mut self, py: Python<'py>, qd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        self.read(py, 1, qd, "qd")?;
+    fn friction_torque<'py>(&self, py: Python<'py>, qd: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 1, qd, "qd")?;
         let out: Vec<f64> =
-            self.model.joints.iter().zip(&self.buf[1]).map(|(j, v)| j.drive.friction.torque(*v)).collect();
+            self.model.joints.iter().zip(&w.buf[1]).map(|(j, v)| j.drive.friction.torque(*v)).collect();
         check_finite("friction_torque", &out)?;
         Ok(Self::vec_out(py, &out))
     }
 
     /// Kinetic energy ½ q̇ᵀ M q̇ (J).
-    fn kinetic_energy(&mut self, py: Python<'_>, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<f64> {
-        self.read(py, 0, q, "q")?;
-        self.read(py, 1, qd, "qd")?;
-        core::kinetic_energy(&self.model, &mut self.data, &self.buf[0], &self.buf[1]).map_err(to_py_err)
+    fn kinetic_energy(&self, py: Python<'_>, q: &Bound<'_, PyAny>, qd: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        w.read(py, n, 1, qd, "qd")?;
+        let e = core::kinetic_energy(&self.model, &mut w.data, &w.buf[0], &w.buf[1]).map_err(to_py_err)?;
+        check_finite("kinetic_energy", &[e])?;
+        Ok(e)
     }
 
     /// Gravitational potential energy (J), zero at the base origin.
-    fn potential_energy(&mut self, py: Python<'_>, q: &Bound<'_, PyAny>) -> PyResult<f64> {
-        self.read(py, 0, q, "q")?;
-        core::potential_energy(&self.model, &mut self.data, &self.buf[0]).map_err(to_py_err)
+    fn potential_energy(&self, py: Python<'_>, q: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let (n, mut work) = (self.model.dof(), self.work());
+        let w = &mut *work;
+        w.read(py, n, 0, q, "q")?;
+        let e = core::potential_energy(&self.model, &mut w.data, &w.buf[0]).map_err(to_py_err)?;
+        check_finite("potential_energy", &[e])?;
+        Ok(e)
+    }
+
+    /// The model as bytes (every number bit for bit); `Robot.from_bytes` reads them back.
+    fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
+        PyBytes::new(py, &self.model.to_bytes())
+    }
+
+    /// A robot from `to_bytes`, checked as a loaded model is.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Self> {
+        Model::from_bytes(data, "Robot.from_bytes").map(PyRobot::new).map_err(to_py_err)
+    }
+
+    /// Pickling (and `copy.deepcopy`, and sending to a process pool or a Dask worker).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let load = py.import("exorehab._core")?.getattr("_robot_from_bytes")?;
+        Ok((load, (self.to_bytes(py),)))
     }
 
     fn __repr__(&self) -> String {
@@ -593,12 +700,37 @@ impl PyPamMuscle {
     fn saturate(&self, u: f64) -> f64 {
         self.inner.saturate(u)
     }
+    /// Pickling and `copy.deepcopy`.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let load = py.import("exorehab._core")?.getattr("_pam_muscle_from_bytes")?;
+        let bytes = postcard::to_stdvec(&self.inner).expect("a muscle always serializes");
+        Ok((load, (PyBytes::new(py, &bytes),)))
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "PamMuscle(pulley_radius={}, alpha={:.3}, beta={:.3}, u_max={} bar)",
             self.inner.pulley_radius, self.inner.alpha, self.inner.beta, self.inner.u_max
         )
     }
+}
+
+/// Unpickle a `Robot` (`Robot.__reduce__`).
+#[pyfunction]
+pub(crate) fn _robot_from_bytes(data: &[u8]) -> PyResult<PyRobot> {
+    PyRobot::from_bytes(data)
+}
+
+/// Unpickle a `PamMuscle` (`PamMuscle.__reduce__`).
+#[pyfunction]
+pub(crate) fn _pam_muscle_from_bytes(data: &[u8]) -> PyResult<PyPamMuscle> {
+    let inner: core::PamMuscle = postcard::from_bytes(data)
+        .map_err(|e| PyValueError::new_err(format!("PamMuscle: corrupt pickled muscle ({e})")))?;
+    let fields = [inner.pulley_radius, inner.r0, inner.l0, inner.alpha, inner.beta, inner.max_contraction, inner.u_max];
+    if fields.iter().any(|v| !v.is_finite() || *v <= 0.0) {
+        return Err(PyValueError::new_err("PamMuscle: corrupt pickled muscle (a constant is not finite and > 0)"));
+    }
+    Ok(PyPamMuscle { inner })
 }
 
 /// The URDF text of a built-in robot (the file in `models/`, compiled in).

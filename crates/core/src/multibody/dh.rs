@@ -64,6 +64,12 @@ pub fn model_from_dh(
     if rows.is_empty() {
         return Err(Error::model(&src, "the table has no row"));
     }
+    if rows.len() > crate::multibody::model::MAX_DOF {
+        return Err(Error::model(
+            &src,
+            format!("{} rows; at most {} joints are supported", rows.len(), crate::multibody::model::MAX_DOF),
+        ));
+    }
     let mut joints = Vec::with_capacity(rows.len());
     let base_placement = world.map_or(SE3::identity(), |w| w.1);
     let mut frames = Vec::with_capacity(rows.len() + 3);

@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::multibody::spatial::{Inertia, SE3};
 
 /// Position, velocity and effort limits of a joint, in joint (output) units.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JointLimits {
     /// Lower position limit, rad; `-inf` for a continuous joint.
     pub lower: f64,
@@ -32,7 +32,7 @@ impl Default for JointLimits {
 /// Joint friction: Coulomb + viscous with an optional Stribeck peak,
 /// `τ_f(q̇) = (F_c + (F_s − F_c)·exp(−(q̇/v_s)²))·sign(q̇) + F_v·q̇`.
 /// With `stribeck_torque == coulomb` (the default) the Stribeck term vanishes.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Friction {
     /// F_c, N·m (URDF `<dynamics friction>`).
     pub coulomb: f64,
@@ -67,7 +67,7 @@ impl Friction {
 }
 
 /// Transmission and friction of one joint.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Drive {
     /// Motor turns per joint turn (1 for a direct drive).
     pub gear_ratio: f64,
@@ -84,7 +84,7 @@ impl Default for Drive {
 }
 
 /// A revolute joint and the rigid body it moves.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Joint {
     /// Joint name (URDF joint name or DH row `joint`).
     pub name: String,
@@ -106,7 +106,7 @@ pub struct Joint {
 }
 
 /// A named frame rigidly attached to a joint (or to the base).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Frame {
     /// Frame name: the link name (or a DH table's world or tool frame name).
     pub name: String,
@@ -117,11 +117,24 @@ pub struct Frame {
 }
 
 /// Index of a frame in [`Model::frames`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub struct FrameId(pub usize);
 
+/// Most moving joints in a model. The workspace holds n×n matrices and each
+/// joint its support chain (O(n²) for a serial chain); exoskeletons have 4–10
+/// joints, humanoids 30–70, so 512 leaves a wide margin while keeping a
+/// hostile file's memory bounded (a 10,000-row DH table took 9.6 GB).
+pub const MAX_DOF: usize = 512;
+
+/// Largest link mass (kg): a hundred tonnes is beyond any robot arm.
+pub const MAX_MASS_KG: f64 = 1e5;
+
+/// Largest offset (m) of a joint origin or centre of mass: a robot larger
+/// than a kilometre is a typo (or a 1e308 meant to break the dynamics).
+pub const MAX_LENGTH_M: f64 = 1e3;
+
 /// Per-link inertial data as written in a model description.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LinkInertial {
     /// Link mass, kg.
     pub mass: f64,
@@ -140,11 +153,21 @@ impl LinkInertial {
     /// principal moments violate the triangle inequality.
     pub fn validate(&self, source: &str, link: &str) -> Result<()> {
         let ctx = |m: String| Error::model(source, format!("link '{link}': {m}"));
-        if !self.mass.is_finite() || self.mass < 0.0 {
-            return Err(ctx(format!("mass {} must be finite and ≥ 0 (0 only for a massless link)", self.mass)));
+        if !self.mass.is_finite() || self.mass < 0.0 || self.mass > MAX_MASS_KG {
+            return Err(ctx(format!(
+                "mass {} must be finite, ≥ 0 (0 only for a massless link) and ≤ {MAX_MASS_KG} kg",
+                self.mass
+            )));
         }
-        if self.com.iter().any(|v| !v.is_finite()) || self.inertia.iter().any(|v| !v.is_finite()) {
-            return Err(ctx("inertial origin and inertia must be finite".into()));
+        if self.com.iter().any(|v| !v.is_finite() || v.abs() > MAX_LENGTH_M) {
+            return Err(ctx(format!(
+                "inertial origin {:?} must be finite and within ±{MAX_LENGTH_M} m",
+                self.com.as_slice()
+            )));
+        }
+        let max_inertia = MAX_MASS_KG * MAX_LENGTH_M * MAX_LENGTH_M;
+        if self.inertia.iter().any(|v| !v.is_finite() || v.abs() > max_inertia) {
+            return Err(ctx(format!("inertia must be finite and within ±{max_inertia:e} kg·m²")));
         }
         let scale = self.inertia.abs().max();
         if self.mass == 0.0 {
@@ -182,7 +205,7 @@ impl LinkInertial {
 
 /// An immutable robot model. Create a [`crate::Data`] workspace for it to run
 /// algorithms.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Model {
     /// Robot name (URDF `<robot name>` or DH table name).
     pub name: String,
@@ -196,6 +219,9 @@ pub struct Model {
     pub gravity: Vector3<f64>,
 }
 
+/// First bytes of [`Model::to_bytes`]: the format and its version.
+const MODEL_BYTES_TAG: &[u8] = b"exorehab-model/1\n";
+
 /// Standard gravity along −z of the base frame.
 pub const STANDARD_GRAVITY: [f64; 3] = [0.0, 0.0, -9.81];
 
@@ -208,6 +234,37 @@ impl Model {
     /// Joint names in joint (q) order.
     pub fn joint_names(&self) -> Vec<&str> {
         self.joints.iter().map(|j| j.name.as_str()).collect()
+    }
+
+    /// The model as bytes (every f64 bit for bit), for pickling and for
+    /// sending to another process; [`Model::from_bytes`] reads it back and
+    /// checks it as a loaded model is checked.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = MODEL_BYTES_TAG.to_vec();
+        out.extend(postcard::to_stdvec(self).expect("a model always serializes"));
+        out
+    }
+
+    /// A model from [`Model::to_bytes`]; `source` names it in errors.
+    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Model> {
+        let body = bytes.strip_prefix(MODEL_BYTES_TAG).ok_or_else(|| {
+            Error::model(source, "not a serialized exorehab model (or one from another format version)")
+        })?;
+        let m: Model =
+            postcard::from_bytes(body).map_err(|e| Error::model(source, format!("corrupt serialized model: {e}")))?;
+        let frames = m.frames.clone();
+        let mut joints = m.joints.clone();
+        for j in &mut joints {
+            j.support.clear();
+        }
+        if frames.iter().any(|f| f.joint.is_some_and(|j| j >= joints.len())) {
+            return Err(Error::model(source, "corrupt serialized model: a frame names a missing joint"));
+        }
+        let again = Model::assemble(source, m.name.clone(), joints, frames, m.end_effector, m.gravity)?;
+        if again != m {
+            return Err(Error::model(source, "corrupt serialized model: support chains disagree with the parents"));
+        }
+        Ok(m)
     }
 
     /// Look a frame up by name (link names; a joint name gives its child link).
@@ -245,6 +302,9 @@ impl Model {
         if joints.is_empty() {
             return Err(Error::model(source, "the model has no revolute joint"));
         }
+        if joints.len() > MAX_DOF {
+            return Err(Error::model(source, format!("{} joints; at most {MAX_DOF} are supported", joints.len())));
+        }
         for i in 0..joints.len() {
             let mut support = match joints[i].parent {
                 Some(p) if p >= i => {
@@ -257,13 +317,18 @@ impl Model {
             joints[i].support = support;
             check_joint(source, &joints[i])?;
         }
-        for (i, a) in joints.iter().enumerate() {
-            if joints[..i].iter().any(|b| b.name == a.name) {
+        let mut seen = std::collections::HashSet::new();
+        for a in &joints {
+            if !seen.insert(a.name.as_str()) {
                 return Err(Error::model(source, format!("duplicate joint name '{}'", a.name)));
             }
         }
-        for (i, a) in frames.iter().enumerate() {
-            if frames[..i].iter().any(|b| b.name == a.name) {
+        seen.clear();
+        for a in &frames {
+            if a.name.trim().is_empty() {
+                return Err(Error::model(source, format!("a frame has an empty name ({:?})", a.name)));
+            }
+            if !seen.insert(a.name.as_str()) {
                 return Err(Error::model(source, format!("duplicate link name '{}'", a.name)));
             }
         }
@@ -276,6 +341,12 @@ impl Model {
 
 fn check_joint(source: &str, j: &Joint) -> Result<()> {
     let err = |m: String| Err(Error::model(source, format!("joint '{}': {m}", j.name)));
+    if j.name.trim().is_empty() {
+        return Err(Error::model(source, format!("a joint has an empty name ({:?})", j.name)));
+    }
+    if j.placement.trans.iter().any(|v| !v.is_finite() || v.abs() > MAX_LENGTH_M) {
+        return err(format!("origin {:?} must be finite and within ±{MAX_LENGTH_M} m", j.placement.trans.as_slice()));
+    }
     let l = &j.limits;
     if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper {
         return err(format!("limit lower {} must not exceed upper {}", l.lower, l.upper));
@@ -283,8 +354,12 @@ fn check_joint(source: &str, j: &Joint) -> Result<()> {
     if l.velocity.is_nan() || l.velocity <= 0.0 {
         return err(format!("velocity limit {} must be > 0", l.velocity));
     }
-    if l.effort.is_nan() || l.effort < 0.0 {
-        return err(format!("effort limit {} must be ≥ 0", l.effort));
+    if l.effort.is_nan() || l.effort <= 0.0 {
+        // 0 would make the joint silently passive: every command clamped to 0.
+        return err(format!(
+            "effort limit {} must be > 0 (N·m); a joint that is not driven is a fixed joint or has no <limit effort>",
+            l.effort
+        ));
     }
     let d = &j.drive;
     if !d.gear_ratio.is_finite() || d.gear_ratio <= 0.0 {

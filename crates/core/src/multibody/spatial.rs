@@ -14,7 +14,7 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// A rigid placement (rotation + translation) of a child frame in its parent.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SE3 {
     /// Rotation matrix: child-frame axes expressed in the parent frame.
     pub rot: Matrix3<f64>,
@@ -144,7 +144,7 @@ pub fn rot_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
 }
 
 /// Spatial motion (twist or acceleration): linear part at the frame origin.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Motion {
     /// Linear part, at the frame origin (m/s for a twist).
     pub lin: Vector3<f64>,
@@ -217,7 +217,7 @@ impl Motion {
 }
 
 /// Spatial force (wrench): torque about the frame origin.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Force {
     /// Force, N.
     pub lin: Vector3<f64>,
@@ -260,7 +260,7 @@ impl Force {
 /// parameters: mass `m`, first moment `h = m·c` and rotational inertia `i_o`
 /// about the frame origin (not the centre of mass). Sums and the regressor are
 /// then plain linear algebra.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Inertia {
     /// Mass m, kg.
     pub mass: f64,

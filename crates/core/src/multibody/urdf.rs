@@ -20,14 +20,41 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::error::{Error, Result};
 use crate::multibody::model::{
-    Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model, STANDARD_GRAVITY,
+    Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model, MAX_DOF, MAX_LENGTH_M, STANDARD_GRAVITY,
 };
 use crate::multibody::spatial::{Inertia, SE3};
 
-/// Read a URDF file. Errors name the file and the problem.
+/// Largest URDF file read (bytes). Published robot descriptions are well
+/// under 1 MiB (TALOS, the largest in example-robot-data, is 0.2 MiB); the cap
+/// keeps a wrong path (`/dev/zero`, a disk image) from filling the memory.
+pub const MAX_URDF_BYTES: u64 = 32 << 20;
+
+/// Read a URDF file. Errors name the file and the problem. Only a regular
+/// file is read (a FIFO would block, a device never end), at most
+/// [`MAX_URDF_BYTES`].
 pub fn model_from_urdf_file(path: &str) -> Result<Model> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::model(path, format!("cannot read file: {e}")))?;
+    let text = read_model_file(path, MAX_URDF_BYTES)?;
     model_from_urdf_str(&text, path)
+}
+
+/// Read a text file that must be a regular file of at most `cap` bytes.
+pub fn read_model_file(path: &str, cap: u64) -> Result<String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| Error::model(path, format!("cannot read file: {e}")))?;
+    if !meta.is_file() {
+        return Err(Error::model(path, "not a regular file (a directory, device or FIFO cannot be read as a model)"));
+    }
+    if meta.len() > cap {
+        return Err(Error::model(path, format!("file is {} bytes; at most {cap} bytes are read", meta.len())));
+    }
+    let file = std::fs::File::open(path).map_err(|e| Error::model(path, format!("cannot read file: {e}")))?;
+    // The length is read again through the cap: the file may grow after the check.
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(cap + 1).read_to_end(&mut bytes).map_err(|e| Error::model(path, format!("cannot read file: {e}")))?;
+    if bytes.len() as u64 > cap {
+        return Err(Error::model(path, format!("file grew past {cap} bytes while being read")));
+    }
+    String::from_utf8(bytes).map_err(|e| Error::model(path, format!("not UTF-8 text ({e})")))
 }
 
 /// Parse URDF text; `source_name` (a file name) is used in error messages.
@@ -69,10 +96,24 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
     if robot.links.is_empty() {
         return Err(Error::model(src, "the robot has no link"));
     }
+    if robot.links.len() > MAX_LINKS {
+        return Err(Error::model(src, format!("{} links; at most {MAX_LINKS} are loaded", robot.links.len())));
+    }
+    let revolute = robot.joints.iter().filter(|j| j.joint_type != urdf_rs::JointType::Fixed).count();
+    if revolute > MAX_DOF {
+        return Err(Error::model(src, format!("{revolute} moving joints; at most {MAX_DOF} are supported")));
+    }
+    if let Some(l) = robot.links.iter().find(|l| l.name.trim().is_empty()) {
+        return Err(Error::model(src, format!("a link has an empty name ({:?})", l.name)));
+    }
+    if let Some(j) = robot.joints.iter().find(|j| j.name.trim().is_empty()) {
+        return Err(Error::model(src, format!("a joint has an empty name ({:?})", j.name)));
+    }
     let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
+    let mut joint_names: std::collections::HashSet<&str> = std::collections::HashSet::new();
     for (ji, j) in robot.joints.iter().enumerate() {
-        if robot.joints[..ji].iter().any(|o| o.name == j.name) {
+        if !joint_names.insert(j.name.as_str()) {
             return Err(Error::model(src, format!("duplicate joint name '{}'", j.name)));
         }
         let p = *link_index.get(j.parent.link.as_str()).ok_or_else(|| {
@@ -152,8 +193,16 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
         for &ji in children[link].iter().rev() {
             let uj = &robot.joints[ji];
             let origin = pose(&uj.origin);
-            if origin.rot.iter().chain(origin.trans.iter()).any(|v| !v.is_finite()) {
-                return Err(Error::model(src, format!("joint '{}': origin must be finite", uj.name)));
+            if origin.rot.iter().chain(origin.trans.iter()).any(|v| !v.is_finite())
+                || uj.origin.xyz.0.iter().any(|v| v.abs() > MAX_LENGTH_M)
+            {
+                return Err(Error::model(
+                    src,
+                    format!(
+                        "joint '{}': origin xyz {:?} must be finite and within ±{MAX_LENGTH_M} m",
+                        uj.name, uj.origin.xyz.0
+                    ),
+                ));
             }
             let at = placement.compose(&origin);
             let child = link_index[uj.child.link.as_str()];
@@ -195,7 +244,7 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
                 .position(|f| &f.name == name)
                 .ok_or_else(|| Error::model(src, format!("<exorehab end_effector='{name}'>: no such link")))?,
         ),
-        None => FrameId(frames.len() - 1),
+        None => default_end_effector(&joints, &frames),
     };
     for name in ext.drives.keys() {
         if !joints.iter().any(|j| &j.name == name) {
@@ -205,9 +254,28 @@ pub fn model_from_urdf_str(text: &str, source_name: &str) -> Result<Model> {
     Model::assemble(src, robot.name.clone(), joints, frames, end_effector, Vector3::from(STANDARD_GRAVITY))
 }
 
+/// The end effector when the file names none: the last frame (file order)
+/// of the deepest moving joint — the tip of the longest chain. The last
+/// frame of the file alone is not enough: files such as UR5's end with a
+/// `world` link fixed to the base, whose pose never moves.
+fn default_end_effector(joints: &[Joint], frames: &[Frame]) -> FrameId {
+    // Joints are in depth-first order: a parent's depth is known before its children's.
+    let mut depths = Vec::with_capacity(joints.len());
+    for j in joints {
+        depths.push(j.parent.map_or(1, |p: usize| depths[p] + 1));
+    }
+    let depth = |f: &Frame| f.joint.map_or(0, |j| depths[j]);
+    let deepest = frames.iter().map(depth).max().unwrap_or(0);
+    FrameId(frames.iter().rposition(|f| depth(f) == deepest).unwrap_or(frames.len() - 1))
+}
+
 fn pose(p: &urdf_rs::Pose) -> SE3 {
     SE3::from_xyz_rpy(p.xyz.0, p.rpy.0)
 }
+
+/// Most links (frames) loaded: 10× the largest published humanoid with its
+/// sensor frames; loading is linear in the count, the cap bounds its memory.
+pub const MAX_LINKS: usize = 100_000;
 
 /// Deepest element nesting accepted. URDF needs 4 levels
 /// (robot/link/inertial/origin); the limit keeps a hostile file from
@@ -288,7 +356,12 @@ impl Extension {
         let mut ext = Extension::default();
         for node in root.children().filter(|n| n.is_element() && n.tag_name().name() == "exorehab") {
             if let Some(ee) = node.attribute("end_effector") {
-                ext.end_effector = Some(ee.to_string());
+                if let Some(first) = ext.end_effector.replace(ee.to_string()) {
+                    return Err(Error::model(
+                        src,
+                        format!("two <exorehab end_effector=...> attributes ('{first}' and '{ee}'); give one"),
+                    ));
+                }
             }
             for d in node.children().filter(|n| n.is_element()) {
                 if d.tag_name().name() != "drive" {

@@ -47,6 +47,14 @@ pub struct TrialLog {
 }
 
 impl TrialLog {
+    /// Bytes a log of `steps` samples needs (every channel it would allocate).
+    pub fn bytes(n: usize, steps: usize, log_channels: usize, has: LogChannels) -> u128 {
+        let opt = |on: bool, width: usize| if on { width } else { 0 };
+        let width = 1 + 9 * n + 3 + 6 + log_channels;
+        let width = width + opt(has.cartesian_reference, 9) + opt(has.camera, 3) + opt(has.patient, 6);
+        (steps as u128) * (width as u128) * 8
+    }
+
     /// A log of `steps` samples of `n` joints, every buffer allocated once.
     pub fn new(n: usize, steps: usize, log_names: Vec<String>, has: LogChannels) -> TrialLog {
         let opt = |on: bool, width: usize| if on { vec![0.0; steps * width] } else { Vec::new() };

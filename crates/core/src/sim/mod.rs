@@ -22,4 +22,6 @@ pub use control_loop::{Actuation, ControlLoop, Measurement};
 pub use log::TrialLog;
 pub use simulated::{Probes, SimulatedRobot};
 pub use timing::Timing;
-pub use trial::{run, run_with, Interaction, PatientSpec, Trial, TrialBuilder};
+pub use trial::{
+    run, run_with, sample_counts, Interaction, PatientSpec, RunOptions, Trial, TrialBuilder, MAX_LOG_BYTES, WATCH_EVERY,
+};

@@ -11,7 +11,7 @@ use super::timing::Timing;
 use crate::control::params::BuildContext;
 use crate::control::tde::Velocity;
 use crate::control::Controller;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::multibody::model::Model;
 use crate::reference::active::ActiveReference;
 use crate::reference::trajectory::{cartesian_path_positions, Task};
@@ -31,6 +31,49 @@ pub struct Interaction<'a> {
     pub patient: Option<&'a mut VirtualPatient>,
 }
 
+/// Largest trial log allocated by default (bytes): a 600 s trial of a 7-joint
+/// robot at 2 kHz needs 0.8 GB; 4 GiB leaves room for longer ones while a
+/// mistyped duration (1e9 s) is refused before the memory is asked for.
+pub const MAX_LOG_BYTES: u64 = 4 << 30;
+
+const GIB: f64 = (1u64 << 30) as f64;
+
+/// Control steps between two calls of [`RunOptions::watch`]: ~10 ms of
+/// computing at the usual 2–5 µs per step, so Ctrl-C stops a trial at once.
+pub const WATCH_EVERY: usize = 4096;
+
+/// How a trial is recorded and watched while it runs.
+pub struct RunOptions<'a> {
+    /// Record every k-th control sample (1 = every sample); the first sample
+    /// is always recorded. Controllers still run at every step.
+    pub record_every: usize,
+    /// Refuse a trial whose log would need more bytes than this.
+    pub max_log_bytes: u64,
+    /// Called every [`WATCH_EVERY`] steps with the trial time; an error stops
+    /// the trial (a pending Ctrl-C, a deadline).
+    pub watch: Option<&'a mut (dyn FnMut(f64) -> Result<()> + Send)>,
+}
+
+impl Default for RunOptions<'_> {
+    fn default() -> Self {
+        RunOptions { record_every: 1, max_log_bytes: MAX_LOG_BYTES, watch: None }
+    }
+}
+
+/// The control samples of a trial of `duration` s at period `dt` s, and how
+/// many of them a log recording every `every`-th keeps.
+pub fn sample_counts(duration: f64, dt: f64, every: usize) -> Result<(usize, usize)> {
+    let steps = duration / dt + 1e-9;
+    if !steps.is_finite() || steps >= (1u64 << 52) as f64 {
+        return Err(Error::argument("duration", format!("{duration} s at {dt} s per step is too many steps")));
+    }
+    let steps = steps.floor() as usize + 1;
+    if every == 0 {
+        return Err(Error::argument("record_every", "must be ≥ 1"));
+    }
+    Ok((steps, (steps - 1) / every + 1))
+}
+
 /// Run one trial.
 pub fn run(
     nominal: &Model,
@@ -41,7 +84,7 @@ pub fn run(
     timing: &Timing,
     probes: Probes,
 ) -> Result<TrialLog> {
-    run_with(nominal, plant, sensors, task, controller, timing, probes, Interaction::default())
+    run_with(nominal, plant, sensors, task, controller, timing, probes, Interaction::default(), RunOptions::default())
 }
 
 /// Run one trial with someone at the handle. With an active mode the task
@@ -58,12 +101,14 @@ pub fn run_with(
     timing: &Timing,
     probes: Probes,
     interaction: Interaction<'_>,
+    options: RunOptions<'_>,
 ) -> Result<TrialLog> {
     let n = nominal.dof();
     let substeps = timing.substeps()?;
     let dt = timing.control_dt();
     let dt_plant = dt / substeps as f64;
-    let steps = (task.duration() / dt + 1e-9).floor() as usize + 1;
+    let every = options.record_every;
+    let (steps, rows) = sample_counts(task.duration(), dt, every)?;
     let mut robot = SimulatedRobot::new(plant, sensors, interaction.patient, probes, timing.delay);
     robot.check_joints(n)?;
     let channels = LogChannels {
@@ -73,15 +118,39 @@ pub fn run_with(
     };
     let (actuation, provided) = (robot.actuation(), robot.interfaces());
     let mut lp = ControlLoop::new(nominal, controller, task, interaction.active, actuation, dt, provided)?;
-    let mut log = TrialLog::new(n, steps, lp.controller().log_names(), channels);
+    let log_names = lp.controller().log_names();
+    let bytes = TrialLog::bytes(n, rows, log_names.len(), channels);
+    if bytes > options.max_log_bytes as u128 {
+        let fit = (bytes * every as u128).div_ceil(options.max_log_bytes as u128);
+        return Err(Error::argument(
+            "duration",
+            format!(
+                "a {} s trial at {:.0} Hz records {rows} samples ({:.1} GiB), more than the {:.1} GiB allowed; \
+                 record every k-th sample (record_every ≥ {fit}) or shorten the trial",
+                task.duration(),
+                1.0 / dt,
+                bytes as f64 / GIB,
+                options.max_log_bytes as f64 / GIB
+            ),
+        ));
+    }
+    let mut log = TrialLog::new(n, rows, log_names, channels);
+    let mut watch = options.watch;
     for k in 0..steps {
         let t = k as f64 * dt;
+        if k % WATCH_EVERY == WATCH_EVERY - 1 {
+            if let Some(w) = watch.as_mut() {
+                w(t)?;
+            }
+        }
         robot.sense(t, lp.measurement_mut())?;
         lp.step1(k, t)?;
         let command = lp.step2()?;
         robot.actuate(k, command);
-        lp.record(&mut log, k);
-        robot.record(&mut log, k);
+        if k % every == 0 {
+            lp.record(&mut log, k / every);
+            robot.record(&mut log, k / every);
+        }
         if k + 1 < steps {
             robot.advance(substeps, dt_plant)?;
         }
@@ -204,6 +273,11 @@ impl Trial<'_> {
 
     /// Run `controller` through the trial.
     pub fn run(&mut self, controller: &mut dyn Controller) -> Result<TrialLog> {
+        self.run_with(controller, RunOptions::default())
+    }
+
+    /// Run `controller` through the trial, recorded and watched as `options` say.
+    pub fn run_with(&mut self, controller: &mut dyn Controller, options: RunOptions<'_>) -> Result<TrialLog> {
         let interaction = Interaction { active: self.active.as_mut(), patient: self.patient.as_mut() };
         run_with(
             self.model,
@@ -214,6 +288,7 @@ impl Trial<'_> {
             &self.timing,
             self.probes,
             interaction,
+            options,
         )
     }
 }

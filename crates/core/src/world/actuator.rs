@@ -10,7 +10,7 @@
 //! (the regulator gives 1 bar per volt).
 
 /// One pneumatic muscle driving one joint through a pulley.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PamMuscle {
     /// Joint pulley radius r_i, m.
     pub pulley_radius: f64,
