@@ -221,6 +221,23 @@ def perf_ik(solves: int = typer.Option(20000, min=1, help="solves timed")) -> No
     console.print(f"machine: {calls.machine()}")
 
 
+@perf_app.command("models")
+def perf_models() -> None:
+    """Model loading time against size: URDFs of 1,000 to 100,000 links (ours and Pinocchio's parser), DH tables."""
+    from exorehab.perf import calls, models
+
+    table = Table(title="URDF loading (best of 2)", header_style="bold")
+    for col in ("links", "file (MB)", "exorehab (s)", "per link (µs)", "Pinocchio (s)"):
+        table.add_column(col, justify="right")
+    for r in models.run():
+        pin = "n/a" if r["pin_s"] is None else f"{r['pin_s']:.3f}"
+        table.add_row(str(r["links"]), f"{r['bytes'] / 1e6:.1f}", f"{r['ours_s']:.3f}", f"{r['us_per_link']:.1f}", pin)
+    console.print(table)
+    dh = ", ".join(f"{r['rows']} rows {r['ours_s'] * 1e3:.2f} ms" for r in models.run_dh())
+    console.print(f"DH tables: {dh}")
+    console.print(f"machine: {calls.machine()}")
+
+
 @perf_app.command("rt")
 def perf_rt(
     robot: str = typer.Option("ets_marse", help="built-in robot (its control rate: 2 kHz ETS-MARSE, 100 Hz NUAA-7)"),

@@ -35,8 +35,10 @@ pub use multibody::kinematics::{
     fk, forward_kinematics, frame_jacobian, frame_jacobian_time_variation, frame_jdot_qdot, frame_placement,
     ExternalWrench,
 };
-pub use multibody::model::{Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model};
+pub use multibody::model::{
+    Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model, MAX_DOF, MAX_LENGTH_M, MAX_MASS_KG,
+};
 pub use multibody::regressor::{joint_torque_regressor, slotine_li_regressor};
 pub use multibody::spatial::{Force, Inertia, Motion, SE3};
-pub use multibody::urdf::{model_from_urdf_file, model_from_urdf_str};
+pub use multibody::urdf::{model_from_urdf_file, model_from_urdf_str, read_model_file, MAX_LINKS, MAX_URDF_BYTES};
 pub use world::actuator::PamMuscle;

@@ -589,3 +589,119 @@ fn dh_duplicate_names_are_rejected() {
     let base_named_like_a_link = model_from_dh(TABLE, "upper_arm", None, &[dh_row()], None);
     expect_model_error(base_named_like_a_link, TABLE_SRC, &["duplicate link", "upper_arm"]);
 }
+
+// --------------------------------------------------------------------------
+// Descriptions that used to load but must not (issue 15, item 16), size caps
+// and file kinds (items 10 and 19)
+// --------------------------------------------------------------------------
+
+#[test]
+fn two_end_effector_attributes_are_rejected() {
+    let two = with_extra(r#"<exorehab end_effector="forearm"/><exorehab end_effector="base"/>"#);
+    urdf_error(&two, &["two <exorehab end_effector", "'forearm'", "'base'"]);
+}
+
+#[test]
+fn zero_effort_is_rejected_not_silently_passive() {
+    let zero = with_joint_body(r#"<limit lower="-1" upper="1" effort="0" velocity="2"/>"#);
+    urdf_error(&zero, &["joint 'elbow'", "effort limit 0", "> 0"]);
+    let mut row = dh_row();
+    row.limits.effort = 0.0;
+    dh_error(&[row], &["'shoulder'", "effort limit 0"]);
+}
+
+#[test]
+fn empty_names_are_rejected() {
+    let link = r#"<robot name="arm"><link name=""/><joint name="elbow" type="revolute"><parent link=""/><child link="forearm"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="2"/></joint><link name="forearm"/></robot>"#;
+    urdf_error(link, &["link has an empty name"]);
+    let joint = ARM.urdf().replace(r#"joint name="elbow""#, r#"joint name=" ""#);
+    urdf_error(&joint, &["joint has an empty name"]);
+    dh_error(&[DhRow { joint: "".into(), ..dh_row() }], &["joint has an empty name"]);
+}
+
+#[test]
+fn huge_offsets_and_masses_are_rejected_before_the_dynamics() {
+    let origin = with_joint_body(&format!(r#"<origin xyz="1e308 0 0"/>{LIMIT}"#));
+    urdf_error(&origin, &["joint 'elbow'", "origin xyz", "1000 m"]);
+    let com = with_link(
+        r#"<inertial><origin xyz="0 0 5e3"/><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>"#,
+    );
+    urdf_error(&com, &["link 'forearm'", "inertial origin", "1000 m"]);
+    let mass = with_link(
+        r#"<inertial><mass value="1e300"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>"#,
+    );
+    urdf_error(&mass, &["link 'forearm'", "mass 1e300", "100000 kg"]);
+    let mut far = dh_row();
+    far.a = 1e308;
+    dh_error(&[far], &["'shoulder'", "origin"]);
+}
+
+#[test]
+fn default_end_effector_is_the_deepest_chain_tip_not_a_trailing_root_frame() {
+    // Like UR5's file: the last link declared is a `world` fixed to the base.
+    let text = r#"<robot name="ur"><link name="base"/>
+        <joint name="j1" type="revolute"><parent link="base"/><child link="upper"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="2"/></joint>
+        <link name="upper"/>
+        <joint name="j2" type="revolute"><parent link="upper"/><child link="fore"/><origin xyz="0 0 0.4"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10" velocity="2"/></joint>
+        <link name="fore"/>
+        <joint name="tool" type="fixed"><parent link="fore"/><child link="tool0"/><origin xyz="0.3 0 0"/></joint>
+        <link name="tool0"/>
+        <joint name="world_joint" type="fixed"><parent link="base"/><child link="world"/></joint>
+        <link name="world"/></robot>"#;
+    let m = model_from_urdf_str(text, SRC).unwrap();
+    assert_eq!(m.frames[m.end_effector.0].name, "tool0");
+}
+
+#[test]
+fn link_and_joint_caps_are_enforced_with_the_count() {
+    let mut text = String::from(r#"<robot name="big"><link name="l0"/>"#);
+    for i in 1..=(MAX_DOF + 1) {
+        text += &format!(
+            r#"<link name="l{i}"/><joint name="j{i}" type="revolute"><parent link="l{}"/><child link="l{i}"/><axis xyz="0 0 1"/>{LIMIT}</joint>"#,
+            i - 1
+        );
+    }
+    text += "</robot>";
+    urdf_error(&text, &[&format!("{} moving joints", MAX_DOF + 1), &format!("at most {MAX_DOF}")]);
+    let rows: Vec<DhRow> =
+        (0..=MAX_DOF).map(|i| DhRow { joint: format!("j{i}"), link: format!("l{i}"), ..dh_row() }).collect();
+    dh_error(&rows, &[&format!("{} rows", MAX_DOF + 1)]);
+}
+
+#[test]
+fn only_regular_files_under_the_cap_are_read() {
+    expect_model_error(model_from_urdf_file("/dev/zero"), "/dev/zero", &["not a regular file"]);
+    let dir = scratch_path("a_folder");
+    std::fs::create_dir_all(&dir).unwrap();
+    expect_model_error(model_from_urdf_file(&dir), &dir, &["not a regular file"]);
+    // A sparse file one byte over the cap: refused from its length, never read.
+    let big = scratch_path("big.urdf");
+    let f = std::fs::File::create(&big).unwrap();
+    f.set_len(MAX_URDF_BYTES + 1).unwrap();
+    expect_model_error(model_from_urdf_file(&big), &big, &["bytes", "at most"]);
+    std::fs::remove_file(&big).unwrap();
+}
+
+#[test]
+fn a_fifo_is_refused_without_blocking() {
+    let fifo = scratch_path("model.fifo");
+    let _ = std::fs::remove_file(&fifo);
+    let c = std::ffi::CString::new(fifo.clone()).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    expect_model_error(model_from_urdf_file(&fifo), &fifo, &["not a regular file"]);
+    std::fs::remove_file(&fifo).unwrap();
+}
+
+#[test]
+fn a_model_round_trips_through_bytes_bit_for_bit() {
+    for name in multibody::robots::NAMES {
+        let m = multibody::robots::by_name(name).unwrap();
+        let back = Model::from_bytes(&m.to_bytes(), "bytes").unwrap();
+        assert_eq!(back, m, "{name}");
+    }
+    let m = multibody::robots::by_name("pam4").unwrap();
+    let bytes = m.to_bytes();
+    expect_model_error(Model::from_bytes(&bytes[..bytes.len() / 2], "half"), "half", &["corrupt"]);
+    expect_model_error(Model::from_bytes(b"not a model", "text"), "text", &["not a serialized exorehab model"]);
+}

@@ -5,6 +5,8 @@
 use exorehab_core::sim::{RunOptions, TrialBuilder, TrialLog};
 use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
+use std::sync::Mutex;
+
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
@@ -41,24 +43,29 @@ pub(crate) fn simulate<'py>(
     let task = task_from(task, model, builder.control_dt())?;
     let mode = mode.map(active_from).transpose()?;
     let patient = patient.map(patient_from).transpose()?;
-    let mut trial = builder.build(task, mode, patient.as_ref()).map_err(to_py_err)?;
+    // The task's check and the trial run without the interpreter lock; every
+    // few thousand steps they take it back to see whether Ctrl-C was pressed.
+    let pending: Mutex<Option<PyErr>> = Mutex::new(None);
+    let interrupted = || pending.lock().unwrap_or_else(|p| p.into_inner()).take();
+    let mut watch = |_t: f64| -> exorehab_core::Result<()> {
+        match Python::attach(|py| py.check_signals()) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                *pending.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                Err(exorehab_core::Error::Numerical("interrupted".into()))
+            }
+        }
+    };
+    let built = py.detach(|| builder.build_watched(task, mode, patient.as_ref(), &mut watch));
+    if let Some(e) = interrupted() {
+        return Err(e);
+    }
+    let mut trial = built.map_err(to_py_err)?;
     let log = if let Ok(d) = controller.downcast::<PyDict>() {
         let mut c = from_dict(d, &trial.controller_context())?;
-        // The trial runs without the interpreter lock; every few thousand
-        // steps it takes the lock back to see whether Ctrl-C was pressed.
-        let mut pending: Option<PyErr> = None;
-        let mut watch = |_t: f64| -> exorehab_core::Result<()> {
-            match Python::attach(|py| py.check_signals()) {
-                Ok(()) => Ok(()),
-                Err(e) => {
-                    pending = Some(e);
-                    Err(exorehab_core::Error::Numerical("interrupted".into()))
-                }
-            }
-        };
         let options = RunOptions { record_every, watch: Some(&mut watch), ..RunOptions::default() };
         let r = py.detach(|| trial.run_with(c.as_mut(), options));
-        if let Some(e) = pending {
+        if let Some(e) = interrupted() {
             return Err(e);
         }
         r.map_err(to_py_err)?

@@ -155,7 +155,7 @@ impl LinkInertial {
         let ctx = |m: String| Error::model(source, format!("link '{link}': {m}"));
         if !self.mass.is_finite() || self.mass < 0.0 || self.mass > MAX_MASS_KG {
             return Err(ctx(format!(
-                "mass {} must be finite, ≥ 0 (0 only for a massless link) and ≤ {MAX_MASS_KG} kg",
+                "mass {:?} must be finite, ≥ 0 (0 only for a massless link) and ≤ {MAX_MASS_KG} kg",
                 self.mass
             )));
         }

@@ -263,6 +263,13 @@ impl Task {
     /// Check sizes, values and the joint range over the whole task (sampled
     /// every millisecond and at the end).
     pub fn validate(&self, model: &Model) -> Result<()> {
+        self.validate_watched(model, &mut |_| Ok(()))
+    }
+
+    /// [`Task::validate`], calling `watch` with the time reached every
+    /// 65,536 samples (a 10,000 s task has 10 million): an error from it
+    /// (a pending Ctrl-C) stops the check.
+    pub fn validate_watched(&self, model: &Model, watch: &mut dyn FnMut(f64) -> Result<()>) -> Result<()> {
         let n = model.dof();
         let err = |m: String| Err(Error::argument("task", m));
         if self.dof() != n {
@@ -276,6 +283,9 @@ impl Task {
         let steps = ((d / 1e-3).ceil() as usize).clamp(1, 10_000_000);
         for k in 0..=steps {
             let t = d * k as f64 / steps as f64;
+            if k % 65_536 == 65_535 {
+                watch(t)?;
+            }
             self.sample(t, &mut q, &mut qd, &mut qdd);
             for (i, j) in model.joints.iter().enumerate() {
                 let v = [q[i], qd[i], qdd[i]];

@@ -199,8 +199,20 @@ impl<'a> TrialBuilder<'a> {
 
     /// The trial of `task`, with an optional active mode and virtual patient.
     pub fn build(self, task: Task, mode: Option<ActiveReference>, patient: Option<&PatientSpec>) -> Result<Trial<'a>> {
+        self.build_watched(task, mode, patient, &mut |_| Ok(()))
+    }
+
+    /// [`TrialBuilder::build`], with `watch` called during the task's check
+    /// (which samples it every millisecond) as [`RunOptions::watch`] is during the run.
+    pub fn build_watched(
+        self,
+        task: Task,
+        mode: Option<ActiveReference>,
+        patient: Option<&PatientSpec>,
+        watch: &mut dyn FnMut(f64) -> Result<()>,
+    ) -> Result<Trial<'a>> {
         let model = self.model;
-        task.validate(model)?;
+        task.validate_watched(model, watch)?;
         let n = model.dof();
         let (mut q0, mut qd0, mut qdd0) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         task.sample(0.0, &mut q0, &mut qd0, &mut qdd0);
