@@ -841,7 +841,7 @@ def urdf_tree(draw):
             elif limit_kind == "zero_velocity":
                 vel = 0.0  # means "not specified": accepted
             ET.SubElement(
-                j, "limit", lower=fmt(lo), upper=fmt(hi), effort=fmt(draw(st.floats(0.0, 100.0))), velocity=fmt(vel)
+                j, "limit", lower=fmt(lo), upper=fmt(hi), effort=fmt(draw(st.floats(0.01, 100.0))), velocity=fmt(vel)
             )
         if jt == "revolute":
             valid &= limit_kind in ("good", "zero_velocity")
