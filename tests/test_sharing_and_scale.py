@@ -123,7 +123,7 @@ def test_threads_share_one_robot_and_get_the_single_thread_answers():
     def hammer():
         try:
             for _ in range(30):
-                for (q, v, a), (m, tau, j) in zip(states, expected):
+                for (q, v, a), (m, tau, j) in zip(states, expected, strict=True):
                     assert np.array_equal(r.mass_matrix(q), m)
                     assert np.array_equal(r.inverse_dynamics(q, v, a), tau)
                     assert np.array_equal(r.jacobian(q), j)

@@ -267,8 +267,9 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
             build(&model, None, &Scenario::default(), &q0, &vec![0.0; n], 1).unwrap();
         let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
         let inter = Interaction { active: Some(&mut active), patient: Some(&mut patient) };
-        let log = run_with(&model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes, inter, RunOptions::default())
-            .unwrap();
+        let log =
+            run_with(&model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes, inter, RunOptions::default())
+                .unwrap();
         assert!(log.q.iter().all(|v| v.is_finite()));
         allocations() - before
     };

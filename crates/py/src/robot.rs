@@ -536,8 +536,7 @@ impl PyRobot {
         w.read(py, n, 2, qdd, "qdd")?;
         let ext = self.external(py, w, wrench, frame)?;
         let ext = ext.as_slice();
-        let tau = core::rnea(&self.model, &mut w.data, &w.buf[0], &w.buf[1], &w.buf[2], ext)
-            .map_err(to_py_err)?;
+        let tau = core::rnea(&self.model, &mut w.data, &w.buf[0], &w.buf[1], &w.buf[2], ext).map_err(to_py_err)?;
         check_finite("inverse_dynamics", tau.as_slice())?;
         Ok(Self::vec_out(py, tau.as_slice()))
     }
@@ -560,8 +559,7 @@ impl PyRobot {
         w.read(py, n, 2, tau, "tau")?;
         let ext = self.external(py, w, wrench, frame)?;
         let ext = ext.as_slice();
-        let qdd =
-            core::aba(&self.model, &mut w.data, &w.buf[0], &w.buf[1], &w.buf[2], ext).map_err(to_py_err)?;
+        let qdd = core::aba(&self.model, &mut w.data, &w.buf[0], &w.buf[1], &w.buf[2], ext).map_err(to_py_err)?;
         check_finite("forward_dynamics", qdd.as_slice())?;
         Ok(Self::vec_out(py, qdd.as_slice()))
     }
@@ -590,8 +588,7 @@ impl PyRobot {
         let (n, mut work) = (self.model.dof(), self.work());
         let w = &mut *work;
         w.read(py, n, 1, qd, "qd")?;
-        let out: Vec<f64> =
-            self.model.joints.iter().zip(&w.buf[1]).map(|(j, v)| j.drive.friction.torque(*v)).collect();
+        let out: Vec<f64> = self.model.joints.iter().zip(&w.buf[1]).map(|(j, v)| j.drive.friction.torque(*v)).collect();
         check_finite("friction_torque", &out)?;
         Ok(Self::vec_out(py, &out))
     }

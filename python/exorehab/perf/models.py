@@ -65,8 +65,12 @@ def run(links=LINKS, repeat: int = 2) -> list[dict]:
     rows = []
     for n in links:
         text = urdf_text(n)
-        ours = _best(lambda: _core.Robot.from_urdf_string(text), repeat)
-        theirs = _best(lambda: pin.buildModelFromXML(text), repeat) if pin is not None and n <= PIN_MAX_LINKS else None
+        ours = _best(lambda text=text: _core.Robot.from_urdf_string(text), repeat)
+        theirs = (
+            _best(lambda text=text: pin.buildModelFromXML(text), repeat)
+            if pin is not None and n <= PIN_MAX_LINKS
+            else None
+        )
         rows.append({"links": n, "bytes": len(text), "ours_s": ours, "us_per_link": ours / n * 1e6, "pin_s": theirs})
     return rows
 
@@ -80,5 +84,5 @@ def run_dh(sizes=(8, 64, 512), repeat: int = 3) -> list[dict]:
     out = []
     for n in sizes:
         table = dh_rows(n)
-        out.append({"rows": n, "ours_s": _best(lambda: _core.Robot.from_dh(table), repeat)})
+        out.append({"rows": n, "ours_s": _best(lambda table=table: _core.Robot.from_dh(table), repeat)})
     return out
