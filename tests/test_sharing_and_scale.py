@@ -232,3 +232,29 @@ def test_urdf_over_the_link_cap_is_refused():
 
     with pytest.raises(ex.ModelError, match="100001 links; at most 100000"):
         ex.Robot.from_urdf_string(urdf_text(100_001))
+
+
+# --------------------------------------------------------------------------
+# Cartesian tasks: unreachable with DLS (item 13), a path too long to store
+# --------------------------------------------------------------------------
+
+
+def test_dls_refuses_an_unreachable_waypoint_as_pinv_does():
+    r = ex.robots.ets_marse()
+    x0 = r.fk(ex.robots.home(r))[:3, 3]
+    near = ex.tasks.CartesianWaypoints(r, [x0 + [0.1, 0, 0]], speed_m_s=0.1, ik="dls")  # reachable
+    trial = ex.simulate(r, ex.controllers.CTC(), near)
+    assert np.all(np.isfinite(trial.q))
+    far = [x0 + [0.5, 0, 0]]  # 0.5 m further out: beyond the arm
+    with pytest.raises(ex.Unreachable, match=r"DLS solution is 0\.\d+ m from the path"):
+        ex.simulate(r, ex.controllers.CTC(), ex.tasks.CartesianWaypoints(r, far, speed_m_s=0.1, ik="dls"))
+    with pytest.raises(ValueError, match="singularity"):
+        ex.simulate(r, ex.controllers.CTC(), ex.tasks.CartesianWaypoints(r, far, speed_m_s=0.1, ik="pinv"))
+
+
+def test_a_cartesian_path_too_long_to_store_is_refused_before_allocating():
+    r = ex.robots.ets_marse()
+    x0 = r.fk(ex.robots.home(r))[:3, 3]
+    crawl = ex.tasks.CartesianWaypoints(r, [x0 + [0.05, 0, 0]], speed_m_s=1e-9)
+    with pytest.raises(ValueError, match="Cartesian path lasts .* GiB stored"):
+        ex.simulate(r, ex.controllers.CTC(), crawl)

@@ -477,7 +477,23 @@ fn start_path(
     }
     let mut data = Data::new(model);
     let start = fk(model, &mut data, q0, frame)?.trans;
-    Ok((data, CartesianPath::new(start, waypoints, speed, dt, hold)))
+    let path = CartesianPath::new(start, waypoints, speed, dt, hold);
+    // The joint reference is sampled and stored (q, q̇, q̈ and x, ẋ, ẍ per
+    // sample): refuse a path whose samples would not fit before allocating.
+    let samples = path.duration / dt;
+    let bytes = samples * ((3 * model.dof() + 9) * 8) as f64;
+    if !bytes.is_finite() || bytes > crate::sim::MAX_LOG_BYTES as f64 {
+        return Err(Error::argument(
+            "task",
+            format!(
+                "the Cartesian path lasts {} s ({samples:.3e} samples at {dt} s, {:.1} GiB stored); \
+                 raise the speed or move the waypoints closer",
+                path.duration,
+                bytes / (1u64 << 30) as f64
+            ),
+        ));
+    }
+    Ok((data, path))
 }
 
 /// Position Jacobian (3 × n), its pseudo-inverse with the shared
@@ -595,10 +611,15 @@ fn dls_reference(
     let lambda2 = 1e-4; // DLS damping² (m²): small, only active near singularities
     let k_pos = 50.0; // 1/s, position feedback of the resolved-rate loop
     let k_null = 2.0; // 1/s, pull towards the start posture in the null space
+    let mut worst = (0.0, 0.0); // (distance from the path, m; time, s)
     for k in 0..steps {
         let (xd, vd, ad) = path.sample(k as f64 * dt, dt);
         let qs_now: Vec<f64> = q.iter().copied().collect();
         let x = fk(model, data, &qs_now, frame)?.trans;
+        let off = (xd - x).norm();
+        if off > worst.0 {
+            worst = (off, k as f64 * dt);
+        }
         let j = frame_jacobian(model, data, &qs_now, frame)?;
         let jl = DMatrix::from_fn(3, n, |r, c| j[(r, c)]);
         let jjt = &jl * jl.transpose() + DMatrix::identity(3, 3) * lambda2;
@@ -616,11 +637,28 @@ fn dls_reference(
             q[i] = q[i].clamp(j.limits.lower, j.limits.upper);
         }
     }
+    // A path the arm cannot follow (a waypoint outside the workspace or past
+    // a joint limit) leaves the clamped solution behind it: refused, as the
+    // pseudo-inverse and the analytic IKs refuse it, instead of a reference
+    // that silently stops short.
+    if worst.0 > DLS_PATH_TOLERANCE_M {
+        return Err(Error::Unreachable(format!(
+            "Cartesian task at t = {:.3} s: the DLS solution is {:.3} m from the path (beyond the workspace or \
+             a joint limit; at most {DLS_PATH_TOLERANCE_M} m is accepted)",
+            worst.1, worst.0
+        )));
+    }
     // Velocities and accelerations by central differences of the (clamped)
     // IK positions, so the three agree at the samples.
     let (qds, qdds) = central_derivatives(&qs, n, steps, dt);
     Ok(Task::Sampled { dt, q: qs, qd: qds, qdd: qdds, x: xs, duration })
 }
+
+/// Largest distance (m) between the DLS joint reference's hand and the
+/// Cartesian path. A reachable path is followed to well under a millimetre
+/// (feed-forward plus 50 s⁻¹ feedback); 1 cm is the damping length λ, the
+/// pseudo-inverse's refusal threshold σ_min, and a tenth of a hand's width.
+pub const DLS_PATH_TOLERANCE_M: f64 = 0.01;
 
 fn pinv_reference(
     model: &Model,
