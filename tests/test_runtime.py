@@ -92,3 +92,36 @@ def test_a_session_runs_an_active_mode_as_the_batch_trial_does(tmp_path):
     assert np.array_equal(log.q_des[:k], trial.q_des[:k]), "the active reference is the trial's"
     assert np.array_equal(log.q_meas[:k], trial.q_meas[:k])
     assert log.metadata["mode"] and '"compliance"' in log.metadata["mode"]
+
+
+def test_estop_from_another_thread_while_one_waits():
+    """A console thread must be able to e-stop while the main thread is in
+    wait() (the binding used to raise "Already borrowed" here)."""
+    import threading
+
+    s = ex.runtime.Session(R, ex.controllers.CTC(), _task(5.0), device="sim", seconds=5.0, fifo=False).start()
+    out = {}
+    waiter = threading.Thread(target=lambda: out.update(s.wait()))
+    waiter.start()
+    time.sleep(0.2)
+    assert s.status()["cycle"] > 0  # readable while another thread waits
+    s.estop()
+    time.sleep(0.05)
+    s.quit()  # the safe state holds until quit (or the session's end)
+    waiter.join(timeout=10)
+    assert not waiter.is_alive()
+    assert out["mode"] == "safe" and out["fault"] == "Estop" and out["cycles"] < 5 * 2000
+    assert s.status()["done"]  # the status stays readable after the end
+
+
+def test_emulator_address_is_readable_while_another_thread_stops_it():
+    import threading
+
+    emu = ex.runtime.DeviceEmulator(R, "127.0.0.1", 0)
+    addr = emu.address
+    t = threading.Thread(target=emu.stop)
+    t.start()
+    t.join(timeout=10)
+    assert addr.startswith("127.0.0.1:")
+    with pytest.raises(ValueError, match="stopped"):
+        emu.address

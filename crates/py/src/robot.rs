@@ -644,7 +644,7 @@ impl PyRobot {
 }
 
 /// Pneumatic artificial muscle of document 001 (eq. 1, 30): τ = f(θ)·u, u in bar, one-way.
-#[pyclass(name = "PamMuscle", module = "exorehab._core")]
+#[pyclass(name = "PamMuscle", module = "exorehab._core", frozen)]
 #[derive(Clone)]
 pub(crate) struct PyPamMuscle {
     inner: core::PamMuscle,

@@ -36,23 +36,21 @@ struct Pending {
 }
 
 /// A session on its own thread. `device`: "sim" or "udp://HOST:PORT".
-#[pyclass(name = "Session", module = "exorehab._core")]
+///
+/// Frozen, so that every method may be called from any thread at any time:
+/// `estop()` from a console thread while another thread is in `wait()`.
+#[pyclass(name = "Session", module = "exorehab._core", frozen)]
 pub(crate) struct PySession {
-    // A Mutex only because a Python class must be Sync and a controller is
-    // Send alone; it is taken once, by start().
+    // Taken once, by start(). (A Mutex also because a Python class must be
+    // Sync and a controller is Send alone.)
     pending: std::sync::Mutex<Option<Pending>>,
-    runner: Option<Runner>,
+    runner: std::sync::OnceLock<Runner>,
     seconds: f64,
 }
 
 impl PySession {
     fn runner(&self) -> PyResult<&Runner> {
-        let pending = self.pending.lock().map(|p| p.is_some()).unwrap_or(false);
-        match (&self.runner, pending) {
-            (Some(r), _) => Ok(r),
-            (None, true) => Err(PyValueError::new_err("session: not started (call start())")),
-            (None, false) => Err(PyValueError::new_err("session: already waited for")),
-        }
+        self.runner.get().ok_or_else(|| PyValueError::new_err("session: not started (call start())"))
     }
 }
 
@@ -156,22 +154,24 @@ impl PySession {
                 limits: lim,
                 run,
             })),
-            runner: None,
+            runner: std::sync::OnceLock::new(),
             seconds,
         })
     }
 
     /// Start the loop (and open the recording and the live server: an error names the path or the port).
-    fn start(&mut self) -> PyResult<()> {
+    fn start(&self) -> PyResult<()> {
         let p = self
             .pending
             .lock()
-            .ok()
-            .and_then(|mut p| p.take())
+            .unwrap_or_else(|p| p.into_inner())
+            .take()
             .ok_or_else(|| PyValueError::new_err("session: already started"))?;
         let runner =
             Runner::spawn(p.model, p.controller, p.task, p.active, p.device, p.limits, p.run).map_err(to_py_err)?;
-        self.runner = Some(runner);
+        if self.runner.set(runner).is_err() {
+            unreachable!("pending is taken once");
+        }
         Ok(())
     }
 
@@ -184,7 +184,7 @@ impl PySession {
     /// The live telemetry server's port, when one runs.
     #[getter]
     fn live_port(&self) -> Option<u16> {
-        self.runner.as_ref().and_then(|r| r.live_port())
+        self.runner.get().and_then(|r| r.live_port())
     }
 
     /// {cycle, mode, misses, last_cycle_us, error_deg, dropped, done}.
@@ -226,10 +226,9 @@ impl PySession {
     }
 
     /// Wait for the end: {mode, fault, cycles, misses, transitions: [(cycle, t, from, to, cause)]}.
-    fn wait<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        self.runner()?;
-        let r = self.runner.take().expect("checked");
-        let out: Outcome = py.detach(move || r.wait()).map_err(to_py_err)?;
+    fn wait<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let r = self.runner()?;
+        let out: Outcome = py.detach(|| r.wait()).map_err(to_py_err)?;
         let d = PyDict::new(py);
         d.set_item("mode", mode_name(out.mode))?;
         d.set_item("fault", out.fault.map(|f| format!("{f:?}")))?;
@@ -262,9 +261,16 @@ impl PySession {
 
 /// The device emulator: the simulated robot, at rest at `q0`, served over the
 /// device protocol on `host:port` (0 = any free port), in real time, until `stop()`.
-#[pyclass(name = "DeviceEmulator", module = "exorehab._core")]
+#[pyclass(name = "DeviceEmulator", module = "exorehab._core", frozen)]
 pub(crate) struct PyEmulator {
-    emulator: Option<core::runtime::udp::Emulator>,
+    // Frozen with a Mutex: any thread may ask the address or stop it.
+    emulator: std::sync::Mutex<Option<core::runtime::udp::Emulator>>,
+}
+
+impl PyEmulator {
+    fn emulator(&self) -> std::sync::MutexGuard<'_, Option<core::runtime::udp::Emulator>> {
+        self.emulator.lock().unwrap_or_else(|p| p.into_inner())
+    }
 }
 
 #[pymethods]
@@ -295,18 +301,18 @@ impl PyEmulator {
         sim.faults = sensor;
         let emulator = core::runtime::udp::Emulator::start_with_faults(&format!("{host}:{port}"), model, sim, net)
             .map_err(to_py_err)?;
-        Ok(PyEmulator { emulator: Some(emulator) })
+        Ok(PyEmulator { emulator: std::sync::Mutex::new(Some(emulator)) })
     }
 
     /// The address served on, "HOST:PORT".
     #[getter]
     fn address(&self) -> PyResult<String> {
-        self.emulator.as_ref().map(|e| e.addr().to_string()).ok_or_else(|| PyValueError::new_err("emulator: stopped"))
+        self.emulator().as_ref().map(|e| e.addr().to_string()).ok_or_else(|| PyValueError::new_err("emulator: stopped"))
     }
 
     /// Stop serving: {cycles, commands, held, malformed}.
-    fn stop<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let e = self.emulator.take().ok_or_else(|| PyValueError::new_err("emulator: already stopped"))?;
+    fn stop<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let e = self.emulator().take().ok_or_else(|| PyValueError::new_err("emulator: already stopped"))?;
         let s = py.detach(move || e.stop()).map_err(to_py_err)?;
         let d = PyDict::new(py);
         d.set_item("cycles", s.cycles)?;

@@ -5,7 +5,7 @@
 //! never waits on a lock.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -134,7 +134,9 @@ pub struct Outcome {
 /// A session running on its own thread (module docs).
 pub struct Runner {
     shared: Arc<Shared>,
-    thread: Option<JoinHandle<Result<Outcome>>>,
+    // In a Mutex so that `wait` takes `&self`: another thread (a console, a
+    // Python thread) can still e-stop while one waits.
+    thread: Mutex<Option<JoinHandle<Result<Outcome>>>>,
     live_port: Option<u16>,
 }
 
@@ -258,7 +260,7 @@ impl Runner {
             s.done.store(true, Ordering::Relaxed);
             result
         });
-        Ok(Runner { shared, thread: Some(thread), live_port })
+        Ok(Runner { shared, thread: Mutex::new(Some(thread)), live_port })
     }
 
     /// The port of the live telemetry server, when one runs.
@@ -301,11 +303,13 @@ impl Runner {
         self.shared.quit.store(true, Ordering::Relaxed);
     }
 
-    /// Wait for the end and return what the session leaves.
-    pub fn wait(mut self) -> Result<Outcome> {
-        self.thread
-            .take()
-            .expect("waited once")
+    /// Wait for the end and return what the session leaves. The other
+    /// methods stay usable from other threads meanwhile; a second `wait` is
+    /// an error.
+    pub fn wait(&self) -> Result<Outcome> {
+        let handle = self.thread.lock().unwrap_or_else(|p| p.into_inner()).take();
+        handle
+            .ok_or_else(|| Error::argument("session", "already waited for"))?
             .join()
             .unwrap_or_else(|_| Err(Error::argument("session", "the loop thread panicked")))
     }
@@ -315,7 +319,7 @@ impl Drop for Runner {
     /// A runner dropped while running stops safely: e-stop, a few cycles in
     /// the safe state, then the loop ends and the device is deactivated.
     fn drop(&mut self) {
-        if let Some(t) = self.thread.take() {
+        if let Some(t) = self.thread.get_mut().unwrap_or_else(|p| p.into_inner()).take() {
             self.shared.estop.store(true, Ordering::Relaxed);
             std::thread::sleep(Duration::from_millis(20));
             self.shared.quit.store(true, Ordering::Relaxed);
