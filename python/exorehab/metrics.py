@@ -608,19 +608,133 @@ def path_spread(paths: list[np.ndarray]) -> float:
     return float(d.max(axis=(0, 1)).mean())
 
 
-LOST_JOINT_RAD = 0.5  # ≈ 30°
+# Instability: a suite run is judged over the whole trial (``instability``),
+# not on its last sample — a run can end near its reference by chance after
+# swinging through its end stops, or sit pinned at its torque limits far off
+# the path. Every bound is ASSUMED; each value is chosen against the default
+# suite's runs (full length, four patients including the most spastic, and
+# the quick suite): the working laws stay well inside it.
+
+#: Any joint more than this (rad, ≈ 57°) off its reference at any time, on
+#: top of the reference's own largest one-sample jump on that joint (a step's
+#: size: the error a step imposes is not the controller's). The default
+#: suite's laws peak at 0.85 rad (PID on NUAA-7's 90° sinusoid) but for PID on
+#: the pneumatic robot, which swings 1.2–1.8 rad off on spastic patients.
+UNSTABLE_PEAK_JOINT_RAD = 1.0
+#: On a Cartesian path, the handle more than this (m) from its reference at any
+#: time: beyond the size of the paths themselves (offsets up to 0.19 m); the
+#: worst other run of the default suite peaks at 0.21 m.
+UNSTABLE_PEAK_HANDLE_M = 0.25
+#: Any joint more than this (rad, ≈ 11°) outside its range: the end stops
+#: were broken through (a 1e9 N push; a spinning joint). The default suite's
+#: runs stay within 0.08 rad of their ranges (joints resting on a stop).
+UNSTABLE_BEYOND_RANGE_RAD = 0.2
+#: Saturated (some joint's command at its torque limit) for more than this
+#: fraction of the trial, while far off (the two bounds below): the law is
+#: pinned at its limits, not controlling. Saturation alone is no sign —
+#: ETS-MARSE's TDE and BFO laws sit on a wrist joint's limit up to 98 % of the
+#: time while tracking to 2 mrad.
+UNSTABLE_SATURATED_FRACTION = 0.9
+#: ‖e‖_RMS (rad, all joints) over the trial that counts as far off when
+#: saturated: ten times the worst saturated working law's (ETS-MARSE's joint
+#: tasks track to 0.01 rad).
+UNSTABLE_SATURATED_JOINT_RAD = 0.1
+#: The handle's RMS error (m) that counts as far off when saturated: the
+#: camera-based laws' error on the camera scenario is 0.5–2 cm.
+UNSTABLE_SATURATED_HANDLE_M = 0.05
+#: The end of a trial: its last tenth, judged by its RMS error — not one sample.
+UNSTABLE_TAIL_FRACTION = 0.1
+#: Ends lost: over the tail, ‖e‖_RMS (the error norm over all joints) above
+#: LOST_JOINT_RAD (rad, ≈ 30°), or on a Cartesian path the handle's RMS error above
+#: LOST_HANDLE_M (m); on a Cartesian path the redundant arm's joints may
+#: rightly drift in the null space (a visual law's wrist does), so there the
+#: handle decides (and UNSTABLE_BEYOND_RANGE_RAD bounds the drift).
+LOST_JOINT_RAD = 0.5
 LOST_HANDLE_M = 0.10
+#: Diverging: the tail's RMS error more than this many times the RMS error
+#: before it, and above the floors below (an error growing from the sensors'
+#: resolution is not a divergence). The default suite's runs stay under 3.3×.
+UNSTABLE_GROWTH = 4.0
+UNSTABLE_GROWTH_JOINT_RAD = 0.1
+UNSTABLE_GROWTH_HANDLE_M = 0.02
 
 
-def lost(spec, trial) -> bool:
-    """An unstable run: it ends lost. On a Cartesian path, the handle more
-    than LOST_HANDLE_M from its reference — there the redundant arm's joints
-    may rightly drift in the null space (a visual law's wrist does); on
-    other tasks, some joint more than LOST_JOINT_RAD off. Both thresholds
-    ASSUMED: well beyond any tracking error of a working law here."""
+def _rms_rows(e: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(_row_sq_norm(e)))) if len(e) else 0.0
+
+
+def instability(spec, trial, robot=None) -> str:
+    """Why a run is unstable, judged over the whole trial ("" if it is not):
+
+    - a non-finite value in the state, torque, command or handle position;
+    - a peak error above UNSTABLE_PEAK_JOINT_RAD on any joint (beyond the
+      reference's own jumps), or on a Cartesian path the handle's above
+      UNSTABLE_PEAK_HANDLE_M;
+    - a joint more than UNSTABLE_BEYOND_RANGE_RAD outside its range;
+    - saturated more than UNSTABLE_SATURATED_FRACTION of the trial while
+      ‖e‖_RMS exceeds UNSTABLE_SATURATED_JOINT_RAD (the handle's RMS error
+      UNSTABLE_SATURATED_HANDLE_M on a Cartesian path);
+    - ending lost: the RMS error over the last UNSTABLE_TAIL_FRACTION above
+      LOST_JOINT_RAD (LOST_HANDLE_M);
+    - diverging: that tail error UNSTABLE_GROWTH times the error before it,
+      and above UNSTABLE_GROWTH_JOINT_RAD (UNSTABLE_GROWTH_HANDLE_M).
+
+    Joint errors are on the true angle, all joints. ``robot`` gives the
+    torque limits and ranges (the two rules that need them are skipped
+    without it)."""
+    arrays = {"q": trial.q, "q_des": trial.q_des, "x": trial.x}
+    for name in ("tau", "command"):
+        if getattr(trial, name, None) is not None:
+            arrays[name] = getattr(trial, name)
+    for name, a in arrays.items():
+        if not np.all(np.isfinite(a)):
+            return f"non-finite {name}"
+    e = np.asarray(trial.q_des, dtype=float) - np.asarray(trial.q, dtype=float)
+    n = len(e)
     if spec.cartesian:
-        return bool(np.linalg.norm(trial.x_des[-1, :3] - trial.x[-1]) > LOST_HANDLE_M)
-    return bool(np.abs(trial.q_des[-1] - trial.q[-1]).max() > LOST_JOINT_RAD)
+        x_des = np.asarray(trial.x_des, dtype=float)[:, :3]
+        err = np.linalg.norm(x_des - trial.x, axis=1)
+        jump = float(np.max(np.linalg.norm(np.diff(x_des, axis=0), axis=1))) if n > 1 else 0.0
+        if err.max() > UNSTABLE_PEAK_HANDLE_M + jump:
+            return f"the handle {err.max():.3g} m off its path (bound {UNSTABLE_PEAK_HANDLE_M} m)"
+        unit, bounds = "m", (UNSTABLE_SATURATED_HANDLE_M, LOST_HANDLE_M, UNSTABLE_GROWTH_HANDLE_M)
+    else:
+        err = np.linalg.norm(e, axis=1)
+        jumps = np.max(np.abs(np.diff(trial.q_des, axis=0)), axis=0) if n > 1 else np.zeros(e.shape[1])
+        over = np.max(np.abs(e), axis=0) - jumps
+        if over.max() > UNSTABLE_PEAK_JOINT_RAD:
+            j = int(np.argmax(over))
+            names = getattr(trial, "joint_names", None)
+            name = names[j] if names else f"joint {j}"
+            return f"{name} {np.max(np.abs(e[:, j])):.3g} rad off its reference (bound {UNSTABLE_PEAK_JOINT_RAD} rad)"
+        unit, bounds = "rad", (UNSTABLE_SATURATED_JOINT_RAD, LOST_JOINT_RAD, UNSTABLE_GROWTH_JOINT_RAD)
+    sat_bound, lost_bound, floor = bounds
+    if robot is not None:
+        q = np.asarray(trial.q, dtype=float)
+        beyond = np.maximum(np.asarray(robot.lower) - q, q - np.asarray(robot.upper)).max()
+        if beyond > UNSTABLE_BEYOND_RANGE_RAD:
+            return f"a joint {beyond:.3g} rad outside its range (bound {UNSTABLE_BEYOND_RANGE_RAD} rad)"
+        if getattr(trial, "command", None) is not None:
+            lim = np.asarray(robot.effort_limit)
+            saturated = float(np.mean(np.any(np.abs(trial.command) >= lim - 1e-9, axis=1)))
+            rms_err = _rms_rows(err)
+            if saturated > UNSTABLE_SATURATED_FRACTION and rms_err > sat_bound:
+                return (
+                    f"saturated {saturated:.0%} of the trial with an RMS error of {rms_err:.3g} {unit} "
+                    f"(bounds {UNSTABLE_SATURATED_FRACTION:.0%}, {sat_bound} {unit})"
+                )
+    k = max(1, int(round(n * UNSTABLE_TAIL_FRACTION)))
+    tail, before = _rms_rows(err[-k:]), _rms_rows(err[:-k])
+    if tail > lost_bound:
+        return f"ends {tail:.3g} {unit} off (RMS over its last tenth; bound {lost_bound} {unit})"
+    if tail > floor and tail > UNSTABLE_GROWTH * before:
+        return f"diverging: {tail:.3g} {unit} at the end against {before:.3g} {unit} before (×{UNSTABLE_GROWTH} bound)"
+    return ""
+
+
+def lost(spec, trial, robot=None) -> bool:
+    """An unstable run (``instability`` gives the reason)."""
+    return bool(instability(spec, trial, robot))
 
 
 def run_metrics(robot, spec, task, trial) -> list[tuple[str, str, float]]:
