@@ -80,7 +80,8 @@ def test_results_do_not_depend_on_the_number_of_workers_and_failures_are_kept(ti
     one = S.run(tiny, tmp_path / "one", workers=1)
     two = S.run(tiny, tmp_path / "two", workers=2)
     assert one["runs"] == two["runs"] == 2 * 3 * 4
-    assert read(tmp_path / "one" / "results.csv") == read(tmp_path / "two" / "results.csv")
+    for name in ("results.csv", "failures.csv", "results.parquet"):  # byte-identical exports
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
     rows = read(tmp_path / "one" / "results.csv")[1:]
     assert {r[5] for r in rows} == {"PID", "CTC", "MyPD", "Broken"}  # the user's controllers are benchmarked
     failed = [r for r in rows if r[7] == "failed" and float(r[8]) == 1.0]
@@ -101,42 +102,37 @@ def test_results_do_not_depend_on_the_number_of_workers_and_failures_are_kept(ti
     assert report.count("data:image/png;base64,") == 2 and "MyPD" in report
 
 
-def test_an_interrupted_bench_resumes_with_the_missing_runs_only(tiny, tmp_path):
-    S.run(tiny, tmp_path / "full", workers=1)
-    # Cut a run off mid-way: its rows written, its completion not recorded,
-    # plus three runs never started.
-    part = tmp_path / "part"
-    S.run(tiny, part, workers=1)
-    runs = read(part / "runs.csv")
-    with open(part / "runs.csv", "w", newline="") as f:
-        csv.writer(f).writerows(runs[:-4])
-    res = S.run(tiny, part, workers=2)
-    assert res["ran"] == 4
-    assert read(part / "results.csv") == read(tmp_path / "full" / "results.csv")
-
-
 def test_killing_the_command_and_rerunning_it_gives_the_same_results(tiny, tmp_path):
-    suite_file = tmp_path / "tiny.toml"
-    env = {"PYTHONPATH": str(ROOT / "tests")}
-    cmd = [sys.executable, "-m", "exorehab", "bench", str(suite_file), "--workers", "1"]
     import os
+    import sqlite3
+
+    suite_file = tmp_path / "tiny.toml"
+    env = {"PYTHONPATH": os.pathsep.join([str(ROOT / "python"), str(ROOT / "tests")])}
+    cmd = [sys.executable, "-m", "exorehab", "bench", str(suite_file), "--workers", "1"]
 
     proc = subprocess.Popen(
         [*cmd, "--out", str(tmp_path / "killed")], env={**os.environ, **env}, stdout=subprocess.DEVNULL
     )
-    runs = tmp_path / "killed" / "runs.csv"
+    store = tmp_path / "killed" / "bench.sqlite"
+
+    def finished():
+        if not store.exists():
+            return 0
+        with sqlite3.connect(f"file:{store}?mode=ro", uri=True) as c:
+            return c.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+
     deadline = time.time() + 120
-    while time.time() < deadline and (not runs.exists() or len(read(runs)) < 5):
+    while time.time() < deadline and finished() < 5:
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=60)
-    finished = len(read(runs))
-    assert 0 < finished < 24, "the kill should land mid-way"
+    assert 0 < finished() < 24, "the kill should land mid-way"
     subprocess.run(
         [*cmd, "--out", str(tmp_path / "killed")], env={**os.environ, **env}, check=True, capture_output=True
     )
     subprocess.run([*cmd, "--out", str(tmp_path / "clean")], env={**os.environ, **env}, check=True, capture_output=True)
-    assert read(tmp_path / "killed" / "results.csv") == read(tmp_path / "clean" / "results.csv")
+    for name in ("results.csv", "failures.csv", "results.parquet"):
+        assert (tmp_path / "killed" / name).read_bytes() == (tmp_path / "clean" / name).read_bytes()
 
 
 def test_the_default_suite_is_valid_and_its_quick_form_covers_every_robot_and_controller():
@@ -196,8 +192,9 @@ def test_a_dask_cluster_gives_the_local_results(tiny, tmp_path):
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         with Client(cluster) as client:
             res = S.run(tiny, tmp_path / "dask", client=client)
-    assert res["ran"] == res["runs"]
-    assert read(tmp_path / "dask" / "results.csv") == read(tmp_path / "local" / "results.csv")
+    assert res["ran"] == res["runs"] and res["failed"] == 6
+    for name in ("results.csv", "failures.csv", "results.parquet"):
+        assert (tmp_path / "dask" / name).read_bytes() == (tmp_path / "local" / name).read_bytes()
 
 
 def test_tuning_compares_with_an_experiment_files_gains_when_asked(tiny):
@@ -397,3 +394,144 @@ def test_nominal_tuning_is_reproducible_and_writes_a_usable_entry(tmp_path):
     assert entry.name == "OBSMC" and entry.params == a["params"]
     with pytest.raises(ValueError, match="no search space"):
         T.nominal.optimise(exp, "ZeroTorque", trials=1)
+
+
+def _trial(n=1000, joints=2, **over):
+    """A synthetic trial of n samples over 1 s, on its reference unless told."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    t = np.linspace(0.0, 1.0, n)
+    q_des = np.column_stack([0.3 * np.sin(2 * np.pi * t)] * joints)
+    fields = dict(t=t, q_des=q_des, q=q_des.copy(), x=np.zeros((n, 3)), x_des=np.zeros((n, 9)))
+    fields["tau"] = fields["command"] = np.zeros((n, joints))
+    fields.update(over)
+    return SimpleNamespace(**fields)
+
+
+class _Robot:
+    lower, upper, effort_limit = [-2.0, -2.0], [2.0, 2.0], [10.0, 10.0]
+
+
+def test_instability_is_judged_over_the_whole_trial_not_its_last_sample():
+    """Reliability issue, item 6: "unstable" was the last sample only."""
+    import numpy as np
+
+    joint = S.SuiteTask(name="j", kind="Sinusoid", joints=["elbow_fe"], duration_s=1.0)
+    path = S.SuiteTask(name="c", kind="CartesianWaypoints", joints=["elbow_fe"], waypoints_offset_m=[(0, 0, 0.1)])
+    robot = _Robot()
+    assert metrics.instability(joint, _trial(), robot) == ""
+    # Swung 1.5 rad off mid-trial, back on the reference at the end.
+    q = _trial().q_des.copy()
+    q[400:500, 0] += 1.5
+    assert metrics.instability(joint, _trial(q=q), robot) == "joint 0 1.5 rad off its reference (bound 1.0 rad)"
+    # A step's own jump is not the controller's error; 1 rad more is.
+    step = np.zeros((1000, 2))
+    step[500:, 0] = 1.2
+    lag = np.zeros((1000, 2))
+    lag[500:, 0] = 1.2 * (1 - np.exp(-np.arange(500) / 20.0))
+    assert not metrics.lost(joint, _trial(q_des=step, q=lag), robot)
+    spike = lag.copy()
+    spike[700, 0] -= 1.1  # 1.1 rad off: within 1 rad beyond the step's 1.2
+    assert not metrics.lost(joint, _trial(q_des=step, q=spike), robot)
+    spike[700, 0] -= 1.2
+    assert "joint 0 2.3 rad off" in metrics.instability(joint, _trial(q_des=step, q=spike), robot)
+    # Through an end stop: 0.3 rad beyond the range while its reference is too.
+    far = np.full((1000, 2), 2.3)
+    assert "outside its range" in metrics.instability(joint, _trial(q_des=far, q=far), robot)
+    # Saturated nearly all the time: a sign only when far off too.
+    pinned = np.full((1000, 2), 10.0)
+    assert not metrics.lost(joint, _trial(command=pinned, q=_trial().q_des + 0.01), robot)
+    assert "saturated 100%" in metrics.instability(joint, _trial(command=pinned, q=_trial().q_des + 0.2), robot)
+    assert not metrics.lost(joint, _trial(command=pinned, q=_trial().q_des + 0.2))  # no robot, no limits
+    # Ends lost over the last tenth, or diverging, whatever the last sample.
+    off = _trial().q_des + np.linspace(0, 1, 1000)[:, None] ** 8 * 0.45
+    off[-1] = _trial().q_des[-1]
+    assert "diverging" in metrics.instability(joint, _trial(q=off), robot)
+    drift = _trial().q_des.copy()
+    drift[900:-1, 0] += 0.6
+    assert "over its last tenth" in metrics.instability(joint, _trial(q=drift), robot)
+    nan = _trial().q.copy()
+    nan[10, 1] = np.nan
+    assert metrics.instability(joint, _trial(q=nan), robot) == "non-finite q"
+    # A Cartesian path: the handle decides, plus the range.
+    x = np.zeros((1000, 3))
+    x[300:310, 2] = 0.3
+    assert "handle 0.3 m off" in metrics.instability(path, _trial(x=x), robot)
+    assert not metrics.lost(path, _trial(q=_trial().q + 0.8), robot)  # null-space drift
+
+
+UNSTABLE = """
+name = "unstable"
+[population]
+size = 1
+[[entries]]
+robot = "ets_marse"
+scenario = { perturbation = 0.05 }
+scenarios = { rate100 = { control_rate_hz = 100.0 }, push = { disturbances = [
+    { kind = "impulse", time = 0.5, wrench = [1e9, 0.0, 0.0, 0.0, 0.0, 0.0] } ] } }
+[[entries.tasks]]
+name = "elbow"
+kind = "ConstantSpeed"
+joints = ["elbow_fe", "forearm_ps"]
+duration_s = 3.0
+speed_deg_s = { elbow_fe = 48.0, forearm_ps = 48.0 }
+low_deg = { elbow_fe = 30.0, forearm_ps = -60.0 }
+high_deg = { elbow_fe = 110.0, forearm_ps = 60.0 }
+[[entries.controllers]]
+name = "BITDE-R"
+label = "BITDE-R-hot"
+params = { k1 = 1e4, k2 = 1e4 }
+[[entries.controllers]]
+name = "BITDE-R"
+"""
+
+
+def test_the_testers_unstable_runs_are_unstable_and_working_ones_are_not(tmp_path):
+    """Reliability issue, item 6: BITDE-R with k1 = k2 = 1e4 at 100 Hz on an Ashworth-4
+    patient, saturated 2.99 of 3 s, and a 1e9 N push were reported stable."""
+    import numpy as np
+
+    from exorehab import experiments
+
+    (tmp_path / "u.toml").write_text(UNSTABLE)
+    suite = S.load(tmp_path / "u.toml")
+    entry = suite.entries[0]
+    robot = ex.robots.ets_marse()
+
+    def judged(controller, scenario, patient, seed):
+        run = S.make_run(suite, entry, entry.tasks[0], patient, controller, scenario)
+        run["seed"] = seed  # a seed where the last sample happens to be near the reference
+        _, rows, reason = S.execute(run)
+        # The same trial, to look at it.
+        spec = entry.tasks[0]
+        task = spec.build(robot)
+        scen = experiments.trial_scenario(run["scenario"], spec, robot, task)
+        trial = ex.simulate(robot, controller.build(), task, subject=patient, scenario=scen, seed=seed)
+        return reason, {m: v for j, m, v in rows if j == "all"}, trial
+
+    hot, default = entry.controllers
+    a4 = ex.subjects.Subject("M", 1.70, 70.0, name="A4", spasticity="4")
+    reason, values, trial = judged(hot, "rate100", a4, 3617882105153068840)
+    assert not reason and values["saturation_time_s"] > 2.9 and values["rms_error"] > 0.5
+    assert np.abs(trial.q_des[-1] - trial.q[-1]).max() < metrics.LOST_JOINT_RAD, "the last sample alone looks fine"
+    assert values["unstable"] == 1.0
+    assert metrics.instability(entry.tasks[0], trial, robot).startswith("saturated 100% of the trial")
+    b4 = ex.subjects.Subject("M", 1.77, 75.0, name="B4", spasticity="4")
+    reason, values, trial = judged(default, "push", b4, 1)
+    assert not reason and np.abs(trial.q_des - trial.q).max() > 10
+    assert np.abs(trial.q_des[-1] - trial.q[-1]).max() <= metrics.LOST_JOINT_RAD, "the last sample alone looks fine"
+    assert values["unstable"] == 1.0
+    reason, values, _ = judged(default, "rate100", a4, 1)
+    assert not reason and values["unstable"] == 0.0, "the default gains at 100 Hz work"
+
+
+def test_well_tuned_default_suite_runs_stay_stable():
+    suite = S.load(ROOT / "suites" / "default.toml")
+    picks = {("nuaa7", "NABSMC-tuned"), ("pam4", "AFSMC-tuned"), ("ets_marse", "BITDE-R-tuned")}
+    runs = [r for r in S.plan(suite, quick=True) if (r["robot"], r["key"][4]) in picks and r["key"][2] == "P000"]
+    assert len(runs) == 7
+    for run in runs:
+        _, rows, reason = S.execute(run)
+        assert not reason and dict((m, v) for _, m, v in rows)["unstable"] == 0.0, run["key"]

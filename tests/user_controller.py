@@ -22,3 +22,22 @@ class Broken:
 
     def step(self, t, q, qd, q_des, qd_des, qdd_des, extras):
         raise RuntimeError("this controller is broken on purpose")
+
+
+class Dies:
+    """Ends its worker process at its first step, as a segfault or the OOM killer would."""
+
+    def step(self, t, q, qd, q_des, qd_des, qdd_des, extras):
+        import os
+
+        os._exit(3)
+
+
+class Hangs:
+    """Never returns from its first step: the bench's per-run timeout must stop it."""
+
+    def step(self, t, q, qd, q_des, qd_des, qdd_des, extras):
+        import time
+
+        while True:
+            time.sleep(1.0)

@@ -309,10 +309,21 @@ def _core_ik_timings(robot: str, solves: int):
 @app.command("bench")
 def bench(
     suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),
-    out: str = typer.Option("out/bench", "--out", help="output folder (resumes if it has results)"),
+    out: str = typer.Option(
+        "out/bench", "--out", help="output folder: new, empty, or one this suite wrote (then it resumes)"
+    ),
     workers: int = typer.Option(0, help="processes (0 = all cores)"),
     quick: bool = typer.Option(False, help="reduced suite: 2 subjects, 2 tasks per robot, 2 s (CI, smoke checks)"),
     scheduler: str = typer.Option("", help="a Dask scheduler address (tcp://HOST:PORT) to run on a cluster"),
+    timeout: float = typer.Option(
+        600.0,
+        min=0.0,
+        help="seconds a run may take before its worker is killed and the run recorded as failed (0 = no limit)",
+    ),
+    retry_failed: bool = typer.Option(False, "--retry-failed", help="run again the runs recorded as failed"),
+    fresh: bool = typer.Option(
+        False, "--fresh", help="discard the results already in --out (a bench folder of ours only) and start again"
+    ),
 ) -> None:
     """Every controller on every task over a population of virtual patients: results.csv and leaderboard.md."""
     from exorehab import bench as S
@@ -323,20 +334,43 @@ def bench(
         from dask.distributed import Client
 
         client = Client(scheduler)
-    with _progress_bar() as bar:
-        job = bar.add_task(spec.name, total=None)
+    # The bar starts with the first finished run: a refused folder prints its one error line only.
+    bar = _progress_bar()
+    job = bar.add_task(spec.name, total=None)
 
-        def progress(done, total, what):
-            bar.update(job, completed=done, total=total, description=f"{spec.name}: {what}")
+    def progress(done, total, what):
+        if not bar.live.is_started:
+            bar.start()
+        bar.update(job, completed=done, total=total, description=f"{spec.name}: {what}")
 
-        start = time.perf_counter()
-        res = S.run(spec, out, workers=workers or None, quick=quick, progress=progress, client=client)
-        wall = time.perf_counter() - start
+    start = time.perf_counter()
+    try:
+        res = S.run(
+            spec,
+            out,
+            workers=workers or None,
+            quick=quick,
+            progress=progress,
+            client=client,
+            timeout=timeout or None,
+            retry_failed=retry_failed,
+            fresh=fresh,
+        )
+    finally:
+        if bar.live.is_started:
+            bar.stop()
+    wall = time.perf_counter() - start
     rate = f", {res['ran'] / wall:.1f} runs/s" if res["ran"] else ""
+    retried = f", {res['retried']} failed ones retried" if res["retried"] else ""
     console.print(
-        f"{res['runs']} runs ({res['ran']} run now in {wall:.1f} s{rate}, the rest resumed); "
-        f"results in {res['out']}/results.csv, failures in {res['out']}/failures.csv"
+        f"{res['runs']} runs ({res['ran']} run now in {wall:.1f} s{rate}{retried}, the rest resumed); "
+        f"{res['failed']} failed; results in {res['out']}/results.csv (and results.parquet), "
+        f"failures in {res['out']}/failures.csv"
     )
+    if res["repaired"]:
+        console.print(
+            f"[yellow]{res['repaired']} runs recorded as finished had lost rows in the store; they were run again"
+        )
     import pathlib
 
     for t in S.summary(S.tables(spec, pathlib.Path(res["out"]) / "results.csv")):

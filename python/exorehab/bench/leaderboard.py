@@ -14,6 +14,7 @@ import numpy as np
 
 from exorehab import experiments
 from exorehab.bench.spec import Suite, SuiteTask
+from exorehab.bench.store import write_atomic
 
 RANKED_BY = {
     "rms_error": ("‖e‖_RMS", "rad"),
@@ -112,7 +113,7 @@ def html_report(suite: Suite, results_path, path) -> None:
         rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in t.rows)
         parts.append(f"<h3>{html.escape(t.title)}</h3><table><tr>{cells(t.header, 'th')}</tr>{rows_html}</table>")
 
-    pathlib.Path(path).write_text("\n".join(parts))
+    write_atomic(pathlib.Path(path), "\n".join(parts))
 
 
 class Table(NamedTuple):

@@ -1,26 +1,33 @@
-"""Running a suite: the plan of runs, each with a seed from its own key; a
-process pool (or a Dask cluster); results appended as runs finish, resumed
-after an interruption, sorted canonically at the end.
+"""Running a suite: the plan of runs, each with a seed from its own key;
+worker processes (or a Dask cluster); every run recorded in the folder's
+store as it finishes (one transaction each), resumed after an interruption,
+exported in a canonical order at the end (``bench.store``).
 """
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import os
 import pathlib
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
 
 from exorehab import experiments, metrics, robots
+from exorehab.bench import pool, store
 from exorehab.bench.leaderboard import html_report, leaderboard
 from exorehab.bench.spec import Entry, Suite, SuiteController, SuiteTask, population
+from exorehab.bench.store import COLUMNS
 from exorehab.simulation import simulate
 
-# ``measured_on``: what the row is computed on (``metrics.measured_on``; a
-# suite's tracking error is on the measured angle, as the documents report).
-COLUMNS = ["suite", "robot", "task", "subject", "scenario", "controller", "joint", "metric", "value", "measured_on"]
+__all__ = ["COLUMNS", "DEFAULT_TIMEOUT_S", "execute", "make_run", "plan", "run"]
+
+#: Per-run time limit (s) of the local workers. ASSUMED: the default suite's
+#: slowest run (a 25 s Cartesian path) takes a few seconds here and a user's
+#: Python controller tens of times longer, so 10 minutes only stops a run that
+#: is stuck (a controller that never returns), not a slow one.
+DEFAULT_TIMEOUT_S = 600.0
+
+FAILED_ROWS = [("all", "failed", 1.0)]
 
 
 def _seed(suite: Suite, key: tuple) -> int:
@@ -102,92 +109,102 @@ def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
         if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
             raise FloatingPointError("non-finite state")
         rows = metrics.run_metrics(robot, cspec, ctask, trial)
-        unstable = float(metrics.lost(cspec, trial))
+        unstable = float(metrics.lost(cspec, trial, robot))
         return run["key"], [*rows, ("all", "unstable", unstable), ("all", "failed", 0.0)], ""
     except Exception as e:  # recorded, never dropped
-        return run["key"], [("all", "failed", 1.0)], f"{type(e).__name__}: {e}"
+        return run["key"], list(FAILED_ROWS), f"{type(e).__name__}: {e}"
 
 
-def _done(out: pathlib.Path) -> set[tuple]:
-    path = out / "runs.csv"
-    if not path.exists():
-        return set()
-    with open(path, newline="") as f:
-        return {tuple(r) for r in csv.reader(f) if len(r) == 5}
+def run(
+    suite: Suite,
+    out,
+    workers: int | None = None,
+    quick: bool = False,
+    progress=None,
+    client=None,
+    *,
+    timeout: float | None = DEFAULT_TIMEOUT_S,
+    retry_failed: bool = False,
+    fresh: bool = False,
+) -> dict:
+    """Run the suite into ``out`` (resuming), then export the results and write the leaderboard.
 
+    ``workers``: processes (default: all cores; each run executes in a
+    worker process, also with 1); ``client``: a ``dask.distributed.Client``
+    to run on a cluster instead. ``timeout``: seconds a run may take in a
+    local worker before it is killed and recorded as failed (None: no limit).
+    ``retry_failed``: run again the runs recorded as failed. ``fresh``:
+    discard the results already in ``out`` (a store of ours only).
 
-def run(suite: Suite, out, workers: int | None = None, quick: bool = False, progress=None, client=None) -> dict:
-    """Run the suite into ``out`` (resuming), then write the leaderboard.
-
-    ``workers``: processes (default: all cores; 1 runs in this process);
-    ``client``: a ``dask.distributed.Client`` to run on a cluster instead."""
+    The folder must be new, empty, or a store of this suite configuration:
+    anything else — someone else's files, another configuration, another
+    bench writing there — is refused (``store.BenchError``) before any work.
+    Returns the counts: runs planned, ``ran`` now, ``failed`` in all,
+    ``retried``, and ``repaired`` (runs found incomplete in the store and redone)."""
     out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if timeout is not None and not timeout > 0:
+        raise ValueError(f"timeout: {timeout} must be > 0 seconds (None: no limit)")
+    store.check_not_foreign(out)
     runs = plan(suite, quick)
-    done = _done(out)
-    todo = [r for r in runs if r["key"] not in done]
-    results_path, runs_path, failures_path = out / "results.csv", out / "runs.csv", out / "failures.csv"
-    # Rows of a run that was cut off between writing its rows and recording
-    # it as done are dropped: the run is redone.
-    for p, width in ((results_path, 6), (failures_path, 5)):
-        if p.exists():
-            with open(p, newline="") as f:
-                rows = list(csv.reader(f))
-            first = 1 if width == 6 else 0
-            kept = [rows[0]] + [r for r in rows[1:] if tuple(r[first : first + 5]) in done]
-            with open(p, "w", newline="") as f:
-                csv.writer(f).writerows(kept)
-    for p, header in ((results_path, COLUMNS), (failures_path, [*COLUMNS[1:6], "reason"])):
-        if not p.exists():
-            with open(p, "w", newline="") as f:
-                csv.writer(f).writerow(header)
+    config = store.configuration(suite, runs, quick)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = store.Lock(out)
+    try:
+        st = store.open_store(out, config, fresh)
+        try:
+            return _run(suite, st, runs, workers, progress, client, timeout, retry_failed)
+        finally:
+            st.close()
+    finally:
+        lock.close()
+
+
+def _run(suite, st: store.Store, runs, workers, progress, client, timeout, retry_failed) -> dict:
+    out = st.out
+    repaired = st.repair({r["key"] for r in runs})
+    status = st.statuses()
+    failed_before = {k for k, (s, _) in status.items() if s == "failed"}
+    todo = [r for r in runs if r["key"] not in status or (retry_failed and r["key"] in failed_before)]
     count = len(runs) - len(todo)
 
     def record(key, rows, reason):
         nonlocal count
-        robot, task, subject, scenario, ctl = key
-        with open(results_path, "a", newline="") as f:
-            w = csv.writer(f)
-            for joint, metric, value in rows:
-                on = metrics.measured_on(metric, metrics.SUITE_MEASURE)
-                w.writerow([suite.name, robot, task, subject, scenario, ctl, joint, metric, repr(float(value)), on])
-        if reason:
-            with open(failures_path, "a", newline="") as f:
-                csv.writer(f).writerow([*key, reason])
-        with open(runs_path, "a", newline="") as f:  # last: a run counts as done once its rows are written
-            csv.writer(f).writerow(key)
+        st.record(tuple(key), rows, reason)
         count += 1
         if progress:
             progress(count, len(runs), " ".join(key[:3] + key[4:]))
 
     workers = workers or os.cpu_count() or 1
     if client is not None:
-        futures = client.map(execute, todo, pure=False)
         from dask.distributed import as_completed as dask_completed
 
+        futures = client.map(execute, todo, pure=False)
+        keys = {f.key: r["key"] for f, r in zip(futures, todo, strict=True)}
         for fut in dask_completed(futures):
-            record(*fut.result())
-    elif workers == 1 or len(todo) <= 1:
-        for r in todo:
-            record(*execute(r))
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for fut in as_completed([pool.submit(execute, r) for r in todo]):
-                record(*fut.result())
-    _sort_results(results_path)
-    board = leaderboard(suite, results_path)
-    (out / "leaderboard.md").write_text(board)
-    html_report(suite, results_path, out / "report.html")
-    return {"runs": len(runs), "ran": len(todo), "out": str(out)}
-
-
-def _sort_results(path: pathlib.Path) -> None:
-    """Rewrite results.csv in a canonical order (the same file whatever the workers)."""
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    header, body = rows[0], rows[1:]
-    body.sort(key=lambda r: tuple(r[:8]))
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(body)
+            try:
+                result = fut.result()
+            except Exception as e:  # a lost worker (KilledWorker) or the like: the run's failure
+                record(keys[fut.key], FAILED_ROWS, f"{type(e).__name__}: {e}")
+            else:
+                record(*result)
+    elif todo:
+        pool.run_all(
+            execute,
+            todo,
+            min(workers, len(todo)),
+            timeout,
+            on_result=lambda res: record(*res),
+            on_failure=lambda r, reason: record(r["key"], FAILED_ROWS, reason),
+        )
+    paths = st.export()
+    store.write_atomic(out / "leaderboard.md", leaderboard(suite, paths["results.csv"]))
+    html_report(suite, paths["results.csv"], out / "report.html")
+    failed = sum(1 for s, _ in st.statuses().values() if s == "failed")
+    return {
+        "runs": len(runs),
+        "ran": len(todo),
+        "out": str(out),
+        "failed": failed,
+        "retried": len([r for r in todo if r["key"] in failed_before]),
+        "repaired": len(repaired),
+    }
