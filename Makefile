@@ -40,6 +40,7 @@ perf: $(STAMP)
 
 # The quick leaderboard (docs/bench.md); the full one: exorehab bench suites/default.toml --out out/bench
 bench: $(STAMP)
+	rm -rf out/bench_quick  # this build's results, as exorehab demo shows them
 	$(BIN)/exorehab bench suites/default.toml --quick --out out/bench_quick
 
 install: $(STAMP)

@@ -264,7 +264,10 @@ def test_the_workers_die_with_a_killed_bench(tmp_path):
             workers |= {p for p in _children(proc.pid) if "spawn_main" in _cmdline(p)}
             if (tmp_path / "out" / store.STORE).exists():
                 with db(tmp_path / "out") as c:
-                    recorded = c.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+                    try:
+                        recorded = c.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+                    except sqlite3.OperationalError:  # its tables not made yet
+                        pass
             time.sleep(0.1)
         assert recorded == 6, "the kill lands while both workers compute"
         workers |= {p for p in _children(proc.pid) if "spawn_main" in _cmdline(p)}

@@ -77,9 +77,9 @@ def html_report(suite: Suite, results_path, path) -> None:
         f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
         "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
         "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
-        "Failed runs, unstable ones (ending more than 0.5 rad off on a joint, or 10 cm off on a Cartesian path) and "
-        "runs that left a joint's range are "
-        "counted in the last column, never dropped.</p>",
+        "Failed runs, unstable ones (judged over the whole trial: a peak error far off, a joint through its end "
+        "stops, saturated while far off, lost over the last tenth, diverging; docs/bench.md) and runs that left a "
+        "joint's range are counted in the last column, never dropped.</p>",
     ]
     for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
         spec = specs.get((robot, task))

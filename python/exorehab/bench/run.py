@@ -21,10 +21,10 @@ from exorehab.simulation import simulate
 
 __all__ = ["COLUMNS", "DEFAULT_TIMEOUT_S", "execute", "make_run", "plan", "run"]
 
-#: Per-run time limit (s) of the local workers. ASSUMED: the default suite's
-#: slowest run (a 25 s Cartesian path) takes a few seconds here and a user's
-#: Python controller tens of times longer, so 10 minutes only stops a run that
-#: is stuck (a controller that never returns), not a slow one.
+#: Per-run time limit (s) of the local workers: about 140 times the default
+#: suite's slowest run on this 2-core machine (AVSMC on the 15 s camera path,
+#: 3.2 s; a Python PD controller on that path, 4.2 s), so it stops a run that
+#: is stuck (a controller that never returns), not a slow one on a slower machine.
 DEFAULT_TIMEOUT_S = 600.0
 
 FAILED_ROWS = [("all", "failed", 1.0)]

@@ -168,8 +168,8 @@ def check_not_foreign(out: pathlib.Path) -> None:
     if foreign:
         shown = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
         raise BenchError(
-            f"{out}: has files this bench did not write ({shown}) and no {STORE}; "
-            "nothing was changed: use another --out (an empty or new folder)"
+            f"{out}: has files this bench did not write ({shown}) and no {STORE} (someone else's, or an older "
+            "exorehab's); nothing was changed: use another --out (a new or empty folder)"
         )
 
 
