@@ -116,9 +116,18 @@ def _differences(old: dict, new: dict) -> str:
     for k in ("suite", "seed", "quick"):
         if old.get(k) != new.get(k):
             parts.append(f"{k} {old.get(k)!r} → {new.get(k)!r}")
-    for k in ("population", "entries"):
-        if old.get(k) != new.get(k):
-            parts.append(f"its {k}")
+    a, b = old.get("population", {}), new.get("population", {})
+    parts += [f"population.{k}" for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+    ea = {e.get("robot"): e for e in old.get("entries", [])}
+    eb = {e.get("robot"): e for e in new.get("entries", [])}
+    for robot in sorted(set(ea) | set(eb), key=str):
+        if robot not in eb:
+            parts.append(f"entry {robot} removed")
+        elif robot not in ea:
+            parts.append(f"entry {robot} added")
+        elif ea[robot] != eb[robot]:
+            fields = [k for k in sorted(set(ea[robot]) | set(eb[robot])) if ea[robot].get(k) != eb[robot].get(k)]
+            parts.append(f"{robot}'s {' and '.join(fields)}")
     if not parts:
         a, b = len(old.get("runs", [])), len(new.get("runs", []))
         parts.append(f"its runs ({a} → {b})" if a != b else "the runs it plans (another exorehab version?)")
@@ -164,7 +173,8 @@ def check_not_foreign(out: pathlib.Path) -> None:
         raise BenchError(f"{out}: not a folder; use another --out")
     if (out / STORE).exists():
         return
-    foreign = sorted(p.name for p in out.iterdir() if p.name != LOCK and not _is_temp(p.name))
+    journal = (LOCK, f"{STORE}-wal", f"{STORE}-shm")  # ours by their names alone
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in journal and not _is_temp(p.name))
     if foreign:
         shown = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
         raise BenchError(
@@ -318,13 +328,15 @@ def open_store(out: pathlib.Path, config: dict, fresh: bool = False) -> Store:
     configuration's results. The caller holds the folder's :class:`Lock`.
     ``fresh``: discard the results already there (only our own files)."""
     path = out / STORE
-    if fresh:
-        for name in OURS:
-            if name != LOCK:
-                (out / name).unlink(missing_ok=True)
+    if fresh:  # the store after the exports (a kill in between leaves a store, not "foreign" exports), then its journal
+        for name in (*EXPORTS, STORE, f"{STORE}-wal", f"{STORE}-shm"):
+            (out / name).unlink(missing_ok=True)
     existed = path.exists()
+    if not existed:  # a journal left without its store (a kill during --fresh) must not be replayed into a new one
+        for name in (f"{STORE}-wal", f"{STORE}-shm"):
+            (out / name).unlink(missing_ok=True)
     try:
-        db = sqlite3.connect(path, isolation_level=None, timeout=0)
+        db = sqlite3.connect(path, isolation_level=None, timeout=30)
         db.execute("PRAGMA journal_mode = WAL")
         db.execute("PRAGMA synchronous = FULL")  # a committed run survives a power cut too
         db.executescript(_SCHEMA)
