@@ -120,10 +120,20 @@ def run_all(
         while pending or any(s.item is not None for s in slots):
             idle = [s for s in slots if s.item is None]
             while pending and (idle or len(slots) < workers):
+                reused = bool(idle)
                 slot = idle.pop() if idle else _Slot(ctx, fn)
-                if slot not in slots:
+                if not reused:
                     slots.append(slot)
-                slot.give(pending.popleft())
+                try:
+                    slot.give(pending[0])
+                except OSError:  # the worker died before taking the run: replaced
+                    slot.item = None
+                    slot.kill()
+                    slots.remove(slot)
+                    if not reused:  # a new worker that cannot start: the run's failure, not a loop
+                        on_failure(pending.popleft(), _describe_exit(slot.proc.exitcode))
+                    continue
+                pending.popleft()
             busy = [s for s in slots if s.item is not None]
             now = time.monotonic()
             deadlines = [s.started + timeout - now for s in busy if timeout is not None and s.started is not None]
