@@ -618,8 +618,9 @@ def path_spread(paths: list[np.ndarray]) -> float:
 #: Any joint more than this (rad, ≈ 57°) off its reference at any time, on
 #: top of the reference's own largest one-sample jump on that joint (a step's
 #: size: the error a step imposes is not the controller's). The default
-#: suite's laws peak at 0.85 rad (PID on NUAA-7's 90° sinusoid) but for PID on
-#: the pneumatic robot, which swings 1.2–1.8 rad off on spastic patients.
+#: suite's laws peak at 0.85 rad (PID on NUAA-7's 90° sinusoid) but on the
+#: pneumatic robot, where PID swings 1.2–1.8 rad off on spastic patients and
+#: FSMC's held joint reaches 1.0 rad on one.
 UNSTABLE_PEAK_JOINT_RAD = 1.0
 #: On a Cartesian path, the handle more than this (m) from its reference at any
 #: time: beyond the size of the paths themselves (offsets up to 0.19 m); the
