@@ -119,7 +119,10 @@ def test_killing_the_command_and_rerunning_it_gives_the_same_results(tiny, tmp_p
         if not store.exists():
             return 0
         with sqlite3.connect(f"file:{store}?mode=ro", uri=True) as c:
-            return c.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+            try:
+                return c.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
+            except sqlite3.OperationalError:  # its tables not made yet
+                return 0
 
     deadline = time.time() + 120
     while time.time() < deadline and finished() < 5:

@@ -78,7 +78,7 @@ def test_a_kill_while_exporting_leaves_whole_files_and_a_run_missing_rows_is_red
     real = store.write_atomic
 
     def killed(path, data):
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp = path.with_name(f".{path.name}.999999.tmp")  # as a killed bench of another pid leaves it
         tmp.write_bytes((data.encode() if isinstance(data, str) else data)[:100])
         raise KeyboardInterrupt  # the process is interrupted here
 

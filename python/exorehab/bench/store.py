@@ -331,6 +331,9 @@ def open_store(out: pathlib.Path, config: dict, fresh: bool = False) -> Store:
     if fresh:  # the store after the exports (a kill in between leaves a store, not "foreign" exports), then its journal
         for name in (*EXPORTS, STORE, f"{STORE}-wal", f"{STORE}-shm"):
             (out / name).unlink(missing_ok=True)
+    for p in out.iterdir():  # an export's temporary file left by a killed bench
+        if _is_temp(p.name):
+            p.unlink(missing_ok=True)
     existed = path.exists()
     if not existed:  # a journal left without its store (a kill during --fresh) must not be replayed into a new one
         for name in (f"{STORE}-wal", f"{STORE}-shm"):
