@@ -53,7 +53,7 @@ python = "user_controller:Broken"
 RUNS = 2 * 4 * 4
 EXPORTS = ("results.csv", "failures.csv", "results.parquet", "leaderboard.md")
 SCHEDULE_SEED = 20261217
-ROUNDS = 8
+ROUNDS = 12
 
 
 def _env():
@@ -128,13 +128,16 @@ def test_random_kills_and_concurrent_starts_lose_nothing_and_run_nothing_twice(t
     assert done.wait(timeout=300) == 0, done.stderr.read()
     out = tmp_path / "chaos"
     rng = random.Random(SCHEDULE_SEED)
-    kills, midway, refused, orphans = 0, 0, 0, 0
+    kills, midway, late, refused, orphans = 0, 0, 0, 0, 0
 
-    # A second bench while one writes there is refused, in one line.
+    # A second bench while one writes there is refused, in one line. The
+    # first is stopped meanwhile (a stalled writer still holds its lock), so
+    # that its kill below lands mid-way whatever the machine's speed.
     first = _start(suite, out, workers=1)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and _recorded(out) == 0:
-        time.sleep(0.05)
+        time.sleep(0.02)
+    first.send_signal(signal.SIGSTOP)
     second = _start(suite, out)
     assert second.wait(timeout=120) == 2
     (line,) = second.stderr.read().strip().splitlines()
@@ -165,6 +168,7 @@ def test_random_kills_and_concurrent_starts_lose_nothing_and_run_nothing_twice(t
                 p.send_signal(signal.SIGKILL)
                 kills += 1
                 midway += 0 < at_kill < RUNS
+                late += at_kill == RUNS  # in the start-up or the export of a complete store
         for p in procs:
             code = p.wait(timeout=60)
             err = p.stderr.read()
@@ -184,7 +188,10 @@ def test_random_kills_and_concurrent_starts_lose_nothing_and_run_nothing_twice(t
     with sqlite3.connect(out / store.STORE) as c:
         attempts = c.execute("SELECT COUNT(*), MIN(attempts), MAX(attempts) FROM runs").fetchone()
         statuses = dict(c.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
-    print(f"chaos: {kills} kills ({midway} mid-way through the runs), {refused} concurrent starts refused")
+    print(
+        f"chaos: {kills} kills ({midway} mid-way through the runs, {late} once all were in), "
+        f"{refused} concurrent starts refused"
+    )
     assert attempts == (RUNS, 1, 1), "every run recorded exactly once, none run twice"
     assert statuses == {"done": 24, "failed": 8}
     assert orphans == 0, "no worker outlives its bench"
