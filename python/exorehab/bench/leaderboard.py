@@ -14,6 +14,7 @@ import numpy as np
 
 from exorehab import experiments
 from exorehab.bench.spec import Suite, SuiteTask
+from exorehab.bench.store import write_atomic
 
 RANKED_BY = {
     "rms_error": ("‖e‖_RMS", "rad"),
@@ -76,9 +77,9 @@ def html_report(suite: Suite, results_path, path) -> None:
         f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
         "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
         "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
-        "Failed runs, unstable ones (ending more than 0.5 rad off on a joint, or 10 cm off on a Cartesian path) and "
-        "runs that left a joint's range are "
-        "counted in the last column, never dropped.</p>",
+        "Failed runs, unstable ones (judged over the whole trial: a peak error far off, a joint through its end "
+        "stops, saturated while far off, lost over the last tenth, diverging; docs/bench.md) and runs that left a "
+        "joint's range are counted in the last column, never dropped.</p>",
     ]
     for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
         spec = specs.get((robot, task))
@@ -112,7 +113,7 @@ def html_report(suite: Suite, results_path, path) -> None:
         rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in t.rows)
         parts.append(f"<h3>{html.escape(t.title)}</h3><table><tr>{cells(t.header, 'th')}</tr>{rows_html}</table>")
 
-    pathlib.Path(path).write_text("\n".join(parts))
+    write_atomic(pathlib.Path(path), "\n".join(parts))
 
 
 class Table(NamedTuple):
