@@ -258,3 +258,13 @@ def test_a_cartesian_path_too_long_to_store_is_refused_before_allocating():
     crawl = ex.tasks.CartesianWaypoints(r, [x0 + [0.05, 0, 0]], speed_m_s=1e-9)
     with pytest.raises(ValueError, match="Cartesian path lasts .* GiB stored"):
         ex.simulate(r, ex.controllers.CTC(), crawl)
+
+
+def test_a_huge_disturbance_marks_the_trial_unstable():
+    r = ex.robots.ets_marse()
+    task = ex.tasks.Sinusoid(r, {"elbow_fe": 0.3}, 0.5, duration_s=2.0)
+    calm = ex.simulate(r, ex.controllers.CTC(), task)
+    assert not calm.unstable and calm.instability == ""
+    push = {"disturbances": [{"kind": "impulse", "time": 0.5, "duration": 0.3, "wrench": [1e9, 0, 0, 0, 0, 0]}]}
+    hit = ex.simulate(r, ex.controllers.CTC(), task, scenario=push)
+    assert hit.unstable and "rad" in hit.instability

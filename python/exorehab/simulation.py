@@ -4,6 +4,7 @@ the controller is a Python object)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -53,6 +54,15 @@ class Trial:
     intended: np.ndarray | None = None
     log: dict[str, np.ndarray] = field(default_factory=dict)
     record_every: int = 1
+    #: Why the trial is unstable, "" if it is not: the benchmark's whole-trial
+    #: rule (``metrics.instability``: non-finite values, peak error, a joint
+    #: through its range, saturated while far off, lost or diverging at the end).
+    instability: str = ""
+
+    @property
+    def unstable(self) -> bool:
+        """Whether the trial went unstable (``instability`` says why)."""
+        return bool(self.instability)
 
     @property
     def error(self) -> np.ndarray:
@@ -119,13 +129,15 @@ def simulate(
     )
     names = list(out.pop("log_names"))
     log_rows = out.pop("log")
-    return Trial(
+    trial = Trial(
         robot=robot.name,
         joint_names=robot.joint_names,
         log={k: log_rows[:, i] for i, k in enumerate(names)},
         record_every=int(record_every),
         **out,
     )
+    trial.instability = metrics.instability(SimpleNamespace(cartesian=trial.x_des is not None), trial, robot)
+    return trial
 
 
 def plant_model(robot, subject: Subject | None = None, scenario=None, seed: int = 0):
