@@ -349,6 +349,12 @@ def bench(
     console.print(f"full leaderboard: {res['out']}/leaderboard.md; report with plots: {res['out']}/report.html")
 
 
+#: Where ``exorehab tune`` writes by default: a scratch folder, never the
+#: committed tuned/ files that suites and experiment files reference (issue
+#: 15, item 18: the README's example replaced one).
+TUNE_OUT = "out/tuned"
+
+
 @app.command("tune")
 def tune_cmd(
     controller: str = typer.Argument(..., help="controller name, e.g. BITDE-R"),
@@ -364,7 +370,12 @@ def tune_cmd(
     seed: int = typer.Option(0, min=0, help="study seed (the study is reproducible from it)"),
     train: int = typer.Option(4, min=1, help="training patients"),
     test: int = typer.Option(8, min=1, help="test patients (disjoint from the training ones)"),
-    out: str = typer.Option("", help="file for the tuned controller entry (default tuned/CONTROLLER_ROBOT_TASK.toml)"),
+    out: str = typer.Option(
+        TUNE_OUT,
+        help="folder for the tuned controller entry (CONTROLLER_ROBOT_TASK.toml in it), or a .toml file; "
+        "the committed tuned/ files are replaced only with --out tuned --force",
+    ),
+    force: bool = typer.Option(False, "--force", help="overwrite the tuned file if it exists"),
     baseline_from: str = typer.Option(
         "",
         help="compare with this experiment/suite file's gains for the controller, and hold those outside the "
@@ -378,10 +389,11 @@ def tune_cmd(
     from exorehab import tune as T
 
     if nominal:
-        _tune_nominal(controller, nominal, trials, seed, out)
+        _tune_nominal(controller, nominal, trials, seed, out, force)
         return
     if not robot or not task:
         raise typer.BadParameter("--robot and --task are required (or --nominal EXPERIMENT)")
+    target = _tuned_file(out, f"{controller}_{robot}_{task}.toml", force)  # before the study, not after it
     spec = S.load(_suite_file(suite))
     with _progress_bar() as bar:
         job = bar.add_task(f"tune {controller}", total=trials + 4)
@@ -392,7 +404,7 @@ def tune_cmd(
         baseline = T.baseline_from(baseline_from, controller) if baseline_from else None
         res = T.tune(spec, controller, robot, task, trials, seed, train, test, progress, baseline, scenario or None)
     res["baseline_source"] = baseline_from or "library defaults"
-    path = T.write(res, out or f"tuned/{controller}_{robot}_{task}.toml")
+    path = T.write(res, target)
     console.print(
         f"{controller} on {robot}/{task} ({res['scenario']}): test patients' mean {res['metric']} "
         f"{res['test_tuned']:.4g} tuned vs "
@@ -433,7 +445,13 @@ def info(robot: str = typer.Argument(..., help="built-in robot name or URDF path
 
     from exorehab import Robot
 
-    r = Robot.from_urdf(robot) if Path(robot).suffix == ".urdf" else robots.by_name(robot)
+    if Path(robot).suffix == ".urdf":
+        from exorehab.schema import read_text
+
+        read_text(robot, "URDF")  # a regular file of bounded size: not a FIFO or /dev/zero (the parser reads it all)
+        r = Robot.from_urdf(robot)
+    else:
+        r = robots.by_name(robot)
     console.print(r)
     for i, jn in enumerate(r.joint_names):
         console.print(
@@ -451,10 +469,15 @@ def run(
     quick: bool = typer.Option(False, help="one subject, 2 s per trial (smoke run)"),
     device: str = typer.Option("", help="run on a device instead (sim or udp://HOST:PORT), in real time, recorded"),
 ) -> None:
-    """Run an experiment file: metrics.csv, report.md and figures in OUT (or, with --device, sessions on a device)."""
+    """Run an experiment file: metrics.csv, report.md and figures in OUT (or, with --device, sessions on a device).
+
+    A trial that fails (e.g. an unstable plant) is listed in OUT/failures.csv and the others go on; the
+    exit status is then 1 (2: a bad file, field or value, found before the first trial)."""
     from exorehab import experiments
+    from exorehab.schema import output_dir
 
     exp = experiments.load(experiment)
+    output_dir(out, "--out folder")
     if device:
         from exorehab.experiments.device import run_on_device
 
@@ -481,8 +504,28 @@ def run(
         result = experiments.run(exp, out, quick=quick, progress=progress)
     for c in result["claims"]:
         mark = "[green]holds[/green]" if c["total"] and c["held"] == c["total"] else "[red]does not hold[/red]"
-        console.print(f"{c['better']} better than {c['worse']}: {mark} ({c['held']}/{c['total']} cells)")
+        lost = f"; {c['failed']} failed trials not counted" if c["failed"] else ""
+        console.print(f"{c['better']} better than {c['worse']}: {mark} ({c['held']}/{c['total']} cells{lost})")
     console.print(f"wrote {result['out']}/metrics.csv, report.md and figures")
+    failures = result["failures"]
+    if failures:
+        # The finished trials are kept; the run still says it is incomplete (exit status 1).
+        for _, task_name, subject, ctl, why in failures[:10]:
+            console.print(f"[yellow]failed:[/yellow] {task_name} {subject} {ctl}: {why}", highlight=False)
+        more = f" ({len(failures) - 10} more)" if len(failures) > 10 else ""
+        console.print(
+            f"[red]{len(failures)} trial{'s' if len(failures) > 1 else ''} failed{more}[/red]: "
+            f"listed in {result['out']}/failures.csv; metrics.csv has the {_trials(exp, quick) - len(failures)} that "
+            "finished",
+            highlight=False,
+        )
+        raise typer.Exit(1)
+
+
+def _trials(exp, quick: bool) -> int:
+    """How many trials ``experiments.run`` runs for ``exp``."""
+    subjects = 1 if quick else len(exp.subjects)
+    return len(exp.tasks) * subjects * len(exp.controllers) * max(1, len(exp.variants))
 
 
 def _session_task(robot: str, r, task: str):
@@ -492,18 +535,10 @@ def _session_task(robot: str, r, task: str):
     from exorehab import bench as S
 
     if task.endswith(".toml"):
-        import tomllib
-
         from exorehab.experiments import TaskSpec
+        from exorehab.schema import load_toml
 
-        path = pathlib.Path(task)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: no such task file")
-        try:
-            data = tomllib.loads(path.read_text())
-            return TaskSpec.model_validate(data)
-        except (tomllib.TOMLDecodeError, ValueError) as e:
-            raise ValueError(f"{path}: {e}") from e
+        return load_toml(TaskSpec, pathlib.Path(task), "task")
     entry = S.load(_suite_file("suites/default.toml")).entry(robot)
     names = [t.name for t in entry.tasks]
     found = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
@@ -754,11 +789,25 @@ def device_serve(
     )
 
 
-def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out: str) -> None:
+def _tuned_file(out: str, name: str, force: bool):
+    """The tuned file to write: ``out`` itself if it ends in .toml, else
+    ``out/name``; its folder writable, and not overwritten unless ``force``."""
+    import pathlib
+
+    from exorehab.schema import output_file
+
+    if not out.strip():
+        raise ValueError("--out: an empty path; name a folder (default out/tuned) or a .toml file")
+    path = pathlib.Path(out)
+    return output_file(path if path.suffix == ".toml" else path / name, "tuned-gains file", force=force)
+
+
+def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out: str, force: bool) -> None:
     from exorehab import experiments
     from exorehab import tune as T
 
     exp = experiments.load(experiment)
+    target = _tuned_file(out, f"{controller}_{exp.robot}_nominal.toml", force)
     with _progress_bar() as bar:
         job = bar.add_task(f"tune {controller} (nominal)", total=trials)
 
@@ -766,28 +815,67 @@ def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out:
             bar.update(job, completed=done, total=total, description=f"tune {controller} (nominal): last {score:.4g}")
 
         res = T.nominal.optimise(exp, controller, trials=trials, seed=seed, progress=progress)
-    path = T.nominal.write(res, out or f"tuned/{controller}_{exp.robot}_nominal.toml")
+    path = T.nominal.write(res, target)
     console.print(
         f"{controller} on the nominal {exp.robot}: objective {res['objective']:.4g}, gains {res['params']} → {path}"
     )
 
 
-def main() -> None:
-    """The command line. A bad file, field or value (ValueError, a missing
-    file) is one line on stderr naming it, exit status 2; anything else is a
-    bug and keeps its traceback."""
+#: What a user gets wrong — a bad file, field or value, a missing or
+#: unreadable file, an output folder that cannot be written, an address that
+#: does not answer: one line naming it, exit status 2. ValueError covers
+#: pydantic's ValidationError, TOML decode errors, UnicodeDecodeError,
+#: ModelError and Unreachable; OSError covers missing files and permissions.
+#: Any other exception is a bug in exorehab and keeps its traceback.
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError)
+
+
+def user_message(e: BaseException) -> str:
+    """A user error in one line: pydantic's field errors as ``field = value:
+    what is allowed``, other messages with their lines joined."""
+    from pydantic import ValidationError
+
+    from exorehab.schema import describe
+
+    if isinstance(e, ValidationError):
+        text = describe(e)
+    elif isinstance(e, OSError) and e.filename is not None and str(e.filename) not in str(e.strerror or ""):
+        text = f"{e.filename}: {e.strerror or e}"
+    else:
+        text = str(e).strip() or type(e).__name__
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return "; ".join(lines) if lines else type(e).__name__
+
+
+@app.callback()
+def _options(
+    debug: bool = typer.Option(
+        False, "--debug", help="show the full traceback of an error (a user error is otherwise one line)"
+    ),
+) -> None:
+    """Upper-limb rehabilitation exoskeletons: models, dynamics, control."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The command line. A user error (``USER_ERRORS``) is one line on
+    stderr naming the file, field, value and what is allowed, exit status 2
+    (with ``--debug``, anywhere on the line, its traceback too); anything
+    else is a bug and keeps its traceback. Every command goes through here,
+    ``bench`` included."""
+    import os
     import sys
 
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args or os.environ.get("EXOREHAB_DEBUG", "") not in ("", "0")
+    args = [a for a in args if a != "--debug"]
     try:
-        app()
-    except (ValueError, FileNotFoundError) as e:
-        import re
+        app(args=args, prog_name="exorehab")
+    except USER_ERRORS as e:
+        if debug:
+            import traceback
 
-        # pydantic's location lines and its "[type=…, input_value=…]" tails say nothing the message does not.
-        text = re.sub(r"\s*\[type=[^\]]*\]", "", str(e).strip())
-        first, *rest = text.split("\n")
-        detail = "; ".join(line.strip() for line in rest if line.strip() and "errors.pydantic.dev" not in line)
-        print(f"exorehab: error: {first}{': ' + detail if detail else ''}", file=sys.stderr)
+            traceback.print_exc()
+        print(f"exorehab: error: {user_message(e)}", file=sys.stderr)
         sys.exit(2)
 
 

@@ -117,8 +117,10 @@ def _records(path: pathlib.Path):
     from mcap.exceptions import McapError
     from mcap.stream_reader import StreamReader
 
+    from exorehab.schema import open_user_file
+
     out = []
-    with open(path, "rb") as f:
+    with open_user_file(path, "recording") as f:
         reader = StreamReader(f, validate_crcs=True)
         try:
             for rec in reader.records:
@@ -139,8 +141,6 @@ def read(path) -> Recording:
     from mcap.records import Channel, DataEnd, Footer, Message, Metadata
 
     p = pathlib.Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"{p}: no such recording")
     records, problem = _records(p)
     channels: dict[int, str] = {}
     meta: dict[str, dict[str, str]] = {}

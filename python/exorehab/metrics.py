@@ -500,6 +500,27 @@ def tracking_summary(q_des, q, tau, joint_names: Sequence[str] | None = None) ->
 
 TRACKING = ("mae_deg", "maxe_deg", "prmse_pct", "rmse_deg")
 STEP = ("rise_time", "settling_time", "overshoot_pct", "impulse_deviation_pct", "disturbance_recovery_time")
+#: Every metric a row of an experiment's metrics.csv may carry (``trial_metrics``,
+#: and the runner's ``path_error_m`` / ``path_spread_m``): the names claims and
+#: published values may use. An experiment file naming another is refused.
+ROW_METRICS = frozenset(
+    (
+        *TRACKING,
+        *STEP,
+        "rms_error",
+        "rms_torque",
+        "chattering",
+        "rms_cartesian_error_m",
+        *(f"{p}_e{a}_cm" for p in ("rms", "ik") for a in "xyz"),
+        *(f"{p}_e{a}_deg" for p in ("rms", "ik") for a in ("alpha", "beta", "gamma")),
+        "rms_camera_error_m",
+        "intention_error_m",
+        "interaction_force_rms_n",
+        "patient_work_j",
+        "path_error_m",
+        "path_spread_m",
+    )
+)
 
 
 def trial_metrics(exp, spec, task, trial, robot=None) -> list[tuple[str, str, float]]:

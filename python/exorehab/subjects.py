@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from exorehab.schema import check_number
+
 __all__ = ["Subject", "Spasticity", "Tremor", "Voluntary", "ASHWORTH", "wu2019", "brahmi2019", "chen2020"]
 
 DEG = math.pi / 180.0
@@ -30,6 +32,37 @@ ASHWORTH = {
 
 LENGTH_FRACTIONS = (0.186, 0.146, 0.108)  # upper arm, forearm, hand / stature (Drillis & Contini)
 
+# Bounds of the subject's numbers, checked when the object is made (issue 15,
+# item 14: a negative gain or stiffness, NaN, or a damping of 1e9 failed in
+# the middle of a trial, or not at all). Each is physiology's range with a
+# wide margin; the viscous ones also keep the plant integrable: passive
+# damping + voluntary damping + reflex gain act together on a joint, and
+# their sum of 5 + 5 + 10 = 20 N·m·s/rad runs on every built-in robot, while
+# 50 diverges within 10 ms on NUAA-7's forearm and PAM-4 (plants at 2 and 1 kHz).
+#: Reflex gain (N·m·s/rad): ≥ 0 (a reflex resists the stretch; a negative one
+#: would push along it, an energy source); ≤ 10, six times Ashworth 4's 1.6.
+SPASTIC_GAIN_MAX = 10.0
+#: Reflex velocity threshold (rad/s): ≥ 0; 1e9 stands for "never" (Ashworth 0).
+SPASTIC_THRESHOLD_MAX = 1e9
+#: Passive joint stiffness (N·m/rad) as given: ≤ 50, fifty times the healthy
+#: default of 1 (an Ashworth grade multiplies it by up to 6 on top).
+PASSIVE_STIFFNESS_MAX = 50.0
+#: Passive joint damping (N·m·s/rad): ≤ 5, fifty times the healthy default 0.1.
+PASSIVE_DAMPING_MAX = 5.0
+#: Voluntary push: stiffness ≤ 500 N·m/rad (the elbow's stiffness under full
+#: co-contraction is tens to a few hundred), damping ≤ 5 N·m·s/rad (five times
+#: the default), start ≥ 0 s, move time in (0, 3600] s (a minimum-jerk move
+#: divides by it).
+VOLUNTARY_STIFFNESS_MAX = 500.0
+VOLUNTARY_DAMPING_MAX = 5.0
+MOVE_TIME_MAX_S = 3600.0
+
+
+def _joint_name(owner: str, v) -> str:
+    if not isinstance(v, str) or not v:
+        raise ValueError(f"{owner}: joint {v!r} must be a joint name (a non-empty string)")
+    return v
+
 
 @dataclass(frozen=True)
 class Spasticity:
@@ -45,9 +78,17 @@ class Spasticity:
     threshold: float = 30.0 * DEG
     stretch_direction: float = -1.0
 
+    def __post_init__(self):
+        _joint_name("spasticity", self.joint)
+        check_number("spasticity: gain", self.gain, 0.0, SPASTIC_GAIN_MAX, unit="N·m·s/rad")
+        check_number("spasticity: threshold", self.threshold, 0.0, SPASTIC_THRESHOLD_MAX, unit="rad/s")
+        # Which way of moving stretches the muscle group: a sign, not a scale (0 would silently disable it).
+        if isinstance(self.stretch_direction, bool) or self.stretch_direction not in (-1, 1):
+            raise ValueError(f"spasticity: stretch_direction {self.stretch_direction!r} must be -1 or +1")
+
     @staticmethod
     def ashworth(grade: str, joint: str = "elbow_fe") -> Spasticity:
-        if grade not in ASHWORTH:
+        if not isinstance(grade, str) or grade not in ASHWORTH:
             raise ValueError(f"spasticity: Modified Ashworth grade {grade!r} must be one of {sorted(ASHWORTH)}")
         gain, threshold, _ = ASHWORTH[grade]
         return Spasticity(joint, gain, threshold * DEG if math.isfinite(threshold) else 1e9)
@@ -62,10 +103,12 @@ class Tremor:
     joints: tuple[str, ...] = ("elbow_fe",)
 
     def __post_init__(self):
-        if not (0.5 <= self.frequency <= 30.0):
-            raise ValueError(f"tremor: frequency {self.frequency} Hz outside 0.5–30 Hz")
-        if not (0.0 <= self.amplitude <= 10.0):
-            raise ValueError(f"tremor: amplitude {self.amplitude} N·m outside 0–10 N·m")
+        check_number("tremor: frequency", self.frequency, 0.5, 30.0, unit="Hz")
+        check_number("tremor: amplitude", self.amplitude, 0.0, 10.0, unit="N·m")
+        if isinstance(self.joints, str) or not isinstance(self.joints, (tuple, list)) or not self.joints:
+            raise ValueError(f"tremor: joints {self.joints!r} must be a non-empty tuple of joint names")
+        for j in self.joints:
+            _joint_name("tremor", j)
 
 
 @dataclass(frozen=True)
@@ -80,6 +123,17 @@ class Voluntary:
     move_time: float = 2.0
     stiffness: float = 10.0
     damping: float = 1.0
+
+    def __post_init__(self):
+        t = self.target
+        if isinstance(t, (str, bytes)) or not hasattr(t, "__len__") or len(t) == 0:
+            raise ValueError(f"voluntary: target {t!r} must be joint angles (rad), one per joint")
+        for k, x in enumerate(t):
+            check_number(f"voluntary: target[{k}]", x, unit="rad")
+        check_number("voluntary: start", self.start, 0.0, unit="s")
+        check_number("voluntary: move_time", self.move_time, 0.0, MOVE_TIME_MAX_S, low_open=True, unit="s")
+        check_number("voluntary: stiffness", self.stiffness, 0.0, VOLUNTARY_STIFFNESS_MAX, unit="N·m/rad")
+        check_number("voluntary: damping", self.damping, 0.0, VOLUNTARY_DAMPING_MAX, unit="N·m·s/rad")
 
 
 @dataclass
@@ -111,24 +165,23 @@ class Subject:
     _spastic: list[Spasticity] = field(init=False, repr=False, default_factory=list)
 
     def __post_init__(self):
-        sex = str(self.sex).upper()[:1]
+        sex = self.sex.upper()[:1] if isinstance(self.sex, str) else ""
         if sex not in ("F", "M"):
             raise ValueError(f"sex: {self.sex!r} must be 'F' or 'M'")
         self.sex = sex
-        if self.side not in ("right", "left"):
+        if not isinstance(self.side, str) or self.side not in ("right", "left"):
             raise ValueError(f"side: {self.side!r} must be 'right' or 'left'")
-        for name in ("height_m", "mass_kg", "stiffness", "damping"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-                raise ValueError(f"{name}: {v!r} must be a finite number ≥ 0")
-        if not 1.0 <= self.height_m <= 2.5:
-            raise ValueError(f"height_m: {self.height_m} m is not a human stature (1.0–2.5 m)")
-        if not 20.0 <= self.mass_kg <= 250.0:
-            raise ValueError(f"mass_kg: {self.mass_kg} kg is not a human body mass (20–250 kg)")
+        if not isinstance(self.name, str):
+            raise ValueError(f"name: {self.name!r} must be a string")
+        # A human stature and body mass; segment lengths a human's.
+        check_number("height_m", self.height_m, 1.0, 2.5, unit="m (a human stature)")
+        check_number("mass_kg", self.mass_kg, 20.0, 250.0, unit="kg (a human body mass)")
+        check_number("stiffness", self.stiffness, 0.0, PASSIVE_STIFFNESS_MAX, unit="N·m/rad")
+        check_number("damping", self.damping, 0.0, PASSIVE_DAMPING_MAX, unit="N·m·s/rad")
         for name in ("upper_arm_m", "forearm_m", "hand_m"):
             v = getattr(self, name)
-            if v is not None and not (0.03 <= v <= 0.6):
-                raise ValueError(f"{name}: {v} m is not a plausible segment length (0.03–0.6 m)")
+            if v is not None:
+                check_number(name, v, 0.03, 0.6, unit="m (a plausible segment length)")
         sp = self.spasticity
         if sp is None:
             self._spastic = []
@@ -137,8 +190,17 @@ class Subject:
             self.stiffness *= ASHWORTH[sp][2]
         elif isinstance(sp, Spasticity):
             self._spastic = [sp]
-        else:
+        elif isinstance(sp, (list, tuple)) and all(isinstance(x, Spasticity) for x in sp):
             self._spastic = list(sp)
+        else:
+            raise ValueError(
+                f"spasticity: {sp!r} must be a Modified Ashworth grade ({', '.join(ASHWORTH)}), "
+                "a Spasticity or a list of them"
+            )
+        if self.tremor is not None and not isinstance(self.tremor, Tremor):
+            raise ValueError(f"tremor: {self.tremor!r} must be a Tremor or None")
+        if self.voluntary is not None and not isinstance(self.voluntary, Voluntary):
+            raise ValueError(f"voluntary: {self.voluntary!r} must be a Voluntary or None")
         if not self.name:
             self.name = f"{self.sex}-{self.height_m:.2f}m-{self.mass_kg:.0f}kg"
 

@@ -32,6 +32,7 @@ from exorehab.experiments.spec import Experiment
 from exorehab.log import read
 from exorehab.runtime import Session
 from exorehab.scenario import Scenario
+from exorehab.schema import output_dir
 from exorehab.simulation import Trial
 
 
@@ -83,7 +84,7 @@ def _cut(log, keep):
 def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: bool = False, progress=None) -> dict:
     """Run every (task, controller) of ``exp`` on ``device`` (module docs)."""
     _check(exp)
-    out = pathlib.Path(out)
+    out = output_dir(out, "output folder")
     sessions_dir = out / "sessions"
     sessions_dir.mkdir(parents=True, exist_ok=True)
     robot = robots.by_name(exp.robot)

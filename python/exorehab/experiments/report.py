@@ -11,7 +11,7 @@ from exorehab.experiments.spec import Experiment
 _MEASURE = {"sensor": "measured (sensor) angle, as the document reports", "true": "true joint angle"}
 
 
-def report(exp: Experiment, rows, quick: bool) -> dict:
+def report(exp: Experiment, rows, quick: bool, failures=()) -> dict:
     ours = {(r[1], r[2], r[3], r[4], r[5]): r[6] for r in rows}
     lines = [
         f"# {exp.name}: {exp.title}",
@@ -44,10 +44,20 @@ def report(exp: Experiment, rows, quick: bool) -> dict:
             + ("—" if v is None else f"{v:.3g}")
             + " |"
         )
+    if failures:
+        lines += [
+            "",
+            f"## Failed trials ({len(failures)}; not in metrics.csv, listed in failures.csv)",
+            "",
+            "| task | subject | controller | reason |",
+            "|---|---|---|---|",
+        ]
+        lines += [f"| {t} | {s} | {c} | {why.replace('|', '/')} |" for _, t, s, c, why in failures]
+    failed = {(t.split(":")[0], s, c) for _, t, s, c, _ in failures}
     claims = []
     lines += ["", "## Rankings", ""]
     for cl in exp.claims:
-        held, total, failures = 0, 0, []
+        held, total, fails = 0, 0, []
         for (task, subj, ctl, joint, metric), v in ours.items():
             if ctl != cl.better or metric not in cl.metrics or (cl.tasks and task not in cl.tasks):
                 continue
@@ -58,11 +68,18 @@ def report(exp: Experiment, rows, quick: bool) -> dict:
             ok = (v < w) if math.isfinite(v) and math.isfinite(w) else math.isfinite(v)
             held += ok
             if not ok:
-                failures.append(f"{task}/{subj}/{joint}/{metric}: {cl.better} {v:.3g} vs {cl.worse} {w:.3g}")
-        claims.append({"better": cl.better, "worse": cl.worse, "held": held, "total": total, "failures": failures})
+                fails.append(f"{task}/{subj}/{joint}/{metric}: {cl.better} {v:.3g} vs {cl.worse} {w:.3g}")
+        # Trials of either controller that failed: their cells are not counted (said so beside the verdict).
+        lost = sum(
+            1 for t, s, c in failed if c in (cl.better, cl.worse) and (not cl.tasks or t in cl.tasks)
+        )
+        claims.append(
+            {"better": cl.better, "worse": cl.worse, "held": held, "total": total, "failures": fails, "failed": lost}
+        )
         verdict = "holds" if total and held == total else ("does not hold" if total else "not evaluated")
         lines.append(
-            f"- {cl.better} better than {cl.worse} on {', '.join(cl.metrics)}: **{verdict}** ({held}/{total} cells)"
+            f"- {cl.better} better than {cl.worse} on {', '.join(cl.metrics)}: **{verdict}** ({held}/{total} cells"
+            + (f"; {lost} failed trials not counted)" if lost else ")")
         )
-        lines += [f"  - fails: {f}" for f in failures]
+        lines += [f"  - fails: {f}" for f in fails]
     return {"text": "\n".join(lines) + "\n", "claims": claims}

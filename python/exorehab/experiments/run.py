@@ -10,11 +10,12 @@ import pathlib
 
 import numpy as np
 
-from exorehab import controllers, metrics, robots
+from exorehab import _core, controllers, metrics, robots
 from exorehab.experiments.figures import figure, path_figure
 from exorehab.experiments.report import report
 from exorehab.experiments.spec import ControllerSpec, Experiment, ImpulseSpec, TaskSpec, Variant, subject_by_ref
 from exorehab.scenario import AddedMass, Scenario
+from exorehab.schema import output_dir
 from exorehab.simulation import simulate
 
 
@@ -54,89 +55,127 @@ def controller_trial(robot, spec: TaskSpec, cs: ControllerSpec, task=None) -> tu
     return cspec, ctask, {"mode": cs.build_mode(), "patient": patient}
 
 
+#: Columns of failures.csv: one row per trial that did not finish.
+FAILURE_COLUMNS = ["experiment", "task", "subject", "controller", "reason"]
+METRIC_COLUMNS = ["experiment", "task", "subject", "controller", "joint", "metric", "value", "measured_on"]
+
+# What a trial that fails raises: the core's refusals and its "unstable trial"
+# (ValueError), arithmetic trouble in the metrics. Anything else is a bug
+# and is raised — after metrics.csv and failures.csv are written.
+TRIAL_FAILURES = (ValueError, ArithmeticError)
+
+
+def _as_run(spec: TaskSpec, quick: bool) -> TaskSpec:
+    """The task as the runner runs it (``quick``: start → A → start, or at most 2 s)."""
+    if spec.cartesian:
+        if quick:  # start → A → start
+            spec = spec.model_copy(update={"waypoints_offset_m": (spec.waypoints_offset_m or [])[:1]})
+        return spec
+    duration = min(spec.duration_s or 0.0, 2.0) if quick else spec.duration_s
+    if quick and spec.kind == "Step" and spec.impulse is not None:
+        quick_impulse = spec.impulse.model_copy(update={"time_s": 1.5})
+        spec = spec.model_copy(update={"time_s": 0.5, "impulse": quick_impulse})
+    return spec.model_copy(update={"duration_s": duration})
+
+
+def _preflight(exp: Experiment, robot, specs: list[TaskSpec]) -> None:
+    """Every task's reference built for every controller (its own IK), with
+    the experiment's control rate: a task the robot cannot follow (out of
+    the joint range, unreachable, a singular path) is an error naming the
+    task before the first trial, not a failure of every trial."""
+    scen = Scenario.load(exp.scenario)
+    rate = scen.control_rate_hz or _core.robot_defaults(robot)["control_rate_hz"]
+    for spec in specs:
+        task = spec.build(robot)
+        for cs in exp.controllers:
+            try:
+                _, ctask, _ = controller_trial(robot, spec, cs, task)
+                ctask.sample(robot, [0.0], 1.0 / rate)
+            except ValueError as e:
+                raise ValueError(f"task {spec.name!r} (controller {cs.key}): {e}") from e
+
+
 def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
-    """Run every trial; write metrics.csv, report.md and figures into `out`."""
-    out = pathlib.Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    """Run every trial; write metrics.csv, report.md and figures into `out`.
+
+    ``out`` is made and tried for writing, and every task's reference is
+    built, before the first trial. A trial that fails (an unstable plant, a
+    refusal by the core) is recorded in failures.csv (task, subject,
+    controller, reason) and the others go on: metrics.csv holds every trial
+    that finished, report.md lists the failures, and the result's
+    ``failures`` has them (the command line then exits with status 1)."""
+    out = output_dir(out, "output folder")
     robot = robots.by_name(exp.robot)
     subject_refs = exp.subjects[:1] if quick else exp.subjects
-    rows = []
-    plan = [(t, s) for t in exp.tasks for s in subject_refs]
+    specs = [_as_run(t, quick) for t in exp.tasks]
+    _preflight(exp, robot, specs)
+    rows: list[tuple] = []
+    failures: list[tuple] = []
+    plan = [(t, s) for t in specs for s in subject_refs]
     total = len(plan) * len(exp.controllers)
     done = 0
-    for spec, sref in plan:
-        if spec.cartesian:
-            if quick:  # start → A → start
-                spec = spec.model_copy(update={"waypoints_offset_m": (spec.waypoints_offset_m or [])[:1]})
-        else:
-            duration = min(spec.duration_s or 0.0, 2.0) if quick else spec.duration_s
-            if quick and spec.kind == "Step" and spec.impulse is not None:
-                quick_impulse = spec.impulse.model_copy(update={"time_s": 1.5})
-                spec = spec.model_copy(update={"time_s": 0.5, "impulse": quick_impulse})
-            spec = spec.model_copy(update={"duration_s": duration})
-        task = spec.build(robot)
-        base = trial_scenario(exp.scenario, spec, robot, task)
-        subject = subject_by_ref(sref)
-        sid = sref.split(":")[-1]
-        variants = exp.variants or [Variant(name="")]
-        paths: dict[str, dict[str, np.ndarray]] = {}
-        for var in variants:
-            scen = base.model_copy(
-                update={"added_masses": [*base.added_masses, *map(AddedMass.model_validate, var.added_masses)]}
-            )
-            tname = f"{spec.name}:{var.name}" if var.name else spec.name
-            results = {}
-            for cs in exp.controllers:
-                ctl = controllers.by_name(cs.name, **cs.params)
-                reps = 1 if quick else exp.repetitions
-                cspec, ctask, active_args = controller_trial(robot, spec, cs, task)
-                per_rep = []
-                for rep in range(reps):
-                    trial = simulate(
-                        robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep, **active_args
-                    )
-                    per_rep.append(metrics.trial_metrics(exp, cspec, ctask, trial, robot))
-                results[cs.key] = trial  # the last repetition is the one drawn
-                for k, (joint, metric, _) in enumerate(per_rep[0]):
-                    value = float(np.mean([r[k][2] for r in per_rep]))
-                    rows.append((exp.name, tname, sid, cs.key, joint, metric, value))
-                if exp.path_spread is not None:
-                    hand = metrics.pam4_hand(trial.q, exp.path_spread.l1, exp.path_spread.l2)
-                    desired = metrics.pam4_hand(trial.q_des, exp.path_spread.l1, exp.path_spread.l2)
-                    paths.setdefault(cs.key, {})[var.name] = hand
-                    rows.append(
-                        (
-                            exp.name,
-                            tname,
-                            sid,
-                            cs.key,
-                            "all",
-                            "path_error_m",
-                            float(np.linalg.norm(hand - desired, axis=1).mean()),
-                        )
-                    )
-                done += 1
-                if progress:
-                    progress(done, total * len(variants), f"{tname} {sid} {cs.key}")
-            figure(out / f"{exp.name}_{tname.replace(':', '_')}_{sid}.png", exp, spec, sid, results)
-        if exp.path_spread is not None:
-            for ctl_key, by_variant in paths.items():
-                rows.append(
-                    (
-                        exp.name,
-                        spec.name,
-                        sid,
-                        ctl_key,
-                        "all",
-                        "path_spread_m",
-                        metrics.path_spread(list(by_variant.values())),
-                    )
+    try:
+        for spec, sref in plan:
+            task = spec.build(robot)
+            base = trial_scenario(exp.scenario, spec, robot, task)
+            subject = subject_by_ref(sref)
+            sid = sref.split(":")[-1]
+            variants = exp.variants or [Variant(name="")]
+            paths: dict[str, dict[str, np.ndarray]] = {}
+            for var in variants:
+                scen = base.model_copy(
+                    update={"added_masses": [*base.added_masses, *map(AddedMass.model_validate, var.added_masses)]}
                 )
-            path_figure(out / f"{exp.name}_{spec.name}_{sid}_paths.png", exp, spec, sid, paths)
-    with open(out / "metrics.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["experiment", "task", "subject", "controller", "joint", "metric", "value", "measured_on"])
-        w.writerows([*r, metrics.measured_on(r[5], exp.measure)] for r in rows)
-    rendered = report(exp, rows, quick)
+                tname = f"{spec.name}:{var.name}" if var.name else spec.name
+                results = {}
+                for cs in exp.controllers:
+                    ctl = controllers.by_name(cs.name, **cs.params)
+                    reps = 1 if quick else exp.repetitions
+                    try:
+                        cspec, ctask, active_args = controller_trial(robot, spec, cs, task)
+                        per_rep = []
+                        for rep in range(reps):
+                            trial = simulate(
+                                robot, ctl, ctask, subject=subject, scenario=scen, seed=exp.seed + rep, **active_args
+                            )
+                            if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
+                                raise FloatingPointError(f"repetition {rep}: the state or the torque is not finite")
+                            per_rep.append(metrics.trial_metrics(exp, cspec, ctask, trial, robot))
+                    except TRIAL_FAILURES as e:
+                        failures.append((exp.name, tname, sid, cs.key, f"{type(e).__name__}: {e}"))
+                    else:
+                        results[cs.key] = trial  # the last repetition is the one drawn
+                        for k, (joint, metric, _) in enumerate(per_rep[0]):
+                            value = float(np.mean([r[k][2] for r in per_rep]))
+                            rows.append((exp.name, tname, sid, cs.key, joint, metric, value))
+                        if exp.path_spread is not None:
+                            hand = metrics.pam4_hand(trial.q, exp.path_spread.l1, exp.path_spread.l2)
+                            desired = metrics.pam4_hand(trial.q_des, exp.path_spread.l1, exp.path_spread.l2)
+                            paths.setdefault(cs.key, {})[var.name] = hand
+                            error = float(np.linalg.norm(hand - desired, axis=1).mean())
+                            rows.append((exp.name, tname, sid, cs.key, "all", "path_error_m", error))
+                    done += 1
+                    if progress:
+                        progress(done, total * len(variants), f"{tname} {sid} {cs.key}")
+                if results:
+                    figure(out / f"{exp.name}_{tname.replace(':', '_')}_{sid}.png", exp, spec, sid, results)
+            if exp.path_spread is not None:
+                # The spread across the variants: only for a controller that finished on every one.
+                complete = {k: v for k, v in paths.items() if len(v) == len(variants)}
+                for ctl_key, by_variant in complete.items():
+                    spread = metrics.path_spread(list(by_variant.values()))
+                    rows.append((exp.name, spec.name, sid, ctl_key, "all", "path_spread_m", spread))
+                if complete:
+                    path_figure(out / f"{exp.name}_{spec.name}_{sid}_paths.png", exp, spec, sid, complete)
+    finally:  # what finished is kept, whatever stopped the run
+        with open(out / "metrics.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(METRIC_COLUMNS)
+            w.writerows([*r, metrics.measured_on(r[5], exp.measure)] for r in rows)
+        with open(out / "failures.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(FAILURE_COLUMNS)
+            w.writerows(failures)
+    rendered = report(exp, rows, quick, failures)
     (out / "report.md").write_text(rendered["text"])
-    return {"rows": rows, "claims": rendered["claims"], "out": str(out)}
+    return {"rows": rows, "claims": rendered["claims"], "failures": failures, "out": str(out)}

@@ -9,12 +9,12 @@ import math
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from exorehab import active, controllers, robots, subjects, tasks
-from exorehab.metrics import TRACKING
-from exorehab.scenario import Scenario
-from exorehab.schema import SafeName, Strict, load_toml
+from exorehab.metrics import ROW_METRICS, STEP, TRACKING
+from exorehab.scenario import AddedMass, Scenario
+from exorehab.schema import MAX_SEED, SafeName, Strict, describe, load_toml
 
 
 def _radians(d):
@@ -259,7 +259,7 @@ class Experiment(Strict):
     title: str
     robot: str
     subjects: list[str] = Field(min_length=1)
-    seed: int = Field(default=0, ge=0)
+    seed: int = Field(default=0, ge=0, le=MAX_SEED, description="the core's seeds are unsigned 64-bit")
     repetitions: int = Field(
         default=1,
         ge=1,
@@ -279,21 +279,70 @@ class Experiment(Strict):
 
     @model_validator(mode="after")
     def _check(self):
-        robots.by_name(self.robot)  # unknown robot → ValueError naming it
-        Scenario.load(self.scenario)
-        names = {t.name for t in self.tasks}
-        keys = {c.key for c in self.controllers}
-        for c in self.controllers:
-            controllers.by_name(c.name, **c.params)
-            c.build_mode()
+        # Everything a trial would find wrong, found before the first one
+        # (issue 15, item 9): names, subjects, joints, metrics.
+        robot = robots.by_name(self.robot)  # unknown robot → ValueError naming it
+        if self.seed + self.repetitions - 1 > MAX_SEED:  # repetition k runs with seed + k
+            raise ValueError(f"seed: {self.seed} + {self.repetitions} repetitions passes the largest seed, 2**64 - 1")
+        try:
+            Scenario.load(self.scenario)
+        except ValidationError as e:
+            raise ValueError(f"scenario: {describe(e)}") from None
+        for ref in self.subjects:
+            subject_by_ref(ref)
+        joints = list(robot.joint_names)
+        for t in self.tasks:
+            for j in [*t.joints, *([t.impulse.against] if t.impulse else [])]:
+                if j not in joints:
+                    raise ValueError(f"task {t.name!r}: unknown joint {j!r}; joints of {self.robot}: {joints}")
+        names = [t.name for t in self.tasks]
+        keys = [c.key for c in self.controllers]
+        for what, seen in (("task", names), ("controller", keys), ("variant", [v.name for v in self.variants])):
+            twice = sorted({n for n in seen if seen.count(n) > 1})
+            if twice:
+                raise ValueError(f"{what} names must be unique (they key metrics.csv and figures): {twice} twice")
+        for i, c in enumerate(self.controllers):
+            try:
+                controllers.by_name(c.name, **c.params)
+                c.build_mode()
+            except ValueError as e:
+                raise ValueError(f"controllers[{i}] ({c.key}): {e}") from None
+        for v in self.variants:
+            for k, m in enumerate(v.added_masses):
+                try:
+                    AddedMass.model_validate(m)
+                except ValidationError as e:
+                    raise ValueError(f"variant {v.name!r}: added_masses[{k}]: {describe(e)}") from None
+        per_joint = set(TRACKING) | set(STEP)
+        unknown = [m for m in self.metrics if m not in per_joint]
+        if unknown:
+            raise ValueError(f"metrics: unknown {unknown}; the per-joint metrics are {[*TRACKING, *STEP]}")
+        # Step tasks give the step metrics, the others the tracking ones: a metric asked for
+        # that no task gives would be silently missing from metrics.csv.
+        kinds = {t.kind == "Step" for t in self.tasks}
+        unused = [m for m in self.metrics if (m in STEP and True not in kinds) or (m in TRACKING and False not in kinds)]
+        if unused and "metrics" in self.model_fields_set:
+            raise ValueError(
+                f"metrics: no task gives {unused} (step metrics come from Step tasks, tracking metrics from the others)"
+            )
         for p in self.published:
             if p.task not in names or p.controller not in keys:
                 raise ValueError(
                     f"published value for task {p.task!r} / controller {p.controller!r}: no such task or controller"
                 )
+            if p.metric not in ROW_METRICS:
+                raise ValueError(f"published value for task {p.task!r}: unknown metric {p.metric!r}")
+            if p.joint != "all" and p.joint not in joints:
+                raise ValueError(f"published value for task {p.task!r}: unknown joint {p.joint!r}")
         for cl in self.claims:
             if cl.better not in keys or cl.worse not in keys:
                 raise ValueError(f"claim {cl.better} > {cl.worse}: no such controller")
+            bad = [m for m in cl.metrics if m not in ROW_METRICS]
+            if bad:
+                raise ValueError(f"claim {cl.better} > {cl.worse}: unknown metrics {bad}; known: {sorted(ROW_METRICS)}")
+            missing = [t for t in cl.tasks or [] if t not in names]
+            if missing:
+                raise ValueError(f"claim {cl.better} > {cl.worse}: no such tasks {missing}")
         return self
 
 

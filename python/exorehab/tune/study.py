@@ -192,9 +192,11 @@ def rescore(suite: S.Suite, path) -> dict:
     """Score a tuned-gains file again (with this build): its gains and its
     baseline on its own training and test patients; rewrites the file and
     returns the study. Same build, same scores: a study is reproducible."""
-    import tomllib
+    from exorehab.schema import read_toml
 
-    data = tomllib.loads(pathlib.Path(path).read_text())
+    data = read_toml(path, "tuned-gains")
+    if not isinstance(data.get("tuning"), dict) or not data.get("controllers"):
+        raise ValueError(f"{path}: not a tuned-gains file (no [tuning] table or [[controllers]] entry)")
     study = dict(data["tuning"])
     study["params"] = dict(data["controllers"][0]["params"])
     if "baseline" not in study:
@@ -303,9 +305,9 @@ def _toml(v) -> str:
 
 def baseline_from(path, name: str) -> dict:
     """The gains of controller ``name`` in an experiment or suite file (its first entry of that name)."""
-    import tomllib
+    from exorehab.schema import read_toml
 
-    data = tomllib.loads(pathlib.Path(path).read_text())
+    data = read_toml(path, "experiment or suite")
     entries = list(data.get("controllers", []))
     for e in data.get("entries", []):
         entries += e.get("controllers", [])
