@@ -35,14 +35,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from exorehab.schema import check_number
+
 __all__ = ["Compliance", "Intention", "VirtualPatient", "triangle", "reach_to_eat"]
 
 
 def _check(name, v, zero_ok=True):
-    v = float(v)
-    if not math.isfinite(v) or v < 0 or (v == 0 and not zero_ok):
-        raise ValueError(f"{name}: {v} must be finite and {'≥' if zero_ok else '>'} 0")
-    return v
+    return check_number(name, v, 0.0, low_open=not zero_ok)
 
 
 @dataclass(frozen=True)
@@ -99,15 +98,19 @@ class VirtualPatient:
         return cls(tuple(map(tuple, waypoints)), **{"max_force": 3.0, **kw})
 
     def spec(self) -> dict:
-        pts = np.asarray(self.waypoints, dtype=float)
+        try:
+            pts = np.asarray(self.waypoints, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"patient waypoints: expected a finite (k, 3) array of numbers, got {self.waypoints!r}"
+            ) from None
         if pts.ndim != 2 or pts.shape[1] != 3 or not len(pts) or not np.all(np.isfinite(pts)):
             raise ValueError(f"patient waypoints: expected a finite (k, 3) array, got shape {pts.shape}")
         d = asdict(self)
         d["waypoints"] = pts.tolist()
         for k in ("speed", "stiffness", "damping", "max_force", "delay", "precision", "hold"):
             d[k] = _check(k, d[k], zero_ok=k not in ("speed",))
-        if math.isnan(self.stop_time):
-            raise ValueError("stop_time: must be a time or inf")
+        d["stop_time"] = check_number("stop_time", self.stop_time, 0.0, allow_inf=True, unit="s (inf: never)")
         return d
 
 

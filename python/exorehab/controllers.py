@@ -98,8 +98,17 @@ class Controller:
             if value is None:
                 continue
             given[known.get(key, key)] = value
+        flat = {k: _flat(self.name, k, v) for k, v in given.items()}
+        for p in spec["params"]:
+            v = flat.get(p["name"])
+            # A fixed-length parameter (e.g. BFO's k3, six axes): a scalar or exactly its values, refused
+            # here rather than in the trial (issue 15, item 17: k3 = [1, 2] failed as a numpy broadcast).
+            if p["shape"] == "fixed" and isinstance(v, list) and len(v) not in (1, p["length"]):
+                raise ValueError(
+                    f"{self.name}: parameter {p['name']!r} takes a scalar or {p['length']} values, got {len(v)}"
+                )
         try:
-            _core.check_controller(self.name, {k: _flat(self.name, k, v) for k, v in given.items()})
+            _core.check_controller(self.name, flat)
         except (TypeError, ValueError) as e:
             raise ValueError(str(e)) from None
         self.params = given

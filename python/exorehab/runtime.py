@@ -36,6 +36,7 @@ import pathlib
 
 from exorehab import _core, controllers
 from exorehab.scenario import Scenario
+from exorehab.schema import check_number, check_seed
 
 __all__ = ["Session", "DeviceEmulator"]
 
@@ -64,6 +65,15 @@ class Session:
     ):
         if not isinstance(controller, controllers.Controller):
             raise ValueError("controller: a registered controller (ex.controllers.…) is needed for a session")
+        from exorehab.simulation import check_trial_args
+
+        seed = check_seed(seed)
+        check_trial_args(robot, task, mode=mode)
+        if not isinstance(device, str):
+            raise ValueError(f"device: {device!r} must be 'sim' or 'udp://HOST:PORT'")
+        spin_us = check_number("spin_us", spin_us, 0.0, 1e6, unit="µs")
+        if live is not None and not isinstance(live, str):
+            raise ValueError(f"live: {live!r} must be 'HOST:PORT' or None")
         if seconds is not None and not (isinstance(seconds, (int, float)) and 0 < seconds <= 24 * 3600):
             raise ValueError(f"seconds: {seconds!r} must be in (0, 86400] (None: the task's duration)")
         lim = None
@@ -104,7 +114,7 @@ class Session:
             "task_spec": json.dumps(tspec, default=float),
             "device": device,
             "seconds": "" if seconds is None else repr(float(seconds)),
-            "seed": str(int(seed)),
+            "seed": str(seed),
             "scenario": json.dumps(scen.spec(), default=float) if device == "sim" else "",
             "limits": json.dumps(lim or {}),
             "mode": "" if mode is None else json.dumps(mode.spec(), default=float),
@@ -212,7 +222,15 @@ class DeviceEmulator:
         faults: str = "",
     ):
         from exorehab.robots import home
+        from exorehab.simulation import check_trial_args
 
+        seed = check_seed(seed)
+        check_trial_args(robot, None, subject, need_task=False)
+        if not isinstance(host, str) or not isinstance(faults, str):
+            raise ValueError(f"host {host!r} and faults {faults!r} must be strings")
+        check_number("port", port, 0, 65535)
+        if int(port) != port:
+            raise ValueError(f"port: {port!r} must be an integer in [0, 65535]")
         start = home(robot) if q0 is None else q0
         self._e = _core.DeviceEmulator(
             robot,

@@ -111,7 +111,9 @@ def check_number(
     bad = math.isnan(v) or (math.isinf(v) and not allow_inf)
     bad = bad or v < low or v > high or (low_open and v == low) or (high_open and v == high)
     if bad:
-        raise ValueError(f"{name}: {value!r} must be {'a finite number' if not allow_inf else 'a number'} in {interval}")
+        raise ValueError(
+            f"{name}: {value!r} must be {'a finite number' if not allow_inf else 'a number'} in {interval}"
+        )
     return v
 
 
@@ -254,18 +256,41 @@ def _value(v) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+_SCALAR_TAGS = {"float", "int", "str", "bool", "none", "bytes"}
+
+
+def _field_parts(loc) -> tuple:
+    """``loc`` without the union members pydantic adds (``dict[str,float]``,
+    ``float``, ``function-after[…]``): the field as the file spells it."""
+    return tuple(p for p in loc if isinstance(p, int) or ("[" not in p and p not in _SCALAR_TAGS))
+
+
+def _either(msgs: list[str]) -> str:
+    """Alternatives in one sentence: "Input should be a valid dictionary or a valid number"."""
+    head = "Input should be "
+    if len(msgs) > 1 and all(m.startswith(head) for m in msgs):
+        return head + " or ".join(m[len(head) :] for m in msgs)
+    return " or ".join(msgs)
+
+
 def describe(e: ValidationError, limit: int = 5) -> str:
     """A pydantic error in one line: each failing field (``tasks[1].frequency_hz``),
-    the value given (when short) and what is allowed."""
-    parts = []
-    for err in e.errors(include_url=False)[:limit]:
+    the value given (when short) and what is allowed (the alternatives of a
+    union joined by "or")."""
+    fields: dict[tuple, tuple[object, list[str]]] = {}
+    for err in e.errors(include_url=False):
         msg = str(err.get("msg", "")).removeprefix("Value error, ").removeprefix("Assertion failed, ")
-        loc = _loc(err.get("loc", ()))
+        loc = _field_parts(err.get("loc", ()))
         given = err.get("input")
-        shown = "" if isinstance(given, (dict, list)) or not loc or err.get("type") == "missing" else f" = {_value(given)}"
-        parts.append(f"{loc}{shown}: {msg}" if loc else msg)
-    more = len(e.errors()) - limit
-    return "; ".join(parts) + (f"; and {more} more" if more > 0 else "")
+        shown = (
+            "" if isinstance(given, (dict, list)) or not loc or err.get("type") == "missing" else f" = {_value(given)}"
+        )
+        msgs = fields.setdefault(loc, (shown, []))[1]
+        if msg not in msgs:
+            msgs.append(msg)
+    parts = [f"{_loc(loc)}{shown}: {_either(msgs)}" if loc else _either(msgs) for loc, (shown, msgs) in fields.items()]
+    more = len(parts) - limit
+    return "; ".join(parts[:limit]) + (f"; and {more} more" if more > 0 else "")
 
 
 def load_toml(model: type[BaseModel], path, what: str):

@@ -9,6 +9,7 @@ import numpy as np
 
 from exorehab import _core, controllers, metrics
 from exorehab.scenario import Scenario
+from exorehab.schema import check_seed
 from exorehab.subjects import Subject
 
 __all__ = ["Trial", "simulate", "plant_model"]
@@ -83,8 +84,8 @@ def simulate(
     The same seed gives a bit-identical trial; noise, perturbations and the
     tremor phase all derive from it.
     """
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: {seed!r} must be an integer ≥ 0")
+    seed = check_seed(seed)
+    check_trial_args(robot, task, subject, mode, patient)
     scen = Scenario.load(scenario)
     ctl = controller.spec(robot) if isinstance(controller, controllers.Controller) else controller
     out = _core.simulate(
@@ -93,7 +94,7 @@ def simulate(
         task.spec(robot),
         None if subject is None else subject.spec(),
         scen.spec(),
-        int(seed),
+        seed,
         None if mode is None else mode.spec(),
         None if patient is None else patient.spec(),
     )
@@ -109,5 +110,25 @@ def simulate(
 
 def plant_model(robot, subject: Subject | None = None, scenario=None, seed: int = 0):
     """The truth model a trial would simulate (robot + subject + payloads, perturbed)."""
+    seed = check_seed(seed)
+    check_trial_args(robot, None, subject, need_task=False)
     scen = Scenario.load(scenario)
-    return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(), int(seed))
+    return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(), seed)
+
+
+def check_trial_args(robot, task, subject=None, mode=None, patient=None, need_task: bool = True) -> None:
+    """The objects of a trial are what they should be, each error naming the
+    argument (issue 15, item 17: ``task=None`` failed as "'NoneType' object
+    has no attribute 'spec'"). ``need_task=False``: no task to check."""
+    from exorehab import active, tasks
+
+    if not isinstance(robot, _core.Robot):
+        raise ValueError(f"robot: expected an exorehab Robot (ex.robots.…), got {type(robot).__name__}")
+    if need_task and not isinstance(task, tasks._Task):
+        raise ValueError(f"task: expected an exorehab task (ex.tasks.Sinusoid, …), got {type(task).__name__}")
+    if subject is not None and not isinstance(subject, Subject):
+        raise ValueError(f"subject: expected an ex.Subject or None, got {type(subject).__name__}")
+    if mode is not None and not isinstance(mode, (active.Compliance, active.Intention)):
+        raise ValueError(f"mode: expected ex.active.Compliance, ex.active.Intention or None, got {type(mode).__name__}")
+    if patient is not None and not isinstance(patient, active.VirtualPatient):
+        raise ValueError(f"patient: expected an ex.active.VirtualPatient or None, got {type(patient).__name__}")

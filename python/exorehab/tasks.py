@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from exorehab import _core
 from exorehab.robots import home
+from exorehab.schema import check_number
 
 __all__ = ["Sinusoid", "PiecewiseSinusoid", "Step", "MinJerk", "ConstantSpeed", "CartesianWaypoints", "per_joint"]
 
@@ -33,11 +35,16 @@ def per_joint(robot, value, name: str, default: float | np.ndarray = 0.0) -> lis
         for joint, v in value.items():
             if joint not in robot.joint_names:
                 raise ValueError(f"{name}: unknown joint {joint!r}; joints of {robot.name}: {robot.joint_names}")
-            out[robot.joint_names.index(joint)] = float(v)
+            out[robot.joint_names.index(joint)] = _number(f"{name}[{joint!r}]", v)
     elif np.isscalar(value):
-        out = np.full(n, float(value))  # type: ignore[arg-type]  # np.isscalar: a number
+        out = np.full(n, _number(name, value))
     else:
-        arr = np.asarray(value, dtype=float)
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{name}: expected a scalar, {n} numbers or a {{joint: value}} dict, got {value!r}"
+            ) from None
         if arr.shape != (n,):
             raise ValueError(f"{name}: expected a scalar, {n} values or a {{joint: value}} dict, got shape {arr.shape}")
         out = arr
@@ -46,11 +53,15 @@ def per_joint(robot, value, name: str, default: float | np.ndarray = 0.0) -> lis
     return [float(x) for x in out]
 
 
+def _number(name: str, v) -> float:
+    """A number (NaN and infinities are refused by the callers' finiteness checks), else an error naming ``name``."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.number)) or isinstance(v, complex):
+        raise ValueError(f"{name}: {v!r} must be a number")
+    return float(v)
+
+
 def _duration(d) -> float:
-    d = float(d)
-    if not (math.isfinite(d) and d > 0):
-        raise ValueError(f"duration: {d} s must be finite and > 0")
-    return d
+    return check_number("duration_s", d, 0.0, low_open=True, unit="s")
 
 
 # The defaults every task takes, in the Python API and in experiment and suite
@@ -63,6 +74,11 @@ HOLD_S = 0.5
 #: Step: the time of the step (s). Piecewise sinusoid: the blend at each switch (s).
 #: Constant speed: the acceleration at the turns (rad/s²).
 STEP_TIME_S = 2.0
+#: ``ik="dls"``: the largest distance between the reference's hand, FK(q_d),
+#: and the path before the path is refused as out of reach. On reachable paths
+#: the resolved-rate loop lags ≤ 5e-5 m on the built-in robots at their control
+#: rates (random paths of ±12 cm around the start); 1 mm is a shortfall, not lag.
+DLS_REACH_TOL_M = 1e-3
 BLEND_S = 0.25
 TURN_ACCEL = 4.0
 
@@ -135,8 +151,10 @@ class PiecewiseSinusoid(_Task):
         self.segments: list[dict] = []
         last = -math.inf
         for k, seg in enumerate(segments):
+            if isinstance(seg, (str, bytes, Mapping)) or not hasattr(seg, "__len__") or len(seg) != 3:
+                raise ValueError(f"segments[{k}]: {seg!r} must be (start_s, amplitude_rad, frequency_hz)")
             start, amp, freq = seg
-            start = float(start)
+            start = check_number(f"segments[{k}] start_s", start, 0.0, unit="s")
             if k == 0 and start != 0.0:
                 raise ValueError(f"segments: the first segment must start at 0, not {start}")
             if start <= last:
@@ -150,7 +168,8 @@ class PiecewiseSinusoid(_Task):
                 }
             )
         gaps = [b["start"] - a["start"] for a, b in zip(self.segments, self.segments[1:], strict=False)]
-        if blend_s < 0 or (gaps and blend_s > min(gaps)):
+        blend_s = check_number("blend_s", blend_s, 0.0, unit="s")
+        if gaps and blend_s > min(gaps):
             raise ValueError(f"blend_s: {blend_s} s must be ≥ 0 and not longer than the shortest segment")
         self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
         self.offset_rad = per_joint(robot, offset_rad, "offset_rad", default=home(robot))
@@ -177,9 +196,8 @@ class Step(_Task):
         self._built_for(robot)
         self.initial_rad = per_joint(robot, initial_rad, "initial_rad", default=home(robot))
         self.target_rad = per_joint(robot, target_rad, "target_rad", default=np.asarray(self.initial_rad))
-        self.time_s, self.rise_s = float(time_s), float(rise_s)
-        if self.rise_s < 0:
-            raise ValueError(f"rise_s: {rise_s} s must be ≥ 0")
+        self.time_s = check_number("time_s", time_s, 0.0, unit="s")
+        self.rise_s = check_number("rise_s", rise_s, 0.0, unit="s")
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
@@ -202,10 +220,9 @@ class MinJerk(_Task):
         self._built_for(robot)
         self.start_rad = per_joint(robot, start_rad, "start_rad", default=home(robot))
         self.goal_rad = per_joint(robot, goal_rad, "goal_rad", default=np.asarray(self.start_rad))
-        if not move_time_s > 0:
-            raise ValueError(f"move_time_s: {move_time_s} s must be > 0")
-        self.t0_s, self.move_time_s = float(t0_s), float(move_time_s)
-        self.duration_s = _duration(duration_s if duration_s is not None else t0_s + move_time_s + 1.0)
+        self.move_time_s = check_number("move_time_s", move_time_s, 0.0, low_open=True, unit="s")
+        self.t0_s = check_number("t0_s", t0_s, 0.0, unit="s")
+        self.duration_s = _duration(duration_s if duration_s is not None else self.t0_s + self.move_time_s + 1.0)
 
     def spec(self, robot) -> dict:
         self._check_robot(robot)
@@ -229,9 +246,7 @@ class ConstantSpeed(_Task):
         self.low_rad = per_joint(robot, low_rad, "low_rad", default=home(robot))
         self.high_rad = per_joint(robot, high_rad, "high_rad", default=np.asarray(self.low_rad))
         self.speed_rad_s = per_joint(robot, speed_rad_s, "speed_rad_s")
-        if accel_rad_s2 <= 0:
-            raise ValueError(f"accel_rad_s2: {accel_rad_s2} rad/s² must be > 0")
-        self.accel_rad_s2 = float(accel_rad_s2)
+        self.accel_rad_s2 = check_number("accel_rad_s2", accel_rad_s2, 0.0, low_open=True, unit="rad/s²")
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
@@ -273,22 +288,58 @@ class CartesianWaypoints(_Task):
         swivel_rad=0.0,
     ):
         self._built_for(robot)
-        if ik not in ("dls", "pinv", "hik", "pik"):
+        if not isinstance(ik, str) or ik not in ("dls", "pinv", "hik", "pik"):
             raise ValueError(f"ik: {ik!r} must be 'dls', 'pinv', 'hik' or 'pik'")
-        if not np.isfinite(swivel_rad):
-            raise ValueError(f"swivel_rad: {swivel_rad} must be finite")
-        self.ik, self.swivel_rad = ik, float(swivel_rad)
-        pts = np.asarray(waypoints, dtype=float)
+        self.ik = ik
+        self.swivel_rad = check_number("swivel_rad", swivel_rad, unit="rad")
+        try:
+            pts = np.asarray(waypoints, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"waypoints: expected a finite (k, 3) array of positions, got {waypoints!r}") from None
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.all(np.isfinite(pts)):
             raise ValueError(f"waypoints: expected a finite (k, 3) array of positions, got shape {pts.shape}")
-        if not speed_m_s > 0:
-            raise ValueError(f"speed_m_s: {speed_m_s} m/s must be > 0")
+        self.speed_m_s = check_number("speed_m_s", speed_m_s, 0.0, low_open=True, unit="m/s")
+        self.hold_s = check_number("hold_s", hold_s, 0.0, unit="s")
+        if frame is not None and (not isinstance(frame, str) or frame not in robot.frame_names):
+            raise ValueError(f"frame: {frame!r} is not a frame of {robot.name}: {robot.frame_names}")
+        if not isinstance(close, (bool, np.bool_)):
+            raise ValueError(f"close: {close!r} must be True or False")
         self.q0 = per_joint(robot, start_rad, "start_rad", default=home(robot))
         if close:
             start_pos = robot.fk(self.q0, frame)[:3, 3]
             pts = np.vstack([pts, start_pos])
         self.waypoints = pts.tolist()
-        self.speed_m_s, self.frame, self.hold_s = float(speed_m_s), frame, float(hold_s)
+        self.frame = frame
+        if self.ik == "dls":
+            self._check_reached(robot)
+
+    def _check_reached(self, robot) -> None:
+        """``ik="dls"`` never refuses a path: a target out of reach (or
+        needing a joint past its range) left the reference stopped short of
+        it, silently (issue 15, item 13), where pinv, hik and pik refuse. The
+        reference is built as a trial builds it (at the robot's own control
+        rate) and its position, FK(q_d), compared with the path every 10 ms
+        and at the end; more than ``DLS_REACH_TOL_M`` off is refused alike."""
+        dt = 1.0 / _core.robot_defaults(robot)["control_rate_hz"]
+        spec = self.spec(robot)
+        # The path's duration, as the core times it (CartesianPath::new): each
+        # segment 15/8 · length / speed (at least dt) plus the hold, plus a last hold.
+        points = np.vstack([robot.fk(self.q0, self.frame)[:3, 3], np.asarray(self.waypoints)])
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        duration = float(np.sum(np.maximum(lengths / self.speed_m_s * 15.0 / 8.0, dt) + self.hold_s) + self.hold_s)
+        stride = max(1, round(0.01 / dt))
+        times = [k * dt for k in range(0, int(math.ceil(duration / dt)) + 1, stride)] + [duration]
+        ref = _core.sample_task(robot, spec, times, dt)
+        hand = np.array([robot.fk(q, self.frame)[:3, 3] for q in ref["q"]])
+        off = np.linalg.norm(hand - ref["x"][:, :3], axis=1)
+        if off.max() > DLS_REACH_TOL_M:
+            first, worst = int(np.argmax(off > DLS_REACH_TOL_M)), int(np.argmax(off))
+            raise _core.Unreachable(
+                f"unreachable pose: Cartesian task (ik='dls') at t = {times[first]:.3f} s: the reference falls "
+                f"short of the path, by up to {off[worst] * 100:.1f} cm at t = {times[worst]:.3f} s (path at "
+                f"{np.round(ref['x'][worst, :3], 3).tolist()} m; tolerance {DLS_REACH_TOL_M * 1000:g} mm): a waypoint "
+                "is out of the arm's reach or needs a joint past its range"
+            )
 
     def spec(self, robot) -> dict:
         self._check_robot(robot)

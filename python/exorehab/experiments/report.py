@@ -70,9 +70,7 @@ def report(exp: Experiment, rows, quick: bool, failures=()) -> dict:
             if not ok:
                 fails.append(f"{task}/{subj}/{joint}/{metric}: {cl.better} {v:.3g} vs {cl.worse} {w:.3g}")
         # Trials of either controller that failed: their cells are not counted (said so beside the verdict).
-        lost = sum(
-            1 for t, s, c in failed if c in (cl.better, cl.worse) and (not cl.tasks or t in cl.tasks)
-        )
+        lost = sum(1 for t, s, c in failed if c in (cl.better, cl.worse) and (not cl.tasks or t in cl.tasks))
         claims.append(
             {"better": cl.better, "worse": cl.worse, "held": held, "total": total, "failures": fails, "failed": lost}
         )

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import csv
 import math
-import pathlib
+from typing import Any
 
 import numpy as np
 
@@ -89,7 +89,7 @@ def _preflight(exp: Experiment, robot, specs: list[TaskSpec]) -> None:
         task = spec.build(robot)
         for cs in exp.controllers:
             try:
-                _, ctask, _ = controller_trial(robot, spec, cs, task)
+                ctask: Any = controller_trial(robot, spec, cs, task)[1]
                 ctask.sample(robot, [0.0], 1.0 / rate)
             except ValueError as e:
                 raise ValueError(f"task {spec.name!r} (controller {cs.key}): {e}") from e

@@ -320,7 +320,9 @@ class Experiment(Strict):
         # Step tasks give the step metrics, the others the tracking ones: a metric asked for
         # that no task gives would be silently missing from metrics.csv.
         kinds = {t.kind == "Step" for t in self.tasks}
-        unused = [m for m in self.metrics if (m in STEP and True not in kinds) or (m in TRACKING and False not in kinds)]
+        unused = [
+            m for m in self.metrics if (m in STEP and True not in kinds) or (m in TRACKING and False not in kinds)
+        ]
         if unused and "metrics" in self.model_fields_set:
             raise ValueError(
                 f"metrics: no task gives {unused} (step metrics come from Step tasks, tracking metrics from the others)"
