@@ -15,6 +15,7 @@ import csv
 import errno
 import math
 import os
+import re
 import subprocess
 import sys
 
@@ -421,9 +422,7 @@ def test_a_user_error_is_one_line_exit_2_and_debug_shows_the_traceback(tmp_path)
     status, _, err = cli("run", bad, "--out", tmp_path / "out")
     assert status == 2
     assert err.count("\n") == 1 and "Traceback" not in err, err
-    expected = (
-        f"exorehab: error: {bad}: tasks[0].frequency_hz = 'high': Input should be a valid dictionary or a valid number"
-    )
+    expected = f"exorehab: error: {bad}: tasks[0]: frequency_hz = 'high': text, not a number"
     assert err.startswith(expected), err
     status, _, err = cli("--debug", "run", bad, "--out", tmp_path / "out")
     assert status == 2 and "Traceback (most recent call last)" in err
@@ -444,7 +443,7 @@ def test_a_user_error_is_one_line_exit_2_and_debug_shows_the_traceback(tmp_path)
         ('robot = "pam4"', 'robot = "pam4"\nseed = 18446744073709551616', "seed = 18446744073709551616"),
         ("duration_s = 1.0", "duration_s = -1.0", "tasks[0].duration_s = -1.0: Input should be greater than 0"),
         ('metrics = ["mae_deg"]', 'metrics = ["mae_deg"]\ncolour = "red"', "colour = 'red': Extra inputs"),
-        ("[[tasks]]", '[scenario]\npayload_kg = "x"\n\n[[tasks]]', "scenario: payload_kg = 'x'"),
+        ("[[tasks]]", '[scenario]\npayload_kg = "x"\n\n[[tasks]]', "scenario: payload_kg = 'x': text, not a number"),
     ],
 )
 def test_unclear_messages_now_name_the_field_and_the_value(tmp_path, replace, by, needle):
@@ -454,6 +453,21 @@ def test_unclear_messages_now_name_the_field_and_the_value(tmp_path, replace, by
     status, _, err = cli("run", write(tmp_path, text), "--out", tmp_path / "out")
     assert status == 2 and err.count("\n") == 1, err
     assert needle in err, err
+
+
+def test_pydantic_never_quietly_converts_text_or_flags_into_numbers(tmp_path):
+    """The same class: lax validation took duration_s = "2.0" as 2.0, true as 1.0 and "yes" as a flag."""
+    for replace, by, needle in (
+        ("duration_s = 1.0", 'duration_s = "1.0"', "duration_s = '1.0': text, not a number"),
+        ("duration_s = 1.0", "duration_s = true", "duration_s = True: a flag, not a number"),
+        ("frequency_hz = 0.5", 'frequency_hz = { elbow_fe = "0.5" }', "['elbow_fe']: text, not a number"),
+    ):
+        with pytest.raises(ValueError, match=re.escape(needle)):
+            experiments.load(write(tmp_path, TINY.replace(replace, by)))
+    with pytest.raises(ValueError, match=re.escape("delay = 'yes': text, not a flag")):
+        ex.Scenario.load({"delay": "yes"})
+    with pytest.raises(ValueError, match=re.escape("friction = 1: a number, not a flag")):
+        ex.Scenario.load({"friction": 1})
 
 
 def test_python_api_errors_name_the_argument():
@@ -522,8 +536,6 @@ def test_tune_writes_to_an_output_folder_and_refuses_to_overwrite(tmp_path):
 
 
 def test_docs_never_tune_into_the_committed_files_without_force():
-    import re
-
     for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")), ROOT / "tuned" / "README.md"]:
         for line in path.read_text().splitlines():
             if re.search(r"exorehab tune \S+ .*--out tuned\b", line):

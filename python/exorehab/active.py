@@ -111,6 +111,16 @@ class VirtualPatient:
         for k in ("speed", "stiffness", "damping", "max_force", "delay", "precision", "hold"):
             d[k] = _check(k, d[k], zero_ok=k not in ("speed",))
         d["stop_time"] = check_number("stop_time", self.stop_time, 0.0, allow_inf=True, unit="s (inf: never)")
+        # The intended path is sampled in memory for its whole duration: bounded like a task's
+        # (the segment from the start hand position, unknown here, adds a few seconds at most).
+        from exorehab.tasks import MAX_DURATION_S
+
+        lengths = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        path_s = float(np.sum(lengths / d["speed"] * 15.0 / 8.0) + d["hold"] * (len(pts) + 1))
+        if not path_s <= MAX_DURATION_S:
+            raise ValueError(
+                f"speed, hold: the patient's path would last {path_s:.4g} s, more than {MAX_DURATION_S:g} s"
+            )
         return d
 
 

@@ -70,6 +70,9 @@ def _flat(controller: str, name: str, value):
     value} dict as its values); a value that is no number is an error naming
     the controller and the parameter."""
     try:
+        items = value.values() if isinstance(value, dict) else value if isinstance(value, (list, tuple)) else [value]
+        if any(isinstance(v, (str, bytes)) for v in items):  # float("1e3") and float(b"1") would take it
+            raise TypeError("text is no number")
         if isinstance(value, (bool, np.bool_)):
             return bool(value)
         if isinstance(value, dict):
@@ -98,6 +101,17 @@ class Controller:
             if value is None:
                 continue
             given[known.get(key, key)] = value
+        shapes = {p["name"]: p["shape"] for p in spec["params"]}
+        for k, v in given.items():
+            items = v.values() if isinstance(v, dict) else v if isinstance(v, (list, tuple, np.ndarray)) else [v]
+            flags = [isinstance(x, (bool, np.bool_)) for x in np.asarray(list(items), dtype=object).ravel()]
+            # A flag where a number goes (True → 1.0), or anything but a flag where one goes: a mistake.
+            if shapes.get(k) == "flag" and not (
+                len(flags) == 1 and flags[0] and not isinstance(v, (list, tuple, dict))
+            ):
+                raise ValueError(f"{self.name}: parameter {k!r} is a flag (True or False), got {v!r}")
+            if shapes.get(k) not in (None, "flag") and any(flags):
+                raise ValueError(f"{self.name}: parameter {k!r} must be a number or numbers, got {v!r}")
         flat = {k: _flat(self.name, k, v) for k, v in given.items()}
         for p in spec["params"]:
             v = flat.get(p["name"])

@@ -65,7 +65,8 @@ class Session:
     ):
         if not isinstance(controller, controllers.Controller):
             raise ValueError("controller: a registered controller (ex.controllers.…) is needed for a session")
-        from exorehab.simulation import check_trial_args
+        from exorehab.simulation import check_samples, check_scenario_for, check_trial_args
+        from exorehab.tasks import CartesianWaypoints
 
         seed = check_seed(seed)
         check_trial_args(robot, task, mode=mode)
@@ -101,6 +102,9 @@ class Session:
             if path.suffix != ".mcap":
                 raise ValueError(f"record: {path} should end in .mcap (an MCAP file)")
         scen = Scenario.load(scenario)
+        check_scenario_for(robot, scen)
+        if isinstance(task, CartesianWaypoints):  # its reference is sampled in memory at the control rate
+            check_samples(robot, task, scen, "session's Cartesian reference")
         ctl = controller.spec(robot)
         tspec = task.spec(robot)
         from exorehab import __version__

@@ -65,8 +65,9 @@ class AddedMass(Strict):
 class Scenario(Strict):
     """Conditions of a trial. Every field has a default; see the module docs."""
 
-    control_rate_hz: float | None = Field(default=None, gt=0, le=100_000)
-    plant_rate_hz: float | None = Field(default=None, gt=0, le=1_000_000)
+    # At least 1 Hz: below, a trial of a few seconds has no control step at all (1e-300 Hz ran one).
+    control_rate_hz: float | None = Field(default=None, ge=1, le=100_000)
+    plant_rate_hz: float | None = Field(default=None, ge=1, le=1_000_000)
     sensors: Literal["realistic", "ideal"] = "realistic"
     delay: bool = False
     perturbation: float = Field(default=0.0, ge=0, lt=1)

@@ -23,9 +23,11 @@ import re
 import stat
 import tempfile
 import tomllib
-from typing import Annotated
+import types
+import typing
+from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, model_validator
 
 __all__ = [
     "MAX_SEED",
@@ -68,10 +70,84 @@ def _safe_name(v: str) -> str:
 SafeName = Annotated[str, AfterValidator(_safe_name)]
 
 
+def _admits(ann, kind: str) -> bool:
+    """Whether annotation ``ann`` takes a value of ``kind`` ("text", "bool",
+    "number") as it is, without pydantic's lax coercions."""
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if ann is typing.Any or ann is object:
+        return True
+    if origin is Annotated:
+        return _admits(args[0], kind)
+    if origin in (typing.Union, types.UnionType):
+        return any(_admits(a, kind) for a in args)
+    if origin is Literal:
+        return any(
+            (kind == "text" and isinstance(a, str))
+            or (kind == "bool" and isinstance(a, bool))
+            or (kind == "number" and isinstance(a, (int, float)) and not isinstance(a, bool))
+            for a in args
+        )
+    return {"text": ann is str, "bool": ann is bool, "number": ann in (int, float)}[kind]
+
+
+def _silent_coercion(ann, v, where: str = "") -> str | None:
+    """What pydantic's lax mode would quietly turn into something else: text
+    or a boolean where a number goes ("2.0" → 2.0, true → 1.0), a number or
+    text where a flag goes ("yes" → True) — inside lists, tuples and dicts too."""
+    if isinstance(v, (str, bytes)) and not _admits(ann, "text") and (_admits(ann, "number") or _admits(ann, "bool")):
+        return f"{where}text, not a {'number' if _admits(ann, 'number') else 'flag (true or false)'}"
+    if isinstance(v, bool) and not _admits(ann, "bool") and _admits(ann, "number"):
+        return f"{where}a flag, not a number"
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and _admits(ann, "bool") and not _admits(ann, "number"):
+        return f"{where}a number, not a flag (true or false)"
+    members = [ann]
+    while any(typing.get_origin(m) in (Annotated, typing.Union, types.UnionType) for m in members):
+        members = [
+            a
+            for m in members
+            for a in (
+                typing.get_args(m)[:1]
+                if typing.get_origin(m) is Annotated
+                else typing.get_args(m)
+                if typing.get_origin(m) in (typing.Union, types.UnionType)
+                else (m,)
+            )
+        ]
+    if isinstance(v, (list, tuple)):
+        for m in members:
+            origin, args = typing.get_origin(m), typing.get_args(m)
+            if origin in (list, tuple) and args:
+                items = args if origin is tuple and Ellipsis not in args else [args[0]] * len(v)
+                for k, (a, x) in enumerate(zip(items, v, strict=False)):
+                    if found := _silent_coercion(a, x, f"{where}[{k}]: "):
+                        return found
+                return None
+    if isinstance(v, dict):
+        for m in members:
+            if typing.get_origin(m) is dict and len(typing.get_args(m)) == 2:
+                for k, x in v.items():
+                    if found := _silent_coercion(typing.get_args(m)[1], x, f"{where}[{k!r}]: "):
+                        return found
+                return None
+    return None
+
+
 class Strict(BaseModel):
-    """Strict, frozen, finite: the base of every schema."""
+    """Strict, frozen, finite: the base of every schema. Beyond pydantic's
+    own checks, a value is never quietly converted: text or a boolean where
+    a number goes, or a number where a flag goes, is an error naming the field."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_silent_coercion(cls, data):
+        if isinstance(data, dict):
+            for name, f in cls.model_fields.items():
+                key = f.alias or name
+                if key in data and (found := _silent_coercion(f.annotation, data[key])):
+                    raise ValueError(f"{key} = {_value(data[key])}: {found}")
+        return data
 
 
 #: Seeds are unsigned 64-bit integers in the compiled core.

@@ -87,6 +87,8 @@ def simulate(
     seed = check_seed(seed)
     check_trial_args(robot, task, subject, mode, patient)
     scen = Scenario.load(scenario)
+    check_scenario_for(robot, scen)
+    check_samples(robot, task, scen, "trial")
     ctl = controller.spec(robot) if isinstance(controller, controllers.Controller) else controller
     out = _core.simulate(
         robot,
@@ -113,7 +115,32 @@ def plant_model(robot, subject: Subject | None = None, scenario=None, seed: int 
     seed = check_seed(seed)
     check_trial_args(robot, None, subject, need_task=False)
     scen = Scenario.load(scenario)
+    check_scenario_for(robot, scen)
     return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(), seed)
+
+
+#: The most control samples a trial records (and a sampled reference holds):
+#: ≈ 0.8 kB per sample on seven joints, so 0.8 GB — 500 s at ETS-MARSE's 2 kHz,
+#: 10 000 s at 100 Hz. More is refused before anything is allocated.
+MAX_TRIAL_SAMPLES = 1_000_000
+
+
+def check_scenario_for(robot, scen: Scenario) -> None:
+    """The scenario's added masses hang on frames of ``robot`` (the core's error named the frame, not the field)."""
+    for k, m in enumerate(scen.added_masses):
+        if m.link not in robot.frame_names:
+            raise ValueError(f"added_masses[{k}].link: {m.link!r} is not a frame of {robot.name}: {robot.frame_names}")
+
+
+def check_samples(robot, task, scen: Scenario, what: str) -> None:
+    """``task`` at the scenario's control rate needs at most ``MAX_TRIAL_SAMPLES`` samples."""
+    rate = scen.control_rate_hz or _core.robot_defaults(robot)["control_rate_hz"]
+    samples = task.duration_s * rate
+    if samples > MAX_TRIAL_SAMPLES:
+        raise ValueError(
+            f"{what}: {task.duration_s:g} s at {rate:g} Hz is {samples:.3g} control samples, more than "
+            f"{MAX_TRIAL_SAMPLES:.0e} (the record would not fit in memory); shorten the task or lower control_rate_hz"
+        )
 
 
 def check_trial_args(robot, task, subject=None, mode=None, patient=None, need_task: bool = True) -> None:

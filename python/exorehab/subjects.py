@@ -58,9 +58,9 @@ VOLUNTARY_DAMPING_MAX = 5.0
 MOVE_TIME_MAX_S = 3600.0
 
 
-def _joint_name(owner: str, v) -> str:
+def _joint_name(field: str, v) -> str:
     if not isinstance(v, str) or not v:
-        raise ValueError(f"{owner}: joint {v!r} must be a joint name (a non-empty string)")
+        raise ValueError(f"{field}: {v!r} must be a joint name (a non-empty string)")
     return v
 
 
@@ -79,7 +79,7 @@ class Spasticity:
     stretch_direction: float = -1.0
 
     def __post_init__(self):
-        _joint_name("spasticity", self.joint)
+        _joint_name("spasticity: joint", self.joint)
         check_number("spasticity: gain", self.gain, 0.0, SPASTIC_GAIN_MAX, unit="N·m·s/rad")
         check_number("spasticity: threshold", self.threshold, 0.0, SPASTIC_THRESHOLD_MAX, unit="rad/s")
         # Which way of moving stretches the muscle group: a sign, not a scale (0 would silently disable it).
@@ -108,7 +108,7 @@ class Tremor:
         if isinstance(self.joints, str) or not isinstance(self.joints, (tuple, list)) or not self.joints:
             raise ValueError(f"tremor: joints {self.joints!r} must be a non-empty tuple of joint names")
         for j in self.joints:
-            _joint_name("tremor", j)
+            _joint_name("tremor: joints", j)
 
 
 @dataclass(frozen=True)

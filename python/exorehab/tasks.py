@@ -60,8 +60,42 @@ def _number(name: str, v) -> float:
     return float(v)
 
 
-def _duration(d) -> float:
-    return check_number("duration_s", d, 0.0, low_open=True, unit="s")
+#: The longest task (s): an hour-long exercise, far beyond the documents'
+#: longest trial (125 s). A longer one — say 1e300 s — could only exhaust
+#: memory when sampled (the core sizes its buffers by duration × rate).
+MAX_DURATION_S = 3600.0
+
+
+#: The largest |frequency| (Hz) of a sinusoid: the fastest plant rate a
+#: scenario allows (1 MHz); beyond it a sinusoid is not even sampled, and its
+#: acceleration A·(2πf)² overflows near 1e150 Hz.
+MAX_FREQUENCY_HZ = 1e6
+
+
+def _frequencies(robot, value, name: str) -> list[float]:
+    f = per_joint(robot, value, name)
+    if max(abs(x) for x in f) > MAX_FREQUENCY_HZ:
+        raise ValueError(f"{name}: {value!r} Hz; |frequency| must be at most {MAX_FREQUENCY_HZ:g} Hz")
+    return f
+
+
+#: The shortest smooth transition (s): a rise, blend or move shorter than
+#: 1 ms (two samples at ETS-MARSE's 2 kHz) is a jump, and its minimum-jerk
+#: derivatives (∝ 1/T³) overflow below ≈ 1e-100 s; 0 asks for the jump itself.
+MIN_TRANSITION_S = 1e-3
+
+
+def _transition(name: str, v, zero_ok: bool = True) -> float:
+    t = check_number(name, v, 0.0, MAX_DURATION_S, unit="s")
+    if t < MIN_TRANSITION_S and not (zero_ok and t == 0.0):
+        raise ValueError(
+            f"{name}: {v!r} s is shorter than {MIN_TRANSITION_S:g} s" + (" (0: a jump)" if zero_ok else "")
+        )
+    return t
+
+
+def _duration(d, name: str = "duration_s") -> float:
+    return check_number(name, d, 0.0, MAX_DURATION_S, low_open=True, unit="s")
 
 
 # The defaults every task takes, in the Python API and in experiment and suite
@@ -118,7 +152,7 @@ class Sinusoid(_Task):
     def __init__(self, robot, amplitude_rad, frequency_hz, phase_rad=0.0, offset_rad=None, duration_s=10.0):
         self._built_for(robot)
         self.amplitude_rad = per_joint(robot, amplitude_rad, "amplitude_rad")
-        self.frequency_hz = per_joint(robot, frequency_hz, "frequency_hz")
+        self.frequency_hz = _frequencies(robot, frequency_hz, "frequency_hz")
         self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
         self.offset_rad = per_joint(robot, offset_rad, "offset_rad", default=home(robot))
         self.duration_s = _duration(duration_s)
@@ -146,8 +180,10 @@ class PiecewiseSinusoid(_Task):
 
     def __init__(self, robot, segments: Sequence, phase_rad=0.0, offset_rad=None, blend_s=BLEND_S, duration_s=None):
         self._built_for(robot)
-        if not segments:
-            raise ValueError("segments: at least one (start_s, amplitude_rad, frequency_hz) segment is needed")
+        if isinstance(segments, (str, bytes, Mapping)) or not isinstance(segments, Sequence) or not segments:
+            raise ValueError(
+                f"segments: {segments!r} must be a list of (start_s, amplitude_rad, frequency_hz), at least one"
+            )
         self.segments: list[dict] = []
         last = -math.inf
         for k, seg in enumerate(segments):
@@ -164,17 +200,21 @@ class PiecewiseSinusoid(_Task):
                 {
                     "start": start,
                     "amplitude": per_joint(robot, amp, "amplitude_rad"),
-                    "frequency": per_joint(robot, freq, "frequency_hz"),
+                    "frequency": _frequencies(robot, freq, f"segments[{k}] frequency_hz"),
                 }
             )
         gaps = [b["start"] - a["start"] for a, b in zip(self.segments, self.segments[1:], strict=False)]
-        blend_s = check_number("blend_s", blend_s, 0.0, unit="s")
+        blend_s = _transition("blend_s", blend_s)
         if gaps and blend_s > min(gaps):
             raise ValueError(f"blend_s: {blend_s} s must be ≥ 0 and not longer than the shortest segment")
         self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
         self.offset_rad = per_joint(robot, offset_rad, "offset_rad", default=home(robot))
         self.blend_s = float(blend_s)
-        self.duration_s = _duration(duration_s if duration_s is not None else last + 2.0)
+        self.duration_s = (
+            _duration(duration_s)
+            if duration_s is not None
+            else _duration(last + 2.0, "duration_s (last start_s + 2 s)")
+        )
 
     def spec(self, robot) -> dict:
         self._check_robot(robot)
@@ -197,7 +237,7 @@ class Step(_Task):
         self.initial_rad = per_joint(robot, initial_rad, "initial_rad", default=home(robot))
         self.target_rad = per_joint(robot, target_rad, "target_rad", default=np.asarray(self.initial_rad))
         self.time_s = check_number("time_s", time_s, 0.0, unit="s")
-        self.rise_s = check_number("rise_s", rise_s, 0.0, unit="s")
+        self.rise_s = _transition("rise_s", rise_s)
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
@@ -220,9 +260,13 @@ class MinJerk(_Task):
         self._built_for(robot)
         self.start_rad = per_joint(robot, start_rad, "start_rad", default=home(robot))
         self.goal_rad = per_joint(robot, goal_rad, "goal_rad", default=np.asarray(self.start_rad))
-        self.move_time_s = check_number("move_time_s", move_time_s, 0.0, low_open=True, unit="s")
+        self.move_time_s = _transition("move_time_s", move_time_s, zero_ok=False)
         self.t0_s = check_number("t0_s", t0_s, 0.0, unit="s")
-        self.duration_s = _duration(duration_s if duration_s is not None else self.t0_s + self.move_time_s + 1.0)
+        self.duration_s = (
+            _duration(duration_s)
+            if duration_s is not None
+            else _duration(self.t0_s + self.move_time_s + 1.0, "duration_s (t0_s + move_time_s + 1 s)")
+        )
 
     def spec(self, robot) -> dict:
         self._check_robot(robot)
@@ -246,7 +290,8 @@ class ConstantSpeed(_Task):
         self.low_rad = per_joint(robot, low_rad, "low_rad", default=home(robot))
         self.high_rad = per_joint(robot, high_rad, "high_rad", default=np.asarray(self.low_rad))
         self.speed_rad_s = per_joint(robot, speed_rad_s, "speed_rad_s")
-        self.accel_rad_s2 = check_number("accel_rad_s2", accel_rad_s2, 0.0, low_open=True, unit="rad/s²")
+        # At least 1e-3 rad/s² (500 s to reach 0.5 rad/s): below, the turns never end and speed/accel overflows.
+        self.accel_rad_s2 = check_number("accel_rad_s2", accel_rad_s2, 1e-3, unit="rad/s²")
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
@@ -310,6 +355,15 @@ class CartesianWaypoints(_Task):
             pts = np.vstack([pts, start_pos])
         self.waypoints = pts.tolist()
         self.frame = frame
+        # The path's duration, as the core times it (CartesianPath::new): each segment 15/8 · length / speed
+        # (at least one control period) plus the hold, plus a last hold; bounded like every task's.
+        points = np.vstack([robot.fk(self.q0, frame)[:3, 3], pts])
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        self.duration_s = float(np.sum(lengths / self.speed_m_s * 15.0 / 8.0 + self.hold_s) + self.hold_s)
+        if not self.duration_s <= MAX_DURATION_S:
+            raise ValueError(
+                f"speed_m_s, hold_s: the path would last {self.duration_s:.4g} s, more than {MAX_DURATION_S:g} s"
+            )
         if self.ik == "dls":
             self._check_reached(robot)
 
@@ -322,11 +376,7 @@ class CartesianWaypoints(_Task):
         and at the end; more than ``DLS_REACH_TOL_M`` off is refused alike."""
         dt = 1.0 / _core.robot_defaults(robot)["control_rate_hz"]
         spec = self.spec(robot)
-        # The path's duration, as the core times it (CartesianPath::new): each
-        # segment 15/8 · length / speed (at least dt) plus the hold, plus a last hold.
-        points = np.vstack([robot.fk(self.q0, self.frame)[:3, 3], np.asarray(self.waypoints)])
-        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
-        duration = float(np.sum(np.maximum(lengths / self.speed_m_s * 15.0 / 8.0, dt) + self.hold_s) + self.hold_s)
+        duration = self.duration_s + dt * len(self.waypoints)  # each segment lasts at least dt
         stride = max(1, round(0.01 / dt))
         times = [k * dt for k in range(0, int(math.ceil(duration / dt)) + 1, stride)] + [duration]
         ref = _core.sample_task(robot, spec, times, dt)

@@ -108,7 +108,9 @@ class PatientSpec(Strict):
 class TaskSpec(Strict):
     name: SafeName
     kind: Literal["Sinusoid", "PiecewiseSinusoid", "Step", "ConstantSpeed", "CartesianWaypoints"]
-    duration_s: float | None = Field(default=None, gt=0, description="Cartesian tasks last as long as their path")
+    duration_s: float | None = Field(
+        default=None, gt=0, le=tasks.MAX_DURATION_S, description="Cartesian tasks last as long as their path"
+    )
     amplitude_deg: dict[str, float] | float | None = None
     frequency_hz: dict[str, float] | float | None = None
     phase_rad: dict[str, float] | float = 0.0
@@ -203,7 +205,11 @@ class ControllerSpec(Strict):
             return None
         m = dict(self.mode)
         kind = m.pop("kind", None)
-        cls = {"compliance": active.Compliance, "intention": active.Intention}.get(kind)
+        cls = (
+            {"compliance": active.Compliance, "intention": active.Intention}.get(kind)
+            if isinstance(kind, str)
+            else None
+        )
         if cls is None:
             raise ValueError(f"controller {self.key}: mode kind {kind!r} must be 'compliance' or 'intention'")
         try:
@@ -291,10 +297,14 @@ class Experiment(Strict):
         for ref in self.subjects:
             subject_by_ref(ref)
         joints = list(robot.joint_names)
-        for t in self.tasks:
+        for i, t in enumerate(self.tasks):
             for j in [*t.joints, *([t.impulse.against] if t.impulse else [])]:
                 if j not in joints:
                     raise ValueError(f"task {t.name!r}: unknown joint {j!r}; joints of {self.robot}: {joints}")
+            try:  # its {joint: value} tables name joints of this robot, its numbers make a task
+                t.build(robot)
+            except ValueError as e:
+                raise ValueError(f"tasks[{i}] ({t.name}): {e}") from None
         names = [t.name for t in self.tasks]
         keys = [c.key for c in self.controllers]
         for what, seen in (("task", names), ("controller", keys), ("variant", [v.name for v in self.variants])):
@@ -303,7 +313,7 @@ class Experiment(Strict):
                 raise ValueError(f"{what} names must be unique (they key metrics.csv and figures): {twice} twice")
         for i, c in enumerate(self.controllers):
             try:
-                controllers.by_name(c.name, **c.params)
+                controllers.by_name(c.name, **c.params).spec(robot)  # per-joint gains name this robot's joints
                 c.build_mode()
             except ValueError as e:
                 raise ValueError(f"controllers[{i}] ({c.key}): {e}") from None
