@@ -21,6 +21,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "python"))
 
 from exorehab.experiments.spec import RENAMED, RENAMED_IMPULSE, RENAMED_PATIENT  # noqa: E402
+from exorehab.schema import read_text  # noqa: E402
 
 TASK_HEADER = re.compile(r"^\s*\[\[(entries\.)?tasks\]\]\s*(#.*)?$")
 ANY_HEADER = re.compile(r"^\s*\[\[?[A-Za-z_][\w.]*\]\]?\s*(#.*)?$")  # a table header, not an array line
@@ -54,7 +55,11 @@ def migrate(text: str) -> str:
 
 def main(paths: list[str]) -> int:
     for p in map(pathlib.Path, paths):
-        text = p.read_text()
+        try:
+            text = read_text(p, "experiment or suite")  # a regular file of bounded size, UTF-8
+        except (ValueError, OSError) as e:
+            print(f"migrate_files: error: {e}", file=sys.stderr)
+            return 2
         new = migrate(text)
         if new != text:
             p.write_text(new)

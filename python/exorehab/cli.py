@@ -367,7 +367,9 @@ def tune_cmd(
         "first task, as document 000 optimised its baseline offline",
     ),
     trials: int = typer.Option(30, min=1, help="Optuna trials"),
-    seed: int = typer.Option(0, min=0, help="study seed (the study is reproducible from it)"),
+    seed: int = typer.Option(
+        0, min=0, max=2**32 - 1, help="study seed (the study is reproducible from it; Optuna's sampler takes 32 bits)"
+    ),
     train: int = typer.Option(4, min=1, help="training patients"),
     test: int = typer.Option(8, min=1, help="test patients (disjoint from the training ones)"),
     out: str = typer.Option(
@@ -598,7 +600,7 @@ def session_run(
     seconds: float = typer.Option(0.0, min=0.0, max=86400.0, help="session length (0: the task's duration)"),
     record: str = typer.Option("", help="MCAP file to record every cycle to (must not exist)"),
     live: str = typer.Option("", help="HOST:PORT of a Foxglove WebSocket server to stream to (e.g. 127.0.0.1:8765)"),
-    seed: int = typer.Option(0, min=0, help="seed of the simulated device"),
+    seed: int = typer.Option(0, min=0, max=2**64 - 1, help="seed of the simulated device"),
     fifo: bool = typer.Option(True, help="ask for SCHED_FIFO and locked memory"),
 ) -> None:
     """Run a controller on a device behind the safety supervisor, with a live status line.
@@ -699,6 +701,9 @@ def log_show(
     """Summarise a recording: the session, its timing, every transition, the tracking; export CSV or Parquet."""
     from exorehab import log
 
+    for out in (csv, parquet):
+        if out:
+            log.check_export(out)  # a bad export path is found before the recording is read
     rec = log.read(path)
     d = rec.describe()
     table = Table(title=f"{path}", header_style="bold", show_header=False)
@@ -756,7 +761,7 @@ def device_serve(
     faults: str = typer.Option(
         "", help="injected faults, KEY=VALUE,… (e.g. loss=0.01,latency_us=100; docs/runtime.md)"
     ),
-    seed: int = typer.Option(0, min=0, help="seed of the plant's noise"),
+    seed: int = typer.Option(0, min=0, max=2**64 - 1, help="seed of the plant's noise"),
 ) -> None:
     """Serve the simulated robot in real time over the device protocol (docs/protocol.md)."""
     import exorehab as ex

@@ -221,13 +221,21 @@ def table(log: Recording) -> dict[str, np.ndarray]:
     return cols
 
 
+def check_export(out) -> pathlib.Path:
+    """An export path: ``.csv`` or ``.parquet``, in a folder that can be written (checked before any reading)."""
+    from exorehab.schema import output_file
+
+    path = output_file(out, "export file", force=True)  # an export is replaced whole
+    if path.suffix not in (".csv", ".parquet"):
+        raise ValueError(f"export: {path} must end in .csv or .parquet")
+    return path
+
+
 def export(log: Recording, out) -> pathlib.Path:
     """Write ``table(log)`` to ``out``: ``.csv`` or ``.parquet`` (pyarrow)."""
     import pyarrow as pa
 
-    out = pathlib.Path(out)
-    if out.suffix not in (".csv", ".parquet"):
-        raise ValueError(f"export: {out} must end in .csv or .parquet")
+    out = check_export(out)
     t = pa.table(table(log))
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")  # written whole, then renamed: never a half file
     try:
