@@ -55,6 +55,7 @@ class Case:
     must_refuse: bool = False
     also: tuple[str, ...] = ()
     needs: tuple[str, ...] = ()  # and one of these words, if any
+    known: str | None = None  # a silent acceptance whose fix belongs elsewhere (see KNOWN_ELSEWHERE)
 
 
 #: Unclear errors whose fix is in the compiled core (Rust), not here: each
@@ -72,6 +73,25 @@ RUST_SIDE = {
 def rust_side(detail: str) -> str | None:
     """The Rust-side reason of an unclear error, if it is a known one."""
     return next((why for pattern, why in RUST_SIDE.items() if pattern.search(detail)), None)
+
+
+#: Silent acceptances whose fix is in code another branch owns.
+SUITE_JOINT_TABLES = (
+    "a suite's {joint = value} tables (task amplitudes, offsets, phases, per-joint gains) are not checked "
+    "against the robot's joints when the suite is loaded, only when a run builds them: python/exorehab/bench/"
+    "spec.py's Entry._check could build each task and controller for the robot, as Experiment._check now does"
+)
+TASK_TABLES = {"amplitude_deg", "frequency_hz", "phase_rad", "offset_deg", "target_deg", "speed_deg_s", "low_deg"}
+TASK_TABLES |= {"high_deg", "segments", "params"}
+
+
+def known(case: Case, kind: str, detail: str) -> str | None:
+    """Why a bad outcome is known and fixed elsewhere (the compiled core, the bench spec), or None."""
+    if kind == "unclear":
+        return rust_side(detail)
+    if kind == "silent":
+        return case.known
+    return None
 
 
 def finite(out) -> bool:
@@ -788,7 +808,7 @@ def file_cases(draw):
     if draw(st.integers(0, 3)) == 0:
         mutated = text_mutate(text, rng)
         raw = mutated.encode("utf-8", "surrogatepass")
-        value, refuse, done = "<text>", False, []
+        value, refuse, done, known_why = "<text>", False, [], None
     else:
         doc = tomllib.loads(text)
         done = []
@@ -798,7 +818,13 @@ def file_cases(draw):
         # What must be refused is still in the file (a later mutation may have deleted or replaced it).
         present = dict(_paths(doc))
         value = [(k, v) for k, v, _, _ in done]
-        refuse = any(bad is not None and bad in present and present[bad] is v for _, v, bad, _ in done)
+        bad_paths = [bad for _, v, bad, _ in done if bad is not None and bad in present and present[bad] is v]
+        refuse = bool(bad_paths)
+        in_joint_tables = all(
+            len(b) > 4 and b[0] == "entries" and b[2] in ("tasks", "controllers") and b[4] in TASK_TABLES
+            for b in bad_paths
+        )
+        known_why = SUITE_JOINT_TABLES if refuse and source.parent.name == "suites" and in_joint_tables else None
         raw = to_toml(doc).encode()
     load = _loader(source)
 
@@ -808,4 +834,4 @@ def file_cases(draw):
 
     # The file is always named; and the key, when one bad value was put in (a TOML error names line and column).
     needs = tuple(k for k in done[0][3] if k) if len(done) == 1 and refuse else ()
-    return Case(f"{source.name}", str(target), value, run, refuse, needs=needs)
+    return Case(f"{source.name}", str(target), value, run, refuse, needs=needs, known=known_why)

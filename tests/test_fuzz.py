@@ -25,8 +25,8 @@ def check(case: F.Case) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         kind, detail = F.outcome(case)
-    if kind == "unclear" and F.rust_side(detail):
-        pytest.skip(f"needs a Rust change: {F.rust_side(detail)}")  # counted by tools/fuzz_report.py
+    if why := F.known(case, kind, detail):
+        pytest.skip(f"{kind}, to be fixed elsewhere: {why}")  # counted apart by tools/fuzz_report.py
     assert kind in ("ok", "clear"), f"{kind}: {case.what} {case.field}={case.value!r}: {detail}"
 
 

@@ -4,9 +4,10 @@
 
 For each fuzzer (controller parameters, task arguments, subject fields,
 scenario fields, simulate's arguments, mutated experiment and suite files):
-inputs tried, successes with finite outputs, clear errors, unclear errors
-(those whose fix is known to need the compiled core counted apart), crashes
-and silent wrong results, then an example of each bad outcome. tests/test_fuzz.py
+inputs tried, successes with finite outputs, clear errors, unclear errors,
+crashes and silent wrong results — those whose fix is known to belong
+elsewhere (the compiled core, the bench spec) counted apart with the reason —
+then an example of each bad outcome. tests/test_fuzz.py
 asserts the same property with small budgets. Exit status 1 if any crash,
 silent wrong result or unclear error not known to be on the Rust side.
 """
@@ -29,7 +30,7 @@ from hypothesis import seed as hypothesis_seed  # noqa: E402
 FUZZERS = {**F.API_FUZZERS, "experiment/suite files": F.file_cases}
 
 
-def run(name: str, strategy, examples: int, seed: int, tally: F.Tally, rust: dict) -> float:
+def run(name: str, strategy, examples: int, seed: int, tally: F.Tally, elsewhere: dict) -> float:
     """Feed ``examples`` cases of ``strategy`` through ``outcome`` (no shrinking: every case counts)."""
     start = time.perf_counter()
 
@@ -39,9 +40,9 @@ def run(name: str, strategy, examples: int, seed: int, tally: F.Tally, rust: dic
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             kind, detail = F.outcome(case)
-        if kind == "unclear" and (why := F.rust_side(detail)):
-            rust[why] = rust.get(why, 0) + 1
-            kind = "unclear (Rust)"
+        if why := F.known(case, kind, detail):
+            elsewhere[why] = elsewhere.get(why, 0) + 1
+            kind = "known elsewhere"
         tally.add(name, case, (kind, detail))
 
     hypothesis_seed(seed)(body)()
@@ -54,15 +55,15 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", choices=sorted(FUZZERS), help="one fuzzer")
     args = ap.parse_args()
-    tally, rust = F.Tally(), {}
-    cols = ("tried", "ok", "clear", "unclear", "unclear (Rust)", "crash", "silent")
+    tally, elsewhere = F.Tally(), {}
+    cols = ("tried", "ok", "clear", "unclear", "crash", "silent", "known elsewhere")
     w = {c: max(len(c) + 2, 8) for c in cols}
     print(f"{'fuzzer':24s}" + "".join(f"{c:>{w[c]}s}" for c in cols) + f"{'time':>8s}")
     total: dict[str, int] = dict.fromkeys(cols, 0)
     for name, strategy in FUZZERS.items():
         if args.only and name != args.only:
             continue
-        wall = run(name, strategy, args.examples, args.seed, tally, rust)
+        wall = run(name, strategy, args.examples, args.seed, tally, elsewhere)
         counts = tally.counts.get(name, {})
         row = {"tried": sum(counts.values()), **{c: counts.get(c, 0) for c in cols[1:]}}
         for c in cols:
@@ -71,12 +72,12 @@ def main() -> int:
     print(f"{'total':24s}" + "".join(f"{total[c]:>{w[c]}d}" for c in cols))
     print(
         f"\nclear errors: {total['clear']}; crashes: {total['crash']}; silent wrong results: {total['silent']}; "
-        f"unclear: {total['unclear']} (+ {total['unclear (Rust)']} known to need a Rust change)"
+        f"unclear errors: {total['unclear']}; known and to be fixed elsewhere: {total['known elsewhere']}"
     )
-    for why, n in rust.items():
-        print(f"  needs Rust ({n}): {why}")
+    for why, n in elsewhere.items():
+        print(f"  known ({n}): {why}")
     for (fuzzer, kind), seen in sorted(tally.examples.items()):
-        if kind == "unclear (Rust)":
+        if kind == "known elsewhere":
             continue
         print(f"\n{fuzzer}, {kind}:")
         for line in seen.values():

@@ -362,7 +362,8 @@ class CartesianWaypoints(_Task):
         self.duration_s = float(np.sum(lengths / self.speed_m_s * 15.0 / 8.0 + self.hold_s) + self.hold_s)
         if not self.duration_s <= MAX_DURATION_S:
             raise ValueError(
-                f"speed_m_s, hold_s: the path would last {self.duration_s:.4g} s, more than {MAX_DURATION_S:g} s"
+                f"waypoints, speed_m_s, hold_s: the path would last {self.duration_s:.4g} s, more than "
+                f"{MAX_DURATION_S:g} s"
             )
         if self.ik == "dls":
             self._check_reached(robot)
