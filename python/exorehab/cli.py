@@ -517,17 +517,11 @@ def run(
         more = f" ({len(failures) - 10} more)" if len(failures) > 10 else ""
         console.print(
             f"[red]{len(failures)} trial{'s' if len(failures) > 1 else ''} failed{more}[/red]: "
-            f"listed in {result['out']}/failures.csv; metrics.csv has the {_trials(exp, quick) - len(failures)} that "
+            f"listed in {result['out']}/failures.csv; metrics.csv has the {result['trials'] - len(failures)} that "
             "finished",
             highlight=False,
         )
         raise typer.Exit(1)
-
-
-def _trials(exp, quick: bool) -> int:
-    """How many trials ``experiments.run`` runs for ``exp``."""
-    subjects = 1 if quick else len(exp.subjects)
-    return len(exp.tasks) * subjects * len(exp.controllers) * max(1, len(exp.variants))
 
 
 def _session_task(robot: str, r, task: str):

@@ -103,7 +103,8 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
     refusal by the core) is recorded in failures.csv (task, subject,
     controller, reason) and the others go on: metrics.csv holds every trial
     that finished, report.md lists the failures, and the result's
-    ``failures`` has them (the command line then exits with status 1)."""
+    ``failures`` has them, ``trials`` the number run (the command line then
+    exits with status 1)."""
     out = output_dir(out, "output folder")
     robot = robots.by_name(exp.robot)
     subject_refs = exp.subjects[:1] if quick else exp.subjects
@@ -178,4 +179,5 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
             w.writerows(failures)
     rendered = report(exp, rows, quick, failures)
     (out / "report.md").write_text(rendered["text"])
-    return {"rows": rows, "claims": rendered["claims"], "failures": failures, "out": str(out)}
+    trials = total * max(1, len(exp.variants))
+    return {"rows": rows, "claims": rendered["claims"], "failures": failures, "trials": trials, "out": str(out)}
