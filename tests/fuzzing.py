@@ -22,6 +22,7 @@ tools/fuzz_report.py runs the same fuzzers with bigger ones and prints the count
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import pathlib
@@ -705,7 +706,7 @@ def mutate(doc: dict, rng: random.Random) -> tuple[dict, str, object, tuple | No
     op = rng.choice(["value", "value", "value", "delete", "unknown key", "rename", "duplicate", "empty"])
     key = _key_of(path)
     if op == "value":
-        new = rng.choice(TOML_ODD)
+        new = copy.deepcopy(rng.choice(TOML_ODD))  # never share (and mutate) the module's values
         _set(doc, path, new)
         numeric = isinstance(node, (int, float)) and not isinstance(node, bool)
         in_free_dict = any(p in ("params", "mode") for p in path)  # the controller's own checks
@@ -740,7 +741,7 @@ def mutate(doc: dict, rng: random.Random) -> tuple[dict, str, object, tuple | No
             holder = doc
             for p in target:
                 holder = holder[p]
-            holder.append(holder[0])
+            holder.append(copy.deepcopy(holder[0]))
             return doc, _key_of(target), "<duplicated>", None
         return doc, key, node, None
     _set(doc, path, type(node)() if isinstance(node, (list, dict, str)) else 0)

@@ -390,6 +390,18 @@ def test_subject_fields_are_checked_when_made_naming_the_field(make, field):
         make()
 
 
+def test_a_subjects_joints_are_checked_against_the_robot_naming_the_field():
+    r = ex.robots.pam4()
+    task = ex.tasks.Sinusoid(r, {"elbow_fe": 0.1}, 0.5, offset_rad={"elbow_fe": 0.8}, duration_s=0.05)
+    for person, needle in (
+        (S.Subject("M", 1.75, 70, tremor=S.Tremor(joints=("wrist_fe",))), "tremor: joints: 'wrist_fe'"),
+        (S.Subject("M", 1.75, 70, spasticity=S.Spasticity(joint="wrist_fe")), "spasticity: joint: 'wrist_fe'"),
+        (S.Subject("M", 1.75, 70, voluntary=S.Voluntary((0.1,) * 7)), "voluntary: target has 7 angles"),
+    ):
+        with pytest.raises(ValueError, match=needle):
+            ex.simulate(r, ex.controllers.CTC(), task, subject=person)
+
+
 def test_subjects_at_the_bounds_run_finite_on_every_robot():
     """The viscous bounds together (passive + voluntary damping + reflex gain) keep every plant integrable."""
     for name in ex.BUILTIN_ROBOTS:

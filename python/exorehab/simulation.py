@@ -155,6 +155,18 @@ def check_trial_args(robot, task, subject=None, mode=None, patient=None, need_ta
         raise ValueError(f"task: expected an exorehab task (ex.tasks.Sinusoid, …), got {type(task).__name__}")
     if subject is not None and not isinstance(subject, Subject):
         raise ValueError(f"subject: expected an ex.Subject or None, got {type(subject).__name__}")
+    if subject is not None:
+        joints = list(robot.joint_names)
+        named = [("spasticity: joint", s.joint) for s in subject._spastic]
+        named += [("tremor: joints", j) for j in (subject.tremor.joints if subject.tremor else ())]
+        for field, j in named:
+            if j not in joints:
+                raise ValueError(f"subject {subject.name!r}: {field}: {j!r} is not a joint of {robot.name}: {joints}")
+        if subject.voluntary is not None and len(subject.voluntary.target) != robot.dof:
+            raise ValueError(
+                f"subject {subject.name!r}: voluntary: target has {len(subject.voluntary.target)} angles; "
+                f"{robot.name} has {robot.dof} joints"
+            )
     if mode is not None and not isinstance(mode, (active.Compliance, active.Intention)):
         raise ValueError(f"mode: expected ex.active.Compliance, ex.active.Intention or None, got {type(mode).__name__}")
     if patient is not None and not isinstance(patient, active.VirtualPatient):
