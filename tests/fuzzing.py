@@ -792,7 +792,11 @@ def _work_dir() -> pathlib.Path:
     file's ``from = "../tuned/…"`` still resolves."""
     global _WORK
     if _WORK is None:
+        import atexit
+        import shutil
+
         _WORK = pathlib.Path(tempfile.mkdtemp(prefix="exorehab-fuzz-"))
+        atexit.register(shutil.rmtree, _WORK, ignore_errors=True)
         for d in ("experiments", "suites"):
             (_WORK / d).mkdir()
         (_WORK / "tuned").symlink_to(ROOT / "tuned")
