@@ -124,4 +124,4 @@ def test_emulator_address_is_readable_while_another_thread_stops_it():
     t.join(timeout=10)
     assert addr.startswith("127.0.0.1:")
     with pytest.raises(ValueError, match="stopped"):
-        emu.address
+        _ = emu.address

@@ -10,6 +10,8 @@ from numpy.typing import ArrayLike, NDArray
 Array = NDArray[np.float64]
 
 BUILTIN_ROBOTS: list[str]
+DLS_PATH_TOLERANCE_M: float
+MAX_LOG_BYTES: int
 
 class ModelError(ValueError): ...
 class Unreachable(ValueError): ...

@@ -117,8 +117,10 @@ def _records(path: pathlib.Path):
     from mcap.exceptions import McapError
     from mcap.stream_reader import StreamReader
 
+    from exorehab.schema import open_user_file
+
     out = []
-    with open(path, "rb") as f:
+    with open_user_file(path, "recording") as f:
         reader = StreamReader(f, validate_crcs=True)
         try:
             for rec in reader.records:
@@ -139,8 +141,6 @@ def read(path) -> Recording:
     from mcap.records import Channel, DataEnd, Footer, Message, Metadata
 
     p = pathlib.Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"{p}: no such recording")
     records, problem = _records(p)
     channels: dict[int, str] = {}
     meta: dict[str, dict[str, str]] = {}
@@ -221,13 +221,21 @@ def table(log: Recording) -> dict[str, np.ndarray]:
     return cols
 
 
+def check_export(out) -> pathlib.Path:
+    """An export path: ``.csv`` or ``.parquet``, in a folder that can be written (checked before any reading)."""
+    from exorehab.schema import output_file
+
+    path = output_file(out, "export file", force=True)  # an export is replaced whole
+    if path.suffix not in (".csv", ".parquet"):
+        raise ValueError(f"export: {path} must end in .csv or .parquet")
+    return path
+
+
 def export(log: Recording, out) -> pathlib.Path:
     """Write ``table(log)`` to ``out``: ``.csv`` or ``.parquet`` (pyarrow)."""
     import pyarrow as pa
 
-    out = pathlib.Path(out)
-    if out.suffix not in (".csv", ".parquet"):
-        raise ValueError(f"export: {out} must end in .csv or .parquet")
+    out = check_export(out)
     t = pa.table(table(log))
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")  # written whole, then renamed: never a half file
     try:

@@ -10,6 +10,7 @@ import numpy as np
 
 from exorehab import _core, controllers, metrics
 from exorehab.scenario import Scenario
+from exorehab.schema import check_seed
 from exorehab.subjects import Subject
 
 __all__ = ["Trial", "simulate", "plant_model"]
@@ -112,9 +113,10 @@ def simulate(
     """
     if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
         raise ValueError(f"record_every: {record_every!r} must be an integer ≥ 1")
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: {seed!r} must be an integer ≥ 0")
+    seed = check_seed(seed)
+    check_trial_args(robot, task, subject, mode, patient)
     scen = Scenario.load(scenario)
+    check_scenario_for(robot, scen)
     ctl = controller.spec(robot) if isinstance(controller, controllers.Controller) else controller
     out = _core.simulate(
         robot,
@@ -122,7 +124,7 @@ def simulate(
         task.spec(robot),
         None if subject is None else subject.spec(),
         scen.spec(),
-        int(seed),
+        seed,
         None if mode is None else mode.spec(),
         None if patient is None else patient.spec(),
         int(record_every),
@@ -142,5 +144,45 @@ def simulate(
 
 def plant_model(robot, subject: Subject | None = None, scenario=None, seed: int = 0):
     """The truth model a trial would simulate (robot + subject + payloads, perturbed)."""
+    seed = check_seed(seed)
+    check_trial_args(robot, None, subject, need_task=False)
     scen = Scenario.load(scenario)
-    return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(), int(seed))
+    check_scenario_for(robot, scen)
+    return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(), seed)
+
+
+def check_scenario_for(robot, scen: Scenario) -> None:
+    """The scenario's added masses hang on frames of ``robot`` (the core's error named the frame, not the field)."""
+    for k, m in enumerate(scen.added_masses):
+        if m.link not in robot.frame_names:
+            raise ValueError(f"added_masses[{k}].link: {m.link!r} is not a frame of {robot.name}: {robot.frame_names}")
+
+
+def check_trial_args(robot, task, subject=None, mode=None, patient=None, need_task: bool = True) -> None:
+    """The objects of a trial are what they should be, each error naming the
+    argument (issue 15, item 17: ``task=None`` failed as "'NoneType' object
+    has no attribute 'spec'"). ``need_task=False``: no task to check."""
+    from exorehab import active, tasks
+
+    if not isinstance(robot, _core.Robot):
+        raise ValueError(f"robot: expected an exorehab Robot (ex.robots.…), got {type(robot).__name__}")
+    if need_task and not isinstance(task, tasks._Task):
+        raise ValueError(f"task: expected an exorehab task (ex.tasks.Sinusoid, …), got {type(task).__name__}")
+    if subject is not None and not isinstance(subject, Subject):
+        raise ValueError(f"subject: expected an ex.Subject or None, got {type(subject).__name__}")
+    if subject is not None:
+        joints = list(robot.joint_names)
+        named = [("spasticity: joint", s.joint) for s in subject._spastic]
+        named += [("tremor: joints", j) for j in (subject.tremor.joints if subject.tremor else ())]
+        for field, j in named:
+            if j not in joints:
+                raise ValueError(f"subject {subject.name!r}: {field}: {j!r} is not a joint of {robot.name}: {joints}")
+        if subject.voluntary is not None and len(subject.voluntary.target) != robot.dof:
+            raise ValueError(
+                f"subject {subject.name!r}: voluntary: target has {len(subject.voluntary.target)} angles; "
+                f"{robot.name} has {robot.dof} joints"
+            )
+    if mode is not None and not isinstance(mode, (active.Compliance, active.Intention)):
+        raise ValueError(f"mode: expected ex.active.Compliance, ex.active.Intention or None, got {type(mode).__name__}")
+    if patient is not None and not isinstance(patient, active.VirtualPatient):
+        raise ValueError(f"patient: expected an ex.active.VirtualPatient or None, got {type(patient).__name__}")

@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import abc
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from exorehab import _core
 from exorehab.robots import home
+from exorehab.schema import check_number
 
 __all__ = ["Sinusoid", "PiecewiseSinusoid", "Step", "MinJerk", "ConstantSpeed", "CartesianWaypoints", "per_joint"]
 
@@ -33,11 +35,16 @@ def per_joint(robot, value, name: str, default: float | np.ndarray = 0.0) -> lis
         for joint, v in value.items():
             if joint not in robot.joint_names:
                 raise ValueError(f"{name}: unknown joint {joint!r}; joints of {robot.name}: {robot.joint_names}")
-            out[robot.joint_names.index(joint)] = float(v)
+            out[robot.joint_names.index(joint)] = _number(f"{name}[{joint!r}]", v)
     elif np.isscalar(value):
-        out = np.full(n, float(value))  # type: ignore[arg-type]  # np.isscalar: a number
+        out = np.full(n, _number(name, value))
     else:
-        arr = np.asarray(value, dtype=float)
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{name}: expected a scalar, {n} numbers or a {{joint: value}} dict, got {value!r}"
+            ) from None
         if arr.shape != (n,):
             raise ValueError(f"{name}: expected a scalar, {n} values or a {{joint: value}} dict, got shape {arr.shape}")
         out = arr
@@ -46,11 +53,50 @@ def per_joint(robot, value, name: str, default: float | np.ndarray = 0.0) -> lis
     return [float(x) for x in out]
 
 
-def _duration(d) -> float:
-    d = float(d)
-    if not (math.isfinite(d) and d > 0):
-        raise ValueError(f"duration: {d} s must be finite and > 0")
-    return d
+def _number(name: str, v) -> float:
+    """A number (NaN and infinities are refused by the callers' finiteness checks), else an error naming ``name``."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (numbers.Real, np.number)) or isinstance(v, complex):
+        raise ValueError(f"{name}: {v!r} must be a number")
+    return float(v)
+
+
+#: The longest task (s): a day, as the runtime's longest session — far beyond
+#: the documents' longest trial (125 s). Memory is guarded by the core, which
+#: refuses a record or a sampled reference over 4 GiB before allocating it
+#: (``simulate(..., record_every=k)`` keeps a long trial's record small).
+MAX_DURATION_S = 24 * 3600.0
+
+
+#: The largest |frequency| (Hz) of a sinusoid: the fastest plant rate a
+#: scenario allows (1 MHz); beyond it a sinusoid is not even sampled, and its
+#: acceleration A·(2πf)² overflows near 1e150 Hz.
+MAX_FREQUENCY_HZ = 1e6
+
+
+def _frequencies(robot, value, name: str) -> list[float]:
+    f = per_joint(robot, value, name)
+    if max(abs(x) for x in f) > MAX_FREQUENCY_HZ:
+        raise ValueError(f"{name}: {value!r} Hz; |frequency| must be at most {MAX_FREQUENCY_HZ:g} Hz")
+    return f
+
+
+#: The shortest smooth transition (s): a rise, blend or move shorter than
+#: 1 ms (two samples at ETS-MARSE's 2 kHz) is a jump, and its minimum-jerk
+#: derivatives (∝ 1/T³) overflow below ≈ 1e-100 s; 0 asks for the jump itself.
+MIN_TRANSITION_S = 1e-3
+
+
+def _transition(name: str, v, zero_ok: bool = True) -> float:
+    t = check_number(name, v, 0.0, MAX_DURATION_S, unit="s")
+    if t < MIN_TRANSITION_S and not (zero_ok and t == 0.0):
+        raise ValueError(
+            f"{name}: {v!r} s is shorter than {MIN_TRANSITION_S:g} s" + (" (0: a jump)" if zero_ok else "")
+        )
+    return t
+
+
+def _duration(d, name: str = "duration_s") -> float:
+    return check_number(name, d, 0.0, MAX_DURATION_S, low_open=True, unit="s")
 
 
 # The defaults every task takes, in the Python API and in experiment and suite
@@ -63,6 +109,11 @@ HOLD_S = 0.5
 #: Step: the time of the step (s). Piecewise sinusoid: the blend at each switch (s).
 #: Constant speed: the acceleration at the turns (rad/s²).
 STEP_TIME_S = 2.0
+#: ``ik="dls"``: the largest distance between the reference's hand, FK(q_d),
+#: and the path before the path is refused as out of reach — checked by the
+#: core at every sample as the reference is built (DLS_PATH_TOLERANCE_M in
+#: crates/core/src/reference/trajectory.rs, where the reason is written).
+DLS_REACH_TOL_M = _core.DLS_PATH_TOLERANCE_M
 BLEND_S = 0.25
 TURN_ACCEL = 4.0
 
@@ -102,7 +153,7 @@ class Sinusoid(_Task):
     def __init__(self, robot, amplitude_rad, frequency_hz, phase_rad=0.0, offset_rad=None, duration_s=10.0):
         self._built_for(robot)
         self.amplitude_rad = per_joint(robot, amplitude_rad, "amplitude_rad")
-        self.frequency_hz = per_joint(robot, frequency_hz, "frequency_hz")
+        self.frequency_hz = _frequencies(robot, frequency_hz, "frequency_hz")
         self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
         self.offset_rad = per_joint(robot, offset_rad, "offset_rad", default=home(robot))
         self.duration_s = _duration(duration_s)
@@ -130,13 +181,17 @@ class PiecewiseSinusoid(_Task):
 
     def __init__(self, robot, segments: Sequence, phase_rad=0.0, offset_rad=None, blend_s=BLEND_S, duration_s=None):
         self._built_for(robot)
-        if not segments:
-            raise ValueError("segments: at least one (start_s, amplitude_rad, frequency_hz) segment is needed")
+        if isinstance(segments, (str, bytes, Mapping)) or not isinstance(segments, Sequence) or not segments:
+            raise ValueError(
+                f"segments: {segments!r} must be a list of (start_s, amplitude_rad, frequency_hz), at least one"
+            )
         self.segments: list[dict] = []
         last = -math.inf
         for k, seg in enumerate(segments):
+            if isinstance(seg, (str, bytes, Mapping)) or not hasattr(seg, "__len__") or len(seg) != 3:
+                raise ValueError(f"segments[{k}]: {seg!r} must be (start_s, amplitude_rad, frequency_hz)")
             start, amp, freq = seg
-            start = float(start)
+            start = check_number(f"segments[{k}] start_s", start, 0.0, unit="s")
             if k == 0 and start != 0.0:
                 raise ValueError(f"segments: the first segment must start at 0, not {start}")
             if start <= last:
@@ -146,16 +201,21 @@ class PiecewiseSinusoid(_Task):
                 {
                     "start": start,
                     "amplitude": per_joint(robot, amp, "amplitude_rad"),
-                    "frequency": per_joint(robot, freq, "frequency_hz"),
+                    "frequency": _frequencies(robot, freq, f"segments[{k}] frequency_hz"),
                 }
             )
         gaps = [b["start"] - a["start"] for a, b in zip(self.segments, self.segments[1:], strict=False)]
-        if blend_s < 0 or (gaps and blend_s > min(gaps)):
+        blend_s = _transition("blend_s", blend_s)
+        if gaps and blend_s > min(gaps):
             raise ValueError(f"blend_s: {blend_s} s must be ≥ 0 and not longer than the shortest segment")
         self.phase_rad = per_joint(robot, phase_rad, "phase_rad")
         self.offset_rad = per_joint(robot, offset_rad, "offset_rad", default=home(robot))
         self.blend_s = float(blend_s)
-        self.duration_s = _duration(duration_s if duration_s is not None else last + 2.0)
+        self.duration_s = (
+            _duration(duration_s)
+            if duration_s is not None
+            else _duration(last + 2.0, "duration_s (last start_s + 2 s)")
+        )
 
     def spec(self, robot) -> dict:
         self._check_robot(robot)
@@ -177,9 +237,8 @@ class Step(_Task):
         self._built_for(robot)
         self.initial_rad = per_joint(robot, initial_rad, "initial_rad", default=home(robot))
         self.target_rad = per_joint(robot, target_rad, "target_rad", default=np.asarray(self.initial_rad))
-        self.time_s, self.rise_s = float(time_s), float(rise_s)
-        if self.rise_s < 0:
-            raise ValueError(f"rise_s: {rise_s} s must be ≥ 0")
+        self.time_s = check_number("time_s", time_s, 0.0, unit="s")
+        self.rise_s = _transition("rise_s", rise_s)
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
@@ -202,10 +261,13 @@ class MinJerk(_Task):
         self._built_for(robot)
         self.start_rad = per_joint(robot, start_rad, "start_rad", default=home(robot))
         self.goal_rad = per_joint(robot, goal_rad, "goal_rad", default=np.asarray(self.start_rad))
-        if not move_time_s > 0:
-            raise ValueError(f"move_time_s: {move_time_s} s must be > 0")
-        self.t0_s, self.move_time_s = float(t0_s), float(move_time_s)
-        self.duration_s = _duration(duration_s if duration_s is not None else t0_s + move_time_s + 1.0)
+        self.move_time_s = _transition("move_time_s", move_time_s, zero_ok=False)
+        self.t0_s = check_number("t0_s", t0_s, 0.0, unit="s")
+        self.duration_s = (
+            _duration(duration_s)
+            if duration_s is not None
+            else _duration(self.t0_s + self.move_time_s + 1.0, "duration_s (t0_s + move_time_s + 1 s)")
+        )
 
     def spec(self, robot) -> dict:
         self._check_robot(robot)
@@ -229,9 +291,8 @@ class ConstantSpeed(_Task):
         self.low_rad = per_joint(robot, low_rad, "low_rad", default=home(robot))
         self.high_rad = per_joint(robot, high_rad, "high_rad", default=np.asarray(self.low_rad))
         self.speed_rad_s = per_joint(robot, speed_rad_s, "speed_rad_s")
-        if accel_rad_s2 <= 0:
-            raise ValueError(f"accel_rad_s2: {accel_rad_s2} rad/s² must be > 0")
-        self.accel_rad_s2 = float(accel_rad_s2)
+        # At least 1e-3 rad/s² (500 s to reach 0.5 rad/s): below, the turns never end and speed/accel overflows.
+        self.accel_rad_s2 = check_number("accel_rad_s2", accel_rad_s2, 1e-3, unit="rad/s²")
         self.duration_s = _duration(duration_s)
 
     def spec(self, robot) -> dict:
@@ -273,22 +334,38 @@ class CartesianWaypoints(_Task):
         swivel_rad=0.0,
     ):
         self._built_for(robot)
-        if ik not in ("dls", "pinv", "hik", "pik"):
+        if not isinstance(ik, str) or ik not in ("dls", "pinv", "hik", "pik"):
             raise ValueError(f"ik: {ik!r} must be 'dls', 'pinv', 'hik' or 'pik'")
-        if not np.isfinite(swivel_rad):
-            raise ValueError(f"swivel_rad: {swivel_rad} must be finite")
-        self.ik, self.swivel_rad = ik, float(swivel_rad)
-        pts = np.asarray(waypoints, dtype=float)
+        self.ik = ik
+        self.swivel_rad = check_number("swivel_rad", swivel_rad, unit="rad")
+        try:
+            pts = np.asarray(waypoints, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"waypoints: expected a finite (k, 3) array of positions, got {waypoints!r}") from None
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.all(np.isfinite(pts)):
             raise ValueError(f"waypoints: expected a finite (k, 3) array of positions, got shape {pts.shape}")
-        if not speed_m_s > 0:
-            raise ValueError(f"speed_m_s: {speed_m_s} m/s must be > 0")
+        self.speed_m_s = check_number("speed_m_s", speed_m_s, 0.0, low_open=True, unit="m/s")
+        self.hold_s = check_number("hold_s", hold_s, 0.0, unit="s")
+        if frame is not None and (not isinstance(frame, str) or frame not in robot.frame_names):
+            raise ValueError(f"frame: {frame!r} is not a frame of {robot.name}: {robot.frame_names}")
+        if not isinstance(close, (bool, np.bool_)):
+            raise ValueError(f"close: {close!r} must be True or False")
         self.q0 = per_joint(robot, start_rad, "start_rad", default=home(robot))
         if close:
             start_pos = robot.fk(self.q0, frame)[:3, 3]
             pts = np.vstack([pts, start_pos])
         self.waypoints = pts.tolist()
-        self.speed_m_s, self.frame, self.hold_s = float(speed_m_s), frame, float(hold_s)
+        self.frame = frame
+        # The path's duration, as the core times it (CartesianPath::new): each segment 15/8 · length / speed
+        # (at least one control period) plus the hold, plus a last hold; bounded like every task's.
+        points = np.vstack([robot.fk(self.q0, frame)[:3, 3], pts])
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        self.duration_s = float(np.sum(lengths / self.speed_m_s * 15.0 / 8.0 + self.hold_s) + self.hold_s)
+        if not self.duration_s <= MAX_DURATION_S:
+            raise ValueError(
+                f"waypoints, speed_m_s, hold_s: the path would last {self.duration_s:.4g} s, more than "
+                f"{MAX_DURATION_S:g} s"
+            )
 
     def spec(self, robot) -> dict:
         self._check_robot(robot)

@@ -655,10 +655,10 @@ fn dls_reference(
 }
 
 /// Largest distance (m) between the DLS joint reference's hand and the
-/// Cartesian path. A reachable path is followed to well under a millimetre
-/// (feed-forward plus 50 s⁻¹ feedback); 1 cm is the damping length λ, the
-/// pseudo-inverse's refusal threshold σ_min, and a tenth of a hand's width.
-pub const DLS_PATH_TOLERANCE_M: f64 = 0.01;
+/// Cartesian path. A reachable path is followed to ≤ 5e-5 m (feed-forward
+/// plus 50 s⁻¹ feedback; random paths of ±12 cm around the start on the three
+/// built-in robots at their control rates), so 1 mm is a shortfall, not lag.
+pub const DLS_PATH_TOLERANCE_M: f64 = 1e-3;
 
 fn pinv_reference(
     model: &Model,
