@@ -147,7 +147,9 @@ def test_threads_share_one_robot_and_get_the_single_thread_answers():
 
 def test_a_log_too_large_is_refused_before_allocating_with_the_fix():
     r = ex.robots.ets_marse()
-    task = ex.tasks.Sinusoid(r, {"elbow_fe": 0.3}, 0.5, duration_s=1e9)
+    with pytest.raises(ValueError, match="duration_s"):  # the 1e9 s: past the longest task
+        ex.tasks.Sinusoid(r, {"elbow_fe": 0.3}, 0.5, duration_s=1e9)
+    task = ex.tasks.Sinusoid(r, {"elbow_fe": 0.3}, 0.5, duration_s=ex.tasks.MAX_DURATION_S)  # a day at 2 kHz
     with pytest.raises(ValueError, match=r"argument 'duration'.*GiB.*record_every ≥ (\d+)") as e:
         ex.simulate(r, ex.controllers.CTC(), task)
     k = int(e.value.args[0].split("record_every ≥ ")[1].split(")")[0])
@@ -255,7 +257,9 @@ def test_dls_refuses_an_unreachable_waypoint_as_pinv_does():
 def test_a_cartesian_path_too_long_to_store_is_refused_before_allocating():
     r = ex.robots.ets_marse()
     x0 = r.fk(ex.robots.home(r))[:3, 3]
-    crawl = ex.tasks.CartesianWaypoints(r, [x0 + [0.05, 0, 0]], speed_m_s=1e-9)
+    with pytest.raises(ValueError, match="the path would last"):  # past the longest task
+        ex.tasks.CartesianWaypoints(r, [x0 + [0.05, 0, 0]], speed_m_s=1e-9)
+    crawl = ex.tasks.CartesianWaypoints(r, [x0 + [0.05, 0, 0]], speed_m_s=3e-6)  # ~17 h: 40 GB at 2 kHz
     with pytest.raises(ValueError, match="Cartesian path lasts .* GiB stored"):
         ex.simulate(r, ex.controllers.CTC(), crawl)
 
