@@ -287,3 +287,15 @@ def test_the_command_line_default_timeout_is_the_librarys():
     from exorehab import cli
 
     assert inspect.signature(cli.bench).parameters["timeout"].default.default == S.DEFAULT_TIMEOUT_S
+
+
+def test_an_empty_or_unwritable_out_is_refused_before_any_run(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    suite = S.load(path)
+    with pytest.raises(ValueError, match="out: an empty path"):
+        S.run(suite, "")
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    with pytest.raises(ValueError, match="is a file, not a folder|cannot make"):
+        S.run(suite, blocker / "sub")

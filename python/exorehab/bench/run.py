@@ -12,7 +12,7 @@ import pathlib
 
 import numpy as np
 
-from exorehab import experiments, metrics, robots
+from exorehab import experiments, metrics, robots, schema
 from exorehab.bench import pool, store
 from exorehab.bench.leaderboard import html_report, leaderboard
 from exorehab.bench.spec import Entry, Suite, SuiteController, SuiteTask, population
@@ -141,13 +141,15 @@ def run(
     bench writing there — is refused (``store.BenchError``) before any work.
     Returns the counts: runs planned, ``ran`` now, ``failed`` in all,
     ``retried``, and ``repaired`` (runs found incomplete in the store and redone)."""
+    if out is None or (isinstance(out, str) and not out.strip()):
+        raise ValueError("out: an empty path; name a folder (e.g. out/bench)")
     out = pathlib.Path(out)
     if timeout is not None and not timeout > 0:
         raise ValueError(f"timeout: {timeout} must be > 0 seconds (None: no limit)")
     store.check_not_foreign(out)
     runs = plan(suite, quick)
     config = store.configuration(suite, runs, quick)
-    out.mkdir(parents=True, exist_ok=True)
+    schema.output_dir(out, "bench output folder")  # made, and tried by writing in it, before any run
     lock = store.Lock(out)
     try:
         st = store.open_store(out, config, fresh)
