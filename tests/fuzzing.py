@@ -76,16 +76,6 @@ def rust_side(detail: str) -> str | None:
     return next((why for pattern, why in RUST_SIDE.items() if pattern.search(detail)), None)
 
 
-#: Silent acceptances whose fix is in code another branch owns.
-SUITE_JOINT_TABLES = (
-    "a suite's {joint = value} tables (task amplitudes, offsets, phases, per-joint gains) are not checked "
-    "against the robot's joints when the suite is loaded, only when a run builds them: python/exorehab/bench/"
-    "spec.py's Entry._check could build each task and controller for the robot, as Experiment._check now does"
-)
-TASK_TABLES = {"amplitude_deg", "frequency_hz", "phase_rad", "offset_deg", "target_deg", "speed_deg_s", "low_deg"}
-TASK_TABLES |= {"high_deg", "segments", "params"}
-
-
 def known(case: Case, kind: str, detail: str) -> str | None:
     """Why a bad outcome is known and fixed elsewhere (the compiled core, the bench spec), or None."""
     if kind == "unclear":
@@ -825,11 +815,7 @@ def file_cases(draw):
         value = [(k, v) for k, v, _, _ in done]
         bad_paths = [bad for _, v, bad, _ in done if bad is not None and bad in present and present[bad] is v]
         refuse = bool(bad_paths)
-        in_joint_tables = all(
-            len(b) > 4 and b[0] == "entries" and b[2] in ("tasks", "controllers") and b[4] in TASK_TABLES
-            for b in bad_paths
-        )
-        known_why = SUITE_JOINT_TABLES if refuse and source.parent.name == "suites" and in_joint_tables else None
+        known_why = None
         raw = to_toml(doc).encode()
     load = _loader(source)
 

@@ -106,7 +106,6 @@ class Entry(Strict):
 
     @model_validator(mode="after")
     def _check(self):
-        robots.by_name(self.robot)
         for name, scen in self.named_scenarios.items():
             try:
                 Scenario.load(scen)
@@ -125,9 +124,18 @@ class Entry(Strict):
                     f"{self.robot}: task {t.name!r}: unknown scenarios {sorted(unknown)}; "
                     f"the entry has {sorted(self.named_scenarios)}"
                 )
+        robot = robots.by_name(self.robot)
+        for i, t in enumerate(self.tasks):
+            try:  # its {joint: value} tables name joints of this robot, its numbers make a task
+                t.build(robot)
+            except ValueError as e:
+                raise ValueError(f"{self.robot}: tasks[{i}] ({t.name}): {e}") from None
         for c in self.controllers:
             if not c.python:
-                controllers.by_name(c.name, **c.params)
+                try:  # per-joint gains name this robot's joints
+                    controllers.by_name(c.name, **c.params).spec(robot)
+                except ValueError as e:
+                    raise ValueError(f"{self.robot}: controller {c.key!r}: {e}") from None
             c.build_mode()
             unknown = set(c.tasks or []) - set(names)
             if unknown:

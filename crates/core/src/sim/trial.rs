@@ -145,7 +145,20 @@ pub fn run_with(
         }
         robot.sense(t, lp.measurement_mut())?;
         lp.step1(k, t)?;
-        let command = lp.step2()?;
+        lp.control_stage()?;
+        // A law whose state diverged (an adaptation constant near 0, say)
+        // is named here, not later as the plant's "argument 'qdd'". (A
+        // session's supervisor turns the same into a fault and the safe state.)
+        if let Some(i) = lp.command().iter().position(|v| !v.is_finite()) {
+            return Err(Error::Numerical(format!(
+                "controller '{}' gave a non-finite torque ({}) on joint '{}' at t = {t:.4} s: its state diverged \
+                 (check its gains)",
+                lp.controller().name(),
+                lp.command()[i],
+                nominal.joints[i].name
+            )));
+        }
+        let command = lp.output_stage();
         robot.actuate(k, command);
         if k % every == 0 {
             lp.record(&mut log, k / every);
