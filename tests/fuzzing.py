@@ -59,16 +59,11 @@ class Case:
     known: str | None = None  # a silent acceptance whose fix belongs elsewhere (see KNOWN_ELSEWHERE)
 
 
-#: Unclear errors whose fix is in the compiled core (Rust), not here: each
-#: pattern of the message with what is wrong. tests/test_fuzz.py lets these
-#: through (and only these); tools/fuzz_report.py counts them apart.
-RUST_SIDE = {
-    re.compile(r"argument 'qdd?': entry \d+ is (-?inf|NaN)"): (
-        "a law's own state overflows (AGSOSMC-TDE with beta or boundary near 0: k += dt·|ρ|/β) and the core "
-        "reports its dynamics call's argument, not the law's parameter: the registry's bounds (β, boundary "
-        "≥ a small positive value) or a finite check of the law's state naming it (crates/core/src/control/agsosmc.rs)"
-    ),
-}
+#: Unclear errors whose fix is known to lie elsewhere, by a pattern of the
+#: message, with the reason. None today: AGSOSMC-TDE's β near 0 (its state
+#: overflowed and the core named "argument 'qdd'") is now bounded by the
+#: registry and a diverging law is named by the trial.
+RUST_SIDE: dict = {}
 
 
 def rust_side(detail: str) -> str | None:

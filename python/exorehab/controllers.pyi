@@ -187,7 +187,7 @@ class AGSOSMC_TDE(Controller):
     Parameters:
         lambda_ [1/s] (per joint, default 42.2, in [0, ∞)): sliding-surface slope Λ — (3.8), Table 3.3
         phi [1/s] (per joint, default 15.7, in [0, ∞)): second-order surface gain φ — (3.12), Table 3.3
-        beta (per joint, default 2.82, in (0, ∞)): adaptation constant β of the switching gain — (3.18), Table 3.3
+        beta (per joint, default 2.82, in [0.01, ∞)): adaptation constant β of the switching gain — (3.18), Table 3.3
         k0 [rad/s³] (per joint, default 0.01, in [0, ∞)): initial switching gain K̂(0) — Table 3.3
         boundary [rad/s²] (scalar, default 0.5, in [0, ∞)): ε of the smooth sign and of the adaptation dead zone (0 = the printed law; the exact sign makes K̂ grow on its own chattering at 2 kHz)
         velocity_filter_hz [Hz] (scalar, default unset, in (0, ∞]): velocity filter the TDE pairs its commands with (unset: the trial's own velocity measurement)

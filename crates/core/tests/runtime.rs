@@ -423,6 +423,7 @@ fn a_session_refuses_what_does_not_fit_before_the_first_cycle() {
 
 #[test]
 fn the_real_time_runner_paces_every_cycle_and_measures_it() {
+    let _rt = realtime_lock();
     use exorehab_core::runtime::realtime::{benchmark, percentile};
     // Short and without SCHED_FIFO: a structural check, no timing is asserted.
     let m = robots::ets_marse();
@@ -439,6 +440,7 @@ fn the_real_time_runner_paces_every_cycle_and_measures_it() {
 
 #[test]
 fn a_session_runs_over_udp_against_the_emulator() {
+    let _rt = realtime_lock();
     use exorehab_core::runtime::udp::{Emulator, UdpDevice};
     use std::time::Duration;
     let m = robots::ets_marse();
@@ -469,6 +471,7 @@ fn a_session_runs_over_udp_against_the_emulator() {
 
 #[test]
 fn a_device_that_declares_another_robot_is_refused_at_the_handshake() {
+    let _rt = realtime_lock();
     use exorehab_core::runtime::udp::{Emulator, UdpDevice};
     use std::time::Duration;
     let pam = robots::pam4();
@@ -486,6 +489,7 @@ fn a_device_that_declares_another_robot_is_refused_at_the_handshake() {
 
 #[test]
 fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
+    let _rt = realtime_lock();
     use exorehab_core::runtime::runner::{DeviceSpec, RunConfig, Runner};
     use std::time::Duration;
     let m = robots::ets_marse();
@@ -544,6 +548,14 @@ fn a_session_never_swings_the_arm_to_a_distant_start() {
     assert!(moved < 1.0, "held where it was: moved {moved:.2}°");
 }
 
+/// Tests in this file run on parallel threads; the ones that keep real time
+/// (a loop paced by a clock or by the emulator) take this lock, so on a
+/// 2-core machine they never compete with each other for the processor.
+fn realtime_lock() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// A session over UDP against the emulator with `faults` for `cycles`:
 /// the link's and the emulator's counts, and the supervisor's verdict.
 fn udp_with(
@@ -579,6 +591,7 @@ fn udp_with(
 
 #[test]
 fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters() {
+    let _rt = realtime_lock();
     use exorehab_core::runtime::udp::NetFaults;
     // Duplicates and reordering: counted and dropped, never acted on twice.
     let (link, emu, _, _) = udp_with(NetFaults { duplicate: 0.1, reorder: 0.05, seed: 1, ..NetFaults::default() }, 600);
@@ -586,7 +599,10 @@ fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters
     assert!(link.duplicates > 0, "{link:?}");
     // Random loss: every dropped frame is seen missing (skips and scheduling add more).
     let (link, emu, fault, _) = udp_with(NetFaults { loss: 0.05, seed: 2, ..NetFaults::default() }, 600);
-    assert!(link.lost >= emu.dropped && emu.dropped > 0, "{link:?} {emu:?}");
+    // (Frames dropped after the session's last read — the emulator runs on
+    // until it is stopped — are never missed by the link.)
+    let after = emu.cycles.saturating_sub(600);
+    assert!(link.lost + after >= emu.dropped && emu.dropped > 0, "{link:?} {emu:?}");
     if let Some(f) = fault {
         assert!(matches!(f, Fault::SequenceGap { .. } | Fault::Stale { .. } | Fault::LateReading), "{f:?}");
     }
@@ -606,6 +622,7 @@ fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters
 
 #[test]
 fn added_latency_and_jitter_within_a_period_pass_and_beyond_it_trip_the_link_watchdog() {
+    let _rt = realtime_lock();
     use exorehab_core::runtime::udp::NetFaults;
     // 150 µs late, ±100 µs: inside the 500 µs period; the readings come on
     // time (a late one here is this machine stalling the loop, rare).
@@ -633,6 +650,7 @@ fn added_latency_and_jitter_within_a_period_pass_and_beyond_it_trip_the_link_wat
 /// recording holds every cycle once and every fault's transition.
 #[test]
 fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
+    let _rt = realtime_lock(); // not real time, but 120,000 cycles of CPU the paced tests would lose
     use rand::{Rng, SeedableRng};
     let m = robots::ets_marse();
     let q0 = home(&m);

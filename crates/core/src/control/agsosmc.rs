@@ -70,7 +70,9 @@ pub const AGSOSMC_TDE: ControllerSpec = ControllerSpec {
             search: Some((0.5, 20.0)),
             meaning: "adaptation constant β of the switching gain",
             equation: "(3.18), Table 3.3",
-            ..ParamSpec::new("beta", "", Shape::PerJoint, 2.82, Bounds::above(0.0))
+            // ≥ 0.01, 50× below the search range: K̂ grows by dt·|ρ|/β a step, so
+            // β → 0 overflows the law's state within a few steps (β = 1e-30: 7 ms).
+            ..ParamSpec::new("beta", "", Shape::PerJoint, 2.82, Bounds::at_least(0.01))
         },
         ParamSpec {
             meaning: "initial switching gain K̂(0)",

@@ -136,6 +136,7 @@ pub fn run_with(
     }
     let mut log = TrialLog::new(n, rows, log_names, channels);
     let mut watch = options.watch;
+    let law = lp.controller().name().to_string();
     for k in 0..steps {
         let t = k as f64 * dt;
         if k % WATCH_EVERY == WATCH_EVERY - 1 {
@@ -145,18 +146,14 @@ pub fn run_with(
         }
         robot.sense(t, lp.measurement_mut())?;
         lp.step1(k, t)?;
-        lp.control_stage()?;
-        // A law whose state diverged (an adaptation constant near 0, say)
-        // is named here, not later as the plant's "argument 'qdd'". (A
-        // session's supervisor turns the same into a fault and the safe state.)
+        // A law whose state diverged (an adaptation constant near 0, say) is
+        // named here, not as its own dynamics call's "argument 'qdd'" or the
+        // plant's. (A session's supervisor turns the same into a fault and
+        // the safe state.)
+        lp.control_stage().map_err(|e| diverged(&law, t, &e.to_string()))?;
         if let Some(i) = lp.command().iter().position(|v| !v.is_finite()) {
-            return Err(Error::Numerical(format!(
-                "controller '{}' gave a non-finite torque ({}) on joint '{}' at t = {t:.4} s: its state diverged \
-                 (check its gains)",
-                lp.controller().name(),
-                lp.command()[i],
-                nominal.joints[i].name
-            )));
+            let what = format!("a torque of {} on joint '{}'", lp.command()[i], nominal.joints[i].name);
+            return Err(diverged(&law, t, &what));
         }
         let command = lp.output_stage();
         robot.actuate(k, command);
@@ -169,6 +166,14 @@ pub fn run_with(
         }
     }
     Ok(log)
+}
+
+/// The error of a law that failed or gave a non-finite torque at time `t`.
+fn diverged(law: &str, t: f64, what: &str) -> Error {
+    Error::Numerical(format!(
+        "controller '{law}' at t = {t:.4} s: {what} — its state diverged (check its gains, e.g. an adaptation \
+         constant near 0)"
+    ))
 }
 
 /// A virtual patient's intention and manner: waypoints (m, base frame)
