@@ -200,7 +200,7 @@ class PiecewiseSinusoid(_Task):
             self.segments.append(
                 {
                     "start": start,
-                    "amplitude": per_joint(robot, amp, "amplitude_rad"),
+                    "amplitude": per_joint(robot, amp, f"segments[{k}] amplitude_rad"),
                     "frequency": _frequencies(robot, freq, f"segments[{k}] frequency_hz"),
                 }
             )

@@ -32,7 +32,14 @@ pub fn sign(x: f64) -> f64 {
 /// tenth of tanh's cost, which matters in the plant's inner loop).
 #[inline]
 pub fn smooth_sign(x: f64, eps: f64) -> f64 {
-    x / (x * x + eps * eps).sqrt()
+    let d = (x * x + eps * eps).sqrt();
+    if d.is_normal() {
+        x / d
+    } else if x == 0.0 {
+        0.0 // 0/0 when ε² underflows (ε = 5e-324 made a law's state NaN)
+    } else {
+        x / x.hypot(eps) // both squares underflowed: hypot does not
+    }
 }
 
 /// Quantize to multiples of `step` (round to nearest); `step <= 0` is exact.
@@ -161,6 +168,20 @@ mod tests {
             }
         }
         peak
+    }
+
+    #[test]
+    fn smooth_sign_is_finite_and_odd_even_where_the_squares_underflow() {
+        for eps in [0.5, 1e-3, 1e-200, 5e-324] {
+            for x in [0.0, 1e-320, 1e-200, 1e-3, 1.0, 1e300] {
+                let (p, m) = (smooth_sign(x, eps), smooth_sign(-x, eps));
+                assert!(p.is_finite() && (0.0..=1.0).contains(&p), "smooth_sign({x}, {eps}) = {p}");
+                assert_eq!(m, -p);
+            }
+        }
+        assert_eq!(smooth_sign(0.0, 5e-324), 0.0);
+        assert!((smooth_sign(1e-200, 1e-200) - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-15);
+        assert!((smooth_sign(0.3, 0.4) - 0.6).abs() < 1e-15);
     }
 
     #[test]
