@@ -28,6 +28,8 @@ device_app = typer.Typer(no_args_is_help=True, help="The device emulator: the si
 app.add_typer(device_app, name="device")
 log_app = typer.Typer(no_args_is_help=True, help="Session recordings (MCAP): summarise, export.")
 app.add_typer(log_app, name="log")
+console_app = typer.Typer(no_args_is_help=True, help="The therapist console's database: accounts (docs/console.md).")
+app.add_typer(console_app, name="console")
 console = Console()
 if console.width < 110:  # pipes and CI logs: keep the tables readable
     console = Console(width=110)
@@ -931,3 +933,37 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+@console_app.command("init-admin")
+def console_init_admin(
+    username: str = typer.Option(..., "--username", help="the administrator's user name"),
+    data_dir: str = typer.Option("console-data", "--data-dir", help="folder of the console's SQLite database"),
+    database_url: str | None = typer.Option(None, "--database-url", help="postgresql://… instead of --data-dir"),
+    password_file: str | None = typer.Option(
+        None, "--password-file", help="file holding the password (one line); asked for when not given"
+    ),
+) -> None:
+    """Create the first administrator (there is no default account or password). Migrates the database first."""
+    from sqlalchemy.orm import Session
+
+    from exorehab import schema
+    from exorehab.console import accounts, db
+
+    accounts.check_username(username)
+    if password_file is not None:
+        text = schema.read_text(password_file, "password file")
+        password = text[:-1] if text.endswith("\n") else text
+        if password.endswith("\r"):
+            password = password[:-1]
+    else:
+        password = typer.prompt("password", hide_input=True, confirmation_prompt=True)
+    accounts.check_password(password)
+    url = db.database_url(data_dir, database_url)
+    db.upgrade(url)
+    engine = db.engine_for(url)
+    with Session(engine) as session, session.begin():
+        user = accounts.create_user(session, username, password, db.Role.admin)
+        uid = user.id
+    engine.dispose()
+    console.print(f"administrator {username!r} created (user {uid}) in {db._safe(url)}")
