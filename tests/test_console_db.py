@@ -96,3 +96,68 @@ def test_a_file_that_is_no_database_stops_with_a_clear_message(tmp_path):
         db.upgrade(db.database_url(tmp_path))
     with pytest.raises(ValueError, match="data-dir: an empty path"):
         db.database_url("")
+
+
+# --------------------------------------------------------------------------
+# Patients: the record's checks and who sees whom
+# --------------------------------------------------------------------------
+
+from exorehab.console import patients  # noqa: E402
+
+GOOD = {"pseudonym": "P-001", "birth_year": 1961, "sex": "F", "height_m": 1.64, "mass_kg": 61.0}
+
+
+def test_a_patient_record_makes_the_simulators_subject():
+    rec = patients.PatientRecord(**GOOD, ashworth={"elbow_fe": "1+", "wrist_fe": "0"})
+    s = rec.subject()
+    assert (s.sex, s.height_m, s.mass_kg, s.name) == ("F", 1.64, 61.0, "P-001")
+    assert [sp.joint for sp in s._spastic] == ["elbow_fe"]
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"birth_year": 1850}, "birth_year: 1850 must be between"),
+        ({"height_m": 3.0}, "height_m"),
+        ({"mass_kg": 5.0}, "mass_kg"),
+        ({"sex": "X"}, "sex: 'X'"),
+        ({"side": "up"}, "side: 'up'"),
+        ({"pseudonym": "../x"}, "pseudonym"),
+        ({"ashworth": {"knee": "1"}}, "ashworth: 'knee' is not a joint of ets_marse"),
+        ({"ashworth": {"elbow_fe": "5"}}, "ashworth.elbow_fe: '5' must be one of"),
+        ({"range_of_motion": {"elbow_fe": (1.0, 0.5)}}, "lower end must be below the upper"),
+        ({"range_of_motion": {"elbow_fe": (-3.0, 1.0)}}, "outside the robot's range"),
+    ],
+)
+def test_a_bad_patient_field_is_refused_naming_it(change, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        patients.PatientRecord(**{**GOOD, **change})
+
+
+def test_a_therapist_sees_only_own_and_shared_patients_an_admin_all(tmp_path):
+    url = db.database_url(tmp_path)
+    db.upgrade(url)
+    engine = db.engine_for(url)
+    with Session(engine) as s, s.begin():
+        admin = accounts.create_user(s, "admin", PASSWORD, db.Role.admin)
+        a = accounts.create_user(s, "ther.a", PASSWORD, db.Role.therapist)
+        b = accounts.create_user(s, "ther.b", PASSWORD, db.Role.therapist)
+        eng = accounts.create_user(s, "eng", PASSWORD, db.Role.engineer)
+        rec = patients.PatientRecord(**GOOD)
+        fields = rec.model_dump(exclude={"robot"})
+        pa = db.Patient(**{**fields, "pseudonym": "A1"}, owner_id=a.id)
+        pb = db.Patient(**{**fields, "pseudonym": "B1"}, owner_id=b.id)
+        s.add_all([pa, pb])
+        s.flush()
+        s.add(db.PatientAccess(patient_id=pb.id, user_id=eng.id))  # B1 assigned to the engineer
+        ids = {u.username: u.id for u in (admin, a, b, eng)}
+    with Session(engine) as s:
+
+        def seen(name):
+            return sorted(p.pseudonym for p in s.scalars(patients.visible(s.get(db.User, ids[name]))))
+
+        assert seen("admin") == ["A1", "B1"]
+        assert seen("ther.a") == ["A1"] and seen("ther.b") == ["B1"] and seen("eng") == ["B1"]
+        s.get(db.User, ids["ther.b"]).disabled = True
+        assert seen("ther.b") == []
+    engine.dispose()
