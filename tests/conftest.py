@@ -6,6 +6,32 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 TREE_URDF = ROOT / "crates" / "core" / "tests" / "data" / "tree.urdf"
 
+LOCKED = '["shoulder_aa", "elbow_fe", "forearm_ps", "wrist_fe", "wrist_ur"]'
+
+
+def nuaa7_suite(name: str, seed: int, size: int, duration_s: float, scenario: str = "") -> str:
+    """The start of a small test suite: NUAA-7 with every joint but the
+    shoulder's flexion locked, and its task "sine" (20° at 0.5 Hz for
+    `duration_s`); `scenario` adds fields (e.g. "perturbation = 0.05, ").
+    Callers append more tasks and the controllers."""
+    return f"""
+name = "{name}"
+seed = {seed}
+[population]
+size = {size}
+[[entries]]
+robot = "nuaa7"
+scenario = {{ {scenario}locked_joints = {LOCKED} }}
+[[entries.tasks]]
+name = "sine"
+kind = "Sinusoid"
+joints = ["shoulder_fe"]
+duration_s = {duration_s}
+amplitude_deg = {{ shoulder_fe = 20.0 }}
+frequency_hz = 0.5
+offset_deg = {{ shoulder_fe = 40.0, elbow_fe = 90.0 }}
+"""
+
 
 def example_robot_urdf(relative: str) -> pathlib.Path:
     """A URDF shipped by the example-robot-data wheel (a test dependency)."""

@@ -8,29 +8,15 @@ import time
 import tomllib
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, nuaa7_suite
 
 import exorehab as ex
 from exorehab import bench as S
 from exorehab import metrics
 
-TINY = """
-name = "tiny"
-seed = 3
-[population]
-size = 3
-[[entries]]
-robot = "nuaa7"
-scenario = { locked_joints = ["shoulder_aa", "elbow_fe", "forearm_ps", "wrist_fe", "wrist_ur"] }
-[[entries.tasks]]
-name = "sine"
-kind = "Sinusoid"
-joints = ["shoulder_fe"]
-duration_s = 1.0
-amplitude_deg = { shoulder_fe = 20.0 }
-frequency_hz = 0.5
-offset_deg = { shoulder_fe = 40.0, elbow_fe = 90.0 }
-[[entries.tasks]]
+TINY = (
+    nuaa7_suite("tiny", 3, 3, 1.0)
+    + """[[entries.tasks]]
 name = "held"
 held_out = true
 kind = "Sinusoid"
@@ -49,6 +35,7 @@ params = { kp = 150.0, kd = 15.0 }
 [[entries.controllers]]
 python = "user_controller:Broken"
 """
+)
 
 
 @pytest.fixture

@@ -12,27 +12,13 @@ import sys
 import time
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, nuaa7_suite
 
 from exorehab.bench import store
 
-CHAOS = """
-name = "chaos"
-seed = 11
-[population]
-size = 4
-[[entries]]
-robot = "nuaa7"
-scenario = { perturbation = 0.05, locked_joints = ["shoulder_aa", "elbow_fe", "forearm_ps", "wrist_fe", "wrist_ur"] }
-[[entries.tasks]]
-name = "sine"
-kind = "Sinusoid"
-joints = ["shoulder_fe"]
-duration_s = 3.0
-amplitude_deg = { shoulder_fe = 20.0 }
-frequency_hz = 0.5
-offset_deg = { shoulder_fe = 40.0, elbow_fe = 90.0 }
-[[entries.tasks]]
+CHAOS = (
+    nuaa7_suite("chaos", 11, 4, 3.0, "perturbation = 0.05, ")
+    + """[[entries.tasks]]
 name = "held"
 held_out = true
 kind = "Sinusoid"
@@ -50,6 +36,7 @@ name = "SMCExp"
 [[entries.controllers]]
 python = "user_controller:Broken"
 """
+)
 RUNS = 2 * 4 * 4
 EXPORTS = ("results.csv", "failures.csv", "results.parquet", "leaderboard.md")
 SCHEDULE_SEED = 20261217

@@ -11,32 +11,19 @@ import sys
 import time
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, nuaa7_suite
 
 from exorehab import bench as S
 from exorehab.bench import store
 
-SMALL = """
-name = "small"
-seed = 3
-[population]
-size = 2
-[[entries]]
-robot = "nuaa7"
-scenario = { locked_joints = ["shoulder_aa", "elbow_fe", "forearm_ps", "wrist_fe", "wrist_ur"] }
-[[entries.tasks]]
-name = "sine"
-kind = "Sinusoid"
-joints = ["shoulder_fe"]
-duration_s = 0.3
-amplitude_deg = { shoulder_fe = 20.0 }
-frequency_hz = 0.5
-offset_deg = { shoulder_fe = 40.0, elbow_fe = 90.0 }
-[[entries.controllers]]
+SMALL = (
+    nuaa7_suite("small", 3, 2, 0.3)
+    + """[[entries.controllers]]
 name = "PID"
 [[entries.controllers]]
 name = "CTC"
 """
+)
 
 
 @pytest.fixture

@@ -109,7 +109,7 @@ def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
         if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
             raise FloatingPointError("non-finite state")
         rows = metrics.run_metrics(robot, cspec, ctask, trial)
-        unstable = float(metrics.lost(cspec, trial, robot))
+        unstable = float(trial.unstable)  # simulate judged it: metrics.instability, with the robot
         return run["key"], [*rows, ("all", "unstable", unstable), ("all", "failed", 0.0)], ""
     except Exception as e:  # recorded, never dropped
         return run["key"], list(FAILED_ROWS), f"{type(e).__name__}: {e}"
