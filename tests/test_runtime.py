@@ -125,3 +125,51 @@ def test_emulator_address_is_readable_while_another_thread_stops_it():
     assert addr.startswith("127.0.0.1:")
     with pytest.raises(ValueError, match="stopped"):
         _ = emu.address
+
+
+def test_a_session_worn_by_a_subject_pushed_by_a_patient_is_the_batch_trial(tmp_path):
+    """The simulated device worn by a virtual subject (their arm's dynamics)
+    and pushed by a virtual patient: the same plant, forces and reference as
+    the batch trial with that subject and patient, cycle for cycle."""
+    subject = ex.Subject(height_m=1.62, mass_kg=58.0, sex="female")
+    mode = ex.active.Intention()
+    task = ex.tasks.Sinusoid(R, amplitude_rad=0.0, frequency_hz=0.0, offset_rad=Q0, duration_s=1.0)
+    patient = ex.active.VirtualPatient.healthy([(0.0, 0.05, 0.0)])
+    path = tmp_path / "worn.mcap"
+    s = ex.runtime.Session(
+        R, ex.controllers.CTC(), task, mode=mode, subject=subject, patient=patient,
+        limits={"ramp_in_s": 0.0}, record=path, seed=2,
+    )  # fmt: skip
+    out = s.start().wait()
+    assert out["fault"] is None, out
+    log = ex.log.read(path)
+    trial = ex.simulate(R, ex.controllers.CTC(), task, subject=subject, mode=mode, patient=patient, seed=2)
+    k = 2000
+    assert np.array_equal(log.q_meas[:k], trial.q_meas[:k]), "the worn plant is the trial's"
+    assert np.array_equal(log.q_des[:k], trial.q_des[:k])
+    assert np.abs(log.q_des[k - 1] - log.q_des[0]).max() > 1e-3, "the patient's push moved the reference"
+    assert '"height_m": 1.62' in log.metadata["subject"] and log.metadata["patient"]
+    with pytest.raises(ValueError, match="simulated wearer is for device 'sim'"):
+        ex.runtime.Session(R, ex.controllers.CTC(), task, device="udp://127.0.0.1:9", subject=subject)
+
+
+def test_pause_holds_the_arm_and_the_session_runs_its_length_unpaused(tmp_path):
+    """Paused, the reference holds still and the status says so; resumed, the
+    session still runs its whole planned length: time paused does not count."""
+    path = tmp_path / "pause.mcap"
+    s = ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=1.0, record=path)
+    s.start()
+    while s.status()["cycle"] < 1200:
+        time.sleep(0.005)
+    s.pause()
+    time.sleep(0.4)
+    assert s.status()["paused"]
+    s.resume()
+    out = s.wait()
+    assert out["mode"] == "stopped" and out["fault"] is None
+    log = ex.log.read(path)
+    paused = log.paused
+    assert 0.3 * 2000 < paused.sum() < 0.6 * 2000
+    held = log.q_des[paused]
+    assert np.ptp(held, axis=0).max() == 0.0, "the reference held still"
+    assert (~paused).sum() >= 2000, "the planned second ran unpaused"

@@ -29,7 +29,7 @@ CYCLE_TOPIC = "/exorehab/cycle"
 TRANSITION_TOPIC = "/exorehab/transition"
 _JOINT_FIELDS = ("q_meas", "qd_meas", "q_des", "qd_des", "qdd_des", "command", "tau")
 _SCALAR_FIELDS = ("cycle", "seq", "status", "wake_jitter_ns", "cycle_ns")
-_FLAG_FIELDS = ("controller_failed", "miss")
+_FLAG_FIELDS = ("controller_failed", "miss", "paused")  # paused: False in older recordings, which lack it
 
 
 @dataclass
@@ -58,6 +58,7 @@ class Recording:
     mode: np.ndarray
     fault: np.ndarray
     controller_failed: np.ndarray
+    paused: np.ndarray
     wake_jitter_ns: np.ndarray
     cycle_ns: np.ndarray
     miss: np.ndarray
@@ -194,7 +195,7 @@ def read(path) -> Recording:
         t=np.array([c["t"] for c in cycles], float),
         **{k: joint_array(k) for k in _JOINT_FIELDS},
         **{k: np.array([c[k] for c in cycles], np.int64) for k in _SCALAR_FIELDS},
-        **{k: np.array([c[k] for c in cycles], bool) for k in _FLAG_FIELDS},
+        **{k: np.array([c.get(k, False) for c in cycles], bool) for k in _FLAG_FIELDS},
         mode=np.array([c["mode"] for c in cycles], dtype=object),
         fault=np.array([c["fault"] or "" for c in cycles], dtype=object),
         wrench=wrench,

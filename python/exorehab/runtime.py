@@ -20,6 +20,13 @@ runs (port 0: any free port, see ``live_port``). ``mode``
 at the handle, as in a trial; the task gives the start posture and the
 duration. The F/T reading comes from the device.
 
+``subject`` (an ``ex.Subject``) wears the simulated robot and ``patient``
+(an ``ex.active.VirtualPatient``) pushes its handle, as in a trial (device
+``"sim"`` only). ``pause()`` holds the reference still (the robot holds the
+posture, the supervisor runs as ever) and ``resume()`` goes on from there;
+time paused does not count in the session's length, at most
+``MAX_PAUSE_S`` (300 s) in all, after which the session stops.
+
 ``device``: ``"sim"`` (the simulated robot under ``scenario``) or
 ``"udp://HOST:PORT"`` (a device speaking the protocol of docs/protocol.md,
 e.g. ``exorehab device serve``). ``limits``: overrides of the session's
@@ -38,7 +45,9 @@ from exorehab import _core, controllers
 from exorehab.scenario import Scenario
 from exorehab.schema import check_number, check_seed
 
-__all__ = ["Session", "DeviceEmulator"]
+__all__ = ["Session", "DeviceEmulator", "MAX_PAUSE_S"]
+
+MAX_PAUSE_S: float = _core.MAX_PAUSE_S  # the longest a session may stay paused in all (s), runner::MAX_PAUSE_S
 
 
 class Session:
@@ -62,15 +71,19 @@ class Session:
         live: str | None = None,
         task_name: str | None = None,
         mode=None,
+        subject=None,
+        patient=None,
     ):
         if not isinstance(controller, controllers.Controller):
             raise ValueError("controller: a registered controller (ex.controllers.…) is needed for a session")
         from exorehab.simulation import check_scenario_for, check_trial_args
 
         seed = check_seed(seed)
-        check_trial_args(robot, task, mode=mode)
+        check_trial_args(robot, task, subject, mode, patient)
         if not isinstance(device, str):
             raise ValueError(f"device: {device!r} must be 'sim' or 'udp://HOST:PORT'")
+        if device != "sim" and (subject is not None or patient is not None):
+            raise ValueError(f"subject, patient: a simulated wearer is for device 'sim', not {device!r}")
         spin_us = check_number("spin_us", spin_us, 0.0, 1e6, unit="µs")
         if live is not None and not isinstance(live, str):
             raise ValueError(f"live: {live!r} must be 'HOST:PORT' or None")
@@ -119,6 +132,8 @@ class Session:
             "scenario": json.dumps(scen.spec(), default=float) if device == "sim" else "",
             "limits": json.dumps(lim or {}),
             "mode": "" if mode is None else json.dumps(mode.spec(), default=float),
+            "subject": "" if subject is None else json.dumps(subject.spec(), default=float),
+            "patient": "" if patient is None else json.dumps(patient.spec(), default=float),
             "exorehab": __version__,
         }
         self.record = None if path is None else str(path)
@@ -137,6 +152,8 @@ class Session:
             live,
             meta,
             None if mode is None else mode.spec(),
+            None if subject is None else subject.spec(),
+            None if patient is None else patient.spec(),
         )
 
     def start(self) -> Session:
@@ -181,6 +198,14 @@ class Session:
     def stop(self) -> None:
         """Stop: torque ramps out, then the hold."""
         self._s.stop()
+
+    def pause(self) -> None:
+        """Pause: the reference held still from the next cycle (module docs)."""
+        self._s.pause()
+
+    def resume(self) -> None:
+        """Resume: the reference goes on from where it was held."""
+        self._s.resume()
 
     def reset_fault(self) -> None:
         """Clear a latched fault: torque ramps in again."""

@@ -52,7 +52,7 @@ fn every_cycle_and_transition_is_in_the_file_once_in_order() {
         ctc(),
         task(2.0),
         None,
-        DeviceSpec::Sim { scenario: Scenario::default(), seed: 3 },
+        DeviceSpec::Sim { scenario: Scenario::default(), seed: 3, subject: None, patient: None },
         limits,
         run,
     )
@@ -103,7 +103,7 @@ fn an_estop_is_recorded_with_its_cause() {
         ctc(),
         task(6.0),
         None,
-        DeviceSpec::Sim { scenario: Scenario::default(), seed: 3 },
+        DeviceSpec::Sim { scenario: Scenario::default(), seed: 3, subject: None, patient: None },
         Limits::for_robot(&m, &home()).unwrap(),
         run,
     )
@@ -152,7 +152,7 @@ fn paths_that_cannot_be_written_and_busy_ports_are_refused_before_anything_runs(
         ctc(),
         task(1.0),
         None,
-        DeviceSpec::Sim { scenario: Scenario::default(), seed: 0 },
+        DeviceSpec::Sim { scenario: Scenario::default(), seed: 0, subject: None, patient: None },
         Limits::for_robot(&m, &home()).unwrap(),
         RunConfig { record: config(path.clone()), ..RunConfig::seconds(0.2) },
     );

@@ -501,7 +501,7 @@ fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
         Box::new(ctc(7)),
         task,
         None,
-        DeviceSpec::Sim { scenario: Scenario::default(), seed: 1 },
+        DeviceSpec::Sim { scenario: Scenario::default(), seed: 1, subject: None, patient: None },
         limits,
         RunConfig::seconds(0.6),
     )
@@ -829,4 +829,68 @@ fn the_handle_leaving_its_box_trips_the_supervisor_and_a_wide_box_does_not() {
     l.handle_box = Some([[0.1, 0.0, 0.0], [0.0, 1.0, 1.0]]);
     let e = l.check(&m).unwrap_err().to_string();
     assert!(e.contains("handle_box"), "{e}");
+}
+
+/// Pause holds the reference still (velocity and acceleration zero, the
+/// position where it was) and the arm with it; resume goes on from exactly
+/// where the reference was held, as if the pause had not happened (the task
+/// sampled at the time minus the time paused).
+#[test]
+fn pause_holds_the_reference_and_resume_goes_on_from_it() {
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let task = sine(&m, 4.0);
+    let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
+    let lim = Limits::for_robot(&m, &q0).unwrap();
+    let mut ctl = ctc(m.dof());
+    let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, lim).unwrap();
+    let (pause_at, resume_at) = (1000u64, 3000u64);
+    let n = m.dof();
+    let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut held = Vec::new();
+    let mut t_pause = 0.0;
+    let mut t_resume = 0.0;
+    for k in 0..5000u64 {
+        if k == pause_at {
+            s.pause();
+        }
+        if k == resume_at {
+            s.resume();
+        }
+        let r = s.cycle().unwrap();
+        let (q_des, qd_des, qdd_des) = s.desired();
+        if k == pause_at - 1 {
+            held = q_des.to_vec();
+        }
+        if k == pause_at {
+            t_pause = r.t;
+        }
+        if (pause_at..resume_at).contains(&k) {
+            assert!(s.paused());
+            assert_eq!(q_des, &held[..], "cycle {k}: the held reference moved");
+            assert!(qd_des.iter().chain(qdd_des).all(|v| *v == 0.0), "cycle {k}: a held reference has no rates");
+        }
+        if k == resume_at {
+            t_resume = r.t;
+        }
+        if k >= resume_at {
+            // The task at the time it would have had without the pause.
+            task.sample(r.t - (t_resume - t_pause), &mut q, &mut qd, &mut qdd);
+            for j in 0..n {
+                assert!((q_des[j] - q[j]).abs() < 1e-12, "cycle {k} joint {j}: {} vs {}", q_des[j], q[j]);
+                assert!((qd_des[j] - qd[j]).abs() < 1e-12);
+            }
+        }
+        if k == resume_at - 1 {
+            // The arm held still with the reference: after 1 s paused it is at the held posture.
+            let err = s.device().true_q().iter().zip(&held).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(err < 0.01, "the arm is {err} rad from the held posture");
+        }
+        if k > 1100 {
+            // After the 0.5 s ramp in.
+            assert_eq!(r.mode, Mode::Running, "cycle {k}: pausing is not a mode change of the supervisor");
+        }
+    }
+    assert_eq!(s.paused_cycles(), resume_at - pause_at);
+    assert!(s.supervisor().fault().is_none());
 }

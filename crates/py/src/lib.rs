@@ -199,6 +199,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ik::swivel_angle, m)?)?;
     m.add("BUILTIN_ROBOTS", core::multibody::robots::NAMES.to_vec())?;
     m.add("DLS_PATH_TOLERANCE_M", core::reference::trajectory::DLS_PATH_TOLERANCE_M)?;
+    m.add("MAX_PAUSE_S", core::runtime::runner::MAX_PAUSE_S)?;
     m.add("MAX_LOG_BYTES", core::sim::MAX_LOG_BYTES)?;
     Ok(())
 }

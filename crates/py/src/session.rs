@@ -91,7 +91,8 @@ impl PySession {
     /// Foxglove WebSocket server; `metadata`: the session's description.
     #[new]
     #[pyo3(signature = (robot, controller, task, device, seconds, scenario, seed = 0, limits = None, fifo = false,
-                        spin_us = 0.0, record = None, live = None, metadata = None, mode = None))]
+                        spin_us = 0.0, record = None, live = None, metadata = None, mode = None, subject = None,
+                        patient = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &PyRobot,
@@ -108,8 +109,12 @@ impl PySession {
         live: Option<String>,
         metadata: Option<BTreeMap<String, String>>,
         mode: Option<&Bound<'_, PyDict>>,
+        subject: Option<&Bound<'_, PyDict>>,
+        patient: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let active = mode.map(crate::active::active_from).transpose()?;
+        let subject = subject.map(crate::scenario::subject_from).transpose()?;
+        let patient = patient.map(crate::active::patient_from).transpose()?;
         let model = robot.model.clone();
         let scen = scenario_from(scenario)?;
         let d = core::world::scenario::robot_defaults(&model).map_err(to_py_err)?;
@@ -122,7 +127,11 @@ impl PySession {
         let (mut q0, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         task.sample(0.0, &mut q0, &mut qd, &mut qdd);
         let spec = if device == "sim" {
-            DeviceSpec::Sim { scenario: scen, seed }
+            DeviceSpec::Sim { scenario: scen, seed, subject, patient }
+        } else if subject.is_some() || patient.is_some() {
+            return Err(PyValueError::new_err(format!(
+                "subject, patient: a simulated wearer is for device 'sim'; '{device}' is a real device with its own"
+            )));
         } else if let Some(addr) = device.strip_prefix("udp://") {
             DeviceSpec::Udp { addr: addr.to_string() }
         } else {
@@ -187,7 +196,7 @@ impl PySession {
         self.runner.get().and_then(|r| r.live_port())
     }
 
-    /// {cycle, mode, misses, last_cycle_us, error_deg, dropped, done}.
+    /// {cycle, mode, misses, last_cycle_us, error_deg, dropped, done, paused}.
     fn status<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let s = self.runner()?.status();
         let d = PyDict::new(py);
@@ -198,6 +207,7 @@ impl PySession {
         d.set_item("error_deg", s.error.to_degrees())?;
         d.set_item("dropped", s.dropped)?;
         d.set_item("done", s.done)?;
+        d.set_item("paused", s.paused)?;
         Ok(d)
     }
 
@@ -210,6 +220,18 @@ impl PySession {
     /// Stop: torque ramps out, then the hold.
     fn stop(&self) -> PyResult<()> {
         self.runner()?.stop();
+        Ok(())
+    }
+
+    /// Pause: the reference held still from the next cycle (at most MAX_PAUSE_S in all).
+    fn pause(&self) -> PyResult<()> {
+        self.runner()?.pause();
+        Ok(())
+    }
+
+    /// Resume: the reference goes on from where it was held.
+    fn resume(&self) -> PyResult<()> {
+        self.runner()?.resume();
         Ok(())
     }
 

@@ -96,6 +96,8 @@ pub struct CycleRecord {
     pub fault: Option<Fault>,
     /// The controller failed this cycle.
     pub controller_failed: bool,
+    /// The session is paused (the reference held still).
+    pub paused: bool,
     /// Wake-up time minus the deadline (ns).
     pub wake_jitter_ns: u64,
     /// The cycle's work (ns).
@@ -123,6 +125,7 @@ impl Default for CycleRecord {
             mode: Mode::RampIn,
             fault: None,
             controller_failed: false,
+            paused: false,
             wake_jitter_ns: 0,
             cycle_ns: 0,
             miss: false,
@@ -156,6 +159,7 @@ impl CycleRecord {
         self.mode = session.supervisor().mode();
         self.fault = session.supervisor().fault();
         self.controller_failed = session.controller_failed();
+        self.paused = session.paused();
     }
 }
 
@@ -397,6 +401,7 @@ const CYCLE_SCHEMA: &str = r#"{"type":"object","title":"exorehab.Cycle","propert
 "mode":{"type":"string","description":"supervisor mode: ramp_in, running, ramp_out, stopped, safe"},
 "fault":{"type":["string","null"],"description":"the latched fault"},
 "controller_failed":{"type":"boolean"},
+"paused":{"type":"boolean","description":"the session is paused: the reference held still"},
 "wake_jitter_ns":{"type":"integer","description":"wake-up minus deadline (ns)"},
 "cycle_ns":{"type":"integer","description":"the cycle's work (ns)"},
 "miss":{"type":"boolean","description":"the work ended after the next deadline"}}}"#;
@@ -448,6 +453,7 @@ struct CycleMsg<'a> {
     mode: &'static str,
     fault: Option<&'a str>,
     controller_failed: bool,
+    paused: bool,
     wake_jitter_ns: u64,
     cycle_ns: u64,
     miss: bool,
@@ -674,6 +680,7 @@ impl Writer {
             mode: mode_name(r.mode),
             fault: r.fault.map(|_| self.fault_text.1.as_str()),
             controller_failed: r.controller_failed,
+            paused: r.paused,
             wake_jitter_ns: r.wake_jitter_ns,
             cycle_ns: r.cycle_ns,
             miss: r.miss,

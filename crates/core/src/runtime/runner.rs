@@ -21,6 +21,8 @@ use crate::error::{Error, Result};
 use crate::multibody::model::Model;
 use crate::reference::active::ActiveReference;
 use crate::reference::trajectory::Task;
+use crate::sim::trial::PatientSpec;
+use crate::world::human::Subject;
 use crate::world::scenario::Scenario;
 
 /// Which device a session drives.
@@ -32,6 +34,10 @@ pub enum DeviceSpec {
         scenario: Scenario,
         /// Its seed.
         seed: u64,
+        /// The person wearing it (their arm's dynamics, spasticity), if any.
+        subject: Option<Subject>,
+        /// A virtual patient pushing the handle (active modes), if any.
+        patient: Option<PatientSpec>,
     },
     /// A device speaking the protocol at this address (e.g. `127.0.0.1:9870`).
     Udp {
@@ -75,7 +81,18 @@ struct Shared {
     reset: AtomicBool,
     quit: AtomicBool,
     done: AtomicBool,
+    /// Requested: true pauses, false resumes (read every cycle).
+    pause: AtomicBool,
+    /// The loop's answer: paused now.
+    paused: AtomicBool,
 }
+
+/// The longest a session may stay paused in all (s). The loop's timing
+/// buffers are sized before it starts (it allocates nothing), so its length
+/// is bounded: planned + this + the ramp out. Five minutes covers adjusting
+/// a cuff or a short rest; past it the session ends with a normal stop
+/// (torque ramps out, then the hold).
+pub const MAX_PAUSE_S: f64 = 300.0;
 
 fn mode_code(m: Mode) -> u8 {
     match m {
@@ -114,6 +131,8 @@ pub struct Status {
     pub dropped: u64,
     /// Whether the loop has ended.
     pub done: bool,
+    /// Whether the session is paused (the reference held still).
+    pub paused: bool,
 }
 
 /// What a session leaves when it ends.
@@ -178,7 +197,14 @@ impl Runner {
             task.sample(0.0, &mut q0, &mut qd, &mut qdd);
             let result = (|| {
                 let mut dev: Box<dyn Device> = match &device {
-                    DeviceSpec::Sim { scenario, seed } => Box::new(SimDevice::new(&model, scenario, None, &q0, *seed)?),
+                    DeviceSpec::Sim { scenario, seed, subject, patient } => Box::new(SimDevice::with_patient(
+                        &model,
+                        scenario,
+                        subject.as_ref(),
+                        &q0,
+                        *seed,
+                        patient.as_ref(),
+                    )?),
                     // The wait per reading: two of the device's periods, learnt at the handshake.
                     DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_secs(1))?),
                 };
@@ -194,8 +220,9 @@ impl Runner {
                 // its course ends stopped, never with torque cut mid-motion.
                 let planned = (seconds * rate).round() as u64;
                 let tail = (ramp_out_s * rate).ceil() as u64 + 2;
+                let pause_budget = (MAX_PAUSE_S * rate).round() as u64;
                 let cfg = RtConfig {
-                    cycles: planned + tail,
+                    cycles: planned + pause_budget + tail,
                     fifo: run.fifo,
                     priority: 80,
                     lock_memory: run.fifo,
@@ -204,6 +231,7 @@ impl Runner {
                 };
                 let mut rec = CycleRecord::default();
                 let (mut misses, mut transitions) = (0u64, 0usize);
+                let mut planned_stop = false;
                 let timing = run_with(&mut session, rate, &cfg, |session, report| {
                     if s.estop.swap(false, Ordering::Relaxed) {
                         session.estop();
@@ -214,11 +242,27 @@ impl Runner {
                     if s.reset.swap(false, Ordering::Relaxed) {
                         session.reset_fault();
                     }
-                    if session.cycles() == planned {
+                    let want_pause = s.pause.load(Ordering::Relaxed);
+                    if want_pause != session.paused() {
+                        if want_pause {
+                            session.pause();
+                        } else {
+                            session.resume();
+                        }
+                    }
+                    if session.paused_cycles() >= pause_budget && session.paused() {
+                        session.resume();
+                        s.pause.store(false, Ordering::Relaxed);
                         session.stop();
                     }
-                    let ended =
-                        session.cycles() > planned && matches!(session.supervisor().mode(), Mode::Stopped | Mode::Safe);
+                    s.paused.store(session.paused(), Ordering::Relaxed);
+                    // The planned length counts the cycles run unpaused.
+                    let active = session.cycles() - session.paused_cycles();
+                    if active >= planned && !session.paused() && !planned_stop {
+                        planned_stop = true;
+                        session.stop();
+                    }
+                    let ended = active > planned && matches!(session.supervisor().mode(), Mode::Stopped | Mode::Safe);
                     rec.capture(session);
                     rec.wake_jitter_ns = report.wake_jitter_ns.last().copied().unwrap_or(0);
                     rec.cycle_ns = report.cycle_ns.last().copied().unwrap_or(0);
@@ -279,6 +323,7 @@ impl Runner {
             error: f64::from_bits(s.error.load(Ordering::Relaxed)),
             dropped: s.dropped.load(Ordering::Relaxed),
             done: s.done.load(Ordering::Relaxed),
+            paused: s.paused.load(Ordering::Relaxed),
         }
     }
 
@@ -290,6 +335,18 @@ impl Runner {
     /// Stop: torque ramps out, then the hold.
     pub fn stop(&self) {
         self.shared.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// Pause: the reference holds still from the loop's next cycle (the
+    /// robot holds the posture; the supervisor runs as ever), at most
+    /// [`MAX_PAUSE_S`] in all.
+    pub fn pause(&self) {
+        self.shared.pause.store(true, Ordering::Relaxed);
+    }
+
+    /// Resume: the reference goes on from where it was held.
+    pub fn resume(&self) {
+        self.shared.pause.store(false, Ordering::Relaxed);
     }
 
     /// Clear a latched fault: torque ramps in again.

@@ -15,7 +15,7 @@ use crate::error::{Error, Result};
 use crate::multibody::model::Model;
 use crate::reference::active::ActiveReference;
 use crate::reference::trajectory::Task;
-use crate::sim::control_loop::{Actuation, ControlLoop};
+use crate::sim::control_loop::{Actuation, ControlLoop, ReferenceClock};
 
 /// This thread's CPU time (s). The overrun check times the control stage
 /// on it, not on the wall clock: a law too slow for its rate is a fault of
@@ -55,6 +55,15 @@ pub struct Session<'a, D: Device + ?Sized = dyn Device> {
     t0: Option<f64>,
     /// The control stage's budget (s; 0: unchecked).
     overrun: f64,
+    /// Paused: the reference held still (the supervisor, limits and
+    /// watchdogs run as ever).
+    paused: bool,
+    /// Time spent paused (s): the reference's clock runs this much behind.
+    paused_s: f64,
+    /// The device time the current pause began at.
+    pause_t: Option<f64>,
+    /// Cycles spent paused.
+    paused_cycles: u64,
 }
 
 impl<'a, D: Device + ?Sized> Session<'a, D> {
@@ -102,6 +111,10 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             failed: false,
             t0: None,
             overrun,
+            paused: false,
+            paused_s: 0.0,
+            pause_t: None,
+            paused_cycles: 0,
         })
     }
 
@@ -118,7 +131,25 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         let t = self.state.measurement.t;
         self.lp.measurement_mut().copy_from(&self.state.measurement);
         let started = thread_cpu_s();
-        let ok = self.lp.step1(k as usize, t).and_then(|_| self.lp.control_stage()).is_ok();
+        // Paused time in the device's own clock, so the reference resumes
+        // exactly where it was held whatever the cycles' jitter.
+        let clock = match (self.paused, self.pause_t) {
+            (true, None) => {
+                self.pause_t = Some(t);
+                ReferenceClock::Held
+            }
+            (true, Some(_)) => ReferenceClock::Held,
+            (false, Some(tp)) => {
+                self.paused_s += t - tp;
+                self.pause_t = None;
+                ReferenceClock::At(t - self.paused_s)
+            }
+            (false, None) => ReferenceClock::At(t - self.paused_s),
+        };
+        if self.paused {
+            self.paused_cycles += 1;
+        }
+        let ok = self.lp.step1_at(k as usize, t, clock).and_then(|_| self.lp.control_stage()).is_ok();
         if self.overrun > 0.0 && thread_cpu_s() - started > self.overrun {
             self.supervisor.report_overrun(k, t);
         }
@@ -151,6 +182,28 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
     /// Stop: torque ramps out, then the hold.
     pub fn stop(&mut self) {
         self.supervisor.stop();
+    }
+
+    /// Pause: the reference holds still where it is from the next cycle
+    /// (the robot holds the posture); the session's clock for its planned
+    /// length stops too. Safety runs unchanged.
+    pub fn pause(&mut self) {
+        self.paused = true;
+    }
+
+    /// Resume: the reference goes on from where it was held.
+    pub fn resume(&mut self) {
+        self.paused = false;
+    }
+
+    /// Whether the session is paused.
+    pub fn paused(&self) -> bool {
+        self.paused
+    }
+
+    /// Cycles run paused (not counted in the session's planned length).
+    pub fn paused_cycles(&self) -> u64 {
+        self.paused_cycles
     }
 
     /// Clear a latched fault; torque ramps in again.

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::multibody::model::Model;
 use crate::sim::control_loop::Actuation;
 use crate::sim::simulated::{Probes, SimulatedRobot};
+use crate::sim::trial::PatientSpec;
 use crate::world::human::Subject;
 use crate::world::scenario::{self, Scenario};
 
@@ -78,16 +79,30 @@ impl SimDevice {
         q0: &[f64],
         seed: u64,
     ) -> Result<SimDevice> {
+        SimDevice::with_patient(model, scenario, subject, q0, seed, None)
+    }
+
+    /// [`SimDevice::new`] with a virtual patient pushing the handle, as in
+    /// an active trial (the F/T sensor, when fitted, measures the push).
+    pub fn with_patient(
+        model: &Model,
+        scenario: &Scenario,
+        subject: Option<&Subject>,
+        q0: &[f64],
+        seed: u64,
+        patient: Option<&PatientSpec>,
+    ) -> Result<SimDevice> {
         let n = model.dof();
         crate::error::check_vector("q0", q0, n)?;
         let (plant, sensors, timing, ft) = scenario::build(model, subject, scenario, q0, &vec![0.0; n], seed)?;
         let substeps = timing.substeps()?;
         let dt = timing.control_dt();
+        let patient = patient.map(|p| p.build(model, q0, dt, seed)).transpose()?;
         let camera = sensors.config().camera.is_some();
         let robot = SimulatedRobot::new(
             plant,
             sensors,
-            None,
+            patient,
             Probes { end_effector: model.end_effector, force_sensor: ft },
             timing.delay,
         );

@@ -64,6 +64,15 @@ impl Actuation {
     }
 }
 
+/// The time the reference is taken at (see [`ControlLoop::step1_at`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ReferenceClock {
+    /// The task's (or active mode's) reference at this time (s).
+    At(f64),
+    /// The last reference, held still.
+    Held,
+}
+
 /// The per-sample control loop (module docs of `sim`).
 pub struct ControlLoop<'a> {
     nominal: &'a Model,
@@ -148,9 +157,30 @@ impl<'a> ControlLoop<'a> {
 
     /// Stages before the law: sense (sample `k` at time `t`), interact, reference.
     pub fn step1(&mut self, k: usize, t: f64) -> Result<()> {
+        self.step1_at(k, t, ReferenceClock::At(t))
+    }
+
+    /// `step1` with the reference on its own clock: a paused session holds
+    /// the last reference still (`Held`: position kept, velocity and
+    /// acceleration zero, an active mode not updated) and, resumed, goes on
+    /// from where it stopped (`At(t − time paused)`).
+    pub fn step1_at(&mut self, k: usize, t: f64, clock: ReferenceClock) -> Result<()> {
         self.sense(k, t);
-        self.interact()?;
-        self.reference();
+        match clock {
+            // The first sample always runs: it tares the F/T sensor and sets the reference.
+            ReferenceClock::Held if k > 0 => {
+                self.qd_des.fill(0.0);
+                self.qdd_des.fill(0.0);
+            }
+            ReferenceClock::Held => {
+                self.interact()?;
+                self.reference(t);
+            }
+            ReferenceClock::At(t_ref) => {
+                self.interact()?;
+                self.reference(t_ref);
+            }
+        }
         Ok(())
     }
 
@@ -225,8 +255,7 @@ impl<'a> ControlLoop<'a> {
 
     /// The reference: the active mode's when there is one (the task then
     /// gives the start posture and the duration), else the task's.
-    fn reference(&mut self) {
-        let t = self.meas.t;
+    fn reference(&mut self, t: f64) {
         match self.active.as_deref() {
             Some(a) => {
                 let (q, qd, qdd) = a.get();

@@ -191,6 +191,14 @@ pub struct PatientSpec {
     pub manner: PatientManner,
 }
 
+impl PatientSpec {
+    /// The patient, their path from the hand's position at `q0`, sampled every `dt`.
+    pub fn build(&self, model: &Model, q0: &[f64], dt: f64, seed: u64) -> Result<VirtualPatient> {
+        let path = cartesian_path_positions(model, model.end_effector, q0, &self.waypoints, self.speed, dt, self.hold)?;
+        VirtualPatient::new(PatientConfig { path, dt, manner: self.manner }, dt, seed)
+    }
+}
+
 /// Assembles a [`Trial`]: create it with the robot, scenario, subject and
 /// seed; build a Cartesian task with [`TrialBuilder::control_dt`]; then
 /// [`TrialBuilder::build`].
@@ -238,11 +246,7 @@ impl<'a> TrialBuilder<'a> {
             scenario::build(model, self.subject.as_ref(), &self.scenario, &q0, &qd0, self.seed)?;
         let dt = timing.control_dt();
         let patient = match patient {
-            Some(p) => {
-                let path = cartesian_path_positions(model, model.end_effector, &q0, &p.waypoints, p.speed, dt, p.hold)?;
-                let cfg = PatientConfig { path, dt, manner: p.manner };
-                Some(VirtualPatient::new(cfg, dt, self.seed)?)
-            }
+            Some(p) => Some(p.build(model, &q0, dt, self.seed)?),
             None => None,
         };
         let ideal = self.scenario.sensors == scenario::SensorModel::Ideal;
