@@ -2,6 +2,10 @@ import pathlib
 
 import pytest
 
+# The console's services: a fresh database per test (SQLite and PostgreSQL) and
+# a headless Chromium, as fixtures (database_url, browser, page); tests/console_services.py.
+pytest_plugins = ["console_services"]
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 TREE_URDF = ROOT / "crates" / "core" / "tests" / "data" / "tree.urdf"
