@@ -7,10 +7,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 SOURCES := pyproject.toml Cargo.toml $(wildcard Cargo.lock) $(shell find crates python models -type f \( -name '*.rs' -o -name '*.py' -o -name '*.toml' -o -name '*.urdf' \) 2>/dev/null)
+# The console's browser bundles (three.js, uPlot, urdf-loader; esbuild), built from npm packages.
+FRONTEND := python/exorehab/console/frontend
+FRONTEND_STAMP := python/exorehab/console/static/dist/.built
+FRONTEND_SOURCES := $(FRONTEND)/package.json $(FRONTEND)/package-lock.json $(FRONTEND)/build.mjs $(wildcard $(FRONTEND)/src/*.ts)
 
 .PHONY: demo test test-rust test-python lint perf bench install clean
 
-demo: $(STAMP)
+demo: $(STAMP) $(FRONTEND_STAMP)
 	$(BIN)/exorehab demo
 
 test: test-rust test-python
@@ -18,7 +22,7 @@ test: test-rust test-python
 test-rust:
 	cargo test --workspace --exclude exorehab-py --release
 
-test-python: $(STAMP)
+test-python: $(STAMP) $(FRONTEND_STAMP)
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
@@ -43,13 +47,17 @@ bench: $(STAMP)
 	rm -rf out/bench_quick  # this build's results, as exorehab demo shows them
 	$(BIN)/exorehab bench suites/default.toml --quick --out out/bench_quick
 
-install: $(STAMP)
+install: $(STAMP) $(FRONTEND_STAMP)
 
 $(STAMP): $(SOURCES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
+
+$(FRONTEND_STAMP): $(FRONTEND_SOURCES)
+	cd $(FRONTEND) && npm ci --no-audit --no-fund && node build.mjs
+	touch $(FRONTEND_STAMP)
 
 clean:
 	rm -rf $(VENV) target
