@@ -3,6 +3,8 @@
 empty, down to nothing and up again; a user and a patient stored and read
 back exactly; the audit log append-only below the application."""
 
+import pathlib
+
 import pytest
 import sqlalchemy as sa
 from console_services import require_postgres_url
@@ -29,14 +31,20 @@ def triggers(engine) -> set[str]:
 
 
 def postgres_leftovers(engine) -> dict:
-    """What a PostgreSQL downgrade must remove besides the tables: the role enum and the trigger's function."""
+    """What a PostgreSQL downgrade must remove besides the tables: enum types (role) and functions (the triggers')."""
     with engine.connect() as c:
         return {
-            "types": c.execute(sa.text("SELECT typname FROM pg_type WHERE typname = 'role'")).scalars().all(),
-            "functions": c.execute(sa.text("SELECT proname FROM pg_proc WHERE proname LIKE 'audit_log%'"))
+            "types": c.execute(sa.text("SELECT typname FROM pg_type WHERE typtype = 'e'")).scalars().all(),
+            "functions": c.execute(sa.text("SELECT proname FROM pg_proc WHERE pronamespace = 'public'::regnamespace"))
             .scalars()
             .all(),
         }
+
+
+def head_revision() -> str:
+    from alembic.script import ScriptDirectory
+
+    return ScriptDirectory(str(pathlib.Path(db.__file__).parent / "migrations")).get_current_head()
 
 
 def test_migrations_upgrade_from_empty_downgrade_to_nothing_and_upgrade_again(database_url):
@@ -57,8 +65,14 @@ def test_migrations_upgrade_from_empty_downgrade_to_nothing_and_upgrade_again(da
                 assert postgres_leftovers(engine) == {"types": [], "functions": []}
         engine.dispose()  # the next step sees the schema afresh
     with engine.connect() as c:
-        assert c.execute(sa.text("SELECT version_num FROM alembic_version")).scalars().all() == ["0001"]
+        assert c.execute(sa.text("SELECT version_num FROM alembic_version")).scalars().all() == [head_revision()]
     engine.dispose()
+
+
+def columns_of(record: patients.PatientRecord) -> dict:
+    """The record's fields that are columns of the patients table, as JSON gives them back (a range: a list)."""
+    columns = {c.name for c in db.Patient.__table__.columns}
+    return {k: v for k, v in record.model_dump(mode="json").items() if k in columns}
 
 
 def _stored(engine):
@@ -80,7 +94,7 @@ def _stored(engine):
         admin = accounts.create_user(s, "chief", PASSWORD, db.Role.admin)
         ther = accounts.create_user(s, "ther.a", PASSWORD, db.Role.therapist, by=admin.id)
         eng = accounts.create_user(s, "eng-1", PASSWORD, db.Role.engineer, by=admin.id)
-        p = db.Patient(**record.model_dump(mode="json", exclude={"robot"}), owner_id=ther.id)
+        p = db.Patient(**columns_of(record), owner_id=ther.id)
         s.add(p)
         s.flush()
         s.add(db.PatientAccess(patient_id=p.id, user_id=eng.id))
@@ -111,7 +125,7 @@ def test_a_user_and_a_patient_round_trip_exactly(database_url):
         stored = {
             c.name: getattr(p, c.name) for c in db.Patient.__table__.columns if c.name not in ("id", "created_at")
         }
-        assert stored == {**record.model_dump(mode="json", exclude={"robot"}), "owner_id": ids["ther.a"]}
+        assert stored == {**columns_of(record), "owner_id": ids["ther.a"]}
         assert type(p.height_m) is float and type(p.birth_year) is int
         # The record the form gave is the record read back: same subject for the simulator.
         again = patients.PatientRecord(**{k: v for k, v in stored.items() if k != "owner_id"})
