@@ -160,18 +160,7 @@ def test_a_user_and_a_patient_round_trip_exactly(database_url):
     engine.dispose()
 
 
-def test_timestamps_round_trip_as_the_same_aware_instant(database_url, request):
-    if backend(database_url) == "sqlite":
-        request.applymarker(
-            pytest.mark.xfail(
-                strict=True,
-                raises=AssertionError,
-                reason="console/db.py: DateTime(timezone=True) on SQLite stores the UTC wall time and reads it back "
-                "naive (SQLAlchemy's SQLite DateTime keeps no offset), so a stored created_at cannot be compared "
-                "with db.utcnow() (TypeError); PostgreSQL (timestamptz) gives an aware datetime. Needs a "
-                "TypeDecorator that stores UTC and attaches UTC on load.",
-            )
-        )
+def test_timestamps_round_trip_as_the_same_aware_instant(database_url):
     db.upgrade(database_url)
     engine = db.engine_for(database_url)
     _, ids, created = _stored(engine)
@@ -215,18 +204,7 @@ def test_the_audit_log_refuses_update_and_delete_below_the_app(database_url, cha
     engine.dispose()
 
 
-def test_the_audit_logs_refusal_is_an_integrity_error_on_every_backend(database_url, request):
-    if backend(database_url) == "postgresql":
-        request.applymarker(
-            pytest.mark.xfail(
-                strict=True,
-                raises=sa.exc.ProgrammingError,
-                reason="migration 0001: PostgreSQL's trigger function RAISEs with the default SQLSTATE P0001 "
-                "(raise_exception), which SQLAlchemy reports as ProgrammingError, where SQLite's RAISE(ABORT) is an "
-                "IntegrityError (tests/test_console_db.py expects that): RAISE EXCEPTION ... USING ERRCODE = "
-                "'restrict_violation' (23001) makes it an IntegrityError on both.",
-            )
-        )
+def test_the_audit_logs_refusal_is_an_integrity_error_on_every_backend(database_url):
     db.upgrade(database_url)
     engine = db.engine_for(database_url)
     _stored(engine)
@@ -236,20 +214,9 @@ def test_the_audit_logs_refusal_is_an_integrity_error_on_every_backend(database_
     engine.dispose()
 
 
-def test_the_audit_log_cannot_be_emptied_at_once(database_url, request):
+def test_the_audit_log_cannot_be_emptied_at_once(database_url):
     """PostgreSQL's TRUNCATE fires no row trigger; SQLite has no TRUNCATE (its
     DELETE without WHERE, refused above, is the same thing)."""
-    if backend(database_url) == "postgresql":
-        request.applymarker(
-            pytest.mark.xfail(
-                strict=True,
-                raises=AssertionError,
-                reason="migration 0001: on PostgreSQL `TRUNCATE audit_log` succeeds and empties the log: the trigger "
-                "is FOR EACH ROW on UPDATE OR DELETE only, and TRUNCATE fires no row trigger. Needs "
-                "CREATE TRIGGER audit_log_no_truncate BEFORE TRUNCATE ON audit_log FOR EACH STATEMENT EXECUTE "
-                "FUNCTION audit_log_append_only() (and its DROP in the downgrade).",
-            )
-        )
     db.upgrade(database_url)
     engine = db.engine_for(database_url)
     _stored(engine)

@@ -15,7 +15,7 @@ import datetime as dt
 import enum
 import pathlib
 
-from sqlalchemy import JSON, Boolean, DateTime, Enum, ForeignKey, Integer, String, Text, create_engine, event
+from sqlalchemy import JSON, Boolean, DateTime, Enum, ForeignKey, Integer, String, Text, TypeDecorator, create_engine, event
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
@@ -25,6 +25,22 @@ SQLITE_NAME = "console.sqlite"
 
 def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
+
+
+class UTCDateTime(TypeDecorator):
+    """A timezone-aware UTC time on every backend: SQLite keeps no zone and
+    reads back naive times, which then cannot be compared with aware ones."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value, dialect):
+        if value is not None and value.tzinfo is None:
+            raise ValueError(f"{value!r}: a naive time; the console stores UTC times only")
+        return None if value is None else value.astimezone(dt.UTC)
+
+    def process_result_value(self, value, dialect):
+        return None if value is None else value.replace(tzinfo=dt.UTC) if value.tzinfo is None else value
 
 
 class Base(DeclarativeBase):
@@ -51,7 +67,7 @@ class User(Base):
     password_hash: Mapped[str] = mapped_column(String(255), nullable=False)
     role: Mapped[Role] = mapped_column(Enum(Role, name="role"), nullable=False)
     disabled: Mapped[bool] = mapped_column(Boolean, default=False, nullable=False)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, nullable=False)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, nullable=False)
 
 
 class Patient(Base):
@@ -72,9 +88,11 @@ class Patient(Base):
     #: Range of motion per joint name: [lower, upper] (rad), entered or measured.
     range_of_motion: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
     notes: Mapped[str] = mapped_column(Text, default="", nullable=False)
+    #: The clinic's robot whose joints the per-joint fields name.
+    robot: Mapped[str] = mapped_column(String(32), default="ets_marse", nullable=False)
     #: The therapist whose patient it is.
     owner_id: Mapped[int] = mapped_column(ForeignKey("users.id"), nullable=False)
-    created_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, nullable=False)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, nullable=False)
 
 
 class PatientAccess(Base):
@@ -93,12 +111,97 @@ class AuditEntry(Base):
     __tablename__ = "audit_log"
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True), default=utcnow, nullable=False)
+    at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, nullable=False)
     #: None for an action of the command line (init-admin).
     user_id: Mapped[int | None] = mapped_column(ForeignKey("users.id"), nullable=True)
     action: Mapped[str] = mapped_column(String(64), nullable=False)
     target: Mapped[str] = mapped_column(String(128), default="", nullable=False)
     detail: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
+
+
+class LoginSession(Base):
+    """A signed-in browser: the cookie carries a random token whose SHA-256
+    is stored (a stolen database holds no usable token), with the CSRF token
+    every state-changing request must echo and the time of its last use
+    (idle timeout)."""
+
+    __tablename__ = "login_sessions"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True, nullable=False)
+    csrf: Mapped[str] = mapped_column(String(64), nullable=False)
+    user_id: Mapped[int] = mapped_column(ForeignKey("users.id", ondelete="CASCADE"), nullable=False, index=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, nullable=False)
+    last_seen: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, nullable=False)
+
+
+class Prescription(Base):
+    """An exercise of the library (``exercises.LIBRARY``) with its parameters,
+    checked against the patient's range of motion and the robot's limits."""
+
+    __tablename__ = "prescriptions"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    patient_id: Mapped[int] = mapped_column(ForeignKey("patients.id", ondelete="CASCADE"), nullable=False, index=True)
+    exercise: Mapped[str] = mapped_column(String(64), nullable=False)
+    params: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
+    created_by: Mapped[int] = mapped_column(ForeignKey("users.id"), nullable=False)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, nullable=False)
+    active: Mapped[bool] = mapped_column(Boolean, default=True, nullable=False)
+
+
+class SessionStatus(enum.StrEnum):
+    """A therapy session's life: prepared → starting → running ⇄ paused →
+    completed (its course run), stopped (by the therapist), estopped, failed
+    (the device or the loop), or interrupted (the server went down mid-session;
+    the recording up to then is kept)."""
+
+    prepared = "prepared"
+    starting = "starting"
+    running = "running"
+    paused = "paused"
+    completed = "completed"
+    stopped = "stopped"
+    estopped = "estopped"
+    failed = "failed"
+    interrupted = "interrupted"
+
+
+#: The statuses of a session whose loop may be running.
+LIVE_STATUSES = (SessionStatus.starting, SessionStatus.running, SessionStatus.paused)
+
+
+class TherapySession(Base):
+    """One session on the robot: what was run (exercise, parameters,
+    controller, device, limits), by whom, how it ended, its recording (the
+    runtime's MCAP file, under the data directory) and its metrics."""
+
+    __tablename__ = "therapy_sessions"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    patient_id: Mapped[int] = mapped_column(ForeignKey("patients.id", ondelete="CASCADE"), nullable=False, index=True)
+    prescription_id: Mapped[int | None] = mapped_column(
+        ForeignKey("prescriptions.id", ondelete="SET NULL"), nullable=True
+    )
+    exercise: Mapped[str] = mapped_column(String(64), nullable=False)
+    params: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
+    controller: Mapped[str] = mapped_column(String(64), nullable=False)
+    gains: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
+    device: Mapped[str] = mapped_column(String(128), nullable=False)
+    limits: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
+    status: Mapped[SessionStatus] = mapped_column(
+        Enum(SessionStatus, name="session_status"), default=SessionStatus.prepared, nullable=False, index=True
+    )
+    prepared_by: Mapped[int] = mapped_column(ForeignKey("users.id"), nullable=False)
+    started_by: Mapped[int | None] = mapped_column(ForeignKey("users.id"), nullable=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime(), default=utcnow, nullable=False)
+    started_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    ended_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    #: The MCAP file, relative to the data directory's recordings/.
+    recording: Mapped[str | None] = mapped_column(String(255), nullable=True)
+    fault: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    message: Mapped[str] = mapped_column(Text, default="", nullable=False)
+    metrics: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
 
 
 def database_url(data_dir=None, url: str | None = None) -> str:
