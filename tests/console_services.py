@@ -173,3 +173,104 @@ def page(browser):
         yield context.new_page()
     finally:
         context.close()
+
+
+# The console app ---------------------------------------------------------------------------------------------------
+
+#: Passwords of the test clinic's accounts (never a default of the app: these are made by the test).
+PASSWORDS = {"admin": "admin-pass-1", "ana": "ana-pass-12", "ben": "ben-pass-12", "eva": "eva-pass-12"}
+ROLES = {"admin": "admin", "ana": "therapist", "ben": "therapist", "eva": "engineer"}
+
+PATIENT = {
+    "pseudonym": "P-100",
+    "birth_year": 1960,
+    "sex": "male",
+    "height_m": 1.75,
+    "mass_kg": 80.0,
+    "side": "right",
+    "diagnosis": "stroke",
+    "ashworth": {"elbow_fe": "1+"},
+    "range_of_motion": {"elbow_fe": [0.3, 1.9]},
+    "notes": "",
+}
+
+
+class Clinic:
+    """A console app on a fresh database, with four accounts: an administrator,
+    two therapists (ana, ben) and an engineer (eva)."""
+
+    def __init__(self, data_dir: pathlib.Path, url: str | None):
+        from sqlalchemy.orm import Session
+
+        from exorehab.console import accounts, db
+        from exorehab.console.app import Config, create_app
+
+        self.data_dir = data_dir
+        self.app = create_app(Config(data_dir=data_dir, database_url=url))
+        self.console = self.app.state.console
+        with Session(self.console.engine) as s:
+            self.ids = {}
+            for name, pw in PASSWORDS.items():
+                self.ids[name] = accounts.create_user(s, name, pw, db.Role(ROLES[name])).id
+            s.commit()
+
+    def client(self, who: str | None = None):
+        """A TestClient, signed in as ``who`` (its CSRF token in ``.csrf`` and sent on every request)."""
+        from fastapi.testclient import TestClient
+
+        c = TestClient(self.app, base_url="http://testserver")
+        c.csrf = None
+        if who is not None:
+            r = c.post("/api/login", json={"username": who, "password": PASSWORDS[who]})
+            assert r.status_code == 200, r.text
+            c.csrf = r.json()["csrf"]
+            c.headers["X-CSRF-Token"] = c.csrf
+        return c
+
+
+@pytest.fixture
+def clinic(tmp_path, database_url) -> Iterator[Clinic]:
+    """The console on a fresh database of each backend (``database_url``)."""
+    c = Clinic(tmp_path / "data", database_url)
+    try:
+        yield c
+    finally:
+        c.console.engine.dispose()
+
+
+@pytest.fixture
+def sqlite_clinic(tmp_path) -> Iterator[Clinic]:
+    """The console on a fresh SQLite database (tests that do not depend on the backend)."""
+    c = Clinic(tmp_path / "data", None)
+    try:
+        yield c
+    finally:
+        c.console.engine.dispose()
+
+
+@contextlib.contextmanager
+def serving(app) -> Iterator[str]:
+    """``app`` served by uvicorn on a free loopback port in a thread; yields its base URL."""
+    import socket
+    import threading
+    import time
+
+    import uvicorn
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
+                                           ws="websockets-sansio"))  # fmt: skip
+    t = threading.Thread(target=server.run, daemon=True)
+    t.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if time.monotonic() > deadline or not t.is_alive():
+            raise RuntimeError("the console did not start serving")
+        time.sleep(0.02)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        t.join(30)

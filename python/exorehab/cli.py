@@ -28,7 +28,11 @@ device_app = typer.Typer(no_args_is_help=True, help="The device emulator: the si
 app.add_typer(device_app, name="device")
 log_app = typer.Typer(no_args_is_help=True, help="Session recordings (MCAP): summarise, export.")
 app.add_typer(log_app, name="log")
-console_app = typer.Typer(no_args_is_help=True, help="The therapist console's database: accounts (docs/console.md).")
+console_app = typer.Typer(
+    invoke_without_command=True,
+    help="The therapist console: `exorehab console` serves it; `exorehab console init-admin` makes the first "
+    "administrator (docs/console.md).",
+)
 app.add_typer(console_app, name="console")
 console = Console()
 if console.width < 110:  # pipes and CI logs: keep the tables readable
@@ -933,6 +937,25 @@ def main(argv: list[str] | None = None) -> None:
 
 if __name__ == "__main__":
     main()
+
+
+@console_app.callback()
+def console_serve(
+    ctx: typer.Context,
+    host: str = typer.Option("127.0.0.1", "--host", help="address to serve on (0.0.0.0: every interface)"),
+    port: int = typer.Option(8000, "--port", help="port to serve on"),
+    data_dir: str = typer.Option("console-data", "--data-dir", help="folder of the database and the recordings"),
+    database_url: str | None = typer.Option(None, "--database-url", help="postgresql+psycopg://… instead of SQLite"),
+    demo: bool = typer.Option(False, "--demo", help="serve a demo clinic from its own folder (console-demo)"),
+) -> None:
+    """Serve the console (the database is migrated first; sessions a previous server left running are marked interrupted)."""
+    if ctx.invoked_subcommand is not None:
+        return
+    from exorehab.console import server
+
+    if not 0 < port < 65536:
+        raise ValueError(f"--port: {port} must be in 1–65535")
+    server.serve(host, port, data_dir, database_url, demo, say=console.print)
 
 
 @console_app.command("init-admin")

@@ -9,6 +9,7 @@ import asyncio
 import contextlib
 import dataclasses
 import json
+import secrets
 import time
 from typing import Any
 
@@ -183,7 +184,7 @@ def library(robot: str = "ets_marse"):
 
 @router.get("/robots/{name}/urdf")
 def urdf(name: str):
-    from exorehab.robots import builtin_urdf
+    from exorehab._core import builtin_urdf
 
     try:
         return Response(builtin_urdf(name), media_type="application/xml")
@@ -264,10 +265,13 @@ async def live_stream(ws: WebSocket, sid: int):
     if origin is not None and origin.split("://", 1)[-1] != host:
         await ws.close(code=4403, reason="cross-origin")
         return
+    key = ws.query_params.get("key", "")
     with console.db() as db:
         try:
-            _, user = auth.session_for(db, ws.cookies.get(auth.COOKIE))
-            ts, _ = service.therapy_session(db, user, sid)
+            ts = db.get(TherapySession, sid)
+            if not (key and ts is not None and ts.view_key and secrets.compare_digest(key, ts.view_key)):
+                _, user = auth.session_for(db, ws.cookies.get(auth.COOKIE))
+                ts, _ = service.therapy_session(db, user, sid)
         except auth.AuthError as e:
             await ws.close(code=4401 if e.status == 401 else 4404, reason=e.message)
             return

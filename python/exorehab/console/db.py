@@ -202,6 +202,8 @@ class TherapySession(Base):
     fault: Mapped[str | None] = mapped_column(String(64), nullable=True)
     message: Mapped[str] = mapped_column(Text, default="", nullable=False)
     metrics: Mapped[dict] = mapped_column(JSON, default=dict, nullable=False)
+    #: The patient's screen's key: with it, a second device (no account) shows this session's scene and nothing else.
+    view_key: Mapped[str | None] = mapped_column(String(64), nullable=True)
 
 
 def database_url(data_dir=None, url: str | None = None) -> str:

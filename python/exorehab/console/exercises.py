@@ -188,16 +188,16 @@ def _joint_plan(joint: str):
         if errors:
             raise ExerciseError(errors)
         q0 = start_posture(robot, rom)
-        # A cosine from the low end: offset the middle, amplitude half the span, phase −π/2
-        # so the motion starts at the middle moving up, with the peak speed asked for.
+        # From the low end at rest (a passive exercise starts still: no velocity step at the
+        # first cycle): the middle − half the span · cos(2πft), i.e. a sine of phase −π/2,
+        # peaking at the speed asked for.
         amp = (high - low) / 2
         f = math.radians(p["speed_deg_s"]) / (2 * math.pi * amp)
         period = 1.0 / f
         seconds = p["repetitions"] * period
         q0[i] = (low + high) / 2
-        task = tasks.Sinusoid(
-            robot, amplitude_rad={joint: amp}, frequency_hz=f, offset_rad=q0, duration_s=seconds
-        )  # fmt: skip
+        task = tasks.Sinusoid(robot, amplitude_rad={joint: amp}, frequency_hz=f, phase_rad={joint: -math.pi / 2},
+                              offset_rad=q0, duration_s=seconds)  # fmt: skip
         return Plan(task, controller=p["controller"], seconds=seconds, repetitions=p["repetitions"],
                     period_s=period, joint=joint)  # fmt: skip
 

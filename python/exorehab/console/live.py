@@ -166,7 +166,7 @@ class Manager:
 
     def _account(self, live: Live, c: dict) -> None:
         t = c["t"]
-        if live.last_t is not None and not c.get("paused") and c["mode"] == "running":
+        if live.last_t is not None and not c.get("paused") and c["mode"] in ("ramp_in", "running"):
             live.active_s += max(0.0, t - live.last_t)
         live.last_t = t
         if c["mode"] == "running" and not c.get("paused"):

@@ -333,9 +333,18 @@ async def start(request: Request, sid: int, ctx: Ctx = Depends(page_ctx)):
 
 
 @router.get("/sessions/{sid}/patient-view")
-def patient_view(request: Request, sid: int, ctx: Ctx = Depends(page_ctx)):
-    ts, p = service.therapy_session(ctx.db, ctx.user, sid)
-    return render(request, "patient_view.html", ctx, s=ts)
+def patient_view(request: Request, sid: int, key: str = ""):
+    """The patient's screen: for a signed-in user who may see the session, or
+    for anyone with the session's view key (a screen in front of the patient,
+    no account on it; it shows the exercise's scene and nothing else)."""
+    console = request.app.state.console
+    with console.db() as db:
+        ts = db.get(TherapySession, sid)
+        if not (key and ts is not None and ts.view_key and secrets.compare_digest(key, ts.view_key)):
+            row, user = auth.session_for(db, request.cookies.get(auth.COOKIE))
+            ts, _ = service.therapy_session(db, user, sid)
+        ws = f"/api/sessions/{sid}/live" + (f"?key={quote(key)}" if key else "")
+        return request.app.state.templates.TemplateResponse(request, "patient_view.html", {"s": ts, "ws": ws})
 
 
 def _report_lines(ts: TherapySession, p) -> list[tuple[str, str]]:

@@ -32,6 +32,10 @@ def metrics(log, robot, period_s: float, repetitions: int, kind: str) -> dict:
     out["duration_s"] = float(t[-1] - t[0] + dt)
     out["paused_s"] = float(log.paused.sum() * dt)
     out["active_s"] = float((~log.paused).sum() * dt)
+    # Repetitions count the time the robot followed the exercise's reference: unpaused, ramping in or
+    # running (the reference's clock runs from the first cycle; the safe state and the ramp out do not follow it).
+    followed = np.isin(log.mode, ["ramp_in", "running"]) & ~log.paused
+    out["followed_s"] = float(followed.sum() * dt)
     q, qd = np.rad2deg(log.q_meas), np.rad2deg(log.q_des)
     names = list(log.joint_names)
     lo, hi = q.min(axis=0), q.max(axis=0)
@@ -63,8 +67,8 @@ def metrics(log, robot, period_s: float, repetitions: int, kind: str) -> dict:
             out["force_max_n"] = float(f.max())
             # The patient's effort: the impulse of the force at the handle (N·s).
             out["effort_ns"] = float(f.sum() * dt)
-    done = out["active_s"] / period_s if period_s > 0 else 0.0
-    out["repetitions_done"] = int(min(repetitions, math.floor(done + 1e-6)))
+    done = (out["followed_s"] + dt) / period_s if period_s > 0 else 0.0  # + dt: the last cycle's own period
+    out["repetitions_done"] = int(min(repetitions, math.floor(done + 1e-9)))
     out["repetitions"] = int(repetitions)
     out["faults"] = [
         {"t": float(tr["t"]), "to": tr["to"], "cause": tr["cause"]}

@@ -27,6 +27,7 @@ import csv
 import io
 import json
 import math
+import secrets
 
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
@@ -386,6 +387,7 @@ def prepare(db: Session, user: User, pid: int, data: dict) -> TherapySession:
         prepared_by=user.id,
         message="",
         metrics={},
+        view_key=secrets.token_urlsafe(24),
     )
     db.add(s)
     db.flush()

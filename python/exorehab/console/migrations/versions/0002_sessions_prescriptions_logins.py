@@ -83,6 +83,7 @@ def upgrade() -> None:
         sa.Column("fault", sa.String(64), nullable=True),
         sa.Column("message", sa.Text, nullable=False),
         sa.Column("metrics", sa.JSON, nullable=False),
+        sa.Column("view_key", sa.String(64), nullable=True),
     )
     # The patient pages list sessions newest first.
     op.create_index("ix_therapy_sessions_patient_created", "therapy_sessions", ["patient_id", "created_at"])
