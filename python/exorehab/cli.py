@@ -948,7 +948,8 @@ def console_serve(
     database_url: str | None = typer.Option(None, "--database-url", help="postgresql+psycopg://… instead of SQLite"),
     demo: bool = typer.Option(False, "--demo", help="serve a demo clinic from its own folder (console-demo)"),
 ) -> None:
-    """Serve the console (the database is migrated first; sessions a previous server left running are marked interrupted)."""
+    """Serve the console (the database is migrated first; sessions a previous server left running are marked
+    interrupted)."""
     if ctx.invoked_subcommand is not None:
         return
     from exorehab.console import server

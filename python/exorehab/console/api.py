@@ -124,8 +124,8 @@ def delete_patient(pid: int, request: Request, ctx: Ctx = Depends(changing)):
 def export_patient(pid: int, format: str = "json", ctx: Ctx = Depends(signed_in)):
     data, media = service.export_patient(ctx.db, ctx.user, pid, format)
     p = service.patient(ctx.db, ctx.user, pid)
-    return Response(data, media_type=media,
-                    headers={"Content-Disposition": f'attachment; filename="patient-{p.pseudonym}.{format}"'})  # fmt: skip
+    disposition = f'attachment; filename="patient-{p.pseudonym}.{format}"'
+    return Response(data, media_type=media, headers={"Content-Disposition": disposition})
 
 
 @router.post("/patients/{pid}/access")

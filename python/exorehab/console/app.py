@@ -110,12 +110,13 @@ class Console:
             if error is not None:
                 status, msg, fault = SessionStatus.failed, error, None
             else:
+                assert outcome is not None  # the loop's outcome, when wait() did not raise
                 fault = outcome.get("fault")
                 if fault == "Estop":
                     status, msg = SessionStatus.estopped, "e-stopped: the supervisor held the arm (safe state)"
                 elif fault:
                     status, msg = SessionStatus.failed, f"the supervisor stopped the session: {fault}"
-                elif getattr(lv, "stop_requested", False):
+                elif lv.stop_requested:
                     status, msg = SessionStatus.stopped, "stopped by the therapist"
                 else:
                     status, msg = SessionStatus.completed, "completed"

@@ -37,8 +37,8 @@ def load(console, say=print) -> dict[str, str]:
     path = console.data_dir / "DEMO-ACCOUNTS.txt"
     with console.db() as db:
         if db.scalar(select(func.count()).select_from(Patient)):
-            accounts = dict(line.split(" ", 1) for line in path.read_text().split("\n") if line) if path.exists() else {}
-            return accounts
+            lines = path.read_text().split("\n") if path.exists() else []
+            return dict(line.split(" ", 1) for line in lines if line)
         accounts = {name: secrets.token_urlsafe(9) for name in ("admin", "therapist", "engineer")}
         users = {name: create_user(db, name, pw, Role(name)) for name, pw in accounts.items()}
         db.commit()

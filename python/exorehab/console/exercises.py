@@ -320,8 +320,13 @@ def _active_exercise(name: str, title: str, kind: str, source: str) -> Exercise:
             Param("size_cm", "float", 10.0, "the triangle's size", "cm", 4, 20),
             Param("speed_cm_s", "float", 6.0, "the pace shown (the virtual patient's speed)", "cm/s", 1, 15),
             Param("repetitions", "int", 2, "triangles", "", 1, 50),
-            Param("patient_strength", "choice", "healthy", "simulated device only: the virtual patient's push",
-                  choices=("healthy", "weak")),  # fmt: skip
+            Param(
+                "patient_strength",
+                "choice",
+                "healthy",
+                "simulated device only: the virtual patient's push",
+                choices=("healthy", "weak"),
+            ),  # fmt: skip
             _common_controller(),
         ),
         _active_plan(kind),
@@ -333,8 +338,14 @@ LIBRARY: dict[str, Exercise] = {
     for e in (
         _joint_exercise("elbow_flexion", "Elbow flexion/extension", "elbow_fe", 60.0, 100.0, "the elbow"),
         _joint_exercise("forearm_ps", "Forearm pronation/supination", "forearm_ps", -30.0, 30.0, "the forearm"),
-        _joint_exercise("shoulder_flexion", "Shoulder flexion/extension", "shoulder_vertical_fe", 20.0, 50.0,
-                        "the shoulder (vertical plane)"),  # fmt: skip
+        _joint_exercise(
+            "shoulder_flexion",
+            "Shoulder flexion/extension",
+            "shoulder_vertical_fe",
+            20.0,
+            50.0,
+            "the shoulder (vertical plane)",
+        ),  # fmt: skip
         _joint_exercise("wrist_flexion", "Wrist flexion/extension", "wrist_fe", -20.0, 20.0, "the wrist"),
         Exercise(
             "reach_to_eat",

@@ -28,6 +28,7 @@ import struct
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -46,8 +47,8 @@ class Live:
     """One running session, as the console sees it."""
 
     id: int
-    runtime: object  # exorehab.runtime.Session
-    robot: object
+    runtime: Any  # exorehab.runtime.Session
+    robot: Any
     hello: dict
     kind: str
     period_s: float
@@ -66,6 +67,8 @@ class Live:
     watch_task: asyncio.Task | None = None
     #: Times (s, perf_counter) from the server receiving an e-stop to the loop's flag being set.
     estop_latency_s: list = field(default_factory=list)
+    #: The therapist asked for the stop (else a stop is the session's planned end).
+    stop_requested: bool = False
 
     def broadcast(self, msg: dict) -> None:
         text = json.dumps(msg, allow_nan=False, default=float)
@@ -120,6 +123,7 @@ class Manager:
     async def _relay(self, live: Live) -> None:
         """Read the runtime's telemetry and fan it out (module docs)."""
         import websockets
+        from websockets.typing import Subprotocol
 
         port = live.runtime.live_port
         url = f"ws://127.0.0.1:{port}"
@@ -128,7 +132,7 @@ class Manager:
         while not live.done.is_set():
             try:
                 async with websockets.connect(
-                    url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], max_size=None
+                    url, subprotocols=[Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")], max_size=None
                 ) as ws:
                     cycle_sub = None
                     async for m in ws:
@@ -174,9 +178,9 @@ class Manager:
             q, qd = np.asarray(c["q_meas"]), np.asarray(c["q_des"])
             if live.kind in ("cartesian", "active"):
                 e = np.linalg.norm(live.robot.fk(q)[:3, 3] - live.robot.fk(qd)[:3, 3]) * 100
-                live.good += e <= SCORE_TOLERANCE_CM
+                live.good += int(e <= SCORE_TOLERANCE_CM)
             else:
-                live.good += np.rad2deg(np.abs(q - qd)).max() <= SCORE_TOLERANCE_DEG
+                live.good += int(np.rad2deg(np.abs(q - qd)).max() <= SCORE_TOLERANCE_DEG)
 
     def _frame(self, live: Live, c: dict) -> dict:
         q, qd = c["q_meas"], c["q_des"]

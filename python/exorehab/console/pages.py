@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import secrets
-import time
 from urllib.parse import quote
 
 from fastapi import APIRouter, Depends, Request, Response
@@ -40,7 +39,8 @@ def page_ctx(request: Request):
 async def form_of(request: Request, ctx: Ctx) -> dict:
     """The posted form, its CSRF field checked."""
     form = await request.form()
-    auth.check_csrf(ctx.login, form.get("csrf_token"))
+    given = form.get("csrf_token")
+    auth.check_csrf(ctx.login, given if isinstance(given, str) else None)
     return {k: v for k, v in form.items() if k != "csrf_token"}
 
 
@@ -84,10 +84,10 @@ async def login_post(request: Request):
                                           client_ip(request))  # fmt: skip
         except auth.AuthError as e:
             fresh = secrets.token_urlsafe(32)
-            r = render(request, "login.html", None, status=e.status, login_csrf=fresh, next=nxt, why="",
-                       error=e.message)  # fmt: skip
-            r.set_cookie(auth.LOGIN_COOKIE, fresh, httponly=True, samesite="strict", path="/login", max_age=3600)
-            return r
+            page = render(request, "login.html", None, status=e.status, login_csrf=fresh, next=nxt, why="",
+                          error=e.message)  # fmt: skip
+            page.set_cookie(auth.LOGIN_COOKIE, fresh, httponly=True, samesite="strict", path="/login", max_age=3600)
+            return page
     r = back(nxt)
     set_cookie(r, token, console.cfg.secure_cookies)
     r.delete_cookie(auth.LOGIN_COOKIE, path="/login")
@@ -116,7 +116,8 @@ def home(request: Request, q: str = "", page: int = 1, ctx: Ctx = Depends(page_c
 
 
 def _patient_form_values(form: dict, robot) -> dict:
-    """A patient from the form's fields: per-joint fields are ``ashworth.JOINT``, ``rom_lo.JOINT``, ``rom_hi.JOINT`` (deg)."""
+    """A patient from the form's fields: per-joint fields are ``ashworth.JOINT``,
+    ``rom_lo.JOINT`` and ``rom_hi.JOINT`` (deg)."""
     import math
 
     data: dict = {k: form.get(k, "") for k in ("pseudonym", "sex", "side", "diagnosis", "notes", "robot")}
@@ -479,5 +480,3 @@ def audit_page(request: Request, page: int = 1, ctx: Ctx = Depends(page_ctx)):
     names = {u.id: u.username for u in ctx.db.scalars(select(User))}
     return render(request, "audit.html", ctx, entries=rows, names=names, page=max(1, page))
 
-
-_ = (quote, time)

@@ -320,7 +320,7 @@ def check_device(device: str) -> str:
 
 def check_gains(controller: str, gains: dict) -> dict:
     if not isinstance(gains, dict):
-        raise Invalid({"gains": "a JSON object of the controller's parameters, e.g. {\"k1\": 15}"})
+        raise Invalid({"gains": 'a JSON object of the controller\'s parameters, e.g. {"k1": 15}'})
     try:
         controllers.by_name(controller, **gains)
     except ValueError as e:
@@ -404,8 +404,7 @@ def _limits(robot, p: Patient, data: dict, errors: dict, exercise: str) -> dict:
     narrowed by ``max_speed_deg_s`` and ``max_torque_pct``."""
     lo, hi = exercises.patient_range(robot, None if exercise == "measure_range" else p.range_of_motion)
     out = {"lower": [float(x) for x in lo], "upper": [float(x) for x in hi]}
-    for key, scale, top in (("max_speed_deg_s", math.radians, robot.velocity_limit),
-                            ("max_torque_pct", lambda v: v / 100, None)):  # fmt: skip
+    for key in ("max_speed_deg_s", "max_torque_pct"):
         raw = data.get(key)
         if raw in (None, ""):
             continue
@@ -417,7 +416,7 @@ def _limits(robot, p: Patient, data: dict, errors: dict, exercise: str) -> dict:
             errors[key] = f"{raw!r} must be a positive number"
             continue
         if key == "max_speed_deg_s":
-            out["velocity"] = [min(float(scale(v)), float(t)) for t in top]
+            out["velocity"] = [min(math.radians(v), float(t)) for t in robot.velocity_limit]
         else:
             if v > 100:
                 errors[key] = f"{v:g} % is above the robot's own torque limit (100 %)"

@@ -64,9 +64,7 @@ def upgrade() -> None:
         sa.Column(
             "patient_id", sa.Integer, sa.ForeignKey("patients.id", ondelete="CASCADE"), nullable=False, index=True
         ),
-        sa.Column(
-            "prescription_id", sa.Integer, sa.ForeignKey("prescriptions.id", ondelete="SET NULL"), nullable=True
-        ),
+        sa.Column("prescription_id", sa.Integer, sa.ForeignKey("prescriptions.id", ondelete="SET NULL"), nullable=True),
         sa.Column("exercise", sa.String(64), nullable=False),
         sa.Column("params", sa.JSON, nullable=False),
         sa.Column("controller", sa.String(64), nullable=False),
