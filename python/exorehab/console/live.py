@@ -131,9 +131,8 @@ class Manager:
         next_sent = 0.0
         while not live.done.is_set():
             try:
-                async with websockets.connect(
-                    url, subprotocols=[Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")], max_size=None
-                ) as ws:
+                protocols = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
+                async with websockets.connect(url, subprotocols=protocols, max_size=None) as ws:
                     cycle_sub = None
                     async for m in ws:
                         if isinstance(m, str):

@@ -479,4 +479,3 @@ def audit_page(request: Request, page: int = 1, ctx: Ctx = Depends(page_ctx)):
     rows = service.audit_log(ctx.db, ctx.user, (max(1, page) - 1) * 100, 100)
     names = {u.id: u.username for u in ctx.db.scalars(select(User))}
     return render(request, "audit.html", ctx, entries=rows, names=names, page=max(1, page))
-
