@@ -293,6 +293,43 @@ def perf_rt(
     console.print(f"machine: {calls.machine()}")
 
 
+@perf_app.command("console")
+def perf_console(
+    seconds: float = typer.Option(20.0, min=2.0, max=600.0, help="length of each watched session"),
+    viewers: int = typer.Option(20, min=1, max=100, help="live pages watching the session"),
+    clients: str = typer.Option("browser", help="browser (headless Chromium pages) or ws (bare WebSocket clients)"),
+    patients: int = typer.Option(10_000, min=1, help="patients in the latency run's database"),
+    sessions: int = typer.Option(100_000, min=1, help="sessions in the latency run's database"),
+) -> None:
+    """The console: the loop's jitter with and without live viewers of a 2 kHz session, then page and API
+    latency (p50/p99) on a database of many patients and sessions (docs/performance.md)."""
+    from exorehab.perf import calls
+    from exorehab.perf import console as bench
+
+    if clients not in ("browser", "ws"):
+        raise ValueError(f"--clients: {clients!r} must be browser or ws")
+    rows = bench.watched(seconds, viewers, clients)
+    table = Table(title=f"a {seconds:g} s ETS-MARSE session at 2 kHz on the simulated device, watched live",
+                  header_style="bold")  # fmt: skip
+    for col in ("viewers", "scheduler", "cycles", "wake jitter p99 / max (µs)", "cycle p99 (µs)", "misses",
+                "frames / viewer"):  # fmt: skip
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(f"{r['viewers']} {r['clients']}", "SCHED_FIFO" if r["fifo"] else "default", str(r["cycles"]),
+                      f"{r['jitter_p99_us']:.1f} / {r['jitter_max_us']:.1f}", f"{r['cycle_p99_us']:.1f}",
+                      str(r["misses"]), f"{r['frames_per_viewer']:.0f}")  # fmt: skip
+    console.print(table)
+    lat, fill_s = bench.api(patients, sessions)
+    table = Table(title=f"latency over HTTP on loopback: {patients} patients, {sessions} sessions (SQLite; filled in "
+                  f"{fill_s:.1f} s)", header_style="bold")  # fmt: skip
+    for col in ("request", "p50 (ms)", "p99 (ms)", "requests"):
+        table.add_column(col, justify="right")
+    for r in lat:
+        table.add_row(r["case"], f"{r['p50_ms']:.1f}", f"{r['p99_ms']:.1f}", str(r["n"]))
+    console.print(table)
+    console.print(f"machine: {calls.machine()}")
+
+
 @perf_app.command("suite")
 def perf_suite(
     suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),

@@ -41,6 +41,9 @@ class Config:
     database_url: str | None = None
     #: Cookies marked Secure (set when served behind HTTPS).
     secure_cookies: bool = False
+    #: Run the sessions' loops under SCHED_FIFO with locked memory (the runtime falls back to the
+    #: default scheduler, with a warning in the session's metrics, where the system refuses it).
+    realtime: bool = True
 
 
 class Console:
@@ -129,6 +132,11 @@ class Console:
                 ts.metrics = ts.metrics | {
                     "deadline_misses": outcome.get("misses"),
                     "cycle_p99_us": outcome.get("cycle_p99_us"),
+                    "cycle_max_us": outcome.get("cycle_max_us"),
+                    "wake_jitter_p99_us": outcome.get("wake_jitter_p99_us"),
+                    "wake_jitter_max_us": outcome.get("wake_jitter_max_us"),
+                    "fifo": outcome.get("fifo"),
+                    "warnings": outcome.get("warnings", []),
                     "transitions": [list(t) for t in outcome.get("transitions", [])],
                 }
             service.audit(s, None, "session.end", f"session:{ts.id}", status=status.value, fault=fault)
@@ -166,6 +174,7 @@ class Console:
                 limits=ts.limits,
                 record=path,
                 live="127.0.0.1:0",
+                fifo=self.cfg.realtime,
                 task_name=ts.exercise,
                 mode=plan.mode,
                 subject=subject,
