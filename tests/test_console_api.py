@@ -141,9 +141,12 @@ def test_pause_resume_estop_and_reset_through_the_api(sqlite_clinic):
         assert c.get(f"/api/sessions/{s['id']}").json()["live"]["runtime"]["paused"]
         c.post(f"/api/sessions/{s['id']}/resume")
         r = c.post(f"/api/sessions/{s['id']}/estop")
-        assert r.status_code == 200 and r.json()["server_us"] < 50_000
+        assert r.status_code == 200 and r.json()["server_us"] > 0
         end = _wait_end(c, s["id"])
         assert end["status"] == "estopped" and end["fault"] == "Estop"
+        # Counted in cycles, not timed: the loop takes the e-stop at its next cycle (the one running
+        # when the flag was set may finish first), whatever the machine's load.
+        assert 0 <= end["metrics"]["estop_cycles_after_receipt"] <= 2, end["metrics"]
         assert end["metrics"]["paused_s"] > 0.2
         actions = [e["action"] for e in sqlite_clinic.client("admin").get("/api/audit").json()["entries"]]
         for a in ("session.start", "session.pause", "session.resume", "session.estop", "session.end"):

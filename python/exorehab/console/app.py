@@ -128,6 +128,10 @@ class Console:
             ts.status, ts.message, ts.fault, ts.ended_at = status, msg, fault, utcnow()
             if lv.estop_latency_s:
                 ts.metrics = ts.metrics | {"estop_server_us": [round(x * 1e6, 1) for x in lv.estop_latency_s]}
+                safe = [t[0] for t in (outcome or {}).get("transitions", []) if t[4] == "Estop"]
+                if safe:
+                    # Cycles from the server's receipt to the supervisor's safe state (1 = the next cycle).
+                    ts.metrics = ts.metrics | {"estop_cycles_after_receipt": int(safe[0] - lv.estop_cycles[0])}
             if outcome is not None:
                 ts.metrics = ts.metrics | {
                     "deadline_misses": outcome.get("misses"),
@@ -151,7 +155,8 @@ class Console:
 
         if ts.status != SessionStatus.prepared:
             raise service.Invalid({"session": f"session {ts.id} is {ts.status.value}; only a prepared one starts"})
-        if any(lv.hello["device"] == ts.device for lv in self.live.sessions.values()):
+        # A real device is driven by one session at a time; simulated devices are independent.
+        if ts.device != "sim" and any(lv.hello["device"] == ts.device for lv in self.live.sessions.values()):
             raise service.Invalid({"device": f"{ts.device} is running another session"})
         robot = robots.by_name(patient.robot)
         _, plan = exercises.plan(ts.exercise, ts.params, robot, patient.range_of_motion)

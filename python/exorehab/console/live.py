@@ -67,6 +67,8 @@ class Live:
     watch_task: asyncio.Task | None = None
     #: Times (s, perf_counter) from the server receiving an e-stop to the loop's flag being set.
     estop_latency_s: list = field(default_factory=list)
+    #: The loop's cycle count when each e-stop reached it.
+    estop_cycles: list = field(default_factory=list)
     #: The therapist asked for the stop (else a stop is the session's planned end).
     stop_requested: bool = False
 
@@ -116,8 +118,12 @@ class Manager:
 
     # Commands: straight to the loop's atomics.
     def estop(self, live: Live, received: float) -> None:
+        # The loop's cycle count just before the flag is set: the safe state's transition cycle minus
+        # it is how many cycles the e-stop took in the loop (docs/console.md, "Measurements").
+        cycle = live.runtime.status()["cycle"]
         live.runtime.estop()
         live.estop_latency_s.append(time.perf_counter() - received)
+        live.estop_cycles.append(cycle)
         live.estop_at = time.monotonic()
 
     async def _relay(self, live: Live) -> None:
