@@ -116,7 +116,7 @@ def _field_of(msg: str) -> str:
     # A model-level check names its field first ("birth_year: …").
     text = msg.removeprefix("Value error, ")
     head = text.split(":", 1)[0]
-    return head.split(".")[0] if head and " " not in head else "record"
+    return head if head and " " not in head else "record"
 
 
 def list_patients(db: Session, user: User, offset: int = 0, limit: int = 50, q: str = "") -> tuple[list[Patient], int]:
