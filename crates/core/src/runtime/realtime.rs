@@ -106,6 +106,13 @@ pub fn run_with<D: Device + ?Sized>(
     let n = cfg.cycles as usize;
     let mut report =
         RtReport { wake_jitter_ns: Vec::with_capacity(n), cycle_ns: Vec::with_capacity(n), ..RtReport::default() };
+    // Touch the buffers now, so their pages are resident before the first cycle (locked too when
+    // memory is locked after this; when the caller locked it before, they are at least never
+    // faulted in mid-loop).
+    report.wake_jitter_ns.resize(n, 0);
+    report.wake_jitter_ns.clear();
+    report.cycle_ns.resize(n, 0);
+    report.cycle_ns.clear();
     if cfg.lock_memory {
         // MCL_CURRENT only: everything the loop touches exists before it
         // starts (it allocates nothing). MCL_FUTURE would make every later

@@ -195,6 +195,12 @@ impl Runner {
             let mut q0 = vec![0.0; n];
             let (mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n]);
             task.sample(0.0, &mut q0, &mut qd, &mut qdd);
+            // Lock memory before the device is opened: locking a large process (a console's: a web
+            // server, NumPy, Matplotlib) took 50 ms, more than a UDP device's watchdog allows
+            // between its handshake and the first command (measured: the emulator's 20 periods at
+            // 2 kHz, LateReading at cycle 74).
+            // SAFETY: plain syscall; a refusal is reported by the loop, which tries again.
+            let prelocked = run.fifo && unsafe { libc::mlockall(libc::MCL_CURRENT) } == 0;
             let result = (|| {
                 let mut dev: Box<dyn Device> = match &device {
                     DeviceSpec::Sim { scenario, seed, subject, patient } => Box::new(SimDevice::with_patient(
@@ -225,7 +231,7 @@ impl Runner {
                     cycles: planned + pause_budget + tail,
                     fifo: run.fifo,
                     priority: 80,
-                    lock_memory: run.fifo,
+                    lock_memory: run.fifo && !prelocked,
                     device_paced: matches!(device, DeviceSpec::Udp { .. }),
                     spin_ns: run.spin_ns,
                 };
@@ -288,7 +294,8 @@ impl Runner {
                 // The recording is closed whatever the loop's end: what was
                 // queued before a device error is written too.
                 let summary = recorder.map(|r| r.finish()).transpose();
-                let timing = timing?;
+                let mut timing = timing?;
+                timing.memory_locked |= prelocked;
                 let record = summary?;
                 let sup = session.supervisor();
                 let outcome = Outcome {
@@ -301,6 +308,10 @@ impl Runner {
                 session.close()?;
                 Ok(outcome)
             })();
+            if prelocked {
+                // SAFETY: plain syscall.
+                unsafe { libc::munlockall() };
+            }
             s.done.store(true, Ordering::Relaxed);
             result
         });
