@@ -196,6 +196,7 @@ class Console:
             "robot": robot.name,
             "urdf_url": f"/api/robots/{robot.name}/urdf",
             "joint_names": list(robot.joint_names),
+            "plot_joint": plan.joint or _most_moved(robot, plan.task),
             "lower": ts.limits["lower"],
             "upper": ts.limits["upper"],
             "exercise": {"name": ex.name, "title": ex.title, "kind": ex.kind},
@@ -234,7 +235,11 @@ class Console:
             lv.runtime.resume()
         elif what == "stop":
             lv.stop_requested = True
-            lv.runtime.stop()
+            if lv.runtime.status()["mode"] == "safe":
+                # After an e-stop or a fault: the arm is held; ending the session is the therapist's call.
+                lv.runtime.quit()
+            else:
+                lv.runtime.stop()
         elif what == "reset":
             lv.estop_at = None
             lv.runtime.reset_fault()
@@ -304,6 +309,14 @@ def create_app(cfg: Config) -> FastAPI:
     app.include_router(api.router)
     app.include_router(pages.router)
     return app
+
+
+def _most_moved(robot, task) -> str:
+    """The joint a task moves most (the live plot shows it first)."""
+    import numpy as np
+
+    s = task.sample(robot, np.linspace(0.0, task.duration_s, 200))
+    return robot.joint_names[int(np.argmax(np.ptp(s["q"], axis=0)))]
 
 
 def _version() -> str:

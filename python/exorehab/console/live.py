@@ -222,6 +222,9 @@ class Manager:
                 live.broadcast({"type": "state", "status": status, "mode": st["mode"], "fault": None, "message": None})
             if st["done"]:
                 break
+            if live.stop_requested and st["mode"] == "stopped":
+                # The therapist's stop has ramped the torque out: the session ends here, not at its planned end.
+                live.runtime.quit()
             await asyncio.sleep(0.05)
         try:
             outcome = await asyncio.to_thread(live.runtime.wait)

@@ -121,10 +121,14 @@ def _patient_form_values(form: dict, robot) -> dict:
     import math
 
     data: dict = {k: form.get(k, "") for k in ("pseudonym", "sex", "side", "diagnosis", "notes", "robot")}
-    for k in ("birth_year", "height_m", "mass_kg"):
-        data[k] = form.get(k, "")
-    data["ashworth"] = {j: form[f"ashworth.{j}"] for j in robot.joint_names if form.get(f"ashworth.{j}")}
     rom, bad = {}, {}
+    for k, kind in (("birth_year", int), ("height_m", float), ("mass_kg", float)):
+        raw = str(form.get(k, "")).strip()
+        try:
+            data[k] = kind(raw)
+        except ValueError:
+            bad[k] = f"{raw!r} is not a {'whole ' if kind is int else ''}number" if raw else "required"
+    data["ashworth"] = {j: form[f"ashworth.{j}"] for j in robot.joint_names if form.get(f"ashworth.{j}")}
     for j in robot.joint_names:
         lo, hi = form.get(f"rom_lo.{j}", ""), form.get(f"rom_hi.{j}", "")
         if lo == "" and hi == "":
@@ -307,7 +311,17 @@ def progress_png(pid: int, ctx: Ctx = Depends(page_ctx)):
 
     service.patient(ctx.db, ctx.user, pid)
     done = [s for s in reversed(service.p_sessions(ctx.db, pid)) if s.metrics.get("range_deg")]
-    pts = [{"at": s.started_at or s.created_at, "metrics": s.metrics} for s in done]
+    pts = []
+    for s in done:
+        # The range reached counts for the joint an exercise moves (or every joint, measuring the range):
+        # a path's small excursions of the elbow are not the elbow's range.
+        ex = exercises.LIBRARY.get(s.exercise)
+        ranges = s.metrics["range_deg"]
+        if ex is not None and ex.kind == "joint":
+            ranges = {j: r for j, r in ranges.items() if j == ex.joint}
+        elif ex is None or ex.kind != "measure":
+            ranges = {}
+        pts.append({"at": s.started_at or s.created_at, "metrics": s.metrics | {"range_deg": ranges}})
     return Response(report.progress_png(pts), media_type="image/png", headers={"Cache-Control": "no-store"})
 
 
@@ -357,13 +371,14 @@ def _report_lines(ts: TherapySession, p) -> list[tuple[str, str]]:
         ("Parameters", ", ".join(f"{k} = {v}" for k, v in ts.params.items())),
         ("Controller", f"{ts.controller} {json.dumps(ts.gains) if ts.gains else '(defaults)'}"),
         ("Device", ts.device),
-        ("Status", f"{ts.status.value}: {ts.message}"),
-        ("Started", str(ts.started_at or "")),
+        ("Status", ts.status.value if ts.message in ("", ts.status.value) else f"{ts.status.value}: {ts.message}"),
+        ("Started", ts.started_at.strftime("%Y-%m-%d %H:%M:%S UTC") if ts.started_at else "not started"),
         ("Duration", f"{m.get('duration_s', 0):.1f} s ({m.get('paused_s', 0):.1f} s paused)"),
         ("Repetitions", f"{m.get('repetitions_done', 0)} of {m.get('repetitions', 0)}"),
     ]
     if "error_rms_all_deg" in m:
-        lines.append(("Tracking error", f"RMS {m['error_rms_all_deg']:.2f}°, max {m.get('error_max_deg', 0):.2f}°"))
+        lines.append(("Tracking error (running)",
+                      f"RMS {m['error_rms_all_deg']:.2f}°, max {m.get('error_max_deg', 0):.2f}°"))  # fmt: skip
     if "hand_error_rms_cm" in m:
         lines.append(("Hand error", f"RMS {m['hand_error_rms_cm']:.2f} cm, max {m['hand_error_max_cm']:.2f} cm"))
     if "score" in m:

@@ -165,7 +165,7 @@ def progress_png(points: list[dict]) -> bytes:
         span = [np.diff(p["metrics"]["range_deg"][j])[0] if j in p["metrics"].get("range_deg", {}) else np.nan
                 for p in points]  # fmt: skip
         ax[0].plot(x, span, marker="o", label=j)
-    ax[0].set_ylabel("range reached (deg)")
+    ax[0].set_ylabel("range reached (deg)\njoint exercises, measured")
     if joints:
         ax[0].legend(fontsize=7)
     ax[1].plot(x, [p["metrics"].get("error_rms_all_deg", np.nan) for p in points], marker="o", color="tab:red")

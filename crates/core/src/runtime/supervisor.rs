@@ -16,9 +16,9 @@
 //! the session's limits (position range — the patient's range of motion
 //! inside the robot's — and velocity).
 //!
-//! On any fault it enters the safe state in the same cycle: a
-//! gravity-compensated damped hold, τ = G0(q) − D q̇ (torque off on devices
-//! with brakes). Faults latch until [`Supervisor::reset`]. Torque ramps in
+//! On any fault it enters the safe state in the same cycle: a hold of the
+//! posture it began at, τ = G0(q) + K (q_hold − q) − D q̇ (torque off on
+//! devices with brakes). Faults latch until [`Supervisor::reset`]. Torque ramps in
 //! over `ramp_in_s` at the start and after a reset, and out over
 //! `ramp_out_s` at a stop, blended with the safe hold's torque (the arm is
 //! never left to sag under gravity during a ramp). Before each position limit, a soft zone of width
@@ -63,7 +63,7 @@ pub struct Limits {
     /// Optional box the handle (the model's end effector) must stay in:
     /// `[min, max]` corners (m, base frame). Checked on the measured angles.
     pub handle_box: Option<[[f64; 3]; 2]>,
-    /// Stiffness of the soft zone's repulsion, per joint (N·m/rad).
+    /// Stiffness of the soft zone's repulsion and of the safe hold's spring, per joint (N·m/rad).
     pub soft_stiffness: Vec<f64>,
     /// Readings that may repeat before the link counts as stale.
     pub stale_periods: u32,
@@ -307,6 +307,14 @@ pub struct Supervisor {
     hold_q: Vec<f64>,
     /// The hold's torque while a ramp blends it in or out.
     blend: Vec<f64>,
+    /// The posture the hold keeps: the measured one when the hold began
+    /// (the safe state entered, a ramp begun).
+    anchor: Vec<f64>,
+    anchored: bool,
+    /// The valid posture read before this cycle's (the anchor: a fault is often in this cycle's reading).
+    prev_q: Vec<f64>,
+    have_prev: bool,
+    started_valid: bool,
     transitions: Vec<Transition>,
 }
 
@@ -343,6 +351,11 @@ impl Supervisor {
             frozen_error_at: vec![0.0; n],
             hold_q: vec![0.0; n],
             blend: vec![0.0; n],
+            anchor: vec![0.0; n],
+            anchored: false,
+            prev_q: vec![0.0; n],
+            have_prev: false,
+            started_valid: false,
             transitions: Vec::with_capacity(TRANSITIONS),
         })
     }
@@ -409,6 +422,11 @@ impl Supervisor {
             self.transitions.remove(0);
         }
         self.transitions.push(Transition { cycle, t, from: self.mode, to, cause });
+        // The hold anchors afresh where the arm is when it takes over (the ramp out's hold
+        // runs on into the stop with the same anchor: no torque step at the end of the ramp).
+        if to != Mode::Stopped {
+            self.anchored = false;
+        }
         self.mode = to;
     }
 
@@ -543,7 +561,12 @@ impl Supervisor {
         }
         let valid = state.measurement.q.iter().all(|v| v.is_finite());
         if valid {
+            if self.started_valid {
+                self.prev_q.copy_from_slice(&self.hold_q);
+                self.have_prev = true;
+            }
             self.hold_q.copy_from_slice(&state.measurement.q);
+            self.started_valid = true;
         }
         if state.seq != self.last_seq.unwrap_or(u64::MAX) && valid {
             self.last_q.copy_from_slice(&state.measurement.q);
@@ -597,13 +620,26 @@ impl Supervisor {
         }
     }
 
-    /// The safe state: torque off (brakes on) or a gravity-compensated damped
-    /// hold at the last valid posture.
+    /// The safe state: torque off (brakes on), or a hold of the posture the
+    /// hold began at: gravity compensation of the robot (at the last valid
+    /// posture), a spring back to that posture (`soft_stiffness`: 5 Hz at
+    /// the joint's own inertia) and damping. The spring carries what the
+    /// robot's model does not know — the wearer's arm: with gravity
+    /// compensation and damping alone a patient's forearm sagged 5°/s out of
+    /// their range after an e-stop (the console's browser test).
     fn hold(&mut self, model: &Model, state: &DeviceState, out: &mut [f64]) {
         if self.brakes {
             out.fill(0.0);
             return;
         }
+        let q = &state.measurement.q;
+        let valid = q.iter().all(|v| v.is_finite());
+        if !self.anchored && (self.have_prev || valid) {
+            // The posture before this cycle's reading, which may be the faulty one (a spike).
+            self.anchor.copy_from_slice(if self.have_prev { &self.prev_q } else { q });
+            self.anchored = true;
+        }
+        let trusted = self.readings_trusted();
         let g = match gravity(model, &mut self.data, &self.hold_q) {
             Ok(g) => g,
             Err(_) => {
@@ -613,9 +649,34 @@ impl Supervisor {
         };
         // Damping acts on a fresh velocity only: a stale one would push the
         // arm along for as long as the link is down.
+        // The spring, like the damping, acts on a fresh, valid reading only, and not at all once a
+        // fault has put the readings in doubt (a stale, jumping, frozen or invalid sensor, a late or
+        // faulty device): pulling towards a posture measured by a bad sensor moves the arm.
+        let spring = self.anchored && valid && self.fresh && trusted;
         for i in 0..out.len() {
             let qd = state.measurement.qd[i];
             out[i] = g[i] - if qd.is_finite() && self.fresh { self.limits.damping[i] * qd } else { 0.0 };
+            if spring {
+                out[i] += self.limits.soft_stiffness[i] * (self.anchor[i] - q[i]);
+            }
+        }
+    }
+
+    /// Whether the latched fault (if any) leaves the readings trustworthy.
+    fn readings_trusted(&self) -> bool {
+        match self.fault {
+            None => true,
+            Some(f) => matches!(
+                f,
+                Fault::Estop
+                    | Fault::DeviceEstop
+                    | Fault::ControllerError
+                    | Fault::NonFiniteCommand { .. }
+                    | Fault::PositionLimit { .. }
+                    | Fault::VelocityLimit { .. }
+                    | Fault::Overrun
+                    | Fault::HandleOutOfBox { .. }
+            ),
         }
     }
 

@@ -334,12 +334,13 @@ function setSensor(present: boolean): void {
   if (!present) setText(el.force, 'no F/T sensor');
 }
 
-function fillJointSelect(names: string[]): void {
+function fillJointSelect(names: string[], preferred?: string | null): void {
   const sel = el.select;
   if (!sel) return;
   const current = Array.from(sel.options).map((o) => o.value);
   if (current.length === names.length && current.every((v, i) => v === names[i])) return;
-  const keep = sel.value;
+  // The exercise's own joint first (the one that moves), else what was chosen before.
+  const keep = sel.value || preferred || '';
   sel.replaceChildren(
     ...names.map((n, i) => {
       const o = document.createElement('option');
@@ -369,7 +370,7 @@ function onMessage(msg: LiveMsg): void {
     case 'hello': {
       hello = msg;
       state.status = msg.status ?? state.status;
-      fillJointSelect(msg.joint_names ?? []);
+      fillJointSelect(msg.joint_names ?? [], msg.plot_joint);
       setupPath(msg);
       void setupArm(msg);
       root.dataset.exercise = msg.exercise?.kind ?? '';

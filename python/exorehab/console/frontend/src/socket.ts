@@ -9,6 +9,8 @@ export interface HelloMsg {
   robot: string;
   urdf_url: string;
   joint_names: string[];
+  /** The joint the live plot shows first: the one the exercise moves most. */
+  plot_joint?: string | null;
   lower: number[];
   upper: number[];
   exercise: { name: string; kind: 'joint' | 'cartesian' | 'active' | string };
