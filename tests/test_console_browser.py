@@ -189,7 +189,6 @@ def test_sign_in_through_the_login_form(served, page):
     assert api(page, "/api/me")["user"]["username"] == "ana"
 
 
-@pytest.mark.xfail(strict=True, reason=FORM_NUMBERS)
 def test_a_patient_created_through_the_form(served, page):
     _, base = served
     sign_in(page, base)
@@ -207,7 +206,6 @@ def test_a_patient_created_through_the_form(served, page):
     assert page.locator("#patients a", has_text="P-200").count() == 1
 
 
-@pytest.mark.xfail(strict=True, reason=FORM_NUMBERS)
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [
@@ -243,7 +241,6 @@ def test_a_bad_field_of_the_patient_form_is_shown_next_to_it_and_nothing_is_stor
 # Ranges of motion -------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason=FORM_NUMBERS)
 def test_a_range_entered_on_the_edit_form(served, page):
     _, base = served
     sign_in(page, base)
@@ -477,7 +474,6 @@ CHOICE_DEFAULT = (
 )
 
 
-@pytest.mark.xfail(strict=True, reason=CHOICE_DEFAULT)
 def test_the_library_form_offers_each_parameters_default(served, page):
     _, base = served
     sign_in(page, base)
@@ -487,7 +483,6 @@ def test_the_library_form_offers_each_parameters_default(served, page):
         assert page.locator(f"details#ex-{name} [name='param.controller']").input_value() == "BITDE-R", name
 
 
-@pytest.mark.xfail(strict=True, reason=STOP_SAGS)
 def test_stop_on_a_second_session_ends_it_as_stopped(served, page):
     _, base = served
     sign_in(page, base)
@@ -525,7 +520,6 @@ ESTOP_SAGS = (
 )
 
 
-@pytest.mark.xfail(strict=True, reason=ESTOP_SAGS)
 def test_the_arm_is_held_after_an_estop(served, page):
     _, base = served
     sign_in(page, base)

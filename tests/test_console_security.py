@@ -226,8 +226,8 @@ def _send(c, method, template, url, w, *, csrf, query=None):
     return c.request(method, url, data=form, params=query, follow_redirects=False)
 
 
-#: Routes with a known bug (an xfail test each below); the sweep checks them there.
-KNOWN_UNCHECKED = {("POST", "/api/sessions/{sid}/estop")}
+#: Routes with a known bug (an xfail test each below); the sweep checks them there. None now.
+KNOWN_UNCHECKED: set[tuple[str, str]] = set()
 
 
 # 1. Who sees what ---------------------------------------------------------------------------------------------------
@@ -299,14 +299,6 @@ def test_no_route_tells_another_therapist_anything_of_a_patient_or_session(clini
         assert admin.get("/api/patients").json()["total"] == 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="api.py estop(): the full check after the fast path takes db.get(TherapySession, sid) without "
-    "service.therapy_session(db, user, sid), so another therapist learns a session exists and its status (422 "
-    "'session N is not running (prepared)' against 404 for a missing id), against service.py's table ('e-stop: "
-    "anyone who can see the session'; 404, never 403). Fix: ts, _ = service.therapy_session(db, user, sid) in the "
-    "full check (the fast path may stay, if stopping any running session is wanted).",
-)
 def test_another_therapist_cannot_probe_a_session_through_the_estop(sqlite_clinic):
     clinic = sqlite_clinic
     ana = clinic.client("ana")
@@ -424,13 +416,6 @@ def test_every_state_changing_route_refuses_a_missing_or_wrong_csrf_token_and_ch
         _wait_end(clinic.client("admin"), w["sid_prep"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="auth.py check_csrf() and pages.py login_post(): hmac/secrets.compare_digest on str raises TypeError "
-    "for a non-ASCII token, so a wrong X-CSRF-Token, csrf_token or login_csrf with a non-ASCII character is a 500 "
-    "(an unhandled exception) instead of 403. Fix: compare bytes, compare_digest(given.encode(), row.csrf.encode()) "
-    "(also Logins.fast_check and the view-key checks in api.py and pages.py).",
-)
 def test_a_non_ascii_wrong_csrf_token_is_refused_with_403(sqlite_clinic):
     from fastapi.testclient import TestClient
 
@@ -439,7 +424,8 @@ def test_a_non_ascii_wrong_csrf_token_is_refused_with_403(sqlite_clinic):
     c = TestClient(clinic.app, raise_server_exceptions=False)
     c.cookies = ana.cookies
     before = _state(clinic)
-    r = c.post("/api/patients", json=PATIENT, headers={"X-CSRF-Token": "é" * 8})
+    # A header's bytes: httpx refuses non-ASCII text there; the server reads them as Latin-1 text.
+    r = c.post("/api/patients", json=PATIENT, headers={"X-CSRF-Token": ("é" * 8).encode()})
     assert r.status_code == 403, r.status_code
     r = c.post("/patients/new", data=_patient_form() | {"csrf_token": "jeton-été"}, follow_redirects=False)
     assert r.status_code == 403, r.status_code
@@ -811,11 +797,6 @@ def test_the_patient_form_stores_injected_text_as_text(sqlite_clinic):
     assert r.status_code == 422 and 'data-field="pseudonym"' in r.text and 'data-field="birth_year"' not in r.text
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="service.py list_patients(): Patient.pseudonym.contains(q) leaves LIKE's wildcards active, so a search "
-    "for '%' or '_' lists every patient (and 'P_1' finds 'PX1'). Fix: .contains(q, autoescape=True).",
-)
 def test_the_search_takes_like_wildcards_as_text(sqlite_clinic):
     ana = sqlite_clinic.client("ana")
     for p in ("P-100", "PX1"):
@@ -1029,12 +1010,6 @@ def test_the_patient_view_key_opens_that_screen_and_nothing_else(clinic):
     assert not wrong, "\n".join(wrong)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="pages.py patient_view() (and api.py live_stream()): secrets.compare_digest(key, ts.view_key) raises "
-    "TypeError for a non-ASCII key, so /sessions/N/patient-view?key=é is a 500, not the sign-in page. Fix: compare "
-    "bytes (key.encode(), ts.view_key.encode()).",
-)
 def test_a_non_ascii_view_key_is_refused_like_any_wrong_key(sqlite_clinic):
     from fastapi.testclient import TestClient
 

@@ -9,7 +9,6 @@ import asyncio
 import contextlib
 import dataclasses
 import json
-import secrets
 import time
 from typing import Any
 
@@ -216,24 +215,24 @@ async def start(sid: int, request: Request, ctx: Ctx = Depends(changing)):
 async def estop(sid: int, request: Request):
     """The e-stop goes to the loop first: a signed-in browser's token, checked
     in memory (``Console.logins``, kept by every full check), with its CSRF
-    token, is enough to e-stop any running session; stopping for safety is
-    never refused to a signed-in user. The full check and the audit entry
-    follow. A token not in memory takes the full check first."""
+    token, by a user who may see the session (``Live.allowed``, fixed at its
+    start), e-stops it before any database work; the full check and the
+    audit entry follow. Anyone else takes the full check first (404 for a
+    session they may not see)."""
     received = request.scope.get("exorehab.received", time.perf_counter())
     console = request.app.state.console
     token, csrf = request.cookies.get(auth.COOKIE), request.headers.get("x-csrf-token")
     lv = console.live.get(sid)
     sent = False
-    if lv is not None and console.logins.fast_check(token, csrf):
+    uid = console.logins.fast_check(token, csrf)
+    if lv is not None and uid is not None and uid in lv.allowed:
         console.live.estop(lv, received)
         sent = True
     with console.db() as db:
         row, user = auth.session_for(db, token)
         console.logins.remember(token, row)
         auth.check_csrf(row, csrf)
-        ts = db.get(TherapySession, sid)
-        if ts is None:
-            raise auth.AuthError(404, f"session {sid}: no such session")
+        ts, _ = service.therapy_session(db, user, sid)  # 404 for a session one may not see
         if sent:
             service.audit(db, user, "session.estop", f"session:{ts.id}")
             db.commit()
@@ -269,7 +268,7 @@ async def live_stream(ws: WebSocket, sid: int):
     with console.db() as db:
         try:
             ts = db.get(TherapySession, sid)
-            if not (key and ts is not None and ts.view_key and secrets.compare_digest(key, ts.view_key)):
+            if not (ts is not None and auth.same_secret(key, ts.view_key)):
                 _, user = auth.session_for(db, ws.cookies.get(auth.COOKIE))
                 ts, _ = service.therapy_session(db, user, sid)
         except auth.AuthError as e:

@@ -207,6 +207,7 @@ class Console:
             "status": "starting",
         }
         lv = live.Live(ts.id, rt, robot, hello, ex.kind, plan.period_s, plan.repetitions)
+        lv.allowed = service.who_sees(s, patient)
         ts.status, ts.started_at, ts.started_by, ts.recording = SessionStatus.starting, utcnow(), user.id, name
         service.audit(s, user, "session.start", f"session:{ts.id}", device=ts.device, exercise=ts.exercise)
         s.commit()

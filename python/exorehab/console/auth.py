@@ -154,8 +154,13 @@ def end_sessions_of(db: Session, user_id: int) -> None:
     db.execute(delete(LoginSession).where(LoginSession.user_id == user_id))
 
 
+def same_secret(a: str | None, b: str | None) -> bool:
+    """Constant-time equality of two secrets given as text (any text: compare_digest refuses non-ASCII str)."""
+    return bool(a) and bool(b) and hmac.compare_digest(str(a).encode(), str(b).encode())
+
+
 def check_csrf(row: LoginSession, given: str | None) -> None:
-    if not given or not hmac.compare_digest(given, row.csrf):
+    if not same_secret(given, row.csrf):
         raise AuthError(403, "missing or wrong CSRF token: reload the page and try again")
 
 
@@ -173,22 +178,25 @@ class Logins:
     TTL_S = 30.0
 
     def __init__(self):
-        self._known: dict[str, tuple[str, float]] = {}
+        self._known: dict[str, tuple[str, float, int]] = {}
 
     def remember(self, token: str | None, row: LoginSession) -> None:
         import time
 
         if token:
-            self._known[_hash(token)] = (row.csrf, time.monotonic() + self.TTL_S)
+            self._known[_hash(token)] = (row.csrf, time.monotonic() + self.TTL_S, row.user_id)
 
     def forget(self, token: str | None) -> None:
         if token:
             self._known.pop(_hash(token), None)
 
-    def fast_check(self, token: str | None, csrf: str | None) -> bool:
+    def fast_check(self, token: str | None, csrf: str | None) -> int | None:
+        """The user id of a recently checked sign-in with this CSRF token, or None."""
         import time
 
         if not token or not csrf:
-            return False
+            return None
         known = self._known.get(_hash(token))
-        return known is not None and known[1] > time.monotonic() and hmac.compare_digest(known[0], csrf)
+        if known is None or known[1] <= time.monotonic() or not same_secret(known[0], csrf):
+            return None
+        return known[2]

@@ -67,6 +67,8 @@ class Live:
     watch_task: asyncio.Task | None = None
     #: Times (s, perf_counter) from the server receiving an e-stop to the loop's flag being set.
     estop_latency_s: list = field(default_factory=list)
+    #: Users who may see the session (fixed at its start): the e-stop's fast path.
+    allowed: set = field(default_factory=set)
     #: The loop's cycle count when each e-stop reached it.
     estop_cycles: list = field(default_factory=list)
     #: The therapist asked for the stop (else a stop is the session's planned end).

@@ -75,7 +75,7 @@ async def login_post(request: Request):
     form = await request.form()
     given, cookie = form.get("login_csrf"), request.cookies.get(auth.LOGIN_COOKIE)
     nxt = _local(str(form.get("next") or "/"))
-    if not given or not cookie or not secrets.compare_digest(str(given), cookie):
+    if not auth.same_secret(str(given) if given else None, cookie):
         raise auth.AuthError(403, "the sign-in form expired or was not ours: reload it and try again")
     console = request.app.state.console
     with console.db() as db:
@@ -127,7 +127,7 @@ def _patient_form_values(form: dict, robot) -> dict:
         try:
             data[k] = kind(raw)
         except ValueError:
-            bad[k] = f"{raw!r} is not a {'whole ' if kind is int else ''}number" if raw else "required"
+            bad[k] = f"{k}: {raw!r} is not a {'whole ' if kind is int else ''}number" if raw else f"{k}: required"
     data["ashworth"] = {j: form[f"ashworth.{j}"] for j in robot.joint_names if form.get(f"ashworth.{j}")}
     for j in robot.joint_names:
         lo, hi = form.get(f"rom_lo.{j}", ""), form.get(f"rom_hi.{j}", "")
@@ -355,7 +355,7 @@ def patient_view(request: Request, sid: int, key: str = ""):
     console = request.app.state.console
     with console.db() as db:
         ts = db.get(TherapySession, sid)
-        if not (key and ts is not None and ts.view_key and secrets.compare_digest(key, ts.view_key)):
+        if not (ts is not None and auth.same_secret(key, ts.view_key)):
             row, user = auth.session_for(db, request.cookies.get(auth.COOKIE))
             ts, _ = service.therapy_session(db, user, sid)
         ws = f"/api/sessions/{sid}/live" + (f"?key={quote(key)}" if key else "")

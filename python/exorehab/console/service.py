@@ -74,6 +74,13 @@ def patient(db: Session, user: User, pid: int) -> Patient:
     return p
 
 
+def who_sees(db: Session, p: Patient) -> set[int]:
+    """The ids of the enabled users who may see patient ``p`` (the visibility rule of ``patients.visible``)."""
+    admins = db.scalars(select(User.id).where(User.role == Role.admin, User.disabled.is_(False)))
+    shared = db.scalars(select(PatientAccess.user_id).where(PatientAccess.patient_id == p.id))
+    return {*admins, p.owner_id, *shared}
+
+
 def _may_edit(db: Session, user: User, p: Patient) -> None:
     if user.role == Role.engineer:
         raise AuthError(403, "engineers prepare sessions; editing a patient's record is the therapist's")
@@ -122,7 +129,7 @@ def _field_of(msg: str) -> str:
 def list_patients(db: Session, user: User, offset: int = 0, limit: int = 50, q: str = "") -> tuple[list[Patient], int]:
     query = visible(user)
     if q:
-        query = query.where(Patient.pseudonym.contains(q))
+        query = query.where(Patient.pseudonym.contains(q, autoescape=True))  # % and _ are text, not wildcards
     total = db.scalar(select(func.count()).select_from(query.subquery()))
     rows = db.scalars(query.order_by(Patient.pseudonym).offset(offset).limit(limit)).all()
     return list(rows), int(total or 0)

@@ -137,7 +137,7 @@ def _run_watched(app, base: str, seconds: float, n: int, clients: str) -> dict:
         time.sleep(0.2)
     frames = [int(p.evaluate("Number(document.body.dataset.armFrames || 0)")) for p in pages] if pages else counts
     stop.set()
-    if browser is not None:
+    if browser is not None and pw is not None:
         browser.close()
         pw.stop()
     if thread is not None:
