@@ -19,7 +19,6 @@ import json
 import logging
 import re
 
-import pytest
 from console_services import PASSWORDS, PATIENT
 from markupsafe import escape
 
