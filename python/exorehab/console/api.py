@@ -213,21 +213,15 @@ async def start(sid: int, request: Request, ctx: Ctx = Depends(changing)):
 
 @router.post("/sessions/{sid}/estop", summary="E-stop a running session (any signed-in user)")
 async def estop(sid: int, request: Request):
-    """The e-stop goes to the loop first: a signed-in browser's token, checked
-    in memory (``Console.logins``, kept by every full check), with its CSRF
-    token, by a user who may see the session (``Live.allowed``, fixed at its
-    start), e-stops it before any database work; the full check and the
-    audit entry follow. Anyone else takes the full check first (404 for a
-    session they may not see)."""
+    """The e-stop: passed to the loop before routing by ``app.EstopFirst`` for
+    a user recognised in memory who may see the session; here the full check
+    and the audit entry. Anyone else takes the full check first (404 for a
+    session they may not see), then the e-stop."""
     received = request.scope.get("exorehab.received", time.perf_counter())
     console = request.app.state.console
     token, csrf = request.cookies.get(auth.COOKIE), request.headers.get("x-csrf-token")
     lv = console.live.get(sid)
-    sent = False
-    uid = console.logins.fast_check(token, csrf)
-    if lv is not None and uid is not None and uid in lv.allowed:
-        console.live.estop(lv, received)
-        sent = True
+    sent = bool(request.scope.get("exorehab.estop_sent"))  # by app.EstopFirst, before routing
     with console.db() as db:
         row, user = auth.session_for(db, token)
         console.logins.remember(token, row)

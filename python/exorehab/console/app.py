@@ -15,6 +15,7 @@ import asyncio
 import contextlib
 import dataclasses
 import pathlib
+import re
 import time
 
 from fastapi import FastAPI, Request
@@ -258,6 +259,49 @@ class Console:
         return out
 
 
+_ESTOP_PATH = re.compile(r"^/api/sessions/(\d+)/estop$")
+
+
+class EstopFirst:
+    """The outermost layer (pure ASGI): every request is stamped with the time
+    the server received it, and an e-stop of a running session by a user
+    recognised in memory (``auth.Logins``: a sign-in and CSRF token checked in
+    the last 30 s, of a user who may see the session) is passed to the loop
+    here, before routing, body parsing or any database work. The request
+    then goes on to its route, which does the full check and the audit entry
+    (``api.estop``)."""
+
+    def __init__(self, app, console: Console):
+        self.app = app
+        self.console = console
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] == "http":
+            received = time.perf_counter()
+            scope["exorehab.received"] = received
+            if scope["method"] == "POST" and (m := _ESTOP_PATH.match(scope["path"])):
+                self._fast(scope, int(m.group(1)), received)
+        await self.app(scope, receive, send)
+
+    def _fast(self, scope, sid: int, received: float) -> None:
+        lv = self.console.live.get(sid)
+        if lv is None:
+            return
+        token = csrf = None
+        for k, v in scope["headers"]:
+            if k == b"cookie":
+                for part in v.decode("latin-1").split(";"):
+                    name, _, value = part.strip().partition("=")
+                    if name == auth.COOKIE:
+                        token = value
+            elif k == b"x-csrf-token":
+                csrf = v.decode("latin-1")
+        uid = self.console.logins.fast_check(token, csrf)
+        if uid is not None and uid in lv.allowed:
+            self.console.live.estop(lv, received)
+            scope["exorehab.estop_sent"] = True
+
+
 def create_app(cfg: Config) -> FastAPI:
     console = Console(cfg)
 
@@ -280,11 +324,7 @@ def create_app(cfg: Config) -> FastAPI:
     )
     app.state.console = console
 
-    @app.middleware("http")
-    async def _stamp(request: Request, call_next):
-        # The time the server received the request: the e-stop's latency is measured from it.
-        request.scope["exorehab.received"] = time.perf_counter()
-        return await call_next(request)
+    app.add_middleware(EstopFirst, console=console)
 
     app.state.templates = Jinja2Templates(directory=str(HERE / "templates"))
     app.state.started = time.time()

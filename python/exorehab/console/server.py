@@ -25,6 +25,12 @@ def serve(host: str, port: int, data_dir: str, database_url: str | None, demo: b
             f"{dist}: the console's front end is not built; run `make install` (npm ci and esbuild in "
             f"{console_app.HERE / 'frontend'})"
         )
+    import sys
+
+    # The GIL's switch interval (5 ms by default) bounds how long an e-stop's request may wait for
+    # the interpreter while another Python thread (a report's figure, a metrics computation) runs:
+    # 0.1 ms keeps that wait under a 2 kHz control period.
+    sys.setswitchinterval(1e-4)
     cfg = console_app.Config(data_dir=pathlib.Path(data_dir), database_url=database_url)
     app = console_app.create_app(cfg)
     console = app.state.console
