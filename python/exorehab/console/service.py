@@ -343,6 +343,15 @@ def prepare(db: Session, user: User, pid: int, data: dict) -> TherapySession:
     robot = robots.by_name(p.robot)
     errors: dict[str, str] = {}
     presc = None
+    # The engineer's customisation of the exercise: parameters over the prescription's (JSON text from a form).
+    overrides = data.get("params") or {}
+    if isinstance(overrides, str):
+        try:
+            overrides = json.loads(overrides) if overrides.strip() else {}
+        except json.JSONDecodeError as e:
+            raise Invalid({"params": f"not JSON: {e}"}) from None
+    if not isinstance(overrides, dict):
+        raise Invalid({"params": "a JSON object of the exercise's parameters, e.g. {\"repetitions\": 3}"})
     if data.get("prescription_id") not in (None, ""):
         try:
             presc = db.get(Prescription, int(data["prescription_id"]))
@@ -350,9 +359,9 @@ def prepare(db: Session, user: User, pid: int, data: dict) -> TherapySession:
             presc = None
         if presc is None or presc.patient_id != p.id:
             raise Invalid({"prescription_id": f"{data['prescription_id']!r}: no such prescription of this patient"})
-        exercise, params = presc.exercise, dict(presc.params) | dict(data.get("params") or {})
+        exercise, params = presc.exercise, dict(presc.params) | overrides
     else:
-        exercise, params = data.get("exercise") or "", dict(data.get("params") or {})
+        exercise, params = data.get("exercise") or "", dict(overrides)
     plan = None
     try:
         params, plan = exercises.plan(exercise, params, robot, p.range_of_motion)

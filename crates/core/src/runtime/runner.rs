@@ -26,6 +26,8 @@ use crate::world::human::Subject;
 use crate::world::scenario::Scenario;
 
 /// Which device a session drives.
+// Made once per session and moved into its thread: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum DeviceSpec {
     /// The simulated device with this scenario and seed.
