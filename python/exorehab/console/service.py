@@ -351,7 +351,7 @@ def prepare(db: Session, user: User, pid: int, data: dict) -> TherapySession:
         except json.JSONDecodeError as e:
             raise Invalid({"params": f"not JSON: {e}"}) from None
     if not isinstance(overrides, dict):
-        raise Invalid({"params": "a JSON object of the exercise's parameters, e.g. {\"repetitions\": 3}"})
+        raise Invalid({"params": 'a JSON object of the exercise\'s parameters, e.g. {"repetitions": 3}'})
     if data.get("prescription_id") not in (None, ""):
         try:
             presc = db.get(Prescription, int(data["prescription_id"]))
