@@ -141,10 +141,13 @@ def database_url(request, tmp_path) -> Iterator[str]:
         ctx.__exit__(None, None, None)
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """Debian's Chromium, headless, through Playwright's sync API (one for the
-    test session; make a context per test: ``browser.new_context()``)."""
+    """Debian's Chromium, headless, through Playwright's sync API (one per
+    test module; make a context per test: ``browser.new_context()``). Module
+    scope, not session: Playwright's sync API keeps an event loop running in
+    the main thread while it is started, and a later test's ``asyncio.run``
+    refuses to start under it."""
     path = chromium_path()
     if path is None:
         _missing("Chromium", browser_required(), f"{CHROMIUM} is missing (apt-get install chromium)")

@@ -160,6 +160,7 @@ class Session:
         mode: dict[str, Any] | None = None,
         subject: dict[str, Any] | None = None,
         patient: dict[str, Any] | None = None,
+        lock_memory: bool | None = None,
     ) -> None: ...
     def start(self) -> None: ...
     @property

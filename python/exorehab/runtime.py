@@ -27,6 +27,11 @@ posture, the supervisor runs as ever) and ``resume()`` goes on from there;
 time paused does not count in the session's length, at most
 ``MAX_PAUSE_S`` (300 s) in all, after which the session stops.
 
+``fifo``: the loop under SCHED_FIFO, and (``lock_memory``, default: as
+``fifo``) the process's memory locked first; a large process (a web
+console) locks slowly and may leave it off: the loop's own buffers are
+touched before its first cycle either way.
+
 ``device``: ``"sim"`` (the simulated robot under ``scenario``) or
 ``"udp://HOST:PORT"`` (a device speaking the protocol of docs/protocol.md,
 e.g. ``exorehab device serve``). ``limits``: overrides of the session's
@@ -73,6 +78,7 @@ class Session:
         mode=None,
         subject=None,
         patient=None,
+        lock_memory: bool | None = None,
     ):
         if not isinstance(controller, controllers.Controller):
             raise ValueError("controller: a registered controller (ex.controllers.…) is needed for a session")
@@ -154,6 +160,7 @@ class Session:
             None if mode is None else mode.spec(),
             None if subject is None else subject.spec(),
             None if patient is None else patient.spec(),
+            None if lock_memory is None else bool(lock_memory),
         )
 
     def start(self) -> Session:

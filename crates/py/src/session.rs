@@ -92,7 +92,7 @@ impl PySession {
     #[new]
     #[pyo3(signature = (robot, controller, task, device, seconds, scenario, seed = 0, limits = None, fifo = false,
                         spin_us = 0.0, record = None, live = None, metadata = None, mode = None, subject = None,
-                        patient = None))]
+                        patient = None, lock_memory = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &PyRobot,
@@ -111,6 +111,7 @@ impl PySession {
         mode: Option<&Bound<'_, PyDict>>,
         subject: Option<&Bound<'_, PyDict>>,
         patient: Option<&Bound<'_, PyDict>>,
+        lock_memory: Option<bool>,
     ) -> PyResult<Self> {
         let active = mode.map(crate::active::active_from).transpose()?;
         let subject = subject.map(crate::scenario::subject_from).transpose()?;
@@ -152,7 +153,8 @@ impl PySession {
         lim.check(&model).map_err(to_py_err)?;
         let urdf = crate::robot::builtin_urdf(&model.name).ok().map(str::to_string);
         let record = RecordConfig { path: record, metadata: metadata.unwrap_or_default(), urdf, live };
-        let run = RunConfig { seconds, fifo, spin_ns: (spin_us * 1e3) as i64, record };
+        let lock_memory = lock_memory.unwrap_or(fifo);
+        let run = RunConfig { seconds, fifo, lock_memory, spin_ns: (spin_us * 1e3) as i64, record };
         Ok(PySession {
             pending: std::sync::Mutex::new(Some(Pending {
                 model,

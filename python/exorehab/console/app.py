@@ -42,8 +42,8 @@ class Config:
     database_url: str | None = None
     #: Cookies marked Secure (set when served behind HTTPS).
     secure_cookies: bool = False
-    #: Run the sessions' loops under SCHED_FIFO with locked memory (the runtime falls back to the
-    #: default scheduler, with a warning in the session's metrics, where the system refuses it).
+    #: Run the sessions' loops under SCHED_FIFO (the runtime falls back to the default scheduler,
+    #: with a warning in the session's metrics, where the system refuses it); memory is not locked.
     realtime: bool = True
 
 
@@ -181,6 +181,9 @@ class Console:
                 record=path,
                 live="127.0.0.1:0",
                 fifo=self.cfg.realtime,
+                # Locking this large process took 50 ms, past a UDP device's watchdog; the loop's
+                # own buffers are touched before its first cycle instead.
+                lock_memory=False,
                 task_name=ts.exercise,
                 mode=plan.mode,
                 subject=subject,

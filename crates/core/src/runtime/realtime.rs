@@ -18,6 +18,10 @@ use crate::error::{Error, Result};
 pub struct RtConfig {
     /// Cycles to run.
     pub cycles: u64,
+    /// Cycles whose timing is kept (the buffers' size, made and touched
+    /// before the first cycle; later cycles are counted in
+    /// `RtReport::untimed`, not kept: the loop never allocates).
+    pub timed_cycles: u64,
     /// Ask for `SCHED_FIFO` at `priority`.
     pub fifo: bool,
     /// The `SCHED_FIFO` priority (1–99).
@@ -40,6 +44,7 @@ impl RtConfig {
     pub fn for_seconds(seconds: f64, rate_hz: f64, fifo: bool, device_paced: bool, spin_ns: i64) -> RtConfig {
         RtConfig {
             cycles: (seconds * rate_hz).round() as u64,
+            timed_cycles: (seconds * rate_hz).round() as u64,
             fifo,
             priority: 80,
             lock_memory: fifo,
@@ -58,6 +63,8 @@ pub struct RtReport {
     pub cycle_ns: Vec<u64>,
     /// Cycles whose work ended after the next deadline.
     pub misses: u64,
+    /// Cycles run beyond `RtConfig::timed_cycles`, whose timing was not kept.
+    pub untimed: u64,
     /// Whether `SCHED_FIFO` was in force.
     pub fifo: bool,
     /// Whether memory was locked.
@@ -104,14 +111,17 @@ pub fn run_with<D: Device + ?Sized>(
     }
     let period = (1e9 / rate_hz).round() as i64;
     let n = cfg.cycles as usize;
-    let mut report =
-        RtReport { wake_jitter_ns: Vec::with_capacity(n), cycle_ns: Vec::with_capacity(n), ..RtReport::default() };
-    // Touch the buffers now, so their pages are resident before the first cycle (locked too when
-    // memory is locked after this; when the caller locked it before, they are at least never
-    // faulted in mid-loop).
-    report.wake_jitter_ns.resize(n, 0);
+    let timed = cfg.timed_cycles.min(cfg.cycles) as usize;
+    let mut report = RtReport {
+        wake_jitter_ns: Vec::with_capacity(timed),
+        cycle_ns: Vec::with_capacity(timed),
+        ..RtReport::default()
+    };
+    // Touched now, so their pages are in before the first cycle: a page fault in the loop waits for
+    // the process's address-space lock, which another thread's allocation may hold.
+    report.wake_jitter_ns.resize(timed, 0);
     report.wake_jitter_ns.clear();
-    report.cycle_ns.resize(n, 0);
+    report.cycle_ns.resize(timed, 0);
     report.cycle_ns.clear();
     if cfg.lock_memory {
         // MCL_CURRENT only: everything the loop touches exists before it
@@ -173,8 +183,12 @@ pub fn run_with<D: Device + ?Sized>(
         }
         let done = now();
         let late = ns(&woke) - ns(&deadline);
-        report.wake_jitter_ns.push(late.max(0) as u64);
-        report.cycle_ns.push((ns(&done) - ns(&woke)).max(0) as u64);
+        if report.cycle_ns.len() < timed {
+            report.wake_jitter_ns.push(late.max(0) as u64);
+            report.cycle_ns.push((ns(&done) - ns(&woke)).max(0) as u64);
+        } else {
+            report.untimed += 1;
+        }
         add_ns(&mut deadline, period);
         // Paced by the device, a cycle's time includes waiting for its reading: no miss of ours to count.
         if !cfg.device_paced && ns(&done) > ns(&deadline) {

@@ -53,8 +53,13 @@ pub enum DeviceSpec {
 pub struct RunConfig {
     /// Length (s).
     pub seconds: f64,
-    /// Ask for SCHED_FIFO and locked memory.
+    /// Ask for SCHED_FIFO.
     pub fifo: bool,
+    /// Lock the process's memory (`mlockall`) as well. A small process (the
+    /// command line) locks in a few ms; a large one (a web console: NumPy,
+    /// Matplotlib, a web server) took 50 ms, and then relies on the loop's
+    /// memory being touched before the first cycle instead.
+    pub lock_memory: bool,
     /// Spin this long (ns) before each deadline (see [`RtConfig::spin_ns`]).
     pub spin_ns: i64,
     /// What to record and stream (nothing by default).
@@ -64,7 +69,7 @@ pub struct RunConfig {
 impl RunConfig {
     /// `seconds` under the default scheduler, nothing recorded.
     pub fn seconds(seconds: f64) -> RunConfig {
-        RunConfig { seconds, fifo: false, spin_ns: 0, record: RecordConfig::default() }
+        RunConfig { seconds, fifo: false, lock_memory: false, spin_ns: 0, record: RecordConfig::default() }
     }
 }
 
@@ -95,6 +100,10 @@ struct Shared {
 /// a cuff or a short rest; past it the session ends with a normal stop
 /// (torque ramps out, then the hold).
 pub const MAX_PAUSE_S: f64 = 300.0;
+
+/// The time paused whose cycles' timing is kept (s): the buffers stay small (they are touched
+/// before the first cycle, between a UDP device's handshake and its first command).
+pub const PAUSE_TIMED_S: f64 = 10.0;
 
 fn mode_code(m: Mode) -> u8 {
     match m {
@@ -202,7 +211,7 @@ impl Runner {
             // between its handshake and the first command (measured: the emulator's 20 periods at
             // 2 kHz, LateReading at cycle 74).
             // SAFETY: plain syscall; a refusal is reported by the loop, which tries again.
-            let prelocked = run.fifo && unsafe { libc::mlockall(libc::MCL_CURRENT) } == 0;
+            let prelocked = run.lock_memory && unsafe { libc::mlockall(libc::MCL_CURRENT) } == 0;
             let result = (|| {
                 let mut dev: Box<dyn Device> = match &device {
                     DeviceSpec::Sim { scenario, seed, subject, patient } => Box::new(SimDevice::with_patient(
@@ -231,9 +240,11 @@ impl Runner {
                 let pause_budget = (MAX_PAUSE_S * rate).round() as u64;
                 let cfg = RtConfig {
                     cycles: planned + pause_budget + tail,
+                    // The timing of the planned cycles, the ramp out and up to PAUSE_TIMED_S paused.
+                    timed_cycles: planned + tail + ((MAX_PAUSE_S.min(PAUSE_TIMED_S)) * rate).round() as u64,
                     fifo: run.fifo,
                     priority: 80,
-                    lock_memory: run.fifo && !prelocked,
+                    lock_memory: run.lock_memory && !prelocked,
                     device_paced: matches!(device, DeviceSpec::Udp { .. }),
                     spin_ns: run.spin_ns,
                 };

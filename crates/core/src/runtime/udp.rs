@@ -574,6 +574,10 @@ impl Drop for Emulator {
     }
 }
 
+/// The emulator thread's SCHED_FIFO priority: below a session loop's (80), so on one machine the
+/// controller is never preempted by its device.
+pub const EMULATOR_PRIORITY: i32 = 70;
+
 fn serve(
     socket: &UdpSocket,
     model: &Model,
@@ -583,6 +587,15 @@ fn serve(
     stop: &AtomicBool,
 ) -> Result<Served> {
     use rand::{Rng, SeedableRng};
+    // A device's firmware runs in real time: the emulator's thread asks for SCHED_FIFO at a priority
+    // below a session loop's (80), and the least timer slack. Refused (no privilege), it runs under the
+    // default scheduler; then a busy machine can make its readings late (the supervisor's LateReading).
+    // SAFETY: plain syscalls on this thread.
+    unsafe {
+        let param = libc::sched_param { sched_priority: EMULATOR_PRIORITY };
+        libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+    }
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(faults.seed);
     let mut held_back = vec![0u8; MAX_FRAME];
     let mut held_len: Option<usize> = None;
