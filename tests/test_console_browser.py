@@ -392,9 +392,13 @@ def test_a_live_session_its_arm_plots_patient_screens_estop_and_report(served, p
     # server's event loop sharing this process with Playwright's driver): a looser bound, the time printed.
     assert 0 < server_us < 100_000, server_us
 
+    # The arm is held; Stop ends the session there, long before its planned end (about 24 s).
+    assert page.locator("#btn-stop").is_enabled()
+    page.click("#btn-stop")
     assert wait_ended(page) == "estopped"
     s = api(page, f"/api/sessions/{sid}")
     assert s["status"] == "estopped" and s["fault"] == "Estop"
+    assert s["metrics"]["duration_s"] < 20, s["metrics"]["duration_s"]
     assert s["metrics"]["estop_server_us"] == [server_us]
     times = {"session": sid, "press_to_safe_ms": round(press_to_safe_ms, 1), "server_us": server_us,
              "estop_server_us": s["metrics"]["estop_server_us"]}  # fmt: skip

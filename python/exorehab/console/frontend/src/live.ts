@@ -200,7 +200,8 @@ function updateControls(): void {
   const paused = !ended && !latched && state.status === 'paused';
   if (el.pause) el.pause.disabled = !running;
   if (el.resume) el.resume.disabled = !paused;
-  if (el.stop) el.stop.disabled = !(running || paused);
+  // After an e-stop or a fault the arm is held: Stop ends the session there (the server quits the loop).
+  if (el.stop) el.stop.disabled = !(running || paused || latched);
   if (el.reset) el.reset.disabled = !latched;
   if (el.estop) el.estop.disabled = false;
 
