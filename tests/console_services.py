@@ -251,29 +251,8 @@ def sqlite_clinic(tmp_path) -> Iterator[Clinic]:
         c.console.engine.dispose()
 
 
-@contextlib.contextmanager
-def serving(app) -> Iterator[str]:
-    """``app`` served by uvicorn on a free loopback port in a thread; yields its base URL."""
-    import socket
-    import threading
-    import time
+def serving(app):
+    """``app`` served by uvicorn on a free loopback port in a thread (``exorehab.console.server.serving``)."""
+    from exorehab.console.server import serving as serve_in_thread
 
-    import uvicorn
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
-                                           ws="websockets-sansio"))  # fmt: skip
-    t = threading.Thread(target=server.run, daemon=True)
-    t.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        if time.monotonic() > deadline or not t.is_alive():
-            raise RuntimeError("the console did not start serving")
-        time.sleep(0.02)
-    try:
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        t.join(30)
+    return serve_in_thread(app)

@@ -357,10 +357,10 @@ def test_sharing_assigning_and_the_roles(clinic):
     assert after == before, "nothing the engineer was refused changed the record"
     assert len(ana.get(f"/api/patients/{pid}/prescriptions").json()["prescriptions"]) == 2
     # ... but prepares a session for the assigned patient (API and page), with her own device and gains.
-    r = eva.post(f"/api/patients/{pid}/sessions", json={"prescription_id": w["presc"], "device": "udp://10.0.0.7:5005",
+    r = eva.post(f"/api/patients/{pid}/sessions", json={"prescription_id": w["presc"], "device": "udp://127.0.0.7:5005",
                  "gains": {"k1": 12}, "max_speed_deg_s": 30})  # fmt: skip
     assert r.status_code == 201, r.text
-    assert r.json()["device"] == "udp://10.0.0.7:5005" and r.json()["gains"] == {"k1": 12}
+    assert r.json()["device"] == "udp://127.0.0.7:5005" and r.json()["gains"] == {"k1": 12}
     r = eva.post(f"/patients/{pid}/sessions", data={"csrf_token": eva.csrf, "prescription_id": str(w["presc"]),
                  "device": "sim"}, follow_redirects=False)  # fmt: skip
     assert r.status_code == 303 and r.headers["location"].startswith("/sessions/")
@@ -485,7 +485,7 @@ def test_wrong_passwords_are_throttled_per_user_name(clinic):
     for i, pw in enumerate(wrong):  # from as many addresses: the user name alone is counted
         r = _client_at(clinic, f"10.0.0.{i + 1}").post("/api/login", json={"username": "ana", "password": pw})
         assert r.status_code == 401, (i, r.text)
-    c = _client_at(clinic, "10.0.9.9")
+    c = _client_at(clinic, "127.0.9.9")
     r = c.post("/api/login", json={"username": "ana", "password": PASSWORDS["ana"]})
     assert r.status_code == 429, r.text
     retry = int(r.headers["Retry-After"])
@@ -504,7 +504,7 @@ def test_wrong_passwords_are_throttled_per_client_address(clinic):
     from exorehab.console import auth
 
     n = auth.MAX_FAILURES
-    c = _client_at(clinic, "10.1.1.1")
+    c = _client_at(clinic, "127.1.1.1")
     names = ["ben", *[f"nobody{i}" for i in range(n - 1)]]
     wrong = [f"Addr-Guess-{i}!" for i in range(n)]
     for name, pw in zip(names, wrong, strict=True):

@@ -15,7 +15,7 @@ from sqlalchemy import select
 
 from exorehab import controllers, robots
 from exorehab.console import auth, exercises, service
-from exorehab.console.api import Ctx, client_ip, set_cookie
+from exorehab.console.api import Ctx, client_ip, set_cookie, signed_in
 from exorehab.console.db import Prescription, Role, SessionStatus, TherapySession, User
 
 router = APIRouter(include_in_schema=False)
@@ -24,16 +24,8 @@ SEXES = ("female", "male")
 SIDES = ("right", "left")
 
 
-def page_ctx(request: Request):
-    console = request.app.state.console
-    db = console.db()
-    try:
-        token = request.cookies.get(auth.COOKIE)
-        row, user = auth.session_for(db, token)
-        console.logins.remember(token, row)
-        yield Ctx(db, user, row)
-    finally:
-        db.close()
+#: The pages' signed-in context: the API's (a 401 becomes a redirect to the sign-in page in app.py).
+page_ctx = signed_in
 
 
 async def form_of(request: Request, ctx: Ctx) -> dict:

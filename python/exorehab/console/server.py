@@ -3,6 +3,7 @@ sessions' loops run in it, so it is never forked into workers)."""
 
 from __future__ import annotations
 
+import contextlib
 import pathlib
 
 #: The demo clinic's own data directory, beside (never inside) a clinic's.
@@ -54,3 +55,31 @@ def serve(host: str, port: int, data_dir: str, database_url: str | None, demo: b
                 )
     say(f"serving on http://{host}:{port}  (Ctrl-C stops; running sessions are e-stopped and closed)")
     uvicorn.run(app, host=host, port=port, log_level="warning", ws="websockets-sansio")
+
+
+@contextlib.contextmanager
+def serving(app):
+    """``app`` served by uvicorn on a free loopback port in a thread (tests and benchmarks); yields its base URL."""
+    import socket
+    import threading
+    import time
+
+    import uvicorn
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
+                                           ws="websockets-sansio"))  # fmt: skip
+    t = threading.Thread(target=server.run, daemon=True)
+    t.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if time.monotonic() > deadline or not t.is_alive():
+            raise RuntimeError("the console did not start serving")
+        time.sleep(0.02)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        t.join(30)

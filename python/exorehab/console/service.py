@@ -469,11 +469,17 @@ def add_user(db: Session, admin: User, username: str, password: str, role: str) 
     return u
 
 
-def set_disabled(db: Session, admin: User, uid: int, disabled: bool) -> User:
+def _account(db: Session, admin: User, uid: int) -> User:
+    """User ``uid``, for an administrator's action on it."""
     require(admin, Role.admin)
     u = db.get(User, uid)
     if u is None:
         raise AuthError(404, f"user {uid}: no such user")
+    return u
+
+
+def set_disabled(db: Session, admin: User, uid: int, disabled: bool) -> User:
+    u = _account(db, admin, uid)
     if u.id == admin.id and disabled:
         raise Invalid({"user": "you cannot disable your own account"})
     u.disabled = disabled
@@ -485,10 +491,7 @@ def set_disabled(db: Session, admin: User, uid: int, disabled: bool) -> User:
 
 
 def reset_password(db: Session, admin: User, uid: int, password: str) -> User:
-    require(admin, Role.admin)
-    u = db.get(User, uid)
-    if u is None:
-        raise AuthError(404, f"user {uid}: no such user")
+    u = _account(db, admin, uid)
     try:
         u.password_hash = hash_password(password)
     except ValueError as e:

@@ -85,29 +85,9 @@ def _ws_viewers(base: str, cookie: str, sid: int, n: int, stop: threading.Event,
 
 
 def _serving(app):
-    import contextlib
-    import socket
+    from exorehab.console.server import serving
 
-    import uvicorn
-
-    @contextlib.contextmanager
-    def cm():
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-        server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning",
-                                               ws="websockets-sansio"))  # fmt: skip
-        t = threading.Thread(target=server.run, daemon=True)
-        t.start()
-        while not server.started:
-            time.sleep(0.02)
-        try:
-            yield f"http://127.0.0.1:{port}"
-        finally:
-            server.should_exit = True
-            t.join(30)
-
-    return cm()
+    return serving(app)
 
 
 def _run_watched(app, base: str, seconds: float, n: int, clients: str) -> dict:
