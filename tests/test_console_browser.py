@@ -436,7 +436,8 @@ def test_pause_holds_the_arm_and_resume_moves_it_again(served, page):
     page.wait_for_timeout(300)
     page.click("#btn-pause")
     page.wait_for_function("document.querySelector('#session-status').textContent === 'paused'")
-    assert page.locator("#sup-mode").get_attribute("data-mode") == "paused"
+    # The supervisor's badge follows the telemetry's next frames (the status message may come first).
+    page.wait_for_function("document.querySelector('#sup-mode').dataset.mode === 'paused'", timeout=5000)
     assert page.locator("#btn-resume").is_enabled() and page.locator("#btn-pause").is_disabled()
     page.wait_for_timeout(300)  # the arm comes to rest
     held = q_of(page)
