@@ -14,7 +14,7 @@ FILES = sorted((ROOT / "experiments").glob("*.toml"))
 METRICS = (
     set(metrics.TRACKING)
     | set(metrics.STEP)
-    | {"rms_error", "rms_torque", "chattering", "path_spread_m", "path_error_m"}
+    | {"rms_error", "rms_torque", "chattering", "chattering_hf", "path_spread_m", "path_error_m"}
     | {"rms_cartesian_error_m", "rms_camera_error_m", "rms_ex_cm", "rms_ey_cm", "rms_ez_cm"}
     | {"rms_ealpha_deg", "rms_ebeta_deg", "rms_egamma_deg"}
     | {f"ik_e{a}_cm" for a in "xyz"}
@@ -41,6 +41,13 @@ def test_each_experiment_runs_in_short_form(path, tmp_path):
     assert "Published cells beside ours" in report and "Rankings" in report and "Quick run" in report
     assert list(tmp_path.glob("*.png"))
     assert len(result["claims"]) == len(exp.claims)
+    # Every claim has its verdict fields (a quick run has one subject: no interval, "not enough samples").
+    with open(tmp_path / "verdicts.csv") as f:
+        verdicts = list(csv.DictReader(f))
+    for c in result["claims"]:
+        assert c["verdict"] in ("not enough samples", "not evaluated") and "ci" in c and "counts" in c
+    assert {v["claim"].split(" < ")[0] for v in verdicts} <= {c.better for c in exp.claims}
+    assert all(v["verdict"] == "not enough samples" for v in verdicts)
 
 
 def test_shipped_files_cite_their_gains_and_published_values():

@@ -34,6 +34,7 @@ title = "a tiny experiment"
 robot = "pam4"
 subjects = ["chen2020"]
 metrics = ["mae_deg"]
+statistics = { population = 0 }  # the file's subject alone: the counts below are the file's trials
 
 [[tasks]]
 name = "elbow"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -145,7 +146,7 @@ def demo() -> None:
                 bar.update(job, completed=k + done / total, description=f"{name}: {label}")
 
             res = E.run(exp, pathlib.Path("out/demo_experiments") / exp.name, quick=True, progress=progress)
-            claims = [f"{c['better']} > {c['worse']}: {c['held']}/{c['total']}" for c in res["claims"] if c["total"]]
+            claims = [f"{c['better']} > {c['worse']}: {c['verdict']}" for c in res["claims"] if c["cells"]]
             verdicts.append((exp.name, "; ".join(claims) or "no claim"))
         bar.update(job, completed=len(paths), description="experiments")
     for name, text in verdicts:
@@ -564,6 +565,13 @@ def run(
     out: str = typer.Option("out", "--out", help="output directory"),
     quick: bool = typer.Option(False, help="one subject, 2 s per trial (smoke run)"),
     device: str = typer.Option("", help="run on a device instead (sim or udp://HOST:PORT), in real time, recorded"),
+    subjects: str = typer.Option(
+        "file",
+        "--subjects",
+        help="'file': the file's subjects (plus its [statistics] sample); 'population:N': N new healthy "
+        "subjects drawn around them instead",
+    ),
+    seed: int = typer.Option(None, "--seed", help="replaces the file's seed (the subjects drawn and the trials)"),
 ) -> None:
     """Run an experiment file: metrics.csv, report.md and figures in OUT (or, with --device, sessions on a device).
 
@@ -572,7 +580,7 @@ def run(
     from exorehab import experiments
     from exorehab.schema import output_dir
 
-    exp = experiments.load(experiment)
+    exp = experiments.with_subjects(experiments.load(experiment), subjects, seed)
     output_dir(out, "--out folder")
     if device:
         from exorehab.experiments.device import run_on_device
@@ -598,11 +606,18 @@ def run(
             bar.update(job, completed=done, total=total, description=f"{exp.name}: {label}")
 
         result = experiments.run(exp, out, quick=quick, progress=progress)
+    colour = {"holds": "green", "reversed": "red"}
     for c in result["claims"]:
-        mark = "[green]holds[/green]" if c["total"] and c["held"] == c["total"] else "[red]does not hold[/red]"
-        lost = f"; {c['failed']} failed trials not counted" if c["failed"] else ""
-        console.print(f"{c['better']} better than {c['worse']}: {mark} ({c['held']}/{c['total']} cells{lost})")
-    console.print(f"wrote {result['out']}/metrics.csv, report.md and figures")
+        mark = f"[{colour.get(c['verdict'], 'yellow')}]{c['verdict']}[/]"
+        ratio = "" if math.isnan(c["ci"][0]) else f", ratio {c['ratio']:.3g} [{c['ci'][0]:.3g}, {c['ci'][1]:.3g}]"
+        lost = f"; not counted, a trial failed: {', '.join(c['dropped'])}" if c["dropped"] else ""
+        counts = c["counts"]
+        console.print(
+            f"{c['better']} better than {c['worse']} on {', '.join(c['metrics'])}: {mark}{ratio} "
+            f"({c['subjects']} subjects; cells {counts['holds']} hold, {counts['no detectable difference']} "
+            f"undecided, {counts['reversed']} reversed{lost})"
+        )
+    console.print(f"wrote {result['out']}/metrics.csv, samples.csv, verdicts.csv, report.md and figures")
     failures = result["failures"]
     if failures:
         # The finished trials are kept; the run still says it is incomplete (exit status 1).

@@ -40,6 +40,7 @@ __all__ = [
     "control_effort",
     "chattering_index",
     "hf_energy_share",
+    "hf_rms",
     "step_metrics",
     "cartesian_rms",
     "orientation_rms_deg",
@@ -248,20 +249,9 @@ def chattering_index(tau):
     return _per_joint(np.mean(np.abs(np.diff(a, axis=0)), axis=0), a.ndim)
 
 
-def hf_energy_share(t, tau, cutoff_hz):
-    """Share of a signal's energy above ``cutoff_hz``, per joint, in [0, 1].
-
-    The mean of each column is removed, then (Parseval, one-sided spectrum)
-    ``share = Σ_{f_k > f_c} w_k |X_k|² / Σ_k w_k |X_k|²`` with ``X = rfft(x)``,
-    ``f_k = k / (N Δt)`` and ``w_k = 2`` except ``w = 1`` at ``f = 0`` and at the
-    Nyquist bin (even N). Bins strictly above the cutoff count as high
-    frequency. No window is applied: a tone that is not a whole number of
-    periods in the record leaks into neighbouring bins.
-
-    ``t`` (s) must be uniformly sampled: every step within ``UNIFORM_RTOL``
-    (relative) of the mean step. ``cutoff_hz`` > 0. A column that is constant
-    (no energy after removing the mean) gives **nan**.
-    """
+def _hf_energy(t, tau, cutoff_hz):
+    """(energy above the cutoff, total energy, constant-column mask, N, ndim)
+    of the one-sided spectrum (see :func:`hf_energy_share`)."""
     a = _array("tau", tau, min_samples=2)
     tt = _time("t", t, a.shape[0])
     fc = _scalar("cutoff_hz", cutoff_hz, positive=True)
@@ -284,9 +274,45 @@ def hf_energy_share(t, tau, cutoff_hz):
     # A constant column leaves only rounding residue after removing the mean.
     scale = np.max(np.abs(x2), axis=0)
     flat = np.max(np.abs(xd), axis=0) <= 64.0 * np.finfo(float).eps * scale
+    return high, total, flat, n, a.ndim
+
+
+def hf_energy_share(t, tau, cutoff_hz):
+    """Share of a signal's energy above ``cutoff_hz``, per joint, in [0, 1].
+
+    The mean of each column is removed, then (Parseval, one-sided spectrum)
+    ``share = Σ_{f_k > f_c} w_k |X_k|² / Σ_k w_k |X_k|²`` with ``X = rfft(x)``,
+    ``f_k = k / (N Δt)`` and ``w_k = 2`` except ``w = 1`` at ``f = 0`` and at the
+    Nyquist bin (even N). Bins strictly above the cutoff count as high
+    frequency. No window is applied: a tone that is not a whole number of
+    periods in the record leaks into neighbouring bins.
+
+    ``t`` (s) must be uniformly sampled: every step within ``UNIFORM_RTOL``
+    (relative) of the mean step. ``cutoff_hz`` > 0. A column that is constant
+    (no energy after removing the mean) gives **nan**.
+    """
+    high, total, flat, _, ndim = _hf_energy(t, tau, cutoff_hz)
     share = np.full(total.shape, np.nan)
     np.divide(high, total, out=share, where=~flat)
-    return _per_joint(share[0] if a.ndim == 1 else share, a.ndim)
+    return _per_joint(share[0] if ndim == 1 else share, ndim)
+
+
+#: Chattering in the documents' sense — the control input oscillating far
+#: faster than the motion it tracks — as the torque's RMS above this
+#: frequency (Hz): 5× the fastest reference of the documents' tasks (1 Hz,
+#: document 000 Table 2's last segment) and above voluntary arm motion
+#: (ASSUMED; the documents show chattering in figures only).
+CHATTER_CUTOFF_HZ = 5.0
+
+
+def hf_rms(t, tau, cutoff_hz=CHATTER_CUTOFF_HZ):
+    """RMS of a signal's content above ``cutoff_hz``, per joint (the signal's
+    unit, N·m for a torque): ``sqrt(Σ_{f_k > f_c} w_k |X_k|²) / N``, the same
+    one-sided spectrum as :func:`hf_energy_share` (Parseval: the RMS of the
+    signal high-passed by an ideal filter). A constant column gives 0."""
+    high, _, flat, n, ndim = _hf_energy(t, tau, cutoff_hz)
+    r = np.where(flat, 0.0, np.sqrt(high) / n)
+    return _per_joint(r[0] if ndim == 1 else r, ndim)
 
 
 # ---------------------------------------------------------------------------
@@ -510,6 +536,7 @@ ROW_METRICS = frozenset(
         "rms_error",
         "rms_torque",
         "chattering",
+        "chattering_hf",
         "rms_cartesian_error_m",
         *(f"{p}_e{a}_cm" for p in ("rms", "ik") for a in "xyz"),
         *(f"{p}_e{a}_deg" for p in ("rms", "ik") for a in ("alpha", "beta", "gamma")),
@@ -575,6 +602,7 @@ def trial_metrics(exp, spec, task, trial, robot=None) -> list[tuple[str, str, fl
     for joint in spec.joints:
         i = idx[joint]
         rows.append((joint, "chattering", float(chattering_index(trial.tau[:, i]))))
+        rows.append((joint, "chattering_hf", float(hf_rms(trial.t, trial.tau[:, i]))))
     if trial.patient_force is not None:
         # Active tasks: how well the robot followed the patient's intention,
         # how much the patient felt, and the work the patient did.
@@ -792,6 +820,7 @@ class _Measured:
 _ON_TRUE = {
     "rms_torque",
     "chattering",
+    "chattering_hf",
     "limit_violation_s",
     "unstable",
     "rms_cartesian_error_m",

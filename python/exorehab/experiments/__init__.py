@@ -21,10 +21,13 @@ from exorehab.experiments.spec import (
     PathSpread,
     PatientSpec,
     Published,
+    SubjectSpec,
     TaskSpec,
     Variant,
     load,
+    sample_around,
     subject_by_ref,
+    with_subjects,
 )
 
 __all__ = [
@@ -41,6 +44,9 @@ __all__ = [
     "impulse_wrench",
     "load",
     "run",
+    "SubjectSpec",
+    "sample_around",
     "subject_by_ref",
+    "with_subjects",
     "trial_scenario",
 ]

@@ -12,8 +12,8 @@ import numpy as np
 
 from exorehab import _core, controllers, metrics, robots
 from exorehab.experiments.figures import figure, path_figure
-from exorehab.experiments.report import report
-from exorehab.experiments.spec import ControllerSpec, Experiment, ImpulseSpec, TaskSpec, Variant, subject_by_ref
+from exorehab.experiments.report import VERDICT_COLUMNS, report
+from exorehab.experiments.spec import ControllerSpec, Experiment, ImpulseSpec, TaskSpec, Variant
 from exorehab.scenario import AddedMass, Scenario
 from exorehab.schema import output_dir
 from exorehab.simulation import simulate
@@ -58,6 +58,8 @@ def controller_trial(robot, spec: TaskSpec, cs: ControllerSpec, task=None) -> tu
 #: Columns of failures.csv: one row per trial that did not finish.
 FAILURE_COLUMNS = ["experiment", "task", "subject", "controller", "reason"]
 METRIC_COLUMNS = ["experiment", "task", "subject", "controller", "joint", "metric", "value", "measured_on"]
+#: Columns of samples.csv: every repetition's value (metrics.csv has their mean).
+SAMPLE_COLUMNS = ["experiment", "task", "subject", "controller", "joint", "metric", "seed", "value"]
 
 # What a trial that fails raises: the core's refusals and its "unstable trial"
 # (ValueError), arithmetic trouble in the metrics. Anything else is a bug
@@ -107,20 +109,19 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
     exits with status 1)."""
     out = output_dir(out, "output folder")
     robot = robots.by_name(exp.robot)
-    subject_refs = exp.subjects[:1] if quick else exp.subjects
+    people = exp.all_subjects(quick)
     specs = [_as_run(t, quick) for t in exp.tasks]
     _preflight(exp, robot, specs)
     rows: list[tuple] = []
+    samples: list[tuple] = []
     failures: list[tuple] = []
-    plan = [(t, s) for t in specs for s in subject_refs]
+    plan = [(t, p) for t in specs for p in people]
     total = len(plan) * len(exp.controllers)
     done = 0
     try:
-        for spec, sref in plan:
+        for spec, (sid, subject, own) in plan:
             task = spec.build(robot)
             base = trial_scenario(exp.scenario, spec, robot, task)
-            subject = subject_by_ref(sref)
-            sid = sref.split(":")[-1]
             variants = exp.variants or [Variant(name="")]
             paths: dict[str, dict[str, np.ndarray]] = {}
             for var in variants:
@@ -149,16 +150,21 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
                         for k, (joint, metric, _) in enumerate(per_rep[0]):
                             value = float(np.mean([r[k][2] for r in per_rep]))
                             rows.append((exp.name, tname, sid, cs.key, joint, metric, value))
+                            for rep, r in enumerate(per_rep):
+                                samples.append((exp.name, tname, sid, cs.key, joint, metric, exp.seed + rep, r[k][2]))
                         if exp.path_spread is not None:
                             hand = metrics.pam4_hand(trial.q, exp.path_spread.l1, exp.path_spread.l2)
                             desired = metrics.pam4_hand(trial.q_des, exp.path_spread.l1, exp.path_spread.l2)
                             paths.setdefault(cs.key, {})[var.name] = hand
                             error = float(np.linalg.norm(hand - desired, axis=1).mean())
                             rows.append((exp.name, tname, sid, cs.key, "all", "path_error_m", error))
+                            samples.append(
+                                (exp.name, tname, sid, cs.key, "all", "path_error_m", exp.seed + reps - 1, error)
+                            )
                     done += 1
                     if progress:
                         progress(done, total * len(variants), f"{tname} {sid} {cs.key}")
-                if results:
+                if results and own:  # figures of the file's subjects; the sample drawn around them is in the numbers
                     figure(out / f"{exp.name}_{tname.replace(':', '_')}_{sid}.png", exp, spec, sid, results)
             if exp.path_spread is not None:
                 # The spread across the variants: only for a controller that finished on every one.
@@ -166,18 +172,28 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
                 for ctl_key, by_variant in complete.items():
                     spread = metrics.path_spread(list(by_variant.values()))
                     rows.append((exp.name, spec.name, sid, ctl_key, "all", "path_spread_m", spread))
-                if complete:
+                    last = exp.seed + (1 if quick else exp.repetitions) - 1  # the paths are the last repetition's
+                    samples.append((exp.name, spec.name, sid, ctl_key, "all", "path_spread_m", last, spread))
+                if complete and own:
                     path_figure(out / f"{exp.name}_{spec.name}_{sid}_paths.png", exp, spec, sid, complete)
     finally:  # what finished is kept, whatever stopped the run
         with open(out / "metrics.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(METRIC_COLUMNS)
             w.writerows([*r, metrics.measured_on(r[5], exp.measure)] for r in rows)
+        with open(out / "samples.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(SAMPLE_COLUMNS)
+            w.writerows(samples)
         with open(out / "failures.csv", "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(FAILURE_COLUMNS)
             w.writerows(failures)
-    rendered = report(exp, rows, quick, failures)
+    rendered = report(exp, rows, samples, people, quick, failures)
     (out / "report.md").write_text(rendered["text"])
+    with open(out / "verdicts.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(VERDICT_COLUMNS)
+        w.writerows([exp.name, *v] for v in rendered["verdicts"])
     trials = total * max(1, len(exp.variants))
     return {"rows": rows, "claims": rendered["claims"], "failures": failures, "trials": trials, "out": str(out)}

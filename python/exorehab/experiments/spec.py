@@ -5,16 +5,18 @@ Validated strictly (``exorehab.schema``); errors name the file and the field.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Discriminator, Field, Tag, ValidationError, model_validator
 
 from exorehab import active, controllers, robots, subjects, tasks
 from exorehab.metrics import ROW_METRICS, STEP, TRACKING
 from exorehab.scenario import AddedMass, Scenario
 from exorehab.schema import MAX_SEED, SafeName, Strict, describe, load_toml
+from exorehab.subjects import Subject
 
 
 def _radians(d):
@@ -259,12 +261,75 @@ class PathSpread(Strict):
     l2: float = Field(gt=0)
 
 
+class TremorSpec(Strict):
+    """A subject's tremor (``ex.subjects.Tremor``)."""
+
+    frequency_hz: float = 6.0
+    amplitude_nm: float = 0.3
+    joints: list[str] = ["elbow_fe"]
+
+
+class SubjectSpec(Strict):
+    """A subject written in the file, checked as ``ex.Subject`` checks it
+    (the same bounds, the same messages, with ``subjects[i]`` in front)."""
+
+    name: SafeName
+    sex: str
+    height_m: float
+    mass_kg: float
+    side: str = "right"
+    upper_arm_m: float | None = None
+    forearm_m: float | None = None
+    hand_m: float | None = None
+    stiffness: float = 1.0
+    damping: float = 0.1
+    spasticity: str | None = Field(default=None, description="a Modified Ashworth grade: 0, 1, 1+, 2, 3, 4")
+    tremor: TremorSpec | None = None
+
+    def build(self) -> subjects.Subject:
+        t = self.tremor
+        return subjects.Subject(
+            **self.model_dump(exclude={"tremor"}),
+            tremor=None if t is None else subjects.Tremor(t.frequency_hz, t.amplitude_nm, tuple(t.joints)),
+        )
+
+    @model_validator(mode="after")
+    def _valid(self):
+        self.build()  # ValueError naming the field
+        return self
+
+
+class Statistics(Strict):
+    """How claims are judged (``exorehab.experiments.stats``): over the
+    file's subjects plus ``population`` more drawn around them, each run
+    ``repetitions`` times (seeds)."""
+
+    population: int = Field(
+        default=4,
+        ge=0,
+        le=1000,
+        description="healthy subjects drawn by the population generator (statures by sex, BMI 19–30) and added "
+        "to the file's subjects for the verdicts; the published cells are compared on the file's own",
+    )
+
+
+# A subject entry is a reference (a string) or a table: told apart by its
+# type, so an error names the table's field, not both alternatives.
+SubjectEntry = Annotated[
+    Annotated[str, Tag("ref")] | Annotated[SubjectSpec, Tag("inline")],
+    Discriminator(lambda v: "ref" if isinstance(v, str) else "inline"),
+]
+
+
 class Experiment(Strict):
     name: SafeName
     document: str
     title: str
     robot: str
-    subjects: list[str] = Field(min_length=1)
+    subjects: list[SubjectEntry] = Field(
+        min_length=1, description="the documents' by reference ('wu2019:S1', …) or written in the file"
+    )
+    statistics: Statistics = Statistics()
     seed: int = Field(default=0, ge=0, le=MAX_SEED, description="the core's seeds are unsigned 64-bit")
     repetitions: int = Field(
         default=1,
@@ -294,8 +359,16 @@ class Experiment(Strict):
             Scenario.load(self.scenario)
         except ValidationError as e:
             raise ValueError(f"scenario: {describe(e)}") from None
-        for ref in self.subjects:
-            subject_by_ref(ref)
+        for i, ref in enumerate(self.subjects):
+            if isinstance(ref, str):
+                try:
+                    subject_by_ref(ref)
+                except ValueError as e:
+                    raise ValueError(f"subjects[{i}]: {e}") from None
+        sids = [sid for sid, _ in self.own_subjects()]
+        twice = sorted({s for s in sids if sids.count(s) > 1})
+        if twice:
+            raise ValueError(f"subjects: ids {twice} twice (they key metrics.csv)")
         joints = list(robot.joint_names)
         for i, t in enumerate(self.tasks):
             for j in [*t.joints, *([t.impulse.against] if t.impulse else [])]:
@@ -356,6 +429,61 @@ class Experiment(Strict):
             if missing:
                 raise ValueError(f"claim {cl.better} > {cl.worse}: no such tasks {missing}")
         return self
+
+    def own_subjects(self) -> list[tuple[str, Subject | None]]:
+        """The file's subjects as (id, subject): the id is what metrics.csv and
+        published values call them ('S1' for 'wu2019:S1', an inline subject's name)."""
+        out = []
+        for ref in self.subjects:
+            if isinstance(ref, str):
+                out.append((ref.split(":")[-1], subject_by_ref(ref)))
+            else:
+                out.append((ref.name, ref.build()))
+        return out
+
+    def all_subjects(self, quick: bool = False) -> list[tuple[str, Subject | None, bool]]:
+        """(id, subject, own) for every subject the runner runs: the file's
+        (own = True), then the sample drawn around them for the verdicts.
+        ``quick``: the first of each."""
+        own = self.own_subjects()
+        drawn = sample_around([s for _, s in own], self.statistics.population, self.seed)
+        if quick:
+            own, drawn = own[:1], drawn[:1]
+        return [(sid, s, True) for sid, s in own] + [(s.name, s, False) for s in drawn]
+
+
+def with_subjects(exp: Experiment, which: str, seed: int | None = None) -> Experiment:
+    """``exp`` run on other subjects: ``which`` = "population:N" (N new
+    healthy subjects drawn around the file's, as :func:`sample_around` draws
+    them) or "file" (the file's own); ``seed`` replaces the file's seed (the
+    draw's and the trials')."""
+    seed = exp.seed if seed is None else seed
+    if not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"--seed: {seed} must be in [0, 2**64 - 1]")
+    if which == "file":
+        return exp.model_copy(update={"seed": seed})
+    kind, _, count = which.partition(":")
+    if kind != "population" or not count.isdigit() or not 1 <= int(count) <= 1000:
+        raise ValueError(f"--subjects: {which!r} must be 'file' or 'population:N' with N in 1…1000")
+    drawn = sample_around([s for _, s in exp.own_subjects()], int(count), seed)
+    specs = [SubjectSpec(name=p.name, sex=p.sex, height_m=p.height_m, mass_kg=p.mass_kg, side=p.side) for p in drawn]
+    # The published cells belong to the document's subjects: none of these.
+    return exp.model_copy(update={"subjects": specs, "statistics": Statistics(population=0), "seed": seed})
+
+
+def sample_around(people: list, n: int, seed: int) -> list[subjects.Subject]:
+    """``n`` healthy subjects from the population generator, with the share of
+    women of ``people`` (half if none has a sex, e.g. the robot alone), ids
+    N000, N001, …; the same for a seed on every machine."""
+    from exorehab.bench.spec import Population, population
+
+    if n == 0:
+        return []
+    known = [p for p in people if p is not None]
+    female = sum(p.sex == "F" for p in known) / len(known) if known else 0.5
+    pop = Population(size=n, female_fraction=female, spasticity={"0": 1.0}, tremor_fraction=0.0)
+    drawn = population(pop, seed)
+    return [dataclasses.replace(p, name=f"N{i:03d}") for i, p in enumerate(drawn)]
 
 
 def load(path) -> Experiment:
