@@ -408,13 +408,18 @@ def test_trial_metrics_say_which_angle_they_are_on():
 def test_the_core_reads_every_scenario_field():
     """One vocabulary: each field of the Python scenario schema is read by the
     compiled core under the same name (dropping it is an error naming it)."""
-    spec = ex.Scenario().spec()
+    spec = ex.Scenario().spec(ETS.name)
     robot, task = ETS, ex.tasks.Sinusoid(ETS, amplitude_rad=0.0, frequency_hz=0.0, duration_s=0.01).spec(ETS)
     _core.simulate(robot, {"kind": "ZeroTorque"}, task, None, spec, 0)
     for field in spec:
         partial = {k: v for k, v in spec.items() if k != field}
         with pytest.raises(ValueError, match=f"'{field}'"):
             _core.simulate(robot, {"kind": "ZeroTorque"}, task, None, partial, 0)
+    assert set(spec["plant"]) == set(ex.scenario.PlantParameters.model_fields)
+    for field in spec["plant"]:
+        plant = {k: v for k, v in spec["plant"].items() if k != field}
+        with pytest.raises(ValueError, match=f"'{field}'"):
+            _core.simulate(robot, {"kind": "ZeroTorque"}, task, None, {**spec, "plant": plant}, 0)
 
 
 def test_a_controller_whose_needs_are_unmet_is_refused_before_the_first_sample():

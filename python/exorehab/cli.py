@@ -444,6 +444,39 @@ def bench(
     console.print(f"full leaderboard: {res['out']}/leaderboard.md; report with plots: {res['out']}/report.html")
 
 
+@app.command("calibrate")
+def calibrate_cmd(
+    robot: str = typer.Argument(..., help="robot whose plant to calibrate: nuaa7, pam4 or ets_marse"),
+    trials: int = typer.Option(40, min=1, help="Optuna trials (each runs the baseline on every fitted cell)"),
+    seed: int = typer.Option(0, min=0, max=2**32 - 1, help="the optimiser's seed"),
+    out: str = typer.Option("", help="the calibration file to write (default models/ROBOT.calibration.toml)"),
+) -> None:
+    """Fit the plant's unknown parameters to one baseline's published cells per document (exorehab.calibration).
+
+    The experiment files on ROBOT with a [calibration] table name the baseline and the metrics; the result
+    (values, provenance, residuals per cell) is the robot's calibration file, which scenarios with
+    calibration = "calibrated" take."""
+    from exorehab import calibration
+
+    with _progress_bar() as bar:
+        job = bar.add_task(f"calibrate {robot}", total=trials)
+
+        def progress(done, total, value):
+            bar.update(job, completed=done, total=total, description=f"calibrate {robot}: last {value:.4g}")
+
+        res = calibration.calibrate(robot, trials, seed, progress=progress)
+    path = calibration.write(res, out or None)
+    fit = res["fit"]
+    console.print(
+        f"objective (mean squared log-ratio to the published cells): as published {fit.as_published_objective:.4g}"
+        f" → calibrated {fit.calibrated_objective:.4g}"
+    )
+    for k, v in res["values"].items():
+        console.print(f"  {k} = {v:g}")
+    within = sum(abs(math.log(r.calibrated / r.document)) <= math.log(1.25) for r in fit.residuals if r.calibrated > 0)
+    console.print(f"{within} of {len(fit.residuals)} fitted cells within ±25 % of the document's; wrote {path}")
+
+
 #: Where ``exorehab tune`` writes by default: a scratch folder, never the
 #: committed tuned/ files that suites and experiment files reference (issue
 #: 15, item 18: the README's example replaced one).
@@ -479,12 +512,21 @@ def tune_cmd(
         "search space (default: library defaults)",
     ),
     scenario: str = typer.Option("", help="the robot entry's named scenario (default: the task's first)"),
+    experiment: str = typer.Option(
+        "",
+        "--experiment",
+        help="tune controller KEY of this experiment file (or 'all' of them) by the documents' one rule "
+        "(exorehab.tune.experiment); --train subjects (default 3), --out folder (default tuned/experiments)",
+    ),
 ) -> None:
     """Tune a controller's gains on a training population; score them on a disjoint test population
-    (or, with --nominal, on the nominal model alone)."""
+    (or, with --nominal, on the nominal model alone; with --experiment, by the experiments' one rule)."""
     from exorehab import bench as S
     from exorehab import tune as T
 
+    if experiment:
+        _tune_experiment(controller, experiment, trials, seed, train if train != 4 else 3, out, force)
+        return
     if nominal:
         _tune_nominal(controller, nominal, trials, seed, out, force)
         return
@@ -908,6 +950,35 @@ def _tuned_file(out: str, name: str, force: bool):
         raise ValueError("--out: an empty path; name a folder (default out/tuned) or a .toml file")
     path = pathlib.Path(out)
     return output_file(path if path.suffix == ".toml" else path / name, "tuned-gains file", force=force)
+
+
+def _tune_experiment(key: str, file: str, trials: int, seed: int, train: int, out: str, force: bool) -> None:
+    from exorehab import experiments
+    from exorehab.tune import experiment as TE
+
+    exp = experiments.load(file)
+    keys = [c.key for c in exp.controllers if controllers_space(c.name)] if key == "all" else [key]
+    folder = "tuned/experiments" if out == TUNE_OUT else out
+    targets = {k: _tuned_file(folder, f"{exp.name}_{k}.toml", force) for k in keys}  # before any study
+    for k in keys:
+        with _progress_bar() as bar:
+            job = bar.add_task(f"tune {k}", total=trials + 1)
+
+            def progress(done, total, score, k=k):
+                bar.update(job, completed=done, total=total, description=f"tune {k} ({exp.name}): last {score:.4g}")
+
+            res = TE.tune(exp, k, trials, seed, train, progress)
+        path = TE.write(res, targets[k])
+        console.print(
+            f"{k}: training {res['metric']} {res['train_tuned']:.4g} tuned vs {res['train_previous']:.4g} with the "
+            f"file's gains; {res['params']} → {path}"
+        )
+
+
+def controllers_space(name: str) -> dict:
+    from exorehab import controllers
+
+    return controllers.search_space(name)
 
 
 def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out: str, force: bool) -> None:

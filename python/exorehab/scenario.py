@@ -16,7 +16,7 @@ from pydantic import Field
 
 from exorehab.schema import Strict, load_toml
 
-__all__ = ["Scenario", "Impulse", "ConstantWrench", "SineWrench", "AddedMass"]
+__all__ = ["Scenario", "PlantParameters", "Impulse", "ConstantWrench", "SineWrench", "AddedMass", "CALIBRATIONS"]
 
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -62,6 +62,35 @@ class AddedMass(Strict):
     position: Vec3 = [0.0, 0.0, 0.0]
 
 
+class PlantParameters(Strict):
+    """The plant's parameters no document gives (ASSUMED robot defaults,
+    docs/simulation.md), as a calibration sets them (``exorehab.calibration``);
+    None keeps the robot's default. The core checks each against the robot
+    (a cable parameter on a robot without cables is an error naming it)."""
+
+    friction_scale: float | None = Field(default=None, ge=0, le=100, description="× every joint's friction")
+    drive_inertia_scale: float | None = Field(
+        default=None, ge=0, le=100, description="× the drive inertia the nominal model lacks (wave generators)"
+    )
+    quantization_scale: float | None = Field(default=None, ge=0, le=1000, description="× the position quantum")
+    velocity_cutoff_hz: float | None = Field(
+        default=None, ge=0.1, allow_inf_nan=True, description="Hz; the velocity differentiator's low-pass"
+    )
+    cable_stiffness_nm_rad: float | None = Field(default=None, ge=10, le=1e6, description="Bowden cables, N·m/rad")
+    cable_backlash_rad: float | None = Field(default=None, ge=0, le=0.2, description="Bowden cables, total, rad")
+    gravity_spring_fraction: float | None = Field(
+        default=None, ge=0, le=1, description="share of the exoskeleton's gravity the balance springs cancel"
+    )
+    muscle_cable_friction: float | None = Field(
+        default=None, ge=0, le=0.5, description="pneumatic muscles' cable friction, × the muscle torque"
+    )
+
+
+#: What ``calibration`` may name: the plant as the documents and the ASSUMED
+#: defaults describe it, or with the robot's calibration file applied.
+CALIBRATIONS = ("as_published", "calibrated")
+
+
 class Scenario(Strict):
     """Conditions of a trial. Every field has a default; see the module docs."""
 
@@ -85,6 +114,12 @@ class Scenario(Strict):
     locked_joints: list[str] = []
     return_spring: tuple[str, float] | None = None  # pneumatic robots: (joint, N·m/rad), e.g. ("shoulder_ie", 2.0)
     disturbances: list[Annotated[Impulse | ConstantWrench | SineWrench, Field(discriminator="kind")]] = []
+    plant: PlantParameters = PlantParameters()
+    calibration: Literal["as_published", "calibrated"] = Field(
+        default="as_published",
+        description="'calibrated': the robot's calibration file (models/ROBOT.calibration.toml) fills every "
+        "plant parameter and calibrated field this scenario leaves unset",
+    )
 
     @classmethod
     def load(cls, source) -> Scenario:
@@ -99,9 +134,22 @@ class Scenario(Strict):
             return load_toml(cls, source, "scenario")
         raise ValueError(f"scenario: expected a Scenario, dict or TOML path, got {type(source).__name__}")
 
-    def spec(self) -> dict:
-        """Plain data for the compiled core."""
-        d = self.model_dump()
-        d["added_masses"] = [m.model_dump() for m in self.added_masses]
-        d["disturbances"] = [x.model_dump() for x in self.disturbances]
+    def resolved(self, robot: str) -> Scenario:
+        """This scenario on ``robot``: with ``calibration = "calibrated"``, the
+        robot's calibrated values wherever this scenario sets none."""
+        if self.calibration == "as_published":
+            return self
+        from exorehab import calibration
+
+        cal = calibration.load(robot).scenario
+        plant = {**cal.plant.model_dump(exclude_unset=True), **self.plant.model_dump(exclude_unset=True)}
+        top = {k: getattr(cal, k) for k in cal.model_fields_set if k != "plant" and k not in self.model_fields_set}
+        return self.model_copy(update={**top, "plant": PlantParameters.model_validate(plant)})
+
+    def spec(self, robot: str) -> dict:
+        """Plain data for the compiled core, resolved for ``robot`` (:meth:`resolved`)."""
+        scen = self.resolved(robot)
+        d = scen.model_dump(exclude={"calibration"})
+        d["added_masses"] = [m.model_dump() for m in scen.added_masses]
+        d["disturbances"] = [x.model_dump() for x in scen.disturbances]
         return d

@@ -123,7 +123,7 @@ def simulate(
         ctl,
         task.spec(robot),
         None if subject is None else subject.spec(),
-        scen.spec(),
+        scen.spec(robot.name),
         seed,
         None if mode is None else mode.spec(),
         None if patient is None else patient.spec(),
@@ -148,7 +148,7 @@ def plant_model(robot, subject: Subject | None = None, scenario=None, seed: int 
     check_trial_args(robot, None, subject, need_task=False)
     scen = Scenario.load(scenario)
     check_scenario_for(robot, scen)
-    return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(), seed)
+    return _core.truth_model(robot, None if subject is None else subject.spec(), scen.spec(robot.name), seed)
 
 
 def check_scenario_for(robot, scen: Scenario) -> None:

@@ -4,7 +4,7 @@
 use exorehab_core as core;
 use exorehab_core::world::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
 use exorehab_core::world::plant::Disturbance;
-use exorehab_core::world::scenario::{AddedMass, DisturbanceSpec, Scenario, SensorModel};
+use exorehab_core::world::scenario::{AddedMass, DisturbanceSpec, PlantParameters, Scenario, SensorModel};
 use exorehab_core::FrameId;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -84,6 +84,18 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
         locked_joints: get(d, w, "locked_joints")?,
         return_spring: nullable(d, w, "return_spring")?,
         ..Scenario::default()
+    };
+    let pd = get::<Bound<'_, PyDict>>(d, w, "plant")?;
+    let pw = "scenario.plant";
+    s.plant = PlantParameters {
+        friction_scale: nullable(&pd, pw, "friction_scale")?,
+        drive_inertia_scale: nullable(&pd, pw, "drive_inertia_scale")?,
+        quantization_scale: nullable(&pd, pw, "quantization_scale")?,
+        velocity_cutoff_hz: nullable(&pd, pw, "velocity_cutoff_hz")?,
+        cable_stiffness_nm_rad: nullable(&pd, pw, "cable_stiffness_nm_rad")?,
+        cable_backlash_rad: nullable(&pd, pw, "cable_backlash_rad")?,
+        gravity_spring_fraction: nullable(&pd, pw, "gravity_spring_fraction")?,
+        muscle_cable_friction: nullable(&pd, pw, "muscle_cable_friction")?,
     };
     for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {
         s.added_masses.push(AddedMass {

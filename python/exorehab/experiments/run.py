@@ -23,9 +23,9 @@ def impulse_wrench(robot, q, spec: ImpulseSpec, step_sign: float) -> list[float]
     """A force at the end effector pushing joint `against` opposite to its step:
     along −sign(step)·J_lin[:, joint] (the direction that torques the joint most)."""
     j = robot.joint_names.index(spec.against)
-    col = robot.jacobian(q)[:3, j]
+    col = robot.jacobian(q, spec.frame)[:3, j]
     if np.linalg.norm(col) < 1e-9:
-        raise ValueError(f"impulse against {spec.against}: the end effector does not move with that joint")
+        raise ValueError(f"impulse against {spec.against}: frame {spec.frame or 'end effector'} does not move with it")
     f = -step_sign * spec.force_n * col / np.linalg.norm(col)
     return [float(f[0]), float(f[1]), float(f[2]), 0.0, 0.0, 0.0]
 
@@ -39,7 +39,13 @@ def trial_scenario(scenario: dict, spec: TaskSpec, robot, task) -> Scenario:
         step = task.target_rad[j] - task.initial_rad[j] if hasattr(task, "target_rad") else 1.0
         w = impulse_wrench(robot, q_after, spec.impulse, math.copysign(1.0, step))
         scen["disturbances"] = list(scen.get("disturbances", [])) + [
-            {"kind": "impulse", "time": spec.impulse.time_s, "duration": spec.impulse.duration_s, "wrench": w}
+            {
+                "kind": "impulse",
+                "time": spec.impulse.time_s,
+                "duration": spec.impulse.duration_s,
+                "wrench": w,
+                "frame": spec.impulse.frame,
+            }
         ]
     return Scenario.load(scen)
 

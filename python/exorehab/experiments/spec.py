@@ -36,6 +36,11 @@ class ImpulseSpec(Strict):
     duration_s: float = Field(default=0.1, gt=0)
     force_n: float = Field(gt=0)
     against: str
+    frame: str | None = Field(
+        default=None,
+        description="the frame the push acts at (default the end effector, where the F/T sensor measures it; "
+        "a link's frame: the robot's structure, which no sensor of the controller measures)",
+    )
 
     @model_validator(mode="before")
     @classmethod
@@ -313,6 +318,16 @@ class Statistics(Strict):
     )
 
 
+class CalibrationTarget(Strict):
+    """This file's share of its robot's plant calibration (``exorehab.calibration``):
+    the ``baseline``'s published cells on ``metrics`` are fitted; the cells on
+    other metrics, and every other controller's, are predictions."""
+
+    baseline: str
+    metrics: list[str] = Field(min_length=1)
+    excluded: str = Field(default="", description="which published cells of the baseline are left out, and why")
+
+
 # A subject entry is a reference (a string) or a table: told apart by its
 # type, so an error names the table's field, not both alternatives.
 SubjectEntry = Annotated[
@@ -347,6 +362,7 @@ class Experiment(Strict):
     notes: str = ""
     variants: list[Variant] = []
     path_spread: PathSpread | None = None
+    calibration: CalibrationTarget | None = None
 
     @model_validator(mode="after")
     def _check(self):
@@ -371,6 +387,8 @@ class Experiment(Strict):
             raise ValueError(f"subjects: ids {twice} twice (they key metrics.csv)")
         joints = list(robot.joint_names)
         for i, t in enumerate(self.tasks):
+            if t.impulse and t.impulse.frame is not None and t.impulse.frame not in robot.frame_names:
+                raise ValueError(f"task {t.name!r}: impulse frame {t.impulse.frame!r} is not a frame of {self.robot}")
             for j in [*t.joints, *([t.impulse.against] if t.impulse else [])]:
                 if j not in joints:
                     raise ValueError(f"task {t.name!r}: unknown joint {j!r}; joints of {self.robot}: {joints}")
@@ -419,6 +437,13 @@ class Experiment(Strict):
                 raise ValueError(f"published value for task {p.task!r}: unknown metric {p.metric!r}")
             if p.joint != "all" and p.joint not in joints:
                 raise ValueError(f"published value for task {p.task!r}: unknown joint {p.joint!r}")
+        if (cal := self.calibration) is not None:
+            if cal.baseline not in keys:
+                raise ValueError(f"calibration.baseline: {cal.baseline!r} is not a controller of the file: {keys}")
+            if not any(p.controller == cal.baseline and p.metric in cal.metrics for p in self.published):
+                raise ValueError(
+                    f"calibration: no published value of {cal.baseline!r} on {cal.metrics} to calibrate against"
+                )
         for cl in self.claims:
             if cl.better not in keys or cl.worse not in keys:
                 raise ValueError(f"claim {cl.better} > {cl.worse}: no such controller")

@@ -80,6 +80,40 @@ pub struct Scenario {
     pub locked_joints: Vec<String>,
     /// Pneumatic robots: (joint, stiffness N·m/rad) of a return spring.
     pub return_spring: Option<(String, f64)>,
+    /// The plant's unknown parameters, where a calibration sets them.
+    pub plant: PlantParameters,
+}
+
+/// The plant's parameters that no document gives (ASSUMED in the robot
+/// defaults), as a calibration against a document's published cells sets
+/// them. `None` keeps the robot's default; each value is checked when the
+/// plant is built, naming the field.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlantParameters {
+    /// Factor on every joint's friction (Coulomb, Stribeck peak, viscous).
+    pub friction_scale: Option<f64>,
+    /// Factor on the drive inertia the nominal model lacks (ETS-MARSE's wave generators).
+    pub drive_inertia_scale: Option<f64>,
+    /// Factor on the position sensors' quantum (ETS-MARSE's Hall counts, NUAA-7's ADC).
+    pub quantization_scale: Option<f64>,
+    /// Cutoff of the velocity differentiator's low-pass, Hz (inf: the raw difference).
+    pub velocity_cutoff_hz: Option<f64>,
+    /// Bowden cables: stiffness at the joint, N·m/rad.
+    pub cable_stiffness_nm_rad: Option<f64>,
+    /// Bowden cables: total backlash, rad.
+    pub cable_backlash_rad: Option<f64>,
+    /// Gravity-balance springs: the fraction of the nominal gravity torque they cancel.
+    pub gravity_spring_fraction: Option<f64>,
+    /// Pneumatic muscles: the cables' friction on their pulleys, as a fraction of the muscle torque.
+    pub muscle_cable_friction: Option<f64>,
+}
+
+/// `v` if it is finite and in [lo, hi], else an error naming `plant.field`.
+fn checked(field: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
+    if v.is_nan() || v < lo || v > hi || (v.is_infinite() && hi.is_finite()) {
+        return Err(Error::argument(&format!("plant.{field}"), format!("{v} must be in [{lo}, {hi}]")));
+    }
+    Ok(v)
 }
 
 impl Default for Scenario {
@@ -104,6 +138,7 @@ impl Default for Scenario {
             disturbances: Vec::new(),
             locked_joints: Vec::new(),
             return_spring: None,
+            plant: PlantParameters::default(),
         }
     }
 }
@@ -278,10 +313,21 @@ fn ets_marse_drive_inertia(model: &Model) -> Vec<f64> {
 /// the payload.
 pub fn truth_model(nominal: &Model, subject: Option<&Subject>, scenario: &Scenario, seed: u64) -> Result<Model> {
     let mut model = nominal.clone();
+    let pp = &scenario.plant;
     if scenario.drive_inertia.unwrap_or(true) {
+        let scale = pp.drive_inertia_scale.map_or(Ok(1.0), |v| checked("drive_inertia_scale", v, 0.0, 100.0))?;
         let rotor = robot_defaults(nominal)?.drive_inertia;
         for (j, r) in model.joints.iter_mut().zip(&rotor) {
-            j.drive.armature += r;
+            j.drive.armature += scale * r;
+        }
+    }
+    if let Some(v) = pp.friction_scale {
+        let s = checked("friction_scale", v, 0.0, 100.0)?;
+        for j in model.joints.iter_mut() {
+            let f = &mut j.drive.friction;
+            f.coulomb *= s;
+            f.stribeck_torque *= s;
+            f.viscous *= s;
         }
     }
     let p = scenario.perturbation;
@@ -323,6 +369,40 @@ pub fn truth_model(nominal: &Model, subject: Option<&Subject>, scenario: &Scenar
     Ok(model)
 }
 
+/// The robot's defaults with a calibration's values in place of the ASSUMED ones.
+fn apply_plant_parameters(d: &mut RobotDefaults, pp: &PlantParameters) -> Result<()> {
+    if let Some(v) = pp.quantization_scale {
+        let s = checked("quantization_scale", v, 0.0, 1000.0)?;
+        d.sensors.quantization.iter_mut().for_each(|q| *q *= s);
+    }
+    if let Some(v) = pp.velocity_cutoff_hz {
+        d.sensors.velocity_cutoff_hz = checked("velocity_cutoff_hz", v, 0.1, f64::INFINITY)?;
+    }
+    let no = |field: &str, what: &str| Error::argument(&format!("plant.{field}"), format!("this robot has no {what}"));
+    if let Some(v) = pp.cable_stiffness_nm_rad {
+        let c = d.cable.as_mut().ok_or_else(|| no("cable_stiffness_nm_rad", "Bowden cables"))?;
+        c.stiffness = checked("cable_stiffness_nm_rad", v, 10.0, 1e6)?;
+    }
+    if let Some(v) = pp.cable_backlash_rad {
+        let c = d.cable.as_mut().ok_or_else(|| no("cable_backlash_rad", "Bowden cables"))?;
+        c.backlash = checked("cable_backlash_rad", v, 0.0, 0.2)?;
+    }
+    if let Some(v) = pp.gravity_spring_fraction {
+        if d.gravity_springs.is_empty() {
+            return Err(no("gravity_spring_fraction", "gravity-balance springs"));
+        }
+        let f = checked("gravity_spring_fraction", v, 0.0, 1.0)?;
+        d.gravity_springs.iter_mut().for_each(|(_, x)| *x = f);
+    }
+    if let Some(v) = pp.muscle_cable_friction {
+        match &mut d.actuator {
+            Actuator::Pam { cable_friction, .. } => *cable_friction = checked("muscle_cable_friction", v, 0.0, 0.5)?,
+            Actuator::Motor { .. } => return Err(no("muscle_cable_friction", "pneumatic muscles")),
+        }
+    }
+    Ok(())
+}
+
 /// Build the plant, sensors, timing and probes of a trial.
 pub fn build(
     nominal: &Model,
@@ -332,7 +412,8 @@ pub fn build(
     qd0: &[f64],
     seed: u64,
 ) -> Result<(Plant, Sensors, Timing, bool)> {
-    let d = robot_defaults(nominal)?;
+    let mut d = robot_defaults(nominal)?;
+    apply_plant_parameters(&mut d, &scenario.plant)?;
     let timing = Timing {
         control_rate_hz: scenario.control_rate_hz.unwrap_or(d.control_rate_hz),
         plant_rate_hz: scenario.plant_rate_hz.unwrap_or(d.plant_rate_hz),
