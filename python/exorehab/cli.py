@@ -964,7 +964,7 @@ def _tune_experiment(key: str, file: str, trials: int, seed: int, train: int, ou
         with _progress_bar() as bar:
             job = bar.add_task(f"tune {k}", total=trials + 1)
 
-            def progress(done, total, score, k=k):
+            def progress(done, total, score, k=k, job=job):
                 bar.update(job, completed=done, total=total, description=f"tune {k} ({exp.name}): last {score:.4g}")
 
             res = TE.tune(exp, k, trials, seed, train, progress)
