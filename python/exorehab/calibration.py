@@ -169,7 +169,7 @@ def cells(exp, scenario: dict) -> list[tuple[tuple, float, float]]:
     from exorehab.simulation import simulate
 
     cal = exp.calibration
-    wanted = [p for p in exp.published if p.controller == cal.baseline and p.metric in cal.metrics]
+    wanted = [p for p in exp.published if cal.fitted(p)]
     robot = robots.by_name(exp.robot)
     (cs,) = [c for c in exp.controllers if c.key == cal.baseline]
     people = dict(exp.own_subjects())

@@ -74,6 +74,7 @@ def html_report(suite: Suite, results_path, path) -> None:
         "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
         "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}</style>",
         f"<h1>Benchmark: {html.escape(suite.name)}</h1>",
+        "<p>Plants: " + "; ".join(html.escape(p) for p in plants(suite)) + ".</p>",
         f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
         "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
         "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
@@ -188,10 +189,28 @@ def summary(tables_: list[Table]) -> list[Table]:
     return out
 
 
+def plants(suite: Suite) -> list[str]:
+    """Which plant each robot entry's scenarios ran on: calibrated (with the
+    calibration file's date and command) or as published."""
+    from exorehab import calibration as C
+    from exorehab.scenario import Scenario
+
+    out = []
+    for e in suite.entries:
+        for name, scen in e.named_scenarios.items():
+            if Scenario.load(scen).calibration == "calibrated":
+                fit = C.load(e.robot).fit
+                out.append(f"{e.robot}/{name}: calibrated plant ({C.path_of(e.robot).name}, `{fit.command}`, {fit.date})")
+            else:
+                out.append(f"{e.robot}/{name}: the plant as published (the robot's ASSUMED defaults, no calibration)")
+    return out
+
+
 def leaderboard(suite: Suite, results_path) -> str:
     """Per robot, scenario and task, controllers ranked by median tracking
     error over the population, after a per-robot summary (Markdown)."""
     lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
+    lines += ["Plants:", "", *[f"- {p}" for p in plants(suite)], ""]
     found = tables(suite, results_path)
     for t in [*summary(found), *found]:
         lines += [f"## {t.title}", "", "| " + " | ".join(t.header) + " |", "|" + "---|" * len(t.header)]

@@ -325,7 +325,12 @@ class CalibrationTarget(Strict):
 
     baseline: str
     metrics: list[str] = Field(min_length=1)
+    exclude: list[str] = Field(default=[], description="'joint:metric' cells of the baseline left out of the fit")
     excluded: str = Field(default="", description="which published cells of the baseline are left out, and why")
+
+    def fitted(self, p) -> bool:
+        """Whether published value ``p`` enters the fit."""
+        return p.controller == self.baseline and p.metric in self.metrics and f"{p.joint}:{p.metric}" not in self.exclude
 
 
 # A subject entry is a reference (a string) or a table: told apart by its

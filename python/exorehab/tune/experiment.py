@@ -14,8 +14,10 @@ so that no baseline is weaker than its rival for want of tuning:
   length, the file's scenario, plant and seed) of the leaderboard's ranking
   metric — ‖e‖_RMS (rad) of the measured joint angles on a joint-space task,
   the handle's true Cartesian error (m) on a Cartesian path; a trial that
-  fails or ends unstable costs ``FAILED``.
-- **Optimiser and budget**: Optuna's TPE, seeded, ``trials`` evaluations.
+  fails (or gives no finite error) costs ``FAILED``, a poor one its error.
+- **Optimiser and budget**: Optuna's TPE, seeded, ``trials`` evaluations,
+  the first of them the file's own gains (so no controller ends weaker than
+  its source made it).
 
 The result is a tuned-gains file (a controller entry and its ``[tuning]``
 study) that experiment files take by reference (``from = "…"``).
@@ -44,6 +46,10 @@ def training_subjects(exp, n: int, seed: int) -> list:
 
     drawn = sample_around([s for _, s in exp.own_subjects()], n, TRAIN_SEED + seed)
     return [dataclasses.replace(p, name=f"T{i:03d}") for i, p in enumerate(drawn)]
+
+
+def _scalar(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0
 
 
 def _metric(spec) -> str:
@@ -75,11 +81,12 @@ def objective(exp, key: str, params: dict, people) -> list[float]:
                     **active,
                 )
                 rows = {m: v for j, m, v in metrics.trial_metrics(exp, cspec, ctask, trial, robot) if j == "all"}
-                value = rows[_metric(spec)]
-                bad = bool(trial.instability) or not math.isfinite(value)
+                value = float(rows[_metric(spec)])
             except TRIAL_FAILURES:
-                bad, value = True, FAILED
-            out.append(FAILED if bad else float(value))
+                value = FAILED
+            # The error itself, however large: a trial the leaderboard would call unstable or lost
+            # still ranks by how far off it was (FAILED alone would leave the optimiser blind).
+            out.append(min(value, FAILED) if math.isfinite(value) else FAILED)
     return out
 
 
@@ -98,6 +105,11 @@ def tune(exp, key: str, trials: int = 30, seed: int = 0, train: int = 3, progres
     held = {k: v for k, v in cs.params.items() if k not in space}
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
+    # The first trial is the file's own gains (clipped into the space): a study never leaves a
+    # controller weaker than its source made it.
+    start = {k: min(max(float(cs.params[k]), lo), hi) for k, (lo, hi) in space.items() if _scalar(cs.params.get(k))}
+    if start:
+        study.enqueue_trial(start)
 
     def run(tr):
         p = {**held, **{k: tr.suggest_float(k, lo, hi, log=True) for k, (lo, hi) in space.items()}}
@@ -135,7 +147,8 @@ def provenance(r: dict) -> str:
     return (
         f"the one tuning rule (exorehab.tune.experiment): Optuna TPE, seed {r['seed']}, {r['trials']} trials over "
         f"{r['controller']}'s declared search space, on {len(r['train_subjects'])} training subjects drawn around "
-        f"the document's (not the document's, not the verdicts' sample), objective the mean {r['metric']} ({unit}) "
+        f"the document's (not the document's, not the verdicts' sample), the first trial the file's previous gains, "
+        f"objective the mean {r['metric']} ({unit}) "
         f"over task(s) {', '.join(r['tasks'])} of {r['experiment']}; every controller of the document tuned so. "
         f"Training objective {r['train_tuned']:.4g} tuned vs {r['train_previous']:.4g} with the file's previous gains"
         + (f" ({r['failed_previous']} failed)" if r["failed_previous"] else "")

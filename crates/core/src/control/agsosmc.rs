@@ -43,13 +43,13 @@ use crate::multibody::model::Model;
 const LAMBDA: ParamSpec = ParamSpec {
     search: Some((5.0, 80.0)),
     meaning: "sliding-surface slope Λ",
-    equation: "(3.8), Table 3.3",
+    equation: "(3.8), Table 3.4",
     ..ParamSpec::new("lambda", "1/s", Shape::PerJoint, 42.2, Bounds::at_least(0.0))
 };
 const PHI: ParamSpec = ParamSpec {
     search: Some((2.0, 40.0)),
     meaning: "second-order surface gain φ",
-    equation: "(3.12), Table 3.3",
+    equation: "(3.12), Table 3.4",
     ..ParamSpec::new("phi", "1/s", Shape::PerJoint, 15.7, Bounds::at_least(0.0))
 };
 const BOUNDARY: ParamSpec = ParamSpec {
@@ -69,14 +69,14 @@ pub const AGSOSMC_TDE: ControllerSpec = ControllerSpec {
         ParamSpec {
             search: Some((0.5, 20.0)),
             meaning: "adaptation constant β of the switching gain",
-            equation: "(3.18), Table 3.3",
+            equation: "(3.18), Table 3.4",
             // ≥ 0.01, 50× below the search range: K̂ grows by dt·|ρ|/β a step, so
             // β → 0 overflows the law's state within a few steps (β = 1e-30: 7 ms).
             ..ParamSpec::new("beta", "", Shape::PerJoint, 2.82, Bounds::at_least(0.01))
         },
         ParamSpec {
             meaning: "initial switching gain K̂(0)",
-            equation: "Table 3.3",
+            equation: "Table 3.4",
             ..ParamSpec::new("k0", "rad/s³", Shape::PerJoint, 0.01, Bounds::at_least(0.0))
         },
         BOUNDARY,
@@ -171,7 +171,7 @@ impl Agsosmc {
         }
     }
 
-    /// The thesis's gains (Table 3.3): φ = 15.7, Λ = 42.2, β = 2.82, k̂(0) = 0.01.
+    /// The thesis's gains (Table 3.4): φ = 15.7, Λ = 42.2, β = 2.82, k̂(0) = 0.01.
     pub fn thesis(n: usize, velocity: Velocity) -> Agsosmc {
         let gains = AgsosmcGains { lambda: vec![42.2; n], phi: vec![15.7; n], beta: vec![2.82; n], k0: vec![0.01; n] };
         Agsosmc::new(gains, true, velocity, f64::INFINITY)

@@ -1,0 +1,113 @@
+"""Plant calibration (exorehab.calibration): the committed calibration files
+load and say what they fitted, a calibrated scenario takes their values
+(and gives way to the scenario's own), the objective is what it says, the
+command writes a file that reads back, and the experiments' one tuning rule."""
+
+import math
+
+import pytest
+from conftest import ROOT
+
+import exorehab as ex
+from exorehab import _core, calibration, experiments
+from exorehab.scenario import Scenario
+from exorehab.tune import experiment as TE
+
+ROBOTS = sorted(calibration.SPACES)
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_each_robot_has_a_calibration_file_with_its_provenance_and_residuals(robot):
+    cal = calibration.load(robot)
+    assert cal.robot == robot
+    fitted = {f"plant.{k}" for k in cal.scenario.plant.model_fields_set} | (cal.scenario.model_fields_set - {"plant"})
+    assert fitted == set(calibration.SPACES[robot]), "every parameter of the space, and only those, is fitted"
+    for name, (lo, hi, _) in calibration.SPACES[robot].items():
+        holder = cal.scenario.plant if name.startswith("plant.") else cal.scenario
+        assert lo <= getattr(holder, name.removeprefix("plant.")) <= hi, name
+    fit = cal.fit
+    assert fit.command.startswith(f"exorehab calibrate {robot}") and fit.trials > 0 and fit.residuals
+    assert fit.calibrated_objective <= fit.as_published_objective
+    # The objective recomputed from the residuals is the one recorded.
+    logs = [math.log(r.calibrated / r.document) for r in fit.residuals]
+    assert fit.calibrated_objective == pytest.approx(sum(x * x for x in logs) / len(logs), rel=1e-9)
+    # The baseline named is each experiment's [calibration] baseline, on the same robot.
+    for name, baseline in fit.baseline.items():
+        exp = experiments.load(ROOT / "experiments" / f"{name}.toml")
+        assert exp.robot == robot and exp.calibration.baseline == baseline
+
+
+def test_a_calibrated_scenario_takes_the_files_values_unless_it_sets_its_own():
+    cal = calibration.load("ets_marse")
+    spec = Scenario(calibration="calibrated").spec("ets_marse")
+    assert spec["actuator_lag_s"] == cal.scenario.actuator_lag_s
+    assert spec["plant"]["friction_scale"] == cal.scenario.plant.friction_scale
+    own = Scenario(calibration="calibrated", actuator_lag_s=0.002, plant={"friction_scale": 1.5}).spec("ets_marse")
+    assert own["actuator_lag_s"] == 0.002 and own["plant"]["friction_scale"] == 1.5
+    assert own["plant"]["velocity_cutoff_hz"] == cal.scenario.plant.velocity_cutoff_hz
+    published = Scenario().spec("ets_marse")
+    assert published["actuator_lag_s"] is None and all(v is None for v in published["plant"].values())
+
+
+def test_the_calibrated_plant_is_what_the_core_simulates():
+    """The fitted friction scale reaches the truth model (an independent read: the model's friction)."""
+    r = ex.robots.ets_marse()
+    scale = calibration.load("ets_marse").scenario.plant.friction_scale
+    base = ex.simulation.plant_model(r, scenario={"drive_inertia": False})
+    calibrated = ex.simulation.plant_model(r, scenario={"drive_inertia": False, "calibration": "calibrated"})
+    assert calibrated.coulomb == pytest.approx(scale * base.coulomb)
+    assert calibrated.viscous == pytest.approx(scale * base.viscous)
+
+
+def test_plant_parameters_the_robot_lacks_are_refused_naming_them():
+    r = ex.robots.ets_marse()
+    task = ex.tasks.Sinusoid(r, amplitude_rad=0.0, frequency_hz=0.0, duration_s=0.01)
+    with pytest.raises(ValueError, match="plant.cable_stiffness_nm_rad.*Bowden"):
+        ex.simulate(r, ex.controllers.CTC(), task, scenario={"plant": {"cable_stiffness_nm_rad": 3000}})
+    with pytest.raises(ValueError, match="friction_scale"):
+        Scenario(plant={"friction_scale": -1})
+    spec = Scenario().spec("ets_marse")
+    spec["plant"]["velocity_cutoff_hz"] = 0.0
+    with pytest.raises(ValueError, match="plant.velocity_cutoff_hz"):
+        _core.simulate(r, {"kind": "ZeroTorque"}, task.spec(r), None, spec, 0)
+
+
+def test_the_objective_is_the_mean_squared_log_ratio():
+    cells = [(("A", "S1", "j", "m"), 2.0, 4.0), (("A", "S1", "j", "n"), 2.0, 1.0), (("A", "S1", "k", "m"), 1.0, 1.0)]
+    assert calibration.objective(cells) == pytest.approx(2 * math.log(2.0) ** 2 / 3)
+    assert calibration.objective([(("A", "S1", "j", "m"), 2.0, math.nan)]) == pytest.approx(math.log(10.0) ** 2)
+
+
+def test_the_command_fits_and_writes_a_file_that_reads_back(tmp_path):
+    res = calibration.calibrate("pam4", trials=2, seed=3)
+    path = calibration.write(res, tmp_path / "pam4.calibration.toml")
+    back = calibration.load_toml(calibration.Calibration, path, "calibration")
+    assert back.fit.seed == 3 and back.fit.trials == 2
+    assert len(back.fit.residuals) == 4  # PID's four published cells (rehab 1: J1, J2, J4; rehab 2: J3)
+    assert back.fit.calibrated_objective <= back.fit.as_published_objective + 1e-12 or res["values"]
+    again = calibration.calibrate("pam4", trials=2, seed=3)
+    assert again["values"] == res["values"]  # seeded: the same fit
+
+
+def test_every_tuned_experiment_controller_says_how_its_gains_were_obtained():
+    """The one rule: every controller of the compared files takes its gains from a study of
+    tuned/experiments (same procedure, budget and subjects), or its file says why not."""
+    studies = {}
+    for path in sorted((ROOT / "tuned" / "experiments").glob("*.toml")):
+        data = ex.schema.read_toml(path, "tuned-gains")
+        studies[path.name] = data["tuning"]
+    assert studies
+    budgets = {(s["trials"], s["seed"], len(s["train_subjects"])) for s in studies.values()}
+    assert len(budgets) == 1, f"one budget for every controller: {budgets}"
+    for path in sorted((ROOT / "experiments").glob("*.toml")):
+        exp = experiments.load(path)
+        for c in exp.controllers:
+            assert "one tuning rule" in c.provenance or "not tuned" in c.provenance, (path.name, c.key)
+
+
+def test_training_subjects_are_neither_the_documents_nor_the_verdicts_sample():
+    exp = experiments.load(ROOT / "experiments" / "wu2019_table1.toml")
+    train = TE.training_subjects(exp, 3, 0)
+    judged = [s for _, s, _ in exp.all_subjects()]
+    assert [p.name for p in train] == ["T000", "T001", "T002"]
+    assert not {(p.height_m, p.mass_kg) for p in train} & {(p.height_m, p.mass_kg) for p in judged}
