@@ -84,7 +84,12 @@ def test_the_command_fits_and_writes_a_file_that_reads_back(tmp_path):
     back = calibration.load_toml(calibration.Calibration, path, "calibration")
     assert back.fit.seed == 3 and back.fit.trials == 2
     assert len(back.fit.residuals) == 4  # PID's four published cells (rehab 1: J1, J2, J4; rehab 2: J3)
-    assert back.fit.calibrated_objective <= back.fit.as_published_objective + 1e-12 or res["values"]
+    for name, (lo, hi, _) in calibration.SPACES["pam4"].items():
+        assert lo <= res["values"][name] <= hi
+    logs = [math.log(r.calibrated / r.document) for r in back.fit.residuals]
+    assert back.fit.calibrated_objective == pytest.approx(sum(x * x for x in logs) / len(logs), rel=1e-9)
+    logs = [math.log(r.as_published / r.document) for r in back.fit.residuals]
+    assert back.fit.as_published_objective == pytest.approx(sum(x * x for x in logs) / len(logs), rel=1e-9)
     again = calibration.calibrate("pam4", trials=2, seed=3)
     assert again["values"] == res["values"]  # seeded: the same fit
 

@@ -61,7 +61,8 @@ def test_shipped_files_cite_their_gains_and_published_values():
 
 
 def test_bad_experiment_files_are_rejected_naming_the_problem(tmp_path):
-    good = (ROOT / "experiments" / "wu2019_table1.toml").read_text()
+    # The tuned gains it takes by reference, found from the temporary folder too.
+    good = (ROOT / "experiments" / "wu2019_table1.toml").read_text().replace('"../tuned/', f'"{ROOT}/tuned/')
     bad = tmp_path / "bad.toml"
     bad.write_text(good.replace('robot = "nuaa7"', 'robot = "nuaa8"'))
     with pytest.raises(ValueError, match="nuaa8"):
@@ -69,7 +70,7 @@ def test_bad_experiment_files_are_rejected_naming_the_problem(tmp_path):
     bad.write_text(good.replace('measure = "sensor"', 'measure = "sensor"\ncolour = "red"'))
     with pytest.raises(ValueError, match="colour"):
         experiments.load(bad)
-    bad.write_text(good.replace('name = "NABSMC"', 'name = "NABSMCX"'))
+    bad.write_text(good.replace('wu2019_table1_NABSMC.toml"', 'wu2019_table1_NABSMC.toml"\nname = "NABSMCX"'))
     with pytest.raises(ValueError, match="NABSMCX"):
         experiments.load(bad)
     bad.write_text("name = [")
@@ -114,7 +115,9 @@ def test_old_field_spellings_are_refused_naming_the_new_one(tmp_path):
 
     old = (ROOT / "experiments" / "wu2019_table3.toml").read_text()
     old = old.replace("duration_s = 12.0", "duration = 12.0").replace("impulse = { time_s", "impulse = { time")
-    path = tmp_path / "old.toml"
+    (tmp_path / "experiments").mkdir()
+    (tmp_path / "tuned").symlink_to(ROOT / "tuned")  # the tuned gains it takes by reference, as in the tree
+    path = tmp_path / "experiments" / "old.toml"
     path.write_text(old)
     with pytest.raises(ValueError, match="'duration' is now 'duration_s'"):
         experiments.load(path)

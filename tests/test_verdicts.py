@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
+import exorehab as ex
 from exorehab import experiments
 from exorehab.experiments import stats
 
@@ -175,3 +176,32 @@ def test_the_command_line_reruns_an_experiment_on_new_subjects(tmp_path):
     with open(tmp_path / "metrics.csv") as f:
         assert {r["subject"] for r in csv.DictReader(f)} == {"N000"}  # quick: the first subject
     assert "verdicts.csv" in out.stdout
+
+
+def test_document_000s_push_on_the_last_link_is_felt_by_the_joints_but_not_by_the_handle_sensor():
+    """Table 3's impulse acts on the robot's structure (wrist_ur_link), not through the
+    handle's F/T sensor, whose reading both laws feed forward and would cancel."""
+    exp = experiments.load(ROOT / "experiments" / "wu2019_table3.toml")
+    spec = exp.tasks[0]
+    assert spec.impulse.frame == "wrist_ur_link"
+    robot = ex.robots.by_name(exp.robot)
+    task = spec.model_copy(update={"duration_s": 10.3}).build(robot)
+    peaks = {}
+    for frame in ("wrist_ur_link", None):
+        s = spec.model_copy(update={"impulse": spec.impulse.model_copy(update={"frame": frame})})
+        scen = experiments.trial_scenario({"sensors": "ideal"}, s, robot, task)
+        trial = ex.simulate(robot, ex.controllers.CTC(), task, scenario=scen, seed=0)
+        during = (trial.t > 10.0) & (trial.t < 10.1)
+        peaks[frame] = float(np.max(np.linalg.norm(trial.wrench[during, :3], axis=1)))
+        peaks[(frame, "q")] = float(np.max(np.abs(trial.q_des[during] - trial.q[during])))
+    assert peaks[None] == pytest.approx(20.0, rel=0.05)  # at the handle: the sensor reads the push
+    assert peaks["wrist_ur_link"] < 1e-9  # on the link: the sensor reads nothing
+    assert peaks[("wrist_ur_link", "q")] > 1e-4  # and the arm is pushed all the same
+
+
+def test_an_impulse_frame_that_is_not_the_robots_is_refused_naming_it(tmp_path):
+    text = (ROOT / "experiments" / "wu2019_table3.toml").read_text().replace('"wrist_ur_link"', '"wrist_link9"', 1)
+    text = text.replace('"../tuned/', f'"{ROOT}/tuned/')  # the tuned files, from elsewhere
+    (tmp_path / "bad.toml").write_text(text)
+    with pytest.raises(ValueError, match="impulse frame 'wrist_link9'"):
+        experiments.load(tmp_path / "bad.toml")

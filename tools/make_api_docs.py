@@ -16,6 +16,7 @@ MODULES = [
     "exorehab.tasks",
     "exorehab.subjects",
     "exorehab.scenario",
+    "exorehab.calibration",
     "exorehab.simulation",
     "exorehab.controllers",
     "exorehab.kinematics",

@@ -36,7 +36,10 @@ def _num(v: float) -> str:
 
 def section(exp, folder: pathlib.Path) -> list[str]:
     with open(folder / "metrics.csv") as f:
-        ours = {(r["task"], r["subject"], r["controller"], r["joint"], r["metric"]): float(r["value"]) for r in csv.DictReader(f)}
+        ours = {
+            (r["task"], r["subject"], r["controller"], r["joint"], r["metric"]): float(r["value"])
+            for r in csv.DictReader(f)
+        }
     with open(folder / "verdicts.csv") as f:
         verdicts = list(csv.DictReader(f))
     cal = exp.calibration
@@ -69,13 +72,19 @@ def section(exp, folder: pathlib.Path) -> list[str]:
         lines.append("")
     claims = [v for v in verdicts if v["metric"] == "pooled"]
     if claims:
-        lines += ["| claim | verdict | ratio [95 % interval] | cells: hold / undecided / reversed | subjects |",
-                  "|---|---|---|---|---|"]
+        lines += [
+            "| claim | verdict | ratio [95 % interval] | cells: hold / undecided / reversed | subjects |",
+            "|---|---|---|---|---|",
+        ]
         for c in claims:
             cells = [v for v in verdicts if v["claim"] == c["claim"] and v["metric"] != "pooled"]
-            counts = [sum(1 for v in cells if v["verdict"] == k) for k in ("holds", "no detectable difference", "reversed")]
+            counts = [
+                sum(1 for v in cells if v["verdict"] == k) for k in ("holds", "no detectable difference", "reversed")
+            ]
             ci = f"{_num(float(c['ratio']))} [{_num(float(c['ci_low']))}, {_num(float(c['ci_high']))}]"
-            lines.append(f"| {c['claim']} | **{c['verdict']}** | {ci} | {' / '.join(map(str, counts))} | {c['subjects']} |")
+            lines.append(
+                f"| {c['claim']} | **{c['verdict']}** | {ci} | {' / '.join(map(str, counts))} | {c['subjects']} |"
+            )
         lines.append("")
     return lines
 

@@ -185,10 +185,10 @@ class AGSOSMC_TDE(Controller):
     Source: document 002 ch. 3, eqs. (3.8)–(3.22).
 
     Parameters:
-        lambda_ [1/s] (per joint, default 42.2, in [0, ∞)): sliding-surface slope Λ — (3.8), Table 3.3
-        phi [1/s] (per joint, default 15.7, in [0, ∞)): second-order surface gain φ — (3.12), Table 3.3
-        beta (per joint, default 2.82, in [0.01, ∞)): adaptation constant β of the switching gain — (3.18), Table 3.3
-        k0 [rad/s³] (per joint, default 0.01, in [0, ∞)): initial switching gain K̂(0) — Table 3.3
+        lambda_ [1/s] (per joint, default 42.2, in [0, ∞)): sliding-surface slope Λ — (3.8), Table 3.4
+        phi [1/s] (per joint, default 15.7, in [0, ∞)): second-order surface gain φ — (3.12), Table 3.4
+        beta (per joint, default 2.82, in [0.01, ∞)): adaptation constant β of the switching gain — (3.18), Table 3.4
+        k0 [rad/s³] (per joint, default 0.01, in [0, ∞)): initial switching gain K̂(0) — Table 3.4
         boundary [rad/s²] (scalar, default 0.5, in [0, ∞)): ε of the smooth sign and of the adaptation dead zone (0 = the printed law; the exact sign makes K̂ grow on its own chattering at 2 kHz)
         velocity_filter_hz [Hz] (scalar, default unset, in (0, ∞]): velocity filter the TDE pairs its commands with (unset: the trial's own velocity measurement)
         tde_smoothing_hz [Hz] (scalar, default 5, in (0, ∞]): first-order low-pass of both TDE terms (∞ = none)
@@ -202,8 +202,8 @@ class SOSMC(Controller):
     Source: document 002 ch. 3 scenario 1 (constant-gain comparison).
 
     Parameters:
-        lambda_ [1/s] (per joint, default 42.2, in [0, ∞)): sliding-surface slope Λ — (3.8), Table 3.3
-        phi [1/s] (per joint, default 15.7, in [0, ∞)): second-order surface gain φ — (3.12), Table 3.3
+        lambda_ [1/s] (per joint, default 42.2, in [0, ∞)): sliding-surface slope Λ — (3.8), Table 3.4
+        phi [1/s] (per joint, default 15.7, in [0, ∞)): second-order surface gain φ — (3.12), Table 3.4
         k0 [rad/s³] (per joint, default 5, in [0, ∞)): constant switching gain K (not in the thesis)
         boundary [rad/s²] (scalar, default 0.5, in [0, ∞)): ε of the smooth sign and of the adaptation dead zone (0 = the printed law; the exact sign makes K̂ grow on its own chattering at 2 kHz)
         velocity_filter_hz [Hz] (scalar, default unset, in (0, ∞]): velocity filter the TDE pairs its commands with (unset: the trial's own velocity measurement)

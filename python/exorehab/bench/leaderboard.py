@@ -200,7 +200,9 @@ def plants(suite: Suite) -> list[str]:
         for name, scen in e.named_scenarios.items():
             if Scenario.load(scen).calibration == "calibrated":
                 fit = C.load(e.robot).fit
-                out.append(f"{e.robot}/{name}: calibrated plant ({C.path_of(e.robot).name}, `{fit.command}`, {fit.date})")
+                out.append(
+                    f"{e.robot}/{name}: calibrated plant ({C.path_of(e.robot).name}, `{fit.command}`, {fit.date})"
+                )
             else:
                 out.append(f"{e.robot}/{name}: the plant as published (the robot's ASSUMED defaults, no calibration)")
     return out

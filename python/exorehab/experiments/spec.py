@@ -330,7 +330,9 @@ class CalibrationTarget(Strict):
 
     def fitted(self, p) -> bool:
         """Whether published value ``p`` enters the fit."""
-        return p.controller == self.baseline and p.metric in self.metrics and f"{p.joint}:{p.metric}" not in self.exclude
+        return (
+            p.controller == self.baseline and p.metric in self.metrics and f"{p.joint}:{p.metric}" not in self.exclude
+        )
 
 
 # A subject entry is a reference (a string) or a table: told apart by its

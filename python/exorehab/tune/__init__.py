@@ -4,12 +4,14 @@
   a disjoint test population (the leaderboard's ranking metric).
 - ``nominal``: Optuna on the nominal model alone (no subject, no
   perturbation), as document 000 optimised its baseline offline.
+- ``experiment``: the documents' one tuning rule, every controller an
+  experiment file compares tuned the same way (``--experiment FILE``).
 
-Both search the space each controller declares in the registry
+All search the space each controller declares in the registry
 (``exorehab.controllers.search_space``).
 """
 
-from exorehab.tune import nominal
+from exorehab.tune import experiment, nominal
 from exorehab.tune.study import (
     FAILED,
     SPACES,
@@ -28,6 +30,7 @@ __all__ = [
     "SPACES",
     "baseline_from",
     "evaluate",
+    "experiment",
     "nominal",
     "rescore",
     "score_study",
