@@ -191,7 +191,9 @@ def test_tuning_compares_with_an_experiment_files_gains_when_asked(tiny):
     from exorehab import tune as T
 
     base = T.baseline_from(ROOT / "experiments" / "wu2019_table1.toml", "OBSMC")
-    assert base["k"] == pytest.approx(20.9145)
+    # The file takes OBSMC's gains from its tuned file by reference: those are the baseline.
+    tuned = ex.schema.read_toml(ROOT / "tuned" / "experiments" / "wu2019_table1_OBSMC.toml", "tuned")
+    assert base == tuned["controllers"][0]["params"]
     res = T.tune(tiny, "OBSMC", "nuaa7", "sine", trials=2, seed=1, train=1, test=1, baseline=base)
     assert res["baseline"] == base
     with pytest.raises(ValueError, match="no controller"):

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Annotated, Literal
+from typing import Literal
 
 import numpy as np
-from pydantic import Discriminator, Field, Tag, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from exorehab import active, controllers, robots, subjects, tasks
 from exorehab.metrics import ROW_METRICS, STEP, TRACKING
@@ -335,23 +335,34 @@ class CalibrationTarget(Strict):
         )
 
 
-# A subject entry is a reference (a string) or a table: told apart by its
-# type, so an error names the table's field, not both alternatives.
-SubjectEntry = Annotated[
-    Annotated[str, Tag("ref")] | Annotated[SubjectSpec, Tag("inline")],
-    Discriminator(lambda v: "ref" if isinstance(v, str) else "inline"),
-]
-
-
 class Experiment(Strict):
     name: SafeName
     document: str
     title: str
     robot: str
-    subjects: list[SubjectEntry] = Field(
+    subjects: list[str | SubjectSpec] = Field(
         min_length=1, description="the documents' by reference ('wu2019:S1', …) or written in the file"
     )
     statistics: Statistics = Statistics()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _subject_entries(cls, data):
+        # A reference (a string) or a table, told apart by type: an error names the table's
+        # field, not both alternatives of the union.
+        v = data.get("subjects") if isinstance(data, dict) else None
+        if not isinstance(v, list):
+            return data
+        out = []
+        for i, x in enumerate(v):
+            if isinstance(x, dict):
+                try:
+                    x = SubjectSpec.model_validate(x)
+                except ValidationError as e:
+                    raise ValueError(f"subjects[{i}]: {describe(e)}") from None
+            out.append(x)
+        return {**data, "subjects": out}
+
     seed: int = Field(default=0, ge=0, le=MAX_SEED, description="the core's seeds are unsigned 64-bit")
     repetitions: int = Field(
         default=1,

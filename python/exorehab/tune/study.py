@@ -305,13 +305,14 @@ def _toml(v) -> str:
 
 def baseline_from(path, name: str) -> dict:
     """The gains of controller ``name`` in an experiment or suite file (its first entry of that name)."""
-    from exorehab.schema import read_toml
+    from exorehab.schema import _included, read_toml
 
+    path = pathlib.Path(path)
     data = read_toml(path, "experiment or suite")
     entries = list(data.get("controllers", []))
     for e in data.get("entries", []):
         entries += e.get("controllers", [])
-    for c in entries:
+    for c in (_included(c, path) for c in entries):  # an entry `from = "tuned file"` is that file's
         if c.get("name") == name and not c.get("label", "").endswith("-tuned"):
             return dict(c.get("params", {}))
     raise ValueError(f"{path}: no controller named {name!r}")
