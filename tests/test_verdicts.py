@@ -133,6 +133,10 @@ def test_inline_and_drawn_subjects_run_and_the_claim_is_judged_over_subjects_and
     assert claim["verdict"] == verdicts[-1]["verdict"] and claim["subjects"] == 4
     report = (tmp_path / "out" / "report.md").read_text()
     assert "4 subjects × 2 seeds" in report and "N000, N001" in report
+    # Judged again from the files alone: the same verdicts, to the last digit.
+    before = (tmp_path / "out" / "verdicts.csv").read_text()
+    again = experiments.rejudge(exp, tmp_path / "out")
+    assert (tmp_path / "out" / "verdicts.csv").read_text() == before and again["claims"] == res["claims"]
 
 
 @pytest.mark.parametrize(
@@ -205,3 +209,14 @@ def test_an_impulse_frame_that_is_not_the_robots_is_refused_naming_it(tmp_path):
     (tmp_path / "bad.toml").write_text(text)
     with pytest.raises(ValueError, match="impulse frame 'wrist_link9'"):
         experiments.load(tmp_path / "bad.toml")
+
+
+def test_a_cell_won_outright_weighs_as_a_large_win_not_an_infinite_one():
+    """One cell where `better` scores 0 and one where `worse` does must not cancel to "1 [1, 1]"."""
+    rng = np.random.default_rng(4)
+    w = 1.0 + 0.05 * rng.random((5, 2))
+    zero = np.zeros((5, 2))
+    cells = [cell(zero, w), cell(w, zero), cell(0.5 * w, w)]
+    per, pooled = stats.judge(cells, seed=1)
+    assert [c.ratio for c in per[:2]] == [0.0, math.inf]
+    assert pooled.ratio == pytest.approx(0.5 ** (1 / 3)) and pooled.verdict == stats.HOLDS

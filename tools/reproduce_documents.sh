@@ -5,9 +5,9 @@
 #   2. tune every compared controller by the one rule on the calibrated plant
 #      (tuned/experiments/*.toml; exorehab tune all --experiment, see exorehab/tune/experiment.py);
 #   3. run every experiment file in full (out/EXPERIMENT/: report.md, metrics.csv, verdicts.csv, figures).
-# Step 1 runs each baseline at the gains its file references, so a second pass of 1–2 after a first
-# converges the calibration and the baselines' tuning (the committed files are one pass after the
-# baselines of documents 000 and 001 were tuned on the as-published plant; docs/experiments.md).
+# Step 1 runs each baseline at the gains its file references; the committed files are two passes of
+# all three steps after documents 000 and 001's baselines were tuned on the as-published plant
+# (docs/experiments.md, "A plant calibrated to each document", says how far the passes agree).
 # Usage: tools/reproduce_documents.sh [calibrate] [tune] [run]   (default: all three); JOBS=2 in parallel.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -12,7 +12,7 @@ the same plant and seed for every controller, and writes
   control input — the kinds of figures the document shows.
 """
 
-from exorehab.experiments.run import controller_trial, impulse_wrench, run, trial_scenario
+from exorehab.experiments.run import controller_trial, impulse_wrench, rejudge, run, trial_scenario
 from exorehab.experiments.spec import (
     Claim,
     ControllerSpec,
@@ -43,6 +43,7 @@ __all__ = [
     "controller_trial",
     "impulse_wrench",
     "load",
+    "rejudge",
     "run",
     "SubjectSpec",
     "sample_around",

@@ -203,3 +203,27 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
         w.writerows([exp.name, *v] for v in rendered["verdicts"])
     trials = total * max(1, len(exp.variants))
     return {"rows": rows, "claims": rendered["claims"], "failures": failures, "trials": trials, "out": str(out)}
+
+
+def rejudge(exp: Experiment, out, quick: bool = False) -> dict:
+    """report.md and verdicts.csv again from a finished run's metrics.csv,
+    samples.csv and failures.csv in ``out`` (no trial is run): for a change
+    in how claims are judged. The result is :func:`run`'s, without ``trials``."""
+    import pathlib
+
+    out = pathlib.Path(out)
+
+    def table(name):
+        with open(out / name, newline="") as f:
+            return list(csv.reader(f))[1:]
+
+    rows = [(*r[:6], float(r[6])) for r in table("metrics.csv")]
+    samples = [(*r[:6], int(r[6]), float(r[7])) for r in table("samples.csv")]
+    failures = [tuple(r) for r in table("failures.csv")]
+    rendered = report(exp, rows, samples, exp.all_subjects(quick), quick, failures)
+    (out / "report.md").write_text(rendered["text"])
+    with open(out / "verdicts.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(VERDICT_COLUMNS)
+        w.writerows([exp.name, *v] for v in rendered["verdicts"])
+    return {"rows": rows, "claims": rendered["claims"], "failures": failures, "out": str(out)}

@@ -10,15 +10,16 @@ are the trials of the experiment's subjects, each with its repetitions
   is better by that factor.
 - **Uncertainty**: a two-stage (cluster) bootstrap — subjects resampled with
   replacement, then each chosen subject's repetitions — ``BOOTSTRAP``
-  resamples, seeded from the experiment's seed, percentile interval at
+  resamples, seeded from the experiment's seed, percentile interval (no
+  interpolation between resamples, so a ratio of inf stays inf) at
   ``CONFIDENCE``. Resampling subjects, not trials, keeps a subject's seeds
   (which share its arm) from counting as independent evidence.
 - **Verdict**: ``holds`` when the whole interval is below 1, ``reversed``
   above 1, ``no detectable difference`` when it contains 1. With fewer than
   ``MIN_SUBJECTS`` subjects there is no interval and the verdict is ``not
   enough samples`` (a quick run).
-- **The claim as a whole**: the geometric mean of its cells' ratios, with the
-  same bootstrap (each resample shares its subjects across the cells, so the
+- **The claim as a whole**: the geometric mean of its cells' ratios (each
+  clipped to [1/1000, 1000]), with the same bootstrap (each resample shares its subjects across the cells, so the
   cells' correlation is kept), and the same three-way verdict.
 
 A value that is not finite (a step never reached, so its rise time is
@@ -101,19 +102,24 @@ def judge(cells: list[tuple[list[list[float]], list[list[float]]]], seed: int) -
     alpha = (1.0 - CONFIDENCE) / 2.0
     per = []
     for k, r in enumerate(point):
-        lo, hi = np.quantile(boot[k], [alpha, 1.0 - alpha])
+        lo, hi = np.quantile(boot[k], [alpha, 1.0 - alpha], method="inverted_cdf")
         per.append(Judged(float(r), float(lo), float(hi), _verdict(lo, hi, n), n))
     pooled = _geomean(boot.T)
-    lo, hi = np.quantile(pooled, [alpha, 1.0 - alpha])
+    lo, hi = np.quantile(pooled, [alpha, 1.0 - alpha], method="inverted_cdf")
     return per, Judged(float(pooled_point), float(lo), float(hi), _verdict(lo, hi, n), n)
 
 
+#: A cell's ratio enters the claim's geometric mean clipped to [1/CLIP, CLIP]: a cell
+#: where one controller scores 0 (no overshoot, never left the band) is a large win,
+#: not an infinite one that would erase every other cell.
+CLIP = 1000.0
+
+
 def _geomean(ratios: np.ndarray) -> np.ndarray:
-    """Geometric mean along the last axis; a ratio of 0 or inf pulls it to 0 or inf."""
+    """Geometric mean along the last axis of the ratios clipped to [1/CLIP, CLIP]."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        lg = np.log(ratios)
-        m = lg.mean(axis=-1)
-    return np.where(np.isnan(m), 1.0, np.exp(m))  # +inf and -inf together: as likely one as the other
+        lg = np.log(np.clip(ratios, 1.0 / CLIP, CLIP))
+    return np.exp(lg.mean(axis=-1))
 
 
 def describe(j: Judged) -> str:
