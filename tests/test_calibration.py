@@ -116,3 +116,16 @@ def test_training_subjects_are_neither_the_documents_nor_the_verdicts_sample():
     judged = [s for _, s, _ in exp.all_subjects()]
     assert [p.name for p in train] == ["T000", "T001", "T002"]
     assert not {(p.height_m, p.mass_kg) for p in train} & {(p.height_m, p.mass_kg) for p in judged}
+
+
+def test_a_bench_run_describes_the_calibrated_values_it_runs_with():
+    """The bench folder's configuration hash covers the calibration's values, not only the
+    word "calibrated": a new calibration file makes the stored results stale."""
+    from exorehab import bench as S
+
+    suite = S.load(ROOT / "suites" / "default.toml")
+    run = S.plan(suite, quick=True)[0]
+    cal = calibration.load(run["robot"]).scenario
+    assert run["scenario"]["calibration"] == "calibrated"
+    assert run["scenario"]["actuator_lag_s"] == cal.actuator_lag_s
+    assert run["scenario"]["plant"]["friction_scale"] == cal.plant.friction_scale

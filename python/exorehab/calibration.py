@@ -70,7 +70,10 @@ SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
     # ETS-MARSE (document 002): brushless motors, harmonic drives, Hall sensors.
     "ets_marse": {
         "actuator_lag_s": (0.0002, 0.01, True),  # current loop + I/O latency (ASSUMED 0.5 ms)
-        "position_noise_rad": (1e-5, 0.003, True),  # electrical noise on the angle (ASSUMED none)
+        # Count flicker on the Hall-sensor angle (ASSUMED none): at most about half a count (a count is
+        # 2π/(72·120) = 0.73 mrad on joints 1, 2). More is not a count-based sensor, and the safety
+        # supervisor's jump check (velocity limit × 4 periods, 4.5 mrad on joint 2) would trip on it.
+        "position_noise_rad": (1e-5, 5e-4, True),
         "plant.quantization_scale": (0.5, 4.0, True),  # Hall states per turn (ASSUMED 12 pole pairs × 6)
         "plant.velocity_cutoff_hz": (5.0, 50.0, True),  # differentiator low-pass (ASSUMED 20 Hz)
         "plant.friction_scale": (0.25, 4.0, True),  # harmonic-drive friction (ASSUMED from the URDF)

@@ -17,6 +17,7 @@ from exorehab.bench import pool, store
 from exorehab.bench.leaderboard import html_report, leaderboard
 from exorehab.bench.spec import Entry, Suite, SuiteController, SuiteTask, population
 from exorehab.bench.store import COLUMNS
+from exorehab.scenario import Scenario
 from exorehab.simulation import simulate
 
 __all__ = ["COLUMNS", "DEFAULT_TIMEOUT_S", "execute", "make_run", "plan", "run"]
@@ -83,11 +84,15 @@ def make_run(
     if scenario not in scenarios:
         raise ValueError(f"{entry.robot}: no scenario {scenario!r}; the entry has {sorted(scenarios)}")
     key = (entry.robot, task.name, subject.name, tag or scenario, c.key)
+    # The scenario with its calibration applied: the values the plant runs with are in the
+    # run's description, so a new calibration file changes the folder's configuration hash
+    # and the results of the old one are never taken for current.
+    resolved = Scenario.load(scenarios[scenario]).resolved(entry.robot).model_dump(exclude_unset=True)
     return {
         "key": key,
         "seed": _seed(suite, key),
         "robot": entry.robot,
-        "scenario": scenarios[scenario],
+        "scenario": resolved,
         "task": task.model_dump(),
         "subject": subject,
         "controller": c.model_dump(),
