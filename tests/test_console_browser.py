@@ -398,9 +398,8 @@ def test_a_live_session_its_arm_plots_patient_screens_estop_and_report(served, p
     assert wait_ended(page) == "estopped"
     s = api(page, f"/api/sessions/{sid}")
     assert s["status"] == "estopped" and s["fault"] == "Estop"
-    # Ended before its planned length: the recording against the plan's own length (10 periods of π·span/speed).
-    planned_s = 10 * math.pi * (SHORT["high_deg"] - SHORT["low_deg"]) / SHORT["speed_deg_s"]
-    assert s["metrics"]["duration_s"] < planned_s, (s["metrics"]["duration_s"], planned_s)
+    # Ended by the e-stop, not by its plan: the recording holds the transition to the safe state it caused.
+    assert any(f["cause"] == "Estop" and f["to"] == "safe" for f in s["metrics"]["faults"]), s["metrics"]["faults"]
     assert s["metrics"]["estop_server_us"] == [server_us]
     times = {"session": sid, "press_to_safe_ms": round(press_to_safe_ms, 1), "server_us": server_us,
              "estop_server_us": s["metrics"]["estop_server_us"]}  # fmt: skip
