@@ -13,6 +13,26 @@ TREE_URDF = ROOT / "crates" / "core" / "tests" / "data" / "tree.urdf"
 LOCKED = '["shoulder_aa", "elbow_fe", "forearm_ps", "wrist_fe", "wrist_ur"]'
 
 
+#: A one-second PAM-4 elbow task and two controllers (100 Hz control, 1 kHz plant: fast
+#: trials), the tables that small experiment files in the tests end with.
+PAM4_ELBOW = """
+[[tasks]]
+name = "elbow"
+kind = "Sinusoid"
+duration_s = 1.0
+amplitude_deg = { elbow_fe = 10.0 }
+frequency_hz = 0.5
+offset_deg = { elbow_fe = 45.0 }
+joints = ["elbow_fe"]
+
+[[controllers]]
+name = "CTC"
+
+[[controllers]]
+name = "PDGravity"
+"""
+
+
 def nuaa7_suite(name: str, seed: int, size: int, duration_s: float, scenario: str = "") -> str:
     """The start of a small test suite: NUAA-7 with every joint but the
     shoulder's flexion locked, and its task "sine" (20° at 0.5 Hz for

@@ -21,13 +21,14 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import PAM4_ELBOW, ROOT
 
 import exorehab as ex
 from exorehab import bench, experiments, schema, tune
 
 # A small experiment on PAM-4 (100 Hz control, 1 kHz plant): fast trials.
-TINY = """
+TINY = (
+    """
 name = "tiny"
 document = "test"
 title = "a tiny experiment"
@@ -35,22 +36,9 @@ robot = "pam4"
 subjects = ["chen2020"]
 metrics = ["mae_deg"]
 statistics = { population = 0 }  # the file's subject alone: the counts below are the file's trials
-
-[[tasks]]
-name = "elbow"
-kind = "Sinusoid"
-duration_s = 1.0
-amplitude_deg = { elbow_fe = 10.0 }
-frequency_hz = 0.5
-offset_deg = { elbow_fe = 45.0 }
-joints = ["elbow_fe"]
-
-[[controllers]]
-name = "CTC"
-
-[[controllers]]
-name = "PDGravity"
 """
+    + PAM4_ELBOW
+)
 
 UNSTABLE_TASK = """
 [[tasks]]

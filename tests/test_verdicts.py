@@ -9,7 +9,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import PAM4_ELBOW, ROOT
 
 import exorehab as ex
 from exorehab import experiments
@@ -78,7 +78,8 @@ def test_cells_must_pair_the_same_subjects():
         stats.judge([cell([[1.0]] * 3, [[1.0]] * 2)], seed=0)
 
 
-TINY = """
+TINY = (
+    """
 name = "tiny"
 document = "test"
 title = "a tiny experiment"
@@ -87,27 +88,15 @@ subjects = ["chen2020", { name = "short", sex = "F", height_m = 1.52, mass_kg = 
 metrics = ["mae_deg"]
 repetitions = 2
 statistics = { population = 2 }
-
-[[tasks]]
-name = "elbow"
-kind = "Sinusoid"
-duration_s = 1.0
-amplitude_deg = { elbow_fe = 10.0 }
-frequency_hz = 0.5
-offset_deg = { elbow_fe = 45.0 }
-joints = ["elbow_fe"]
-
-[[controllers]]
-name = "CTC"
-
-[[controllers]]
-name = "PDGravity"
-
+"""
+    + PAM4_ELBOW
+    + """
 [[claims]]
 better = "CTC"
 worse = "PDGravity"
 metrics = ["mae_deg", "chattering_hf"]
 """
+)
 
 
 def test_inline_and_drawn_subjects_run_and_the_claim_is_judged_over_subjects_and_seeds(tmp_path):

@@ -953,11 +953,11 @@ def _tuned_file(out: str, name: str, force: bool):
 
 
 def _tune_experiment(key: str, file: str, trials: int, seed: int, train: int, out: str, force: bool) -> None:
-    from exorehab import experiments
+    from exorehab import controllers, experiments
     from exorehab.tune import experiment as TE
 
     exp = experiments.load(file)
-    keys = [c.key for c in exp.controllers if controllers_space(c.name)] if key == "all" else [key]
+    keys = [c.key for c in exp.controllers if controllers.search_space(c.name)] if key == "all" else [key]
     folder = "tuned/experiments" if out == TUNE_OUT else out
     targets = {k: _tuned_file(folder, f"{exp.name}_{k}.toml", force) for k in keys}  # before any study
     for k in keys:
@@ -973,12 +973,6 @@ def _tune_experiment(key: str, file: str, trials: int, seed: int, train: int, ou
             f"{k}: training {res['metric']} {res['train_tuned']:.4g} tuned vs {res['train_previous']:.4g} with the "
             f"file's gains; {res['params']} → {path}"
         )
-
-
-def controllers_space(name: str) -> dict:
-    from exorehab import controllers
-
-    return controllers.search_space(name)
 
 
 def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out: str, force: bool) -> None:
