@@ -21,7 +21,8 @@ controller, the parameter and the value.
 Any object with a ``step(t, q, qd, q_des, qd_des, qdd_des, extras)`` method
 (returning n joint torques) also works, slower, for prototyping, with the same
 semantics: it sees measured q and estimated q̇ only; ``extras`` holds ``dt``,
-``wrench`` (F/T, or None), ``camera`` and ``x_des``; ``reset(robot)`` is
+``wrench`` (the handle's F/T, or None), ``cuff`` (the upper-arm cuff's F/T
+on a robot with one, or None), ``camera`` and ``x_des``; ``reset(robot)`` is
 called first with the *nominal* robot if defined.
 """
 

@@ -63,6 +63,7 @@ class Recording:
     cycle_ns: np.ndarray
     miss: np.ndarray
     wrench: np.ndarray | None
+    cuff: np.ndarray | None = None
     transitions: list[dict] = field(default_factory=list)
     complete: bool = True
     problems: list[str] = field(default_factory=list)
@@ -183,9 +184,11 @@ def read(path) -> Recording:
             a[i] = [np.nan if x is None else x for x in v]
         return a
 
-    wrench = None
-    if cycles and cycles[0].get("wrench") is not None:
-        wrench = np.array([c["wrench"] if c.get("wrench") is not None else [np.nan] * 6 for c in cycles], float)
+    def wrench_array(key):
+        if not (cycles and cycles[0].get(key) is not None):
+            return None
+        return np.array([c[key] if c.get(key) is not None else [np.nan] * 6 for c in cycles], float)
+
     return Recording(
         path=str(p),
         robot=session.get("robot", ""),
@@ -198,7 +201,8 @@ def read(path) -> Recording:
         **{k: np.array([c.get(k, False) for c in cycles], bool) for k in _FLAG_FIELDS},
         mode=np.array([c["mode"] for c in cycles], dtype=object),
         fault=np.array([c["fault"] or "" for c in cycles], dtype=object),
-        wrench=wrench,
+        wrench=wrench_array("wrench"),
+        cuff=wrench_array("cuff"),
         transitions=transitions,
         complete=complete,
         problems=problems,
@@ -212,9 +216,11 @@ def table(log: Recording) -> dict[str, np.ndarray]:
         a = getattr(log, k)
         for j, name in enumerate(log.joint_names):
             cols[f"{k}.{name}"] = a[:, j]
-    if log.wrench is not None:
-        for j, axis in enumerate(("fx", "fy", "fz", "tx", "ty", "tz")):
-            cols[f"wrench.{axis}"] = log.wrench[:, j]
+    for key in ("wrench", "cuff"):
+        w = getattr(log, key)
+        if w is not None:
+            for j, axis in enumerate(("fx", "fy", "fz", "tx", "ty", "tz")):
+                cols[f"{key}.{axis}"] = w[:, j]
     for k in (*_SCALAR_FIELDS[1:], *_FLAG_FIELDS):
         cols[k] = getattr(log, k)
     cols["mode"] = log.mode.astype(str)

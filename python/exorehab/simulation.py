@@ -25,7 +25,8 @@ class Trial:
     controller saw; ``q_des``…: the reference; ``tau``: the joint torque the
     actuators actually applied (after saturation and lag); ``command``: the
     controller's raw output; ``x``: true end-effector position; ``wrench``:
-    F/T reading (sensor axes); ``x_des``: Cartesian reference [x, ẋ, ẍ] (N, 9)
+    F/T reading (sensor axes); ``cuff``: the upper-arm cuff's F/T reading
+    (N, 6, its sensor axes) on a robot with one (NUAA-7), else None; ``x_des``: Cartesian reference [x, ẋ, ẍ] (N, 9)
     of a Cartesian task, else None; ``camera``: the camera's end-effector
     position (N, 3) when one is fitted, else None; ``patient_force``,
     ``intended``: a virtual patient's force at the handle (N, base axes) and
@@ -51,6 +52,7 @@ class Trial:
     plant_rate_hz: float
     x_des: np.ndarray | None = None
     camera: np.ndarray | None = None
+    cuff: np.ndarray | None = None
     patient_force: np.ndarray | None = None
     intended: np.ndarray | None = None
     log: dict[str, np.ndarray] = field(default_factory=dict)

@@ -101,6 +101,7 @@ fn slotine_li_step_does_not_allocate() {
                 qd_des: &zero,
                 qdd_des: &zero,
                 wrench: None,
+                cuff: None,
                 camera: None,
                 x_des: None,
             };
@@ -158,7 +159,7 @@ fn trial_loop_does_not_allocate_per_step() {
         let before = allocations();
         let (mut plant, mut sensors, timing, ft) = build(model, Some(&subject), &scenario, &q0, &qd0, 1).unwrap();
         let mut ctl = Ctc::new(vec![900.0; n], vec![60.0; n]);
-        let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
+        let probes = Probes::new(&model, ft).unwrap();
         let log = run(model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes).unwrap();
         assert!(log.q.iter().all(|v| v.is_finite()));
         allocations() - before
@@ -211,7 +212,7 @@ fn document_002_controllers_do_not_allocate_per_step() {
         let mut ctl = make(k);
         let before = allocations();
         let (mut plant, mut sensors, timing, ft) = build(&model, None, &scenario, &q0, &vec![0.0; n], 1).unwrap();
-        let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
+        let probes = Probes::new(&model, ft).unwrap();
         let log = run(&model, &mut plant, &mut sensors, &task, ctl.as_mut(), &timing, probes).unwrap();
         assert!(log.q.iter().all(|v| v.is_finite()), "{}", ctl.name());
         allocations() - before
@@ -265,7 +266,7 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
         let mut active = ActiveReference::new(mode, 3.0);
         let (mut plant, mut sensors, timing, ft) =
             build(&model, None, &Scenario::default(), &q0, &vec![0.0; n], 1).unwrap();
-        let probes = Probes { end_effector: model.end_effector, force_sensor: ft };
+        let probes = Probes::new(&model, ft).unwrap();
         let inter = Interaction { active: Some(&mut active), patient: Some(&mut patient) };
         let log =
             run_with(&model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes, inter, RunOptions::default())

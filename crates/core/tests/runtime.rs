@@ -103,16 +103,7 @@ fn a_session_runs_the_batch_trial_loop_bit_for_bit_when_nothing_goes_wrong() {
     let cycles = 2000u64;
     let task = sine(&m, (cycles - 1) as f64 / RATE);
     let (mut plant, mut sensors, timing, ft) = build(&m, None, &Scenario::default(), &q0, &[0.0; 7], 7).unwrap();
-    let log = run(
-        &m,
-        &mut plant,
-        &mut sensors,
-        &task,
-        &mut ctc(7),
-        &timing,
-        Probes { end_effector: m.end_effector, force_sensor: ft },
-    )
-    .unwrap();
+    let log = run(&m, &mut plant, &mut sensors, &task, &mut ctc(7), &timing, Probes::new(&m, ft).unwrap()).unwrap();
     let r = session_run(&mut ctc(7), SimFaults::default(), cycles, no_ramp, None);
     assert!(r.modes.iter().all(|m| *m == Mode::Running), "no fault, no ramp: always running");
     // The batch log holds q before each sample's advance; the session's q is after it.

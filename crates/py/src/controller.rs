@@ -20,6 +20,9 @@ fn interfaces<'py>(py: Python<'py>, i: &Interfaces) -> PyResult<Bound<'py, PyLis
     if i.wrench {
         v.push("wrench");
     }
+    if i.cuff {
+        v.push("cuff");
+    }
     if i.camera {
         v.push("camera");
     }
@@ -165,6 +168,7 @@ impl Controller for PythonController {
             let r = (|| -> PyResult<Vec<f64>> {
                 extras.set_item("dt", x.dt)?;
                 set("wrench", x.wrench.map(|w| &w[..]))?;
+                set("cuff", x.cuff.map(|w| &w[..]))?;
                 set("camera", x.camera.map(|w| &w[..]))?;
                 set("x_des", x.x_des.map(|w| &w[..]))?;
                 let args = (

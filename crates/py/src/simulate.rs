@@ -113,10 +113,14 @@ fn log_to_py<'py>(
     ] {
         out.set_item(name, rows_owned(py, v, w)?)?;
     }
-    let TrialLog { x_des, camera, patient_force, intended, log_names, log: signals, .. } = log;
-    for (name, v, w) in
-        [("x_des", x_des, 9), ("camera", camera, 3), ("patient_force", patient_force, 3), ("intended", intended, 3)]
-    {
+    let TrialLog { x_des, camera, cuff, patient_force, intended, log_names, log: signals, .. } = log;
+    for (name, v, w) in [
+        ("x_des", x_des, 9),
+        ("camera", camera, 3),
+        ("cuff", cuff, 6),
+        ("patient_force", patient_force, 3),
+        ("intended", intended, 3),
+    ] {
         if v.is_empty() {
             out.set_item(name, py.None())?;
         } else {

@@ -36,8 +36,8 @@ const fn scalar(name: &'static str, unit: &'static str, default: f64, meaning: &
 
 /// Needs a Cartesian path; sees the hand through the camera when one is fitted.
 const NEEDS: Needs = Needs {
-    required: Interfaces { wrench: false, camera: false, cartesian_reference: true },
-    optional: Interfaces { wrench: false, camera: true, cartesian_reference: false },
+    required: Interfaces { wrench: false, cuff: false, camera: false, cartesian_reference: true },
+    optional: Interfaces { wrench: false, cuff: false, camera: true, cartesian_reference: false },
 };
 
 /// Registry entry.

@@ -62,8 +62,8 @@ const K_NULL_D: ParamSpec = scalar("k_null_d", "1/s", 10.0, "null-space posture 
 
 /// Needs a Cartesian path; sees the hand through the camera when one is fitted, else by the nominal FK.
 const NEEDS: Needs = Needs {
-    required: Interfaces { wrench: false, camera: false, cartesian_reference: true },
-    optional: Interfaces { wrench: false, camera: true, cartesian_reference: false },
+    required: Interfaces { wrench: false, cuff: false, camera: false, cartesian_reference: true },
+    optional: Interfaces { wrench: false, cuff: false, camera: true, cartesian_reference: false },
 };
 
 /// Registry entry: AVSMC-R.

@@ -37,7 +37,7 @@ const THESIS_K2: [f64; 7] = [80.0, 80.0, 64.0, 62.0, 80.0, 80.0, 80.0];
 /// Logs the F/T reading beside its estimate when the sensor is fitted.
 const NEEDS: Needs = Needs {
     required: Interfaces::JOINTS,
-    optional: Interfaces { wrench: true, camera: false, cartesian_reference: false },
+    optional: Interfaces { wrench: true, cuff: false, camera: false, cartesian_reference: false },
 };
 
 /// Registry entry.
@@ -205,7 +205,7 @@ impl Controller for Bfo {
             add_friction_compensation(model, x.qd, out);
         }
         if let Some(w) = x.wrench {
-            self.ft = wrench_in_base(model, data, x.q, w)?;
+            self.ft = wrench_in_base(model, data, x.q, model.end_effector, w)?;
         }
         let j = frame_jacobian(model, data, x.q, model.end_effector)?;
         for i in 0..n {

@@ -77,6 +77,10 @@ pub struct ControlInput<'a> {
     pub qdd_des: &'a [f64],
     /// F/T sensor at the handle, `[f; τ]` in the sensor frame, if fitted.
     pub wrench: Option<&'a [f64; 6]>,
+    /// F/T sensor in the upper-arm cuff (document 000's Γ1), `[f; τ]` about
+    /// the origin of the link `world::human::upper_arm_cuff` names, in its
+    /// axes, if fitted.
+    pub cuff: Option<&'a [f64; 6]>,
     /// Camera measurement of the end-effector position, if fitted.
     pub camera: Option<&'a [f64; 3]>,
     /// Cartesian reference `[x; ẋ; ẍ]` of a Cartesian task.
@@ -89,6 +93,8 @@ pub struct ControlInput<'a> {
 pub struct Interfaces {
     /// The F/T sensor at the handle (`ControlInput::wrench`).
     pub wrench: bool,
+    /// The F/T sensor in the upper-arm cuff (`ControlInput::cuff`).
+    pub cuff: bool,
     /// A camera measuring the end-effector position (`ControlInput::camera`).
     pub camera: bool,
     /// A Cartesian reference (`ControlInput::x_des`): a Cartesian task.
@@ -97,13 +103,16 @@ pub struct Interfaces {
 
 impl Interfaces {
     /// No input beyond the joints.
-    pub const JOINTS: Interfaces = Interfaces { wrench: false, camera: false, cartesian_reference: false };
+    pub const JOINTS: Interfaces = Interfaces { wrench: false, cuff: false, camera: false, cartesian_reference: false };
 
     /// Names of the inputs set in `self` but not in `provided`.
     pub fn missing_from(&self, provided: &Interfaces) -> Vec<&'static str> {
         let mut out = Vec::new();
         if self.wrench && !provided.wrench {
             out.push("the F/T sensor at the handle (scenario force_sensor)");
+        }
+        if self.cuff && !provided.cuff {
+            out.push("the F/T sensor in the upper-arm cuff (scenario force_sensor, on a robot with one)");
         }
         if self.camera && !provided.camera {
             out.push("a camera (scenario camera)");
@@ -212,10 +221,16 @@ pub(crate) fn add_friction_compensation(model: &Model, qd: &[f64], out: &mut [f6
     }
 }
 
-/// The F/T reading at the end effector (sensor axes) in base axes, `[f; m]`.
-pub(crate) fn wrench_in_base(model: &Model, data: &mut Data, q: &[f64], w: &[f64; 6]) -> Result<[f64; 6]> {
+/// An F/T reading in the axes of `frame` (the sensor's) in base axes, `[f; m]`.
+pub(crate) fn wrench_in_base(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    frame: crate::multibody::model::FrameId,
+    w: &[f64; 6],
+) -> Result<[f64; 6]> {
     crate::multibody::kinematics::forward_kinematics(model, data, q)?;
-    let r = crate::multibody::kinematics::frame_placement(model, data, model.end_effector)?.rot;
+    let r = crate::multibody::kinematics::frame_placement(model, data, frame)?.rot;
     let f = r * nalgebra::Vector3::new(w[0], w[1], w[2]);
     let m = r * nalgebra::Vector3::new(w[3], w[4], w[5]);
     Ok([f.x, f.y, f.z, m.x, m.y, m.z])
@@ -232,7 +247,7 @@ pub fn prepare(controller: &mut dyn Controller, ctx: &ControlContext<'_>) -> Res
 }
 
 /// Every input provided: for tests and tools that drive a controller by hand.
-pub const ALL_INTERFACES: Interfaces = Interfaces { wrench: true, camera: true, cartesian_reference: true };
+pub const ALL_INTERFACES: Interfaces = Interfaces { wrench: true, cuff: true, camera: true, cartesian_reference: true };
 
 /// Configure and reset a controller driven by hand (tests, tools) for
 /// `model` at control period `dt`, every input provided.

@@ -4,8 +4,10 @@
 //!
 //! - (3)–(6): e1 = θ_d − θ, ė1 = θ̇_d − θ̇, α1 = C e1, e2 = ė1 + α1;
 //! - (10): s = λ e1 + e2 = (λ + C) e1 + ė1;
-//! - (13): U_eq = M[(λ + C)ė1 + θ̈_d] + V θ̇ + τ_f − J2ᵀΓ2 (F/T at the end
-//!   effector when fitted; the paper's upper-arm sensor Γ1 is not simulated);
+//! - (13): U_eq = M[(λ + C)ė1 + θ̈_d] + V θ̇ + τ_f − J1ᵀΓ1 − J2ᵀΓ2, Γ1 the
+//!   upper-arm cuff's F/T and Γ2 the end effector's, each where fitted (the
+//!   cuff reads the upper arm's weight, the handle the hand's and any push:
+//!   `world::human::sensed_segments`);
 //! - (14), (15): U_hit = M[e1 + K sat(s)], sat with dead-zone compensation in
 //!   the odd form of errata 000: sign(s) outside |s| ≤ φ, ((1 − ρ)s + ρφ·sign(s))/φ inside;
 //! - (19), (20), (22): U_dis = M[ε̂ + β̂], β̂_i = Σ_j W_ij φ_j(ξ), Gaussian φ_j on
@@ -41,7 +43,7 @@ use crate::error::{Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::dynamics::{gravity, rnea};
 use crate::multibody::kinematics::frame_jacobian;
-use crate::multibody::model::Model;
+use crate::multibody::model::{FrameId, Model};
 
 const C: ParamSpec = ParamSpec {
     search: Some((0.5, 30.0)),
@@ -80,10 +82,10 @@ const FRICTION: ParamSpec = ParamSpec {
     equation: "(1)",
     ..ParamSpec::new("friction", "", Shape::Flag, 1.0, Bounds::within(0.0, 1.0))
 };
-/// Uses the F/T sensor when fitted (−J2ᵀΓ2 of eq. 1).
+/// Uses the F/T sensors when fitted (−J1ᵀΓ1 − J2ᵀΓ2 of eq. 13).
 const NEEDS: Needs = Needs {
     required: Interfaces::JOINTS,
-    optional: Interfaces { wrench: true, camera: false, cartesian_reference: false },
+    optional: Interfaces { wrench: true, cuff: true, camera: false, cartesian_reference: false },
 };
 
 /// Registry entry: NABSMC.
@@ -258,6 +260,8 @@ pub struct Nabsmc {
     /// the whole ξ (false, the equations as printed).
     pub per_joint_basis: bool,
     name: &'static str,
+    /// The frame the upper-arm cuff's reading is expressed in, where the robot has one.
+    cuff_frame: Option<FrameId>,
     rbfn: Rbfn,
     w: Vec<f64>,
     eps: Vec<f64>,
@@ -280,6 +284,7 @@ impl Nabsmc {
             friction: true,
             per_joint_basis: true,
             name: NABSMC.name,
+            cuff_frame: None,
             rbfn: Rbfn::diagonal(1, vec![1.0]),
             w: Vec::new(),
             eps: Vec::new(),
@@ -354,6 +359,10 @@ impl Controller for Nabsmc {
         } else {
             scales.iter().flat_map(|s| std::iter::repeat_n(*s, n)).collect()
         };
+        self.cuff_frame = match crate::world::human::upper_arm_cuff(&ctx.model.name) {
+            Some(link) => Some(ctx.model.frame_id(link)?),
+            None => None,
+        };
         self.rbfn = Rbfn::diagonal(self.gains.nodes, scale);
         self.w = vec![0.0; n * self.gains.nodes];
         self.eps = vec![0.0; n];
@@ -415,12 +424,15 @@ impl Controller for Nabsmc {
         if self.friction {
             add_friction_compensation(model, x.qd, out);
         }
-        if let Some(w) = x.wrench {
-            // −J2ᵀΓ2 with Γ2 the handle wrench in base axes.
-            let g2 = wrench_in_base(model, data, x.q, w)?;
-            let j = frame_jacobian(model, data, x.q, model.end_effector)?;
-            for i in 0..n {
-                out[i] -= (0..6).map(|r| j[(r, i)] * g2[r]).sum::<f64>();
+        // −J1ᵀΓ1 − J2ᵀΓ2 with Γ1, Γ2 the cuff's and the handle's wrench in base axes.
+        let sensors = [(self.cuff_frame, x.cuff), (Some(model.end_effector), x.wrench)];
+        for (frame, reading) in sensors {
+            if let (Some(frame), Some(w)) = (frame, reading) {
+                let g = wrench_in_base(model, data, x.q, frame, w)?;
+                let j = frame_jacobian(model, data, x.q, frame)?;
+                for i in 0..n {
+                    out[i] -= (0..6).map(|r| j[(r, i)] * g[r]).sum::<f64>();
+                }
             }
         }
         if self.observer {
@@ -531,6 +543,7 @@ mod tests {
             qd_des: &zero,
             qdd_des: &zero,
             wrench: None,
+            cuff: None,
             camera: None,
             x_des: None,
         };

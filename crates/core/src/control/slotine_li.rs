@@ -285,6 +285,7 @@ mod tests {
                 qd_des: &qdr,
                 qdd_des: &qddr,
                 wrench: None,
+                cuff: None,
                 camera: None,
                 x_des: None,
             };
@@ -391,6 +392,7 @@ mod tests {
             qd_des: &z,
             qdd_des: &z,
             wrench: None,
+            cuff: None,
             camera: None,
             x_des: None,
         };

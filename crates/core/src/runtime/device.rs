@@ -39,6 +39,8 @@ pub struct StateInterfaces {
     pub wrench: bool,
     /// A camera measuring the handle's position.
     pub camera: bool,
+    /// An F/T sensor in the upper-arm cuff.
+    pub cuff: bool,
 }
 
 /// What a device accepts every cycle.
@@ -75,7 +77,12 @@ pub struct DeviceInfo {
 impl DeviceInfo {
     /// The control inputs it provides beyond the joints.
     pub fn interfaces(&self) -> Interfaces {
-        Interfaces { wrench: self.state.wrench, camera: self.state.camera, cartesian_reference: false }
+        Interfaces {
+            wrench: self.state.wrench,
+            cuff: self.state.cuff,
+            camera: self.state.camera,
+            cartesian_reference: false,
+        }
     }
 
     /// An error unless the device drives `joints` (same names, same order).
@@ -114,7 +121,7 @@ pub struct DeviceState {
     pub timestamp_s: f64,
     /// Status word (`status::*` bits).
     pub status: u32,
-    /// Joint positions and velocities, F/T, camera.
+    /// Joint positions and velocities, F/T sensors, camera.
     pub measurement: Measurement,
     /// Measured joint efforts (N·m), when the device has them (else zeros).
     pub effort: Vec<f64>,

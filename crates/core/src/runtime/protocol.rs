@@ -256,10 +256,13 @@ pub mod present {
     pub const WRENCH: u8 = 1 << 2;
     /// A camera reading (3 values) follows.
     pub const CAMERA: u8 = 1 << 3;
+    /// The upper-arm cuff's F/T reading `[f; τ]` (6 values) follows.
+    pub const CUFF: u8 = 1 << 4;
 }
 
 /// Write a STATE payload: joint count, status word, present bits, positions,
-/// then velocities, efforts, wrench and camera as present.
+/// then velocities, efforts, wrench, camera and cuff as present.
+#[allow(clippy::too_many_arguments)] // one argument per optional part of the payload, in its order
 pub fn write_state(
     w: &mut Writer<'_>,
     status: u32,
@@ -268,6 +271,7 @@ pub fn write_state(
     effort: Option<&[f64]>,
     wrench: Option<&[f64; 6]>,
     camera: Option<&[f64; 3]>,
+    cuff: Option<&[f64; 6]>,
 ) -> Result<()> {
     if q.len() > MAX_JOINTS {
         return Err(bad(format!("{} joints (at most {MAX_JOINTS})", q.len())));
@@ -275,7 +279,8 @@ pub fn write_state(
     let bits = qd.map_or(0, |_| present::VELOCITY)
         | effort.map_or(0, |_| present::EFFORT)
         | wrench.map_or(0, |_| present::WRENCH)
-        | camera.map_or(0, |_| present::CAMERA);
+        | camera.map_or(0, |_| present::CAMERA)
+        | cuff.map_or(0, |_| present::CUFF);
     w.u8(q.len() as u8)?;
     w.u32(status)?;
     w.u8(bits)?;
@@ -292,10 +297,14 @@ pub fn write_state(
     if let Some(c) = camera {
         w.f64s(c)?;
     }
+    if let Some(c) = cuff {
+        w.f64s(c)?;
+    }
     Ok(())
 }
 
 /// A decoded STATE into caller-owned buffers; returns (status, present bits).
+#[allow(clippy::too_many_arguments)] // one buffer per optional part of the payload, in its order
 /// An error names a joint count other than `q.len()` (the hello's).
 pub fn read_state(
     payload: &[u8],
@@ -304,6 +313,7 @@ pub fn read_state(
     effort: &mut [f64],
     wrench: &mut [f64; 6],
     camera: &mut [f64; 3],
+    cuff: &mut [f64; 6],
 ) -> Result<(u32, u8)> {
     let mut r = Reader::new(payload);
     let n = r.u8("the joint count")? as usize;
@@ -324,6 +334,9 @@ pub fn read_state(
     }
     if bits & present::CAMERA != 0 {
         r.f64s("the camera", camera)?;
+    }
+    if bits & present::CUFF != 0 {
+        r.f64s("the cuff's wrench", cuff)?;
     }
     r.finish("state")?;
     Ok((status, bits))
@@ -377,7 +390,7 @@ pub struct Hello {
     pub joints: Vec<String>,
     /// Control rate (Hz).
     pub rate_hz: f64,
-    /// State interfaces (`present` bits: velocity, effort, wrench, camera).
+    /// State interfaces (`present` bits: velocity, effort, wrench, camera, cuff).
     pub state_bits: u8,
     /// Command interface (`command` code).
     pub command: u8,
@@ -452,7 +465,7 @@ mod tests {
         let mut payload = [0u8; 512];
         let mut w = Writer::new(&mut payload);
         let q = [0.1, 0.2, 0.3, 0.4];
-        write_state(&mut w, 5, &q, Some(&[1.0; 4]), None, Some(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), None).unwrap();
+        write_state(&mut w, 5, &q, Some(&[1.0; 4]), None, Some(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), None, None).unwrap();
         let n = w.len();
         encode(buf, MessageType::State, 42, 1_000_000, &payload[..n]).unwrap()
     }
@@ -464,7 +477,7 @@ mod tests {
         let (h, payload) = decode(&buf[..len]).unwrap();
         assert_eq!((h.kind, h.seq, h.timestamp_ns), (MessageType::State, 42, 1_000_000));
         let (mut q, mut qd, mut e, mut w, mut c) = ([0.0; 4], [0.0; 4], [9.0; 4], [0.0; 6], [0.0; 3]);
-        let (status, bits) = read_state(payload, &mut q, &mut qd, &mut e, &mut w, &mut c).unwrap();
+        let (status, bits) = read_state(payload, &mut q, &mut qd, &mut e, &mut w, &mut c, &mut [0.0; 6]).unwrap();
         assert_eq!((status, bits), (5, present::VELOCITY | present::WRENCH));
         assert_eq!(q, [0.1, 0.2, 0.3, 0.4]);
         assert_eq!(qd, [1.0; 4]);
@@ -509,12 +522,20 @@ mod tests {
         assert!(msg(&b[..len]).contains("CRC-32"));
         let (_, payload) = decode(&buf[..len]).unwrap();
         let (mut q, mut qd, mut e, mut w, mut c) = ([0.0; 7], [0.0; 7], [0.0; 7], [0.0; 6], [0.0; 3]);
-        let e7 = read_state(payload, &mut q, &mut qd, &mut e, &mut w, &mut c).unwrap_err().to_string();
+        let e7 = read_state(payload, &mut q, &mut qd, &mut e, &mut w, &mut c, &mut [0.0; 6]).unwrap_err().to_string();
         assert!(e7.contains("state for 4 joints; the device declared 7"), "{e7}");
-        assert!(read_state(&payload[..payload.len() - 8], &mut [0.0; 4], &mut [0.0; 4], &mut [0.0; 4], &mut w, &mut c)
-            .unwrap_err()
-            .to_string()
-            .contains("payload ends inside"));
+        assert!(read_state(
+            &payload[..payload.len() - 8],
+            &mut [0.0; 4],
+            &mut [0.0; 4],
+            &mut [0.0; 4],
+            &mut w,
+            &mut c,
+            &mut [0.0; 6]
+        )
+        .unwrap_err()
+        .to_string()
+        .contains("payload ends inside"));
     }
 
     #[test]

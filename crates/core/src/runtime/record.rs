@@ -86,6 +86,8 @@ pub struct CycleRecord {
     pub tau: [f64; MAX_JOINTS],
     /// F/T reading, when fitted.
     pub wrench: Option<[f64; 6]>,
+    /// The upper-arm cuff's F/T reading, when fitted.
+    pub cuff: Option<[f64; 6]>,
     /// The device's sequence number and status word.
     pub seq: u64,
     /// Status word (`device::status` bits).
@@ -120,6 +122,7 @@ impl Default for CycleRecord {
             command: [0.0; MAX_JOINTS],
             tau: [0.0; MAX_JOINTS],
             wrench: None,
+            cuff: None,
             seq: 0,
             status: 0,
             mode: Mode::RampIn,
@@ -154,6 +157,7 @@ impl CycleRecord {
         put(&mut self.command, session.controller_command());
         put(&mut self.tau, session.supervised());
         self.wrench = m.wrench;
+        self.cuff = m.cuff;
         self.seq = s.seq;
         self.status = s.status;
         self.mode = session.supervisor().mode();
@@ -396,6 +400,7 @@ const CYCLE_SCHEMA: &str = r#"{"type":"object","title":"exorehab.Cycle","propert
 "command":{"type":"array","items":{"type":["number","null"]},"description":"the controller's torque (N m; null where it failed)"},
 "tau":{"type":"array","items":{"type":"number"},"description":"the supervised torque sent to the actuators (N m)"},
 "wrench":{"type":["array","null"],"items":{"type":"number"},"description":"F/T reading [f; tau] in the sensor frame"},
+"cuff":{"type":["array","null"],"items":{"type":"number"},"description":"the upper-arm cuff's F/T reading [f; tau] in its sensor frame"},
 "seq":{"type":"integer","description":"the device's sequence number"},
 "status":{"type":"integer","description":"the device's status word"},
 "mode":{"type":"string","description":"supervisor mode: ramp_in, running, ramp_out, stopped, safe"},
@@ -448,6 +453,7 @@ struct CycleMsg<'a> {
     command: &'a [f64],
     tau: &'a [f64],
     wrench: Option<&'a [f64; 6]>,
+    cuff: Option<&'a [f64; 6]>,
     seq: u64,
     status: u32,
     mode: &'static str,
@@ -675,6 +681,7 @@ impl Writer {
             command: &r.command[..n],
             tau: &r.tau[..n],
             wrench: r.wrench.as_ref(),
+            cuff: r.cuff.as_ref(),
             seq: r.seq,
             status: r.status,
             mode: mode_name(r.mode),

@@ -5,6 +5,7 @@
 //! (`SimFaults`).
 
 use super::device::{status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
+use crate::control::Interfaces;
 use crate::error::{Error, Result};
 use crate::multibody::model::Model;
 use crate::sim::control_loop::Actuation;
@@ -98,14 +99,8 @@ impl SimDevice {
         let substeps = timing.substeps()?;
         let dt = timing.control_dt();
         let patient = patient.map(|p| p.build(model, q0, dt, seed)).transpose()?;
-        let camera = sensors.config().camera.is_some();
-        let robot = SimulatedRobot::new(
-            plant,
-            sensors,
-            patient,
-            Probes { end_effector: model.end_effector, force_sensor: ft },
-            timing.delay,
-        );
+        let robot = SimulatedRobot::new(plant, sensors, patient, Probes::new(model, ft)?, timing.delay);
+        let Interfaces { camera, cuff, .. } = robot.interfaces();
         let command = match robot.actuation() {
             Actuation::Torque { .. } => CommandInterface::Torque,
             Actuation::Muscles(m) => CommandInterface::MusclePressure(m),
@@ -114,7 +109,7 @@ impl SimDevice {
             name: format!("sim:{}", model.name),
             joints: model.joints.iter().map(|j| j.name.clone()).collect(),
             rate_hz: timing.control_rate_hz,
-            state: StateInterfaces { velocity: true, effort: true, wrench: ft, camera },
+            state: StateInterfaces { velocity: true, effort: true, wrench: ft, camera, cuff },
             command,
             brakes: false,
             effort_limit: model.joints.iter().map(|j| j.limits.effort).collect(),

@@ -233,9 +233,9 @@ impl UdpDevice {
             return false;
         }
         let m = &mut state.measurement;
-        let (mut wrench, mut camera) = ([0.0; 6], [0.0; 3]);
+        let (mut wrench, mut camera, mut cuff) = ([0.0; 6], [0.0; 3], [0.0; 6]);
         let Ok((status, bits)) =
-            protocol::read_state(payload, &mut m.q, &mut m.qd, &mut state.effort, &mut wrench, &mut camera)
+            protocol::read_state(payload, &mut m.q, &mut m.qd, &mut state.effort, &mut wrench, &mut camera, &mut cuff)
         else {
             self.stats.malformed += 1;
             return false;
@@ -259,6 +259,7 @@ impl UdpDevice {
         m.t = state.timestamp_s;
         m.wrench = (bits & present::WRENCH != 0).then_some(wrench);
         m.camera = (bits & present::CAMERA != 0).then_some(camera);
+        m.cuff = (bits & present::CUFF != 0).then_some(cuff);
         self.last.copy_from(state);
         true
     }
@@ -333,6 +334,7 @@ impl Device for UdpDevice {
                 effort: b & present::EFFORT != 0,
                 wrench: b & present::WRENCH != 0,
                 camera: b & present::CAMERA != 0,
+                cuff: b & present::CUFF != 0,
             },
             command: match hello.command {
                 command::TORQUE => CommandInterface::Torque,
@@ -609,7 +611,10 @@ fn serve(
     let hello = Hello {
         joints: info.joints.clone(),
         rate_hz: info.rate_hz,
-        state_bits: present::VELOCITY | present::EFFORT | if info.state.wrench { present::WRENCH } else { 0 },
+        state_bits: present::VELOCITY
+            | present::EFFORT
+            | if info.state.wrench { present::WRENCH } else { 0 }
+            | if info.state.cuff { present::CUFF } else { 0 },
         command: command::TORQUE,
         brakes: info.brakes,
         limits: limits.to_vec(),
@@ -660,6 +665,7 @@ fn serve(
                 Some(&state.effort),
                 m.wrench.as_ref(),
                 None,
+                m.cuff.as_ref(),
             )?;
             w.len()
         };

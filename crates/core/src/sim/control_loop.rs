@@ -22,6 +22,8 @@ pub struct Measurement {
     pub qd: Vec<f64>,
     /// F/T reading at the handle, `[f; τ]` in the sensor frame, if fitted.
     pub wrench: Option<[f64; 6]>,
+    /// F/T reading in the upper-arm cuff, `[f; τ]` in the sensor frame, if fitted.
+    pub cuff: Option<[f64; 6]>,
     /// Camera measurement of the end-effector position, if fitted.
     pub camera: Option<[f64; 3]>,
 }
@@ -29,7 +31,7 @@ pub struct Measurement {
 impl Measurement {
     /// Zeros for `n` joints.
     pub fn new(n: usize) -> Measurement {
-        Measurement { t: 0.0, q: vec![0.0; n], qd: vec![0.0; n], wrench: None, camera: None }
+        Measurement { t: 0.0, q: vec![0.0; n], qd: vec![0.0; n], wrench: None, cuff: None, camera: None }
     }
 
     /// Copy `other` into `self` without allocating (same joint count).
@@ -38,6 +40,7 @@ impl Measurement {
         self.q.copy_from_slice(&other.q);
         self.qd.copy_from_slice(&other.qd);
         self.wrench = other.wrench;
+        self.cuff = other.cuff;
         self.camera = other.camera;
     }
 }
@@ -114,6 +117,12 @@ impl<'a> ControlLoop<'a> {
             return Err(Error::argument(
                 "mode",
                 "an active mode needs the F/T sensor at the handle (scenario force_sensor)",
+            ));
+        }
+        if sensors.cuff && crate::world::human::upper_arm_cuff(&nominal.name).is_none() {
+            return Err(Error::argument(
+                "cuff",
+                format!("an upper-arm cuff reading is provided, but robot '{}' has no cuff sensor site", nominal.name),
             ));
         }
         let width = match &actuation {
@@ -249,7 +258,7 @@ impl<'a> ControlLoop<'a> {
             self.tare = *w;
         }
         let tared: [f64; 6] = std::array::from_fn(|i| w[i] - self.tare[i]);
-        let base = wrench_in_base(self.nominal, &mut self.data, &self.meas.q, &tared)?;
+        let base = wrench_in_base(self.nominal, &mut self.data, &self.meas.q, self.nominal.end_effector, &tared)?;
         a.update(self.nominal, &mut self.data, &self.meas.q, &base, self.dt)
     }
 
@@ -279,6 +288,7 @@ impl<'a> ControlLoop<'a> {
             qd_des: &self.qd_des,
             qdd_des: &self.qdd_des,
             wrench: m.wrench.as_ref(),
+            cuff: m.cuff.as_ref(),
             camera: m.camera.as_ref(),
             x_des: self.x_des.as_ref(),
         };
@@ -336,6 +346,9 @@ impl<'a> ControlLoop<'a> {
         }
         if let Some(w) = &m.wrench {
             log.wrench[6 * k..6 * k + 6].copy_from_slice(w);
+        }
+        if let (Some(w), false) = (&m.cuff, log.cuff.is_empty()) {
+            log.cuff[6 * k..6 * k + 6].copy_from_slice(w);
         }
         let nl = log.log_names.len();
         if nl > 0 {

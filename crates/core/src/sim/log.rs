@@ -31,6 +31,8 @@ pub struct TrialLog {
     pub x: Vec<f64>,
     /// F/T reading at the handle (sensor axes), 6 per sample (0 without a sensor).
     pub wrench: Vec<f64>,
+    /// F/T reading in the upper-arm cuff (sensor axes), 6 per sample (empty without one).
+    pub cuff: Vec<f64>,
     /// Cartesian reference [x; ẋ; ẍ], 9 per sample (empty unless the task is Cartesian).
     pub x_des: Vec<f64>,
     /// Camera measurement, 3 per sample (empty without a camera).
@@ -51,7 +53,8 @@ impl TrialLog {
     pub fn bytes(n: usize, steps: usize, log_channels: usize, has: LogChannels) -> u128 {
         let opt = |on: bool, width: usize| if on { width } else { 0 };
         let width = 1 + 9 * n + 3 + 6 + log_channels;
-        let width = width + opt(has.cartesian_reference, 9) + opt(has.camera, 3) + opt(has.patient, 6);
+        let width =
+            width + opt(has.cartesian_reference, 9) + opt(has.camera, 3) + opt(has.cuff, 6) + opt(has.patient, 6);
         (steps as u128) * (width as u128) * 8
     }
 
@@ -74,6 +77,7 @@ impl TrialLog {
             command: vec![0.0; steps * n],
             x: vec![0.0; steps * 3],
             wrench: vec![0.0; steps * 6],
+            cuff: opt(has.cuff, 6),
             x_des: opt(has.cartesian_reference, 9),
             camera: opt(has.camera, 3),
             patient_force: opt(has.patient, 3),
@@ -91,6 +95,8 @@ pub struct LogChannels {
     pub cartesian_reference: bool,
     /// The camera.
     pub camera: bool,
+    /// The upper-arm cuff's F/T sensor.
+    pub cuff: bool,
     /// The virtual patient's force and intention.
     pub patient: bool,
 }

@@ -11,19 +11,35 @@ use crate::control::Interfaces;
 use crate::error::{Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::kinematics::{fk, frame_jacobian};
-use crate::multibody::model::FrameId;
+use crate::multibody::model::{FrameId, Model};
+use crate::world::human::{upper_arm_cuff, CuffSite};
 use crate::world::patient::VirtualPatient;
 use crate::world::plant::{Actuator, Plant};
 use crate::world::sensors::Sensors;
 
 /// Where the simulated robot looks: the end-effector frame (true position
-/// log, camera, F/T sensor, patient) and whether an F/T sensor is fitted.
+/// log, camera, F/T sensor, patient), whether the F/T sensors are fitted and
+/// the upper-arm cuff's sensor frame, if the robot has one.
 #[derive(Clone, Copy, Debug)]
 pub struct Probes {
     /// End-effector frame.
     pub end_effector: FrameId,
     /// Whether the F/T sensor is fitted.
     pub force_sensor: bool,
+    /// The upper-arm cuff's sensor frame, if it is fitted.
+    pub cuff: Option<FrameId>,
+}
+
+impl Probes {
+    /// `model`'s probes: its end effector, and its cuff sensor
+    /// (`world::human::upper_arm_cuff`) when the F/T sensors are fitted.
+    pub fn new(model: &Model, force_sensor: bool) -> Result<Probes> {
+        let cuff = match (force_sensor, upper_arm_cuff(&model.name)) {
+            (true, Some(link)) => Some(model.frame_id(link)?),
+            _ => None,
+        };
+        Ok(Probes { end_effector: model.end_effector, force_sensor, cuff })
+    }
 }
 
 /// Truth plant + sensors + patient, advanced in lock-step with a control loop.
@@ -83,6 +99,7 @@ where
     pub fn interfaces(&self) -> Interfaces {
         Interfaces {
             wrench: self.probes.force_sensor,
+            cuff: self.probes.cuff.is_some(),
             camera: self.sensors.borrow().config().camera.is_some(),
             cartesian_reference: false,
         }
@@ -102,8 +119,8 @@ where
     }
 
     /// Measure at time `t` into `m`: joint sensors, then the patient pushes
-    /// (its force held over the control period), then the F/T sensor and the
-    /// camera read.
+    /// (its force held over the control period), then the F/T sensors and
+    /// the camera read.
     pub fn sense(&mut self, t: f64, m: &mut Measurement) -> Result<()> {
         let ee = self.probes.end_effector;
         let plant: &mut Plant = self.plant.borrow_mut();
@@ -122,7 +139,14 @@ where
             self.patient_force = f;
             self.intended.copy_from_slice(p.intention(t).0.as_slice());
         }
-        m.wrench = if self.probes.force_sensor { Some(sensors.force_torque(&plant.wrench_at(ee, t)?)) } else { None };
+        m.wrench = match self.probes.force_sensor {
+            true => Some(sensors.force_torque(&plant.sensed_wrench(ee, CuffSite::Handle, t)?)),
+            false => None,
+        };
+        m.cuff = match self.probes.cuff {
+            Some(frame) => Some(sensors.cuff_force_torque(&plant.sensed_wrench(frame, CuffSite::UpperArm, t)?)),
+            None => None,
+        };
         m.camera = sensors.camera(t, &self.x_true);
         Ok(())
     }

@@ -114,6 +114,7 @@ pub fn run_with(
     let channels = LogChannels {
         cartesian_reference: task.cartesian(0.0).is_some(),
         camera: robot.interfaces().camera,
+        cuff: robot.interfaces().cuff,
         patient: robot.has_patient(),
     };
     let (actuation, provided) = (robot.actuation(), robot.interfaces());
@@ -262,7 +263,7 @@ impl<'a> TrialBuilder<'a> {
             plant,
             sensors,
             timing,
-            probes: Probes { end_effector: model.end_effector, force_sensor: ft },
+            probes: Probes::new(model, ft)?,
             active: mode,
             patient,
             filter_cutoff,

@@ -14,7 +14,7 @@ use std::f64::consts::PI;
 use nalgebra::Vector3;
 
 use crate::error::{Error, Result};
-use crate::multibody::model::Model;
+use crate::multibody::model::{FrameId, Model};
 use crate::multibody::spatial::Inertia;
 use crate::reference::trajectory::min_jerk;
 
@@ -219,6 +219,79 @@ pub fn attachments(robot: &str) -> Option<[Attachment; 3]> {
     }
 }
 
+/// Where a force/torque sensor reads the subject's load.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CuffSite {
+    /// The upper-arm cuff's sensor (document 000's Γ1), at the origin of the
+    /// link [`upper_arm_cuff`] names, in its axes.
+    UpperArm,
+    /// The handle's sensor at the end effector (document 000's Γ2).
+    Handle,
+}
+
+/// The link whose frame origin and axes the upper-arm cuff's six-axis
+/// sensor measures in, on robots that have one. Only NUAA-7: document 000
+/// fits two NANO-25s, "on the upper arm and distal end-effector"; ETS-MARSE
+/// and PAM-4 have no cuff sensor. Any point of the carrying link gives the
+/// same joint torques through its Jacobian; the link's origin (the shoulder
+/// centre) is the one the robot's model names.
+pub fn upper_arm_cuff(robot: &str) -> Option<&'static str> {
+    match robot {
+        "nuaa7" => Some("shoulder_fe_link"),
+        _ => None,
+    }
+}
+
+/// Which of the subject's segments (0 upper arm, 1 forearm, 2 hand) load a
+/// sensor, and which. On NUAA-7 the upper arm lies in the cuff over Γ1 and
+/// the hand holds the handle over Γ2; the forearm's strap has no sensor
+/// (the document names two), so its weight stays a load no law measures.
+/// ETS-MARSE's handle sensor is tared with the hand in it (document 002's
+/// active modes read only the push) and PAM-4 has no F/T: none.
+pub fn sensed_segments(robot: &str) -> &'static [(usize, CuffSite)] {
+    match robot {
+        "nuaa7" => &[(0, CuffSite::UpperArm), (2, CuffSite::Handle)],
+        _ => &[],
+    }
+}
+
+/// A segment's load as a sensor reads it: its weight, at its COM, carried
+/// by a link (see [`segment_loads`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SegmentLoad {
+    /// The sensor that reads it.
+    pub site: CuffSite,
+    /// The robot frame whose link carries the segment.
+    pub link: FrameId,
+    /// Segment mass, kg.
+    pub mass: f64,
+    /// Its COM in that frame, m.
+    pub com: Vector3<f64>,
+}
+
+/// The COM of segment `seg` (mass, COM distance, moments) in the frame of
+/// the link of attachment `a`.
+pub fn segment_com(seg: &(f64, f64, [f64; 3]), a: &Attachment) -> Vector3<f64> {
+    Vector3::from(a.proximal) + Vector3::from(a.axis) * seg.1
+}
+
+/// The loads of `subject`'s segments that `model`'s sensors read
+/// ([`sensed_segments`]); empty on robots without such sensors.
+pub fn segment_loads(model: &Model, subject: &Subject) -> Result<Vec<SegmentLoad>> {
+    let Some(att) = attachments(&model.name) else { return Ok(Vec::new()) };
+    let segments = subject.segments();
+    let mut out = Vec::new();
+    for &(k, site) in sensed_segments(&model.name) {
+        out.push(SegmentLoad {
+            site,
+            link: model.frame_id(att[k].link)?,
+            mass: segments[k].0,
+            com: segment_com(&segments[k], &att[k]),
+        });
+    }
+    Ok(out)
+}
+
 /// Add the subject's three segments to `model`'s bodies (in place).
 pub fn attach(model: &mut Model, subject: &Subject) -> Result<()> {
     let att = attachments(&model.name).ok_or_else(|| {
@@ -230,7 +303,7 @@ pub fn attach(model: &mut Model, subject: &Subject) -> Result<()> {
         let joint =
             frame.joint.ok_or_else(|| Error::argument("subject", format!("link '{}' does not move", a.link)))?;
         let axis = Vector3::from(a.axis);
-        let com_link = Vector3::from(a.proximal) + axis * seg.1;
+        let com_link = segment_com(seg, a);
         // Principal axes: e1 (sagittal moment) the link axis most perpendicular
         // to the segment, e2 = axis × e1 (transverse), the segment axis (longitudinal).
         let helper = if axis.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };

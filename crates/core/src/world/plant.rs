@@ -18,7 +18,7 @@ use crate::multibody::dynamics::{aba, gravity};
 use crate::multibody::kinematics::{forward_kinematics, frame_placement, ExternalWrench};
 use crate::multibody::model::{FrameId, Model};
 use crate::world::actuator::PamMuscle;
-use crate::world::human::HumanTorques;
+use crate::world::human::{CuffSite, HumanTorques, SegmentLoad};
 
 /// How commands become joint torques.
 #[derive(Clone, Debug, PartialEq)]
@@ -170,6 +170,11 @@ pub struct PlantConfig {
     /// LOCK_DAMPING q̇`, within the effort limit; the controller's command for
     /// them is ignored.
     pub locked: Vec<(usize, f64)>,
+    /// The subject's segments that F/T sensors read (document 000's cuffs):
+    /// their weight reaches the robot through the sensor, so the sensor reads
+    /// it (`Plant::sensed_wrench`). The dynamics are unchanged: the segments
+    /// are part of the truth model's links either way.
+    pub segment_loads: Vec<SegmentLoad>,
 }
 
 /// Position-mode drive stiffness of locked joints, N·m/rad (ASSUMED: stiff
@@ -400,6 +405,34 @@ impl Plant {
         forward_kinematics(&self.model, &mut self.data, &self.y[..self.n])?;
         let rot = frame_placement(&self.model, &self.data, frame)?.rot;
         Ok(self.wrench_in(frame, t, &rot))
+    }
+
+    /// What a six-axis sensor at `frame` (the sensor for `site`) reads at
+    /// time t, `[f; τ]` about the frame's origin in its axes: the wrenches
+    /// applied there (`wrench_at`) and the weight of the subject's segments
+    /// strapped to it, at the plant's current posture.
+    ///
+    /// The segments' weight alone, not their full Newton–Euler reaction: a
+    /// quasi-static reading. Velcro straps and soft tissue do not pass a rigid
+    /// segment's inertial reaction at the control rate, and with it fed
+    /// forward both of document 000's laws tracked worse on shoulder rotation
+    /// than with no F/T at all (docs/simulation.md, "Cuff sensors").
+    pub fn sensed_wrench(&mut self, frame: FrameId, site: CuffSite, t: f64) -> Result<[f64; 6]> {
+        forward_kinematics(&self.model, &mut self.data, &self.y[..self.n])?;
+        let at = frame_placement(&self.model, &self.data, frame)?;
+        let mut w = self.wrench_in(frame, t, &at.rot);
+        let rt = at.rot.transpose();
+        for load in self.config.segment_loads.iter().filter(|l| l.site == site) {
+            let carrier = frame_placement(&self.model, &self.data, load.link)?;
+            let com = carrier.rot * load.com + carrier.trans;
+            let f = self.model.gravity * load.mass;
+            let (f_s, m_s) = (rt * f, rt * (com - at.trans).cross(&f));
+            for k in 0..3 {
+                w[k] += f_s[k];
+                w[3 + k] += m_s[k];
+            }
+        }
+        Ok(w)
     }
 
     /// The position-mode drive torque of joint i if it is locked.

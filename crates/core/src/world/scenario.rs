@@ -10,7 +10,7 @@ use crate::multibody::model::{FrameId, Model};
 use crate::multibody::robots;
 use crate::multibody::spatial::Inertia;
 use crate::sim::Timing;
-use crate::world::human::{attach, HumanTorques, Subject};
+use crate::world::human::{attach, segment_loads, HumanTorques, Subject};
 use crate::world::plant::{Actuator, Cable, Disturbance, Plant, PlantConfig};
 use crate::world::sensors::{CameraConfig, SensorConfig, Sensors};
 use nalgebra::{Matrix3, Vector3};
@@ -68,7 +68,8 @@ pub struct Scenario {
     pub cable: Option<bool>,
     /// Actuator lag time constant, s.
     pub actuator_lag_s: Option<f64>,
-    /// Fit an F/T sensor at the end effector.
+    /// Fit the F/T sensors: at the end effector, and in the upper-arm cuff on
+    /// robots that have one (`human::upper_arm_cuff`).
     pub force_sensor: Option<bool>,
     /// Add a camera measuring the end-effector position (30 Hz, 5 mm noise).
     pub camera: bool,
@@ -475,6 +476,10 @@ pub fn build(
         actuator,
         disturbances,
         locked,
+        segment_loads: match subject {
+            Some(s) => segment_loads(nominal, s)?,
+            None => Vec::new(),
+        },
     };
     let human = match subject {
         Some(s) => {

@@ -1,8 +1,9 @@
 //! What the controller sees: joint positions through quantization, noise and
 //! filters, velocities by filtered differentiation (never the plant's true
-//! velocity unless the sensors are ideal), an F/T sensor at the handle and an
-//! optional camera measuring the end-effector position. Seeded, so a trial is
-//! reproducible bit for bit.
+//! velocity unless the sensors are ideal), an F/T sensor at the handle, one in
+//! the upper-arm cuff on robots that have it, and an optional camera
+//! measuring the end-effector position. Seeded, so a trial is reproducible
+//! bit for bit.
 
 use nalgebra::{Matrix3, Vector3};
 use rand::SeedableRng;
@@ -48,13 +49,65 @@ pub struct CameraConfig {
     pub scale_error: f64,
 }
 
+/// One six-axis F/T sensor's bias (drawn once per trial) and, where the
+/// robot filters its analog signals, its six Butterworth filters.
+struct ForceTorque {
+    bias: [f64; 6],
+    filters: Option<[Biquad; 6]>,
+    started: bool,
+}
+
+impl ForceTorque {
+    fn new(cfg: &SensorConfig, dt: f64, rng: &mut ChaCha8Rng) -> ForceTorque {
+        let mut bias = [0.0; 6];
+        if !cfg.ideal {
+            for (k, b) in bias.iter_mut().enumerate() {
+                *b = cfg.ft_bias[k / 3] * gauss(rng);
+            }
+        }
+        // Document 000 filters every analog signal, the F/T sensors' included,
+        // through the potentiometers' 2nd-order Butterworth.
+        let filters = cfg.butterworth.map(|wc| [(); 6].map(|_| Biquad::butterworth_lowpass(wc, dt)));
+        ForceTorque { bias, filters, started: false }
+    }
+
+    fn read(&mut self, cfg: &SensorConfig, rng: &mut ChaCha8Rng, wrench: &[f64; 6]) -> [f64; 6] {
+        if cfg.ideal {
+            return *wrench;
+        }
+        let mut out = *wrench;
+        for (k, v) in out.iter_mut().enumerate() {
+            *v += self.bias[k];
+            if cfg.ft_noise[k / 3] > 0.0 {
+                *v += cfg.ft_noise[k / 3] * gauss(rng);
+            }
+        }
+        if let Some(f) = self.filters.as_mut() {
+            for (v, f) in out.iter_mut().zip(f.iter_mut()) {
+                if !self.started {
+                    f.reset(*v);
+                }
+                *v = f.step(*v);
+            }
+        }
+        self.started = true;
+        out
+    }
+}
+
+/// Seed offset of the upper-arm cuff's random stream: its own stream, so
+/// that a robot without a cuff draws exactly the numbers it drew before.
+const CUFF_STREAM: u64 = 0xC0FF_5E45_0000;
+
 /// Sensor state for one trial.
 pub struct Sensors {
     cfg: SensorConfig,
     rng: ChaCha8Rng,
     filters: Vec<Biquad>,
     diff: Vec<Differentiator>,
-    ft_bias: [f64; 6],
+    handle: ForceTorque,
+    cuff: ForceTorque,
+    cuff_rng: ChaCha8Rng,
     cam_rot: Matrix3<f64>,
     cam_trans: Vector3<f64>,
     cam_scale: f64,
@@ -79,12 +132,9 @@ impl Sensors {
             })
             .collect();
         let diff = (0..n).map(|_| Differentiator::new(cfg.velocity_cutoff_hz, dt)).collect();
-        let mut ft_bias = [0.0; 6];
-        if !cfg.ideal {
-            for (k, b) in ft_bias.iter_mut().enumerate() {
-                *b = cfg.ft_bias[k / 3] * gauss(&mut rng);
-            }
-        }
+        let handle = ForceTorque::new(&cfg, dt, &mut rng);
+        let mut cuff_rng = ChaCha8Rng::seed_from_u64(seed ^ CUFF_STREAM);
+        let cuff = ForceTorque::new(&cfg, dt, &mut cuff_rng);
         let (mut cam_rot, mut cam_trans, mut cam_scale) = (Matrix3::identity(), Vector3::zeros(), 1.0);
         if let (Some(c), false) = (cfg.camera, cfg.ideal) {
             let axis = Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)).normalize();
@@ -98,7 +148,9 @@ impl Sensors {
             rng,
             filters,
             diff,
-            ft_bias,
+            handle,
+            cuff,
+            cuff_rng,
             cam_rot,
             cam_trans,
             cam_scale,
@@ -143,19 +195,15 @@ impl Sensors {
         self.started = true;
     }
 
-    /// F/T reading from the true wrench (sensor axes).
+    /// The handle's F/T reading from the true wrench (sensor axes).
     pub fn force_torque(&mut self, wrench: &[f64; 6]) -> [f64; 6] {
-        if self.cfg.ideal {
-            return *wrench;
-        }
-        let mut out = *wrench;
-        for (k, v) in out.iter_mut().enumerate() {
-            *v += self.ft_bias[k];
-            if self.cfg.ft_noise[k / 3] > 0.0 {
-                *v += self.cfg.ft_noise[k / 3] * gauss(&mut self.rng);
-            }
-        }
-        out
+        self.handle.read(&self.cfg, &mut self.rng, wrench)
+    }
+
+    /// The upper-arm cuff's F/T reading from the true wrench (sensor axes):
+    /// the same sensor model as the handle's, with a bias and noise of its own.
+    pub fn cuff_force_torque(&mut self, wrench: &[f64; 6]) -> [f64; 6] {
+        self.cuff.read(&self.cfg, &mut self.cuff_rng, wrench)
     }
 
     /// Camera measurement of a true position (held between frames), if there is a camera.
