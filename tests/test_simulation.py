@@ -425,3 +425,40 @@ def test_the_core_reads_every_scenario_field():
 def test_a_controller_whose_needs_are_unmet_is_refused_before_the_first_sample():
     with pytest.raises(ValueError, match="AVSMC-R needs a Cartesian reference"):
         ex.simulate(ETS, ex.controllers.AVSMC_R(), ex.tasks.Sinusoid(ETS, 0.0, 0.0, duration_s=0.1))
+
+
+def test_compliant_harmonic_drives_deviate_like_one_over_their_stiffness():
+    """ETS-MARSE's harmonic drives made compliant (``plant.harmonic_drive_stiffness_scale``):
+    the link's deviation from the rigid plant, and the wind-up between the motor
+    side the Hall sensors read and the link, both fall like 1/k (a linear spring
+    carrying the same torque), with no lost motion to blur it."""
+    task = sine(ETS, duration=4.0)
+    rigid = ex.simulate(ETS, ex.controllers.CTC(), task, scenario={"sensors": "ideal"}, seed=0)
+    assert np.array_equal(rigid.q_meas, rigid.q)  # rigid drives: the sensors read the link
+    dev, wind = [], []
+    for k in (0.3, 1.0, 3.0):
+        plant = {"harmonic_drive_stiffness_scale": k, "harmonic_drive_lost_motion_rad": 0.0}
+        tr = ex.simulate(ETS, ex.controllers.CTC(), task, scenario={"sensors": "ideal", "plant": plant}, seed=0)
+        dev.append(np.abs(tr.q - rigid.q).max())
+        wind.append(np.abs(tr.q_meas - tr.q).max())
+    for d in (dev, wind):
+        assert d[0] > d[1] > d[2] > 0
+        for a, b in zip(d, d[1:]):
+            assert 2.0 < a / b < 4.5, d  # 10/3 for an exact 1/k
+    # The rigid plant is the limit: at 3× the catalogue's stiffness the link is within 1 mrad of it.
+    assert dev[-1] < 1e-3
+
+
+def test_harmonic_drive_parameters_are_refused_where_there_are_none():
+    task = sine(ex.robots.nuaa7(), duration=0.1, shoulder_fe=0.1)
+    with pytest.raises(ValueError, match="harmonic_drive_stiffness_scale.*no harmonic drives"):
+        ex.simulate(
+            ex.robots.nuaa7(),
+            ex.controllers.PID(),
+            task,
+            scenario={"plant": {"harmonic_drive_stiffness_scale": 1.0}},
+        )
+    with pytest.raises(ValueError, match="harmonic_drive_lost_motion_rad.*needs"):
+        ex.simulate(
+            ETS, ex.controllers.PID(), sine(ETS, 0.1), scenario={"plant": {"harmonic_drive_lost_motion_rad": 1e-4}}
+        )

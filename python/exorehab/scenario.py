@@ -84,6 +84,15 @@ class PlantParameters(Strict):
     muscle_cable_friction: float | None = Field(
         default=None, ge=0, le=0.5, description="pneumatic muscles' cable friction, × the muscle torque"
     )
+    harmonic_drive_stiffness_scale: float | None = Field(
+        default=None,
+        ge=0.01,
+        le=100,
+        description="ETS-MARSE: compliant harmonic drives, × the catalogue's stiffness (None: rigid, as published)",
+    )
+    harmonic_drive_lost_motion_rad: float | None = Field(
+        default=None, ge=0, le=0.01, description="ETS-MARSE's compliant harmonic drives' lost motion, rad"
+    )
 
 
 #: What ``calibration`` may name: the plant as the documents and the ASSUMED

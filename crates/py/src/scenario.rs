@@ -96,6 +96,8 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
         cable_backlash_rad: nullable(&pd, pw, "cable_backlash_rad")?,
         gravity_spring_fraction: nullable(&pd, pw, "gravity_spring_fraction")?,
         muscle_cable_friction: nullable(&pd, pw, "muscle_cable_friction")?,
+        harmonic_drive_stiffness_scale: nullable(&pd, pw, "harmonic_drive_stiffness_scale")?,
+        harmonic_drive_lost_motion_rad: nullable(&pd, pw, "harmonic_drive_lost_motion_rad")?,
     };
     for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {
         s.added_masses.push(AddedMass {

@@ -60,6 +60,9 @@ where
     delay: bool,
     held: Vec<f64>,
     applied: Vec<f64>,
+    /// What the position sensors see (`Plant::sensed_state`).
+    sensed_q: Vec<f64>,
+    sensed_qd: Vec<f64>,
     x_true: [f64; 3],
     patient_force: [f64; 3],
     intended: [f64; 3],
@@ -84,6 +87,8 @@ where
             delay,
             held: vec![0.0; n],
             applied: vec![0.0; n],
+            sensed_q: vec![0.0; n],
+            sensed_qd: vec![0.0; n],
             x_true: [0.0; 3],
             patient_force: [0.0; 3],
             intended: [0.0; 3],
@@ -125,7 +130,8 @@ where
         let ee = self.probes.end_effector;
         let plant: &mut Plant = self.plant.borrow_mut();
         let sensors: &mut Sensors = self.sensors.borrow_mut();
-        sensors.measure(plant.q(), plant.qd(), &mut m.q, &mut m.qd);
+        plant.sensed_state(&mut self.sensed_q, &mut self.sensed_qd);
+        sensors.measure(&self.sensed_q, &self.sensed_qd, &mut m.q, &mut m.qd);
         let x = fk(&plant.model, &mut self.truth, plant.q(), ee)?.trans;
         self.x_true = [x.x, x.y, x.z];
         if let Some(p) = self.patient.as_mut() {

@@ -5,7 +5,8 @@
 //! Torque path per joint: command (held between control samples) →
 //! saturation to the feasible set → actuator lag (first order, integrated
 //! exactly, so the output stays inside the saturation bounds) → optional
-//! Bowden cable (motor inertia, compliance, backlash, sheath friction) →
+//! compliant transmission (Bowden cable or harmonic drive: motor inertia,
+//! compliance, backlash or lost motion, sheath friction) →
 //! joint, where friction, end stops, gravity springs and the subject's own
 //! torques add up and forward dynamics (ABA) with the external wrenches gives q̈.
 
@@ -47,23 +48,30 @@ pub enum Actuator {
     },
 }
 
-/// Bowden-cable transmission between motor and joint (document 000).
+/// A compliant transmission between motor and joint: document 000's Bowden
+/// cables, or ETS-MARSE's harmonic drives when they are made compliant
+/// (`plant.harmonic_drive_stiffness_scale`). The motor side (rotor, reducer
+/// input) has its own inertia and state; a torsional spring–damper with lost
+/// motion couples it to the link.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cable {
-    /// Indices of the joints driven through a cable.
+    /// Indices of the joints driven through it.
     pub joints: Vec<usize>,
-    /// Cable stiffness, N·m/rad at the joint.
-    pub stiffness: f64,
-    /// Cable damping, N·m·s/rad at the joint.
+    /// Stiffness, N·m/rad at the joint, one per entry of `joints`.
+    pub stiffness: Vec<f64>,
+    /// Damping, N·m·s/rad at the joint.
     pub damping: f64,
-    /// Total backlash (rad).
+    /// Total backlash or lost motion (rad).
     pub backlash: f64,
-    /// Reflected motor + reducer inertia (kg·m²).
-    pub motor_inertia: f64,
+    /// Reflected motor + reducer inertia (kg·m²), one per entry of `joints`.
+    pub motor_inertia: Vec<f64>,
     /// Coulomb sheath friction on the motor side, N·m.
     pub coulomb: f64,
     /// Viscous sheath friction on the motor side, N·m·s/rad.
     pub viscous: f64,
+    /// The position sensors read the motor side (ETS-MARSE's Hall sensors
+    /// count motor turns), else the link (NUAA-7's joint potentiometers).
+    pub motor_side_sensors: bool,
 }
 
 /// An external wrench over time, acting at a frame (base-frame axes).
@@ -237,9 +245,18 @@ impl Plant {
         let mut cable_of = vec![None; n];
         let c = config.cable.as_ref().map_or(0, |c| c.joints.len());
         if let Some(cable) = &config.cable {
+            if cable.stiffness.len() != cable.joints.len() || cable.motor_inertia.len() != cable.joints.len() {
+                return Err(Error::argument("cable", "one stiffness and one motor inertia per driven joint"));
+            }
             for (k, &j) in cable.joints.iter().enumerate() {
                 if j >= n {
                     return Err(Error::argument("cable", format!("joint index {j} out of range")));
+                }
+                if !(cable.stiffness[k] > 0.0 && cable.motor_inertia[k] > 0.0) {
+                    return Err(Error::argument(
+                        "cable",
+                        format!("joint {j}: stiffness and motor inertia must be > 0"),
+                    ));
                 }
                 cable_of[j] = Some(k);
             }
@@ -300,6 +317,22 @@ impl Plant {
         &self.y[self.n..2 * self.n]
     }
 
+    /// The angle and velocity the position sensors see, per joint, into
+    /// `q`, `qd`: the link's, or the motor side's (in joint units) on joints
+    /// whose transmission has motor-side sensors.
+    pub fn sensed_state(&self, q: &mut [f64], qd: &mut [f64]) {
+        let n = self.n;
+        q.copy_from_slice(&self.y[..n]);
+        qd.copy_from_slice(&self.y[n..2 * n]);
+        if let Some(cable) = self.config.cable.as_ref().filter(|c| c.motor_side_sensors) {
+            let c = cable.joints.len();
+            for (k, &j) in cable.joints.iter().enumerate() {
+                q[j] = self.y[2 * n + k];
+                qd[j] = self.y[2 * n + c + k];
+            }
+        }
+    }
+
     /// Hold a new command (saturated to the feasible set here, the one place it is).
     pub fn set_command(&mut self, command: &[f64]) {
         match &self.config.actuator {
@@ -325,7 +358,7 @@ impl Plant {
             for (k, &j) in cable.joints.iter().enumerate() {
                 let tau = self.actuator_torque(j, self.act[j], self.y[j]);
                 let slack = 0.5 * cable.backlash * tau.signum();
-                self.y[2 * n + k] = self.y[j] + tau / cable.stiffness + slack;
+                self.y[2 * n + k] = self.y[j] + tau / cable.stiffness[k] + slack;
                 self.y[2 * n + c + k] = self.y[n + j];
             }
         }
@@ -486,10 +519,10 @@ impl Plant {
                     0.0
                 };
                 let engaged = if dz != 0.0 { 1.0 } else { 0.0 };
-                let tau_c = cable.stiffness * dz + engaged * cable.damping * (qdm - qd);
+                let tau_c = cable.stiffness[k] * dz + engaged * cable.damping * (qdm - qd);
                 let fr = cable.coulomb * smooth_sign(qdm, 1e-2) + cable.viscous * qdm;
                 out[2 * n + k] = qdm;
-                out[2 * n + c + k] = (tau - tau_c - fr) / cable.motor_inertia;
+                out[2 * n + c + k] = (tau - tau_c - fr) / cable.motor_inertia[k];
                 tau = tau_c;
             }
             let j = &self.model.joints[i];

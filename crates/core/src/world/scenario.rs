@@ -107,7 +107,21 @@ pub struct PlantParameters {
     pub gravity_spring_fraction: Option<f64>,
     /// Pneumatic muscles: the cables' friction on their pulleys, as a fraction of the muscle torque.
     pub muscle_cable_friction: Option<f64>,
+    /// ETS-MARSE's harmonic drives made compliant: × the catalogue's torsional
+    /// stiffness ([`HARMONIC_DRIVE_STIFFNESS`]); None = rigid drives, as the thesis models them.
+    pub harmonic_drive_stiffness_scale: Option<f64>,
+    /// Lost motion of the compliant harmonic drives, rad (None: [`HARMONIC_DRIVE_LOST_MOTION_RAD`]).
+    pub harmonic_drive_lost_motion_rad: Option<f64>,
 }
+
+/// ETS-MARSE's harmonic drives' torsional stiffness at the joint, N·m/rad
+/// (ASSUMED: Harmonic Drive's CSF catalogue, K2 of the size the thesis's
+/// torques need — size 20, 7.1·10³, on joints 1–2; size 17, 4.7·10³, on 3–7).
+pub const HARMONIC_DRIVE_STIFFNESS: [f64; 7] = [7.1e3, 7.1e3, 4.7e3, 4.7e3, 4.7e3, 4.7e3, 4.7e3];
+/// Their structural damping, N·m·s/rad (ASSUMED: a few % of critical with the links).
+pub const HARMONIC_DRIVE_DAMPING: f64 = 0.5;
+/// Their lost motion, rad (ASSUMED: the catalogue's "< 1 arcmin").
+pub const HARMONIC_DRIVE_LOST_MOTION_RAD: f64 = 2.9e-4;
 
 /// `v` if it is finite and in [lo, hi], else an error naming `plant.field`.
 fn checked(field: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
@@ -246,13 +260,14 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
                 },
                 actuator: Actuator::Motor { lag: 0.005 },
                 cable: Some(Cable {
+                    stiffness: vec![2000.0; cable_joints.len()],
+                    motor_inertia: vec![0.02; cable_joints.len()],
                     joints: cable_joints,
-                    stiffness: 2000.0,
                     damping: 2.0,
                     backlash: 0.5f64.to_radians(),
-                    motor_inertia: 0.02,
                     coulomb: 0.5,
                     viscous: 0.1,
+                    motor_side_sensors: false,
                 }),
                 gravity_springs: springs,
                 force_sensor: true,
@@ -382,7 +397,8 @@ fn apply_plant_parameters(d: &mut RobotDefaults, pp: &PlantParameters) -> Result
     let no = |field: &str, what: &str| Error::argument(&format!("plant.{field}"), format!("this robot has no {what}"));
     if let Some(v) = pp.cable_stiffness_nm_rad {
         let c = d.cable.as_mut().ok_or_else(|| no("cable_stiffness_nm_rad", "Bowden cables"))?;
-        c.stiffness = checked("cable_stiffness_nm_rad", v, 10.0, 1e6)?;
+        let k = checked("cable_stiffness_nm_rad", v, 10.0, 1e6)?;
+        c.stiffness.iter_mut().for_each(|s| *s = k);
     }
     if let Some(v) = pp.cable_backlash_rad {
         let c = d.cable.as_mut().ok_or_else(|| no("cable_backlash_rad", "Bowden cables"))?;
@@ -394,6 +410,34 @@ fn apply_plant_parameters(d: &mut RobotDefaults, pp: &PlantParameters) -> Result
         }
         let f = checked("gravity_spring_fraction", v, 0.0, 1.0)?;
         d.gravity_springs.iter_mut().for_each(|(_, x)| *x = f);
+    }
+    if pp.harmonic_drive_lost_motion_rad.is_some() && pp.harmonic_drive_stiffness_scale.is_none() {
+        return Err(Error::argument(
+            "plant.harmonic_drive_lost_motion_rad",
+            "needs plant.harmonic_drive_stiffness_scale (the drives are rigid without it)",
+        ));
+    }
+    if let Some(v) = pp.harmonic_drive_stiffness_scale {
+        if d.cable.is_some() || d.drive_inertia.is_empty() {
+            return Err(no("harmonic_drive_stiffness_scale", "harmonic drives"));
+        }
+        let scale = checked("harmonic_drive_stiffness_scale", v, 0.01, 100.0)?;
+        let lost = match pp.harmonic_drive_lost_motion_rad {
+            Some(b) => checked("harmonic_drive_lost_motion_rad", b, 0.0, 0.01)?,
+            None => HARMONIC_DRIVE_LOST_MOTION_RAD,
+        };
+        let n = d.drive_inertia.len();
+        d.cable = Some(Cable {
+            joints: (0..n).collect(),
+            stiffness: HARMONIC_DRIVE_STIFFNESS.iter().take(n).map(|k| k * scale).collect(),
+            damping: HARMONIC_DRIVE_DAMPING,
+            backlash: lost,
+            // Filled by `build` from the truth model's armature, which moves to the motor side.
+            motor_inertia: vec![0.0; n],
+            coulomb: 0.0,
+            viscous: 0.0,
+            motor_side_sensors: true,
+        });
     }
     if let Some(v) = pp.muscle_cable_friction {
         match &mut d.actuator {
@@ -422,7 +466,15 @@ pub fn build(
     };
     let substeps = timing.substeps()?;
     let dt_plant = 1.0 / timing.control_rate_hz / substeps as f64;
-    let truth = truth_model(nominal, subject, scenario, seed)?;
+    let mut truth = truth_model(nominal, subject, scenario, seed)?;
+    if let Some(c) = d.cable.as_mut().filter(|c| c.motor_side_sensors && scenario.cable.unwrap_or(true)) {
+        // Compliant harmonic drives: the rotor and wave generator (the truth
+        // model's armature) sit on the motor side of the spring.
+        for (k, &j) in c.joints.iter().enumerate() {
+            c.motor_inertia[k] = truth.joints[j].drive.armature;
+            truth.joints[j].drive.armature = 0.0;
+        }
+    }
     let mut actuator = d.actuator.clone();
     if let Some(lag) = scenario.actuator_lag_s {
         if !(lag.is_finite() && lag >= 0.0) {
