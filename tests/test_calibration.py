@@ -129,3 +129,43 @@ def test_a_bench_run_describes_the_calibrated_values_it_runs_with():
     assert run["scenario"]["calibration"] == "calibrated"
     assert run["scenario"]["actuator_lag_s"] == cal.actuator_lag_s
     assert run["scenario"]["plant"]["friction_scale"] == cal.plant.friction_scale
+
+
+def test_gains_pinned_at_the_torque_limits_count_as_saturated():
+    """The one rule's torque-limit term: nothing below 5 % of samples at a limit, then
+    10 × the share beyond it, graded; a trial held at its limits throughout pays 9.5."""
+    import numpy as np
+    from types import SimpleNamespace
+
+    robot = ex.robots.ets_marse()
+    lim = np.asarray(robot.effort_limit)
+    n = 1000
+    tau = np.tile(0.5 * lim, (n, 1))
+    trial = SimpleNamespace(tau=tau)
+    assert TE.saturation_cost(trial, robot) == 0.0
+    tau[:40, 0] = lim[0]  # 4 %: a step's transient
+    assert TE.saturation_cost(trial, robot) == 0.0
+    tau[:300, 1] = -0.995 * lim[1]  # 30 % at 99.5 % of a limit
+    assert TE.saturation_cost(trial, robot) == pytest.approx(10 * (0.30 - 0.05))
+    tau[:] = lim  # bang-bang: pinned throughout
+    assert TE.saturation_cost(trial, robot) == pytest.approx(9.5)
+    with pytest.raises(ValueError, match="limit"):
+        ex.metrics.saturated_share(tau, lim[:3])
+
+
+def test_the_fit_runs_the_baseline_at_its_published_gains_and_checks_them_first(tmp_path):
+    """Table 5.5's fit runs BITDE at Table 5.4's k1, k2 (the gains that produced its cells),
+    whatever the one rule tuned; a bad gain there is refused before any trial, naming the file."""
+    import shutil
+
+    exp = experiments.load(ROOT / "experiments" / "brahmi2019_table5_5.toml")
+    assert exp.calibration.baseline_params == {"k1": 15.0, "k2": 55.5}
+    (cs,) = [c for c in exp.controllers if c.key == "BITDE"]
+    assert cs.params["k1"] != 15.0, "the file's own gains are the one rule's, not the thesis's"
+    (tmp_path / "experiments").mkdir()
+    shutil.copytree(ROOT / "tuned", tmp_path / "tuned")
+    text = (ROOT / "experiments" / "brahmi2019_table5_5.toml").read_text()
+    bad = tmp_path / "experiments" / "brahmi2019_table5_5.toml"
+    bad.write_text(text.replace("baseline_params = { k1 = 15.0, k2 = 55.5 }", "baseline_params = { k9 = 1.0 }"))
+    with pytest.raises(ValueError, match=r"brahmi2019_table5_5\.toml: \[calibration\] baseline_params: .*k9"):
+        calibration.calibrate("ets_marse", trials=1, folder=tmp_path / "experiments")

@@ -19,8 +19,10 @@ them (docs/simulation.md). A calibration replaces the assumption by a fit:
   same. A cell that comes out non-finite costs log(10)², a failed trial the
   same for all its cells.
 - **Optimiser**: Optuna's TPE, seeded (``--seed``), ``--trials`` evaluations,
-  the baseline at the gains its file gives, the file's own (published)
-  subjects, the file's seed, full-length tasks.
+  the baseline at the gains its document published where the file's
+  ``[calibration] baseline_params`` gives them (then the fit does not move
+  with the one rule's tuning), else at the gains its file gives; the file's
+  own (published) subjects, the file's seed, full-length tasks.
 - **Result**: ``models/ROBOT.calibration.toml``: the fitted values as a
   partial scenario, the fit's provenance (command, date, machine, objective
   before and after) and its residuals per cell. A scenario with
@@ -78,6 +80,11 @@ SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
         "plant.velocity_cutoff_hz": (5.0, 50.0, True),  # differentiator low-pass (ASSUMED 20 Hz)
         "plant.friction_scale": (0.25, 4.0, True),  # harmonic-drive friction (ASSUMED from the URDF)
         "plant.drive_inertia_scale": (0.5, 2.0, True),  # wave generators (ASSUMED from a catalogue)
+        # The harmonic drives' compliance and lost motion, which the thesis's rigid model lacks and the real
+        # robot has: 0.3–3× the CSF catalogue's K2 (7.1e3 / 4.7e3 N·m/rad), lost motion 0.05–1.5 mrad (the
+        # catalogue's < 1 arcmin is 0.29 mrad new; wear and the flexspline's hysteresis add to it).
+        "plant.harmonic_drive_stiffness_scale": (0.3, 3.0, True),
+        "plant.harmonic_drive_lost_motion_rad": (5e-5, 1.5e-3, True),
     },
 }
 
@@ -190,7 +197,7 @@ def cells(exp, scenario: dict) -> list[tuple[tuple, float, float]]:
                 cspec, ctask, active = controller_trial(robot, spec, cs, task)
                 trial = simulate(
                     robot,
-                    controllers.by_name(cs.name, **cs.params),
+                    controllers.by_name(cs.name, **{**cs.params, **cal.baseline_params}),
                     ctask,
                     subject=people[sid],
                     scenario=scen,
@@ -223,6 +230,14 @@ def calibrate(robot: str, trials: int = 40, seed: int = 0, folder=None, progress
         raise ValueError(f"robot {robot!r}: no calibration space; calibrated robots: {sorted(SPACES)}")
     files = _experiments_of(robot, pathlib.Path(folder) if folder else MODELS.parent / "experiments")
     space = SPACES[robot]
+    from exorehab import controllers
+
+    for path, exp in files:  # the baseline's published gains are checked before any trial runs
+        (cs,) = [c for c in exp.controllers if c.key == exp.calibration.baseline]
+        try:
+            controllers.by_name(cs.name, **{**cs.params, **exp.calibration.baseline_params})
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: [calibration] baseline_params: {e}") from None
 
     def evaluate(values: dict) -> tuple[float, list]:
         found = [(path, c) for path, exp in files for c in cells(exp, _scenario_with(values))]

@@ -37,6 +37,7 @@ __all__ = [
     "rms_torque_norm",
     "rms",
     "peak_torque",
+    "saturated_share",
     "control_effort",
     "chattering_index",
     "hf_energy_share",
@@ -224,6 +225,16 @@ def peak_torque(tau):
     """Peak absolute torque per joint, ``max_i |τ_i|``, N·m."""
     a = _array("tau", tau)
     return _per_joint(np.max(np.abs(a), axis=0), a.ndim)
+
+
+def saturated_share(tau, limit, level: float = 0.99) -> float:
+    """The share of samples on which some joint's torque sits at ``level`` (99 %)
+    or more of its limit: ``tau`` (N, n) N·m, ``limit`` (n,) N·m, each > 0."""
+    a = _array("tau", tau, ndims=(2,))
+    lim = np.asarray(limit, dtype=float)
+    if lim.shape != (a.shape[1],) or not np.all(np.isfinite(lim) & (lim > 0)):
+        raise ValueError(f"limit: expected {a.shape[1]} finite limits > 0, got {lim.tolist()}")
+    return float(np.mean(np.any(np.abs(a) >= level * lim, axis=1)))
 
 
 def control_effort(t, tau) -> float:

@@ -327,6 +327,11 @@ class CalibrationTarget(Strict):
     metrics: list[str] = Field(min_length=1)
     exclude: list[str] = Field(default=[], description="'joint:metric' cells of the baseline left out of the fit")
     excluded: str = Field(default="", description="which published cells of the baseline are left out, and why")
+    baseline_params: dict[str, float | list[float]] = Field(
+        default={},
+        description="the baseline's gains as its document publishes them, for the fit: the cells were produced at "
+        "these, so the plant is fitted at them and does not move with the one rule's tuning (empty: the file's gains)",
+    )
 
     def fitted(self, p) -> bool:
         """Whether published value ``p`` enters the fit."""

@@ -14,7 +14,15 @@ so that no baseline is weaker than its rival for want of tuning:
   length, the file's scenario, plant and seed) of the leaderboard's ranking
   metric — ‖e‖_RMS (rad) of the measured joint angles on a joint-space task,
   the handle's true Cartesian error (m) on a Cartesian path; a trial that
-  fails (or gives no finite error) costs ``FAILED``, a poor one its error.
+  fails (or gives no finite error) costs ``FAILED``, a poor one its error;
+  plus ``SATURATION_PENALTY`` × the share of samples beyond
+  ``MAX_SATURATED_SHARE`` on which a joint's applied torque sits at its limit
+  (≥ 99 %, ``metrics.saturated_share``). Error alone chose gains that held
+  ETS-MARSE's shoulder at its 53 N·m limits throughout: bang-bang control,
+  which wins on error and which nobody would run on a patient. A working law
+  touches its limits in transients (a step's first samples), not as its
+  regime; the term is graded so the search is not blind where every
+  candidate touches a limit.
 - **Optimiser and budget**: Optuna's TPE, seeded, ``trials`` evaluations,
   the first of them the file's own gains (so no controller ends weaker than
   its source made it).
@@ -33,9 +41,11 @@ import numpy as np
 from exorehab import controllers, metrics, robots
 from exorehab.tune.study import _toml
 
-__all__ = ["FAILED", "TRAIN_SEED", "objective", "tune", "write"]
+__all__ = ["FAILED", "MAX_SATURATED_SHARE", "SATURATION_PENALTY", "TRAIN_SEED", "objective", "tune", "write"]
 
 FAILED = 10.0  # far above any working controller's error (rad or m)
+MAX_SATURATED_SHARE = 0.05  # of a trial's samples, at a torque limit, before the objective pays for it
+SATURATION_PENALTY = 10.0  # objective units per unit share beyond that: 5 % more costs 0.5, a failed trial's 1/20
 TRAIN_SEED = 1_000_003  # the training subjects' draw: seed + this, apart from the verdicts' sample
 
 
@@ -54,6 +64,12 @@ def _scalar(v) -> bool:
 
 def _metric(spec) -> str:
     return "rms_cartesian_error_m" if spec.cartesian else "rms_error"
+
+
+def saturation_cost(trial, robot) -> float:
+    """The objective's torque-limit term for one trial (see the module docs)."""
+    share = metrics.saturated_share(trial.tau, robot.effort_limit)
+    return SATURATION_PENALTY * max(0.0, share - MAX_SATURATED_SHARE)
 
 
 def objective(exp, key: str, params: dict, people) -> list[float]:
@@ -81,7 +97,7 @@ def objective(exp, key: str, params: dict, people) -> list[float]:
                     **active,
                 )
                 rows = {m: v for j, m, v in metrics.trial_metrics(exp, cspec, ctask, trial, robot) if j == "all"}
-                value = float(rows[_metric(spec)])
+                value = float(rows[_metric(spec)]) + saturation_cost(trial, robot)
             except TRIAL_FAILURES:
                 value = FAILED
             # The error itself, however large: a trial the leaderboard would call unstable or lost
@@ -148,7 +164,8 @@ def provenance(r: dict) -> str:
         f"the one tuning rule (exorehab.tune.experiment): Optuna TPE, seed {r['seed']}, {r['trials']} trials over "
         f"{r['controller']}'s declared search space, on {len(r['train_subjects'])} training subjects drawn around "
         f"the document's (not the document's, not the verdicts' sample), the first trial the file's previous gains, "
-        f"objective the mean {r['metric']} ({unit}) "
+        f"objective the mean {r['metric']} ({unit}) plus {SATURATION_PENALTY:g} × the share of samples beyond "
+        f"{MAX_SATURATED_SHARE:.0%} at a torque limit "
         f"over task(s) {', '.join(r['tasks'])} of {r['experiment']}; every controller of the document tuned so. "
         f"Training objective {r['train_tuned']:.4g} tuned vs {r['train_previous']:.4g} with the file's previous gains"
         + (f" ({r['failed_previous']} failed)" if r["failed_previous"] else "")
