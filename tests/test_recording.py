@@ -275,6 +275,12 @@ def test_a_udp_session_tracks_as_the_batch_trial_of_the_same_controller_task_and
     log = ex.log.read(path)
     w, wb = log.t < 4.0 - 1e-9, trial.t < 4.0 - 1e-9  # the task's 4 s; the ramp out follows
     assert w.sum() == wb.sum() == 400
+    # NUAA-7's upper-arm cuff sensor crosses the link (STATE bit 4) into the recording: nobody
+    # wears the robot, so both read the sensor's own bias (the same seed's) under its noise.
+    assert log.cuff is not None and log.cuff.shape == (len(log.t), 6)
+    assert trial.cuff is not None and trial.cuff.shape == (len(trial.t), 6)
+    assert np.allclose(log.cuff[w].mean(axis=0), trial.cuff[wb].mean(axis=0), atol=0.01)
+    assert np.abs(log.cuff[w].mean(axis=0)).max() > 0, "the bias is there"
     session = ex.metrics.tracking_summary(log.q_des[w], log.q_meas[w], log.tau[w], r.joint_names)
     batch = ex.metrics.tracking_summary(trial.q_des[wb], trial.q_meas[wb], trial.tau[wb], r.joint_names)
     for k, name in enumerate(r.joint_names):
