@@ -447,6 +447,13 @@ def test_compliant_harmonic_drives_deviate_like_one_over_their_stiffness():
             assert 2.0 < a / b < 4.5, d  # 10/3 for an exact 1/k
     # The rigid plant is the limit: at 3× the catalogue's stiffness the link is within 1 mrad of it.
     assert dev[-1] < 1e-3
+    # The drives start wound up against the held command with the motor side (what the sensors
+    # read) where it was measured and the link hanging back: no step between the first readings.
+    plant = {"harmonic_drive_stiffness_scale": 1.0, "harmonic_drive_lost_motion_rad": 1e-3}
+    hold = sine(ETS, duration=0.05, elbow_fe=0.0)
+    tr = ex.simulate(ETS, ex.controllers.PDGravity(), hold, scenario={"sensors": "ideal", "plant": plant})
+    assert np.abs(tr.q_meas[1] - tr.q_meas[0]).max() < 1e-6
+    assert np.abs(tr.q[0] - tr.q_meas[0]).max() > 1e-4  # the elbow's wind-up under its gravity torque
 
 
 def test_harmonic_drive_parameters_are_refused_where_there_are_none():

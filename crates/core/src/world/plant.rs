@@ -350,15 +350,24 @@ impl Plant {
     }
 
     /// Start the actuators at the held command (as if the robot had been holding
-    /// the start posture) and pre-tension the cables accordingly.
+    /// the start posture) and pre-tension the transmissions accordingly. The
+    /// side the position sensors read stays where it was measured: with
+    /// link-side sensors the motor side winds up by τ/k + slack; with
+    /// motor-side sensors (harmonic drives) the link hangs back by as much, so
+    /// the first reading and the second agree (a step between them would be a
+    /// velocity spike of wind-up/period in every differentiated velocity).
     pub fn settle_actuators(&mut self) {
         self.act.copy_from_slice(&self.cmd);
         if let Some(cable) = &self.config.cable {
             let (n, c) = (self.n, cable.joints.len());
             for (k, &j) in cable.joints.iter().enumerate() {
                 let tau = self.actuator_torque(j, self.act[j], self.y[j]);
-                let slack = 0.5 * cable.backlash * tau.signum();
-                self.y[2 * n + k] = self.y[j] + tau / cable.stiffness[k] + slack;
+                let wind_up = tau / cable.stiffness[k] + 0.5 * cable.backlash * tau.signum();
+                if cable.motor_side_sensors {
+                    self.y[j] = self.y[2 * n + k] - wind_up;
+                } else {
+                    self.y[2 * n + k] = self.y[j] + wind_up;
+                }
                 self.y[2 * n + c + k] = self.y[n + j];
             }
         }
