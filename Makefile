@@ -12,7 +12,7 @@ FRONTEND := python/exorehab/console/frontend
 FRONTEND_STAMP := python/exorehab/console/static/dist/.built
 FRONTEND_SOURCES := $(FRONTEND)/package.json $(FRONTEND)/package-lock.json $(FRONTEND)/build.mjs $(wildcard $(FRONTEND)/src/*.ts)
 
-.PHONY: demo test test-rust test-python lint perf bench install clean
+.PHONY: demo test test-rust test-python lint perf bench install clean lock wheel wheel-smoke
 
 demo: $(STAMP) $(FRONTEND_STAMP)
 	$(BIN)/exorehab demo
@@ -49,15 +49,33 @@ bench: $(STAMP)
 
 install: $(STAMP) $(FRONTEND_STAMP)
 
-$(STAMP): $(SOURCES)
+# The dependencies at the lock's exact versions, then the package itself (its
+# ranges in pyproject.toml must admit them: pip check).
+$(STAMP): $(SOURCES) requirements.lock
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m pip install --quiet -r requirements.lock
+	$(BIN)/python -m pip install --quiet --no-deps -e .
+	$(BIN)/python -m pip check
 	touch $(STAMP)
+
+# requirements.lock: what pyproject's ranges (with the test extra) resolve to today.
+lock:
+	tools/make_lock.sh
+
+# An abi3 manylinux wheel in dist/, with the data folders and the console's bundles inside.
+wheel: $(STAMP) $(FRONTEND_STAMP)
+	$(BIN)/python tools/stage_package_data.py stage
+	$(BIN)/maturin build --release --out dist || { $(BIN)/python tools/stage_package_data.py clean; exit 1; }
+	$(BIN)/python tools/stage_package_data.py clean
+
+# The wheel installed in a new virtualenv without Rust, used from outside the tree.
+wheel-smoke: wheel
+	tools/wheel_smoke.sh
 
 $(FRONTEND_STAMP): $(FRONTEND_SOURCES)
 	cd $(FRONTEND) && npm ci --no-audit --no-fund && node build.mjs
 	touch $(FRONTEND_STAMP)
 
 clean:
-	rm -rf $(VENV) target
+	rm -rf $(VENV) target dist

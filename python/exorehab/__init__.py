@@ -15,6 +15,7 @@ from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot, Unreach
 from exorehab.scenario import Scenario
 from exorehab.simulation import Trial, plant_model, simulate
 from exorehab.subjects import Subject
+from exorehab.trial_data import load_trial
 
 __all__ = [
     "BUILTIN_ROBOTS",
@@ -28,6 +29,7 @@ __all__ = [
     "active",
     "controllers",
     "kinematics",
+    "load_trial",
     "log",
     "metrics",
     "plant_model",

@@ -41,12 +41,13 @@ import platform
 import numpy as np
 from pydantic import Field
 
+from exorehab import resources
 from exorehab.scenario import Scenario
 from exorehab.schema import SafeName, Strict, load_toml
 
 __all__ = ["SPACES", "Calibration", "load", "path_of", "objective", "calibrate", "write"]
 
-MODELS = pathlib.Path(__file__).resolve().parents[2] / "models"
+MODELS = resources.path("models")
 FAILED_LOG = math.log(10.0)  # a cell that is not finite: as if a factor of 10 off
 
 # (low, high, log-scale) per calibrated parameter; the dotted names are

@@ -53,13 +53,11 @@ def _progress_bar():
     )
 
 
-def _suite_file(path: str):
-    """A suite file; the default one is found from any directory (the repository's suites/)."""
-    import pathlib
+def _data_file(path: str):
+    """A suite or experiment file; the shipped ones are found from any directory (`exorehab.resources`)."""
+    from exorehab import resources
 
-    given = pathlib.Path(path)
-    bundled = pathlib.Path(__file__).resolve().parents[2] / path
-    return given if given.exists() or given.is_absolute() or not bundled.exists() else bundled
+    return resources.find(path)
 
 
 # A sample state per robot: the documents' start postures, moving.
@@ -132,8 +130,9 @@ def demo() -> None:
 
     from exorehab import bench as S
     from exorehab import experiments as E
+    from exorehab import resources
 
-    root = pathlib.Path(__file__).resolve().parents[2]
+    root = resources.root()
     start = time.perf_counter()
     paths = sorted((root / "experiments").glob("*.toml"))
     verdicts = []
@@ -343,7 +342,7 @@ def perf_suite(
     from exorehab import bench as S
     from exorehab.perf import calls
 
-    spec = S.load(_suite_file(suite))
+    spec = S.load(_data_file(suite))
     shutil.rmtree(out, ignore_errors=True)
     walls = {}
     for workers in (1, 2):
@@ -389,7 +388,7 @@ def bench(
     """Every controller on every task over a population of virtual patients: results.csv and leaderboard.md."""
     from exorehab import bench as S
 
-    spec = S.load(_suite_file(suite))
+    spec = S.load(_data_file(suite))
     client = None
     if scheduler:
         from dask.distributed import Client
@@ -533,7 +532,7 @@ def tune_cmd(
     if not robot or not task:
         raise typer.BadParameter("--robot and --task are required (or --nominal EXPERIMENT)")
     target = _tuned_file(out, f"{controller}_{robot}_{task}.toml", force)  # before the study, not after it
-    spec = S.load(_suite_file(suite))
+    spec = S.load(_data_file(suite))
     with _progress_bar() as bar:
         job = bar.add_task(f"tune {controller}", total=trials + 4)
 
@@ -622,7 +621,7 @@ def run(
     from exorehab import experiments
     from exorehab.schema import output_dir
 
-    exp = experiments.with_subjects(experiments.load(experiment), subjects, seed)
+    exp = experiments.with_subjects(experiments.load(_data_file(experiment)), subjects, seed)
     output_dir(out, "--out folder")
     if device:
         from exorehab.experiments.device import run_on_device
@@ -686,7 +685,7 @@ def _session_task(robot: str, r, task: str):
         from exorehab.schema import load_toml
 
         return load_toml(TaskSpec, pathlib.Path(task), "task")
-    entry = S.load(_suite_file("suites/default.toml")).entry(robot)
+    entry = S.load(_data_file("suites/default.toml")).entry(robot)
     names = [t.name for t in entry.tasks]
     found = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
     if found is None:
@@ -916,7 +915,7 @@ def device_serve(
     r = robots.by_name(robot)
     q0 = None
     if task:
-        entry = S.load(_suite_file("suites/default.toml")).entry(robot)
+        entry = S.load(_data_file("suites/default.toml")).entry(robot)
         spec = next((t for t in entry.tasks if t.name == task), None)
         if spec is None:
             raise ValueError(
@@ -956,7 +955,7 @@ def _tune_experiment(key: str, file: str, trials: int, seed: int, train: int, ou
     from exorehab import controllers, experiments
     from exorehab.tune import experiment as TE
 
-    exp = experiments.load(file)
+    exp = experiments.load(_data_file(file))
     keys = [c.key for c in exp.controllers if controllers.search_space(c.name)] if key == "all" else [key]
     folder = "tuned/experiments" if out == TUNE_OUT else out
     targets = {k: _tuned_file(folder, f"{exp.name}_{k}.toml", force) for k in keys}  # before any study
@@ -979,7 +978,7 @@ def _tune_nominal(controller: str, experiment: str, trials: int, seed: int, out:
     from exorehab import experiments
     from exorehab import tune as T
 
-    exp = experiments.load(experiment)
+    exp = experiments.load(_data_file(experiment))
     target = _tuned_file(out, f"{controller}_{exp.robot}_nominal.toml", force)
     with _progress_bar() as bar:
         job = bar.add_task(f"tune {controller} (nominal)", total=trials)

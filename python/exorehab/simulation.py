@@ -16,7 +16,7 @@ from exorehab.subjects import Subject
 __all__ = ["Trial", "simulate", "plant_model"]
 
 
-@dataclass
+@dataclass(repr=False)
 class Trial:
     """The record of one trial, sampled at the control rate (every
     ``record_every``-th control sample when ``simulate`` was asked to decimate).
@@ -61,6 +61,45 @@ class Trial:
     #: rule (``metrics.instability``: non-finite values, peak error, a joint
     #: through its range, saturated while far off, lost or diverging at the end).
     instability: str = ""
+
+    def to_dataframe(self, form: str = "wide"):
+        """The trial as a pandas DataFrame, wide (a column per channel, indexed
+        by t) or long (t, signal, channel, value, unit); see ``exorehab.trial_data``."""
+        from exorehab import trial_data
+
+        return trial_data.to_dataframe(self, form)  # type: ignore[arg-type]
+
+    def save(self, path):
+        """Write the trial to a ``.parquet`` file (``ex.load_trial`` reads it back, bit for bit)."""
+        from exorehab import trial_data
+
+        return trial_data.save(self, path)
+
+    def __repr__(self) -> str:
+        n, dof = self.q.shape
+        duration = float(self.t[-1] - self.t[0]) if n > 1 else 0.0
+        rate = self.control_rate_hz / self.record_every
+        extra = [k for k in ("cuff", "x_des", "camera", "patient_force") if getattr(self, k) is not None]
+        state = f", unstable: {self.instability}" if self.instability else ""
+        return (
+            f"Trial(robot={self.robot!r}, {dof} joints, {n} samples over {duration:.3g} s at {rate:.0f} Hz, "
+            f"rms error {metrics.rms_error_norm(self.q_des - self.q):.3g} rad"
+            + (f", with {', '.join(extra)}" if extra else "")
+            + f"{state})"
+        )
+
+    def _repr_html_(self) -> str:
+        import html
+
+        summary = self.metrics()
+        rows = "".join(
+            f"<tr><td>{html.escape(j)}</td><td>{mae:.3g}</td><td>{maxe:.3g}</td></tr>"
+            for j, mae, maxe in zip(self.joint_names, summary["mae_deg"], summary["maxe_deg"], strict=True)
+        )
+        return (
+            f"<p><b>{html.escape(repr(self))}</b></p>"
+            "<table><tr><th>joint</th><th>MAE (°)</th><th>MAXE (°)</th></tr>" + rows + "</table>"
+        )
 
     @property
     def unstable(self) -> bool:
