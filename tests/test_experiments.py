@@ -124,3 +124,29 @@ def test_old_field_spellings_are_refused_naming_the_new_one(tmp_path):
     done = subprocess.run([sys.executable, str(ROOT / "tools" / "migrate_files.py"), str(path)], capture_output=True)
     assert done.returncode == 0, done.stderr
     assert experiments.load(path) == experiments.load(ROOT / "experiments" / "wu2019_table3.toml")
+
+
+def test_saved_trials_give_back_every_sample_of_the_run(tmp_path):
+    """`exorehab run --save-trials`: one file per (task, subject, controller, seed), from which
+    samples.csv's values are recomputed exactly."""
+    from conftest import PAM4_ELBOW
+
+    text = (
+        'name = "saved"\ndocument = "test"\ntitle = "t"\nrobot = "pam4"\nsubjects = ["chen2020"]\n'
+        'seed = 4\nrepetitions = 2\nmetrics = ["rmse_deg"]\n[statistics]\npopulation = 0\n' + PAM4_ELBOW
+    )
+    (tmp_path / "saved.toml").write_text(text)
+    exp = experiments.load(tmp_path / "saved.toml")
+    out = tmp_path / "out"
+    experiments.run(exp, out, save_trials=True)
+    saved = sorted(p.name for p in (out / "trials").glob("*.parquet"))
+    assert saved == [f"elbow_chen2020_{c}_seed{s}.parquet" for c in ("CTC", "PDGravity") for s in (4, 5)]
+    with open(out / "samples.csv") as f:
+        samples = [r for r in csv.DictReader(f) if r["metric"] == "rmse_deg" and r["joint"] == "elbow_fe"]
+    assert len(samples) == 4
+    robot = ex.robots.pam4()
+    j = robot.joint_names.index("elbow_fe")
+    for r in samples:
+        trial = ex.load_trial(out / "trials" / f"elbow_{r['subject']}_{r['controller']}_seed{r['seed']}.parquet")
+        value = float(metrics.rmse_deg(trial.q_des, trial.q_meas)[j])
+        assert value == pytest.approx(float(r["value"]), rel=1e-12)

@@ -28,17 +28,19 @@ def _lock() -> dict[str, Version]:
     return pins
 
 
-def _requirements() -> list[Requirement]:
+def _requirements(extras=None) -> list[Requirement]:
     project = PYPROJECT["project"]
-    extras = [r for group in project["optional-dependencies"].values() for r in group]
-    return [Requirement(r) for r in project["dependencies"] + extras]
+    groups = project["optional-dependencies"]
+    chosen = [r for name, group in groups.items() if extras is None or name in extras for r in group]
+    return [Requirement(r) for r in project["dependencies"] + chosen]
 
 
 def test_dependencies_are_ranges_and_the_lock_pins_each_inside_them():
-    lock = _lock()
     for req in _requirements():
         assert not any(s.operator == "==" for s in req.specifier), f"{req}: a range in pyproject, a pin in the lock"
         assert any(s.operator == ">=" for s in req.specifier), f"{req}: no lower bound"
+    lock = _lock()  # what make and CI install: the dependencies and the test extra
+    for req in _requirements(extras={"test"}):
         name = re.sub(r"[-_.]+", "-", req.name).lower()
         assert name in lock, f"{req.name} is not in requirements.lock (make lock)"
         assert req.specifier.contains(lock[name]), f"the lock's {name} {lock[name]} is outside {req}"

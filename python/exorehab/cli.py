@@ -613,6 +613,9 @@ def run(
         "subjects drawn around them instead",
     ),
     seed: int = typer.Option(None, "--seed", help="replaces the file's seed (the subjects drawn and the trials)"),
+    save_trials: bool = typer.Option(
+        False, "--save-trials", help="also write every trial's time series: OUT/trials/*.parquet (ex.load_trial)"
+    ),
 ) -> None:
     """Run an experiment file: metrics.csv, report.md and figures in OUT (or, with --device, sessions on a device).
 
@@ -623,6 +626,8 @@ def run(
 
     exp = experiments.with_subjects(experiments.load(_data_file(experiment)), subjects, seed)
     output_dir(out, "--out folder")
+    if device and save_trials:
+        raise ValueError("--save-trials: a device run records its sessions (MCAP) already; use one or the other")
     if device:
         from exorehab.experiments.device import run_on_device
 
@@ -646,7 +651,7 @@ def run(
         def progress(done, total, label):
             bar.update(job, completed=done, total=total, description=f"{exp.name}: {label}")
 
-        result = experiments.run(exp, out, quick=quick, progress=progress)
+        result = experiments.run(exp, out, quick=quick, progress=progress, save_trials=save_trials)
     colour = {"holds": "green", "reversed": "red"}
     for c in result["claims"]:
         mark = f"[{colour.get(c['verdict'], 'yellow')}]{c['verdict']}[/]"

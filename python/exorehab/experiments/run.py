@@ -103,8 +103,10 @@ def _preflight(exp: Experiment, robot, specs: list[TaskSpec]) -> None:
                 raise ValueError(f"task {spec.name!r} (controller {cs.key}): {e}") from e
 
 
-def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
-    """Run every trial; write metrics.csv, report.md and figures into `out`.
+def run(exp: Experiment, out, quick: bool = False, progress=None, save_trials: bool = False) -> dict:
+    """Run every trial; write metrics.csv, report.md and figures into `out`
+    (with ``save_trials``, every repetition's time series too:
+    ``out/trials/TASK_SUBJECT_CONTROLLER_seedS.parquet``, ``ex.load_trial`` reads them).
 
     ``out`` is made and tried for writing, and every task's reference is
     built, before the first trial. A trial that fails (an unstable plant, a
@@ -114,6 +116,8 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
     ``failures`` has them, ``trials`` the number run (the command line then
     exits with status 1)."""
     out = output_dir(out, "output folder")
+    if save_trials:
+        (out / "trials").mkdir(exist_ok=True)
     robot = robots.by_name(exp.robot)
     people = exp.all_subjects(quick)
     specs = [_as_run(t, quick) for t in exp.tasks]
@@ -148,6 +152,9 @@ def run(exp: Experiment, out, quick: bool = False, progress=None) -> dict:
                             )
                             if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
                                 raise FloatingPointError(f"repetition {rep}: the state or the torque is not finite")
+                            if save_trials:
+                                stem = f"{tname}_{sid}_{cs.key}_seed{exp.seed + rep}".replace(":", "_")
+                                trial.save(out / "trials" / f"{stem}.parquet")
                             per_rep.append(metrics.trial_metrics(exp, cspec, ctask, trial, robot))
                     except TRIAL_FAILURES as e:
                         failures.append((exp.name, tname, sid, cs.key, f"{type(e).__name__}: {e}"))
