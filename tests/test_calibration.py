@@ -134,8 +134,9 @@ def test_a_bench_run_describes_the_calibrated_values_it_runs_with():
 def test_gains_pinned_at_the_torque_limits_count_as_saturated():
     """The one rule's torque-limit term: nothing below 5 % of samples at a limit, then
     10 × the share beyond it, graded; a trial held at its limits throughout pays 9.5."""
-    import numpy as np
     from types import SimpleNamespace
+
+    import numpy as np
 
     robot = ex.robots.ets_marse()
     lim = np.asarray(robot.effort_limit)

@@ -24,7 +24,10 @@ import typer
 from conftest import ROOT
 
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-FENCE = re.compile(r"(?:^<!-- (?P<marker>continues|not run): (?P<why>[^\n]*?) -->\n)?^```(?P<lang>\w+)\n(?P<code>.*?)^```", re.M | re.S)
+FENCE = re.compile(
+    r"(?:^<!-- (?P<marker>continues|not run): (?P<why>[^\n]*?) -->\n)?^```(?P<lang>\w+)\n(?P<code>.*?)^```",
+    re.M | re.S,
+)
 
 
 @dataclass

@@ -4,7 +4,6 @@ licence and citation, and the data folders found from anywhere (the wheel
 itself is installed and used by tools/wheel_smoke.sh, a CI step)."""
 
 import importlib.util
-import os
 import pathlib
 import re
 import tomllib

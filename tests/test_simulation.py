@@ -443,7 +443,7 @@ def test_compliant_harmonic_drives_deviate_like_one_over_their_stiffness():
         wind.append(np.abs(tr.q_meas - tr.q).max())
     for d in (dev, wind):
         assert d[0] > d[1] > d[2] > 0
-        for a, b in zip(d, d[1:]):
+        for a, b in zip(d, d[1:], strict=False):
             assert 2.0 < a / b < 4.5, d  # 10/3 for an exact 1/k
     # The rigid plant is the limit: at 3× the catalogue's stiffness the link is within 1 mrad of it.
     assert dev[-1] < 1e-3
