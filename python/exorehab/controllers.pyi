@@ -98,7 +98,7 @@ class NABSMC(Controller):
     """NABSMC: neural adaptive backstepping SMC: backstepping SMC with an RBF-network uncertainty observer.
 
     Source: document 000, eqs. (3)–(28).
-    Uses when available: wrench.
+    Uses when available: wrench, cuff.
 
     Parameters:
         c [1/s] (per joint, default 5, in [0, ∞)): backstepping gain C (with λ, the sliding slope λ + C) — (11)
@@ -120,7 +120,7 @@ class OBSMC(Controller):
     """OBSMC: the NABSMC law without the neural observer, U = U_eq + U_hit.
 
     Source: document 000's baseline (ref. [36]), errata 000.
-    Uses when available: wrench.
+    Uses when available: wrench, cuff.
 
     Parameters:
         c [1/s] (per joint, default 5, in [0, ∞)): backstepping gain C (with λ, the sliding slope λ + C) — (11)
