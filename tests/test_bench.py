@@ -83,10 +83,22 @@ def test_results_do_not_depend_on_the_number_of_workers_and_failures_are_kept(ti
     (overall,) = S.summary(tables)
     ranks = {name: [int(r[0]) for t in tables for r in t.rows if r[1] == name] for name in ("PID", "Broken")}
     by_name = {row[0]: row for row in overall.rows}
-    assert by_name["Broken"] == ["Broken", "4.00", "0", "2"]  # failed runs rank last
+    assert by_name["Broken"] == ["Broken", "4.00", "0", "2 of 2"]  # failed runs rank last
     assert float(by_name["PID"][1]) == sum(ranks["PID"]) / 2 and "## nuaa7: overall" in board
+    assert "patients in these results" in board
     report = (tmp_path / "one" / "report.html").read_text()
     assert report.count("data:image/png;base64,") == 2 and "MyPD" in report
+
+
+def test_the_overall_ranking_puts_controllers_that_ran_every_table_first():
+    """A mean rank over one table is not comparable with a mean over several:
+    a controller that ran in fewer tables follows those that ran in all."""
+    one = S.Table("r", "r — a", ["rank", "controller"], [["1", "Rare"], ["2", "A"], ["3", "B"]])
+    two = S.Table("r", "r — b", ["rank", "controller"], [["1", "B"], ["2", "A"]])
+    (overall,) = S.summary([one, two])
+    assert [row[0] for row in overall.rows] == ["A", "B", "Rare"]
+    assert overall.rows[2] == ["Rare", "1.00", "1", "1 of 2"]
+    assert "those in fewer than all 2 follow" in overall.title
 
 
 def test_killing_the_command_and_rerunning_it_gives_the_same_results(tiny, tmp_path):

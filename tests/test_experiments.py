@@ -150,3 +150,24 @@ def test_saved_trials_give_back_every_sample_of_the_run(tmp_path):
         trial = ex.load_trial(out / "trials" / f"elbow_{r['subject']}_{r['controller']}_seed{r['seed']}.parquet")
         value = float(metrics.rmse_deg(trial.q_des, trial.q_meas)[j])
         assert value == pytest.approx(float(r["value"]), rel=1e-12)
+
+
+def test_the_command_runs_a_shipped_file_from_any_directory_with_plain_progress_lines(tmp_path):
+    """`exorehab run experiments/X.toml` from outside the tree finds the shipped file, and
+    its progress, not on a terminal, comes as plain lines (a live bar would print nothing
+    until the end in a log)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "exorehab", "run", "experiments/chen2020_rehab2.toml", "--quick", "--out", "o"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert any(line.startswith("chen2020_rehab2: ") and line.endswith("/6") for line in lines), out.stdout
+    assert "chen2020_rehab2: R2 N000 AFSMC: 6/6" in lines
+    assert (tmp_path / "o" / "report.md").is_file()

@@ -40,10 +40,61 @@ if console.width < 110:  # pipes and CI logs: keep the tables readable
     console = Console(width=110)
 
 
+class _PlainProgress:
+    """Progress as plain log lines, for a pipe or a CI log where a live bar
+    prints nothing until the end: one line at every whole 10 % of a task (or
+    every 30 s without a total), with its description and count."""
+
+    def __init__(self, out):
+        self.out, self.tasks = out, {}
+        self.is_started = False
+        self.live = self  # rich's Progress.live.is_started, which the bench command asks
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def start(self):
+        self.is_started = True
+
+    def stop(self):
+        self.is_started = False
+
+    def add_task(self, description, total=None, **_):
+        key = len(self.tasks)
+        self.tasks[key] = {"description": description, "total": total, "completed": 0, "step": -1, "at": 0.0}
+        return key
+
+    def update(self, key, completed=None, total=None, description=None, advance=None, **_):
+        t = self.tasks[key]
+        if total is not None:
+            t["total"] = total
+        if description is not None:
+            t["description"] = description
+        if advance is not None:
+            t["completed"] += advance
+        if completed is not None:
+            t["completed"] = completed
+        now = time.monotonic()
+        if t["total"]:
+            step = int(10 * t["completed"] / t["total"])
+            if step > t["step"]:
+                t["step"] = step
+                self.out.print(f"{t['description']}: {t['completed']:g}/{t['total']:g}", highlight=False)
+        elif now - t["at"] >= 30.0:
+            t["at"] = now
+            self.out.print(f"{t['description']}: {t['completed']:g}", highlight=False)
+
+
 def _progress_bar():
-    """The progress bar of every long command: description, bar, count, time remaining."""
+    """The progress of every long command: on a terminal a bar (description,
+    bar, count, time remaining), elsewhere plain log lines."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
+    if not console.is_terminal:
+        return _PlainProgress(console)
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
@@ -434,7 +485,7 @@ def bench(
     import pathlib
 
     for t in S.summary(S.tables(spec, pathlib.Path(res["out"]) / "results.csv")):
-        table = Table(title=f"{t.title} (mean rank over its scenarios × tasks)", header_style="bold")
+        table = Table(title=t.title, header_style="bold")
         for col in t.header:
             table.add_column(col, justify="left" if col == "controller" else "right")
         for row in t.rows:

@@ -50,9 +50,26 @@ def _read(results_path) -> dict[tuple, dict[str, dict[str, list[float]]]]:
     return by
 
 
+def patients_line(suite: Suite, results_path) -> str:
+    """What the results hold: how many of the population's patients (a quick run has a few)."""
+    with open(results_path, newline="") as f:
+        seen = {r["subject"] for r in csv.DictReader(f)}
+    size = suite.population.size
+    share = "all" if len(seen) >= size else f"{len(seen)}"
+    return f"Seed {suite.seed}; {share} of the population's {size} patients in these results (one run each per cell)."
+
+
 def _title(robot: str, scenario: str, task: str, spec: SuiteTask | None) -> str:
     where = f" ({scenario})" if scenario != "default" else ""
     return f"{robot}{where} — {task}" + (" (held out)" if spec is not None and spec.held_out else "")
+
+
+def controller_colours(names: list[str]) -> dict[str, tuple]:
+    """One colour per controller name, the same in every figure of a report."""
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab20"]
+    return {name: cmap(k % cmap.N) for k, name in enumerate(names)}
 
 
 def html_report(suite: Suite, results_path, path) -> None:
@@ -63,10 +80,7 @@ def html_report(suite: Suite, results_path, path) -> None:
     import html
     import io
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     specs = _task_specs(suite)
     parts = [
@@ -75,33 +89,43 @@ def html_report(suite: Suite, results_path, path) -> None:
         "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}</style>",
         f"<h1>Benchmark: {html.escape(suite.name)}</h1>",
         "<p>Plants: " + "; ".join(html.escape(p) for p in plants(suite)) + ".</p>",
-        f"<p>Seed {suite.seed}; population of {suite.population.size}. Controllers are ranked by the median "
+        f"<p>{html.escape(patients_line(suite, results_path))} Controllers are ranked by the median "
         "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
         "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
         "Failed runs, unstable ones (judged over the whole trial: a peak error far off, a joint through its end "
         "stops, saturated while far off, lost over the last tenth, diverging; docs/bench.md) and runs that left a "
         "joint's range are counted in the last column, never dropped.</p>",
     ]
-    for (robot, scenario, task), ctls in sorted(_read(results_path).items()):
+    results = _read(results_path)
+    colours = controller_colours(sorted({k for ctls in results.values() for k in ctls}))
+    for (robot, scenario, task), ctls in sorted(results.items()):
         spec = specs.get((robot, task))
         ranked = ranking_metric(spec) if spec is not None else "rms_error"
         label, unit = RANKED_BY[ranked]
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.2))
-        for ax, (metric, ylabel) in zip(
+        # One order for both panels (the ranking's: best on top), one colour per controller
+        # across every figure, names on the vertical axis where they have room, log axes.
+        ranked_data = {k: v[ranked] for k, v in ctls.items() if v.get(ranked)}
+        order = sorted(ranked_data, key=lambda k: np.median(ranked_data[k]), reverse=True)
+        fig = Figure(figsize=(11, 1.2 + 0.26 * max(len(order), 2)))
+        axes = fig.subplots(1, 2, sharey=True)
+        for ax, (metric, xlabel) in zip(
             axes, ((ranked, f"{label} ({unit})"), ("rms_torque", "‖τ‖_RMS (N·m)")), strict=True
         ):
-            data = {k: v[metric] for k, v in ctls.items() if v.get(metric)}
-            names = sorted(data, key=lambda k: np.median(data[k]))
-            ax.boxplot([data[k] for k in names], tick_labels=names)
-            ax.set_ylabel(ylabel)
-            ax.tick_params(axis="x", rotation=30, labelsize=8)
-            ax.grid(alpha=0.3)
+            data = [np.asarray(ctls[k].get(metric) or [np.nan], float) for k in order]
+            box = ax.boxplot(data, orientation="horizontal", tick_labels=order, patch_artist=True, widths=0.6)
+            for patch, k in zip(box["boxes"], order, strict=True):
+                patch.set_facecolor(colours[k])
+            finite = np.concatenate([d[np.isfinite(d)] for d in data]) if data else np.array([])
+            if finite.size and finite.min() > 0:
+                ax.set_xscale("log")
+            ax.set_xlabel(xlabel)
+            ax.tick_params(axis="y", labelsize=8)
+            ax.grid(alpha=0.3, which="both", axis="x")
         title = _title(robot, scenario, task, spec)
         fig.suptitle(title)
         fig.tight_layout()
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=80)
-        plt.close(fig)
+        fig.savefig(buf, format="png", dpi=100)
         img = base64.b64encode(buf.getvalue()).decode()
         parts.append(f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{img}'>")
     parts.append("<h2>Leaderboard</h2>")
@@ -175,17 +199,26 @@ def tables(suite: Suite, results_path) -> list[Table]:
 
 def summary(tables_: list[Table]) -> list[Table]:
     """Per robot, controllers by their mean rank over the robot's tables
-    (scenario × task), with how many tables each ran and won."""
+    (scenario × task) that each ran in, with how many tables each ran and
+    won. A mean over one table and a mean over five are not comparable, so
+    the controllers that ran in every table come first, by mean rank, and
+    those that ran in fewer after them, by mean rank too."""
     out = []
     for robot in dict.fromkeys(t.robot for t in tables_):
         ranks: dict[str, list[int]] = {}
+        total = 0
         for t in tables_:
             if t.robot == robot:
+                total += 1
                 for row in t.rows:
                     ranks.setdefault(row[1], []).append(int(row[0]))
-        order = sorted(ranks.items(), key=lambda kv: (np.mean(kv[1]), kv[0]))
-        rows = [[name, f"{np.mean(r):.2f}", str(r.count(1)), str(len(r))] for name, r in order]
-        out.append(Table(robot, f"{robot}: overall", ["controller", "mean rank", "wins", "tables"], rows))
+        order = sorted(ranks.items(), key=lambda kv: (len(kv[1]) < total, np.mean(kv[1]), kv[0]))
+        rows = [[name, f"{np.mean(r):.2f}", str(r.count(1)), f"{len(r)} of {total}"] for name, r in order]
+        title = (
+            f"{robot}: overall (mean rank over the tables each controller ran in; "
+            f"those in fewer than all {total} follow the others)"
+        )
+        out.append(Table(robot, title, ["controller", "mean rank", "wins", "tables"], rows))
     return out
 
 
@@ -211,7 +244,7 @@ def plants(suite: Suite) -> list[str]:
 def leaderboard(suite: Suite, results_path) -> str:
     """Per robot, scenario and task, controllers ranked by median tracking
     error over the population, after a per-robot summary (Markdown)."""
-    lines = [f"# Leaderboard: {suite.name}", "", f"Seed {suite.seed}; population of {suite.population.size}.", ""]
+    lines = [f"# Leaderboard: {suite.name}", "", patients_line(suite, results_path), ""]
     lines += ["Plants:", "", *[f"- {p}" for p in plants(suite)], ""]
     found = tables(suite, results_path)
     for t in [*summary(found), *found]:

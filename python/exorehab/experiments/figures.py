@@ -1,5 +1,8 @@
 """An experiment's figures: reference vs actual, tracking error, phase plane
 s–ṡ, control input, and end-effector paths across plant variants.
+
+Drawn on ``matplotlib.figure.Figure`` objects, never through pyplot's global
+state: importing or running this does not switch a notebook's backend.
 """
 
 from __future__ import annotations
@@ -8,14 +11,14 @@ import numpy as np
 
 from exorehab.metrics import path_spread
 
+DPI = 120
+
 
 def path_figure(path, exp, spec, subject, paths):
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(paths), figsize=(5.5 * len(paths), 5), squeeze=False)
+    fig = Figure(figsize=(5.5 * len(paths), 5))
+    axes = fig.subplots(1, len(paths), squeeze=False)
     for ax, (ctl, by_variant) in zip(axes[0], paths.items(), strict=True):
         for name, p in by_variant.items():
             ax.plot(p[:, 0], p[:, 2], lw=1, label=name)
@@ -27,18 +30,15 @@ def path_figure(path, exp, spec, subject, paths):
         ax.legend(fontsize=8)
     fig.suptitle(f"{exp.name} — end-effector paths, task {spec.name}, subject {subject}")
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    fig.savefig(path, dpi=DPI)
 
 
 def figure(path, exp, spec, subject, results):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     joints = spec.joints
-    fig, axes = plt.subplots(4, len(joints), figsize=(5.5 * len(joints), 11), squeeze=False)
+    fig = Figure(figsize=(5.5 * len(joints), 12))
+    axes = fig.subplots(4, len(joints), squeeze=False)
     for col, joint in enumerate(joints):
         for key, trial in results.items():
             i = trial.joint_names.index(joint)
@@ -54,14 +54,20 @@ def figure(path, exp, spec, subject, results):
         axes[0, col].set_title(f"{joint}")
         axes[0, col].set_ylabel("angle (deg)")
         axes[1, col].set_ylabel("error (deg)")
-        axes[2, col].set_xlabel("s")
-        axes[2, col].set_ylabel("ds/dt")
+        # s = λ·e + ė in rad/s for the sliding-mode laws that log it (e = q_d − q); the others have none.
+        axes[2, col].set_xlabel("sliding variable s (rad/s)")
+        axes[2, col].set_ylabel("ds/dt (rad/s²)")
+        axes[2, col].set_title("phase plane: the sliding surface is s = 0", fontsize=9)
+        if not axes[2, col].lines:
+            axes[2, col].text(
+                0.5, 0.5, "no law here logs s", ha="center", va="center", transform=axes[2, col].transAxes
+            )
         axes[3, col].set_ylabel("torque (N·m)")
-        axes[3, col].set_xlabel("time (s)")
+        for row in (0, 1, 3):
+            axes[row, col].set_xlabel("time (s)")
         for a in axes[:, col]:
             a.grid(alpha=0.3)
         axes[0, col].legend(fontsize=8)
     fig.suptitle(f"{exp.name} — task {spec.name}, subject {subject}")
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    fig.savefig(path, dpi=DPI)
