@@ -80,13 +80,13 @@ def metrics(log, robot, period_s: float, repetitions: int, kind: str) -> dict:
 
 
 def _figure(log, moved: list[int]):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # matplotlib's Figure API, never pyplot's global state: safe in the server's
+    # threads and in a notebook, whose backend it leaves alone.
+    from matplotlib.figure import Figure
 
     rows = 2 + (log.wrench is not None)
-    fig, ax = plt.subplots(rows, 1, figsize=(8.0, 2.4 * rows), sharex=True, layout="constrained")
+    fig = Figure(figsize=(8.0, 2.4 * rows), layout="constrained")
+    ax = fig.subplots(rows, 1, sharex=True)
     t = log.t
     for i in moved:
         (line,) = ax[0].plot(t, np.rad2deg(log.q_meas[:, i]), lw=1.2, label=log.joint_names[i])
@@ -116,26 +116,20 @@ def moved_joints(log) -> list[int]:
 
 def plot_png(log) -> bytes:
     """The report's figure: angles against references, error, force."""
-    import matplotlib.pyplot as plt
-
     fig = _figure(log, moved_joints(log))
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
     return buf.getvalue()
 
 
 def pdf(title: str, lines: list[tuple[str, str]], log) -> bytes:
     """A printable report: a page of facts, then the figure."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.backends.backend_pdf import PdfPages
+    from matplotlib.figure import Figure
 
     buf = io.BytesIO()
     with PdfPages(buf, metadata={"Title": title, "Creator": "exorehab console"}) as doc:
-        fig = plt.figure(figsize=(8.27, 11.69))
+        fig = Figure(figsize=(8.27, 11.69))
         fig.text(0.08, 0.95, title, fontsize=15, weight="bold")
         y = 0.91
         for k, v in lines:
@@ -143,22 +137,17 @@ def pdf(title: str, lines: list[tuple[str, str]], log) -> bytes:
             fig.text(0.38, y, v, fontsize=9, wrap=True)
             y -= 0.022
         doc.savefig(fig)
-        plt.close(fig)
         if log is not None and len(log.t):
-            fig = _figure(log, moved_joints(log))
-            doc.savefig(fig)
-            plt.close(fig)
+            doc.savefig(_figure(log, moved_joints(log)))
     return buf.getvalue()
 
 
 def progress_png(points: list[dict]) -> bytes:
     """A patient's progress: the range reached per joint and the tracking error, session after session."""
-    import matplotlib
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(2, 1, figsize=(8.0, 5.0), sharex=True, layout="constrained")
+    fig = Figure(figsize=(8.0, 5.0), layout="constrained")
+    ax = fig.subplots(2, 1, sharex=True)
     joints = sorted({j for p in points for j in p["metrics"].get("range_deg", {})})
     x = [p["at"] for p in points]
     for j in joints:
@@ -175,5 +164,4 @@ def progress_png(points: list[dict]) -> bytes:
     fig.autofmt_xdate()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
     return buf.getvalue()
