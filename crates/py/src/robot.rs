@@ -614,6 +614,25 @@ impl PyRobot {
         Ok(e)
     }
 
+    /// The model as URDF text, with exorehab's `<exorehab>` block (end effector,
+    /// gear ratios, armature, Stribeck friction): `Robot.from_urdf_string` of it
+    /// gives back the same model.
+    fn to_urdf(&self) -> String {
+        exorehab_core::multibody::export::to_urdf(&self.model)
+    }
+
+    /// The model as MuJoCo MJCF text (`mujoco.MjModel.from_xml_string`): the
+    /// same tree, inertias, armature, limits, viscous (`damping`) and dry
+    /// (`frictionloss`) friction, a site per frame, a torque motor per joint;
+    /// `timestep` in s (default 0.5 ms).
+    #[pyo3(signature = (timestep=0.0005))]
+    fn to_mjcf(&self, timestep: f64) -> PyResult<String> {
+        if !(timestep.is_finite() && timestep > 0.0) {
+            return Err(PyValueError::new_err(format!("timestep: {timestep} must be a finite number of seconds > 0")));
+        }
+        Ok(exorehab_core::multibody::export::to_mjcf(&self.model, timestep))
+    }
+
     /// The model as bytes (every number bit for bit); `Robot.from_bytes` reads them back.
     fn to_bytes<'py>(&self, py: Python<'py>) -> Bound<'py, PyBytes> {
         PyBytes::new(py, &self.model.to_bytes())

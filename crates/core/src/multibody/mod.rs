@@ -8,6 +8,7 @@ pub mod coriolis;
 pub mod data;
 pub mod dh;
 pub mod dynamics;
+pub mod export;
 pub mod kinematics;
 pub mod model;
 pub mod regressor;
