@@ -27,7 +27,12 @@ def test_each_robot_has_a_calibration_file_with_its_provenance_and_residuals(rob
         assert lo <= getattr(holder, name.removeprefix("plant.")) <= hi, name
     fit = cal.fit
     assert fit.command.startswith(f"exorehab calibrate {robot}") and fit.trials > 0 and fit.residuals
-    assert fit.calibrated_objective <= fit.as_published_objective
+    # The fit minimises the cells' objective plus the baseline's torque-limit term (both recorded).
+    assert fit.calibrated_saturation_cost is not None and fit.as_published_saturation_cost is not None
+    assert (
+        fit.calibrated_objective + fit.calibrated_saturation_cost
+        <= fit.as_published_objective + fit.as_published_saturation_cost
+    )
     # The objective recomputed from the residuals is the one recorded.
     logs = [math.log(r.calibrated / r.document) for r in fit.residuals]
     assert fit.calibrated_objective == pytest.approx(sum(x * x for x in logs) / len(logs), rel=1e-9)

@@ -14,6 +14,7 @@ from exorehab import active, controllers, kinematics, log, metrics, robots, runt
 from exorehab._core import BUILTIN_ROBOTS, ModelError, PamMuscle, Robot, Unreachable
 from exorehab.scenario import Scenario
 from exorehab.simulation import Trial, plant_model, simulate
+from exorehab.simulator import Simulator
 from exorehab.subjects import Subject
 from exorehab.trial_data import load_trial
 
@@ -23,6 +24,7 @@ __all__ = [
     "PamMuscle",
     "Robot",
     "Scenario",
+    "Simulator",
     "Subject",
     "Trial",
     "Unreachable",

@@ -17,7 +17,14 @@ them (docs/simulation.md). A calibration replaces the assumption by a fit:
 - **Objective**: the mean over those cells of log(ours / document)², i.e.
   the mean squared log-ratio: a factor of 2 too high or too low costs the
   same. A cell that comes out non-finite costs log(10)², a failed trial the
-  same for all its cells.
+  same for all its cells. The optimiser minimises it plus the one tuning
+  rule's torque-limit term (``tune.experiment.saturation_cost``, averaged
+  over the baseline's trials): a plant on which the baseline holds its
+  torques at the limits matches the document's errors by bang-bang control,
+  which the documents' baselines did not run (document 002's BITDE reports
+  ‖τ‖_RMS ≈ 3.4 N·m against limits of 15–53 N·m). Without it, ETS-MARSE's
+  fit chose compliant drives on which BITDE at the thesis's gains sat at
+  a limit on 48 % of the samples.
 - **Optimiser**: Optuna's TPE, seeded (``--seed``), ``--trials`` evaluations,
   the baseline at the gains its document published where the file's
   ``[calibration] baseline_params`` gives them (then the fit does not move
@@ -111,6 +118,10 @@ class Fit(Strict):
     objective: str
     as_published_objective: float
     calibrated_objective: float
+    as_published_saturation_cost: float | None = Field(
+        default=None, description="the baseline's mean torque-limit term (tune.experiment.saturation_cost)"
+    )
+    calibrated_saturation_cost: float | None = None
     excluded: dict[str, str] = {}
     residuals: list[Residual] = []
 
@@ -171,13 +182,16 @@ def _experiments_of(robot: str, folder: pathlib.Path):
     return out
 
 
-def cells(exp, scenario: dict) -> list[tuple[tuple, float, float]]:
+def cells(exp, scenario: dict, saturation: list[float] | None = None) -> list[tuple[tuple, float, float]]:
     """((task, subject, joint, metric), document, ours) of the baseline's
     published cells in ``exp`` with the plant ``scenario`` merged into the
-    file's (full-length tasks, the file's subjects and seed)."""
+    file's (full-length tasks, the file's subjects and seed); each trial's
+    torque-limit cost (``tune.experiment.saturation_cost``) is appended to
+    ``saturation`` when it is given."""
     from exorehab import controllers, metrics, robots
     from exorehab.experiments.run import TRIAL_FAILURES, controller_trial, trial_scenario
     from exorehab.simulation import simulate
+    from exorehab.tune.experiment import FAILED, saturation_cost
 
     cal = exp.calibration
     wanted = [p for p in exp.published if cal.fitted(p)]
@@ -207,8 +221,11 @@ def cells(exp, scenario: dict) -> list[tuple[tuple, float, float]]:
                 )
                 for joint, metric, v in metrics.trial_metrics(exp, cspec, ctask, trial, robot):
                     ours[(spec.name, sid, joint, metric)] = v
+                if saturation is not None:
+                    saturation.append(saturation_cost(trial, robot))
             except TRIAL_FAILURES:
-                pass
+                if saturation is not None:
+                    saturation.append(FAILED)
     return [
         ((p.task, p.subject, p.joint, p.metric), p.value, ours.get((p.task, p.subject, p.joint, p.metric), math.nan))
         for p in wanted
@@ -240,24 +257,26 @@ def calibrate(robot: str, trials: int = 40, seed: int = 0, folder=None, progress
         except (TypeError, ValueError) as e:
             raise ValueError(f"{path}: [calibration] baseline_params: {e}") from None
 
-    def evaluate(values: dict) -> tuple[float, list]:
-        found = [(path, c) for path, exp in files for c in cells(exp, _scenario_with(values))]
-        return objective([c for _, c in found]), found
+    def evaluate(values: dict) -> tuple[float, list, float]:
+        shares: list[float] = []
+        found = [(path, c) for path, exp in files for c in cells(exp, _scenario_with(values), shares)]
+        return objective([c for _, c in found]), found, float(np.mean(shares)) if shares else 0.0
 
-    start, start_cells = evaluate({})
+    start, start_cells, start_sat = evaluate({})
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
 
     def run(tr):
         values = {k: tr.suggest_float(k, lo, hi, log=log) for k, (lo, hi, log) in space.items()}
-        value = evaluate(values)[0]
+        fit, _, sat = evaluate(values)
+        value = fit + sat
         if progress:
             progress(tr.number + 1, trials, value)
         return value
 
     study.optimize(run, n_trials=trials)
     best = {k: float(f"{v:.4g}") for k, v in study.best_params.items()}
-    end, end_cells = evaluate(best)
+    end, end_cells, end_sat = evaluate(best)
     residuals = [
         Residual(
             experiment=files[[p for p, _ in files].index(path)][1].name,
@@ -278,9 +297,12 @@ def calibrate(robot: str, trials: int = 40, seed: int = 0, folder=None, progress
         machine=f"{platform.node() or 'unknown'} ({platform.machine()}, {platform.system()})",
         seed=seed,
         trials=trials,
-        objective="mean over the baseline's published cells of log(ours / document)^2",
+        objective="mean over the baseline's published cells of log(ours / document)^2; minimised plus the "
+        "baseline's mean torque-limit term (saturation_cost)",
         as_published_objective=start,
         calibrated_objective=end,
+        as_published_saturation_cost=start_sat,
+        calibrated_saturation_cost=end_sat,
         excluded={exp.name: exp.calibration.excluded for _, exp in files if exp.calibration.excluded},
         residuals=residuals,
     )
@@ -313,6 +335,9 @@ def write(result: dict, path=None) -> pathlib.Path:
         lines.append(f"{k} = {_toml(getattr(fit, k))}")
     lines.append(f"as_published_objective = {fit.as_published_objective!r}")
     lines.append(f"calibrated_objective = {fit.calibrated_objective!r}")
+    for k in ("as_published_saturation_cost", "calibrated_saturation_cost"):
+        if getattr(fit, k) is not None:
+            lines.append(f"{k} = {getattr(fit, k)!r}")
     lines.append(f"baseline = {_toml(fit.baseline)}")
     if fit.excluded:
         lines.append(f"excluded = {_toml(fit.excluded)}")

@@ -15,6 +15,7 @@ mod robot;
 mod scenario;
 mod session;
 mod simulate;
+mod stepper;
 mod task;
 
 use exorehab_core as core;
@@ -176,6 +177,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<session::PySession>()?;
     m.add_class::<session::PyEmulator>()?;
     m.add_class::<robot::PyPamMuscle>()?;
+    m.add_class::<stepper::PySimulator>()?;
+    m.add_class::<stepper::PyControllerStep>()?;
     m.add_function(wrap_pyfunction!(robot::pam4_muscles, m)?)?;
     m.add_function(wrap_pyfunction!(robot::builtin_urdf, m)?)?;
     m.add_function(wrap_pyfunction!(robot::_robot_from_bytes, m)?)?;

@@ -2,6 +2,9 @@
 //! every buffer it needs, allocated in [`ControlLoop::new`]; a sample
 //! allocates nothing (the controller's own code aside).
 
+use std::borrow::{Borrow, BorrowMut};
+use std::marker::PhantomData;
+
 use crate::control::{prepare, wrench_in_base, ControlContext, ControlInput, Controller, Interfaces};
 use crate::error::{Error, Result};
 use crate::filters::sat;
@@ -76,12 +79,22 @@ pub enum ReferenceClock {
     Held,
 }
 
-/// The per-sample control loop (module docs of `sim`).
-pub struct ControlLoop<'a> {
-    nominal: &'a Model,
-    controller: &'a mut dyn Controller,
-    task: &'a Task,
-    active: Option<&'a mut ActiveReference>,
+/// The per-sample control loop (module docs of `sim`). It borrows its nominal
+/// model, controller, task and active mode (a trial's, a session's) or owns
+/// them (`M`, `C`, `T`, `A` are the parts or references to them: the
+/// stepping simulator owns its own, `sim::stepper`).
+pub struct ControlLoop<
+    'a,
+    M: Borrow<Model> = &'a Model,
+    C: BorrowMut<dyn Controller + 'a> = &'a mut (dyn Controller + 'a),
+    T: Borrow<Task> = &'a Task,
+    A: BorrowMut<ActiveReference> = &'a mut ActiveReference,
+> {
+    nominal: M,
+    controller: C,
+    task: T,
+    active: Option<A>,
+    _parts: PhantomData<&'a ()>,
     actuation: Actuation,
     data: Data,
     dt: f64,
@@ -96,33 +109,40 @@ pub struct ControlLoop<'a> {
     output: Vec<f64>,
 }
 
-impl<'a> ControlLoop<'a> {
+impl<'a, M, C, T, A> ControlLoop<'a, M, C, T, A>
+where
+    M: Borrow<Model>,
+    C: BorrowMut<dyn Controller + 'a>,
+    T: Borrow<Task>,
+    A: BorrowMut<ActiveReference>,
+{
     /// A loop running `controller` on `task` at period `dt` with what
     /// `provided` says the sensors give. The controller's declared needs
     /// are checked against it here (an error names the controller and the
     /// missing input), then it is configured and reset; an active mode
     /// needs the F/T sensor.
     pub fn new(
-        nominal: &'a Model,
-        controller: &'a mut dyn Controller,
-        task: &'a Task,
-        active: Option<&'a mut ActiveReference>,
+        nominal: M,
+        mut controller: C,
+        task: T,
+        active: Option<A>,
         actuation: Actuation,
         dt: f64,
         sensors: Interfaces,
-    ) -> Result<ControlLoop<'a>> {
-        let n = nominal.dof();
-        task.validate(nominal)?;
+    ) -> Result<ControlLoop<'a, M, C, T, A>> {
+        let model: &Model = nominal.borrow();
+        let n = model.dof();
+        task.borrow().validate(model)?;
         if active.is_some() && !sensors.wrench {
             return Err(Error::argument(
                 "mode",
                 "an active mode needs the F/T sensor at the handle (scenario force_sensor)",
             ));
         }
-        if sensors.cuff && crate::world::human::upper_arm_cuff(&nominal.name).is_none() {
+        if sensors.cuff && crate::world::human::upper_arm_cuff(&model.name).is_none() {
             return Err(Error::argument(
                 "cuff",
-                format!("an upper-arm cuff reading is provided, but robot '{}' has no cuff sensor site", nominal.name),
+                format!("an upper-arm cuff reading is provided, but robot '{}' has no cuff sensor site", model.name),
             ));
         }
         let width = match &actuation {
@@ -132,15 +152,17 @@ impl<'a> ControlLoop<'a> {
         if width != n {
             return Err(Error::argument("actuation", format!("{width} actuators for {n} joints")));
         }
-        let provided = Interfaces { cartesian_reference: task.cartesian(0.0).is_some(), ..sensors };
-        prepare(controller, &ControlContext { model: nominal, dt, provided })?;
+        let provided = Interfaces { cartesian_reference: task.borrow().cartesian(0.0).is_some(), ..sensors };
+        prepare(controller.borrow_mut(), &ControlContext { model, dt, provided })?;
+        let data = Data::new(model);
         Ok(ControlLoop {
             nominal,
             controller,
             task,
             active,
+            _parts: PhantomData,
             actuation,
-            data: Data::new(nominal),
+            data,
             dt,
             k: 0,
             meas: Measurement::new(n),
@@ -161,7 +183,7 @@ impl<'a> ControlLoop<'a> {
 
     /// The controller (its name, needs and logged signals).
     pub fn controller(&self) -> &dyn Controller {
-        &*self.controller
+        self.controller.borrow()
     }
 
     /// Stages before the law: sense (sample `k` at time `t`), interact, reference.
@@ -235,9 +257,14 @@ impl<'a> ControlLoop<'a> {
         (&self.q_des, &self.qd_des, &self.qdd_des)
     }
 
+    /// The Cartesian reference of this sample, on a Cartesian task.
+    pub fn cartesian_reference(&self) -> Option<&[f64; 9]> {
+        self.x_des.as_ref()
+    }
+
     /// The nominal model.
     pub fn nominal(&self) -> &Model {
-        self.nominal
+        self.nominal.borrow()
     }
 
     fn sense(&mut self, k: usize, t: f64) {
@@ -250,31 +277,32 @@ impl<'a> ControlLoop<'a> {
     /// is the tare, as is done before every session: the sensor's bias would
     /// otherwise make an admittance creep.
     fn interact(&mut self) -> Result<()> {
-        let (Some(a), Some(w)) = (self.active.as_deref_mut(), self.meas.wrench.as_ref()) else {
+        let (Some(a), Some(w)) = (self.active.as_mut().map(|a| a.borrow_mut()), self.meas.wrench.as_ref()) else {
             return Ok(());
         };
+        let nominal: &Model = self.nominal.borrow();
         if self.k == 0 {
-            a.reset(self.nominal, &self.meas.q)?;
+            a.reset(nominal, &self.meas.q)?;
             self.tare = *w;
         }
         let tared: [f64; 6] = std::array::from_fn(|i| w[i] - self.tare[i]);
-        let base = wrench_in_base(self.nominal, &mut self.data, &self.meas.q, self.nominal.end_effector, &tared)?;
-        a.update(self.nominal, &mut self.data, &self.meas.q, &base, self.dt)
+        let base = wrench_in_base(nominal, &mut self.data, &self.meas.q, nominal.end_effector, &tared)?;
+        a.update(nominal, &mut self.data, &self.meas.q, &base, self.dt)
     }
 
     /// The reference: the active mode's when there is one (the task then
     /// gives the start posture and the duration), else the task's.
     fn reference(&mut self, t: f64) {
-        match self.active.as_deref() {
+        match self.active.as_ref().map(|a| a.borrow()) {
             Some(a) => {
                 let (q, qd, qdd) = a.get();
                 self.q_des.copy_from_slice(q);
                 self.qd_des.copy_from_slice(qd);
                 self.qdd_des.copy_from_slice(qdd);
             }
-            None => self.task.sample(t, &mut self.q_des, &mut self.qd_des, &mut self.qdd_des),
+            None => self.task.borrow().sample(t, &mut self.q_des, &mut self.qd_des, &mut self.qdd_des),
         }
-        self.x_des = self.task.cartesian(t);
+        self.x_des = self.task.borrow().cartesian(t);
     }
 
     fn control(&mut self) -> Result<()> {
@@ -292,7 +320,7 @@ impl<'a> ControlLoop<'a> {
             camera: m.camera.as_ref(),
             x_des: self.x_des.as_ref(),
         };
-        self.controller.step(&input, self.nominal, &mut self.data, &mut self.command)
+        self.controller.borrow_mut().step(&input, self.nominal.borrow(), &mut self.data, &mut self.command)
     }
 
     /// Joint torque → actuator input.
@@ -352,7 +380,7 @@ impl<'a> ControlLoop<'a> {
         }
         let nl = log.log_names.len();
         if nl > 0 {
-            self.controller.log(&mut log.log[k * nl..(k + 1) * nl]);
+            self.controller.borrow().log(&mut log.log[k * nl..(k + 1) * nl]);
         }
     }
 }
@@ -398,13 +426,30 @@ mod tests {
         let model = robots::pam4();
         let task = hold(&model);
         let mut c = NeedsForce(ZeroTorque);
-        let e = ControlLoop::new(&model, &mut c, &task, None, Actuation::torque(&model), 1e-3, Interfaces::JOINTS)
-            .err()
-            .expect("refused")
-            .to_string();
+        let e = ControlLoop::new(
+            &model,
+            &mut c as &mut dyn Controller,
+            &task,
+            None::<&mut ActiveReference>,
+            Actuation::torque(&model),
+            1e-3,
+            Interfaces::JOINTS,
+        )
+        .err()
+        .expect("refused")
+        .to_string();
         assert!(e.contains("NeedsForce needs the F/T sensor"), "{e}");
         let with = Interfaces { wrench: true, ..Interfaces::JOINTS };
-        assert!(ControlLoop::new(&model, &mut c, &task, None, Actuation::torque(&model), 1e-3, with).is_ok());
+        assert!(ControlLoop::new(
+            &model,
+            &mut c as &mut dyn Controller,
+            &task,
+            None::<&mut ActiveReference>,
+            Actuation::torque(&model),
+            1e-3,
+            with
+        )
+        .is_ok());
     }
 
     #[test]
@@ -412,8 +457,16 @@ mod tests {
         let model = robots::pam4();
         let task = hold(&model);
         let mut c = crate::control::Ctc::new(vec![1e9; 4], vec![0.0; 4]);
-        let mut lp =
-            ControlLoop::new(&model, &mut c, &task, None, Actuation::torque(&model), 1e-3, Interfaces::JOINTS).unwrap();
+        let mut lp = ControlLoop::new(
+            &model,
+            &mut c as &mut dyn Controller,
+            &task,
+            None::<&mut ActiveReference>,
+            Actuation::torque(&model),
+            1e-3,
+            Interfaces::JOINTS,
+        )
+        .unwrap();
         lp.measurement_mut().q.copy_from_slice(&[0.5, -0.5, 0.5, -0.5]);
         lp.step1(0, 0.0).unwrap();
         let out = lp.step2().unwrap().to_vec();
@@ -425,9 +478,9 @@ mod tests {
         let mut c = crate::control::Ctc::new(vec![1e9; 4], vec![0.0; 4]);
         let mut lp = ControlLoop::new(
             &model,
-            &mut c,
+            &mut c as &mut dyn Controller,
             &task,
-            None,
+            None::<&mut ActiveReference>,
             Actuation::Muscles(muscles.to_vec()),
             1e-3,
             Interfaces::JOINTS,

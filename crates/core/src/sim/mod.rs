@@ -10,17 +10,20 @@
 //! goes. A batch trial ([`trial`]) drives it in lock-step with the simulated
 //! robot ([`SimulatedRobot`]: truth plant, sensors, virtual patient), which
 //! advances between samples; a real-time session drives the same loop
-//! against a device clock.
+//! against a device clock; a [`Stepper`] puts a caller's command in the
+//! law's place, one sample per call.
 
 pub mod control_loop;
 pub mod log;
 pub mod simulated;
+pub mod stepper;
 pub mod timing;
 pub mod trial;
 
 pub use control_loop::{Actuation, ControlLoop, Measurement};
 pub use log::TrialLog;
 pub use simulated::{Probes, SimulatedRobot};
+pub use stepper::Stepper;
 pub use timing::Timing;
 pub use trial::{
     run, run_with, sample_counts, Interaction, PatientSpec, RunOptions, Trial, TrialBuilder, MAX_LOG_BYTES, WATCH_EVERY,

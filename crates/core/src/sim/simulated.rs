@@ -188,6 +188,16 @@ where
         self.plant.borrow()
     }
 
+    /// The true hand (end-effector) position at the last `sense` (m, base frame).
+    pub fn hand_position(&self) -> &[f64; 3] {
+        &self.x_true
+    }
+
+    /// The virtual patient's force at the handle at the last `sense` (N, base axes; zero without one).
+    pub fn patient_force(&self) -> &[f64; 3] {
+        &self.patient_force
+    }
+
     /// The torque the actuators apply since the last `actuate` (N·m).
     pub fn applied_torque(&self) -> &[f64] {
         &self.applied

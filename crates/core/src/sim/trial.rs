@@ -289,6 +289,31 @@ pub struct Trial<'a> {
 }
 
 impl Trial<'_> {
+    /// The trial as a simulation stepped from outside, one control sample per
+    /// call ([`Stepper`](super::stepper::Stepper)): the same plant, sensors,
+    /// patient and reference. An active mode is not carried over: a stepped
+    /// simulation's command is the caller's.
+    pub fn into_stepper(self) -> Result<super::stepper::Stepper> {
+        if self.active.is_some() {
+            return Err(Error::argument(
+                "mode",
+                "a stepped simulation takes its command from the caller, not an active mode",
+            ));
+        }
+        super::stepper::Stepper::from_parts(super::stepper::Parts {
+            nominal: self.model.clone(),
+            task: self.task,
+            plant: self.plant,
+            sensors: self.sensors,
+            timing: self.timing,
+            probes: self.probes,
+            patient: self.patient,
+            filter_cutoff: self.filter_cutoff,
+            velocity: self.velocity,
+            q0: self.q0,
+        })
+    }
+
     /// What a controller's builder gets: the nominal model, the control rate,
     /// how positions are filtered and velocities measured, the start posture.
     pub fn controller_context(&self) -> BuildContext<'_> {
