@@ -295,6 +295,48 @@ def perf_models() -> None:
     console.print(f"machine: {calls.machine()}")
 
 
+@perf_app.command("gym")
+def perf_gym(seconds: float = typer.Option(2.0, min=0.1, max=600.0, help="wall time of each measurement")) -> None:
+    """Steps per second of ex.Simulator (a NumPy policy, a built-in law stepped by hand) and of the
+    Gymnasium environments (random actions), per robot."""
+    from exorehab.perf import calls, ecosystem
+
+    table = Table(title="ex.Simulator.step (one control sample)", header_style="bold")
+    for col in ("robot", "control rate (Hz)", "NumPy PD policy (steps/s)", "built-in CTC stepped (steps/s)"):
+        table.add_column(col, justify="right")
+    for name in _core.BUILTIN_ROBOTS:
+        r = ecosystem.simulator_steps(name, seconds)
+        table.add_row(
+            name, f"{r['control_rate_hz']:.0f}", f"{r['python_policy_steps_s']:.0f}", f"{r['builtin_law_steps_s']:.0f}"
+        )
+    console.print(table)
+    table = Table(title="Gymnasium env.step (frame_skip control samples)", header_style="bold")
+    for col in ("environment", "robot", "frame_skip", "env steps/s", "control samples/s"):
+        table.add_column(col, justify="right")
+    for env_id in ("exorehab/JointTracking-v0", "exorehab/Reach-v0"):
+        for name in _core.BUILTIN_ROBOTS:
+            r = ecosystem.env_steps(env_id, name, seconds)
+            table.add_row(
+                env_id, name, str(r["frame_skip"]), f"{r['env_steps_s']:.0f}", f"{r['env_steps_s'] * r['frame_skip']:.0f}"
+            )
+    console.print(table)
+    console.print(f"machine: {calls.machine()}")
+
+
+@perf_app.command("data")
+def perf_data(duration: float = typer.Option(60.0, min=1.0, max=600.0, help="trial length (s) at 2 kHz")) -> None:
+    """A long ETS-MARSE trial's data out: to_dataframe (wide, long), save to Parquet, load_trial."""
+    from exorehab.perf import calls, ecosystem
+
+    r = ecosystem.data_out(duration)
+    console.print(
+        f"{duration:g} s trial at 2 kHz ({r['samples']} samples): to_dataframe {r['to_dataframe_s'] * 1e3:.0f} ms, "
+        f"long form {r['to_dataframe_long_s'] * 1e3:.0f} ms, save {r['save_s'] * 1e3:.0f} ms "
+        f"({r['file_mb']:.1f} MB), load {r['load_s'] * 1e3:.0f} ms"
+    )
+    console.print(f"machine: {calls.machine()}")
+
+
 @perf_app.command("rt")
 def perf_rt(
     robot: str = typer.Option("ets_marse", help="built-in robot (its control rate: 2 kHz ETS-MARSE, 100 Hz NUAA-7)"),
