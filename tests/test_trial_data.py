@@ -101,3 +101,44 @@ def test_every_signal_of_the_table_is_a_trial_field():
     fields = {f.name for f in dataclasses.fields(ex.Trial)}
     assert {name for name, _, _ in trial_data.SIGNALS} <= fields
     assert set(trial_data.SCALARS) <= fields
+
+
+def test_a_trial_saved_as_mcap_reads_as_a_session_recording_with_the_arm_in_3d(trial, tmp_path):
+    """The same topics as a session's: exorehab.log reads the controller's view, the reference,
+    the command, the applied torque and both F/T sensors back exactly; the independent mcap
+    reader sees the links' poses and the URDF for Foxglove's 3D panel."""
+    from mcap.reader import make_reader
+
+    path = trial.save(tmp_path / "t.mcap")
+    log = ex.log.read(path)
+    assert log.complete and not log.problems and log.robot == "nuaa7"
+    for name in ("q_meas", "qd_meas", "q_des", "tau", "wrench", "cuff"):
+        assert np.array_equal(getattr(log, name), getattr(trial, name)), name
+    assert np.array_equal(log.t, trial.t) and np.array_equal(log.cycle, np.arange(len(trial.t)))
+    with open(path, "rb") as f:
+        topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
+    assert {"/exorehab/cycle", "/tf", "/exorehab/handle", "/robot_description"} <= topics
+    with pytest.raises(ValueError, match="never overwritten"):
+        trial.save(path)
+    with pytest.raises(ValueError, match="ex.log.read"):
+        ex.load_trial(path)
+    urdf = ex.robots.nuaa7().to_urdf().replace('name="nuaa7"', 'name="my_arm"', 1)
+    mine = ex.Robot.from_urdf_string(urdf)
+    other = dataclasses.replace(trial, robot="my_arm")
+    with pytest.raises(ValueError, match="not built in; pass it"):
+        other.save(tmp_path / "mine.mcap")
+    assert ex.log.read(other.save(tmp_path / "mine.mcap", robot=mine)).robot == "my_arm"
+
+
+def test_the_view_command_writes_a_replay_for_foxglove(trial, tmp_path):
+    import subprocess
+    import sys
+
+    saved = trial.save(tmp_path / "t.parquet")
+    run = [sys.executable, "-m", "exorehab", "view"]
+    out = subprocess.run([*run, str(saved)], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert np.array_equal(ex.log.read(tmp_path / "t.mcap").q_meas, trial.q_meas)
+    out = subprocess.run([*run, "pam4", "--seconds", "0.5"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert len(ex.log.read(tmp_path / "out" / "pam4.mcap").t) == 51  # 0.5 s at 100 Hz, both ends

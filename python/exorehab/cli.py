@@ -317,7 +317,11 @@ def perf_gym(seconds: float = typer.Option(2.0, min=0.1, max=600.0, help="wall t
         for name in _core.BUILTIN_ROBOTS:
             r = ecosystem.env_steps(env_id, name, seconds)
             table.add_row(
-                env_id, name, str(r["frame_skip"]), f"{r['env_steps_s']:.0f}", f"{r['env_steps_s'] * r['frame_skip']:.0f}"
+                env_id,
+                name,
+                str(r["frame_skip"]),
+                f"{r['env_steps_s']:.0f}",
+                f"{r['env_steps_s'] * r['frame_skip']:.0f}",
             )
     console.print(table)
     console.print(f"machine: {calls.machine()}")
@@ -667,6 +671,40 @@ def perf_trial(
         f"speed-up (Python + Pinocchio / exorehab): {res['speedup']:.1f}×; exorehab / floor: {res['floor_ratio']:.2f}"
     )
     console.print(f"machine: {res['machine']}")
+
+
+@app.command()
+def view(
+    what: str = typer.Argument(..., help="a built-in robot, a URDF file, or a saved trial (.parquet)"),
+    out: str = typer.Option("", "--out", help="the MCAP file to write (default: beside a trial, or out/ROBOT.mcap)"),
+    seconds: float = typer.Option(2.0, min=0.1, max=600.0, help="a robot: how long it is shown holding its home"),
+) -> None:
+    """Write what to look at in 3D as an MCAP file for Foxglove (open it there, or drag it onto
+    app.foxglove.dev): a saved trial replays (what the controller saw, the reference, the torques, the
+    links' poses at 50 Hz and the URDF); a robot holds its home posture."""
+    from pathlib import Path
+
+    import exorehab as ex
+
+    given = Path(what)
+    if given.suffix == ".parquet":
+        trial = ex.load_trial(given)
+        robot = robots.by_name(trial.robot)
+        target = Path(out) if out else given.with_suffix(".mcap")
+    else:
+        if given.suffix == ".urdf":
+            from exorehab.schema import read_text
+
+            read_text(what, "URDF")
+            robot = ex.Robot.from_urdf(what)
+        else:
+            robot = robots.by_name(what)
+        hold = ex.tasks.Sinusoid(robot, 0.0, 0.0, duration_s=seconds)
+        trial = ex.simulate(robot, ex.controllers.PDGravity(), hold, scenario={"sensors": "ideal"})
+        target = Path(out) if out else Path("out") / f"{robot.name}.mcap"
+        target.parent.mkdir(parents=True, exist_ok=True)
+    trial.save(target, robot=robot)
+    console.print(f"wrote {target}: open it in Foxglove (3D panel: /tf and /robot_description; plots: /exorehab/cycle)")
 
 
 @app.command()

@@ -69,11 +69,12 @@ class Trial:
 
         return trial_data.to_dataframe(self, form)  # type: ignore[arg-type]
 
-    def save(self, path):
-        """Write the trial to a ``.parquet`` file (``ex.load_trial`` reads it back, bit for bit)."""
+    def save(self, path, robot=None):
+        """Write the trial to ``.parquet`` (``ex.load_trial`` reads it back, bit for bit) or
+        ``.mcap`` (a session recording's topics, for Foxglove and ``ex.log.read``)."""
         from exorehab import trial_data
 
-        return trial_data.save(self, path)
+        return trial_data.save(self, path, robot)
 
     def __repr__(self) -> str:
         n, dof = self.q.shape

@@ -109,16 +109,25 @@ def to_dataframe(trial: Trial, form: Literal["wide", "long"] = "wide") -> pd.Dat
     return long
 
 
-def save(trial: Trial, path) -> pathlib.Path:
-    """Write the trial to ``path`` (``.parquet``, zstd), whole or not at all."""
+def save(trial: Trial, path, robot=None) -> pathlib.Path:
+    """Write the trial to ``path``: ``.parquet`` (zstd, every array, whole or
+    not at all; ``load_trial`` reads it back) or ``.mcap`` (a session
+    recording's topics: what the controller saw, the reference, its command,
+    the applied torque, the F/T readings, the links' poses and the URDF, so
+    Foxglove shows a simulated trial and a real session alike, the arm in 3D
+    included; ``ex.log.read`` reads it; never overwritten, as a recording).
+    ``robot`` (the trial's, default the built-in of that name) gives the
+    MCAP file its kinematics and URDF."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     path = pathlib.Path(path)
-    if path.suffix != ".parquet":
-        raise ValueError(f"{path}: a trial is saved as .parquet")
+    if path.suffix not in (".parquet", ".mcap"):
+        raise ValueError(f"{path}: a trial is saved as .parquet or .mcap")
     if not path.parent.is_dir():
         raise ValueError(f"{path}: folder {path.parent} does not exist")
+    if path.suffix == ".mcap":
+        return _save_mcap(trial, path, robot)
     cols, units = _columns(trial)
     table = pa.table({"t": trial.t, **cols})
     meta = {"format": FORMAT, "trial": _scalars(trial), "units": units, "log": list(trial.log)}
@@ -132,8 +141,46 @@ def save(trial: Trial, path) -> pathlib.Path:
     return path
 
 
+def _save_mcap(trial: Trial, path: pathlib.Path, robot) -> pathlib.Path:
+    from exorehab import _core, robots
+
+    if robot is None:
+        try:
+            robot = robots.by_name(trial.robot)
+        except ValueError:
+            raise ValueError(
+                f"{path}: robot {trial.robot!r} is not built in; pass it: trial.save(path, robot=...)"
+            ) from None
+    if list(robot.joint_names) != list(trial.joint_names):
+        raise ValueError(f"{path}: robot {robot.name!r} has joints {robot.joint_names}, the trial {trial.joint_names}")
+    arrays = {"t": np.ascontiguousarray(trial.t, dtype=np.float64)}
+    for name in ("q_meas", "qd_meas", "q_des", "qd_des", "qdd_des", "command", "tau"):
+        arrays[name] = np.ascontiguousarray(getattr(trial, name), dtype=np.float64)
+    for name in ("wrench", "cuff"):
+        a = getattr(trial, name)
+        arrays[name] = None if a is None else np.ascontiguousarray(a, dtype=np.float64)
+    from exorehab import __version__
+
+    # The session metadata's keys (exorehab.runtime), with what a trial knows.
+    metadata = {
+        "robot": trial.robot,
+        "joint_names": json.dumps(list(trial.joint_names)),
+        "device": "simulated trial (ex.simulate)",
+        "control_rate_hz": repr(float(trial.control_rate_hz)),
+        "record_every": str(trial.record_every),
+        "instability": trial.instability,
+        "exorehab": __version__,
+    }
+    rate = trial.control_rate_hz / trial.record_every
+    summary = _core.write_trial_mcap(robot, str(path), rate, arrays, metadata, robot.to_urdf())
+    if summary["cycles"] != len(trial.t) or summary["dropped"]:
+        raise RuntimeError(f"{path}: {summary['cycles']} of {len(trial.t)} samples written")
+    return path
+
+
 def load_trial(path) -> Trial:
-    """A trial saved by :func:`save` (``Trial.save``), as it was."""
+    """A trial saved by :func:`save` (``Trial.save``) as Parquet, as it was.
+    (An ``.mcap`` trial holds what a session recording does: ``ex.log.read``.)"""
     import pyarrow.parquet as pq
 
     from exorehab.simulation import Trial
@@ -141,6 +188,8 @@ def load_trial(path) -> Trial:
     path = pathlib.Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such file")
+    if path.suffix == ".mcap":
+        raise ValueError(f"{path}: an MCAP trial holds a session recording's topics; read it with ex.log.read")
     try:
         table = pq.read_table(path)
     except Exception as e:  # pyarrow's errors have no common base class

@@ -11,6 +11,7 @@ mod controller;
 mod convert;
 mod ik;
 mod perf;
+mod record;
 mod robot;
 mod scenario;
 mod session;
@@ -190,6 +191,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(controller::controller_specs, m)?)?;
     m.add_function(wrap_pyfunction!(controller::check_controller, m)?)?;
     m.add_function(wrap_pyfunction!(simulate::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(record::write_trial_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::truth_model, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::robot_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(task::sample_task, m)?)?;

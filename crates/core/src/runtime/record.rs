@@ -280,6 +280,30 @@ impl Drop for Recorder {
     }
 }
 
+/// Write samples that already exist (a finished simulated trial) as a
+/// recording with the same topics as a session's (`/exorehab/cycle`, `/tf`,
+/// `/exorehab/handle`, `/robot_description`): Foxglove and `exorehab.log` read
+/// a simulated trial and a real session alike. Unlike a session, the writer
+/// is waited for when its ring is full, so no sample is dropped.
+pub fn write_cycles(
+    model: &Model,
+    rate_hz: f64,
+    config: RecordConfig,
+    cycles: impl Iterator<Item = CycleRecord>,
+) -> Result<RecordSummary> {
+    if config.path.is_none() {
+        return Err(Error::argument("record", "a path to write to is needed"));
+    }
+    let mut rec = Recorder::start(model, rate_hz, config)?;
+    for r in cycles {
+        while rec.room() == 0 {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        rec.push(&r);
+    }
+    rec.finish()
+}
+
 /// A recording whose file and live server are open, not yet written to.
 pub struct Opened {
     config: RecordConfig,
