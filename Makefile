@@ -12,7 +12,7 @@ FRONTEND := python/exorehab/console/frontend
 FRONTEND_STAMP := python/exorehab/console/static/dist/.built
 FRONTEND_SOURCES := $(FRONTEND)/package.json $(FRONTEND)/package-lock.json $(FRONTEND)/build.mjs $(wildcard $(FRONTEND)/src/*.ts)
 
-.PHONY: demo test test-rust test-python lint perf bench install clean lock wheel wheel-smoke
+.PHONY: demo test test-rust test-python lint perf bench install clean lock wheel wheel-smoke docs
 
 demo: $(STAMP) $(FRONTEND_STAMP)
 	$(BIN)/exorehab demo
@@ -58,6 +58,11 @@ $(STAMP): $(SOURCES) requirements.lock
 	$(BIN)/python -m pip install --quiet --no-deps -e .
 	$(BIN)/python -m pip check
 	touch $(STAMP)
+
+# The documentation site (MkDocs + mkdocstrings) into out/site, warnings as errors.
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict --quiet
+	@echo "the documentation site: out/site/index.html"
 
 # requirements.lock: what pyproject's ranges (with the test extra) resolve to today.
 lock:

@@ -40,3 +40,22 @@ def test_the_controller_tables_are_generated_from_the_registry():
     mod = _tool("make_controller_docs")
     current = mod.DOC.read_text()
     assert current == mod.updated(current), "run: python tools/make_controller_docs.py"
+
+
+def test_the_documentation_site_builds_with_warnings_as_errors(tmp_path):
+    """MkDocs with mkdocstrings: every page, every link and anchor between them, and the API
+    reference rendered from the docstrings (make docs; CI runs it too)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    api = (tmp_path / "site" / "api" / "index.html").read_text()
+    for name in ("mass_matrix", "Simulator", "to_dataframe", "JointTrackingEnv", "simulate"):
+        assert name in api, name
