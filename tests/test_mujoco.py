@@ -74,3 +74,34 @@ def test_a_dh_robot_exports_too_and_bad_timesteps_are_refused():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="timestep"):
             robot.to_mjcf(timestep=bad)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_the_exported_urdf_draws_a_cylinder_along_each_segment(name):
+    """Each link's <visual> (and <collision>) cylinder spans its origin to the next joint's
+    origin (or, at the hand, the handle): RViz, Foxglove and urdf-loader draw the arm from them."""
+    import xml.etree.ElementTree as ET
+
+    robot = ex.robots.by_name(name)
+    root = ET.fromstring(robot.to_urdf())
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    children_of = {}
+    for j in joints.values():
+        o = j.find("origin")
+        children_of.setdefault(j.find("parent").get("link"), []).append(np.array(o.get("xyz").split(), float))
+    drawn = 0
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for v in link.findall(tag):
+                xyz = np.array(v.find("origin").get("xyz").split(), float)
+                r, p, y = (float(a) for a in v.find("origin").get("rpy").split())
+                rz = np.array([np.cos(y) * np.sin(p) * np.cos(r) + np.sin(y) * np.sin(r),
+                               np.sin(y) * np.sin(p) * np.cos(r) - np.cos(y) * np.sin(r),
+                               np.cos(p) * np.cos(r)])  # fmt: skip
+                length = float(v.find("geometry/cylinder").get("length"))
+                end = 2 * xyz
+                assert np.isclose(np.linalg.norm(end), length, atol=1e-12)
+                assert np.allclose(rz * length, end, atol=1e-9), (link.get("name"), rz, end)
+                assert any(np.allclose(end, c, atol=1e-12) for c in children_of[link.get("name")])
+                drawn += tag == "visual"
+    assert drawn >= 2  # PAM-4: three coincident shoulder axes, then the upper arm and the forearm

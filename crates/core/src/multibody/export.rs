@@ -11,7 +11,8 @@
 //!   friction; `armature` is the same reflected rotor inertia on M's diagonal.
 //!   Link frames and extra frames become sites; capsules between joint origins
 //!   are drawn (visual only: `contype = conaffinity = 0`, the explicit
-//!   `<inertial>` gives the mass). Massless links get MuJoCo's minimum mass
+//!   `<inertial>` gives the mass). The URDF draws the same segments as
+//!   `<visual>` and `<collision>` cylinders. Massless links get MuJoCo's minimum mass
 //!   (`boundmass` 1e-12 kg, `boundinertia` 1e-14 kg·m²), far below what the
 //!   dynamics resolve.
 
@@ -95,10 +96,14 @@ pub fn to_urdf(model: &Model) -> String {
         let _ = writeln!(s, r#"    <dynamics friction="{:?}" damping="{:?}"/>"#, f.coulomb, f.viscous);
         let _ = writeln!(s, "  </joint>");
         let b = &j.body;
+        let shapes = segment_shapes(model, i, &extra_frames(model, &root, &links), &links[i]);
+        if b.mass > 0.0 || !shapes.is_empty() {
+            let _ = writeln!(s, r#"  <link name="{}">"#, xml_escape(&links[i]));
+            s.push_str(&shapes);
+        }
         if b.mass > 0.0 {
             let c = b.com();
             let ic = b.i_com();
-            let _ = writeln!(s, r#"  <link name="{}">"#, xml_escape(&links[i]));
             let _ = writeln!(s, "    <inertial>");
             let _ = writeln!(s, r#"      <origin xyz="{}" rpy="0 0 0"/>"#, v3(&c));
             let _ = writeln!(s, r#"      <mass value="{:?}"/>"#, b.mass);
@@ -113,6 +118,8 @@ pub fn to_urdf(model: &Model) -> String {
                 ic[(2, 2)]
             );
             let _ = writeln!(s, "    </inertial>");
+        }
+        if b.mass > 0.0 || !shapes.is_empty() {
             let _ = writeln!(s, "  </link>");
         } else {
             let _ = writeln!(s, r#"  <link name="{}"/>"#, xml_escape(&links[i]));
@@ -142,6 +149,40 @@ pub fn to_urdf(model: &Model) -> String {
     }
     let _ = writeln!(s, "  </exorehab>");
     let _ = writeln!(s, "</robot>");
+    s
+}
+
+/// Radius of the drawn segments, m (a forearm-sized tube; drawing only).
+const SEGMENT_RADIUS: f64 = 0.02;
+
+/// Where the segments of joint `i`'s link end: its child joints' origins,
+/// or, on a leaf link, the frames fixed to it (the handle).
+fn segment_ends(model: &Model, i: usize, extra: &[(&Frame, String)], link: &str) -> Vec<Vector3<f64>> {
+    let mut ends: Vec<Vector3<f64>> = (0..model.dof())
+        .filter(|&c| model.joints[c].parent == Some(i))
+        .map(|c| model.joints[c].placement.trans)
+        .collect();
+    if ends.is_empty() {
+        ends = extra.iter().filter(|(_, p)| p == link).map(|(f, _)| f.placement.trans).collect();
+    }
+    ends.retain(|e| e.norm() > 1e-6);
+    ends
+}
+
+/// URDF `<visual>` and `<collision>` cylinders from the link's origin to each
+/// segment end: RViz, Foxglove and urdf-loader draw the arm from them.
+fn segment_shapes(model: &Model, i: usize, extra: &[(&Frame, String)], link: &str) -> String {
+    let mut s = String::new();
+    for end in segment_ends(model, i, extra, link) {
+        let along = UnitQuaternion::rotation_between(&Vector3::z(), &end)
+            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+        let x = SE3::new(*along.to_rotation_matrix().matrix(), end * 0.5);
+        let geometry =
+            format!(r#"<geometry><cylinder radius="{SEGMENT_RADIUS:?}" length="{:?}"/></geometry>"#, end.norm());
+        for tag in ["visual", "collision"] {
+            let _ = writeln!(s, "    <{tag}>{}{geometry}</{tag}>", urdf_origin(&x));
+        }
+    }
     s
 }
 
@@ -201,19 +242,14 @@ fn mjcf_body(model: &Model, i: usize, links: &[String], extra: &[(&Frame, String
         );
     }
     // A capsule from this joint to each child joint (or to the frames beyond a leaf).
-    let children: Vec<usize> = (0..model.dof()).filter(|&c| model.joints[c].parent == Some(i)).collect();
-    let mut ends: Vec<Vector3<f64>> = children.iter().map(|&c| model.joints[c].placement.trans).collect();
-    if ends.is_empty() {
-        ends = extra.iter().filter(|(_, p)| *p == links[i]).map(|(f, _)| f.placement.trans).collect();
-    }
-    for end in ends.iter().filter(|e| e.norm() > 1e-6) {
+    for end in segment_ends(model, i, extra, &links[i]) {
         let _ = writeln!(
             s,
-            r#"{pad}  <geom type="capsule" fromto="0 0 0 {}" size="0.02" contype="0" conaffinity="0" rgba="0.6 0.65 0.75 1"/>"#,
-            v3(end)
+            r#"{pad}  <geom type="capsule" fromto="0 0 0 {}" size="{SEGMENT_RADIUS:?}" contype="0" conaffinity="0" rgba="0.6 0.65 0.75 1"/>"#,
+            v3(&end)
         );
     }
-    for c in children {
+    for c in (0..model.dof()).filter(|&c| model.joints[c].parent == Some(i)) {
         mjcf_body(model, c, links, extra, depth + 1, s);
     }
     let _ = writeln!(s, "{pad}</body>");
