@@ -334,7 +334,7 @@ def perf_data(duration: float = typer.Option(60.0, min=1.0, max=600.0, help="tri
 
     r = ecosystem.data_out(duration)
     console.print(
-        f"{duration:g} s trial at 2 kHz ({r['samples']} samples): to_dataframe {r['to_dataframe_s'] * 1e3:.0f} ms, "
+        f"{duration:g} s trial at 2 kHz ({r['samples']:.0f} samples): to_dataframe {r['to_dataframe_s'] * 1e3:.0f} ms, "
         f"long form {r['to_dataframe_long_s'] * 1e3:.0f} ms, save {r['save_s'] * 1e3:.0f} ms "
         f"({r['file_mb']:.1f} MB), load {r['load_s'] * 1e3:.0f} ms"
     )

@@ -163,7 +163,9 @@ class _ExoEnv(gymnasium.Env):
         return spaces.Box(np.asarray(low, np.float32), np.asarray(high, np.float32))
 
     def _clip(self, x) -> np.ndarray:
-        return np.clip(np.asarray(x, np.float32), self.observation_space.low, self.observation_space.high)
+        box = self.observation_space
+        assert isinstance(box, spaces.Box)
+        return np.clip(np.asarray(x, np.float32), box.low, box.high)
 
 
 class JointTrackingEnv(_ExoEnv):

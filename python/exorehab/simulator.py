@@ -79,7 +79,7 @@ class Simulator:
         check_scenario_for(robot, self.scenario)
         self.seed = check_seed(seed)
         self.patient = patient
-        self._core = None
+        self._core: _core.Simulator | None = None
 
     def reset(self, q0=None, task=None, seed: int | None = None) -> dict:
         """Start again: holding ``q0`` (default the robot's home posture) for
@@ -93,7 +93,7 @@ class Simulator:
         check_trial_args(self.robot, task)
         if seed is not None:
             self.seed = check_seed(seed)
-        self._core = _core.Simulator(
+        self._core = core = _core.Simulator(
             self.robot,
             task.spec(self.robot),
             None if self.subject is None else self.subject.spec(),
@@ -101,9 +101,9 @@ class Simulator:
             self.seed,
             None if self.patient is None else self.patient.spec(),
         )
-        return self._core.observation()
+        return core.observation()
 
-    def _started(self):
+    def _started(self) -> _core.Simulator:
         if self._core is None:
             raise ValueError("Simulator: call reset() first")
         return self._core

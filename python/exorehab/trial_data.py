@@ -153,7 +153,7 @@ def _save_mcap(trial: Trial, path: pathlib.Path, robot) -> pathlib.Path:
             ) from None
     if list(robot.joint_names) != list(trial.joint_names):
         raise ValueError(f"{path}: robot {robot.name!r} has joints {robot.joint_names}, the trial {trial.joint_names}")
-    arrays = {"t": np.ascontiguousarray(trial.t, dtype=np.float64)}
+    arrays: dict[str, np.ndarray | None] = {"t": np.ascontiguousarray(trial.t, dtype=np.float64)}
     for name in ("q_meas", "qd_meas", "q_des", "qd_des", "qdd_des", "command", "tau"):
         arrays[name] = np.ascontiguousarray(getattr(trial, name), dtype=np.float64)
     for name in ("wrench", "cuff"):

@@ -122,7 +122,7 @@ fn the_simulated_nuaa7_reads_the_upper_arm_in_the_cuff_and_the_hand_at_the_handl
     }
     // Without the F/T sensors fitted, neither reads.
     let off = Scenario { force_sensor: Some(false), ..ideal() };
-    let m = sensed(&robot, &off, &vec![0.0; 7]);
+    let m = sensed(&robot, &off, &[0.0; 7]);
     assert!(m.cuff.is_none() && m.wrench.is_none());
     // The other robots have no cuff sensor, and their handles do not read the hand.
     for other in [robots::ets_marse(), robots::pam4()] {

@@ -44,7 +44,7 @@ fn trial(
     let (mut q0, mut qd0, mut qdd0) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     task.sample(0.0, &mut q0, &mut qd0, &mut qdd0);
     let (mut plant, mut sensors, timing, ft) = build(truth, subject, scenario, &q0, &qd0, 3).unwrap();
-    let probes = Probes::new(&nominal, ft).unwrap();
+    let probes = Probes::new(nominal, ft).unwrap();
     run(nominal, &mut plant, &mut sensors, task, ctl, &timing, probes).unwrap()
 }
 

@@ -159,7 +159,7 @@ fn trial_loop_does_not_allocate_per_step() {
         let before = allocations();
         let (mut plant, mut sensors, timing, ft) = build(model, Some(&subject), &scenario, &q0, &qd0, 1).unwrap();
         let mut ctl = Ctc::new(vec![900.0; n], vec![60.0; n]);
-        let probes = Probes::new(&model, ft).unwrap();
+        let probes = Probes::new(model, ft).unwrap();
         let log = run(model, &mut plant, &mut sensors, &task, &mut ctl, &timing, probes).unwrap();
         assert!(log.q.iter().all(|v| v.is_finite()));
         allocations() - before
@@ -330,4 +330,46 @@ fn a_session_cycle_does_not_allocate() {
     assert_eq!((summary.cycles, summary.dropped), (3000, 0));
     let _ = std::fs::remove_file(&path);
     assert!(s.supervisor().fault().is_some(), "the stale link tripped inside the counted cycles");
+}
+
+/// A stepped simulation's step allocates nothing: the command in, the loop's
+/// stages, the plant's substeps and the next measurement (NUAA-7, with its
+/// cables, cuff sensor and subject; ETS-MARSE with its compliant drives).
+#[test]
+fn a_stepped_simulation_does_not_allocate_per_step() {
+    use exorehab_core::reference::trajectory::Task;
+    use exorehab_core::sim::TrialBuilder;
+    use exorehab_core::world::human::{Sex, Subject};
+    use exorehab_core::world::scenario::{PlantParameters, Scenario};
+
+    for model in [robots::nuaa7(), robots::ets_marse()] {
+        let n = model.dof();
+        let mut offset = vec![0.0; n];
+        offset[3] = std::f64::consts::FRAC_PI_2;
+        let task = Task::Sinusoid {
+            amplitude: (0..n).map(|i| if i == 3 { 0.1 } else { 0.0 }).collect(),
+            frequency: vec![0.5; n],
+            phase: vec![0.0; n],
+            offset,
+            duration: 5.0,
+        };
+        let plant = PlantParameters {
+            harmonic_drive_stiffness_scale: (model.name == "ets_marse").then_some(1.0),
+            ..PlantParameters::default()
+        };
+        let scenario = Scenario { perturbation: 0.05, plant, ..Scenario::default() };
+        let subject = Subject::new("s", Sex::Female, 1.65, 60.0).unwrap();
+        let trial = TrialBuilder::new(&model, scenario, Some(subject), 1).unwrap().build(task, None, None).unwrap();
+        let mut sim = trial.into_stepper().unwrap();
+        let command = vec![0.5; n];
+        for _ in 0..10 {
+            sim.step(&command).unwrap();
+        }
+        let before = allocations();
+        for _ in 0..1000 {
+            sim.step(&command).unwrap();
+        }
+        assert_eq!(allocations() - before, 0, "{}: a step allocated", model.name);
+        assert_eq!(sim.measurement().cuff.is_some(), model.name == "nuaa7");
+    }
 }

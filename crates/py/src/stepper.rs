@@ -112,7 +112,7 @@ impl PySimulator {
             model,
             ctl,
             dt,
-            bufs: vec![Vec::with_capacity(n); 6],
+            bufs: (0..5).map(|_| Vec::with_capacity(n)).collect(),
             out: vec![0.0; n],
         })
     }

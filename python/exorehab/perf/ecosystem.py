@@ -19,7 +19,7 @@ def simulator_steps(robot_name: str, seconds: float) -> dict:
     NumPy) and ``Simulator.controller`` steps per second, over ``seconds`` of
     wall time each."""
     robot = ex.robots.by_name(robot_name)
-    out = {"robot": robot_name}
+    out: dict[str, float | str] = {"robot": robot_name}
     sim = ex.Simulator(robot, subject=None, scenario={"calibration": "calibrated"}, seed=0)
     obs = sim.reset()
     steps, start = 0, time.perf_counter()
@@ -53,7 +53,8 @@ def env_steps(env_id: str, robot_name: str, seconds: float) -> dict:
         if terminated or truncated:
             env.reset()
     wall = time.perf_counter() - start
-    return {"env": env_id, "robot": robot_name, "env_steps_s": steps / wall, "frame_skip": env.unwrapped.frame_skip}
+    frame_skip = getattr(env.unwrapped, "frame_skip", 1)
+    return {"env": env_id, "robot": robot_name, "env_steps_s": steps / wall, "frame_skip": frame_skip}
 
 
 def data_out(duration_s: float = 60.0) -> dict:
@@ -61,7 +62,7 @@ def data_out(duration_s: float = 60.0) -> dict:
     robot = ex.robots.ets_marse()
     task = ex.tasks.Sinusoid(robot, amplitude_rad={"elbow_fe": 0.3}, frequency_hz=0.5, duration_s=duration_s)
     trial = ex.simulate(robot, ex.controllers.CTC(), task, seed=0)
-    out = {"samples": len(trial.t)}
+    out: dict[str, float] = {"samples": float(len(trial.t))}
 
     def timed(name, f):
         start = time.perf_counter()

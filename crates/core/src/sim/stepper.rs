@@ -8,7 +8,7 @@
 //! implemented twice.
 //!
 //! A step allocates nothing: every buffer is the loop's, the robot's or the
-//! plant's, made in [`Stepper::new`].
+//! plant's, made when the trial was assembled ([`Trial::into_stepper`](super::trial::Trial::into_stepper)).
 
 use super::control_loop::{ControlLoop, Measurement};
 use super::simulated::{Probes, SimulatedRobot};
