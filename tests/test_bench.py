@@ -539,3 +539,25 @@ def test_well_tuned_default_suite_runs_stay_stable():
     for run in runs:
         _, rows, reason = S.execute(run)
         assert not reason and dict((m, v) for _, m, v in rows)["unstable"] == 0.0, run["key"]
+
+
+def test_saved_trials_hold_every_run_and_give_back_its_results(tiny, tmp_path):
+    """`exorehab bench --save-trials`: a file per run, from which its results.csv row is recomputed."""
+    from exorehab.bench.run import trial_file
+
+    res = S.run(tiny, tmp_path / "b", workers=2, save_trials=True)
+    files = sorted((tmp_path / "b" / "trials").glob("*.parquet"))
+    assert len(files) == res["runs"] - res["failed"] and not list((tmp_path / "b" / "trials").glob(".*"))
+    rows = [r for r in read(tmp_path / "b" / "results.csv")[1:] if r[7] == "rms_error" and r[6] == "all"]
+    checked = 0
+    for r in rows:
+        key = (r[1], r[2], r[3], r[4], r[5])  # robot, task, subject, scenario, controller
+        path = tmp_path / "b" / "trials" / trial_file(key)
+        if r[5] == "Broken":
+            assert not path.exists()  # a failed run has no trial
+            continue
+        trial = ex.load_trial(path)
+        value = ex.metrics.rms_error_norm(trial.q_des - trial.q_meas)
+        assert value == pytest.approx(float(r[8]), rel=1e-9), key
+        checked += 1
+    assert checked >= 12

@@ -481,6 +481,9 @@ def bench(
     fresh: bool = typer.Option(
         False, "--fresh", help="discard the results already in --out (a bench folder of ours only) and start again"
     ),
+    save_trials: bool = typer.Option(
+        False, "--save-trials", help="also write each run's time series: OUT/trials/*.parquet (ex.load_trial)"
+    ),
 ) -> None:
     """Every controller on every task over a population of virtual patients: results.csv and leaderboard.md."""
     from exorehab import bench as S
@@ -512,6 +515,7 @@ def bench(
             timeout=timeout or None,
             retry_failed=retry_failed,
             fresh=fresh,
+            save_trials=save_trials,
         )
     finally:
         if bar.live.is_started:

@@ -99,6 +99,13 @@ def make_run(
     }
 
 
+def trial_file(key) -> str:
+    """A run's trial file name: robot, scenario, task, subject, controller."""
+    robot, task, subject, scenario, controller = key
+    name = "_".join((robot, scenario, task, subject, controller))
+    return "".join(ch if ch.isalnum() or ch in "-_." else "-" for ch in name) + ".parquet"
+
+
 def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
     """One run (in a worker): (key, metric rows, failure reason or "")."""
     robot = robots.by_name(run["robot"])
@@ -113,6 +120,10 @@ def execute(run: dict) -> tuple[tuple, list[tuple[str, str, float]], str]:
         )
         if not (np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau))):
             raise FloatingPointError("non-finite state")
+        if run.get("save_to"):
+            # Written to a temporary file and renamed: a killed worker leaves no partial file, and a
+            # run done again (resumed, retried) replaces its file with the same trial.
+            trial.save(run["save_to"])
         rows = metrics.run_metrics(robot, cspec, ctask, trial)
         unstable = float(trial.unstable)  # simulate judged it: metrics.instability, with the robot
         return run["key"], [*rows, ("all", "unstable", unstable), ("all", "failed", 0.0)], ""
@@ -131,8 +142,13 @@ def run(
     timeout: float | None = DEFAULT_TIMEOUT_S,
     retry_failed: bool = False,
     fresh: bool = False,
+    save_trials: bool = False,
 ) -> dict:
     """Run the suite into ``out`` (resuming), then export the results and write the leaderboard.
+
+    ``save_trials``: every run run now also writes its time series,
+    ``out/trials/ROBOT_SCENARIO_TASK_SUBJECT_CONTROLLER.parquet`` (``ex.load_trial``);
+    runs resumed from the store keep whatever they wrote when they ran.
 
     ``workers``: processes (default: all cores; each run executes in a
     worker process, also with 1); ``client``: a ``dask.distributed.Client``
@@ -159,6 +175,9 @@ def run(
     try:
         st = store.open_store(out, config, fresh)
         try:
+            if save_trials:
+                (out / "trials").mkdir(exist_ok=True)
+                runs = [{**r, "save_to": str(out / "trials" / trial_file(r["key"]))} for r in runs]
             return _run(suite, st, runs, workers, progress, client, timeout, retry_failed)
         finally:
             st.close()
