@@ -61,3 +61,19 @@ print(matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules)
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.split()[-2:] == ["svg", "False"], out.stdout
+
+
+def test_robots_and_experiment_results_show_themselves_compactly(tmp_path):
+    import exorehab as ex
+    from exorehab import experiments
+
+    r = ex.robots.ets_marse()
+    assert repr(r) == "Robot('ets_marse', dof=7, end_effector='handle')"
+    html = r._repr_html_()
+    assert html.count("<tr>") == 8 and "elbow_fe" in html and "N·m" in html
+    exp = experiments.load(ROOT / "experiments" / "chen2020_rehab2.toml")
+    res = experiments.run(exp, tmp_path, quick=True)
+    assert isinstance(res, dict) and res["claims"]  # still the dict callers read
+    text = repr(res)
+    assert len(text) < 400 and "FSMC < PID: not enough samples" in text
+    assert res._repr_html_().count("<tr>") == 1 + len(exp.claims)

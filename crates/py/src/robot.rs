@@ -653,6 +653,30 @@ impl PyRobot {
     fn __repr__(&self) -> String {
         format!("Robot('{}', dof={}, end_effector='{}')", self.model.name, self.model.dof(), self.end_effector())
     }
+
+    /// A notebook's view: the joints with their ranges, effort limits and gear ratios.
+    fn _repr_html_(&self) -> String {
+        let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
+        let rows: String = self
+            .model
+            .joints
+            .iter()
+            .map(|j| {
+                format!(
+                    "<tr><td>{}</td><td>{:.1}° … {:.1}°</td><td>{}</td><td>{}</td></tr>",
+                    esc(&j.name),
+                    j.limits.lower.to_degrees(),
+                    j.limits.upper.to_degrees(),
+                    j.limits.effort,
+                    j.drive.gear_ratio
+                )
+            })
+            .collect();
+        format!(
+            "<p><b>{}</b></p><table><tr><th>joint</th><th>range</th><th>effort (N·m)</th><th>gear ratio</th></tr>{rows}</table>",
+            esc(&self.__repr__())
+        )
+    }
 }
 
 impl PyRobot {

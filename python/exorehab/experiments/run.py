@@ -103,7 +103,36 @@ def _preflight(exp: Experiment, robot, specs: list[TaskSpec]) -> None:
                 raise ValueError(f"task {spec.name!r} (controller {cs.key}): {e}") from e
 
 
-def run(exp: Experiment, out, quick: bool = False, progress=None, save_trials: bool = False) -> dict:
+class Result(dict):
+    """What ``run`` returns (a dict: rows, claims, failures, trials, out), shown
+    compactly: a line in a terminal, the claims' verdicts in a notebook."""
+
+    def __repr__(self) -> str:
+        verdicts = ", ".join(f"{c['better']} < {c['worse']}: {c['verdict']}" for c in self.get("claims", []))
+        failed = f", {len(self['failures'])} failed trials" if self.get("failures") else ""
+        return f"<experiment result in {self.get('out')}: {len(self.get('rows', []))} rows{failed}; {verdicts}>"
+
+    def _repr_html_(self) -> str:
+        import html
+
+        def ratio(c):
+            lo, hi = c["ci"]
+            return "—" if math.isnan(c["ratio"]) else f"{c['ratio']:.3g} [{lo:.3g}, {hi:.3g}]"
+
+        rows = "".join(
+            f"<tr><td>{html.escape(c['better'])} &lt; {html.escape(c['worse'])}</td>"
+            f"<td>{html.escape(', '.join(c['metrics']))}</td><td><b>{html.escape(c['verdict'])}</b></td>"
+            f"<td>{ratio(c)}</td><td>{c['subjects']}</td></tr>"
+            for c in self.get("claims", [])
+        )
+        return (
+            f"<p>{html.escape(str(self.get('out')))}: {len(self.get('rows', []))} metric rows, "
+            f"{len(self.get('failures', []))} failed trials</p><table><tr><th>claim</th><th>metrics</th>"
+            f"<th>verdict</th><th>ratio [95 % interval]</th><th>subjects</th></tr>{rows}</table>"
+        )
+
+
+def run(exp: Experiment, out, quick: bool = False, progress=None, save_trials: bool = False) -> Result:
     """Run every trial; write metrics.csv, report.md and figures into `out`
     (with ``save_trials``, every repetition's time series too:
     ``out/trials/TASK_SUBJECT_CONTROLLER_seedS.parquet``, ``ex.load_trial`` reads them).
@@ -209,7 +238,7 @@ def run(exp: Experiment, out, quick: bool = False, progress=None, save_trials: b
         w.writerow(VERDICT_COLUMNS)
         w.writerows([exp.name, *v] for v in rendered["verdicts"])
     trials = total * max(1, len(exp.variants))
-    return {"rows": rows, "claims": rendered["claims"], "failures": failures, "trials": trials, "out": str(out)}
+    return Result(rows=rows, claims=rendered["claims"], failures=failures, trials=trials, out=str(out))
 
 
 def rejudge(exp: Experiment, out, quick: bool = False) -> dict:
@@ -233,4 +262,4 @@ def rejudge(exp: Experiment, out, quick: bool = False) -> dict:
         w = csv.writer(f)
         w.writerow(VERDICT_COLUMNS)
         w.writerows([exp.name, *v] for v in rendered["verdicts"])
-    return {"rows": rows, "claims": rendered["claims"], "failures": failures, "out": str(out)}
+    return Result(rows=rows, claims=rendered["claims"], failures=failures, out=str(out))
