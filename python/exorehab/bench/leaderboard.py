@@ -73,31 +73,20 @@ def controller_colours(names: list[str]) -> dict[str, tuple]:
 
 
 def html_report(suite: Suite, results_path, path) -> None:
-    """report.html: the leaderboard tables and, per robot, scenario and task,
-    the distribution of the ranked tracking error and of ‖τ‖_RMS over the
-    population per controller (box plots, images embedded)."""
+    """report.html (the template ``bench/templates/report.html``): the
+    leaderboard tables and, per robot, scenario and task, the distribution of
+    the ranked tracking error and of ‖τ‖_RMS over the population per
+    controller (box plots, images embedded)."""
     import base64
-    import html
     import io
 
+    import jinja2
     from matplotlib.figure import Figure
 
     specs = _task_specs(suite)
-    parts = [
-        "<!doctype html><meta charset='utf-8'><title>exorehab leaderboard</title>",
-        "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}"
-        "td,th{border:1px solid #ccc;padding:2px 6px;font-size:13px}</style>",
-        f"<h1>Benchmark: {html.escape(suite.name)}</h1>",
-        "<p>Plants: " + "; ".join(html.escape(p) for p in plants(suite)) + ".</p>",
-        f"<p>{html.escape(patients_line(suite, results_path))} Controllers are ranked by the median "
-        "tracking error over the population: the joint error norm for joint-space tasks, the handle's true "
-        "Cartesian error for Cartesian paths, the distance to the patient's intended path for active tasks. "
-        "Failed runs, unstable ones (judged over the whole trial: a peak error far off, a joint through its end "
-        "stops, saturated while far off, lost over the last tenth, diverging; docs/bench.md) and runs that left a "
-        "joint's range are counted in the last column, never dropped.</p>",
-    ]
     results = _read(results_path)
     colours = controller_colours(sorted({k for ctls in results.values() for k in ctls}))
+    figures = []
     for (robot, scenario, task), ctls in sorted(results.items()):
         spec = specs.get((robot, task))
         ranked = ranking_metric(spec) if spec is not None else "rms_error"
@@ -126,19 +115,19 @@ def html_report(suite: Suite, results_path, path) -> None:
         fig.tight_layout()
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=100)
-        img = base64.b64encode(buf.getvalue()).decode()
-        parts.append(f"<h2>{html.escape(title)}</h2><img src='data:image/png;base64,{img}'>")
-    parts.append("<h2>Leaderboard</h2>")
-
-    def cells(row, tag):
-        return "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
-
+        figures.append({"title": title, "png": base64.b64encode(buf.getvalue()).decode()})
     found = tables(suite, results_path)
-    for t in [*summary(found), *found]:
-        rows_html = "".join(f"<tr>{cells(r, 'td')}</tr>" for r in t.rows)
-        parts.append(f"<h3>{html.escape(t.title)}</h3><table><tr>{cells(t.header, 'th')}</tr>{rows_html}</table>")
-
-    write_atomic(pathlib.Path(path), "\n".join(parts))
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("exorehab.bench", "templates"), autoescape=True, undefined=jinja2.StrictUndefined
+    )
+    text = env.get_template("report.html").render(
+        suite=suite.name,
+        plants=plants(suite),
+        patients=patients_line(suite, results_path),
+        figures=figures,
+        tables=[*summary(found), *found],
+    )
+    write_atomic(pathlib.Path(path), text)
 
 
 class Table(NamedTuple):
