@@ -41,6 +41,8 @@ python/exorehab/tables.py.
     <dynamics friction="1.0" damping="0.8"/>
   </joint>
   <link name="link2">
+    <visual><origin xyz="0.0 -0.125 0.0" rpy="1.5707963267948963 0.0 0.0" /><geometry><cylinder radius="0.02" length="0.25" /></geometry></visual>
+    <collision><origin xyz="0.0 -0.125 0.0" rpy="1.5707963267948963 0.0 0.0" /><geometry><cylinder radius="0.02" length="0.25" /></geometry></collision>
     <inertial>
       <origin xyz="0.0 -0.1959 0.0" rpy="0 0 0"/>
       <mass value="3.737"/>
@@ -65,6 +67,8 @@ python/exorehab/tables.py.
     <dynamics friction="0.4" damping="0.3"/>
   </joint>
   <link name="link4">
+    <visual><origin xyz="0.0 -0.1335 0.0" rpy="1.5707963267948963 0.0 0.0" /><geometry><cylinder radius="0.02" length="0.267" /></geometry></visual>
+    <collision><origin xyz="0.0 -0.1335 0.0" rpy="1.5707963267948963 0.0 0.0" /><geometry><cylinder radius="0.02" length="0.267" /></geometry></collision>
     <inertial>
       <origin xyz="0.0 -0.163 0.0" rpy="0 0 0"/>
       <mass value="2.066"/>
@@ -104,6 +108,8 @@ python/exorehab/tables.py.
     <dynamics friction="0.3" damping="0.2"/>
   </joint>
   <link name="link7">
+    <visual><origin xyz="0.05 0.0 0.0" rpy="0.0 1.5707963267948966 -0.0" /><geometry><cylinder radius="0.02" length="0.1" /></geometry></visual>
+    <collision><origin xyz="0.05 0.0 0.0" rpy="0.0 1.5707963267948966 -0.0" /><geometry><cylinder radius="0.02" length="0.1" /></geometry></collision>
     <inertial>
       <origin xyz="0.0622 0.0 0.0" rpy="0 0 0"/>
       <mass value="0.496"/>

@@ -48,6 +48,8 @@ transmission belong to the simulated plant, not to this rigid-body model.
     <dynamics friction="1.0" damping="0.3"/>
   </joint>
   <link name="shoulder_fe_link">
+    <visual><origin xyz="0.0 0.0 -0.163" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.326" /></geometry></visual>
+    <collision><origin xyz="0.0 0.0 -0.163" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.326" /></geometry></collision>
     <inertial>
       <origin xyz="0.0 0.0 -0.15" rpy="0 0 0"/>
       <mass value="1.4"/>
@@ -63,6 +65,8 @@ transmission belong to the simulated plant, not to this rigid-body model.
     <dynamics friction="0.8" damping="0.2"/>
   </joint>
   <link name="elbow_fe_link">
+    <visual><origin xyz="0.0 0.0 -0.05" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.1" /></geometry></visual>
+    <collision><origin xyz="0.0 0.0 -0.05" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.1" /></geometry></collision>
     <inertial>
       <origin xyz="0.0 0.0 -0.06" rpy="0 0 0"/>
       <mass value="0.6"/>
@@ -78,6 +82,8 @@ transmission belong to the simulated plant, not to this rigid-body model.
     <dynamics friction="0.3" damping="0.05"/>
   </joint>
   <link name="forearm_ps_link">
+    <visual><origin xyz="0.0 0.0 -0.078" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.156" /></geometry></visual>
+    <collision><origin xyz="0.0 0.0 -0.078" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.156" /></geometry></collision>
     <inertial>
       <origin xyz="0.0 0.0 -0.08" rpy="0 0 0"/>
       <mass value="0.6"/>
@@ -108,6 +114,8 @@ transmission belong to the simulated plant, not to this rigid-body model.
     <dynamics friction="0.1" damping="0.02"/>
   </joint>
   <link name="wrist_ur_link">
+    <visual><origin xyz="0.0 0.0 -0.04" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.08" /></geometry></visual>
+    <collision><origin xyz="0.0 0.0 -0.04" rpy="3.141592653589793 -0.0 0.0" /><geometry><cylinder radius="0.02" length="0.08" /></geometry></collision>
     <inertial>
       <origin xyz="0.0 0.0 -0.05" rpy="0 0 0"/>
       <mass value="0.2"/>

@@ -45,6 +45,8 @@ mid-segment, longitudinal inertia) are explained in python/exorehab/tables.py.
     <dynamics friction="0.0" damping="0.0"/>
   </joint>
   <link name="upper_arm">
+    <visual><origin xyz="0.15 0.0 0.0" rpy="0.0 1.5707963267948966 -0.0" /><geometry><cylinder radius="0.02" length="0.3" /></geometry></visual>
+    <collision><origin xyz="0.15 0.0 0.0" rpy="0.0 1.5707963267948966 -0.0" /><geometry><cylinder radius="0.02" length="0.3" /></geometry></collision>
     <inertial>
       <origin xyz="0.15 0.0 0.0" rpy="0 0 0"/>
       <mass value="1.26"/>
@@ -60,6 +62,8 @@ mid-segment, longitudinal inertia) are explained in python/exorehab/tables.py.
     <dynamics friction="0.0" damping="0.0"/>
   </joint>
   <link name="forearm">
+    <visual><origin xyz="0.1 0.0 0.0" rpy="0.0 1.5707963267948966 -0.0" /><geometry><cylinder radius="0.02" length="0.2" /></geometry></visual>
+    <collision><origin xyz="0.1 0.0 0.0" rpy="0.0 1.5707963267948966 -0.0" /><geometry><cylinder radius="0.02" length="0.2" /></geometry></collision>
     <inertial>
       <origin xyz="0.1 0.0 0.0" rpy="0 0 0"/>
       <mass value="0.63"/>

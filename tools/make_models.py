@@ -1,4 +1,5 @@
-"""Generate models/*.urdf from python/exorehab/tables.py.
+"""Generate models/*.urdf from python/exorehab/tables.py (and the segments'
+drawn shapes from the core's exporter, `with_geometry`).
 
 Run: python tools/make_models.py   (a test checks the committed files are current)
 
@@ -220,11 +221,37 @@ def pam4() -> str:
 MODELS = {"ets_marse": ets_marse, "nuaa7": nuaa7, "pam4": pam4}
 
 
+def with_geometry(text: str) -> str:
+    """The URDF with a visual and a collision cylinder along each segment, so RViz,
+    Foxglove and urdf-loader draw the arm: the shapes the core's exporter draws
+    (`Robot.to_urdf`, one rule for every robot), copied into the links of this file."""
+    import re
+    import xml.etree.ElementTree as ET
+
+    from exorehab import _core
+
+    exported = ET.fromstring(_core.Robot.from_urdf_string(text, "generated").to_urdf())
+    shapes = {
+        link.get("name"): [ET.tostring(e, encoding="unicode").strip() for e in link if e.tag in ("visual", "collision")]
+        for link in exported.findall("link")
+    }
+    out = []
+    for line in text.splitlines(keepends=True):
+        m = re.fullmatch(r'(\s*)<link name="([^"]+)"(/?)>\n', line)
+        if m is None or not shapes.get(m.group(2)):
+            out.append(line)
+            continue
+        indent, name, closed = m.groups()
+        body = "".join(f"{indent}  {shape}\n" for shape in shapes[name])
+        out.append(f'{indent}<link name="{name}">\n{body}{indent}</link>\n' if closed else line + body)
+    return "".join(out)
+
+
 def main(check: bool = False) -> int:
     stale = []
     for name, make in MODELS.items():
         path = ROOT / "models" / f"{name}.urdf"
-        text = make()
+        text = with_geometry(make())
         if check:
             if not path.exists() or path.read_text() != text:
                 stale.append(str(path))
