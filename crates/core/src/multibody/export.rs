@@ -191,6 +191,13 @@ fn quat(r: &Matrix3<f64>) -> String {
     format!("{:?} {:?} {:?} {:?}", q.w, q.i, q.j, q.k)
 }
 
+/// An MJCF site for a frame, at its placement in its body.
+fn site(s: &mut String, pad: &str, frame: &Frame) {
+    let x = &frame.placement;
+    let (name, pos, q) = (xml_escape(&frame.name), v3(&x.trans), quat(&x.rot));
+    let _ = writeln!(s, r#"{pad}<site name="{name}" pos="{pos}" quat="{q}" size="0.008"/>"#);
+}
+
 fn mjcf_body(model: &Model, i: usize, links: &[String], extra: &[(&Frame, String)], depth: usize, s: &mut String) {
     let pad = "  ".repeat(depth);
     let j = &model.joints[i];
@@ -230,16 +237,8 @@ fn mjcf_body(model: &Model, i: usize, links: &[String], extra: &[(&Frame, String
         f.coulomb
     );
     let _ = writeln!(s, r#"{pad}  <site name="{}" size="0.008"/>"#, xml_escape(&links[i]));
-    for (frame, parent) in extra.iter().filter(|(_, p)| *p == links[i]) {
-        let _ = parent;
-        let x = &frame.placement;
-        let _ = writeln!(
-            s,
-            r#"{pad}  <site name="{}" pos="{}" quat="{}" size="0.008"/>"#,
-            xml_escape(&frame.name),
-            v3(&x.trans),
-            quat(&x.rot)
-        );
+    for (frame, _) in extra.iter().filter(|(_, p)| *p == links[i]) {
+        site(s, &format!("{pad}  "), frame);
     }
     // A capsule from this joint to each child joint (or to the frames beyond a leaf).
     for end in segment_ends(model, i, extra, &links[i]) {
@@ -268,16 +267,8 @@ pub fn to_mjcf(model: &Model, timestep: f64) -> String {
     let _ = writeln!(s, r#"  <compiler angle="radian" autolimits="true" boundmass="1e-12" boundinertia="1e-14"/>"#);
     let _ = writeln!(s, r#"  <option gravity="{}" timestep="{:?}" integrator="RK4"/>"#, v3(&model.gravity), timestep);
     let _ = writeln!(s, "  <worldbody>");
-    for (frame, parent) in extra.iter().filter(|(_, p)| *p == root) {
-        let _ = parent;
-        let x = &frame.placement;
-        let _ = writeln!(
-            s,
-            r#"    <site name="{}" pos="{}" quat="{}" size="0.008"/>"#,
-            xml_escape(&frame.name),
-            v3(&x.trans),
-            quat(&x.rot)
-        );
+    for (frame, _) in extra.iter().filter(|(_, p)| *p == root) {
+        site(&mut s, "    ", frame);
     }
     for i in (0..model.dof()).filter(|&i| model.joints[i].parent.is_none()) {
         mjcf_body(model, i, &links, &extra, 2, &mut s);

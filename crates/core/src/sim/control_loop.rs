@@ -421,35 +421,29 @@ mod tests {
         }
     }
 
+    /// A loop on borrowed parts, without an active mode.
+    fn borrowed<'a>(
+        model: &'a Model,
+        c: &'a mut dyn Controller,
+        task: &'a Task,
+        actuation: Actuation,
+        provided: Interfaces,
+    ) -> Result<ControlLoop<'a>> {
+        ControlLoop::new(model, c, task, None::<&mut ActiveReference>, actuation, 1e-3, provided)
+    }
+
     #[test]
     fn unmet_needs_are_refused_before_the_first_sample_naming_controller_and_input() {
         let model = robots::pam4();
         let task = hold(&model);
         let mut c = NeedsForce(ZeroTorque);
-        let e = ControlLoop::new(
-            &model,
-            &mut c as &mut dyn Controller,
-            &task,
-            None::<&mut ActiveReference>,
-            Actuation::torque(&model),
-            1e-3,
-            Interfaces::JOINTS,
-        )
-        .err()
-        .expect("refused")
-        .to_string();
+        let e = borrowed(&model, &mut c, &task, Actuation::torque(&model), Interfaces::JOINTS)
+            .err()
+            .expect("refused")
+            .to_string();
         assert!(e.contains("NeedsForce needs the F/T sensor"), "{e}");
         let with = Interfaces { wrench: true, ..Interfaces::JOINTS };
-        assert!(ControlLoop::new(
-            &model,
-            &mut c as &mut dyn Controller,
-            &task,
-            None::<&mut ActiveReference>,
-            Actuation::torque(&model),
-            1e-3,
-            with
-        )
-        .is_ok());
+        assert!(borrowed(&model, &mut c, &task, Actuation::torque(&model), with).is_ok());
     }
 
     #[test]
@@ -457,16 +451,7 @@ mod tests {
         let model = robots::pam4();
         let task = hold(&model);
         let mut c = crate::control::Ctc::new(vec![1e9; 4], vec![0.0; 4]);
-        let mut lp = ControlLoop::new(
-            &model,
-            &mut c as &mut dyn Controller,
-            &task,
-            None::<&mut ActiveReference>,
-            Actuation::torque(&model),
-            1e-3,
-            Interfaces::JOINTS,
-        )
-        .unwrap();
+        let mut lp = borrowed(&model, &mut c, &task, Actuation::torque(&model), Interfaces::JOINTS).unwrap();
         lp.measurement_mut().q.copy_from_slice(&[0.5, -0.5, 0.5, -0.5]);
         lp.step1(0, 0.0).unwrap();
         let out = lp.step2().unwrap().to_vec();
@@ -476,16 +461,7 @@ mod tests {
         let muscles = robots::pam4_muscles();
         let u_max = muscles[0].u_max;
         let mut c = crate::control::Ctc::new(vec![1e9; 4], vec![0.0; 4]);
-        let mut lp = ControlLoop::new(
-            &model,
-            &mut c as &mut dyn Controller,
-            &task,
-            None::<&mut ActiveReference>,
-            Actuation::Muscles(muscles.to_vec()),
-            1e-3,
-            Interfaces::JOINTS,
-        )
-        .unwrap();
+        let mut lp = borrowed(&model, &mut c, &task, Actuation::Muscles(muscles.to_vec()), Interfaces::JOINTS).unwrap();
         lp.measurement_mut().q.copy_from_slice(&[0.5, -0.5, 0.5, -0.5]);
         lp.step1(0, 0.0).unwrap();
         assert!(lp.step2().unwrap().iter().all(|u| (0.0..=u_max).contains(u)));
