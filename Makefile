@@ -40,6 +40,8 @@ perf: $(STAMP)
 	$(BIN)/exorehab perf trial
 	$(BIN)/exorehab perf suite
 	$(BIN)/exorehab perf rt
+	$(BIN)/exorehab perf gym
+	$(BIN)/exorehab perf data
 	cargo bench -p exorehab-core --bench dynamics
 
 # The quick leaderboard (docs/bench.md); the full one: exorehab bench suites/default.toml --out out/bench

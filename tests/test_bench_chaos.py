@@ -32,7 +32,7 @@ name = "PID"
 [[entries.controllers]]
 name = "CTC"
 [[entries.controllers]]
-name = "SMCExp"
+python = "user_controller:SlowPD"
 [[entries.controllers]]
 python = "user_controller:Broken"
 """
@@ -141,7 +141,11 @@ def test_random_kills_and_concurrent_starts_lose_nothing_and_run_nothing_twice(t
             if rng.random() < 0.4:
                 time.sleep(rng.uniform(0.0, 1.5))
                 procs.append(_start(suite, out, rng.choice((1, 2))))
-            more, delay = (rng.randint(1, 6), 60.0) if rng.random() < 0.6 else (RUNS, rng.uniform(0.3, 4.0))
+            # Killed after a few runs more, or after a delay (which may outlast the whole suite on a fast
+            # machine): the delays wait until three kills have landed mid-way, so the schedule tests what
+            # it claims to whatever the machine's speed (a CI run had only 2 of 12 mid-way).
+            by_count = rng.random() < 0.6 or midway < 3
+            more, delay = (rng.randint(1, 6), 60.0) if by_count else (RUNS, rng.uniform(0.3, 4.0))
         target = min(RUNS, _recorded(out) + more)
         end = time.monotonic() + delay
         workers: set[int] = set()

@@ -41,3 +41,15 @@ class Hangs:
 
         while True:
             time.sleep(1.0)
+
+
+class SlowPD(MyPD):
+    """MyPD that takes 2 ms of wall time per step: it paces the chaos test's
+    suite (tests/test_bench_chaos.py), so that its kills land while runs are
+    still going on any machine's speed. The results are MyPD's."""
+
+    def step(self, t, q, qd, q_des, qd_des, qdd_des, extras):
+        import time
+
+        time.sleep(0.002)
+        return super().step(t, q, qd, q_des, qd_des, qdd_des, extras)
