@@ -302,7 +302,7 @@ def perf_gym(seconds: float = typer.Option(2.0, min=0.1, max=600.0, help="wall t
     from exorehab.perf import calls, ecosystem
 
     table = Table(title="ex.Simulator.step (one control sample)", header_style="bold")
-    for col in ("robot", "control rate (Hz)", "NumPy PD policy (steps/s)", "built-in CTC stepped (steps/s)"):
+    for col in ("robot", "control rate (Hz)", "NumPy policy (steps/s)", "built-in CTC stepped (steps/s)"):
         table.add_column(col, justify="right")
     for name in _core.BUILTIN_ROBOTS:
         r = ecosystem.simulator_steps(name, seconds)

@@ -96,15 +96,28 @@ def to_dataframe(trial: Trial, form: Literal["wide", "long"] = "wide") -> pd.Dat
     if form not in ("wide", "long"):
         raise ValueError(f"form: {form!r} must be 'wide' or 'long'")
     cols, units = _columns(trial)
-    wide = pd.DataFrame(cols, index=pd.Index(trial.t, name="t"))
-    wide.attrs = {"units": {"t": "s", **units}, "trial": _scalars(trial)}
     if form == "wide":
+        wide = pd.DataFrame(cols, index=pd.Index(trial.t, name="t"))
+        wide.attrs = {"units": {"t": "s", **units}, "trial": _scalars(trial)}
         return wide
-    long = wide.reset_index().melt(id_vars="t", var_name="column", value_name="value")
-    parts = long.pop("column").str.split(".", n=1, expand=True)
-    long.insert(1, "signal", parts[0].astype("category"))
-    long.insert(2, "channel", parts[1].astype("category"))
-    long["unit"] = long["signal"].map({s: u for s, u, _ in SIGNALS} | {"log": ""}).astype("category")
+    # Built column by column from the arrays (a melt of the wide frame splits every row's name: ~40× slower).
+    names = list(cols)
+    n = len(trial.t)
+
+    def category(labels):
+        cats = list(dict.fromkeys(labels))
+        codes = np.repeat(np.array([cats.index(x) for x in labels], dtype=np.int32), n)
+        return pd.Categorical.from_codes(codes, categories=cats)
+
+    long = pd.DataFrame(
+        {
+            "t": np.tile(trial.t, len(names)),
+            "signal": category([c.split(".", 1)[0] for c in names]),
+            "channel": category([c.split(".", 1)[1] for c in names]),
+            "value": np.concatenate([cols[c] for c in names]) if names else np.array([]),
+            "unit": category([units[c] for c in names]),
+        }
+    )
     long.attrs = {"trial": _scalars(trial)}
     return long
 

@@ -15,16 +15,16 @@ import exorehab as ex
 
 
 def simulator_steps(robot_name: str, seconds: float) -> dict:
-    """Raw ``Simulator.step`` (the command a gravity-compensating PD computes in
-    NumPy) and ``Simulator.controller`` steps per second, over ``seconds`` of
-    wall time each."""
+    """Raw ``Simulator.step`` (the command a NumPy policy computes: the nominal
+    gravity at the measured posture) and ``Simulator.controller`` steps per
+    second, over ``seconds`` of wall time each."""
     robot = ex.robots.by_name(robot_name)
     out: dict[str, float | str] = {"robot": robot_name}
     sim = ex.Simulator(robot, subject=None, scenario={"calibration": "calibrated"}, seed=0)
     obs = sim.reset()
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
-        obs = sim.step(40.0 * (obs["q_des"] - obs["q"]) - 4.0 * obs["qd"] + robot.gravity(obs["q"]))
+        obs = sim.step(robot.gravity(obs["q"]))
         steps += 1
     out["python_policy_steps_s"] = steps / (time.perf_counter() - start)
     obs = sim.reset()
