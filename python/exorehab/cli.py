@@ -195,8 +195,8 @@ def demo() -> None:
             def progress(done, total, label, k=k, name=exp.name):
                 bar.update(job, completed=k + done / total, description=f"{name}: {label}")
 
-            res = E.run(exp, pathlib.Path("out/demo_experiments") / exp.name, quick=True, progress=progress)
-            claims = [f"{c['better']} > {c['worse']}: {c['verdict']}" for c in res["claims"] if c["cells"]]
+            ran = E.run(exp, pathlib.Path("out/demo_experiments") / exp.name, quick=True, progress=progress)
+            claims = [f"{c['better']} > {c['worse']}: {c['verdict']}" for c in ran["claims"] if c["cells"]]
             verdicts.append((exp.name, "; ".join(claims) or "no claim"))
         bar.update(job, completed=len(paths), description="experiments")
     for name, text in verdicts:

@@ -241,7 +241,7 @@ def run(exp: Experiment, out, quick: bool = False, progress=None, save_trials: b
     return Result(rows=rows, claims=rendered["claims"], failures=failures, trials=trials, out=str(out))
 
 
-def rejudge(exp: Experiment, out, quick: bool = False) -> dict:
+def rejudge(exp: Experiment, out, quick: bool = False) -> Result:
     """report.md and verdicts.csv again from a finished run's metrics.csv,
     samples.csv and failures.csv in ``out`` (no trial is run): for a change
     in how claims are judged. The result is :func:`run`'s, without ``trials``."""
