@@ -184,10 +184,14 @@ def test_the_live_stream_carries_the_recorded_topics():
                 if isinstance(m, str):
                     d = json.loads(m)
                     if d["op"] == "advertise":
+                        # Channels may come in several advertisements: subscription ids are
+                        # the client's, unique over the connection (a per-message count reused
+                        # ids 0, 1, … and mapped every later topic's messages to the wrong one).
                         subs = []
                         for c in d["channels"]:
-                            subscribed[len(subs)] = c["topic"]
-                            subs.append({"id": len(subs), "channelId": c["id"]})
+                            sub_id = len(subscribed)
+                            subscribed[sub_id] = c["topic"]
+                            subs.append({"id": sub_id, "channelId": c["id"]})
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
                 else:
                     _, sub, _ = struct.unpack_from("<BIQ", m)
