@@ -6,7 +6,7 @@
 # others; UPGRADE=1 resolves everything afresh (then run the tests).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-work=$(mktemp -d "${TMPDIR:-/tmp}/exorehab-lock.XXXXXX")
+work=$(mktemp -d)  # a fresh folder under $TMPDIR
 trap 'rm -rf "$work"' EXIT
 python3 -m venv "$work/venv"
 "$work/venv/bin/python" -m pip install --quiet --upgrade "pip>=24"

@@ -11,7 +11,7 @@ src=$(pwd)
 wheel=${1:-$(ls -t dist/exorehab-*.whl 2>/dev/null | head -n 1)}
 [[ -n "$wheel" && -f "$wheel" ]] || { echo "error: no wheel in dist/ (make wheel)" >&2; exit 1; }
 wheel=$(readlink -f "$wheel")
-work=$(mktemp -d "${TMPDIR:-/tmp}/exorehab-wheel.XXXXXX")
+work=$(mktemp -d)  # a fresh folder under $TMPDIR
 trap 'rm -rf "$work"' EXIT
 python3 -m venv "$work/venv"
 # No cargo, rustc or maturin: what a user of the wheel has.
