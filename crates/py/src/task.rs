@@ -1,7 +1,8 @@
 //! Bindings of tasks (`exorehab_core::reference::trajectory`): a task from
 //! its dict, and sampling it.
 
-use exorehab_core::reference::trajectory::{cartesian_waypoints, CartesianIk, SineSegment, Task};
+use exorehab_core::reference::memo::cartesian_waypoints_memo;
+use exorehab_core::reference::trajectory::{CartesianIk, SineSegment, Task};
 use exorehab_core::Model;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -82,7 +83,8 @@ pub(crate) fn task_from(d: &Bound<'_, PyDict>, model: &Model, control_dt: f64) -
                 }
             };
             let (speed, hold) = (get(d, w, "speed")?, get(d, w, "hold")?);
-            cartesian_waypoints(model, frame, &q0, &pts, speed, control_dt, hold, method).map_err(to_py_err)?
+            // Memoised: a suite runs each path for every controller and subject (reference::memo).
+            cartesian_waypoints_memo(model, frame, &q0, &pts, speed, control_dt, hold, method).map_err(to_py_err)?
         }
         other => return Err(PyValueError::new_err(format!("task: unknown kind '{other}'"))),
     })

@@ -74,11 +74,25 @@ def _describe_exit(code: int | None) -> str:
     return f"worker died (exit code {code})"
 
 
+#: Environment of a worker: one BLAS/OpenMP thread each. A worker is one
+#: run at a time on one core; OpenBLAS's own threads only spun against the
+#: other workers (2 % of the quick suite's time, issue 19). A value the
+#: user set is kept.
+WORKER_THREADS_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 class _Slot:
     def __init__(self, ctx, fn):
         self.conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker, args=(child, os.getpid(), fn), daemon=True, name="exorehab-bench")
-        self.proc.start()
+        # A spawned interpreter takes the environment at its start (numpy reads it on import).
+        added = {k: v for k, v in WORKER_THREADS_ENV.items() if k not in os.environ}
+        os.environ.update(added)
+        try:
+            self.proc.start()
+        finally:
+            for k in added:
+                os.environ.pop(k, None)
         child.close()
         self.item = None
         self.started: float | None = None

@@ -5,4 +5,5 @@
 
 pub mod active;
 pub mod ik;
+pub mod memo;
 pub mod trajectory;
