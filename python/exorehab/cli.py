@@ -653,6 +653,40 @@ def tune_cmd(
     )
 
 
+@perf_app.command("convergence")
+def perf_convergence(
+    suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),
+    out: str = typer.Option("out/perf_convergence", "--out", help="output folder (runs.csv, summary.csv, plot)"),
+    subjects: int = typer.Option(2, min=1, help="the suite's first patients run"),
+    robot: list[str] = typer.Option([], "--robot", help="only this robot (repeatable; default: every robot)"),
+    workers: int = typer.Option(2, min=1, help="processes"),
+) -> None:
+    """The plant integrator's convergence study: each robot's default scenario at several plant rates
+    against the 50 kHz RK4 reference; the metrics' error against the cost per trial (exorehab.perf.convergence)."""
+    import pathlib
+
+    from exorehab import bench as S
+    from exorehab.perf import calls
+    from exorehab.perf import convergence as C
+
+    spec = S.load(_data_file(suite))
+    unknown = [r for r in robot if r not in C.RATES]
+    if unknown:
+        raise typer.BadParameter(f"--robot {unknown[0]!r}: the study has rates for {sorted(C.RATES)}")
+    runs = C.study_runs(spec, subjects, tuple(robot) or None)
+    with _progress_bar() as bar:
+        job = bar.add_task("convergence", total=None)
+        rows = C.run_study(runs, workers, progress=lambda d, t: bar.update(job, completed=d, total=t))
+    table = C.summarise(rows)
+    command = "exorehab perf convergence" + "".join(f" --robot {r}" for r in robot)
+    paths = C.write(rows, table, pathlib.Path(out), calls.machine(), command)
+    console.print(paths["markdown"].read_text())
+    for r in sorted({e["robot"] for e in table}):
+        rate = C.converged_rate(table, r)
+        console.print(f"{r}: lowest converged plant rate {rate / 1000:g} kHz" if rate else f"{r}: none converged")
+    console.print(f"plot: {paths['plot']}; per run: {paths['runs']}")
+
+
 @perf_app.command("trial")
 def perf_trial(
     duration: float = typer.Option(10.0, help="trial length (s)"),

@@ -224,7 +224,8 @@ pub struct Plant {
 
 impl Plant {
     /// `model` is the truth model (robot + subject + payloads, perturbed);
-    /// `nominal` is needed for gravity springs; `dt` is the integration step.
+    /// `nominal` is needed for gravity springs; `friction_time_constant` (s)
+    /// sets the smoothing of Coulomb friction about zero velocity.
     pub fn new(
         model: Model,
         nominal: Option<Model>,
@@ -232,7 +233,7 @@ impl Plant {
         config: PlantConfig,
         q0: &[f64],
         qd0: &[f64],
-        dt: f64,
+        friction_time_constant: f64,
     ) -> Result<Plant> {
         let n = model.dof();
         crate::error::check_vector("q0", q0, n)?;
@@ -263,13 +264,15 @@ impl Plant {
         }
         let mut data = Data::new(&model);
         // Coulomb friction is smoothed by tanh(q̇/ε): ε is chosen so that the
-        // friction's linearised time constant M_ii·ε/F_c is at least two
-        // integration steps (RK4 stays stable), and never below 1 mrad/s.
+        // friction's linearised time constant M_ii·ε/F_c is the given one
+        // (twice the plant step it was first tied to: RK4 stays stable at
+        // that step and at any finer one), and never below 1 mrad/s. It does
+        // not follow the plant step, so a finer step integrates the same law.
         let m = crate::multibody::dynamics::crba(&model, &mut data, q0)?.clone();
         let eps = (0..n)
             .map(|i| {
                 let fc = model.joints[i].drive.friction.coulomb.max(model.joints[i].drive.friction.stribeck_torque);
-                (2.0 * fc * dt / m[(i, i)].max(1e-9)).max(1e-3)
+                (fc * friction_time_constant / m[(i, i)].max(1e-9)).max(1e-3)
             })
             .collect();
         let mut y = vec![0.0; 2 * n + 2 * c];

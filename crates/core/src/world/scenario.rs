@@ -174,6 +174,13 @@ pub struct RobotDefaults {
     pub control_rate_hz: f64,
     /// Plant integration rate, Hz.
     pub plant_rate_hz: f64,
+    /// Time constant of the smoothed Coulomb friction about zero velocity,
+    /// s (`Plant::new`): a property of the friction model, not of the
+    /// integration, so every plant rate integrates the same law (the
+    /// convergence study, `exorehab perf convergence`, needs that). Twice the
+    /// plant step the smoothing was derived from before it was decoupled
+    /// (10, 2, 1 and 5 kHz), so the law is the one every earlier result used.
+    pub friction_time_constant_s: f64,
     /// Sensor models.
     pub sensors: SensorConfig,
     /// How commands become joint torques.
@@ -191,14 +198,19 @@ pub struct RobotDefaults {
 
 /// Defaults of the built-in robots (see module docs and docs/simulation.md).
 ///
-/// - ets_marse (002): control 2 kHz (500 µs), plant 10 kHz; Hall-sensor
+/// Plant rates: each robot's lowest rate the convergence study finds
+/// converged (`exorehab perf convergence`, docs/performance.md "Plant
+/// rate": its metrics within 1 % or twice the spread of two accurate
+/// integrations of 50 kHz RK4); they were 10 kHz and 2 kHz on ETS-MARSE and NUAA-7 before it.
+///
+/// - ets_marse (002): control 2 kHz (500 µs), plant 4 kHz; Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
 ///   states per motor turn), velocity by differentiation + 20 Hz low-pass (with 40 Hz the
 ///   quantisation noise drives PD-type laws at default gains into a limit cycle);
 ///   current-loop lag 0.5 ms (ASSUMED: the 50 µs PI loop's closed-loop time
 ///   constant); ATI Nano17 at the tip (noise 0.01 N / 0.0005 N·m, bias
 ///   0.05 N / 0.002 N·m, ASSUMED from its resolution).
-/// - nuaa7 (000): control 100 Hz, plant 2 kHz; potentiometers with 0.05°
+/// - nuaa7 (000): control 100 Hz, plant 500 Hz; potentiometers with 0.05°
 ///   noise and 12-bit quantisation over 300° (ASSUMED) through a 2nd-order
 ///   Butterworth at 30 rad/s (published), velocity by raw differentiation of
 ///   the filtered angle; AC-servo torque lag 5 ms (ASSUMED); Bowden cables
@@ -229,7 +241,8 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
     match model.name.as_str() {
         "ets_marse" => Ok(RobotDefaults {
             control_rate_hz: 2000.0,
-            plant_rate_hz: 10000.0,
+            plant_rate_hz: 4000.0,
+            friction_time_constant_s: 2.0e-4,
             sensors: SensorConfig {
                 quantization: model
                     .joints
@@ -250,7 +263,8 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             let springs = ["shoulder_aa", "shoulder_fe"].iter().filter_map(|j| index(j)).map(|j| (j, 0.8)).collect();
             Ok(RobotDefaults {
                 control_rate_hz: 100.0,
-                plant_rate_hz: 2000.0,
+                plant_rate_hz: 500.0,
+                friction_time_constant_s: 1.0e-3,
                 sensors: SensorConfig {
                     quantization: vec![300f64.to_radians() / 4096.0; n],
                     noise: 0.05f64.to_radians(),
@@ -279,6 +293,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         "pam4" => Ok(RobotDefaults {
             control_rate_hz: 100.0,
             plant_rate_hz: 1000.0,
+            friction_time_constant_s: 2.0e-3,
             sensors: SensorConfig { noise: 0.05f64.to_radians(), velocity_cutoff_hz: 20.0, ..base },
             actuator: Actuator::Pam {
                 muscles: robots::pam4_muscles().to_vec(),
@@ -296,6 +311,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         _ => Ok(RobotDefaults {
             control_rate_hz: 1000.0,
             plant_rate_hz: 5000.0,
+            friction_time_constant_s: 4.0e-4,
             sensors: SensorConfig { quantization: vec![2.0 * std::f64::consts::PI / 16384.0; n], ..base },
             actuator: Actuator::Motor { lag: 0.001 },
             cable: None,
@@ -464,8 +480,7 @@ pub fn build(
         plant_rate_hz: scenario.plant_rate_hz.unwrap_or(d.plant_rate_hz),
         delay: scenario.delay,
     };
-    let substeps = timing.substeps()?;
-    let dt_plant = 1.0 / timing.control_rate_hz / substeps as f64;
+    timing.substeps()?; // the plant rate is a multiple of the control rate, checked before any work
     let mut truth = truth_model(nominal, subject, scenario, seed)?;
     if let Some(c) = d.cable.as_mut().filter(|c| c.motor_side_sensors && scenario.cable.unwrap_or(true)) {
         // Compliant harmonic drives: the rotor and wave generator (the truth
@@ -547,7 +562,7 @@ pub fn build(
         config,
         q0,
         qd0,
-        dt_plant,
+        d.friction_time_constant_s,
     )?;
     let mut sc = d.sensors.clone();
     sc.ideal = scenario.sensors == SensorModel::Ideal;
