@@ -308,11 +308,24 @@ impl Inertia {
     /// The same inertia expressed in the parent frame of placement `x`.
     #[inline]
     pub fn transformed(&self, x: &SE3) -> Inertia {
-        let hr = x.rot * self.h;
-        let sp = skew(&x.trans);
-        let sh = skew(&hr);
-        let i_o = x.rot * self.i_o * x.rot.transpose() - sh * sp - sp * sh - sp * sp * self.mass;
-        Inertia { mass: self.mass, h: hr + x.trans * self.mass, i_o }
+        // I' = R I Rᵀ − [Rh]×[p]× − [p]×[Rh]× − m [p]×[p]×, in closed form:
+        // [a]×[b]× = b aᵀ − (a·b) 1, so the last three terms are
+        // 2(Rh·p) 1 − p(Rh)ᵀ − (Rh)pᵀ + m(|p|² 1 − p pᵀ), all symmetric. Only
+        // the upper triangle is computed (the result is symmetric by
+        // construction; the 3×3 products of the skew form cost 81
+        // multiplications more and 7.6 % of a suite trial, issue 19).
+        let (r, p) = (&x.rot, &x.trans);
+        let hr = r * self.h;
+        // R I Rᵀ through A = R I (I symmetric), upper triangle of A Rᵀ.
+        let a = r * self.i_o;
+        let rir = |i: usize, j: usize| a[(i, 0)] * r[(j, 0)] + a[(i, 1)] * r[(j, 1)] + a[(i, 2)] * r[(j, 2)];
+        let m = self.mass;
+        let diag = 2.0 * hr.dot(p) + m * p.norm_squared();
+        let off = |i: usize, j: usize| -(p[i] * hr[j] + hr[i] * p[j]) - m * p[i] * p[j];
+        let (xx, yy, zz) = (rir(0, 0) + diag + off(0, 0), rir(1, 1) + diag + off(1, 1), rir(2, 2) + diag + off(2, 2));
+        let (xy, xz, yz) = (rir(0, 1) + off(0, 1), rir(0, 2) + off(0, 2), rir(1, 2) + off(1, 2));
+        let i_o = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+        Inertia { mass: m, h: hr + p * m, i_o }
     }
 
     /// Momentum `I·v`.
