@@ -687,6 +687,62 @@ def perf_convergence(
     console.print(f"plot: {paths['plot']}; per run: {paths['runs']}")
 
 
+@perf_app.command("anchors")
+def perf_anchors(
+    robot: str = typer.Option("ets_marse", help="built-in robot"),
+    seconds: float = typer.Option(10.0, min=0.5, max=600.0, help="length of the open-loop trial (s) at 2 kHz"),
+    repeats: int = typer.Option(3, min=1, help="runs of each trial; the best is reported"),
+) -> None:
+    """exorehab, Pinocchio and MuJoCo in one run: per call (FK, RNEA, ABA) and per open-loop trial
+    (MuJoCo's C loop through mujoco.rollout), with the ratios (exorehab.perf.anchors)."""
+    from exorehab.perf import anchors
+
+    rb = robots.by_name(robot)
+    table = Table(title=f"{robot}: µs per call (best of 5 × 3000; native: 200 000 calls)", header_style="bold")
+    for col in (
+        "call",
+        "exorehab native",
+        "exorehab (Python)",
+        "Pinocchio (Python)",
+        "MuJoCo (Python)",
+        "Pinocchio / exorehab",
+        "MuJoCo / exorehab",
+    ):
+        table.add_column(col, justify="right")
+    for r in anchors.per_call(rb):
+        ours = r["exorehab_python_us"]
+        table.add_row(
+            r["call"],
+            f"{r['exorehab_native_us']:.3f}",
+            f"{ours:.3f}",
+            f"{r['pinocchio_python_us']:.3f}",
+            f"{r['mujoco_python_us']:.3f}",
+            f"{r['pinocchio_python_us'] / ours:.2f}",
+            f"{r['mujoco_python_us'] / ours:.2f}",
+        )
+    console.print(table)
+    t = anchors.per_trial(rb, seconds, repeats)
+    trial = Table(
+        title=f"{robot}: open-loop trial, {seconds:g} s at 2 kHz ({t['steps']} steps, RK4), best of {repeats}",
+        header_style="bold",
+    )
+    for col in ("loop", "ms", "µs / step", "× exorehab", f"max |Δq| vs exorehab, first {anchors.AGREE_S:g} s (rad)"):
+        trial.add_column(col, justify="right")
+    rows = (
+        ("exorehab compiled trial", t["exorehab_ms"], ""),
+        ("MuJoCo mujoco.rollout (C)", t["mujoco_rollout_ms"], f"{t['mujoco_max_dq']:.1e}"),
+        (
+            f"Python + Pinocchio aba ({t['pinocchio_steps_timed']} steps, scaled)",
+            t["pinocchio_python_ms"],
+            f"{t['pinocchio_max_dq']:.1e}",
+        ),
+    )
+    for name, ms, dq in rows:
+        trial.add_row(name, f"{ms:.1f}", f"{ms * 1e3 / t['steps']:.2f}", f"{ms / t['exorehab_ms']:.2f}", dq)
+    console.print(trial)
+    console.print(f"machine: {t['machine']}")
+
+
 @perf_app.command("trial")
 def perf_trial(
     duration: float = typer.Option(10.0, help="trial length (s)"),

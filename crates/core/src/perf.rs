@@ -118,3 +118,51 @@ pub fn time_ik(model: &Model, solves: usize) -> crate::error::Result<Vec<(&'stat
     out.push(("pik_from_start", start.elapsed().as_secs_f64() * 1e6 / cold as f64));
     Ok(out)
 }
+
+/// Nanoseconds per control step of the dynamics calls a torque-controlled
+/// trial must make, on that trial's own states: per step `aba_per_step`
+/// forward dynamics of `truth` (the plant's RK4 stages) at the logged
+/// (q, q̇, τ), one inverse dynamics of `nominal` (the law's model) and
+/// `fk_per_step` forward kinematics of `truth` (the F/T sensor's frame and
+/// the logged end effector). The trial makes these calls and more, so a
+/// trial timed in the same run costs at least this much: the floor of
+/// `exorehab perf trial` (issue 19: the floor is what the loop must do).
+/// `q`, `qd`, `tau` are sample-major (k·n + i); best of `repeats` passes.
+#[allow(clippy::too_many_arguments)]
+pub fn time_floor(
+    truth: &Model,
+    nominal: &Model,
+    q: &[f64],
+    qd: &[f64],
+    tau: &[f64],
+    aba_per_step: usize,
+    fk_per_step: usize,
+    repeats: usize,
+) -> crate::error::Result<f64> {
+    let n = truth.dof();
+    if nominal.dof() != n || q.len() != qd.len() || q.len() != tau.len() || q.is_empty() || q.len() % n != 0 {
+        return Err(crate::error::Error::argument(
+            "states",
+            format!("q, qd, tau must hold the same whole number of {n}-joint samples"),
+        ));
+    }
+    let steps = q.len() / n;
+    let (mut dt, mut dn) = (Data::new(truth), Data::new(nominal));
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        for k in 0..steps {
+            let r = k * n..(k + 1) * n;
+            let (qk, vk, tk) = (&q[r.clone()], &qd[r.clone()], &tau[r]);
+            for _ in 0..aba_per_step {
+                black_box(aba(truth, &mut dt, black_box(qk), vk, tk, &[])?);
+            }
+            black_box(rnea(nominal, &mut dn, qk, vk, tk, &[])?);
+            for _ in 0..fk_per_step {
+                black_box(fk(truth, &mut dt, black_box(qk), truth.end_effector)?);
+            }
+        }
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    Ok(best * 1e9 / steps as f64)
+}

@@ -185,6 +185,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(robot::_robot_from_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(robot::_pam_muscle_from_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(perf::native_timings, m)?)?;
+    m.add_function(wrap_pyfunction!(perf::floor_timing, m)?)?;
     m.add_function(wrap_pyfunction!(perf::ik_timings, m)?)?;
     m.add_function(wrap_pyfunction!(perf::rt_timings, m)?)?;
     m.add_function(wrap_pyfunction!(perf::rt_udp_timings, m)?)?;

@@ -14,6 +14,27 @@ pub(crate) fn native_timings(py: Python<'_>, robot: &PyRobot, iterations: usize)
     py.detach(move || core::perf::time_algorithms(&model, iterations))
 }
 
+/// Nanoseconds per control step of the dynamics calls a trial must make, on
+/// its own states (`exorehab_core::perf::time_floor`).
+#[pyfunction]
+#[pyo3(signature = (truth, nominal, q, qd, tau, aba_per_step, fk_per_step, repeats = 3))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn floor_timing(
+    py: Python<'_>,
+    truth: &PyRobot,
+    nominal: &PyRobot,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    tau: Vec<f64>,
+    aba_per_step: usize,
+    fk_per_step: usize,
+    repeats: usize,
+) -> PyResult<f64> {
+    let (t, m) = (truth.model.clone(), nominal.model.clone());
+    py.detach(move || core::perf::time_floor(&t, &m, &q, &qd, &tau, aba_per_step, fk_per_step, repeats))
+        .map_err(to_py_err)
+}
+
 /// Microseconds per IK solve (ETS-MARSE-like models): hik, pik_tracking, pik_from_start.
 #[pyfunction]
 pub(crate) fn ik_timings(py: Python<'_>, robot: &PyRobot, solves: usize) -> PyResult<Vec<(&'static str, f64)>> {

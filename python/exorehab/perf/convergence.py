@@ -153,7 +153,9 @@ def converged_rate(table: list[dict], robot: str) -> float | None:
     return None
 
 
-def write(rows: list[dict], table: list[dict], out: pathlib.Path, machine: str, command: str) -> dict[str, pathlib.Path]:
+def write(
+    rows: list[dict], table: list[dict], out: pathlib.Path, machine: str, command: str
+) -> dict[str, pathlib.Path]:
     """runs.csv, summary.csv, convergence.png and convergence.md in ``out``."""
     import matplotlib
 
@@ -163,9 +165,20 @@ def write(rows: list[dict], table: list[dict], out: pathlib.Path, machine: str, 
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "runs.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["robot", "task", "subject", "scenario", "controller", "rate_hz", "wall_s", *METRICS, "failed", "error"])
+        w.writerow(
+            ["robot", "task", "subject", "scenario", "controller", "rate_hz", "wall_s", *METRICS, "failed", "error"]
+        )
         for row in rows:
-            w.writerow([*row["key"], row["rate"], row["wall_s"], *(row.get(m, "") for m in METRICS), row.get("failed", 0.0), row["error"]])
+            w.writerow(
+                [
+                    *row["key"],
+                    row["rate"],
+                    row["wall_s"],
+                    *(row.get(m, "") for m in METRICS),
+                    row.get("failed", 0.0),
+                    row["error"],
+                ]
+            )
     with open(out / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(table[0]))
         w.writeheader()
@@ -191,7 +204,12 @@ def write(rows: list[dict], table: list[dict], out: pathlib.Path, machine: str, 
     fig.savefig(out / "convergence.png", dpi=110)
     plt.close(fig)
     (out / "convergence.md").write_text(markdown(table, machine, command))
-    return {"runs": out / "runs.csv", "summary": out / "summary.csv", "plot": out / "convergence.png", "markdown": out / "convergence.md"}
+    return {
+        "runs": out / "runs.csv",
+        "summary": out / "summary.csv",
+        "plot": out / "convergence.png",
+        "markdown": out / "convergence.md",
+    }
 
 
 def markdown(table: list[dict], machine: str, command: str) -> str:

@@ -14,17 +14,18 @@ It leaves out what the compiled trial also does every step and the reference
 does not: the subject's passive joint stiffness and damping, the end stops
 (inactive inside the joint range), the F/T sensor and end-effector logging.
 Its Coulomb smoothing is tanh(q̇/1e-3) on every joint, where the compiled
-plant widens ε per joint to keep RK4 stable (max(2·F_c·dt/M_ii, 1e-3), 0.056
-rad/s on forearm_ps). With friction off and a subject without passive
+plant's is ε = max(F_c·τ_f/M_ii, 1e-3) per joint (τ_f = 0.2 ms on
+ETS-MARSE, docs/simulation.md). With friction off and a subject without passive
 torques the two trials agree to rounding over 0.2 s (asserted in
-tests/test_perf_trial.py; over 10 s one quantisation level flipping leaves
-≤ 2e-3 rad); with friction but no passive torques, the error norms agree to 2e-4 rad over
-10 s. In the full trial the subject's passive stiffness (1 N·m/rad about the
-zero posture: −1.6 N·m on the elbow at 90°) and damping, which the loop leaves
-out, raise exorehab's norm by ≈ 9 % (0.145 vs 0.133 rad over 10 s). Both are
-dominated by forearm_ps (≈ 0.13 rad): 0.3 N·m of Coulomb friction against
-CTC's nominal-model stiffness ω²·M_ii ≈ 2.6 N·m/rad (the subject's forearm
-and hand make the true M_ii ≈ 5× nominal).
+tests/test_perf_trial.py). In the full trial the two differ by the
+subject's passive stiffness and damping, which the loop leaves out, and by
+the friction smoothing; ``exorehab perf trial`` prints both error norms (its
+figures, with the date and machine, are in docs/performance.md, which quotes
+the command's output rather than this docstring).
+
+The *floor* is the dynamics calls one control step must make
+(:data:`FLOOR_CALLS`), compiled and timed in the same run on the trial's own
+states: the trial does them and more, so exorehab / floor ≥ 1.
 
 Run: ``exorehab perf trial`` or ``python -m exorehab.perf.trial``.
 Printed numbers only; nothing here is asserted on timing.
@@ -201,10 +202,29 @@ def reference_trial(robot, nominal, plant, duration: float, friction: bool = Tru
     return {"t": t_log, "q": q_log, "q_des": q_des_log, "q_meas": q_meas_log, "tau": tau_log}
 
 
-def floor_us_per_step(truth, calls: int = 20000) -> float:
-    """Compiled cost of one control step's algorithms: 4 ABA (RK4) + 1 RNEA (CTC) + 2 FK (µs)."""
-    ns = dict(_core.native_timings(truth, calls))
-    return (4.0 * ns["aba"] + ns["rnea"] + 2.0 * ns["fk"]) / 1000.0
+#: The dynamics calls one control step of this trial must make: RK4's four
+#: forward dynamics of the truth model (plant rate = control rate), CTC's
+#: inverse dynamics of the nominal model, and two forward kinematics (the
+#: F/T sensor's frame and the logged end effector).
+FLOOR_CALLS = {"aba": 4, "rnea": 1, "fk": 2}
+
+
+def floor_us_per_step(robot, truth, trial, repeats: int = 3) -> float:
+    """The floor (µs per control step): :data:`FLOOR_CALLS`, compiled, on the
+    trial's own states (q, q̇, τ of every step), timed in the same run. The
+    trial makes these calls and everything else too, so the trial's time per
+    step divided by this is ≥ 1 by construction (up to timer noise)."""
+    ns = _core.floor_timing(
+        truth,
+        robot,
+        np.ascontiguousarray(trial.q).ravel().tolist(),
+        np.ascontiguousarray(trial.qd).ravel().tolist(),
+        np.ascontiguousarray(trial.tau).ravel().tolist(),
+        FLOOR_CALLS["aba"],
+        FLOOR_CALLS["fk"],
+        repeats,
+    )
+    return ns / 1000.0
 
 
 def rms_error_norm(q_des, q) -> float:
@@ -236,7 +256,7 @@ def run(duration: float = 10.0, seed: int = 0, repeats: int = 3) -> dict:
     steps = len(trial.t)
     if len(ref["t"]) != steps:
         raise RuntimeError(f"the reference ran {len(ref['t'])} steps, exorehab {steps}")
-    floor = floor_us_per_step(truth)
+    floor = floor_us_per_step(robot, truth, trial, repeats)
     ours_us = ours_s / steps * 1e6
     return {
         "steps": steps,
@@ -268,7 +288,7 @@ def format_rows(res: dict) -> list[tuple[str, str, str, str]]:
             f"{res['reference_us_per_step']:.2f}",
             f"{res['reference_rms_error']:.5f}",
         ),
-        ("floor (4 ABA + RNEA + 2 FK)", "", f"{res['floor_us_per_step']:.2f}", ""),
+        ("floor: 4 ABA + RNEA + 2 FK on its states", "", f"{res['floor_us_per_step']:.2f}", ""),
     ]
 
 
