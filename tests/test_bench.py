@@ -473,7 +473,9 @@ size = 1
 [[entries]]
 robot = "ets_marse"
 scenario = { perturbation = 0.05 }
-scenarios = { rate100 = { control_rate_hz = 100.0 }, push = { disturbances = [
+# push: the plant at 10 kHz, where the 1e9 N push leaves the state finite (the judgement of a
+# finished but lost run is tested; at the 4 kHz default the state overflows and the run is a failure).
+scenarios = { rate100 = { control_rate_hz = 100.0 }, push = { plant_rate_hz = 10000.0, disturbances = [
     { kind = "impulse", time = 0.5, wrench = [1e9, 0.0, 0.0, 0.0, 0.0, 0.0] } ] } }
 [[entries.tasks]]
 name = "elbow"
@@ -523,7 +525,7 @@ def test_the_testers_unstable_runs_are_unstable_and_working_ones_are_not(tmp_pat
     assert values["unstable"] == 1.0
     assert metrics.instability(entry.tasks[0], trial, robot).startswith("saturated 100% of the trial")
     b4 = ex.subjects.Subject("M", 1.77, 75.0, name="B4", spasticity="4")
-    reason, values, trial = judged(default, "push", b4, 1)
+    reason, values, trial = judged(default, "push", b4, 36)  # found by search: the last sample lands near the reference
     assert not reason and np.abs(trial.q_des - trial.q).max() > 10
     assert np.abs(trial.q_des[-1] - trial.q[-1]).max() <= metrics.LOST_JOINT_RAD, "the last sample alone looks fine"
     assert values["unstable"] == 1.0

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 import pandas as pd
 
 from exorehab import bench as S
@@ -32,26 +31,32 @@ def main(before: str, after: str) -> None:
     m = m[~m.metric.isin(["failed", "unstable"])]
     denom = m.value_before.abs().where(m.value_before.abs() > 1e-12)
     rel = ((m.value_after - m.value_before).abs() / denom).dropna()
-    print(f"per run and metric ({len(rel)} values): median change {100 * rel.median():.2f} %, "
-          f"p90 {100 * rel.quantile(0.9):.2f} %, within 1 %: {100 * (rel <= 0.01).mean():.1f} %")
+    print(
+        f"per run and metric ({len(rel)} values): median change {100 * rel.median():.2f} %, "
+        f"p90 {100 * rel.quantile(0.9):.2f} %, within 1 %: {100 * (rel <= 0.01).mean():.1f} %"
+    )
     means = m.groupby([*KEY, "joint", "metric"])[["value_before", "value_after"]].mean()
-    d = (means.value_after - means.value_before).abs() / means.value_before.abs().where(means.value_before.abs() > 1e-12)
+    d = (means.value_after - means.value_before).abs() / means.value_before.abs().where(
+        means.value_before.abs() > 1e-12
+    )
     d = d.dropna()
-    print(f"means over patients ({len(d)} values): median change {100 * d.median():.2f} %, "
-          f"p90 {100 * d.quantile(0.9):.2f} %, within 1 %: {100 * (d <= 0.01).mean():.1f} %")
+    print(
+        f"means over patients ({len(d)} values): median change {100 * d.median():.2f} %, "
+        f"p90 {100 * d.quantile(0.9):.2f} %, within 1 %: {100 * (d <= 0.01).mean():.1f} %"
+    )
     for metric in ("rms_error", "rms_torque", "mae_deg", "rms_cartesian_error_m"):
         dm = d.xs(metric, level="metric", drop_level=False) if metric in d.index.get_level_values("metric") else None
         if dm is not None and len(dm):
-            print(f"  {metric}: means within 1 %: {100 * (dm <= 0.01).mean():.1f} % of {len(dm)}, largest {100 * dm.max():.2f} %")
+            share, top = 100 * (dm <= 0.01).mean(), 100 * dm.max()
+            print(f"  {metric}: means within 1 %: {share:.1f} % of {len(dm)}, largest {top:.2f} %")
     ta, tb = _tables(before), _tables(after)
     same = [t for t in ta if ta[t] == tb.get(t)]
     print(f"leaderboard tables with the same order: {len(same)} of {len(ta)}")
     for t in ta:
         if ta[t] != tb.get(t):
-            swaps = [(x, y) for i, (x, y) in enumerate(zip(ta[t], tb.get(t, []))) if x != y]
+            swaps = [(x, y) for i, (x, y) in enumerate(zip(ta[t], tb.get(t, []), strict=False)) if x != y]
             print(f"  {t}: before {ta[t]}")
             print(f"  {' ' * len(t)}  after  {tb.get(t)}  ({len(swaps)} places differ)")
-    _ = np
 
 
 if __name__ == "__main__":

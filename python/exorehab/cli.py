@@ -431,8 +431,13 @@ def perf_console(
 def perf_suite(
     suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),
     out: str = typer.Option("out/perf_suite", "--out", help="output folder (emptied first)"),
+    full: bool = typer.Option(False, "--full", help="the whole suite, not the quick one (minutes)"),
+    write_docs: bool = typer.Option(
+        False, "--write-docs", help="also replace this command's generated block of docs/performance.md"
+    ),
 ) -> None:
-    """The quick suite with 1 and 2 workers: runs per second of each, and whether their results are identical."""
+    """The quick suite (or with --full the whole one) with 1 and 2 workers: runs per second of each, and
+    whether their results are identical."""
     import pathlib
     import shutil
 
@@ -444,7 +449,7 @@ def perf_suite(
     walls = {}
     for workers in (1, 2):
         start = time.perf_counter()
-        res = S.run(spec, f"{out}/w{workers}", workers=workers, quick=True)
+        res = S.run(spec, f"{out}/w{workers}", workers=workers, quick=not full)
         walls[workers] = (time.perf_counter() - start, res["runs"])
     same = (pathlib.Path(out) / "w1" / "results.csv").read_bytes() == (
         pathlib.Path(out) / "w2" / "results.csv"
@@ -455,6 +460,17 @@ def perf_suite(
         )
     console.print(f"speed-up ×{walls[1][0] / walls[2][0]:.2f}; results.csv identical: {same}")
     console.print(f"machine: {calls.machine()}")
+    if write_docs:
+        from exorehab.perf import report
+
+        name = "suite --full" if full else "suite"
+        rows = [[str(w), str(runs), f"{wall:.1f}", f"{runs / wall:.1f}"] for w, (wall, runs) in walls.items()]
+        body = report.table(["workers", "runs", "wall clock (s)", "runs / s"], rows)
+        text = (
+            f"{report.heading('exorehab perf ' + name, calls.machine())}\n\n{body}\n\n"
+            f"results.csv identical between 1 and 2 workers: {same}.\n"
+        )
+        console.print(f"wrote {report.replace_block('suite-full' if full else 'suite', text)}")
 
 
 def _core_ik_timings(robot: str, solves: int):
@@ -658,8 +674,11 @@ def perf_convergence(
     suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),
     out: str = typer.Option("out/perf_convergence", "--out", help="output folder (runs.csv, summary.csv, plot)"),
     subjects: int = typer.Option(2, min=1, help="the suite's first patients run"),
-    robot: list[str] = typer.Option([], "--robot", help="only this robot (repeatable; default: every robot)"),
+    robot: str = typer.Option("", "--robot", help="only this robot (default: every robot)"),
     workers: int = typer.Option(2, min=1, help="processes"),
+    write_docs: bool = typer.Option(
+        False, "--write-docs", help="also replace this command's generated block of docs/performance.md (and its plot)"
+    ),
 ) -> None:
     """The plant integrator's convergence study: each robot's default scenario at several plant rates
     against the 50 kHz RK4 reference; the metrics' error against the cost per trial (exorehab.perf.convergence)."""
@@ -670,21 +689,34 @@ def perf_convergence(
     from exorehab.perf import convergence as C
 
     spec = S.load(_data_file(suite))
-    unknown = [r for r in robot if r not in C.RATES]
-    if unknown:
-        raise typer.BadParameter(f"--robot {unknown[0]!r}: the study has rates for {sorted(C.RATES)}")
-    runs = C.study_runs(spec, subjects, tuple(robot) or None)
+    if robot and robot not in C.RATES:
+        raise typer.BadParameter(f"--robot {robot!r}: the study has rates for {sorted(C.RATES)}")
+    runs = C.study_runs(spec, subjects, (robot,) if robot else None)
     with _progress_bar() as bar:
         job = bar.add_task("convergence", total=None)
         rows = C.run_study(runs, workers, progress=lambda d, t: bar.update(job, completed=d, total=t))
     table = C.summarise(rows)
-    command = "exorehab perf convergence" + "".join(f" --robot {r}" for r in robot)
+    command = (
+        "exorehab perf convergence"
+        + (f" --robot {robot}" if robot else "")
+        + (f" --subjects {subjects}" if subjects != 2 else "")
+    )
     paths = C.write(rows, table, pathlib.Path(out), calls.machine(), command)
     console.print(paths["markdown"].read_text())
     for r in sorted({e["robot"] for e in table}):
         rate = C.converged_rate(table, r)
         console.print(f"{r}: lowest converged plant rate {rate / 1000:g} kHz" if rate else f"{r}: none converged")
     console.print(f"plot: {paths['plot']}; per run: {paths['runs']}")
+    if write_docs:
+        import shutil
+
+        from exorehab.perf import report
+
+        figure = report.DOC.parent / "figures" / "plant_convergence.png"
+        figure.parent.mkdir(exist_ok=True)
+        shutil.copyfile(paths["plot"], figure)
+        text = paths["markdown"].read_text() + "\n![Plant rate: error against cost](figures/plant_convergence.png)\n"
+        console.print(f"wrote {report.replace_block('convergence', text)} and {figure}")
 
 
 @perf_app.command("anchors")
@@ -692,61 +724,86 @@ def perf_anchors(
     robot: str = typer.Option("ets_marse", help="built-in robot"),
     seconds: float = typer.Option(10.0, min=0.5, max=600.0, help="length of the open-loop trial (s) at 2 kHz"),
     repeats: int = typer.Option(3, min=1, help="runs of each trial; the best is reported"),
+    write_docs: bool = typer.Option(
+        False, "--write-docs", help="also replace this command's generated block of docs/performance.md"
+    ),
 ) -> None:
     """exorehab, Pinocchio and MuJoCo in one run: per call (FK, RNEA, ABA) and per open-loop trial
     (MuJoCo's C loop through mujoco.rollout), with the ratios (exorehab.perf.anchors)."""
-    from exorehab.perf import anchors
+    from exorehab.perf import anchors, report
 
     rb = robots.by_name(robot)
-    table = Table(title=f"{robot}: µs per call (best of 5 × 3000; native: 200 000 calls)", header_style="bold")
-    for col in (
+    call_header = [
         "call",
-        "exorehab native",
-        "exorehab (Python)",
-        "Pinocchio (Python)",
-        "MuJoCo (Python)",
+        "exorehab native (µs)",
+        "exorehab via Python (µs)",
+        "Pinocchio via Python (µs)",
+        "MuJoCo via Python (µs)",
         "Pinocchio / exorehab",
         "MuJoCo / exorehab",
-    ):
-        table.add_column(col, justify="right")
+    ]
+    call_rows = []
     for r in anchors.per_call(rb):
         ours = r["exorehab_python_us"]
-        table.add_row(
-            r["call"],
-            f"{r['exorehab_native_us']:.3f}",
-            f"{ours:.3f}",
-            f"{r['pinocchio_python_us']:.3f}",
-            f"{r['mujoco_python_us']:.3f}",
-            f"{r['pinocchio_python_us'] / ours:.2f}",
-            f"{r['mujoco_python_us'] / ours:.2f}",
+        call_rows.append(
+            [
+                r["call"],
+                f"{r['exorehab_native_us']:.3f}",
+                f"{ours:.3f}",
+                f"{r['pinocchio_python_us']:.3f}",
+                f"{r['mujoco_python_us']:.3f}",
+                f"{r['pinocchio_python_us'] / ours:.2f}",
+                f"{r['mujoco_python_us'] / ours:.2f}",
+            ]
         )
-    console.print(table)
     t = anchors.per_trial(rb, seconds, repeats)
-    trial = Table(
-        title=f"{robot}: open-loop trial, {seconds:g} s at 2 kHz ({t['steps']} steps, RK4), best of {repeats}",
-        header_style="bold",
-    )
-    for col in ("loop", "ms", "µs / step", "× exorehab", f"max |Δq| vs exorehab, first {anchors.AGREE_S:g} s (rad)"):
-        trial.add_column(col, justify="right")
-    rows = (
-        ("exorehab compiled trial", t["exorehab_ms"], ""),
-        ("MuJoCo mujoco.rollout (C)", t["mujoco_rollout_ms"], f"{t['mujoco_max_dq']:.1e}"),
+    trial_header = [
+        "loop",
+        "ms",
+        "µs / step",
+        "× exorehab",
+        f"max abs Δq vs exorehab, first {anchors.AGREE_S:g} s (rad)",
+    ]
+    trial_rows = []
+    for name, ms, dq in (
+        ("exorehab compiled trial", t["exorehab_ms"], "–"),
+        ("MuJoCo mujoco.rollout (C loop)", t["mujoco_rollout_ms"], f"{t['mujoco_max_dq']:.1e}"),
         (
-            f"Python + Pinocchio aba ({t['pinocchio_steps_timed']} steps, scaled)",
+            f"Python + Pinocchio aba ({t['pinocchio_steps_timed']} steps timed, scaled)",
             t["pinocchio_python_ms"],
             f"{t['pinocchio_max_dq']:.1e}",
         ),
+    ):
+        trial_rows.append([name, f"{ms:.1f}", f"{ms * 1e3 / t['steps']:.2f}", f"{ms / t['exorehab_ms']:.2f}", dq])
+    titles = (
+        f"{robot}: per call (through Python: best of 5 × 3000 calls; native: 200 000 calls)",
+        f"{robot}: open-loop trial, {seconds:g} s at 2 kHz ({t['steps']} steps, RK4 at the control rate), "
+        f"best of {repeats}",
     )
-    for name, ms, dq in rows:
-        trial.add_row(name, f"{ms:.1f}", f"{ms * 1e3 / t['steps']:.2f}", f"{ms / t['exorehab_ms']:.2f}", dq)
-    console.print(trial)
+    for title, header, rows in zip(titles, (call_header, trial_header), (call_rows, trial_rows), strict=True):
+        table = Table(title=title, header_style="bold")
+        for col in header:
+            table.add_column(col, justify="right")
+        for row in rows:
+            table.add_row(*row)
+        console.print(table)
     console.print(f"machine: {t['machine']}")
+    if write_docs:
+        cmd = "exorehab perf anchors" + (f" --robot {robot}" if robot != "ets_marse" else "")
+        text = (
+            f"{report.heading(cmd, t['machine'])}\n\n{titles[0]}:\n\n{report.table(call_header, call_rows)}\n\n"
+            f"{titles[1]}:\n\n{report.table(trial_header, trial_rows)}\n"
+        )
+        console.print(f"wrote {report.replace_block('anchors', text)}")
 
 
 @perf_app.command("trial")
 def perf_trial(
     duration: float = typer.Option(10.0, help="trial length (s)"),
     repeats: int = typer.Option(3, min=1, help="runs of each trial; the best is reported"),
+    write_docs: bool = typer.Option(
+        False, "--write-docs", help="also replace this command's generated block of docs/performance.md"
+    ),
 ) -> None:
     """One whole CTC trial on ETS-MARSE: compiled exorehab against the same loop in Python + Pinocchio."""
     from exorehab.perf import trial as sim_benchmark
@@ -765,6 +822,20 @@ def perf_trial(
         f"speed-up (Python + Pinocchio / exorehab): {res['speedup']:.1f}×; exorehab / floor: {res['floor_ratio']:.2f}"
     )
     console.print(f"machine: {res['machine']}")
+    if write_docs:
+        from exorehab.perf import report
+
+        body = report.table(
+            ["trial", "wall clock (ms)", "µs / step", "‖e‖_RMS (rad)"],
+            [list(r) for r in sim_benchmark.format_rows(res)],
+        )
+        text = (
+            f"{report.heading('exorehab perf trial', res['machine'])}\n\n"
+            f"ETS-MARSE CTC trial, {duration:g} s at 2 kHz ({res['steps']} control steps), best of {repeats}.\n\n"
+            f"{body}\n\nSpeed-up (Python + Pinocchio / exorehab): {res['speedup']:.1f}×; "
+            f"exorehab / floor: {res['floor_ratio']:.2f}.\n"
+        )
+        console.print(f"wrote {report.replace_block('trial', text)}")
 
 
 @app.command()

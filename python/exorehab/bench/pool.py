@@ -131,7 +131,8 @@ def run_all(
     pending = deque(items)
     slots: list[_Slot] = []
     try:
-        while pending or any(s.item is not None for s in slots):
+
+        def fill() -> None:
             idle = [s for s in slots if s.item is None]
             while pending and (idle or len(slots) < workers):
                 reused = bool(idle)
@@ -148,6 +149,9 @@ def run_all(
                         on_failure(pending.popleft(), _describe_exit(slot.proc.exitcode))
                     continue
                 pending.popleft()
+
+        while pending or any(s.item is not None for s in slots):
+            fill()
             busy = [s for s in slots if s.item is not None]
             now = time.monotonic()
             deadlines = [s.started + timeout - now for s in busy if timeout is not None and s.started is not None]
@@ -155,6 +159,7 @@ def run_all(
                 [s.conn for s in busy] + [s.proc.sentinel for s in busy],
                 timeout=max(0.0, min(deadlines)) if deadlines else None,
             )
+            finished = []
             for s in busy:
                 died = False
                 try:
@@ -164,7 +169,7 @@ def run_all(
                             s.started = time.monotonic()
                         else:
                             s.item = None
-                            on_result(value)
+                            finished.append(value)
                 except (EOFError, OSError):
                     died = True
                 if s.item is None:
@@ -179,6 +184,11 @@ def run_all(
                     s.kill()
                     slots.remove(s)
                     on_failure(item, f"timeout after {timeout:g} s (the worker was killed)")
+            # The idle workers get their next runs before the finished ones are recorded (a
+            # transaction each): a worker never waits for the store.
+            fill()
+            for value in finished:
+                on_result(value)
     finally:
         for s in slots:
             if s.item is not None:

@@ -119,7 +119,7 @@ def per_trial(robot, seconds: float = 10.0, repeats: int = 3) -> dict:
     def ours():
         return ex.simulate(robot, ex.controllers.OpenLoop(), task, scenario=SCENARIO, seed=0)
 
-    best, trial = math.inf, None
+    best, trial = math.inf, ours()  # the first run warms up; the best of the next `repeats` counts
     for _ in range(repeats):
         start = time.perf_counter()
         trial = ours()
@@ -139,7 +139,7 @@ def per_trial(robot, seconds: float = 10.0, repeats: int = 3) -> dict:
     md.qpos[:], md.qvel[:] = q0, v0
     state0 = np.zeros(mujoco.mj_stateSize(mm, mujoco.mjtState.mjSTATE_FULLPHYSICS))
     mujoco.mj_getState(mm, md, state0, mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    mj_best, states = math.inf, None
+    mj_best, (states, _) = math.inf, mujoco.rollout.rollout(mm, md, state0, tau[None, :, :])
     for _ in range(repeats):
         start = time.perf_counter()
         states, _ = mujoco.rollout.rollout(mm, md, state0, tau[None, :, :])
@@ -155,8 +155,10 @@ def per_trial(robot, seconds: float = 10.0, repeats: int = 3) -> dict:
         q, v = q0.copy(), v0.copy()
         out = np.empty((n_steps, len(q)))
         for k in range(n_steps):
-            u = tau[k]
-            f = lambda q_, v_: pin.aba(pm, pd, q_, v_, u).copy()  # noqa: E731 (aba returns its data's buffer)
+
+            def f(q_, v_, u=tau[k]):
+                return pin.aba(pm, pd, q_, v_, u).copy()  # aba returns its data's buffer
+
             a1 = f(q, v)
             q2, v2 = q + 0.5 * dt * v, v + 0.5 * dt * a1
             a2 = f(q2, v2)
@@ -170,7 +172,7 @@ def per_trial(robot, seconds: float = 10.0, repeats: int = 3) -> dict:
         return out
 
     pin_steps = min(steps, 4000)  # a Python loop: timed on the first 2 s, scaled to the trial
-    pin_best = math.inf
+    pin_best, pin_q = math.inf, pin_loop(min(pin_steps, 10))
     for _ in range(repeats):
         start = time.perf_counter()
         pin_q = pin_loop(pin_steps)

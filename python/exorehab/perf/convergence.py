@@ -180,15 +180,15 @@ def write(
                 ]
             )
     with open(out / "summary.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(table[0]))
-        w.writeheader()
-        w.writerows(table)
+        summary = csv.DictWriter(f, fieldnames=list(table[0]))
+        summary.writeheader()
+        summary.writerows(table)
     robots = sorted({e["robot"] for e in table})
     fig, axes = plt.subplots(1, len(robots), figsize=(4.6 * len(robots), 3.8), squeeze=False)
-    for ax, robot in zip(axes[0], robots):
+    for ax, robot in zip(axes[0], robots, strict=True):
         rows_r = [e for e in table if e["robot"] == robot and e["rate_hz"] != REFERENCE_HZ]
         cost = [e["ms_per_run"] for e in rows_r]
-        for m, style in zip(METRICS, ("o-", "s--")):
+        for m, style in zip(METRICS, ("o-", "s--"), strict=True):
             ax.loglog(cost, [max(e[f"{m}_p50"], 1e-6) for e in rows_r], style, label=f"{m} median")
             ax.loglog(cost, [max(e[f"{m}_p90"], 1e-6) for e in rows_r], style, alpha=0.4, label=f"{m} p90")
         for e in rows_r:
@@ -229,7 +229,11 @@ def markdown(table: list[dict], machine: str, command: str) -> str:
             tag = "floor"
         if converged_rate(table, e["robot"]) == e["rate_hz"]:
             tag = (tag + ", " if tag else "") + "lowest converged"
-        pct = lambda v: "–" if e["rate_hz"] == REFERENCE_HZ else f"{100 * v:.2f} %"  # noqa: E731
+        ref = e["rate_hz"] == REFERENCE_HZ
+
+        def pct(v, ref=ref):
+            return "–" if ref else f"{100 * v:.2f} %"
+
         lines.append(
             f"| {e['robot']} | {e['rate_hz'] / 1000:g} kHz | {e['ms_per_run']:.0f} | "
             f"{pct(e['rms_error_p50'])} / {pct(e['rms_error_p90'])} | "

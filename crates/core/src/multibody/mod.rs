@@ -10,6 +10,7 @@ pub mod dh;
 pub mod dynamics;
 pub mod export;
 pub mod kinematics;
+pub mod lanes;
 pub mod model;
 pub mod regressor;
 pub mod robots;

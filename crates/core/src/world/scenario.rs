@@ -198,10 +198,15 @@ pub struct RobotDefaults {
 
 /// Defaults of the built-in robots (see module docs and docs/simulation.md).
 ///
-/// Plant rates: each robot's lowest rate the convergence study finds
-/// converged (`exorehab perf convergence`, docs/performance.md "Plant
-/// rate": its metrics within 1 % or twice the spread of two accurate
-/// integrations of 50 kHz RK4); they were 10 kHz and 2 kHz on ETS-MARSE and NUAA-7 before it.
+/// Plant rates from the convergence study (`exorehab perf convergence`,
+/// docs/performance.md "Plant rate") and the explicit RK4's stability: on
+/// ETS-MARSE no rate from 2 to 20 kHz is told apart from another by the
+/// metrics (their spread is the closed loop's sensitivity); 4 kHz (was 10
+/// kHz) is a judgement, not the study's rule, whose pick changed between two
+/// runs that differ by rounding. NUAA-7 stays at 2 kHz: the study finds 500 Hz
+/// within 0.5 % on the suite's runs, but at 1 kHz and below RK4 diverges on
+/// its end stops (2000 N·m/rad, 10 N·m·s/rad on light distal links) in
+/// runs that hit them (tests/test_controllers.py). PAM-4 stays at 1 kHz.
 ///
 /// - ets_marse (002): control 2 kHz (500 µs), plant 4 kHz; Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
@@ -210,7 +215,7 @@ pub struct RobotDefaults {
 ///   current-loop lag 0.5 ms (ASSUMED: the 50 µs PI loop's closed-loop time
 ///   constant); ATI Nano17 at the tip (noise 0.01 N / 0.0005 N·m, bias
 ///   0.05 N / 0.002 N·m, ASSUMED from its resolution).
-/// - nuaa7 (000): control 100 Hz, plant 500 Hz; potentiometers with 0.05°
+/// - nuaa7 (000): control 100 Hz, plant 2 kHz; potentiometers with 0.05°
 ///   noise and 12-bit quantisation over 300° (ASSUMED) through a 2nd-order
 ///   Butterworth at 30 rad/s (published), velocity by raw differentiation of
 ///   the filtered angle; AC-servo torque lag 5 ms (ASSUMED); Bowden cables
@@ -263,7 +268,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             let springs = ["shoulder_aa", "shoulder_fe"].iter().filter_map(|j| index(j)).map(|j| (j, 0.8)).collect();
             Ok(RobotDefaults {
                 control_rate_hz: 100.0,
-                plant_rate_hz: 500.0,
+                plant_rate_hz: 2000.0,
                 friction_time_constant_s: 1.0e-3,
                 sensors: SensorConfig {
                     quantization: vec![300f64.to_radians() / 4096.0; n],
