@@ -673,7 +673,7 @@ def tune_cmd(
 def perf_convergence(
     suite: str = typer.Argument("suites/default.toml", help="benchmark suite file"),
     out: str = typer.Option("out/perf_convergence", "--out", help="output folder (runs.csv, summary.csv, plot)"),
-    subjects: int = typer.Option(2, min=1, help="the suite's first patients run"),
+    subjects: int = typer.Option(4, min=1, help="the suite's first patients run"),
     robot: str = typer.Option("", "--robot", help="only this robot (default: every robot)"),
     workers: int = typer.Option(2, min=1, help="processes"),
     write_docs: bool = typer.Option(
@@ -699,7 +699,7 @@ def perf_convergence(
     command = (
         "exorehab perf convergence"
         + (f" --robot {robot}" if robot else "")
-        + (f" --subjects {subjects}" if subjects != 2 else "")
+        + (f" --subjects {subjects}" if subjects != 4 else "")
     )
     paths = C.write(rows, table, pathlib.Path(out), calls.machine(), command)
     console.print(paths["markdown"].read_text())

@@ -54,7 +54,7 @@ RATES = {
 METRICS = ("rms_error", "rms_torque")
 
 
-def study_runs(suite: Suite, subjects: int = 2, robots: tuple[str, ...] | None = None) -> list[dict]:
+def study_runs(suite: Suite, subjects: int = 4, robots: tuple[str, ...] | None = None) -> list[dict]:
     """The suite's runs of the study: default scenario, document tasks, the
     first ``subjects`` patients, every controller."""
     names = {p.name for p in population(suite.population, suite.seed)[:subjects]}
