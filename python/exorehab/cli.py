@@ -696,6 +696,7 @@ def perf_convergence(
         job = bar.add_task("convergence", total=None)
         rows = C.run_study(runs, workers, progress=lambda d, t: bar.update(job, completed=d, total=t))
     table = C.summarise(rows)
+    C.add_stress(table)
     command = (
         "exorehab perf convergence"
         + (f" --robot {robot}" if robot else "")

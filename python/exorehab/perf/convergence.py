@@ -52,6 +52,10 @@ RATES = {
 }
 #: The metrics compared (joint "all").
 METRICS = ("rms_error", "rms_torque")
+#: The stress runs' length (s): every built-in law at its default gains on a
+#: small sinusoid about home + 0.3 rad (tests/test_controllers.py's), many of
+#: them far from tuned for the robot, driving joints into their end stops.
+STRESS_DURATION_S = 1.0
 
 
 def study_runs(suite: Suite, subjects: int = 4, robots: tuple[str, ...] | None = None) -> list[dict]:
@@ -66,6 +70,47 @@ def study_runs(suite: Suite, subjects: int = 4, robots: tuple[str, ...] | None =
         if subject in names:
             runs.append(r)
     return runs
+
+
+def stress_failures(robot_name: str, rate: float) -> list[str]:
+    """The stress runs that diverge (the plant state not finite) with the
+    plant at ``rate``: every built-in law at its default gains, and the
+    stiffest admissible subject. The suite's runs do not reach every stiff
+    state a user's run can (NUAA-7 at 500 Hz under six laws, at 1 kHz with
+    the subject at its bounds)."""
+    import exorehab as ex
+
+    r = ex.robots.by_name(robot_name)
+    off = np.clip(ex.robots.home(r) + 0.3, np.asarray(r.lower) + 0.1, np.asarray(r.upper) - 0.1)
+    task = ex.tasks.Sinusoid(r, amplitude_rad=0.08, frequency_hz=0.5, offset_rad=off, duration_s=STRESS_DURATION_S)
+    failed = []
+    for name in ex.controllers.SPECS:
+        try:
+            ex.simulate(r, ex.controllers.by_name(name), task, scenario={"plant_rate_hz": rate})
+        except ValueError as e:
+            if "not finite" in str(e):
+                failed.append(name)  # otherwise the law refuses the task (a Cartesian law, a camera law)
+    # The subject at every viscous and stiffness bound at once (tests/test_user_errors.py's):
+    # the stiffest wearer a scenario admits.
+    S = ex.subjects
+    q0 = ex.robots.home(r)
+    person = S.Subject(
+        "M",
+        1.75,
+        70,
+        stiffness=S.PASSIVE_STIFFNESS_MAX,
+        damping=S.PASSIVE_DAMPING_MAX,
+        spasticity=[S.Spasticity(joint=j, gain=S.SPASTIC_GAIN_MAX, threshold=0.0) for j in r.joint_names],
+        voluntary=S.Voluntary(
+            tuple(q0), stiffness=S.VOLUNTARY_STIFFNESS_MAX, damping=S.VOLUNTARY_DAMPING_MAX, move_time=0.5
+        ),
+    )
+    try:
+        ex.simulate(r, ex.controllers.PDGravity(), task, subject=person, scenario={"plant_rate_hz": rate})
+    except ValueError as e:
+        if "not finite" in str(e):
+            failed.append("PDGravity with the subject at its bounds")
+    return failed
 
 
 def _timed(item: tuple[float, dict]) -> tuple[tuple, float, dict, str, float]:
@@ -128,14 +173,23 @@ def summarise(rows: list[dict]) -> list[dict]:
                 entry[f"{m}_p50"] = float(np.median(errs)) if errs else float("nan")
                 entry[f"{m}_p90"] = float(np.percentile(errs, 90)) if errs else float("nan")
             entry["new_failures"] = new_failures
+            entry["stress_failures"] = ""
             table.append(entry)
     return table
 
 
+def add_stress(table: list[dict]) -> None:
+    """Each row's stress failures (below the floor's rate; the names, ``;``-joined)."""
+    for e in table:
+        if e["rate_hz"] < FLOOR_HZ:
+            e["stress_failures"] = ";".join(stress_failures(e["robot"], e["rate_hz"]))
+
+
 def converged_rate(table: list[dict], robot: str) -> float | None:
     """The robot's lowest rate whose median and 90th-percentile errors are
-    within FLOOR_FACTOR × the floor's (or ABS_TOLERANCE) and that fails no run
-    the reference does not. The errors need not fall monotonically with the
+    within FLOOR_FACTOR × the floor's (or ABS_TOLERANCE), that fails no more
+    runs the reference does not than the floor does, and whose stress runs
+    all stay finite. The errors need not fall monotonically with the
     rate: they are mostly the closed loops' sensitivity, which the floor measures."""
     rows = {e["rate_hz"]: e for e in table if e["robot"] == robot}
     floor = rows.get(FLOOR_HZ)
@@ -143,10 +197,16 @@ def converged_rate(table: list[dict], robot: str) -> float | None:
         return None
     for rate in sorted(rows):
         e = rows[rate]
-        ok = e["new_failures"] == 0 and all(
-            e[f"{m}_{q}"] <= max(FLOOR_FACTOR * floor[f"{m}_{q}"], ABS_TOLERANCE)
-            for m in METRICS
-            for q in ("p50", "p90")
+        # Runs flagged unstable at this rate and not at the reference: no more than at the floor
+        # (the flag itself flips with the loop's sensitivity: the floor has some on PAM-4).
+        ok = (
+            e["new_failures"] <= floor["new_failures"]
+            and not e.get("stress_failures")
+            and all(
+                e[f"{m}_{q}"] <= max(FLOOR_FACTOR * floor[f"{m}_{q}"], ABS_TOLERANCE)
+                for m in METRICS
+                for q in ("p50", "p90")
+            )
         )
         if ok or rate >= FLOOR_HZ:
             return rate
@@ -218,8 +278,9 @@ def markdown(table: list[dict], machine: str, command: str) -> str:
     lines = [
         f"Generated by `{command}` on {day}, {machine}.",
         "",
-        "| robot | plant rate | ms / trial | rms_error p50 / p90 | rms_torque p50 / p90 | new failures | |",
-        "|---|---:|---:|---:|---:|---:|---|",
+        "| robot | plant rate | ms / trial | rms_error p50 / p90 | rms_torque p50 / p90 | new failures "
+        "| stress runs diverging | |",
+        "|---|---:|---:|---:|---:|---:|---|---|",
     ]
     for e in table:
         tag = ""
@@ -237,6 +298,7 @@ def markdown(table: list[dict], machine: str, command: str) -> str:
         lines.append(
             f"| {e['robot']} | {e['rate_hz'] / 1000:g} kHz | {e['ms_per_run']:.0f} | "
             f"{pct(e['rms_error_p50'])} / {pct(e['rms_error_p90'])} | "
-            f"{pct(e['rms_torque_p50'])} / {pct(e['rms_torque_p90'])} | {e['new_failures']} | {tag} |"
+            f"{pct(e['rms_torque_p50'])} / {pct(e['rms_torque_p90'])} | {e['new_failures']} | "
+            f"{e.get('stress_failures', '').replace(';', ', ') or '–'} | {tag} |"
         )
     return "\n".join(lines) + "\n"

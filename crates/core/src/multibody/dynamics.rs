@@ -174,7 +174,25 @@ pub fn aba<'d>(
     tau: &[f64],
     ext: &[ExternalWrench],
 ) -> Result<&'d DVector<f64>> {
+    aba_with_diagonal(model, data, q, qd, tau, ext, None)
+}
+
+/// [`aba`] of the mass matrix plus `diagonal` (kg·m² per joint, as an
+/// armature): what a linearly implicit step of joint-local stiffness k and
+/// damping b adds (h·b + h²·k, `Plant::step`), so that they need no small step.
+pub fn aba_with_diagonal<'d>(
+    model: &Model,
+    data: &'d mut Data,
+    q: &[f64],
+    qd: &[f64],
+    tau: &[f64],
+    ext: &[ExternalWrench],
+    diagonal: Option<&[f64]>,
+) -> Result<&'d DVector<f64>> {
     let n = model.dof();
+    if let Some(extra) = diagonal {
+        check_vector("diagonal", extra, n)?;
+    }
     check_workspace(model, data)?;
     check_vector("q", q, n)?;
     check_vector("qd", qd, n)?;
@@ -200,7 +218,7 @@ pub fn aba<'d>(
     for i in (0..n).rev() {
         let s = data.o_s[i].to_vector();
         let u = data.ia[i] * s;
-        let d = s.dot(&u) + model.joints[i].drive.armature;
+        let d = s.dot(&u) + model.joints[i].drive.armature + diagonal.map_or(0.0, |x| x[i]);
         // Singular when the joint moves (numerically) no inertia: d is then
         // round-off next to the articulated inertia's own scale.
         let scale = data.ia[i].diagonal().amax();

@@ -15,7 +15,7 @@ use nalgebra::Vector3;
 use crate::error::{Error, Result};
 use crate::filters::{sat, smooth_sign};
 use crate::multibody::data::Data;
-use crate::multibody::dynamics::{aba, gravity};
+use crate::multibody::dynamics::{aba_with_diagonal, gravity};
 use crate::multibody::kinematics::{forward_kinematics, frame_placement, ExternalWrench};
 use crate::multibody::model::{FrameId, Model};
 use crate::world::actuator::PamMuscle;
@@ -216,6 +216,13 @@ pub struct Plant {
     k: [Vec<f64>; 4],
     ytmp: Vec<f64>,
     tau: Vec<f64>,
+    /// Stiffness and damping of the engaged end stops at this stage, and the
+    /// diagonal h·b + h²·k they add to the mass matrix (linearly implicit).
+    k_loc: Vec<f64>,
+    b_loc: Vec<f64>,
+    implicit: Vec<f64>,
+    /// The step being taken, s.
+    h: f64,
     ext: Vec<ExternalWrench>,
     /// A wrench someone applies (a virtual patient), base axes, held between
     /// `set_interaction` calls: (frame, wrench).
@@ -307,6 +314,10 @@ impl Plant {
             k: [vec![0.0; len], vec![0.0; len], vec![0.0; len], vec![0.0; len]],
             ytmp: vec![0.0; len],
             tau: vec![0.0; n],
+            k_loc: vec![0.0; n],
+            b_loc: vec![0.0; n],
+            implicit: vec![0.0; n],
+            h: 0.0,
         })
     }
 
@@ -506,13 +517,16 @@ impl Plant {
         // Actuator outputs at this time: exact first-order response to the held command.
         let decay = if tau_lag > 0.0 { (-dt_from_start / tau_lag).exp() } else { 0.0 };
         let mut out = std::mem::take(&mut self.k[y_index.unwrap_or(0)]);
+        self.k_loc.fill(0.0);
+        self.b_loc.fill(0.0);
         for i in 0..n {
             let state = self.cmd[i] + (act0[i] - self.cmd[i]) * decay;
             let (q, qd) = (y[i], y[n + i]);
             let mut tau = self.actuator_torque(i, state, q);
             if let Actuator::Pam { cable_friction, return_spring, .. } = &self.config.actuator {
                 let muscle = tau;
-                tau -= cable_friction * muscle.abs() * smooth_sign(qd, self.eps[i].max(1e-2));
+                let e = self.eps[i].max(1e-2);
+                tau -= cable_friction * muscle.abs() * smooth_sign(qd, e);
                 if let Some((j, k)) = return_spring {
                     if *j == i {
                         tau -= k * q;
@@ -551,10 +565,17 @@ impl Plant {
             }
             let (k, b) = (self.config.end_stop_stiffness, self.config.end_stop_damping);
             if k > 0.0 {
-                if q < j.limits.lower {
-                    tau += (k * (j.limits.lower - q) - b * qd).max(0.0);
+                let push = if q < j.limits.lower {
+                    (k * (j.limits.lower - q) - b * qd).max(0.0)
                 } else if q > j.limits.upper {
-                    tau -= (k * (q - j.limits.upper) + b * qd).max(0.0);
+                    -(k * (q - j.limits.upper) + b * qd).max(0.0)
+                } else {
+                    0.0
+                };
+                tau += push;
+                if push != 0.0 {
+                    self.k_loc[i] += k;
+                    self.b_loc[i] += b;
                 }
             }
             self.tau[i] = tau;
@@ -572,15 +593,33 @@ impl Plant {
             }
         }
         out[..n].copy_from_slice(qd);
-        let qdd = aba(&self.model, &mut self.data, q, qd, &self.tau, &self.ext)?;
+        // Linearly implicit end stops: their h·b + h²·k on the diagonal (Plant::step).
+        let h = self.h;
+        for i in 0..n {
+            self.implicit[i] = h * self.b_loc[i] + h * h * self.k_loc[i];
+        }
+        let qdd = aba_with_diagonal(&self.model, &mut self.data, q, qd, &self.tau, &self.ext, Some(&self.implicit))?;
         out[n..2 * n].copy_from_slice(qdd.as_slice());
         self.k[y_index.unwrap_or(0)] = out;
         Ok(())
     }
 
     /// Advance by `dt` with classical RK4 (command held, wrenches sampled at
-    /// the stage times, actuator lag exact).
+    /// the stage times, actuator lag exact), the end stops linearly implicit:
+    /// while a joint is beyond its limit, each stage's forward dynamics solves
+    /// (M + diag(h·b + h²·k)) q̈ = τ − h(q̇, q) with the stop's stiffness k and
+    /// damping b (one implicit-Euler linearisation, MuJoCo's implicit damping
+    /// extended to the stiffness): the contact's frequency and rate fall below
+    /// 1/h, so no step diverges on it (explicit RK4 did on NUAA-7's light
+    /// distal links at 1 kHz). It changes q̈ by O(h) during contact only.
+    ///
+    /// Only the stops: made implicit too, the always-on terms (locked
+    /// joints' position loops, cables, friction, the subject) cost accuracy
+    /// everywhere, NUAA-7's error at 500 Hz rising from 0.07 % to 0.8 %
+    /// (`exorehab perf convergence --robot nuaa7`), and they are stable at
+    /// the default rates explicitly.
     pub fn step(&mut self, dt: f64) -> Result<()> {
+        self.h = dt;
         let t0 = self.t;
         let lag = self.lag();
         let act0 = std::mem::take(&mut self.act);

@@ -199,14 +199,14 @@ pub struct RobotDefaults {
 /// Defaults of the built-in robots (see module docs and docs/simulation.md).
 ///
 /// Plant rates from the convergence study (`exorehab perf convergence`,
-/// docs/performance.md "Plant rate") and the explicit RK4's stability: on
-/// ETS-MARSE no rate from 2 to 20 kHz is told apart from another by the
-/// metrics (their spread is the closed loop's sensitivity); 4 kHz (was 10
-/// kHz) is a judgement, not the study's rule, whose pick changed between two
-/// runs that differ by rounding. NUAA-7 stays at 2 kHz: the study finds 500 Hz
-/// within 0.5 % on the suite's runs, but at 1 kHz and below RK4 diverges on
-/// its end stops (2000 N·m/rad, 10 N·m·s/rad on light distal links) in
-/// runs that hit them (tests/test_controllers.py). PAM-4 stays at 1 kHz.
+/// docs/performance.md "Plant rate"): NUAA-7's 2 kHz (unchanged) is its
+/// rule's pick (every rate from 500 Hz is within 1 % of 50 kHz RK4 on the
+/// suite's runs, but the stress runs diverge below 2 kHz: six laws at their
+/// default gains at 500 Hz, the stiffest admissible subject at 1 kHz). On ETS-MARSE and
+/// PAM-4 no rate is told apart from another by the metrics (their spread is
+/// the closed loops' sensitivity) and the rule's pick changed from run to run
+/// of the study: 4 kHz (was 10 kHz) and 1 kHz are judgements, with the
+/// reasons in the docs.
 ///
 /// - ets_marse (002): control 2 kHz (500 µs), plant 4 kHz; Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
