@@ -525,10 +525,16 @@ def test_the_testers_unstable_runs_are_unstable_and_working_ones_are_not(tmp_pat
     assert values["unstable"] == 1.0
     assert metrics.instability(entry.tasks[0], trial, robot).startswith("saturated 100% of the trial")
     b4 = ex.subjects.Subject("M", 1.77, 75.0, name="B4", spasticity="4")
-    reason, values, trial = judged(default, "push", b4, 36)  # found by search: the last sample lands near the reference
+    reason, values, trial = judged(default, "push", b4, 1)
     assert not reason and np.abs(trial.q_des - trial.q).max() > 10
-    assert np.abs(trial.q_des[-1] - trial.q[-1]).max() <= metrics.LOST_JOINT_RAD, "the last sample alone looks fine"
     assert values["unstable"] == 1.0
+    # With its last sample put back on the reference (so that sample alone looks fine), the run is still
+    # judged lost: the judgement looks at the whole trial. (A seed where that happens by chance changed
+    # with every rounding-level change of the plant.)
+    trial.q[-1] = trial.q_des[-1]
+    trial.q_meas[-1] = trial.q_des[-1]
+    assert np.abs(trial.q_des[-1] - trial.q[-1]).max() <= metrics.LOST_JOINT_RAD
+    assert metrics.instability(entry.tasks[0], trial, robot) != ""
     reason, values, _ = judged(default, "rate100", a4, 1)
     assert not reason and values["unstable"] == 0.0, "the default gains at 100 Hz work"
 
