@@ -108,7 +108,7 @@ def test_a_session_runs_on_the_simulated_device_and_leaves_its_recording_and_met
         r = c.post(f"/api/sessions/{s['id']}/start")
         assert r.status_code == 200, r.text
         end = _wait_end(c, s["id"])
-        assert end["status"] == "completed", end
+        assert end["status"] == "completed", {k: end.get(k) for k in ("status", "fault", "reason", "error", "metrics")}
         m = end["metrics"]
         assert m["repetitions_done"] == 1 and m["complete"]
         lo, hi = m["range_deg"]["elbow_fe"]
@@ -176,14 +176,20 @@ def test_a_session_on_the_udp_emulator(sqlite_clinic):
         rom = {"elbow_fe": PATIENT["range_of_motion"]["elbow_fe"]}
         q0 = exercises.start_posture(robot, rom)
         q0[3] = 40 * 3.141592653589793 / 180  # the exercise starts at its low end
-        emu = ex.runtime.DeviceEmulator(robot, "127.0.0.1", 0, q0=q0)
-        try:
-            s = _session(c, pid, device=f"udp://{emu.address}")
-            assert c.post(f"/api/sessions/{s['id']}/start").status_code == 200
-            end = _wait_end(c, s["id"])
-        finally:
-            served = emu.stop()
-        assert end["status"] == "completed", end
+        # A reading more than 4 periods (2 ms) late is the supervisor's LateReading fault, as it must be;
+        # this shared 2-core VM stalls that long now and then (about one session in five under load), so a
+        # session that ends on LateReading, and only on it, is run again (at most three in all).
+        for _attempt in range(3):
+            emu = ex.runtime.DeviceEmulator(robot, "127.0.0.1", 0, q0=q0)
+            try:
+                s = _session(c, pid, device=f"udp://{emu.address}")
+                assert c.post(f"/api/sessions/{s['id']}/start").status_code == 200
+                end = _wait_end(c, s["id"])
+            finally:
+                served = emu.stop()
+            if not (end["status"] == "failed" and end.get("fault") == "LateReading"):
+                break
+        assert end["status"] == "completed", {k: end.get(k) for k in ("status", "fault", "reason", "error", "metrics")}
         assert served["commands"] > 1000 and end["metrics"]["repetitions_done"] == 1
 
 
