@@ -395,18 +395,7 @@ def test_subjects_at_the_bounds_run_finite_on_every_robot():
     """The viscous bounds together (passive + voluntary damping + reflex gain) keep every plant integrable."""
     for name in ex.BUILTIN_ROBOTS:
         r = ex.robots.by_name(name)
-        q0 = ex.robots.home(r)
-        person = S.Subject(
-            "M",
-            1.75,
-            70,
-            stiffness=S.PASSIVE_STIFFNESS_MAX,
-            damping=S.PASSIVE_DAMPING_MAX,
-            spasticity=[S.Spasticity(joint=j, gain=S.SPASTIC_GAIN_MAX, threshold=0.0) for j in r.joint_names],
-            voluntary=S.Voluntary(
-                tuple(q0), stiffness=S.VOLUNTARY_STIFFNESS_MAX, damping=S.VOLUNTARY_DAMPING_MAX, move_time=0.5
-            ),
-        )
+        person = S.stiffest(r)
         task = ex.tasks.Sinusoid(r, {"elbow_fe": 0.2}, 1.0, duration_s=0.5)
         trial = ex.simulate(r, ex.controllers.PDGravity(), task, subject=person)
         assert np.all(np.isfinite(trial.q)) and np.all(np.isfinite(trial.tau)), name

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 from exorehab.schema import check_number
 
-__all__ = ["Subject", "Spasticity", "Tremor", "Voluntary", "ASHWORTH", "wu2019", "brahmi2019", "chen2020"]
+__all__ = ["Subject", "Spasticity", "Tremor", "Voluntary", "ASHWORTH", "wu2019", "brahmi2019", "chen2020", "stiffest"]
 
 DEG = math.pi / 180.0
 
@@ -292,3 +292,21 @@ def brahmi2019(chapter: int | str, subject_id: str | int) -> Subject:
 def chen2020() -> Subject:
     """Document 001's single healthy subject; no data are given: ASSUMED 1.75 m, 70 kg, male."""
     return Subject("M", 1.75, 70.0, name="chen2020")
+
+
+def stiffest(robot) -> Subject:
+    """The stiffest wearer a scenario admits on ``robot``: passive stiffness and damping, a reflex on
+    every joint and a voluntary effort holding the home posture, each at its bound (1.75 m, 70 kg)."""
+    from exorehab.robots import home
+
+    return Subject(
+        "M",
+        1.75,
+        70,
+        stiffness=PASSIVE_STIFFNESS_MAX,
+        damping=PASSIVE_DAMPING_MAX,
+        spasticity=[Spasticity(joint=j, gain=SPASTIC_GAIN_MAX, threshold=0.0) for j in robot.joint_names],
+        voluntary=Voluntary(
+            tuple(home(robot)), stiffness=VOLUNTARY_STIFFNESS_MAX, damping=VOLUNTARY_DAMPING_MAX, move_time=0.5
+        ),
+    )

@@ -92,19 +92,7 @@ def stress_failures(robot_name: str, rate: float) -> list[str]:
                 failed.append(name)  # otherwise the law refuses the task (a Cartesian law, a camera law)
     # The subject at every viscous and stiffness bound at once (tests/test_user_errors.py's):
     # the stiffest wearer a scenario admits.
-    S = ex.subjects
-    q0 = ex.robots.home(r)
-    person = S.Subject(
-        "M",
-        1.75,
-        70,
-        stiffness=S.PASSIVE_STIFFNESS_MAX,
-        damping=S.PASSIVE_DAMPING_MAX,
-        spasticity=[S.Spasticity(joint=j, gain=S.SPASTIC_GAIN_MAX, threshold=0.0) for j in r.joint_names],
-        voluntary=S.Voluntary(
-            tuple(q0), stiffness=S.VOLUNTARY_STIFFNESS_MAX, damping=S.VOLUNTARY_DAMPING_MAX, move_time=0.5
-        ),
-    )
+    person = ex.subjects.stiffest(r)
     try:
         ex.simulate(r, ex.controllers.PDGravity(), task, subject=person, scenario={"plant_rate_hz": rate})
     except ValueError as e:
