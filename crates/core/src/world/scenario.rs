@@ -202,13 +202,14 @@ pub struct RobotDefaults {
 /// docs/performance.md "Plant rate"): NUAA-7's 2 kHz (unchanged) is its
 /// rule's pick (every rate from 500 Hz is within 1 % of 50 kHz RK4 on the
 /// suite's runs, but the stress runs diverge below 2 kHz: six laws at their
-/// default gains at 500 Hz, the stiffest admissible subject at 1 kHz). On ETS-MARSE and
-/// PAM-4 no rate is told apart from another by the metrics (their spread is
-/// the closed loops' sensitivity) and the rule's pick changed from run to run
-/// of the study: 4 kHz (was 10 kHz) and 1 kHz are judgements, with the
-/// reasons in the docs.
+/// default gains at 500 Hz, the stiffest admissible subject at 1 kHz).
+/// ETS-MARSE's 2 kHz (was 10 kHz): the rule's pick, the control rate, one
+/// RK4 step per control sample; no rate from 2 to 20 kHz is told apart from
+/// another (the spread is the closed loops' sensitivity). PAM-4's 1 kHz is a
+/// judgement (the rule says 20 kHz, its errors do not fall with the rate),
+/// with the reasons in the docs.
 ///
-/// - ets_marse (002): control 2 kHz (500 µs), plant 4 kHz; Hall-sensor
+/// - ets_marse (002): control 2 kHz (500 µs), plant 2 kHz; Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
 ///   states per motor turn), velocity by differentiation + 20 Hz low-pass (with 40 Hz the
 ///   quantisation noise drives PD-type laws at default gains into a limit cycle);
@@ -246,7 +247,10 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
     match model.name.as_str() {
         "ets_marse" => Ok(RobotDefaults {
             control_rate_hz: 2000.0,
-            plant_rate_hz: 4000.0,
+            plant_rate_hz: 2000.0,
+            // RK4 at 2 kHz: λh = h/τ_f · M_ii(M⁻¹)_ii = 2.5 × ≤ 1.10 on this
+            // arm (the drives' reflected inertia decouples the joints), under
+            // RK4's real-axis limit 2.79; F_c does not enter (ε ∝ F_c).
             friction_time_constant_s: 2.0e-4,
             sensors: SensorConfig {
                 quantization: model
