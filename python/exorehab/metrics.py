@@ -628,13 +628,14 @@ def trial_metrics(exp, spec, task, trial, robot=None) -> list[tuple[str, str, fl
 def pose_errors(robot, q, x_des, r_des, stride: int = 10):
     """Position (m) and roll/pitch/yaw (rad) errors of FK(q) against (x_des, r_des)
     at every ``stride``-th sample: two (N, 3) arrays."""
-    pos, rot = [], []
-    for qk, xk in zip(q[::stride], x_des[::stride], strict=True):
-        t = robot.fk(qk)
-        r = r_des.T @ t[:3, :3]
-        pos.append(t[:3, 3] - xk)
-        rot.append([np.arctan2(r[2, 1], r[2, 2]), -np.arcsin(np.clip(r[2, 0], -1, 1)), np.arctan2(r[1, 0], r[0, 0])])
-    return np.asarray(pos), np.asarray(rot)
+    t = np.stack([robot.fk(qk) for qk in q[::stride]])  # (N, 4, 4); the rest vectorised
+    r = np.einsum("ji,njk->nik", r_des, t[:, :3, :3])  # r_desᵀ · R(q)
+    pos = t[:, :3, 3] - x_des[::stride]
+    rot = np.stack(
+        [np.arctan2(r[:, 2, 1], r[:, 2, 2]), -np.arcsin(np.clip(r[:, 2, 0], -1, 1)), np.arctan2(r[:, 1, 0], r[:, 0, 0])],
+        axis=1,
+    )
+    return pos, rot
 
 
 def pam4_hand(q, l1: float, l2: float) -> np.ndarray:

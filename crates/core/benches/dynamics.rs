@@ -29,6 +29,13 @@ fn bench(c: &mut Criterion) {
         g.bench_function("regressor", |b| {
             b.iter(|| joint_torque_regressor(&model, &mut d, black_box(&q), &v, &a).unwrap()[(0, 0)])
         });
+        let mut y = nalgebra::DMatrix::zeros(n, 10 * n);
+        g.bench_function("slotine_li_regressor", |b| {
+            b.iter(|| {
+                slotine_li_regressor(&model, &mut d, black_box(&q), &v, &a, &q, &mut y).unwrap();
+                y[(0, 0)]
+            })
+        });
         g.finish();
     }
 }

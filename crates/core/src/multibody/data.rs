@@ -63,6 +63,8 @@ pub struct Data {
     pub y: DMatrix<f64>,
     /// Velocity argument of the regressor evaluations inside `slotine_li_regressor`.
     pub qd_sl: Vec<f64>,
+    /// Per body, its ten parameter forces (world axes) combined over those evaluations.
+    pub sl_f: Vec<[Force; 10]>,
 }
 
 impl Data {
@@ -96,6 +98,7 @@ impl Data {
             dj: Matrix6xX::zeros(n),
             y: DMatrix::zeros(n, 10 * n),
             qd_sl: vec![0.0; n],
+            sl_f: vec![[Force::zero(); 10]; n],
         }
     }
 }

@@ -121,24 +121,47 @@ pub fn slotine_li_regressor(
     }
     // (sign of q̇_r, velocity scale, weight) of the two evaluations.
     const PASSES: [(f64, f64, f64); 2] = [(1.0, std::f64::consts::SQRT_2 / 4.0, 2.0), (-1.0, 0.5, -1.0)];
-    // The velocity buffer lives in `data` but the regressor borrows `data`:
-    // move it out for the two calls (no allocation) and always put it back.
+    // Both evaluations share q: one forward kinematics and one set of world
+    // axes S_j. Their per-body parameter forces are combined (weights 2, −1)
+    // before the projection onto the supporting axes, so that loop, the
+    // regressor's largest, runs once. The velocity buffer lives in `data`:
+    // moved out for the passes (no allocation) and always put back.
+    forward_kinematics_unchecked(model, data, q);
+    for j in 0..n {
+        data.o_s[j] = data.o_m_i[j].act_motion(&axis_motion(&model.joints[j].axis));
+    }
     let mut v = std::mem::take(&mut data.qd_sl);
-    out.fill(0.0);
     let mut result = Ok(());
-    for (sign, scale, weight) in PASSES {
+    for (pass, (sign, scale, weight)) in PASSES.into_iter().enumerate() {
         v.clear();
         v.extend(qd.iter().zip(qd_r).map(|(a, b)| scale * (a + sign * b)));
-        match joint_torque_regressor(model, data, q, &v, qdd_r) {
-            Ok(y) => out.iter_mut().zip(y.iter()).for_each(|(o, y)| *o += weight * y),
-            Err(e) => {
-                result = Err(e);
-                break;
+        if let Err(e) = check_vector(if pass == 0 { "(qd + qd_r)/√8" } else { "(qd - qd_r)/2" }, &v, n) {
+            result = Err(e);
+            break;
+        }
+        rnea_forward(model, data, &v, Some(qdd_r));
+        for i in 0..n {
+            let omi = data.o_m_i[i];
+            let forces = parameter_forces(&data.v[i], &data.a[i]);
+            for (k, f) in forces.iter().enumerate() {
+                let w = omi.act_force(f);
+                let w = Force { lin: w.lin * weight, ang: w.ang * weight };
+                data.sl_f[i][k] = if pass == 0 { w } else { data.sl_f[i][k].add(&w) };
             }
         }
     }
     data.qd_sl = v;
-    result
+    result?;
+    out.fill(0.0);
+    for i in 0..n {
+        for &j in &model.joints[i].support {
+            let s = data.o_s[j];
+            for (k, f) in data.sl_f[i].iter().enumerate() {
+                out[(j, 10 * i + k)] = s.dot(f);
+            }
+        }
+    }
+    Ok(())
 }
 
 /// out += Y·π (Y an n × p regressor).
