@@ -48,6 +48,42 @@ def test_free_motion_conserves_energy():
         assert drift < 1e-6, f"{name}: energy drift {drift:.2e} of the potential-energy swing"
 
 
+@pytest.mark.parametrize(("integrator", "order", "rate"), [("rk4", 4, 50.0), ("midpoint", 2, 500.0)])
+def test_each_plant_scheme_converges_at_its_order(integrator, order, rate):
+    """Free motion under gravity (no friction, stops or actuator lag, ideal
+    sensors): halving the plant step divides the error of q at the end, against
+    RK4 at 100 kHz, by 2^order (the scheme's order, analytic)."""
+    scen = {**IDEAL, "end_stops": False, "control_rate_hz": rate}
+    mid = np.clip(ex.robots.home(ETS) + 0.4, ETS.lower, ETS.upper)
+    task = ex.tasks.Sinusoid(ETS, amplitude_rad=0.0, frequency_hz=0.0, offset_rad=mid, duration_s=0.6)
+
+    def end(rate, scheme):
+        plant = {"plant_rate_hz": rate, "plant_integrator": scheme}
+        return ex.simulate(ETS, ex.controllers.ZeroTorque(), task, scenario={**scen, **plant}).q[-1]
+
+    exact = end(100000.0, "rk4")
+    err = [np.max(np.abs(end(k * rate, integrator) - exact)) for k in (1, 2, 4)]
+    assert err[0] > 1e-9, "the motion must be resolved above round-off"
+    for coarse, fine in zip(err, err[1:], strict=False):
+        assert 0.7 * 2**order < coarse / fine < 1.4 * 2**order, (integrator, err)
+
+
+def test_the_plant_scheme_and_friction_smoothing_are_validated_and_applied():
+    with pytest.raises(ValueError, match="plant_integrator"):
+        ex.Scenario(plant_integrator="euler")
+    with pytest.raises(ValueError, match="friction_time_constant_s"):
+        ex.Scenario.load({"plant": {"friction_time_constant_s": 0.0}})
+    defaults = ex._core.robot_defaults(ETS)
+    assert defaults["plant_integrator"] in ("rk4", "midpoint") and defaults["friction_time_constant_s"] > 0
+    task = sine(ETS, 0.3)
+    base = ex.simulate(ETS, ex.controllers.PID(), task)
+    same = ex.simulate(ETS, ex.controllers.PID(), task, scenario={"plant_integrator": defaults["plant_integrator"]})
+    assert np.array_equal(base.q, same.q)  # None is the robot's scheme
+    tau_f = defaults["friction_time_constant_s"]
+    smoother = ex.simulate(ETS, ex.controllers.PID(), task, scenario={"plant": {"friction_time_constant_s": 5 * tau_f}})
+    assert not np.array_equal(base.q, smoother.q)
+
+
 def _segment_gravity(robot, subject, q):
     """G of the subject's segments alone, from de Leva's table and the
     documented attachment (independent of the core's human module)."""

@@ -680,8 +680,9 @@ def perf_convergence(
         False, "--write-docs", help="also replace this command's generated block of docs/performance.md (and its plot)"
     ),
 ) -> None:
-    """The plant integrator's convergence study: each robot's default scenario at several plant rates
-    against the 50 kHz RK4 reference; the metrics' error against the cost per trial (exorehab.perf.convergence)."""
+    """The plant integrator's convergence study: each robot's default scenario at several plant rates and
+    Runge–Kutta schemes against the 50 kHz RK4 reference; the metrics' error against the cost per trial
+    (exorehab.perf.convergence)."""
     import pathlib
 
     from exorehab import bench as S
@@ -689,8 +690,8 @@ def perf_convergence(
     from exorehab.perf import convergence as C
 
     spec = S.load(_data_file(suite))
-    if robot and robot not in C.RATES:
-        raise typer.BadParameter(f"--robot {robot!r}: the study has rates for {sorted(C.RATES)}")
+    if robot and robot not in C.CONFIGS:
+        raise typer.BadParameter(f"--robot {robot!r}: the study has configurations for {sorted(C.CONFIGS)}")
     runs = C.study_runs(spec, subjects, (robot,) if robot else None)
     with _progress_bar() as bar:
         job = bar.add_task("convergence", total=None)
@@ -705,8 +706,8 @@ def perf_convergence(
     paths = C.write(rows, table, pathlib.Path(out), calls.machine(), command)
     console.print(paths["markdown"].read_text())
     for r in sorted({e["robot"] for e in table}):
-        rate = C.converged_rate(table, r)
-        console.print(f"{r}: lowest converged plant rate {rate / 1000:g} kHz" if rate else f"{r}: none converged")
+        best = C.converged_plant(table, r)
+        console.print(f"{r}: cheapest converged plant {C.label(*best)}" if best else f"{r}: none converged")
     console.print(f"plot: {paths['plot']}; per run: {paths['runs']}")
     if write_docs:
         import shutil

@@ -632,7 +632,11 @@ def pose_errors(robot, q, x_des, r_des, stride: int = 10):
     r = np.einsum("ji,njk->nik", r_des, t[:, :3, :3])  # r_desᵀ · R(q)
     pos = t[:, :3, 3] - x_des[::stride]
     rot = np.stack(
-        [np.arctan2(r[:, 2, 1], r[:, 2, 2]), -np.arcsin(np.clip(r[:, 2, 0], -1, 1)), np.arctan2(r[:, 1, 0], r[:, 0, 0])],
+        [
+            np.arctan2(r[:, 2, 1], r[:, 2, 2]),
+            -np.arcsin(np.clip(r[:, 2, 0], -1, 1)),
+            np.arctan2(r[:, 1, 0], r[:, 0, 0]),
+        ],
         axis=1,
     )
     return pos, rot

@@ -93,6 +93,13 @@ class PlantParameters(Strict):
     harmonic_drive_lost_motion_rad: float | None = Field(
         default=None, ge=0, le=0.01, description="ETS-MARSE's compliant harmonic drives' lost motion, rad"
     )
+    friction_time_constant_s: float | None = Field(
+        default=None,
+        ge=1e-5,
+        le=0.1,
+        description="smoothed Coulomb friction's time constant about zero velocity, s (the band "
+        "ε = F_c·τ_f/M_ii; robot default: docs/simulation.md)",
+    )
 
 
 #: What ``calibration`` may name: the plant as the documents and the ASSUMED
@@ -106,6 +113,8 @@ class Scenario(Strict):
     # At least 1 Hz: below, a trial of a few seconds has no control step at all (1e-300 Hz ran one).
     control_rate_hz: float | None = Field(default=None, ge=1, le=100_000)
     plant_rate_hz: float | None = Field(default=None, ge=1, le=1_000_000)
+    # The plant's explicit Runge–Kutta scheme (None: the robot's, docs/performance.md "Plant rate").
+    plant_integrator: Literal["rk4", "midpoint"] | None = None
     sensors: Literal["realistic", "ideal"] = "realistic"
     delay: bool = False
     perturbation: float = Field(default=0.0, ge=0, lt=1)

@@ -3,7 +3,7 @@
 
 use exorehab_core as core;
 use exorehab_core::world::human::{Sex, Spasticity, Subject, Tremor, Voluntary};
-use exorehab_core::world::plant::Disturbance;
+use exorehab_core::world::plant::{Disturbance, Integrator};
 use exorehab_core::world::scenario::{AddedMass, DisturbanceSpec, PlantParameters, Scenario, SensorModel};
 use exorehab_core::FrameId;
 use pyo3::exceptions::PyValueError;
@@ -60,6 +60,10 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
     let mut s = Scenario {
         control_rate_hz: nullable(d, w, "control_rate_hz")?,
         plant_rate_hz: nullable(d, w, "plant_rate_hz")?,
+        plant_integrator: nullable::<String>(d, w, "plant_integrator")?
+            .map(|name| Integrator::from_name(&name))
+            .transpose()
+            .map_err(to_py_err)?,
         sensors: match get::<String>(d, w, "sensors")?.as_str() {
             "ideal" => SensorModel::Ideal,
             "realistic" => SensorModel::Realistic,
@@ -98,6 +102,7 @@ pub(crate) fn scenario_from(d: &Bound<'_, PyDict>) -> PyResult<Scenario> {
         muscle_cable_friction: nullable(&pd, pw, "muscle_cable_friction")?,
         harmonic_drive_stiffness_scale: nullable(&pd, pw, "harmonic_drive_stiffness_scale")?,
         harmonic_drive_lost_motion_rad: nullable(&pd, pw, "harmonic_drive_lost_motion_rad")?,
+        friction_time_constant_s: nullable(&pd, pw, "friction_time_constant_s")?,
     };
     for m in get::<Vec<Bound<'_, PyDict>>>(d, w, "added_masses")? {
         s.added_masses.push(AddedMass {
@@ -158,6 +163,8 @@ pub(crate) fn robot_defaults<'py>(py: Python<'py>, robot: &PyRobot) -> PyResult<
     let out = PyDict::new(py);
     out.set_item("control_rate_hz", d.control_rate_hz)?;
     out.set_item("plant_rate_hz", d.plant_rate_hz)?;
+    out.set_item("plant_integrator", d.plant_integrator.name())?;
+    out.set_item("friction_time_constant_s", d.friction_time_constant_s)?;
     out.set_item("force_sensor", d.force_sensor)?;
     out.set_item("cable", d.cable.is_some())?;
     out.set_item("gravity_springs", !d.gravity_springs.is_empty())?;

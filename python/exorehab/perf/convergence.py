@@ -1,20 +1,23 @@
 """The plant integrator's convergence study: what each robot's plant rate
-costs and what it changes in the trials' metrics.
+and Runge–Kutta scheme cost and what they change in the trials' metrics.
 
 Every run of the default suite's default scenario on the robot's document
 tasks (every controller, the first ``subjects`` patients; the suite's seeds)
-is run with the plant's RK4 at several rates, and each run's metrics are
-compared with the same run at :data:`REFERENCE_HZ` (50 kHz). The closed
-loops are sensitive: quantised sensors, noise and saturation make two
-accurate integrations of one run part by more than their truncation error.
-That spread is measured, not assumed: the run at :data:`FLOOR_HZ` (20 kHz)
-against the reference is the *floor*, the difference no plant rate can
-remove. A rate is *converged* when its median and 90th-percentile relative
-errors are within :data:`FLOOR_FACTOR` × the floor's (or within
-:data:`ABS_TOLERANCE`), and it fails no run
-the reference does not (:func:`converged_rate`); each robot's default plant
-rate is its lowest converged rate (crates/core/src/world/scenario.rs,
-``robot_defaults``).
+is run with the plant at several (rate, scheme) configurations
+(:data:`CONFIGS`: RK4 at several rates, the two-stage midpoint rule at
+some), and each run's metrics are compared with the same run with RK4 at
+:data:`REFERENCE_HZ` (50 kHz). The closed loops are sensitive: quantised
+sensors, noise and saturation make two accurate integrations of one run part
+by more than their truncation error. That spread is measured, not assumed:
+RK4 at :data:`FLOOR_HZ` (20 kHz) against the reference is the *floor*, the
+difference no plant configuration can remove. A configuration is
+*converged* when its median and 90th-percentile relative errors are within
+:data:`FLOOR_FACTOR` × the floor's (or within :data:`ABS_TOLERANCE`), it
+fails no more runs the reference does not than the floor does, and no
+stress run diverges (:func:`converged_plant`); each robot's default is its
+cheapest converged configuration, by dynamics evaluations per simulated
+second (rate × stages), unless docs/performance.md "Plant rate" states
+otherwise (crates/core/src/world/scenario.rs, ``robot_defaults``).
 
 Run: ``exorehab perf convergence`` (docs/performance.md shows its table and
 plot). Printed numbers only; nothing here is asserted on timing.
@@ -44,11 +47,40 @@ FLOOR_FACTOR = 2.0
 #: held to when the plant changes, issue 19): a floor of 0.01 % does not make
 #: 0.05 % an error worth paying for.
 ABS_TOLERANCE = 0.01
-#: Plant rates tried per robot (Hz; each a multiple of the robot's control rate).
-RATES = {
-    "ets_marse": (2000.0, 4000.0, 10000.0, FLOOR_HZ, REFERENCE_HZ),
-    "nuaa7": (500.0, 1000.0, 2000.0, 5000.0, FLOOR_HZ, REFERENCE_HZ),
-    "pam4": (200.0, 500.0, 1000.0, 2000.0, FLOOR_HZ, REFERENCE_HZ),
+#: Stages per step of each scheme (crates/core/src/world/plant.rs, ``Integrator``).
+STAGES = {"rk4": 4, "midpoint": 2}
+#: Plant configurations tried per robot: (rate Hz, scheme), each rate a
+#: multiple of the robot's control rate; the floor and the reference are RK4.
+CONFIGS = {
+    "ets_marse": (
+        (2000.0, "midpoint"),
+        (4000.0, "midpoint"),
+        (2000.0, "rk4"),
+        (4000.0, "rk4"),
+        (10000.0, "rk4"),
+        (FLOOR_HZ, "rk4"),
+        (REFERENCE_HZ, "rk4"),
+    ),
+    "nuaa7": (
+        (1000.0, "midpoint"),
+        (2000.0, "midpoint"),
+        (500.0, "rk4"),
+        (1000.0, "rk4"),
+        (2000.0, "rk4"),
+        (5000.0, "rk4"),
+        (FLOOR_HZ, "rk4"),
+        (REFERENCE_HZ, "rk4"),
+    ),
+    "pam4": (
+        (500.0, "midpoint"),
+        (1000.0, "midpoint"),
+        (200.0, "rk4"),
+        (500.0, "rk4"),
+        (1000.0, "rk4"),
+        (2000.0, "rk4"),
+        (FLOOR_HZ, "rk4"),
+        (REFERENCE_HZ, "rk4"),
+    ),
 }
 #: The metrics compared (joint "all").
 METRICS = ("rms_error", "rms_torque")
@@ -72,9 +104,9 @@ def study_runs(suite: Suite, subjects: int = 4, robots: tuple[str, ...] | None =
     return runs
 
 
-def stress_failures(robot_name: str, rate: float) -> list[str]:
+def stress_failures(robot_name: str, rate: float, integrator: str = "rk4") -> list[str]:
     """The stress runs that diverge (the plant state not finite) with the
-    plant at ``rate``: every built-in law at its default gains, and the
+    plant at ``rate`` with ``integrator``: every built-in law at its default gains, and the
     stiffest admissible subject. The suite's runs do not reach every stiff
     state a user's run can (NUAA-7 at 500 Hz under six laws, at 1 kHz with
     the subject at its bounds)."""
@@ -83,10 +115,11 @@ def stress_failures(robot_name: str, rate: float) -> list[str]:
     r = ex.robots.by_name(robot_name)
     off = np.clip(ex.robots.home(r) + 0.3, np.asarray(r.lower) + 0.1, np.asarray(r.upper) - 0.1)
     task = ex.tasks.Sinusoid(r, amplitude_rad=0.08, frequency_hz=0.5, offset_rad=off, duration_s=STRESS_DURATION_S)
+    plant = {"plant_rate_hz": rate, "plant_integrator": integrator}
     failed = []
     for name in ex.controllers.SPECS:
         try:
-            ex.simulate(r, ex.controllers.by_name(name), task, scenario={"plant_rate_hz": rate})
+            ex.simulate(r, ex.controllers.by_name(name), task, scenario=plant)
         except ValueError as e:
             if "not finite" in str(e):
                 failed.append(name)  # otherwise the law refuses the task (a Cartesian law, a camera law)
@@ -94,57 +127,71 @@ def stress_failures(robot_name: str, rate: float) -> list[str]:
     # the stiffest wearer a scenario admits.
     person = ex.subjects.stiffest(r)
     try:
-        ex.simulate(r, ex.controllers.PDGravity(), task, subject=person, scenario={"plant_rate_hz": rate})
+        ex.simulate(r, ex.controllers.PDGravity(), task, subject=person, scenario=plant)
     except ValueError as e:
         if "not finite" in str(e):
             failed.append("PDGravity with the subject at its bounds")
     return failed
 
 
-def _timed(item: tuple[float, dict]) -> tuple[tuple, float, dict, str, float]:
-    rate, run = item
+def _timed(item: tuple[tuple[float, str], dict]) -> tuple[tuple, tuple[float, str], dict, str, float]:
+    config, run = item
     start = time.perf_counter()
     key, rows, err = execute(run)
     wall = time.perf_counter() - start
     values = {m: v for j, m, v in rows if j == "all" and m in (*METRICS, "failed", "unstable")}
-    return key, rate, values, err, wall
+    return key, config, values, err, wall
 
 
-def run_study(runs: list[dict], workers: int = 2, rates=None, progress=None) -> list[dict]:
-    """Every run at every rate of its robot; one row per (run, rate)."""
+def run_study(runs: list[dict], workers: int = 2, configs=None, progress=None) -> list[dict]:
+    """Every run at every (rate, scheme) of its robot; one row per (run, configuration)."""
     items = []
     for r in runs:
-        for rate in (rates or RATES)[r["robot"]]:
+        for rate, integrator in (configs or CONFIGS)[r["robot"]]:
             rr = copy.deepcopy(r)
             rr["scenario"]["plant_rate_hz"] = rate
-            items.append((rate, rr))
+            rr["scenario"]["plant_integrator"] = integrator
+            items.append(((rate, integrator), rr))
     out: list[dict] = []
 
+    def row(key, config, wall, err, values):
+        return {"key": key, "rate": config[0], "integrator": config[1], "wall_s": wall, "error": err, **values}
+
     def done(res):
-        key, rate, values, err, wall = res
-        out.append({"key": key, "rate": rate, "wall_s": wall, "error": err, **values})
+        key, config, values, err, wall = res
+        out.append(row(key, config, wall, err, values))
         if progress:
             progress(len(out), len(items))
 
     def failed(item, why):
-        rate, run = item
-        out.append({"key": run["key"], "rate": rate, "wall_s": float("nan"), "error": why, "failed": 1.0})
+        config, run = item
+        out.append(row(run["key"], config, float("nan"), why, {"failed": 1.0}))
 
     pool.run_all(_timed, items, workers, None, done, failed)
-    out.sort(key=lambda row: (row["key"], row["rate"]))
+    out.sort(key=lambda r: (r["key"], r["rate"], r["integrator"]))
     return out
 
 
+def _config(row: dict) -> tuple[float, str]:
+    return row["rate"], row.get("integrator", "rk4")
+
+
+def _cost(entry: dict) -> tuple[float, float]:
+    """Dynamics evaluations per simulated second, then the rate (ties)."""
+    return entry["rate_hz"] * STAGES[entry["integrator"]], entry["rate_hz"]
+
+
 def summarise(rows: list[dict]) -> list[dict]:
-    """Per robot and rate: mean wall time per run, median and 90th-percentile
-    relative error of each metric against the reference, failures the
-    reference does not have."""
-    ref = {row["key"]: row for row in rows if row["rate"] == REFERENCE_HZ}
+    """Per robot and configuration: mean wall time per run, median and
+    90th-percentile relative error of each metric against the reference,
+    failures the reference does not have."""
+    ref = {row["key"]: row for row in rows if _config(row) == (REFERENCE_HZ, "rk4")}
     table = []
     for robot in sorted({row["key"][0] for row in rows}):
-        for rate in sorted({row["rate"] for row in rows if row["key"][0] == robot}):
-            sel = [row for row in rows if row["key"][0] == robot and row["rate"] == rate]
-            entry = {"robot": robot, "rate_hz": rate, "runs": len(sel)}
+        configs = {_config(row) for row in rows if row["key"][0] == robot}
+        for rate, integrator in sorted(configs, key=lambda c: (c[1] != "rk4", c[0])):
+            sel = [row for row in rows if row["key"][0] == robot and _config(row) == (rate, integrator)]
+            entry = {"robot": robot, "rate_hz": rate, "integrator": integrator, "runs": len(sel)}
             entry["ms_per_run"] = 1e3 * float(np.nanmean([row["wall_s"] for row in sel]))
             new_failures = 0
             for m in METRICS:
@@ -166,26 +213,31 @@ def summarise(rows: list[dict]) -> list[dict]:
     return table
 
 
+def _is(entry: dict, rate: float) -> bool:
+    return entry["rate_hz"] == rate and entry["integrator"] == "rk4"
+
+
 def add_stress(table: list[dict]) -> None:
-    """Each row's stress failures (below the floor's rate; the names, ``;``-joined)."""
+    """Each row's stress failures (below the floor; the names, ``;``-joined)."""
     for e in table:
-        if e["rate_hz"] < FLOOR_HZ:
-            e["stress_failures"] = ";".join(stress_failures(e["robot"], e["rate_hz"]))
+        if _cost(e) < _cost({"rate_hz": FLOOR_HZ, "integrator": "rk4"}):
+            e["stress_failures"] = ";".join(stress_failures(e["robot"], e["rate_hz"], e["integrator"]))
 
 
-def converged_rate(table: list[dict], robot: str) -> float | None:
-    """The robot's lowest rate whose median and 90th-percentile errors are
-    within FLOOR_FACTOR × the floor's (or ABS_TOLERANCE), that fails no more
-    runs the reference does not than the floor does, and whose stress runs
-    all stay finite. The errors need not fall monotonically with the
-    rate: they are mostly the closed loops' sensitivity, which the floor measures."""
-    rows = {e["rate_hz"]: e for e in table if e["robot"] == robot}
-    floor = rows.get(FLOOR_HZ)
+def converged_plant(table: list[dict], robot: str) -> tuple[float, str] | None:
+    """The robot's cheapest (rate, scheme) by dynamics evaluations per
+    simulated second whose median and 90th-percentile errors are within
+    FLOOR_FACTOR × the floor's (or ABS_TOLERANCE), that fails no more runs
+    the reference does not than the floor does, and whose stress runs all
+    stay finite; the floor itself if nothing cheaper is. The errors need not
+    fall monotonically with the rate: they are mostly the closed loops'
+    sensitivity, which the floor measures."""
+    rows = [e for e in table if e["robot"] == robot]
+    floor = next((e for e in rows if _is(e, FLOOR_HZ)), None)
     if floor is None:
         return None
-    for rate in sorted(rows):
-        e = rows[rate]
-        # Runs flagged unstable at this rate and not at the reference: no more than at the floor
+    for e in sorted(rows, key=_cost):
+        # Runs flagged unstable here and not at the reference: no more than at the floor
         # (the flag itself flips with the loop's sensitivity: the floor has some on PAM-4).
         ok = (
             e["new_failures"] <= floor["new_failures"]
@@ -196,9 +248,14 @@ def converged_rate(table: list[dict], robot: str) -> float | None:
                 for q in ("p50", "p90")
             )
         )
-        if ok or rate >= FLOOR_HZ:
-            return rate
+        if ok or e is floor:
+            return e["rate_hz"], e["integrator"]
     return None
+
+
+def label(rate: float, integrator: str) -> str:
+    """'2 kHz RK4', '1 kHz midpoint'."""
+    return f"{rate / 1000:g} kHz {'RK4' if integrator == 'rk4' else integrator}"
 
 
 def write(
@@ -214,13 +271,26 @@ def write(
     with open(out / "runs.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
-            ["robot", "task", "subject", "scenario", "controller", "rate_hz", "wall_s", *METRICS, "failed", "error"]
+            [
+                "robot",
+                "task",
+                "subject",
+                "scenario",
+                "controller",
+                "rate_hz",
+                "integrator",
+                "wall_s",
+                *METRICS,
+                "failed",
+                "error",
+            ]
         )
         for row in rows:
             w.writerow(
                 [
                     *row["key"],
                     row["rate"],
+                    row.get("integrator", "rk4"),
                     row["wall_s"],
                     *(row.get(m, "") for m in METRICS),
                     row.get("failed", 0.0),
@@ -234,20 +304,38 @@ def write(
     robots = sorted({e["robot"] for e in table})
     fig, axes = plt.subplots(1, len(robots), figsize=(4.6 * len(robots), 3.8), squeeze=False)
     for ax, robot in zip(axes[0], robots, strict=True):
-        rows_r = [e for e in table if e["robot"] == robot and e["rate_hz"] != REFERENCE_HZ]
-        cost = [e["ms_per_run"] for e in rows_r]
-        for m, style in zip(METRICS, ("o-", "s--"), strict=True):
-            ax.loglog(cost, [max(e[f"{m}_p50"], 1e-6) for e in rows_r], style, label=f"{m} median")
-            ax.loglog(cost, [max(e[f"{m}_p90"], 1e-6) for e in rows_r], style, alpha=0.4, label=f"{m} p90")
-        for e in rows_r:
-            ax.annotate(f"{e['rate_hz'] / 1000:g} kHz", (e["ms_per_run"], max(e["rms_error_p50"], 1e-6)), fontsize=7)
-        chosen = converged_rate(table, robot)
-        ax.set_title(f"{robot}: converged from {chosen / 1000:g} kHz" if chosen else robot, fontsize=9)
+        for integrator, style in (("rk4", ("o-", "s--")), ("midpoint", ("^:", "v:"))):
+            rows_r = sorted(
+                (
+                    e
+                    for e in table
+                    if e["robot"] == robot and e["integrator"] == integrator and not _is(e, REFERENCE_HZ)
+                ),
+                key=_cost,
+            )
+            if not rows_r:
+                continue
+            cost = [e["ms_per_run"] for e in rows_r]
+            for m, st in zip(METRICS, style, strict=True):
+                ax.loglog(cost, [max(e[f"{m}_p50"], 1e-6) for e in rows_r], st, label=f"{integrator} {m} median")
+                ax.loglog(
+                    cost, [max(e[f"{m}_p90"], 1e-6) for e in rows_r], st, alpha=0.4, label=f"{integrator} {m} p90"
+                )
+            for k, e in enumerate(rows_r):
+                ax.annotate(
+                    label(e["rate_hz"], e["integrator"]),
+                    (e["ms_per_run"], max(e["rms_error_p50"], 1e-6)),
+                    fontsize=6,
+                    xytext=(2, 6 if k % 2 else -9),
+                    textcoords="offset points",
+                )
+        chosen = converged_plant(table, robot)
+        ax.set_title(f"{robot}: cheapest converged {label(*chosen)}" if chosen else robot, fontsize=9)
         ax.set_xlabel("ms per trial")
         ax.set_ylabel(f"relative error vs {REFERENCE_HZ / 1000:g} kHz RK4")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].legend(fontsize=7)
-    fig.suptitle(f"Plant rate: metric error against cost ({machine})", fontsize=9)
+    axes[0][0].legend(fontsize=6)
+    fig.suptitle(f"Plant rate and scheme: metric error against cost ({machine})", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "convergence.png", dpi=110)
     plt.close(fig)
@@ -266,25 +354,25 @@ def markdown(table: list[dict], machine: str, command: str) -> str:
     lines = [
         f"Generated by `{command}` on {day}, {machine}.",
         "",
-        "| robot | plant rate | ms / trial | rms_error p50 / p90 | rms_torque p50 / p90 | new failures "
+        "| robot | plant | ms / trial | rms_error p50 / p90 | rms_torque p50 / p90 | new failures "
         "| stress runs diverging | |",
-        "|---|---:|---:|---:|---:|---:|---|---|",
+        "|---|---|---:|---:|---:|---:|---|---|",
     ]
     for e in table:
         tag = ""
-        if e["rate_hz"] == REFERENCE_HZ:
+        if _is(e, REFERENCE_HZ):
             tag = "reference"
-        elif e["rate_hz"] == FLOOR_HZ:
+        elif _is(e, FLOOR_HZ):
             tag = "floor"
-        if converged_rate(table, e["robot"]) == e["rate_hz"]:
-            tag = (tag + ", " if tag else "") + "lowest converged"
-        ref = e["rate_hz"] == REFERENCE_HZ
+        if converged_plant(table, e["robot"]) == (e["rate_hz"], e["integrator"]):
+            tag = (tag + ", " if tag else "") + "cheapest converged"
+        ref = _is(e, REFERENCE_HZ)
 
         def pct(v, ref=ref):
             return "–" if ref else f"{100 * v:.2f} %"
 
         lines.append(
-            f"| {e['robot']} | {e['rate_hz'] / 1000:g} kHz | {e['ms_per_run']:.0f} | "
+            f"| {e['robot']} | {label(e['rate_hz'], e['integrator'])} | {e['ms_per_run']:.0f} | "
             f"{pct(e['rms_error_p50'])} / {pct(e['rms_error_p90'])} | "
             f"{pct(e['rms_torque_p50'])} / {pct(e['rms_torque_p90'])} | {e['new_failures']} | "
             f"{e.get('stress_failures', '').replace(';', ', ') or '–'} | {tag} |"

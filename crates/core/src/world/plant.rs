@@ -183,6 +183,50 @@ pub struct PlantConfig {
     /// it (`Plant::sensed_wrench`). The dynamics are unchanged: the segments
     /// are part of the truth model's links either way.
     pub segment_loads: Vec<SegmentLoad>,
+    /// The explicit Runge–Kutta scheme of each plant step.
+    pub integrator: Integrator,
+}
+
+/// The plant's explicit Runge–Kutta scheme (`Plant::step`), chosen per robot
+/// by the convergence study (`exorehab perf convergence`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Integrator {
+    /// Classical fourth-order Runge–Kutta: four dynamics evaluations per
+    /// step, stable on the real axis to λh = 2.79.
+    #[default]
+    Rk4,
+    /// The explicit midpoint rule, second order: two evaluations per step,
+    /// stable on the real axis to λh = 2.
+    Midpoint,
+}
+
+impl Integrator {
+    /// Every scheme, by [`Integrator::name`].
+    pub const ALL: [Integrator; 2] = [Integrator::Rk4, Integrator::Midpoint];
+
+    /// The name scenario files use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Rk4 => "rk4",
+            Integrator::Midpoint => "midpoint",
+        }
+    }
+
+    /// Dynamics evaluations per step (the cost the convergence study weighs).
+    pub fn stages(self) -> usize {
+        match self {
+            Integrator::Rk4 => 4,
+            Integrator::Midpoint => 2,
+        }
+    }
+
+    /// From its name; an error lists the names.
+    pub fn from_name(name: &str) -> Result<Integrator> {
+        Integrator::ALL.into_iter().find(|i| i.name() == name).ok_or_else(|| {
+            let names: Vec<&str> = Integrator::ALL.iter().map(|i| i.name()).collect();
+            Error::argument("plant_integrator", format!("'{name}' is not one of {}", names.join(", ")))
+        })
+    }
 }
 
 /// Position-mode drive stiffness of locked joints, N·m/rad (ASSUMED: stiff
@@ -604,8 +648,10 @@ impl Plant {
         Ok(())
     }
 
-    /// Advance by `dt` with classical RK4 (command held, wrenches sampled at
-    /// the stage times, actuator lag exact), the end stops linearly implicit:
+    /// Advance by `dt` with the configured explicit Runge–Kutta scheme
+    /// ([`Integrator`]: classical RK4 or the midpoint rule; command held,
+    /// wrenches sampled at the stage times, actuator lag exact), the end
+    /// stops linearly implicit:
     /// while a joint is beyond its limit, each stage's forward dynamics solves
     /// (M + diag(h·b + h²·k)) q̈ = τ − h(q̇, q) with the stop's stiffness k and
     /// damping b (one implicit-Euler linearisation, MuJoCo's implicit damping
@@ -626,7 +672,12 @@ impl Plant {
         let len = self.y.len();
         self.load_disturbances(t0);
         self.derivative(t0, None, &act0, lag, 0.0)?;
-        for (stage, (h, from)) in [(0.5, 0usize), (0.5, 1), (1.0, 2)].into_iter().enumerate() {
+        // Stages after the first: (fraction of dt, the slope they start from).
+        let stages: &[(f64, usize)] = match self.config.integrator {
+            Integrator::Rk4 => &[(0.5, 0), (0.5, 1), (1.0, 2)],
+            Integrator::Midpoint => &[(0.5, 0)],
+        };
+        for (stage, &(h, from)) in stages.iter().enumerate() {
             for i in 0..len {
                 self.ytmp[i] = self.y[i] + h * dt * self.k[from][i];
             }
@@ -639,8 +690,17 @@ impl Plant {
             self.load_disturbances(ts);
             self.derivative(ts, Some(stage + 1), &act0, lag, h * dt)?;
         }
-        for i in 0..len {
-            self.y[i] += dt / 6.0 * (self.k[0][i] + 2.0 * self.k[1][i] + 2.0 * self.k[2][i] + self.k[3][i]);
+        match self.config.integrator {
+            Integrator::Rk4 => {
+                for i in 0..len {
+                    self.y[i] += dt / 6.0 * (self.k[0][i] + 2.0 * self.k[1][i] + 2.0 * self.k[2][i] + self.k[3][i]);
+                }
+            }
+            Integrator::Midpoint => {
+                for i in 0..len {
+                    self.y[i] += dt * self.k[1][i];
+                }
+            }
         }
         let decay = if lag > 0.0 { (-dt / lag).exp() } else { 0.0 };
         self.act = act0;

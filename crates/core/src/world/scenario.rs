@@ -11,7 +11,7 @@ use crate::multibody::robots;
 use crate::multibody::spatial::Inertia;
 use crate::sim::Timing;
 use crate::world::human::{attach, segment_loads, HumanTorques, Subject};
-use crate::world::plant::{Actuator, Cable, Disturbance, Plant, PlantConfig};
+use crate::world::plant::{Actuator, Cable, Disturbance, Integrator, Plant, PlantConfig};
 use crate::world::sensors::{CameraConfig, SensorConfig, Sensors};
 use nalgebra::{Matrix3, Vector3};
 
@@ -46,6 +46,8 @@ pub struct Scenario {
     pub control_rate_hz: Option<f64>,
     /// Plant integration rate, Hz; an integer multiple of the control rate.
     pub plant_rate_hz: Option<f64>,
+    /// The plant's Runge–Kutta scheme.
+    pub plant_integrator: Option<Integrator>,
     /// Exact q, q̇, F/T and camera readings (for verification runs).
     pub sensors: SensorModel,
     /// Apply each command one control period late (computation delay).
@@ -112,6 +114,9 @@ pub struct PlantParameters {
     pub harmonic_drive_stiffness_scale: Option<f64>,
     /// Lost motion of the compliant harmonic drives, rad (None: [`HARMONIC_DRIVE_LOST_MOTION_RAD`]).
     pub harmonic_drive_lost_motion_rad: Option<f64>,
+    /// Time constant of the smoothed Coulomb friction about zero velocity, s
+    /// ([`RobotDefaults::friction_time_constant_s`]).
+    pub friction_time_constant_s: Option<f64>,
 }
 
 /// ETS-MARSE's harmonic drives' torsional stiffness at the joint, N·m/rad
@@ -136,6 +141,7 @@ impl Default for Scenario {
         Scenario {
             control_rate_hz: None,
             plant_rate_hz: None,
+            plant_integrator: None,
             sensors: SensorModel::Realistic,
             delay: false,
             perturbation: 0.0,
@@ -174,6 +180,8 @@ pub struct RobotDefaults {
     pub control_rate_hz: f64,
     /// Plant integration rate, Hz.
     pub plant_rate_hz: f64,
+    /// The plant's Runge–Kutta scheme.
+    pub plant_integrator: Integrator,
     /// Time constant of the smoothed Coulomb friction about zero velocity,
     /// s (`Plant::new`): a property of the friction model, not of the
     /// integration, so every plant rate integrates the same law (the
@@ -248,6 +256,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         "ets_marse" => Ok(RobotDefaults {
             control_rate_hz: 2000.0,
             plant_rate_hz: 2000.0,
+            plant_integrator: Integrator::Rk4,
             // RK4 at 2 kHz: λh = h/τ_f · M_ii(M⁻¹)_ii = 2.5 × ≤ 1.10 on this
             // arm (the drives' reflected inertia decouples the joints), under
             // RK4's real-axis limit 2.79; F_c does not enter (ε ∝ F_c).
@@ -273,6 +282,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             Ok(RobotDefaults {
                 control_rate_hz: 100.0,
                 plant_rate_hz: 2000.0,
+                plant_integrator: Integrator::Rk4,
                 friction_time_constant_s: 1.0e-3,
                 sensors: SensorConfig {
                     quantization: vec![300f64.to_radians() / 4096.0; n],
@@ -302,6 +312,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         "pam4" => Ok(RobotDefaults {
             control_rate_hz: 100.0,
             plant_rate_hz: 1000.0,
+            plant_integrator: Integrator::Rk4,
             friction_time_constant_s: 2.0e-3,
             sensors: SensorConfig { noise: 0.05f64.to_radians(), velocity_cutoff_hz: 20.0, ..base },
             actuator: Actuator::Pam {
@@ -320,6 +331,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         _ => Ok(RobotDefaults {
             control_rate_hz: 1000.0,
             plant_rate_hz: 5000.0,
+            plant_integrator: Integrator::Rk4,
             friction_time_constant_s: 4.0e-4,
             sensors: SensorConfig { quantization: vec![2.0 * std::f64::consts::PI / 16384.0; n], ..base },
             actuator: Actuator::Motor { lag: 0.001 },
@@ -464,6 +476,9 @@ fn apply_plant_parameters(d: &mut RobotDefaults, pp: &PlantParameters) -> Result
             motor_side_sensors: true,
         });
     }
+    if let Some(v) = pp.friction_time_constant_s {
+        d.friction_time_constant_s = checked("friction_time_constant_s", v, 1e-5, 0.1)?;
+    }
     if let Some(v) = pp.muscle_cable_friction {
         match &mut d.actuator {
             Actuator::Pam { cable_friction, .. } => *cable_friction = checked("muscle_cable_friction", v, 0.0, 0.5)?,
@@ -556,6 +571,7 @@ pub fn build(
             Some(s) => segment_loads(nominal, s)?,
             None => Vec::new(),
         },
+        integrator: scenario.plant_integrator.unwrap_or(d.plant_integrator),
     };
     let human = match subject {
         Some(s) => {
