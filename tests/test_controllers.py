@@ -54,8 +54,11 @@ def test_nabsmc_lyapunov_function_is_non_increasing_with_an_exact_model():
 def test_nabsmc_without_adaptation_is_obsmc():
     task = sine(NUAA, 1.0)
     params = {"c": 3.0, "lambda": 3.0, "k": 5.0, "phi": 0.5}
-    a = ex.simulate(NUAA, ex.controllers.OBSMC(**params), task, subject=ex.subjects.wu2019("S1"))
-    b = ex.simulate(NUAA, ex.controllers.NABSMC(**params, eta=1e-12, f=1e-12), task, subject=ex.subjects.wu2019("S1"))
+    # Ideal sensors: a quantised reading turns the laws' 1e-12 difference into a whole count where the
+    # angle sits on a level's edge (the trajectory, not the law, decides whether it ever does).
+    scen, s1 = {"sensors": "ideal"}, ex.subjects.wu2019("S1")
+    a = ex.simulate(NUAA, ex.controllers.OBSMC(**params), task, subject=s1, scenario=scen)
+    b = ex.simulate(NUAA, ex.controllers.NABSMC(**params, eta=1e-12, f=1e-12), task, subject=s1, scenario=scen)
     np.testing.assert_allclose(a.q, b.q, atol=1e-8)
 
 

@@ -33,6 +33,7 @@ def test_free_motion_conserves_energy():
             "cable": False,
             "control_rate_hz": 1000.0,
             "plant_rate_hz": 10000.0,
+            "plant_integrator": "rk4",  # the bound is RK4's (the midpoint rule's order: below)
         }
         lo, hi = r.lower, r.upper
         mid = np.clip(ex.robots.home(r) + 0.1, lo, hi)

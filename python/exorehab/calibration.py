@@ -52,7 +52,7 @@ from exorehab import resources
 from exorehab.scenario import Scenario
 from exorehab.schema import SafeName, Strict, load_toml
 
-__all__ = ["SPACES", "Calibration", "load", "path_of", "objective", "calibrate", "write"]
+__all__ = ["SPACES", "Calibration", "load", "path_of", "objective", "calibrate", "write", "stiffest_plant"]
 
 MODELS = resources.path("models")
 FAILED_LOG = math.log(10.0)  # a cell that is not finite: as if a factor of 10 off
@@ -95,6 +95,29 @@ SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
         "plant.harmonic_drive_lost_motion_rad": (5e-5, 1.5e-3, True),
     },
 }
+
+
+#: The calibrated plant parameters that stiffen the plant's springs (the
+#: Bowden cables, the compliant harmonic drives: a higher stiffness, less lost
+#: motion, a lighter motor side) and the bound of their range that does.
+STIFFENING = {
+    "plant.cable_stiffness_nm_rad": "high",
+    "plant.harmonic_drive_stiffness_scale": "high",
+    "plant.harmonic_drive_lost_motion_rad": "low",
+    "plant.drive_inertia_scale": "low",
+}
+
+
+def stiffest_plant(robot: str) -> dict[str, float]:
+    """The plant parameters (``Scenario.plant`` fields) of the stiffest plant
+    the robot's calibration space admits (:data:`STIFFENING`'s bounds of
+    :data:`SPACES`); empty for a robot without such parameters. A plant
+    scheme the study picks must survive it (exorehab.perf.convergence)."""
+    out = {}
+    for name, (lo, hi, _) in SPACES.get(robot, {}).items():
+        if name in STIFFENING:
+            out[name.removeprefix("plant.")] = hi if STIFFENING[name] == "high" else lo
+    return out
 
 
 class Residual(Strict):

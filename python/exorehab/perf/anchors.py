@@ -40,6 +40,7 @@ CONTROL_RATE_HZ = 2000.0
 #: friction, end stops, actuator lag or extra drive inertia, ideal sensors.
 SCENARIO = {
     "plant_rate_hz": CONTROL_RATE_HZ,
+    "plant_integrator": "rk4",  # what MuJoCo's and the Python loop's RK4 do
     "sensors": "ideal",
     "friction": False,
     "end_stops": False,

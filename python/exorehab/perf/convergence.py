@@ -28,11 +28,13 @@ from __future__ import annotations
 import copy
 import csv
 import datetime
+import json
 import pathlib
 import time
 
 import numpy as np
 
+from exorehab import calibration
 from exorehab.bench import pool
 from exorehab.bench.run import execute, plan
 from exorehab.bench.spec import Suite, population
@@ -106,15 +108,15 @@ def study_runs(suite: Suite, subjects: int = 4, robots: tuple[str, ...] | None =
 
 def stress_failures(robot_name: str, rate: float, integrator: str = "rk4") -> list[str]:
     """The stress runs that diverge (the plant state not finite) with the
-    plant at ``rate`` with ``integrator``: every built-in law at its default gains, and the
-    stiffest admissible subject. The suite's runs do not reach every stiff
+    plant at ``rate`` with ``integrator``: every built-in law at its default gains, the
+    stiffest admissible subject, and the stiffest plant the robot's
+    calibration admits (``calibration.stiffest_plant``). The suite's runs do not reach every stiff
     state a user's run can (NUAA-7 at 500 Hz under six laws, at 1 kHz with
     the subject at its bounds)."""
     import exorehab as ex
 
     r = ex.robots.by_name(robot_name)
-    off = np.clip(ex.robots.home(r) + 0.3, np.asarray(r.lower) + 0.1, np.asarray(r.upper) - 0.1)
-    task = ex.tasks.Sinusoid(r, amplitude_rad=0.08, frequency_hz=0.5, offset_rad=off, duration_s=STRESS_DURATION_S)
+    task = _stress_task(r)
     plant = {"plant_rate_hz": rate, "plant_integrator": integrator}
     failed = []
     for name in ex.controllers.SPECS:
@@ -131,7 +133,76 @@ def stress_failures(robot_name: str, rate: float, integrator: str = "rk4") -> li
     except ValueError as e:
         if "not finite" in str(e):
             failed.append("PDGravity with the subject at its bounds")
+    # The stiffest plant the robot's calibration admits (its springs at their stiffest bounds): a
+    # recalibration may land there, and the midpoint rule, unstable on the imaginary axis, cannot
+    # carry a lightly damped spring mode RK4 can (ETS-MARSE's compliant harmonic drives at 3×).
+    stiff = calibration.stiffest_plant(robot_name)
+    if stiff:
+        try:
+            ex.simulate(r, ex.controllers.PDGravity(), task, scenario={**plant, "plant": stiff})
+        except ValueError as e:
+            if "not finite" in str(e):
+                failed.append("PDGravity on the stiffest calibrated plant")
     return failed
+
+
+#: The payload (kg) that perturbs the sensitivity runs: a change of the plant
+#: far below any physical one, so what it moves is the integration's own
+#: amplification of a perturbation.
+SENSITIVITY_PAYLOAD_KG = 1e-9
+#: A law's run may move by at most this factor more than at the floor ...
+SENSITIVITY_FACTOR = 100.0
+#: ... or by at most this much (rad): a tenth of the smallest position count
+#: of the three robots' sensors (ETS-MARSE's Hall count on joints 1–2,
+#: 0.73 mrad), which no metric resolves. (NUAA-7 under NABSMC, 1 s: the
+#: floor 3·10⁻⁸ rad, RK4 at 2 kHz 4·10⁻⁸, the midpoint rule at 2 kHz 6.5·10⁻³.)
+SENSITIVITY_ABS_RAD = 1e-4
+
+
+def _stress_task(r):
+    import exorehab as ex
+
+    off = np.clip(ex.robots.home(r) + 0.3, np.asarray(r.lower) + 0.1, np.asarray(r.upper) - 0.1)
+    return ex.tasks.Sinusoid(r, amplitude_rad=0.08, frequency_hz=0.5, offset_rad=off, duration_s=STRESS_DURATION_S)
+
+
+def sensitivity(robot_name: str, rate: float, integrator: str = "rk4") -> dict[str, float]:
+    """Per built-in law, how far (rad, the largest over joints and samples) its
+    stress run moves when the plant carries SENSITIVITY_PAYLOAD_KG more, ideal
+    sensors (a quantised reading would turn any difference into a whole
+    count). A stable closed loop keeps it of the perturbation's order and a
+    chaotic one (a law far from tuned, bouncing off its stops) makes it large
+    whatever the scheme: so each law is judged against itself at the floor
+    (:func:`amplification`). A scheme with a weakly unstable mode (the
+    midpoint rule has no stability on the imaginary axis) amplifies it by
+    orders of magnitude more, while the suite's metrics, inside the loops'
+    noise, may not show it."""
+    import exorehab as ex
+
+    r = ex.robots.by_name(robot_name)
+    task = _stress_task(r)
+    plant = {"plant_rate_hz": rate, "plant_integrator": integrator, "sensors": "ideal"}
+    out = {}
+    for name in ex.controllers.SPECS:
+        try:
+            a = ex.simulate(r, ex.controllers.by_name(name), task, scenario=plant)
+            b = ex.simulate(
+                r, ex.controllers.by_name(name), task, scenario={**plant, "payload_kg": SENSITIVITY_PAYLOAD_KG}
+            )
+        except ValueError:
+            continue  # diverging (a stress failure) or refusing the task (a Cartesian law)
+        out[name] = float(np.max(np.abs(a.q - b.q)))
+    return out
+
+
+def amplification(entry: dict, floor: dict) -> tuple[float, str]:
+    """The largest ratio, over the laws both ran, of the entry's sensitivity
+    to what it may be (SENSITIVITY_FACTOR × the floor's, at least
+    SENSITIVITY_ABS_RAD), and that law ((0.0, '') when not measured): above 1
+    the configuration amplifies a perturbation the floor does not."""
+    mine, base = entry.get("sensitivity") or {}, floor.get("sensitivity") or {}
+    ratios = [(mine[k] / max(SENSITIVITY_FACTOR * base[k], SENSITIVITY_ABS_RAD), k) for k in mine if k in base]
+    return max(ratios, default=(0.0, ""))
 
 
 def _timed(item: tuple[tuple[float, str], dict]) -> tuple[tuple, tuple[float, str], dict, str, float]:
@@ -143,14 +214,18 @@ def _timed(item: tuple[tuple[float, str], dict]) -> tuple[tuple, tuple[float, st
     return key, config, values, err, wall
 
 
-def run_study(runs: list[dict], workers: int = 2, configs=None, progress=None) -> list[dict]:
-    """Every run at every (rate, scheme) of its robot; one row per (run, configuration)."""
+def run_study(runs: list[dict], workers: int = 2, configs=None, progress=None, plant=None) -> list[dict]:
+    """Every run at every (rate, scheme) of its robot; one row per (run,
+    configuration). ``plant``: plant parameters set in every run (a model
+    change's effect, tools/friction_smoothing_change.py)."""
     items = []
     for r in runs:
         for rate, integrator in (configs or CONFIGS)[r["robot"]]:
             rr = copy.deepcopy(r)
             rr["scenario"]["plant_rate_hz"] = rate
             rr["scenario"]["plant_integrator"] = integrator
+            if plant:
+                rr["scenario"]["plant"] = {**rr["scenario"].get("plant", {}), **plant}
             items.append(((rate, integrator), rr))
     out: list[dict] = []
 
@@ -218,18 +293,22 @@ def _is(entry: dict, rate: float) -> bool:
 
 
 def add_stress(table: list[dict]) -> None:
-    """Each row's stress failures (below the floor; the names, ``;``-joined)."""
+    """Each row's stress failures (below the floor; the names, ``;``-joined)
+    and, the floor's included, its :func:`sensitivity`."""
     for e in table:
         if _cost(e) < _cost({"rate_hz": FLOOR_HZ, "integrator": "rk4"}):
             e["stress_failures"] = ";".join(stress_failures(e["robot"], e["rate_hz"], e["integrator"]))
+        if _cost(e) <= _cost({"rate_hz": FLOOR_HZ, "integrator": "rk4"}):
+            e["sensitivity"] = sensitivity(e["robot"], e["rate_hz"], e["integrator"])
 
 
 def converged_plant(table: list[dict], robot: str) -> tuple[float, str] | None:
     """The robot's cheapest (rate, scheme) by dynamics evaluations per
     simulated second whose median and 90th-percentile errors are within
     FLOOR_FACTOR × the floor's (or ABS_TOLERANCE), that fails no more runs
-    the reference does not than the floor does, and whose stress runs all
-    stay finite; the floor itself if nothing cheaper is. The errors need not
+    the reference does not than the floor does, whose stress runs all stay
+    finite and that amplifies no law's perturbation beyond what
+    :func:`amplification` allows; the floor itself if nothing cheaper is. The errors need not
     fall monotonically with the rate: they are mostly the closed loops'
     sensitivity, which the floor measures."""
     rows = [e for e in table if e["robot"] == robot]
@@ -242,6 +321,7 @@ def converged_plant(table: list[dict], robot: str) -> tuple[float, str] | None:
         ok = (
             e["new_failures"] <= floor["new_failures"]
             and not e.get("stress_failures")
+            and amplification(e, floor)[0] <= 1.0
             and all(
                 e[f"{m}_{q}"] <= max(FLOOR_FACTOR * floor[f"{m}_{q}"], ABS_TOLERANCE)
                 for m in METRICS
@@ -251,6 +331,15 @@ def converged_plant(table: list[dict], robot: str) -> tuple[float, str] | None:
         if ok or e is floor:
             return e["rate_hz"], e["integrator"]
     return None
+
+
+def _times(entry: dict, table: list[dict]) -> str:
+    """The entry's amplification (≤ 1 passes) and its law ('–' where not measured)."""
+    floor = next((e for e in table if e["robot"] == entry["robot"] and _is(e, FLOOR_HZ)), {})
+    if not entry.get("sensitivity") or not floor.get("sensitivity") or _is(entry, FLOOR_HZ):
+        return "–"
+    ratio, law = amplification(entry, floor)
+    return f"{ratio:.2g} ({law})"
 
 
 def label(rate: float, integrator: str) -> str:
@@ -298,9 +387,10 @@ def write(
                 ]
             )
     with open(out / "summary.csv", "w", newline="") as f:
-        summary = csv.DictWriter(f, fieldnames=list(table[0]))
+        fields = list(dict.fromkeys(k for e in table for k in e))
+        summary = csv.DictWriter(f, fieldnames=fields)
         summary.writeheader()
-        summary.writerows(table)
+        summary.writerows({k: json.dumps(v) if isinstance(v, dict) else v for k, v in e.items()} for e in table)
     robots = sorted({e["robot"] for e in table})
     fig, axes = plt.subplots(1, len(robots), figsize=(4.6 * len(robots), 3.8), squeeze=False)
     for ax, robot in zip(axes[0], robots, strict=True):
@@ -355,8 +445,8 @@ def markdown(table: list[dict], machine: str, command: str) -> str:
         f"Generated by `{command}` on {day}, {machine}.",
         "",
         "| robot | plant | ms / trial | rms_error p50 / p90 | rms_torque p50 / p90 | new failures "
-        "| stress runs diverging | |",
-        "|---|---|---:|---:|---:|---:|---|---|",
+        "| stress runs diverging | perturbation growth | |",
+        "|---|---|---:|---:|---:|---:|---|---:|---|",
     ]
     for e in table:
         tag = ""
@@ -375,6 +465,6 @@ def markdown(table: list[dict], machine: str, command: str) -> str:
             f"| {e['robot']} | {label(e['rate_hz'], e['integrator'])} | {e['ms_per_run']:.0f} | "
             f"{pct(e['rms_error_p50'])} / {pct(e['rms_error_p90'])} | "
             f"{pct(e['rms_torque_p50'])} / {pct(e['rms_torque_p90'])} | {e['new_failures']} | "
-            f"{e.get('stress_failures', '').replace(';', ', ') or '–'} | {tag} |"
+            f"{e.get('stress_failures', '').replace(';', ', ') or '–'} | {_times(e, table)} | {tag} |"
         )
     return "\n".join(lines) + "\n"

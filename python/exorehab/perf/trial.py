@@ -4,7 +4,7 @@ written as a plain Python + Pinocchio loop.
 The trial: ETS-MARSE worn by subject 1 of document 002 ch. 5, computed-torque
 control at 2 kHz tracking a 0.5 Hz sinusoid on shoulder_ie, elbow_fe and
 forearm_ps, realistic sensors, plant integrated by one RK4 step per control
-period (``plant_rate_hz`` = control rate). The reference loop reproduces it
+period (``plant_rate_hz`` = control rate, ``plant_integrator = "rk4"``). The reference loop reproduces it
 with numpy and Pinocchio only: Hall-sensor quantisation, differentiated and
 low-passed velocity, CTC on the nominal model (CRBA + nonlinear effects),
 torque saturation, first-order torque lag, joint friction, RK4 with ABA on
@@ -14,7 +14,7 @@ It leaves out what the compiled trial also does every step and the reference
 does not: the subject's passive joint stiffness and damping, the end stops
 (inactive inside the joint range), the F/T sensor and end-effector logging.
 Its Coulomb smoothing is tanh(q̇/1e-3) on every joint, where the compiled
-plant's is ε = max(F_c·τ_f/M_ii, 1e-3) per joint (τ_f = 0.2 ms on
+plant's is ε = max(F_c·τ_f/M_ii, 1e-3) per joint (τ_f = 1 ms on
 ETS-MARSE, docs/simulation.md). With friction off and a subject without passive
 torques the two trials agree to rounding over 0.2 s (asserted in
 tests/test_perf_trial.py). In the full trial the two differ by the
@@ -46,7 +46,9 @@ ROBOT = "ets_marse"
 AMPLITUDE = {"shoulder_ie": 0.3, "elbow_fe": 0.4, "forearm_ps": 0.3}
 FREQUENCY_HZ = 0.5
 CONTROL_RATE_HZ = 2000.0
-SCENARIO = {"plant_rate_hz": CONTROL_RATE_HZ}  # control 2 kHz (robot default), realistic sensors (default)
+# Control 2 kHz (robot default), realistic sensors (default); RK4, which the reference loop
+# reproduces (the robot's default scheme is the midpoint rule, docs/performance.md "Plant rate").
+SCENARIO = {"plant_rate_hz": CONTROL_RATE_HZ, "plant_integrator": "rk4"}
 OMEGA = 2.0 * math.pi * 8.0  # CTC bandwidth (rad/s), exorehab's default at 2 kHz
 VELOCITY_CUTOFF_HZ = 20.0  # ETS-MARSE velocity low-pass (the core default, crates/core/src/world/scenario.rs)
 TORQUE_LAG_S = 0.5e-3  # ETS-MARSE current-loop lag

@@ -187,7 +187,9 @@ pub struct RobotDefaults {
     /// integration, so every plant rate integrates the same law (the
     /// convergence study, `exorehab perf convergence`, needs that). Twice the
     /// plant step the smoothing was derived from before it was decoupled
-    /// (10, 2, 1 and 5 kHz), so the law is the one every earlier result used.
+    /// (2, 1 and 5 kHz), so the law is the one earlier results used; on
+    /// ETS-MARSE 1 ms (was 0.2 ms, from its old 10 kHz), see `robot_defaults`.
+    /// A scenario sets it with `plant.friction_time_constant_s`.
     pub friction_time_constant_s: f64,
     /// Sensor models.
     pub sensors: SensorConfig,
@@ -206,25 +208,27 @@ pub struct RobotDefaults {
 
 /// Defaults of the built-in robots (see module docs and docs/simulation.md).
 ///
-/// Plant rates from the convergence study (`exorehab perf convergence`,
-/// docs/performance.md "Plant rate"): NUAA-7's 2 kHz (unchanged) is its
-/// rule's pick (every rate from 500 Hz is within 1 % of 50 kHz RK4 on the
-/// suite's runs, but the stress runs diverge below 2 kHz: six laws at their
-/// default gains at 500 Hz, the stiffest admissible subject at 1 kHz).
-/// ETS-MARSE's 2 kHz (was 10 kHz): the rule's pick, the control rate, one
-/// RK4 step per control sample; no rate from 2 to 20 kHz is told apart from
-/// another (the spread is the closed loops' sensitivity). PAM-4's 1 kHz is a
-/// judgement (the rule says 20 kHz, its errors do not fall with the rate),
-/// with the reasons in the docs.
+/// Plant rates and schemes from the convergence study (`exorehab perf
+/// convergence`, docs/performance.md "Plant rate"), the rule's picks (the
+/// cheapest converged configuration by dynamics evaluations per simulated
+/// second) but for PAM-4's. ETS-MARSE: RK4 at 2 kHz (was 10 kHz); the
+/// midpoint rule diverges on the stiffest plant its calibration admits.
+/// NUAA-7: RK4 at 2 kHz (unchanged); below 2 kHz stress runs diverge (six
+/// laws at their default gains at 500 Hz, the stiffest admissible subject
+/// at 1 kHz), and the midpoint rule at 2 kHz amplifies a perturbation of the
+/// plant far beyond the floor. PAM-4's RK4 at 1 kHz is a judgement (the rule
+/// says RK4 at 20 kHz; its errors do not fall with the rate), with the
+/// reasons in the docs. The friction smoothing's time constant is 1 ms on
+/// both 7-DOF robots.
 ///
-/// - ets_marse (002): control 2 kHz (500 µs), plant 2 kHz; Hall-sensor
+/// - ets_marse (002): control 2 kHz (500 µs), plant 2 kHz (RK4); Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
 ///   states per motor turn), velocity by differentiation + 20 Hz low-pass (with 40 Hz the
 ///   quantisation noise drives PD-type laws at default gains into a limit cycle);
 ///   current-loop lag 0.5 ms (ASSUMED: the 50 µs PI loop's closed-loop time
 ///   constant); ATI Nano17 at the tip (noise 0.01 N / 0.0005 N·m, bias
 ///   0.05 N / 0.002 N·m, ASSUMED from its resolution).
-/// - nuaa7 (000): control 100 Hz, plant 2 kHz; potentiometers with 0.05°
+/// - nuaa7 (000): control 100 Hz, plant 2 kHz (RK4); potentiometers with 0.05°
 ///   noise and 12-bit quantisation over 300° (ASSUMED) through a 2nd-order
 ///   Butterworth at 30 rad/s (published), velocity by raw differentiation of
 ///   the filtered angle; AC-servo torque lag 5 ms (ASSUMED); Bowden cables
@@ -256,11 +260,16 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         "ets_marse" => Ok(RobotDefaults {
             control_rate_hz: 2000.0,
             plant_rate_hz: 2000.0,
+            // RK4, not the midpoint rule: the compliant harmonic drives the
+            // calibration admits (3× the catalogue's stiffness) diverge under it.
             plant_integrator: Integrator::Rk4,
-            // RK4 at 2 kHz: λh = h/τ_f · M_ii(M⁻¹)_ii = 2.5 × ≤ 1.10 on this
-            // arm (the drives' reflected inertia decouples the joints), under
-            // RK4's real-axis limit 2.79; F_c does not enter (ε ∝ F_c).
-            friction_time_constant_s: 2.0e-4,
+            // 1 ms as on NUAA-7 (was 0.2 ms, twice the old 10 kHz step): the
+            // friction's λh = h/τ_f · M_ii(M⁻¹)_ii = 0.5 × ≤ 1.10 on this arm
+            // at 2 kHz, against RK4's real-axis limit 2.79 (0.2 ms put it at
+            // 2.75); F_c does not enter (ε ∝ F_c). What the change does to
+            // the suite's metrics, measured: tools/friction_smoothing_change.py,
+            // docs/performance.md.
+            friction_time_constant_s: 1.0e-3,
             sensors: SensorConfig {
                 quantization: model
                     .joints
@@ -282,6 +291,8 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             Ok(RobotDefaults {
                 control_rate_hz: 100.0,
                 plant_rate_hz: 2000.0,
+                // RK4, not the midpoint rule: that amplifies a 1 µg change of
+                // the plant to 6.5 mrad under NABSMC (the study's sensitivity runs).
                 plant_integrator: Integrator::Rk4,
                 friction_time_constant_s: 1.0e-3,
                 sensors: SensorConfig {
