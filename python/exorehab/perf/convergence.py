@@ -352,6 +352,7 @@ def write(
 ) -> dict[str, pathlib.Path]:
     """runs.csv, summary.csv, convergence.png and convergence.md in ``out``."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -424,6 +425,9 @@ def write(
         ax.set_xlabel("ms per trial")
         ax.set_ylabel(f"relative error vs {REFERENCE_HZ / 1000:g} kHz RK4")
         ax.grid(True, which="both", alpha=0.3)
+        # Plain tick labels: the log axis's minor labels overlap over a decade this narrow.
+        ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     axes[0][0].legend(fontsize=6)
     fig.suptitle(f"Plant rate and scheme: metric error against cost ({machine})", fontsize=9)
     fig.tight_layout()
