@@ -523,7 +523,10 @@ def test_the_testers_unstable_runs_are_unstable_and_working_ones_are_not(tmp_pat
     assert not reason and values["saturation_time_s"] > 2.9 and values["rms_error"] > 0.5
     assert np.abs(trial.q_des[-1] - trial.q[-1]).max() < metrics.LOST_JOINT_RAD, "the last sample alone looks fine"
     assert values["unstable"] == 1.0
-    assert metrics.instability(entry.tasks[0], trial, robot).startswith("saturated 100% of the trial")
+    # Which whole-trial judgement speaks first moves with the plant (with ETS-MARSE's plant at 2 kHz the peak
+    # error, 1.18 rad, is checked before the saturation); the saturation one alone is tested above.
+    why = metrics.instability(entry.tasks[0], trial, robot)
+    assert why.startswith("saturated 100% of the trial") or "rad off its reference" in why, why
     b4 = ex.subjects.Subject("M", 1.77, 75.0, name="B4", spasticity="4")
     reason, values, trial = judged(default, "push", b4, 1)
     assert not reason and np.abs(trial.q_des - trial.q).max() > 10
