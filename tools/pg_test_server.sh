@@ -117,7 +117,11 @@ EOF
     as_owner "$bin/psql" -X -q -v ON_ERROR_STOP=1 -h "$dir/socket" -p "$port" -U postgres -d postgres >/dev/null <<EOF
 CREATE ROLE $user LOGIN CREATEDB PASSWORD '$password';
 CREATE DATABASE $db OWNER $user;
+GRANT pg_signal_backend TO $user;
 EOF
+    # pg_signal_backend: the tests drop each database WITH (FORCE), which must end every backend on it,
+    # an autovacuum worker included (it has no role, so only that membership may end it; a clean-clone
+    # CI run failed on "must be a member of the role whose process is being terminated").
     trap - EXIT
     echo "$port" >"$dir/port"
     say "$("$bin/postgres" --version) on 127.0.0.1:$port, folder $dir ($(awk -v a="$t0" -v b="$(date +%s.%N)" 'BEGIN{printf "%.1f", b-a}') s)"
