@@ -14,7 +14,11 @@ from typing import Annotated, Literal
 
 from pydantic import Field
 
+from exorehab import _core
 from exorehab.schema import Strict, load_toml
+
+#: The plant's Runge–Kutta schemes, by name (the core's ``Integrator``).
+PLANT_INTEGRATORS = tuple(_core.plant_integrators())
 
 __all__ = ["Scenario", "PlantParameters", "Impulse", "ConstantWrench", "SineWrench", "AddedMass", "CALIBRATIONS"]
 
@@ -114,7 +118,7 @@ class Scenario(Strict):
     control_rate_hz: float | None = Field(default=None, ge=1, le=100_000)
     plant_rate_hz: float | None = Field(default=None, ge=1, le=1_000_000)
     # The plant's explicit Runge–Kutta scheme (None: the robot's, docs/performance.md "Plant rate").
-    plant_integrator: Literal["rk4", "midpoint"] | None = None
+    plant_integrator: Literal[PLANT_INTEGRATORS] | None = None  # type: ignore[valid-type]
     sensors: Literal["realistic", "ideal"] = "realistic"
     delay: bool = False
     perturbation: float = Field(default=0.0, ge=0, lt=1)

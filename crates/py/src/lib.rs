@@ -195,6 +195,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(record::write_trial_mcap, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::truth_model, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::robot_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario::plant_integrators, m)?)?;
     m.add_function(wrap_pyfunction!(task::sample_task, m)?)?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
     m.add("Unreachable", m.py().get_type::<Unreachable>())?;

@@ -156,6 +156,18 @@ pub(crate) fn truth_model(
     Ok(PyRobot::new(m))
 }
 
+/// The plant's Runge–Kutta schemes: name → dynamics evaluations per step
+/// (`world::plant::Integrator`, the one definition the scenario schema and
+/// the convergence study read).
+#[pyfunction]
+pub(crate) fn plant_integrators(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let out = PyDict::new(py);
+    for i in Integrator::ALL {
+        out.set_item(i.name(), i.stages())?;
+    }
+    Ok(out)
+}
+
 /// Per-robot simulation defaults (rates, actuator), for display and docs.
 #[pyfunction]
 pub(crate) fn robot_defaults<'py>(py: Python<'py>, robot: &PyRobot) -> PyResult<Bound<'py, PyDict>> {

@@ -13,8 +13,10 @@ RK4 at :data:`FLOOR_HZ` (20 kHz) against the reference is the *floor*, the
 difference no plant configuration can remove. A configuration is
 *converged* when its median and 90th-percentile relative errors are within
 :data:`FLOOR_FACTOR` × the floor's (or within :data:`ABS_TOLERANCE`), it
-fails no more runs the reference does not than the floor does, and no
-stress run diverges (:func:`converged_plant`); each robot's default is its
+fails no more runs the reference does not than the floor does, no stress
+run diverges and a perturbation of the plant is not amplified beyond the
+floor's (:func:`sensitivity`, :func:`amplification`; all in
+:func:`converged_plant`); each robot's default is its
 cheapest converged configuration, by dynamics evaluations per simulated
 second (rate × stages), unless docs/performance.md "Plant rate" states
 otherwise (crates/core/src/world/scenario.rs, ``robot_defaults``).
@@ -34,7 +36,7 @@ import time
 
 import numpy as np
 
-from exorehab import calibration
+from exorehab import _core, calibration
 from exorehab.bench import pool
 from exorehab.bench.run import execute, plan
 from exorehab.bench.spec import Suite, population
@@ -49,8 +51,8 @@ FLOOR_FACTOR = 2.0
 #: held to when the plant changes, issue 19): a floor of 0.01 % does not make
 #: 0.05 % an error worth paying for.
 ABS_TOLERANCE = 0.01
-#: Stages per step of each scheme (crates/core/src/world/plant.rs, ``Integrator``).
-STAGES = {"rk4": 4, "midpoint": 2}
+#: Stages per step of each scheme (the core's ``Integrator``).
+STAGES = _core.plant_integrators()
 #: Plant configurations tried per robot: (rate Hz, scheme), each rate a
 #: multiple of the robot's control rate; the floor and the reference are RK4.
 CONFIGS = {
