@@ -49,7 +49,9 @@ def test_free_motion_conserves_energy():
         assert drift < 1e-6, f"{name}: energy drift {drift:.2e} of the potential-energy swing"
 
 
-@pytest.mark.parametrize(("integrator", "order", "rate"), [("rk4", 4, 50.0), ("midpoint", 2, 500.0)])
+@pytest.mark.parametrize(
+    ("integrator", "order", "rate"), [("rk4", 4, 50.0), ("rk3", 3, 200.0), ("midpoint", 2, 500.0)]
+)
 def test_each_plant_scheme_converges_at_its_order(integrator, order, rate):
     """Free motion under gravity (no friction, stops or actuator lag, ideal
     sensors): halving the plant step divides the error of q at the end, against
@@ -75,7 +77,7 @@ def test_the_plant_scheme_and_friction_smoothing_are_validated_and_applied():
     with pytest.raises(ValueError, match="friction_time_constant_s"):
         ex.Scenario.load({"plant": {"friction_time_constant_s": 0.0}})
     defaults = ex._core.robot_defaults(ETS)
-    assert defaults["plant_integrator"] in ("rk4", "midpoint") and defaults["friction_time_constant_s"] > 0
+    assert defaults["plant_integrator"] in ex._core.plant_integrators() and defaults["friction_time_constant_s"] > 0
     task = sine(ETS, 0.3)
     base = ex.simulate(ETS, ex.controllers.PID(), task)
     same = ex.simulate(ETS, ex.controllers.PID(), task, scenario={"plant_integrator": defaults["plant_integrator"]})

@@ -4,8 +4,8 @@ and Runge–Kutta scheme cost and what they change in the trials' metrics.
 Every run of the default suite's default scenario on the robot's document
 tasks (every controller, the first ``subjects`` patients; the suite's seeds)
 is run with the plant at several (rate, scheme) configurations
-(:data:`CONFIGS`: RK4 at several rates, the two-stage midpoint rule at
-some), and each run's metrics are compared with the same run with RK4 at
+(:data:`CONFIGS`: RK4 at several rates, Ralston's three-stage RK3 and the
+two-stage midpoint rule at some), and each run's metrics are compared with the same run with RK4 at
 :data:`REFERENCE_HZ` (50 kHz). The closed loops are sensitive: quantised
 sensors, noise and saturation make two accurate integrations of one run part
 by more than their truncation error. That spread is measured, not assumed:
@@ -59,6 +59,7 @@ CONFIGS = {
     "ets_marse": (
         (2000.0, "midpoint"),
         (4000.0, "midpoint"),
+        (2000.0, "rk3"),
         (2000.0, "rk4"),
         (4000.0, "rk4"),
         (10000.0, "rk4"),
@@ -68,6 +69,8 @@ CONFIGS = {
     "nuaa7": (
         (1000.0, "midpoint"),
         (2000.0, "midpoint"),
+        (1000.0, "rk3"),
+        (2000.0, "rk3"),
         (500.0, "rk4"),
         (1000.0, "rk4"),
         (2000.0, "rk4"),
@@ -78,6 +81,8 @@ CONFIGS = {
     "pam4": (
         (500.0, "midpoint"),
         (1000.0, "midpoint"),
+        (500.0, "rk3"),
+        (1000.0, "rk3"),
         (200.0, "rk4"),
         (500.0, "rk4"),
         (1000.0, "rk4"),

@@ -195,6 +195,12 @@ pub enum Integrator {
     /// step, stable on the real axis to λh = 2.79.
     #[default]
     Rk4,
+    /// Ralston's third-order Runge–Kutta (the three-stage, third-order
+    /// scheme of least truncation-error bound; Ralston 1962): three
+    /// evaluations per step, stable on the real axis to λh = 2.51 and on the
+    /// imaginary axis to |λh| = √3 (the midpoint rule's region holds no part
+    /// of the imaginary axis: an undamped oscillation grows under it).
+    Rk3,
     /// The explicit midpoint rule, second order: two evaluations per step,
     /// stable on the real axis to λh = 2.
     Midpoint,
@@ -202,12 +208,13 @@ pub enum Integrator {
 
 impl Integrator {
     /// Every scheme, by [`Integrator::name`].
-    pub const ALL: [Integrator; 2] = [Integrator::Rk4, Integrator::Midpoint];
+    pub const ALL: [Integrator; 3] = [Integrator::Rk4, Integrator::Rk3, Integrator::Midpoint];
 
     /// The name scenario files use.
     pub fn name(self) -> &'static str {
         match self {
             Integrator::Rk4 => "rk4",
+            Integrator::Rk3 => "rk3",
             Integrator::Midpoint => "midpoint",
         }
     }
@@ -216,6 +223,7 @@ impl Integrator {
     pub fn stages(self) -> usize {
         match self {
             Integrator::Rk4 => 4,
+            Integrator::Rk3 => 3,
             Integrator::Midpoint => 2,
         }
     }
@@ -649,7 +657,7 @@ impl Plant {
     }
 
     /// Advance by `dt` with the configured explicit Runge–Kutta scheme
-    /// ([`Integrator`]: classical RK4 or the midpoint rule; command held,
+    /// ([`Integrator`]: classical RK4, Ralston's RK3 or the midpoint rule; command held,
     /// wrenches sampled at the stage times, actuator lag exact), the end
     /// stops linearly implicit:
     /// while a joint is beyond its limit, each stage's forward dynamics solves
@@ -675,6 +683,7 @@ impl Plant {
         // Stages after the first: (fraction of dt, the slope they start from).
         let stages: &[(f64, usize)] = match self.config.integrator {
             Integrator::Rk4 => &[(0.5, 0), (0.5, 1), (1.0, 2)],
+            Integrator::Rk3 => &[(0.5, 0), (0.75, 1)],
             Integrator::Midpoint => &[(0.5, 0)],
         };
         for (stage, &(h, from)) in stages.iter().enumerate() {
@@ -694,6 +703,11 @@ impl Plant {
             Integrator::Rk4 => {
                 for i in 0..len {
                     self.y[i] += dt / 6.0 * (self.k[0][i] + 2.0 * self.k[1][i] + 2.0 * self.k[2][i] + self.k[3][i]);
+                }
+            }
+            Integrator::Rk3 => {
+                for i in 0..len {
+                    self.y[i] += dt / 9.0 * (2.0 * self.k[0][i] + 3.0 * self.k[1][i] + 4.0 * self.k[2][i]);
                 }
             }
             Integrator::Midpoint => {
