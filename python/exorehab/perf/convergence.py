@@ -350,8 +350,12 @@ def _times(entry: dict, table: list[dict]) -> str:
 
 
 def label(rate: float, integrator: str) -> str:
-    """'2 kHz RK4', '1 kHz midpoint'."""
-    return f"{rate / 1000:g} kHz {'RK4' if integrator == 'rk4' else integrator}"
+    """'2 kHz RK4', '2 kHz RK3', '1 kHz midpoint'."""
+    return f"{rate / 1000:g} kHz {integrator.upper() if integrator.startswith('rk') else integrator}"
+
+
+#: Plot styles per scheme (median, 90th percentile): one line style each.
+_STYLES = {"rk4": ("o-", "s--"), "rk3": ("D-.", "P-."), "midpoint": ("^:", "v:")}
 
 
 def write(
@@ -402,7 +406,8 @@ def write(
     robots = sorted({e["robot"] for e in table})
     fig, axes = plt.subplots(1, len(robots), figsize=(4.6 * len(robots), 3.8), squeeze=False)
     for ax, robot in zip(axes[0], robots, strict=True):
-        for integrator, style in (("rk4", ("o-", "s--")), ("midpoint", ("^:", "v:"))):
+        for integrator in STAGES:
+            style = _STYLES.get(integrator, ("x-", "+--"))
             rows_r = sorted(
                 (
                     e

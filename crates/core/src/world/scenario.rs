@@ -211,17 +211,18 @@ pub struct RobotDefaults {
 /// Plant rates and schemes from the convergence study (`exorehab perf
 /// convergence`, docs/performance.md "Plant rate"), the rule's picks (the
 /// cheapest converged configuration by dynamics evaluations per simulated
-/// second) but for PAM-4's. ETS-MARSE: RK4 at 2 kHz (was 10 kHz); the
-/// midpoint rule diverges on the stiffest plant its calibration admits.
+/// second) but for PAM-4's. ETS-MARSE: Ralston's RK3 at 2 kHz (was RK4 at
+/// 10 kHz); the midpoint rule diverges on the stiffest plant its
+/// calibration admits.
 /// NUAA-7: RK4 at 2 kHz (unchanged); below 2 kHz stress runs diverge (six
 /// laws at their default gains at 500 Hz, the stiffest admissible subject
-/// at 1 kHz), and the midpoint rule at 2 kHz amplifies a perturbation of the
-/// plant far beyond the floor. PAM-4's RK4 at 1 kHz is a judgement (the rule
+/// at 1 kHz), and the midpoint rule and RK3 at 2 kHz amplify a perturbation
+/// of the plant far beyond the floor. PAM-4's RK4 at 1 kHz is a judgement (the rule
 /// says RK4 at 20 kHz; its errors do not fall with the rate), with the
 /// reasons in the docs. The friction smoothing's time constant is 1 ms on
 /// both 7-DOF robots.
 ///
-/// - ets_marse (002): control 2 kHz (500 µs), plant 2 kHz (RK4); Hall-sensor
+/// - ets_marse (002): control 2 kHz (500 µs), plant 2 kHz (RK3); Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
 ///   states per motor turn), velocity by differentiation + 20 Hz low-pass (with 40 Hz the
 ///   quantisation noise drives PD-type laws at default gains into a limit cycle);
@@ -260,12 +261,15 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
         "ets_marse" => Ok(RobotDefaults {
             control_rate_hz: 2000.0,
             plant_rate_hz: 2000.0,
-            // RK4, not the midpoint rule: the compliant harmonic drives the
-            // calibration admits (3× the catalogue's stiffness) diverge under it.
-            plant_integrator: Integrator::Rk4,
+            // Ralston's RK3, the study's pick (three evaluations per step;
+            // RK4 was the pick before RK3 was tried). Not the midpoint rule:
+            // the compliant harmonic drives the calibration admits (3× the
+            // catalogue's stiffness) diverge under it; RK3 is stable on the
+            // imaginary axis to |λh| = √3 and they do not.
+            plant_integrator: Integrator::Rk3,
             // 1 ms as on NUAA-7 (was 0.2 ms, twice the old 10 kHz step): the
             // friction's λh = h/τ_f · M_ii(M⁻¹)_ii = 0.5 × ≤ 1.10 on this arm
-            // at 2 kHz, against RK4's real-axis limit 2.79 (0.2 ms put it at
+            // at 2 kHz, against RK3's real-axis limit 2.51 (RK4's 2.79; 0.2 ms put it at
             // 2.75); F_c does not enter (ε ∝ F_c). What the change does to
             // the suite's metrics, measured: tools/friction_smoothing_change.py,
             // docs/performance.md.
@@ -291,8 +295,10 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             Ok(RobotDefaults {
                 control_rate_hz: 100.0,
                 plant_rate_hz: 2000.0,
-                // RK4, not the midpoint rule: that amplifies a 1 µg change of
-                // the plant to 6.5 mrad under NABSMC (the study's sensitivity runs).
+                // RK4, not the midpoint rule or RK3: they amplify a 1 µg change
+                // of the plant far beyond the floor under the sliding-mode laws
+                // (6.5 mrad under NABSMC with the midpoint rule; the study's
+                // sensitivity runs).
                 plant_integrator: Integrator::Rk4,
                 friction_time_constant_s: 1.0e-3,
                 sensors: SensorConfig {
