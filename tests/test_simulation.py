@@ -50,7 +50,8 @@ def test_free_motion_conserves_energy():
 
 
 @pytest.mark.parametrize(
-    ("integrator", "order", "rate"), [("rk4", 4, 50.0), ("rk3", 3, 200.0), ("midpoint", 2, 500.0)]
+    ("integrator", "order", "rate"),
+    [("rk4", 4, 50.0), ("rk3", 3, 200.0), ("midpoint", 2, 500.0), ("semi_implicit_euler", 1, 2000.0)],
 )
 def test_each_plant_scheme_converges_at_its_order(integrator, order, rate):
     """Free motion under gravity (no friction, stops or actuator lag, ideal

@@ -4,8 +4,8 @@ and Runge–Kutta scheme cost and what they change in the trials' metrics.
 Every run of the default suite's default scenario on the robot's document
 tasks (every controller, the first ``subjects`` patients; the suite's seeds)
 is run with the plant at several (rate, scheme) configurations
-(:data:`CONFIGS`: RK4 at several rates, Ralston's three-stage RK3 and the
-two-stage midpoint rule at some), and each run's metrics are compared with the same run with RK4 at
+(:data:`CONFIGS`: RK4 at several rates, Ralston's three-stage RK3, the
+two-stage midpoint rule and one-stage semi-implicit Euler at some), and each run's metrics are compared with the same run with RK4 at
 :data:`REFERENCE_HZ` (50 kHz). The closed loops are sensitive: quantised
 sensors, noise and saturation make two accurate integrations of one run part
 by more than their truncation error. That spread is measured, not assumed:
@@ -59,6 +59,8 @@ CONFIGS = {
     "ets_marse": (
         (2000.0, "midpoint"),
         (4000.0, "midpoint"),
+        (2000.0, "semi_implicit_euler"),
+        (4000.0, "semi_implicit_euler"),
         (2000.0, "rk3"),
         (2000.0, "rk4"),
         (4000.0, "rk4"),
@@ -69,6 +71,8 @@ CONFIGS = {
     "nuaa7": (
         (1000.0, "midpoint"),
         (2000.0, "midpoint"),
+        (2000.0, "semi_implicit_euler"),
+        (5000.0, "semi_implicit_euler"),
         (1000.0, "rk3"),
         (2000.0, "rk3"),
         (500.0, "rk4"),
@@ -81,6 +85,8 @@ CONFIGS = {
     "pam4": (
         (500.0, "midpoint"),
         (1000.0, "midpoint"),
+        (1000.0, "semi_implicit_euler"),
+        (2000.0, "semi_implicit_euler"),
         (500.0, "rk3"),
         (1000.0, "rk3"),
         (200.0, "rk4"),
@@ -350,12 +356,13 @@ def _times(entry: dict, table: list[dict]) -> str:
 
 
 def label(rate: float, integrator: str) -> str:
-    """'2 kHz RK4', '2 kHz RK3', '1 kHz midpoint'."""
-    return f"{rate / 1000:g} kHz {integrator.upper() if integrator.startswith('rk') else integrator}"
+    """'2 kHz RK4', '2 kHz RK3', '1 kHz midpoint', '2 kHz semi-implicit Euler'."""
+    name = {"semi_implicit_euler": "semi-implicit Euler"}.get(integrator, integrator)
+    return f"{rate / 1000:g} kHz {name.upper() if name.startswith('rk') else name}"
 
 
 #: Plot styles per scheme (median, 90th percentile): one line style each.
-_STYLES = {"rk4": ("o-", "s--"), "rk3": ("D-.", "P-."), "midpoint": ("^:", "v:")}
+_STYLES = {"rk4": ("o-", "s--"), "rk3": ("D-.", "P-."), "midpoint": ("^:", "v:"), "semi_implicit_euler": ("*-", "X--")}
 
 
 def write(

@@ -204,11 +204,19 @@ pub enum Integrator {
     /// The explicit midpoint rule, second order: two evaluations per step,
     /// stable on the real axis to λh = 2.
     Midpoint,
+    /// Semi-implicit (symplectic) Euler, MuJoCo's default: one evaluation
+    /// per step, the velocities first (v ← v + h·v̇), then the positions
+    /// from the new velocities (q ← q + h·v), cable motors included. First
+    /// order, but an undamped oscillation neither grows nor decays under it
+    /// up to ωh = 2 (it is symplectic), where the explicit Runge–Kutta
+    /// schemes of order ≤ 2 add energy; a damped mode is stable to λh = 2.
+    SemiImplicitEuler,
 }
 
 impl Integrator {
     /// Every scheme, by [`Integrator::name`].
-    pub const ALL: [Integrator; 3] = [Integrator::Rk4, Integrator::Rk3, Integrator::Midpoint];
+    pub const ALL: [Integrator; 4] =
+        [Integrator::Rk4, Integrator::Rk3, Integrator::Midpoint, Integrator::SemiImplicitEuler];
 
     /// The name scenario files use.
     pub fn name(self) -> &'static str {
@@ -216,6 +224,7 @@ impl Integrator {
             Integrator::Rk4 => "rk4",
             Integrator::Rk3 => "rk3",
             Integrator::Midpoint => "midpoint",
+            Integrator::SemiImplicitEuler => "semi_implicit_euler",
         }
     }
 
@@ -225,6 +234,7 @@ impl Integrator {
             Integrator::Rk4 => 4,
             Integrator::Rk3 => 3,
             Integrator::Midpoint => 2,
+            Integrator::SemiImplicitEuler => 1,
         }
     }
 
@@ -657,7 +667,8 @@ impl Plant {
     }
 
     /// Advance by `dt` with the configured explicit Runge–Kutta scheme
-    /// ([`Integrator`]: classical RK4, Ralston's RK3 or the midpoint rule; command held,
+    /// ([`Integrator`]: classical RK4, Ralston's RK3, the midpoint rule or
+    /// semi-implicit Euler; command held,
     /// wrenches sampled at the stage times, actuator lag exact), the end
     /// stops linearly implicit:
     /// while a joint is beyond its limit, each stage's forward dynamics solves
@@ -685,6 +696,7 @@ impl Plant {
             Integrator::Rk4 => &[(0.5, 0), (0.5, 1), (1.0, 2)],
             Integrator::Rk3 => &[(0.5, 0), (0.75, 1)],
             Integrator::Midpoint => &[(0.5, 0)],
+            Integrator::SemiImplicitEuler => &[],
         };
         for (stage, &(h, from)) in stages.iter().enumerate() {
             for i in 0..len {
@@ -713,6 +725,19 @@ impl Plant {
             Integrator::Midpoint => {
                 for i in 0..len {
                     self.y[i] += dt * self.k[1][i];
+                }
+            }
+            Integrator::SemiImplicitEuler => {
+                // y = [q, q̇, q_m, q̇_m]: each velocity block, then the
+                // position block before it from the updated velocities.
+                let (n, c) = (self.n, (len - 2 * self.n) / 2);
+                for (pos, vel, m) in [(0, n, n), (2 * n, 2 * n + c, c)] {
+                    for i in vel..vel + m {
+                        self.y[i] += dt * self.k[0][i];
+                    }
+                    for i in pos..pos + m {
+                        self.y[i] += dt * self.y[i + (vel - pos)];
+                    }
                 }
             }
         }
