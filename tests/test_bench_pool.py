@@ -1,6 +1,8 @@
-"""The bench's worker processes: one BLAS thread each unless the user said otherwise."""
+"""The bench's worker processes: one BLAS thread each unless the user said otherwise, and a
+malloc that keeps a freed trial log's memory for the next run."""
 
 import os
+import resource
 
 from exorehab.bench import pool
 
@@ -28,3 +30,26 @@ def test_a_users_thread_count_is_kept(monkeypatch):
     got = []
     pool.run_all(_threads, [0], 1, None, got.append, lambda item, why: got.append(why))
     assert got[0][0] == "2"
+
+
+def _faults_of_two_logs(_item):
+    import numpy as np
+
+    faults = []
+    for _ in range(2):
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        log = np.ones(2_000_000)  # 16 MB, written through: a trial log's channel
+        faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+        del log
+    return faults, os.environ.get("GLIBC_TUNABLES")
+
+
+def test_a_worker_reuses_a_freed_log_instead_of_faulting_it_in_again(monkeypatch):
+    monkeypatch.delenv("GLIBC_TUNABLES", raising=False)
+    got = []
+    pool.run_all(_faults_of_two_logs, [0], 1, None, got.append, lambda item, why: got.append(why))
+    (first, second), tunables = got[0]
+    assert tunables == pool.WORKER_ENV["GLIBC_TUNABLES"]
+    # The first log is faulted in; the second, the same size, reuses its memory. (Without the
+    # tunable glibc maps the second afresh too: 841 then 317 faults here, 2026-12-24.)
+    assert first > 50 and second <= first // 10, got

@@ -38,7 +38,7 @@ pub use multibody::kinematics::{
 pub use multibody::model::{
     Drive, Frame, FrameId, Friction, Joint, JointLimits, LinkInertial, Model, MAX_DOF, MAX_LENGTH_M, MAX_MASS_KG,
 };
-pub use multibody::regressor::{joint_torque_regressor, slotine_li_regressor};
+pub use multibody::regressor::{joint_torque_regressor, slotine_li_products, slotine_li_regressor};
 pub use multibody::spatial::{Force, Inertia, Motion, SE3};
 pub use multibody::urdf::{model_from_urdf_file, model_from_urdf_str, read_model_file, MAX_LINKS, MAX_URDF_BYTES};
 pub use world::actuator::PamMuscle;

@@ -171,6 +171,40 @@ fn slotine_li_regressor_times_parameters_is_m_qddr_plus_c_qdr_plus_g() {
 }
 
 #[test]
+fn slotine_li_products_are_the_regressors_products() {
+    // torque += Y_SL·π and grad = Y_SLᵀ·s without forming Y_SL: against the
+    // products of the regressor itself, on every model (the tree included).
+    let mut rng = StdRng::seed_from_u64(7);
+    for model in models() {
+        let n = model.dof();
+        let mut d = Data::new(&model);
+        let mut y = DMatrix::zeros(n, 10 * n);
+        let (mut torque, mut grad) = (vec![0.0; n], vec![0.0; 10 * n]);
+        for _ in 0..STATES {
+            let (q, qd) = (random(&mut rng, n, 3.0), random(&mut rng, n, 2.0));
+            let (qd_r, qdd_r) = (random(&mut rng, n, 2.0), random(&mut rng, n, 5.0));
+            let pi = random(&mut rng, 10 * n, 1.0);
+            let (s, start) = (random(&mut rng, n, 1.0), random(&mut rng, n, 1.0));
+            slotine_li_regressor(&model, &mut d, &q, &qd, &qd_r, &qdd_r, &mut y).unwrap();
+            torque.copy_from_slice(&start);
+            slotine_li_products(&model, &mut d, &q, &qd, &qd_r, &qdd_r, &pi, &s, &mut torque, &mut grad).unwrap();
+            let expected = &y * DVector::from_column_slice(&pi) + DVector::from_column_slice(&start);
+            assert_close(&col(&DVector::from_column_slice(&torque)), &col(&expected), 1e-12, "torque = start + Y_SL π");
+            let expected = y.transpose() * DVector::from_column_slice(&s);
+            assert_close(&col(&DVector::from_column_slice(&grad)), &col(&expected), 1e-12, "grad = Y_SLᵀ s");
+        }
+    }
+    let model = robots::pam4();
+    let mut d = Data::new(&model);
+    let z = [0.0; 4];
+    let (mut torque, mut grad) = (vec![0.0; 4], vec![0.0; 40]);
+    let arg = |r: Result<()>| matches!(r, Err(Error::Argument { .. }));
+    assert!(arg(slotine_li_products(&model, &mut d, &z, &z, &z, &z, &[0.0; 30], &z, &mut torque, &mut grad)));
+    assert!(arg(slotine_li_products(&model, &mut d, &z, &z, &z, &z, &[0.0; 40], &z, &mut torque, &mut grad[..39])));
+    assert!(arg(slotine_li_products(&model, &mut d, &z, &z, &z, &z, &[f64::NAN; 40], &z, &mut torque, &mut grad)));
+}
+
+#[test]
 fn slotine_li_regressor_rejects_bad_sizes_and_values() {
     let model = robots::pam4();
     let mut d = Data::new(&model);

@@ -74,11 +74,25 @@ def _describe_exit(code: int | None) -> str:
     return f"worker died (exit code {code})"
 
 
-#: Environment of a worker: one BLAS/OpenMP thread each. A worker is one
-#: run at a time on one core; OpenBLAS's own threads only spun against the
-#: other workers (2 % of the quick suite's time, issue 19). A value the
-#: user set is kept.
-WORKER_THREADS_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Environment of a worker (a value the user set is kept):
+#:
+#: - one BLAS/OpenMP thread each. A worker is one run at a time on one core;
+#:   OpenBLAS's own threads only spun against the other workers (2 % of the
+#:   quick suite's time, issue 19).
+#: - glibc's malloc keeps freed blocks up to 32 MB in its heap instead of
+#:   returning them to the kernel (``mmap_threshold``, its largest value,
+#:   and ``trim_threshold``). A trial's log is one block per channel, up to
+#:   a few MB each, so otherwise every run mapped its log afresh and took a
+#:   page fault per 4 KB of it: 6–7 % of the suite's time (every 10th run of
+#:   the default suite, 11.6–12.5 s against 10.9–11.7 s, three runs each,
+#:   2026-12-24). A worker's memory stays at its peak between runs; the
+#:   arithmetic is untouched. Ignored by other C libraries.
+WORKER_ENV = {
+    "OPENBLAS_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "GLIBC_TUNABLES": "glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=1073741824",
+}
 
 
 class _Slot:
@@ -86,7 +100,7 @@ class _Slot:
         self.conn, child = ctx.Pipe(duplex=True)
         self.proc = ctx.Process(target=_worker, args=(child, os.getpid(), fn), daemon=True, name="exorehab-bench")
         # A spawned interpreter takes the environment at its start (numpy reads it on import).
-        added = {k: v for k, v in WORKER_THREADS_ENV.items() if k not in os.environ}
+        added = {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
         os.environ.update(added)
         try:
             self.proc.start()

@@ -1,11 +1,12 @@
 """The plant integrator's convergence study: what each robot's plant rate
-and Runge–Kutta scheme cost and what they change in the trials' metrics.
+and integration scheme cost and what they change in the trials' metrics.
 
 Every run of the default suite's default scenario on the robot's document
 tasks (every controller, the first ``subjects`` patients; the suite's seeds)
 is run with the plant at several (rate, scheme) configurations
 (:data:`CONFIGS`: RK4 at several rates, Ralston's three-stage RK3, the
-two-stage midpoint rule and one-stage semi-implicit Euler at some), and each run's metrics are compared with the same run with RK4 at
+two-stage midpoint rule and one-stage semi-implicit Euler at some), and each
+run's metrics are compared with the same run with RK4 at
 :data:`REFERENCE_HZ` (50 kHz). The closed loops are sensitive: quantised
 sensors, noise and saturation make two accurate integrations of one run part
 by more than their truncation error. That spread is measured, not assumed:
@@ -361,8 +362,13 @@ def label(rate: float, integrator: str) -> str:
     return f"{rate / 1000:g} kHz {name.upper() if name.startswith('rk') else name}"
 
 
-#: Plot styles per scheme (median, 90th percentile): one line style each.
-_STYLES = {"rk4": ("o-", "s--"), "rk3": ("D-.", "P-."), "midpoint": ("^:", "v:"), "semi_implicit_euler": ("*-", "X--")}
+#: Plot colour and marker per scheme.
+_STYLES = {
+    "rk4": ("tab:blue", "o"),
+    "rk3": ("tab:green", "D"),
+    "midpoint": ("tab:orange", "^"),
+    "semi_implicit_euler": ("tab:red", "*"),
+}
 
 
 def write(
@@ -411,10 +417,12 @@ def write(
         summary.writeheader()
         summary.writerows({k: json.dumps(v) if isinstance(v, dict) else v for k, v in e.items()} for e in table)
     robots = sorted({e["robot"] for e in table})
-    fig, axes = plt.subplots(1, len(robots), figsize=(4.6 * len(robots), 3.8), squeeze=False)
-    for ax, robot in zip(axes[0], robots, strict=True):
+    # One row per metric, one column per robot; per scheme one colour and
+    # marker, the median solid and the 90th percentile faded.
+    fig, axes = plt.subplots(len(METRICS), len(robots), figsize=(4.6 * len(robots), 3.3 * len(METRICS)), squeeze=False)
+    for col, robot in enumerate(robots):
         for integrator in STAGES:
-            style = _STYLES.get(integrator, ("x-", "+--"))
+            colour, marker = _STYLES.get(integrator, ("black", "x"))
             rows_r = sorted(
                 (
                     e
@@ -426,27 +434,45 @@ def write(
             if not rows_r:
                 continue
             cost = [e["ms_per_run"] for e in rows_r]
-            for m, st in zip(METRICS, style, strict=True):
-                ax.loglog(cost, [max(e[f"{m}_p50"], 1e-6) for e in rows_r], st, label=f"{integrator} {m} median")
+            for panel, m in enumerate(METRICS):
+                ax = axes[panel][col]
+                name = label(1000.0, integrator).removeprefix("1 kHz ")
                 ax.loglog(
-                    cost, [max(e[f"{m}_p90"], 1e-6) for e in rows_r], st, alpha=0.4, label=f"{integrator} {m} p90"
+                    cost,
+                    [max(e[f"{m}_p50"], 1e-6) for e in rows_r],
+                    "-",
+                    marker=marker,
+                    color=colour,
+                    label=f"{name}, median",
                 )
-            for k, e in enumerate(rows_r):
-                ax.annotate(
-                    label(e["rate_hz"], e["integrator"]),
-                    (e["ms_per_run"], max(e["rms_error_p50"], 1e-6)),
-                    fontsize=6,
-                    xytext=(2, 6 if k % 2 else -9),
-                    textcoords="offset points",
+                ax.loglog(
+                    cost,
+                    [max(e[f"{m}_p90"], 1e-6) for e in rows_r],
+                    "--",
+                    marker=marker,
+                    color=colour,
+                    alpha=0.35,
+                    label=f"{name}, 90th percentile",
                 )
+                for k, e in enumerate(rows_r):
+                    ax.annotate(
+                        f"{e['rate_hz'] / 1000:g}",
+                        (e["ms_per_run"], max(e[f"{m}_p50"], 1e-6)),
+                        fontsize=6,
+                        color=colour,
+                        xytext=(2, 5 if k % 2 else -8),
+                        textcoords="offset points",
+                    )
         chosen = converged_plant(table, robot)
-        ax.set_title(f"{robot}: cheapest converged {label(*chosen)}" if chosen else robot, fontsize=9)
-        ax.set_xlabel("ms per trial")
-        ax.set_ylabel(f"relative error vs {REFERENCE_HZ / 1000:g} kHz RK4")
-        ax.grid(True, which="both", alpha=0.3)
-        # Plain tick labels: the log axis's minor labels overlap over a decade this narrow.
-        ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
-        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        axes[0][col].set_title(f"{robot}: cheapest converged {label(*chosen)}" if chosen else robot, fontsize=9)
+        for panel, m in enumerate(METRICS):
+            ax = axes[panel][col]
+            ax.set_xlabel("ms per trial (labels: plant rate, kHz)")
+            ax.set_ylabel(f"{m}: relative error vs {REFERENCE_HZ / 1000:g} kHz RK4", fontsize=8)
+            ax.grid(True, which="both", alpha=0.3)
+            # Plain tick labels: the log axis's minor labels overlap over a decade this narrow.
+            ax.xaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     axes[0][0].legend(fontsize=6)
     fig.suptitle(f"Plant rate and scheme: metric error against cost ({machine})", fontsize=9)
     fig.tight_layout()

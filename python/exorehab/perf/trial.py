@@ -46,8 +46,8 @@ ROBOT = "ets_marse"
 AMPLITUDE = {"shoulder_ie": 0.3, "elbow_fe": 0.4, "forearm_ps": 0.3}
 FREQUENCY_HZ = 0.5
 CONTROL_RATE_HZ = 2000.0
-# Control 2 kHz (robot default), realistic sensors (default); RK4, which the reference loop
-# reproduces (the robot's default scheme is the midpoint rule, docs/performance.md "Plant rate").
+# Control 2 kHz (robot default), realistic sensors (default); RK4 at the control rate, which the
+# reference loop reproduces (not the robot's default plant: docs/performance.md "Plant rate").
 SCENARIO = {"plant_rate_hz": CONTROL_RATE_HZ, "plant_integrator": "rk4"}
 OMEGA = 2.0 * math.pi * 8.0  # CTC bandwidth (rad/s), exorehab's default at 2 kHz
 VELOCITY_CUTOFF_HZ = 20.0  # ETS-MARSE velocity low-pass (the core default, crates/core/src/world/scenario.rs)

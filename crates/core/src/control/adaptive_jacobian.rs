@@ -19,7 +19,7 @@
 //! kinematic regressor, filter and pseudo-inverse as AVSMC keep the
 //! comparison about the control law. K s also damps the null space.
 
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::Vector3;
 
 use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
 use super::registry::ControllerSpec;
@@ -28,7 +28,7 @@ use super::{check_gains, ControlContext, ControlInput, Controller, Interfaces, N
 use crate::error::{Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::model::Model;
-use crate::multibody::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
+use crate::multibody::regressor::{descend_parameters, slotine_li_products};
 
 const fn scalar(name: &'static str, unit: &'static str, default: f64, meaning: &'static str) -> ParamSpec {
     ParamSpec { meaning, ..ParamSpec::new(name, unit, Shape::Scalar, default, Bounds::at_least(0.0)) }
@@ -112,7 +112,8 @@ pub struct AdaptiveJacobian {
     kin: Option<KinematicRegressor>,
     pi0: Vec<f64>,
     pi: Vec<f64>,
-    y: DMatrix<f64>,
+    /// Y_SLᵀ·s of the last step (the adaptation's direction).
+    grad: Vec<f64>,
     qd_r: Vec<f64>,
     qdd_r: Vec<f64>,
     s: Vec<f64>,
@@ -130,7 +131,7 @@ impl AdaptiveJacobian {
             kin: None,
             pi0: Vec::new(),
             pi: Vec::new(),
-            y: DMatrix::zeros(0, 0),
+            grad: Vec::new(),
             qd_r: Vec::new(),
             qdd_r: Vec::new(),
             s: Vec::new(),
@@ -164,7 +165,7 @@ impl Controller for AdaptiveJacobian {
         self.kin = Some(KinematicRegressor::new(model, model.end_effector)?);
         self.pi0 = model.inertial_parameters();
         self.pi = self.pi0.clone();
-        self.y = DMatrix::zeros(n, self.pi.len());
+        self.grad = vec![0.0; self.pi.len()];
         self.qd_r = vec![0.0; n];
         self.qdd_r = vec![0.0; n];
         self.s = vec![0.0; n];
@@ -200,10 +201,10 @@ impl Controller for AdaptiveJacobian {
             self.s[i] = x.qd[i] - self.qd_r[i];
             out[i] = -kin.jt(n, i, &cart) - self.k[i] * self.s[i];
         }
-        slotine_li_regressor(model, data, x.q, x.qd, &self.qd_r, &self.qdd_r, &mut self.y)?;
-        add_regressor_torque(&self.y, &self.pi, out);
+        // out += Y_SL·π̂_d and grad = Y_SLᵀ·s, both from π̂_d before the adaptation.
+        slotine_li_products(model, data, x.q, x.qd, &self.qd_r, &self.qdd_r, &self.pi, &self.s, out, &mut self.grad)?;
         if g.gamma_d > 0.0 {
-            adapt_parameters(&self.y, &self.s, g.gamma_d * x.dt, true, &mut self.pi);
+            descend_parameters(&self.grad, g.gamma_d * x.dt, true, &mut self.pi);
         }
         kin.adapt(g.kf, g.kv, g.kp + g.alpha * g.kv, &e_x, x.dt);
         self.e_x = e_x;

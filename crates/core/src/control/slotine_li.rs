@@ -17,15 +17,13 @@
 //! (σ-modification, dead zone): unmodelled torques and measurement noise
 //! act as disturbances that K_D s rejects but that can also make π̂ drift.
 
-use nalgebra::DMatrix;
-
 use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
 use super::registry::ControllerSpec;
 use super::{check_gains, ControlContext, ControlInput, Controller, Needs};
 use crate::error::{check_vector, Error, Result};
 use crate::multibody::data::Data;
 use crate::multibody::model::Model;
-use crate::multibody::regressor::{adapt_parameters, add_regressor_torque, slotine_li_regressor};
+use crate::multibody::regressor::{descend_parameters, slotine_li_products};
 
 /// Registry entry.
 pub const SPEC: ControllerSpec = ControllerSpec {
@@ -86,7 +84,8 @@ pub struct SlotineLi {
     pub project_mass: bool,
     pi0: Vec<f64>,
     pi: Vec<f64>,
-    y: DMatrix<f64>,
+    /// Y_SLᵀ·s of the last step (the adaptation's direction).
+    grad: Vec<f64>,
     qd_r: Vec<f64>,
     qdd_r: Vec<f64>,
     s: Vec<f64>,
@@ -102,7 +101,7 @@ impl SlotineLi {
             project_mass: true,
             pi0: Vec::new(),
             pi: Vec::new(),
-            y: DMatrix::zeros(0, 0),
+            grad: Vec::new(),
             qd_r: Vec::new(),
             qdd_r: Vec::new(),
             s: Vec::new(),
@@ -129,7 +128,7 @@ impl Controller for SlotineLi {
         }
         self.pi0 = model.inertial_parameters();
         self.pi = self.pi0.clone();
-        self.y = DMatrix::zeros(n, 10 * n);
+        self.grad = vec![0.0; 10 * n];
         self.qd_r = vec![0.0; n];
         self.qdd_r = vec![0.0; n];
         self.s = vec![0.0; n];
@@ -163,13 +162,13 @@ impl Controller for SlotineLi {
             self.qdd_r[i] = x.qdd_des[i] - self.lambda[i] * de;
             self.s[i] = de + self.lambda[i] * e;
         }
-        slotine_li_regressor(model, data, x.q, x.qd, &self.qd_r, &self.qdd_r, &mut self.y)?;
         for i in 0..n {
             out[i] = model.joints[i].drive.armature * self.qdd_r[i] - self.kd[i] * self.s[i];
         }
-        add_regressor_torque(&self.y, &self.pi, out);
+        // out += Y_SL·π̂ and grad = Y_SLᵀ·s, both from π̂ before the adaptation.
+        slotine_li_products(model, data, x.q, x.qd, &self.qd_r, &self.qdd_r, &self.pi, &self.s, out, &mut self.grad)?;
         if self.gamma > 0.0 {
-            adapt_parameters(&self.y, &self.s, self.gamma * x.dt, self.project_mass, &mut self.pi);
+            descend_parameters(&self.grad, self.gamma * x.dt, self.project_mass, &mut self.pi);
         }
         Ok(())
     }

@@ -65,6 +65,8 @@ pub struct Data {
     pub qd_sl: Vec<f64>,
     /// Per body, its ten parameter forces (world axes) combined over those evaluations.
     pub sl_f: Vec<[Force; 10]>,
+    /// Per body, Σ s_j S_j over its supporting joints (`slotine_li_products`).
+    pub sl_w: Vec<Motion>,
 }
 
 impl Data {
@@ -99,6 +101,7 @@ impl Data {
             y: DMatrix::zeros(n, 10 * n),
             qd_sl: vec![0.0; n],
             sl_f: vec![[Force::zero(); 10]; n],
+            sl_w: vec![Motion::zero(); n],
         }
     }
 }

@@ -108,24 +108,101 @@ pub fn slotine_li_regressor(
     out: &mut DMatrix<f64>,
 ) -> Result<()> {
     let n = model.dof();
-    check_workspace(model, data)?;
-    check_vector("q", q, n)?;
-    check_vector("qd", qd, n)?;
-    check_vector("qd_r", qd_r, n)?;
-    check_vector("qdd_r", qdd_r, n)?;
     if out.nrows() != n || out.ncols() != 10 * n {
         return Err(Error::argument(
             "out",
             format!("expected shape ({n}, {}), got ({}, {})", 10 * n, out.nrows(), out.ncols()),
         ));
     }
+    slotine_li_forces(model, data, q, qd, qd_r, qdd_r)?;
+    out.fill(0.0);
+    for i in 0..n {
+        for &j in &model.joints[i].support {
+            let s = data.o_s[j];
+            for (k, f) in data.sl_f[i].iter().enumerate() {
+                out[(j, 10 * i + k)] = s.dot(f);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The two products a Slotine–Li adaptive law takes from its regressor,
+/// without forming it: `torque += Y_SL·π` and `grad = Y_SLᵀ·s` (the
+/// adaptation's direction, [`descend_parameters`]), Y_SL as in
+/// [`slotine_li_regressor`] (same passes, same parameter forces).
+///
+/// Y_SL[j, block i] = S_jᵀ·A_i for every joint j supporting body i, so
+/// (Y_SL·π)_j = S_j · Σ_{i in j's subtree} A_i π_i, the bodies' forces summed
+/// leaves to root, and (Y_SLᵀ·s)_i = A_iᵀ · Σ_{j supporting i} s_j S_j, a
+/// twist summed root to leaves: O(n) where the regressor's projection is
+/// O(n²), and no n × 10n matrix (issue 19: the regressor and its two
+/// products were 9 % of the default suite's time). Equal to the products of
+/// the regressor to rounding (crates/core/tests/properties.rs).
+#[allow(clippy::too_many_arguments)]
+pub fn slotine_li_products(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    qd: &[f64],
+    qd_r: &[f64],
+    qdd_r: &[f64],
+    pi: &[f64],
+    s: &[f64],
+    torque: &mut [f64],
+    grad: &mut [f64],
+) -> Result<()> {
+    let n = model.dof();
+    check_vector("pi", pi, 10 * n)?;
+    check_vector("s", s, n)?;
+    for (name, len, expected) in [("torque", torque.len(), n), ("grad", grad.len(), 10 * n)] {
+        if len != expected {
+            return Err(Error::argument(name, format!("expected {expected} values, got {len}")));
+        }
+    }
+    slotine_li_forces(model, data, q, qd, qd_r, qdd_r)?;
+    for i in 0..n {
+        let mut f = Force::zero();
+        for (k, a) in data.sl_f[i].iter().enumerate() {
+            let p = pi[10 * i + k];
+            f = Force { lin: f.lin + a.lin * p, ang: f.ang + a.ang * p };
+        }
+        data.f[i] = f;
+    }
+    for i in (0..n).rev() {
+        let f = data.f[i];
+        torque[i] += data.o_s[i].dot(&f);
+        if let Some(p) = model.joints[i].parent {
+            data.f[p] = data.f[p].add(&f);
+        }
+    }
+    for i in 0..n {
+        let w = model.joints[i].parent.map_or(Motion::zero(), |p| data.sl_w[p]).add(&data.o_s[i].scale(s[i]));
+        data.sl_w[i] = w;
+        for (k, a) in data.sl_f[i].iter().enumerate() {
+            grad[10 * i + k] = w.dot(a);
+        }
+    }
+    Ok(())
+}
+
+/// The Slotine–Li regressor's per-body parameter forces in world axes,
+/// combined over its two evaluations, into `data.sl_f`; the world joint axes
+/// into `data.o_s`.
+fn slotine_li_forces(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], qd_r: &[f64], qdd_r: &[f64]) -> Result<()> {
+    let n = model.dof();
+    check_workspace(model, data)?;
+    check_vector("q", q, n)?;
+    check_vector("qd", qd, n)?;
+    check_vector("qd_r", qd_r, n)?;
+    check_vector("qdd_r", qdd_r, n)?;
     // (sign of q̇_r, velocity scale, weight) of the two evaluations.
     const PASSES: [(f64, f64, f64); 2] = [(1.0, std::f64::consts::SQRT_2 / 4.0, 2.0), (-1.0, 0.5, -1.0)];
     // Both evaluations share q: one forward kinematics and one set of world
     // axes S_j. Their per-body parameter forces are combined (weights 2, −1)
-    // before the projection onto the supporting axes, so that loop, the
-    // regressor's largest, runs once. The velocity buffer lives in `data`:
-    // moved out for the passes (no allocation) and always put back.
+    // before any projection onto the supporting axes, so that runs once. The
+    // velocity buffer lives in `data`: moved out for the passes (no
+    // allocation) and always put back.
     forward_kinematics_unchecked(model, data, q);
     for j in 0..n {
         data.o_s[j] = data.o_m_i[j].act_motion(&axis_motion(&model.joints[j].axis));
@@ -151,17 +228,7 @@ pub fn slotine_li_regressor(
         }
     }
     data.qd_sl = v;
-    result?;
-    out.fill(0.0);
-    for i in 0..n {
-        for &j in &model.joints[i].support {
-            let s = data.o_s[j];
-            for (k, f) in data.sl_f[i].iter().enumerate() {
-                out[(j, 10 * i + k)] = s.dot(f);
-            }
-        }
-    }
-    Ok(())
+    result
 }
 
 /// out += Y·π (Y an n × p regressor).
@@ -175,15 +242,31 @@ pub fn add_regressor_torque(y: &DMatrix<f64>, pi: &[f64], out: &mut [f64]) {
 
 /// The gradient adaptation π̂ ← π̂ − rate·Yᵀs (explicit Euler step of
 /// π̂̇ = −ΓYᵀs, Γ = γ·I, rate = γ·dt), masses kept ≥ 0 when `project_mass`
-/// (the Euclidean projection onto {m ≥ 0}, which never moves π̂ away from a
-/// physical π).
+/// ([`descend_parameters`] with the gradient Yᵀs).
 pub fn adapt_parameters(y: &DMatrix<f64>, s: &[f64], rate: f64, project_mass: bool, pi: &mut [f64]) {
     for (col, p) in y.column_iter().zip(pi.iter_mut()) {
         *p -= rate * col.iter().zip(s).map(|(y, s)| y * s).sum::<f64>();
     }
     if project_mass {
-        for m in pi.iter_mut().step_by(10) {
-            *m = m.max(0.0);
-        }
+        project_masses(pi);
+    }
+}
+
+/// π̂ ← π̂ − rate·grad, masses kept ≥ 0 when `project_mass`: the adaptation
+/// step from the gradient [`slotine_li_products`] gives.
+pub fn descend_parameters(grad: &[f64], rate: f64, project_mass: bool, pi: &mut [f64]) {
+    for (p, g) in pi.iter_mut().zip(grad) {
+        *p -= rate * g;
+    }
+    if project_mass {
+        project_masses(pi);
+    }
+}
+
+/// The Euclidean projection onto {m ≥ 0} (each body's first parameter),
+/// which never moves π̂ away from a physical π.
+fn project_masses(pi: &mut [f64]) {
+    for m in pi.iter_mut().step_by(10) {
+        *m = m.max(0.0);
     }
 }

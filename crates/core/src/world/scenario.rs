@@ -211,25 +211,25 @@ pub struct RobotDefaults {
 /// Plant rates and schemes from the convergence study (`exorehab perf
 /// convergence`, docs/performance.md "Plant rate"), the rule's picks (the
 /// cheapest converged configuration by dynamics evaluations per simulated
-/// second) but for PAM-4's. ETS-MARSE: Ralston's RK3 at 2 kHz (was RK4 at
-/// 10 kHz); the midpoint rule diverges on the stiffest plant its
-/// calibration admits.
-/// NUAA-7: RK4 at 2 kHz (unchanged); below 2 kHz stress runs diverge (six
-/// laws at their default gains at 500 Hz, the stiffest admissible subject
-/// at 1 kHz), and the midpoint rule and RK3 at 2 kHz amplify a perturbation
-/// of the plant far beyond the floor. PAM-4's RK4 at 1 kHz is a judgement (the rule
+/// second) but for PAM-4's. ETS-MARSE: semi-implicit Euler at 4 kHz (was
+/// RK4 at 10 kHz); the midpoint rule diverges on the stiffest plant its
+/// calibration admits. NUAA-7: semi-implicit Euler at 5 kHz (was RK4 at
+/// 2 kHz); below 2 kHz stress runs diverge (six laws at their default gains
+/// with RK4 at 500 Hz, the stiffest admissible subject at 1 kHz), and the
+/// midpoint rule, RK3 and semi-implicit Euler at 2 kHz amplify a
+/// perturbation of the plant far beyond the floor. PAM-4's RK4 at 1 kHz is a judgement (the rule
 /// says RK4 at 20 kHz; its errors do not fall with the rate), with the
 /// reasons in the docs. The friction smoothing's time constant is 1 ms on
 /// both 7-DOF robots.
 ///
-/// - ets_marse (002): control 2 kHz (500 µs), plant 2 kHz (RK3); Hall-sensor
+/// - ets_marse (002): control 2 kHz (500 µs), plant 4 kHz (semi-implicit Euler); Hall-sensor
 ///   positions quantised at 2π/(72·ratio) (ASSUMED: 12 pole pairs × 6 Hall
 ///   states per motor turn), velocity by differentiation + 20 Hz low-pass (with 40 Hz the
 ///   quantisation noise drives PD-type laws at default gains into a limit cycle);
 ///   current-loop lag 0.5 ms (ASSUMED: the 50 µs PI loop's closed-loop time
 ///   constant); ATI Nano17 at the tip (noise 0.01 N / 0.0005 N·m, bias
 ///   0.05 N / 0.002 N·m, ASSUMED from its resolution).
-/// - nuaa7 (000): control 100 Hz, plant 2 kHz (RK4); potentiometers with 0.05°
+/// - nuaa7 (000): control 100 Hz, plant 5 kHz (semi-implicit Euler); potentiometers with 0.05°
 ///   noise and 12-bit quantisation over 300° (ASSUMED) through a 2nd-order
 ///   Butterworth at 30 rad/s (published), velocity by raw differentiation of
 ///   the filtered angle; AC-servo torque lag 5 ms (ASSUMED); Bowden cables
@@ -260,17 +260,20 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
     match model.name.as_str() {
         "ets_marse" => Ok(RobotDefaults {
             control_rate_hz: 2000.0,
-            plant_rate_hz: 2000.0,
-            // Ralston's RK3, the study's pick (three evaluations per step;
-            // RK4 was the pick before RK3 was tried). Not the midpoint rule:
-            // the compliant harmonic drives the calibration admits (3× the
-            // catalogue's stiffness) diverge under it; RK3 is stable on the
-            // imaginary axis to |λh| = √3 and they do not.
-            plant_integrator: Integrator::Rk3,
+            // Semi-implicit Euler at 4 kHz (two steps per control sample,
+            // 4000 evaluations per simulated second), the study's pick; RK3
+            // at 2 kHz (6000) is converged too. At 2 kHz semi-implicit Euler
+            // is not (its first-order error: 4.5 % / 36 % against the floor's
+            // 1.9 % / 10 %). Not the midpoint rule: the compliant harmonic
+            // drives the calibration admits (3× the catalogue's stiffness)
+            // diverge under it at 2 kHz.
+            plant_rate_hz: 4000.0,
+            plant_integrator: Integrator::SemiImplicitEuler,
             // 1 ms as on NUAA-7 (was 0.2 ms, twice the old 10 kHz step): the
-            // friction's λh = h/τ_f · M_ii(M⁻¹)_ii = 0.5 × ≤ 1.10 on this arm
-            // at 2 kHz, against RK3's real-axis limit 2.51 (RK4's 2.79; 0.2 ms put it at
-            // 2.75); F_c does not enter (ε ∝ F_c). What the change does to
+            // friction's λh = h/τ_f · M_ii(M⁻¹)_ii ≤ 0.5 × 1.10 on this arm
+            // at 2 kHz (half that at 4 kHz), against real-axis limits of 2
+            // (Euler, midpoint) to 2.79 (RK4); 0.2 ms put it at 2.75 with RK4
+            // at 2 kHz. F_c does not enter (ε ∝ F_c). What the change does to
             // the suite's metrics, measured: tools/friction_smoothing_change.py,
             // docs/performance.md.
             friction_time_constant_s: 1.0e-3,
@@ -294,12 +297,15 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             let springs = ["shoulder_aa", "shoulder_fe"].iter().filter_map(|j| index(j)).map(|j| (j, 0.8)).collect();
             Ok(RobotDefaults {
                 control_rate_hz: 100.0,
-                plant_rate_hz: 2000.0,
-                // RK4, not the midpoint rule or RK3: they amplify a 1 µg change
-                // of the plant far beyond the floor under the sliding-mode laws
-                // (6.5 mrad under NABSMC with the midpoint rule; the study's
-                // sensitivity runs).
-                plant_integrator: Integrator::Rk4,
+                // Semi-implicit Euler at 5 kHz (5000 evaluations per simulated
+                // second), the study's pick; RK4 at 2 kHz (8000) before. Not the
+                // midpoint rule, RK3 or semi-implicit Euler at 2 kHz: they
+                // amplify a 1 µg change of the plant far beyond the floor under
+                // the sliding-mode laws (6.5 mrad under NABSMC with the midpoint
+                // rule; the study's sensitivity runs), and below 2 kHz stress
+                // runs diverge.
+                plant_rate_hz: 5000.0,
+                plant_integrator: Integrator::SemiImplicitEuler,
                 friction_time_constant_s: 1.0e-3,
                 sensors: SensorConfig {
                     quantization: vec![300f64.to_radians() / 4096.0; n],
