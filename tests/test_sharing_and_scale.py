@@ -269,10 +269,11 @@ def test_a_huge_disturbance_marks_the_trial_unstable():
     task = ex.tasks.Sinusoid(r, {"elbow_fe": 0.3}, 0.5, duration_s=2.0)
     calm = ex.simulate(r, ex.controllers.CTC(), task)
     assert not calm.unstable and calm.instability == ""
-    # The plant at 10 kHz, where the 1e9 N push leaves the state finite: what is tested is the judgement of
-    # a finished but lost run (at the 2 kHz default the state overflows and simulate raises).
+    # The plant by RK4 at 10 kHz, where the 1e9 N push leaves the state finite: what is tested is the
+    # judgement of a finished but lost run (with the default plant the state overflows and simulate raises).
     push = {
         "plant_rate_hz": 10000.0,
+        "plant_integrator": "rk4",
         "disturbances": [{"kind": "impulse", "time": 0.5, "duration": 0.3, "wrench": [1e9, 0, 0, 0, 0, 0]}],
     }
     hit = ex.simulate(r, ex.controllers.CTC(), task, scenario=push)

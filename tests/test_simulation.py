@@ -150,8 +150,11 @@ def test_same_seed_is_bit_identical_and_seeds_differ():
 
 
 def test_ctc_with_exact_model_and_ideal_sensors_tracks_to_numerical_precision():
-    trial = ex.simulate(ETS, ex.controllers.CTC(), sine(ETS, 4.0), scenario=IDEAL)
-    # The only error source left is the zero-order hold of the command.
+    # RK4 at the control rate: with the plant integrated to fourth order the only error source left is
+    # the zero-order hold of the command. (The default, semi-implicit Euler at 4 kHz, adds its
+    # first-order truncation: 2e-5 rad here.)
+    accurate = {**IDEAL, "plant_rate_hz": 2000.0, "plant_integrator": "rk4"}
+    trial = ex.simulate(ETS, ex.controllers.CTC(), sine(ETS, 4.0), scenario=accurate)
     assert np.max(np.abs(trial.error)) < 1e-5
 
 
