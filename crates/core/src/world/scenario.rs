@@ -263,7 +263,7 @@ pub fn robot_defaults(model: &Model) -> Result<RobotDefaults> {
             // Semi-implicit Euler at 4 kHz (two steps per control sample,
             // 4000 evaluations per simulated second), the study's pick; RK3
             // at 2 kHz (6000) is converged too. At 2 kHz semi-implicit Euler
-            // is not (its first-order error: 4.5 % / 36 % against the floor's
+            // is not (its first-order error: 4.5 % / 42 % against the floor's
             // 1.9 % / 10 %). Not the midpoint rule: the compliant harmonic
             // drives the calibration admits (3× the catalogue's stiffness)
             // diverge under it at 2 kHz.
