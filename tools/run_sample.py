@@ -1,10 +1,14 @@
 """Every 10th run of the default suite in this process: wall and CPU time.
 
 Two checkouts compared side by side, one core each at the same time (this
-machine's speed drifts within the hour, so only simultaneous runs compare):
+machine's speed drifts within the hour, so only simultaneous runs compare);
+this checkout runs back to back while OLD runs once, and the ratio is OLD's
+time over the mean of this checkout's:
 
     (cd OLD && PYTHONPATH=OLD/python /path/to/.venv/bin/python tools/run_sample.py before) &
-    .venv/bin/python tools/run_sample.py after; wait
+    for i in 1 2 3 4; do .venv/bin/python tools/run_sample.py after; done; wait
+
+The whole suite the same way: tools/side_by_side.sh.
 """
 
 import resource
