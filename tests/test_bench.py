@@ -475,8 +475,10 @@ robot = "ets_marse"
 scenario = { perturbation = 0.05 }
 # push: the plant by RK4 at 10 kHz, where the 1e9 N push leaves the state finite (the judgement of a
 # finished but lost run is tested; with the default plant the state overflows and the run is a failure).
-scenarios = { rate100 = { control_rate_hz = 100.0 }, push = { plant_rate_hz = 10000.0, plant_integrator = "rk4", disturbances = [
-    { kind = "impulse", time = 0.5, wrench = [1e9, 0.0, 0.0, 0.0, 0.0, 0.0] } ] } }
+[entries.scenarios]
+rate100 = { control_rate_hz = 100.0 }
+push = { plant_rate_hz = 10000.0, plant_integrator = "rk4", disturbances = [
+    { kind = "impulse", time = 0.5, wrench = [1e9, 0.0, 0.0, 0.0, 0.0, 0.0] } ] }
 [[entries.tasks]]
 name = "elbow"
 kind = "ConstantSpeed"
