@@ -10,7 +10,7 @@ from typer.main import get_command
 from exorehab.cli import perf_app
 from exorehab.perf import report
 
-EXPECTED = {"suite-full", "suite", "trial", "anchors", "convergence"}
+EXPECTED = {"suite-full", "suite", "trial", "anchors", "convergence", "gym", "data"}
 
 
 def test_every_generated_block_names_its_command_date_and_machine():

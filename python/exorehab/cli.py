@@ -296,39 +296,73 @@ def perf_models() -> None:
 
 
 @perf_app.command("gym")
-def perf_gym(seconds: float = typer.Option(2.0, min=0.1, max=600.0, help="wall time of each measurement")) -> None:
+def perf_gym(
+    seconds: float = typer.Option(2.0, min=0.1, max=600.0, help="wall time of each measurement"),
+    write_docs: bool = typer.Option(
+        False, "--write-docs", help="also replace this command's generated block of docs/performance.md"
+    ),
+) -> None:
     """Steps per second of ex.Simulator (a NumPy policy, a built-in law stepped by hand) and of the
-    Gymnasium environments (random actions), per robot."""
+    Gymnasium environments (random actions), per robot, with each robot's default plant."""
     from exorehab.perf import calls, ecosystem
 
-    table = Table(title="ex.Simulator.step (one control sample)", header_style="bold")
-    for col in ("robot", "control rate (Hz)", "NumPy policy (steps/s)", "built-in CTC stepped (steps/s)"):
-        table.add_column(col, justify="right")
+    header = ["robot", "control rate (Hz)", "plant", "NumPy policy (steps/s)", "built-in CTC stepped (steps/s)"]
+    rows = []
     for name in _core.BUILTIN_ROBOTS:
         r = ecosystem.simulator_steps(name, seconds)
-        table.add_row(
-            name, f"{r['control_rate_hz']:.0f}", f"{r['python_policy_steps_s']:.0f}", f"{r['builtin_law_steps_s']:.0f}"
+        d = _core.robot_defaults(robots.by_name(name))
+        plant = f"{d['plant_rate_hz'] / 1000:g} kHz {d['plant_integrator']}"
+        rows.append(
+            [
+                name,
+                f"{r['control_rate_hz']:.0f}",
+                plant,
+                f"{r['python_policy_steps_s']:.0f}",
+                f"{r['builtin_law_steps_s']:.0f}",
+            ]
         )
-    console.print(table)
-    table = Table(title="Gymnasium env.step (frame_skip control samples)", header_style="bold")
-    for col in ("environment", "robot", "frame_skip", "env steps/s", "control samples/s"):
-        table.add_column(col, justify="right")
+    env_header = ["environment", "robot", "frame_skip", "env steps/s", "control samples/s"]
+    env_rows = []
     for env_id in ("exorehab/JointTracking-v0", "exorehab/Reach-v0"):
         for name in _core.BUILTIN_ROBOTS:
             r = ecosystem.env_steps(env_id, name, seconds)
-            table.add_row(
-                env_id,
-                name,
-                str(r["frame_skip"]),
-                f"{r['env_steps_s']:.0f}",
-                f"{r['env_steps_s'] * r['frame_skip']:.0f}",
+            env_rows.append(
+                [
+                    env_id,
+                    name,
+                    str(r["frame_skip"]),
+                    f"{r['env_steps_s']:.0f}",
+                    f"{r['env_steps_s'] * r['frame_skip']:.0f}",
+                ]
             )
-    console.print(table)
+    for title, cols, body in (
+        ("ex.Simulator.step (one control sample)", header, rows),
+        ("Gymnasium env.step (frame_skip control samples)", env_header, env_rows),
+    ):
+        table = Table(title=title, header_style="bold")
+        for col in cols:
+            table.add_column(col, justify="right")
+        for row in body:
+            table.add_row(*row)
+        console.print(table)
     console.print(f"machine: {calls.machine()}")
+    if write_docs:
+        from exorehab.perf import report
+
+        text = (
+            f"{report.heading('exorehab perf gym', calls.machine())}\n\n"
+            f"{report.table(header, rows)}\n\n{report.table(env_header, env_rows)}\n"
+        )
+        console.print(f"wrote {report.replace_block('gym', text)}")
 
 
 @perf_app.command("data")
-def perf_data(duration: float = typer.Option(60.0, min=1.0, max=600.0, help="trial length (s) at 2 kHz")) -> None:
+def perf_data(
+    duration: float = typer.Option(60.0, min=1.0, max=600.0, help="trial length (s) at 2 kHz"),
+    write_docs: bool = typer.Option(
+        False, "--write-docs", help="also replace this command's generated block of docs/performance.md"
+    ),
+) -> None:
     """A long ETS-MARSE trial's data out: to_dataframe (wide, long), save to Parquet, load_trial."""
     from exorehab.perf import calls, ecosystem
 
@@ -339,6 +373,27 @@ def perf_data(duration: float = typer.Option(60.0, min=1.0, max=600.0, help="tri
         f"({r['file_mb']:.1f} MB), load {r['load_s'] * 1e3:.0f} ms"
     )
     console.print(f"machine: {calls.machine()}")
+    if write_docs:
+        from exorehab.perf import report
+
+        header = [
+            "trial",
+            "to_dataframe (ms)",
+            "long form (ms)",
+            "save to Parquet (ms)",
+            "file (MB)",
+            "load_trial (ms)",
+        ]
+        row = [
+            f"ETS-MARSE, {duration:g} s at 2 kHz ({r['samples']:.0f} samples)",
+            f"{r['to_dataframe_s'] * 1e3:.0f}",
+            f"{r['to_dataframe_long_s'] * 1e3:.0f}",
+            f"{r['save_s'] * 1e3:.0f}",
+            f"{r['file_mb']:.1f}",
+            f"{r['load_s'] * 1e3:.0f}",
+        ]
+        text = f"{report.heading('exorehab perf data', calls.machine())}\n\n{report.table(header, [row])}\n"
+        console.print(f"wrote {report.replace_block('data', text)}")
 
 
 @perf_app.command("rt")
