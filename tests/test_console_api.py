@@ -177,9 +177,10 @@ def test_a_session_on_the_udp_emulator(sqlite_clinic):
         q0 = exercises.start_posture(robot, rom)
         q0[3] = 40 * 3.141592653589793 / 180  # the exercise starts at its low end
         # A reading more than 4 periods (2 ms) late is the supervisor's LateReading fault, as it must be;
-        # this shared 2-core VM stalls that long now and then (about one session in five under load), so a
-        # session that ends on LateReading, and only on it, is run again (at most three in all).
-        for _attempt in range(3):
+        # this shared 2-core VM stalls that long now and then (about one session in five under load, and
+        # three in a row in a slow window of a clean-clone CI run, 2026-12-24 17:20), so a session that
+        # ends on LateReading, and only on it, is run again (at most six in all).
+        for _attempt in range(6):
             emu = ex.runtime.DeviceEmulator(robot, "127.0.0.1", 0, q0=q0)
             try:
                 s = _session(c, pid, device=f"udp://{emu.address}")
