@@ -295,6 +295,16 @@ def perf_models() -> None:
     console.print(f"machine: {calls.machine()}")
 
 
+def _print_table(title: str, header: list[str], rows: list[list[str]]) -> None:
+    """A table of strings, every column right-aligned, on the console."""
+    table = Table(title=title, header_style="bold")
+    for col in header:
+        table.add_column(col, justify="right")
+    for row in rows:
+        table.add_row(*row)
+    console.print(table)
+
+
 @perf_app.command("gym")
 def perf_gym(
     seconds: float = typer.Option(2.0, min=0.1, max=600.0, help="wall time of each measurement"),
@@ -335,16 +345,8 @@ def perf_gym(
                     f"{r['env_steps_s'] * r['frame_skip']:.0f}",
                 ]
             )
-    for title, cols, body in (
-        ("ex.Simulator.step (one control sample)", header, rows),
-        ("Gymnasium env.step (frame_skip control samples)", env_header, env_rows),
-    ):
-        table = Table(title=title, header_style="bold")
-        for col in cols:
-            table.add_column(col, justify="right")
-        for row in body:
-            table.add_row(*row)
-        console.print(table)
+    _print_table("ex.Simulator.step (one control sample)", header, rows)
+    _print_table("Gymnasium env.step (frame_skip control samples)", env_header, env_rows)
     console.print(f"machine: {calls.machine()}")
     if write_docs:
         from exorehab.perf import report
@@ -838,12 +840,7 @@ def perf_anchors(
         f"best of {repeats}",
     )
     for title, header, rows in zip(titles, (call_header, trial_header), (call_rows, trial_rows), strict=True):
-        table = Table(title=title, header_style="bold")
-        for col in header:
-            table.add_column(col, justify="right")
-        for row in rows:
-            table.add_row(*row)
-        console.print(table)
+        _print_table(title, header, rows)
     console.print(f"machine: {t['machine']}")
     if write_docs:
         cmd = "exorehab perf anchors" + (f" --robot {robot}" if robot != "ets_marse" else "")

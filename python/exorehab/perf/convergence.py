@@ -437,23 +437,16 @@ def write(
             for panel, m in enumerate(METRICS):
                 ax = axes[panel][col]
                 name = label(1000.0, integrator).removeprefix("1 kHz ")
-                ax.loglog(
-                    cost,
-                    [max(e[f"{m}_p50"], 1e-6) for e in rows_r],
-                    "-",
-                    marker=marker,
-                    color=colour,
-                    label=f"{name}, median",
-                )
-                ax.loglog(
-                    cost,
-                    [max(e[f"{m}_p90"], 1e-6) for e in rows_r],
-                    "--",
-                    marker=marker,
-                    color=colour,
-                    alpha=0.35,
-                    label=f"{name}, 90th percentile",
-                )
+                for stat, line, alpha, what in (("p50", "-", 1.0, "median"), ("p90", "--", 0.35, "90th percentile")):
+                    ax.loglog(
+                        cost,
+                        [max(e[f"{m}_{stat}"], 1e-6) for e in rows_r],
+                        line,
+                        marker=marker,
+                        color=colour,
+                        alpha=alpha,
+                        label=f"{name}, {what}",
+                    )
                 for k, e in enumerate(rows_r):
                     ax.annotate(
                         f"{e['rate_hz'] / 1000:g}",

@@ -231,42 +231,17 @@ fn slotine_li_forces(model: &Model, data: &mut Data, q: &[f64], qd: &[f64], qd_r
     result
 }
 
-/// out += Y·π (Y an n × p regressor).
-pub fn add_regressor_torque(y: &DMatrix<f64>, pi: &[f64], out: &mut [f64]) {
-    for (col, p) in y.column_iter().zip(pi) {
-        for (o, v) in out.iter_mut().zip(col.iter()) {
-            *o += v * p;
-        }
-    }
-}
-
-/// The gradient adaptation π̂ ← π̂ − rate·Yᵀs (explicit Euler step of
-/// π̂̇ = −ΓYᵀs, Γ = γ·I, rate = γ·dt), masses kept ≥ 0 when `project_mass`
-/// ([`descend_parameters`] with the gradient Yᵀs).
-pub fn adapt_parameters(y: &DMatrix<f64>, s: &[f64], rate: f64, project_mass: bool, pi: &mut [f64]) {
-    for (col, p) in y.column_iter().zip(pi.iter_mut()) {
-        *p -= rate * col.iter().zip(s).map(|(y, s)| y * s).sum::<f64>();
-    }
-    if project_mass {
-        project_masses(pi);
-    }
-}
-
-/// π̂ ← π̂ − rate·grad, masses kept ≥ 0 when `project_mass`: the adaptation
-/// step from the gradient [`slotine_li_products`] gives.
+/// π̂ ← π̂ − rate·grad (an explicit Euler step of π̂̇ = −ΓY_SLᵀs, Γ = γ·I,
+/// rate = γ·dt, grad from [`slotine_li_products`]), masses kept ≥ 0 when
+/// `project_mass` (the Euclidean projection onto {m ≥ 0}, each body's first
+/// parameter, which never moves π̂ away from a physical π).
 pub fn descend_parameters(grad: &[f64], rate: f64, project_mass: bool, pi: &mut [f64]) {
     for (p, g) in pi.iter_mut().zip(grad) {
         *p -= rate * g;
     }
     if project_mass {
-        project_masses(pi);
-    }
-}
-
-/// The Euclidean projection onto {m ≥ 0} (each body's first parameter),
-/// which never moves π̂ away from a physical π.
-fn project_masses(pi: &mut [f64]) {
-    for m in pi.iter_mut().step_by(10) {
-        *m = m.max(0.0);
+        for m in pi.iter_mut().step_by(10) {
+            *m = m.max(0.0);
+        }
     }
 }
