@@ -176,10 +176,14 @@ def test_a_session_on_the_udp_emulator(sqlite_clinic):
         rom = {"elbow_fe": PATIENT["range_of_motion"]["elbow_fe"]}
         q0 = exercises.start_posture(robot, rom)
         q0[3] = 40 * 3.141592653589793 / 180  # the exercise starts at its low end
-        # A reading more than 4 periods (2 ms) late is the supervisor's LateReading fault, as it must be;
-        # this shared 2-core VM stalls that long now and then (about one session in five under load, and
-        # three in a row in a slow window of a clean-clone CI run, 2026-12-24 17:20), so a session that
-        # ends on LateReading, and only on it, is run again (at most six in all).
+        # A stall of the loop or of the emulator's thread by more than 4 periods (2 ms) is a supervisor
+        # fault, as it must be: LateReading (the reading came late), SequenceGap (readings were skipped
+        # while the loop stalled) or Stale (the emulator stalled). This shared 2-core VM stalls that long
+        # now and then (about one session in five under load; three LateReadings in a row in a slow
+        # window of a clean-clone CI run, 2026-12-24 17:20, and a SequenceGap of 4 in another at 17:55),
+        # so a session that ends on one of these timing faults, and only on them, is run again (at most
+        # six in all). Any other end fails at once.
+        timing = ("LateReading", "SequenceGap", "Stale")
         for _attempt in range(6):
             emu = ex.runtime.DeviceEmulator(robot, "127.0.0.1", 0, q0=q0)
             try:
@@ -188,7 +192,7 @@ def test_a_session_on_the_udp_emulator(sqlite_clinic):
                 end = _wait_end(c, s["id"])
             finally:
                 served = emu.stop()
-            if not (end["status"] == "failed" and end.get("fault") == "LateReading"):
+            if not (end["status"] == "failed" and str(end.get("fault")).startswith(timing)):
                 break
         assert end["status"] == "completed", {k: end.get(k) for k in ("status", "fault", "reason", "error", "metrics")}
         assert served["commands"] > 1000 and end["metrics"]["repetitions_done"] == 1
