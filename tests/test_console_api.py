@@ -176,26 +176,34 @@ def test_a_session_on_the_udp_emulator(sqlite_clinic):
         rom = {"elbow_fe": PATIENT["range_of_motion"]["elbow_fe"]}
         q0 = exercises.start_posture(robot, rom)
         q0[3] = 40 * 3.141592653589793 / 180  # the exercise starts at its low end
-        # A stall of the loop or of the emulator's thread by more than 4 periods (2 ms) is a supervisor
-        # fault, as it must be: LateReading (the reading came late), SequenceGap (readings were skipped
-        # while the loop stalled) or Stale (the emulator stalled). This shared 2-core VM stalls that long
-        # now and then (about one session in five under load; three LateReadings in a row in a slow
-        # window of a clean-clone CI run, 2026-12-24 17:20, and a SequenceGap of 4 in another at 17:55),
-        # so a session that ends on one of these timing faults, and only on them, is run again (at most
-        # six in all). Any other end fails at once.
+        # The emulated device declares 500 Hz (a device's HELLO gives its rate; the session follows it).
+        # A stall of the loop or of the emulator's thread by more than 4 periods is a supervisor fault,
+        # as it must be: LateReading (the reading came late), SequenceGap (readings were skipped while
+        # the loop stalled) or Stale (the emulator stalled). At ETS-MARSE's own 2 kHz those 4 periods are
+        # 2 ms, and this shared 2-core VM stalls that long in its slow windows: clean-clone CI runs ended
+        # three sessions in a row on LateReading (2026-12-24 17:20) and six in a row on
+        # SequenceGap { missed: 4 } (18:30), while the same test passed every time outside them. This
+        # test is about the console's path to a UDP device, not about this VM keeping 2 kHz (the
+        # runtime's own tests and `exorehab perf rt` are): at 500 Hz the margin is 8 ms. A session that
+        # still ends on one of these timing faults, and only on them, is run again (at most four in all);
+        # any other end fails at once.
         timing = ("LateReading", "SequenceGap", "Stale")
-        for _attempt in range(6):
-            emu = ex.runtime.DeviceEmulator(robot, "127.0.0.1", 0, q0=q0)
+        attempts = []
+        for _attempt in range(4):
+            emu = ex.runtime.DeviceEmulator(robot, "127.0.0.1", 0, q0=q0, scenario={"control_rate_hz": 500.0})
             try:
                 s = _session(c, pid, device=f"udp://{emu.address}")
                 assert c.post(f"/api/sessions/{s['id']}/start").status_code == 200
                 end = _wait_end(c, s["id"])
             finally:
                 served = emu.stop()
+            attempts.append({"fault": end.get("fault"), "metrics": end.get("metrics"), "served": served})
             if not (end["status"] == "failed" and str(end.get("fault")).startswith(timing)):
                 break
-        assert end["status"] == "completed", {k: end.get(k) for k in ("status", "fault", "reason", "error", "metrics")}
-        assert served["commands"] > 1000 and end["metrics"]["repetitions_done"] == 1
+        assert end["status"] == "completed", ({k: end.get(k) for k in ("status", "reason", "error")}, attempts)
+        m = end["metrics"]
+        assert served["commands"] > 1000 and m["repetitions_done"] == 1
+        assert abs(m["cycles"] - 500 * m["duration_s"]) <= 2, m  # the session ran at the device's rate
 
 
 def test_a_restart_mid_session_marks_it_interrupted_and_keeps_its_recording(tmp_path):
