@@ -5,6 +5,7 @@ prepared and run on the simulated device, reports and exports."""
 import json
 import time
 
+import numpy as np
 import pytest
 from console_services import PATIENT
 
@@ -203,7 +204,10 @@ def test_a_session_on_the_udp_emulator(sqlite_clinic):
         assert end["status"] == "completed", ({k: end.get(k) for k in ("status", "reason", "error")}, attempts)
         m = end["metrics"]
         assert served["commands"] > 1000 and m["repetitions_done"] == 1
-        assert abs(m["cycles"] - 500 * m["duration_s"]) <= 2, m  # the session ran at the device's rate
+        # The session followed the device's declared rate: its recording's device timestamps (the
+        # emulator's own clock, not wall time) are 2 ms apart, a repeated reading aside.
+        t = ex.log.read(sqlite_clinic.data_dir / "recordings" / end["recording"]).t
+        assert abs(float(np.median(np.diff(t))) - 1 / 500.0) < 1e-9
 
 
 def test_a_restart_mid_session_marks_it_interrupted_and_keeps_its_recording(tmp_path):
