@@ -44,6 +44,7 @@ fn every_cycle_and_transition_is_in_the_file_once_in_order() {
     limits.ramp_in_s = 0.1;
     limits.ramp_out_s = 0.1;
     let run = RunConfig {
+        safe_wait_s: 0.0,
         record: RecordConfig { path: Some(path.clone()), ..RecordConfig::default() },
         ..RunConfig::seconds(0.5)
     };
@@ -95,6 +96,7 @@ fn an_estop_is_recorded_with_its_cause() {
     let m = robots::ets_marse();
     let path = scratch("estop");
     let run = RunConfig {
+        safe_wait_s: 0.0,
         record: RecordConfig { path: Some(path.clone()), ..RecordConfig::default() },
         ..RunConfig::seconds(5.0)
     };

@@ -152,8 +152,9 @@ fn assert_safe(r: &Run, fault: impl Fn(&Fault) -> bool, injected: u64, detected_
 fn a_stale_link_is_detected_within_its_bound_and_the_arm_stops() {
     let faults = SimFaults { stale_from: Some(1000), stale_cycles: 400, ..SimFaults::default() };
     let r = session_run(&mut ctc(7), faults, 2000, no_ramp, None);
-    // Last fresh reading at 999; stale_periods = 3 → safe state at 999 + 3 + 1.
-    assert_safe(&r, |f| matches!(f, Fault::Stale { .. }), 1000, 1003, 2.0);
+    // Last fresh reading at 999; stale after stale_s (20 periods at 2 kHz) and one period more.
+    let stale = Limits::for_robot(&robots::ets_marse(), &home(&robots::ets_marse())).unwrap().stale_s;
+    assert_safe(&r, |f| matches!(f, Fault::Stale { .. }), 1000, 999 + (stale * RATE).round() as u64 + 1, 2.0);
 }
 
 #[test]
@@ -175,8 +176,8 @@ fn a_frozen_reading_under_a_large_command_is_caught() {
     let faults = SimFaults { frozen_from: Some(600), frozen_joint: 3, ..SimFaults::default() };
     let r = session_run(&mut ctc(7), faults, 2000, no_ramp, None);
     // It takes the frozen stretch plus the time for the commanded speed to build up.
-    let bound =
-        600 + 2 * Limits::for_robot(&robots::ets_marse(), &home(&robots::ets_marse())).unwrap().frozen_periods as u64;
+    let bound = 600
+        + (2.0 * Limits::for_robot(&robots::ets_marse(), &home(&robots::ets_marse())).unwrap().frozen_s * RATE) as u64;
     assert_safe(&r, |f| matches!(f, Fault::SensorFrozen { joint: 3 }), 600, bound, 3.0);
 }
 
@@ -281,14 +282,14 @@ fn a_latched_fault_clears_only_on_reset_and_torque_ramps_in_again() {
     let q0 = home(&m);
     let task = sine(&m, 5.0);
     let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
-    dev.faults = SimFaults { stale_from: Some(100), stale_cycles: 20, ..SimFaults::default() };
+    dev.faults = SimFaults { stale_from: Some(100), stale_cycles: 40, ..SimFaults::default() };
     let mut ctl = ctc(7);
     let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, no_ramp(&m, &q0)).unwrap();
     for _ in 0..400 {
         s.cycle().unwrap();
     }
     assert_eq!(s.supervisor().mode(), Mode::Safe, "still latched long after the link recovered");
-    s.reset_fault();
+    s.reset_fault().unwrap();
     let mut modes = Vec::new();
     for _ in 0..10 {
         modes.push(s.cycle().unwrap().mode);
@@ -504,7 +505,8 @@ fn a_session_on_its_own_thread_takes_requests_and_reports_its_end() {
     let out = runner.wait().unwrap();
     assert_eq!(out.fault, Some(Fault::Estop));
     assert_eq!(out.mode, Mode::Safe);
-    assert!(out.timing.cycle_ns.len() as u64 >= 1000, "ran its 0.6 s at 2 kHz: {}", out.timing.cycle_ns.len());
+    // Nobody waits to reset it (safe_wait_s 0): it ends in the safe state, before its 0.6 s.
+    assert!(out.timing.cycle_ns.len() < 1200, "ended at the e-stop: {}", out.timing.cycle_ns.len());
     assert!(out.transitions.iter().any(|t| t.to == Mode::Safe && t.cause == Some(Fault::Estop)));
 }
 
@@ -602,11 +604,11 @@ fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters
         udp_with(NetFaults { burst_at: Some(300), burst_len: 20, seed: 3, ..NetFaults::default() }, 600);
     assert!(matches!(fault, Some(Fault::SequenceGap { .. } | Fault::Stale { .. } | Fault::LateReading)), "{fault:?}");
     assert!(at.unwrap() <= 300 + 20, "tripped at cycle {at:?}");
-    // The cable pulled: no reading any more; stale within stale_periods + 1 reads.
+    // The cable pulled: no reading any more; stale within stale_s (20 periods) + 1 reads.
     let (link, _, fault, at) = udp_with(NetFaults { disconnect_at: Some(200), seed: 4, ..NetFaults::default() }, 400);
     // Stale, or a gap if this loaded machine stalled the loop long enough before it.
     assert!(matches!(fault, Some(Fault::Stale { .. } | Fault::SequenceGap { .. } | Fault::LateReading)), "{fault:?}");
-    assert!(at.unwrap() <= 200 + 4 + 5, "tripped at cycle {at:?}");
+    assert!(at.unwrap() <= 200 + 21 + 5, "tripped at cycle {at:?}");
     assert!(link.timeouts > 0);
     eprintln!("udp disconnect: safe state at cycle {:?} (disconnect at 200)", at);
 }
@@ -623,11 +625,11 @@ fn added_latency_and_jitter_within_a_period_pass_and_beyond_it_trip_the_link_wat
     // At most 5 % late: this VM stalls the loop for milliseconds a few times a second (docs/performance.md).
     assert!(link.states > 900 && link.late <= 50, "{link:?}");
     assert!(!matches!(fault, Some(Fault::DeviceFault { .. })), "{fault:?}");
-    // 1.5 ms late with 1.5 ms of jitter: readings stop coming every period;
-    // one more than 3 periods after the last is late, and the supervisor trips on it.
+    // 15 ms late with 15 ms of jitter: readings stop coming every period;
+    // one more than a period plus LATE_S (10 ms) after the last is late, and the supervisor trips on it.
     let (link, _, fault, at) =
-        udp_with(NetFaults { latency_us: 1500.0, jitter_us: 1500.0, seed: 6, ..NetFaults::default() }, 400);
-    eprintln!("latency 1.5 ms + jitter 1.5 ms: safe at cycle {at:?}, {fault:?}, {link:?}");
+        udp_with(NetFaults { latency_us: 15_000.0, jitter_us: 15_000.0, seed: 6, ..NetFaults::default() }, 400);
+    eprintln!("latency 15 ms + jitter 15 ms: safe at cycle {at:?}, {fault:?}, {link:?}");
     assert!(matches!(fault, Some(Fault::LateReading | Fault::Stale { .. } | Fault::SequenceGap { .. })), "{fault:?}");
     assert!(link.late > 0 || link.timeouts > 0, "{link:?}");
     assert!(at.unwrap() <= 10, "tripped at cycle {at:?}");
@@ -675,7 +677,8 @@ fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
                 0 => {
                     f.stale_from = Some(at);
                     f.stale_cycles = 50;
-                    at + 3
+                    // The last fresh reading at − 1; stale_s (10 ms, 20 periods) and one period more.
+                    at + 20
                 }
                 1 => {
                     f.nan_at = Some(at);
@@ -730,8 +733,8 @@ fn a_soak_with_a_fault_every_two_seconds_detects_every_one() {
         }
         if reset_at == Some(k) {
             s.device_mut().faults = SimFaults::default();
-            s.reset_fault();
-            reset_at = None;
+            // Refused while the last reading still carries the cause (a device fault's status bit).
+            reset_at = s.reset_fault().err().map(|_| k + 1);
         }
     }
     let summary = recorder.finish().unwrap();

@@ -74,9 +74,26 @@ fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limi
     if let Some(b) = opt::<[[f64; 3]; 2]>(d, w, "handle_box")? {
         l.handle_box = Some(b);
     }
+    for (key, field) in [("approach_speed", &mut l.approach_speed), ("approach_jerk", &mut l.approach_jerk)] {
+        if let Some(v) = opt::<f64>(d, w, key)? {
+            *field = v;
+        }
+    }
     for k in d.keys() {
         let k: String = k.extract()?;
-        if !["lower", "upper", "velocity", "torque", "ramp_in_s", "ramp_out_s", "handle_box"].contains(&k.as_str()) {
+        if ![
+            "lower",
+            "upper",
+            "velocity",
+            "torque",
+            "ramp_in_s",
+            "ramp_out_s",
+            "handle_box",
+            "approach_speed",
+            "approach_jerk",
+        ]
+        .contains(&k.as_str())
+        {
             return Err(PyValueError::new_err(format!("limits: unknown field '{k}'")));
         }
     }
@@ -92,7 +109,7 @@ impl PySession {
     #[new]
     #[pyo3(signature = (robot, controller, task, device, seconds, scenario, seed = 0, limits = None, fifo = false,
                         spin_us = 0.0, record = None, live = None, metadata = None, mode = None, subject = None,
-                        patient = None, lock_memory = None))]
+                        patient = None, lock_memory = None, safe_wait_s = 0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         robot: &PyRobot,
@@ -112,7 +129,14 @@ impl PySession {
         subject: Option<&Bound<'_, PyDict>>,
         patient: Option<&Bound<'_, PyDict>>,
         lock_memory: Option<bool>,
+        safe_wait_s: f64,
     ) -> PyResult<Self> {
+        if !(0.0..=core::runtime::runner::MAX_PAUSE_S).contains(&safe_wait_s) {
+            return Err(PyValueError::new_err(format!(
+                "safe_wait_s: {safe_wait_s} must be in [0, {}] s",
+                core::runtime::runner::MAX_PAUSE_S
+            )));
+        }
         let active = mode.map(crate::active::active_from).transpose()?;
         let subject = subject.map(crate::scenario::subject_from).transpose()?;
         let patient = patient.map(crate::active::patient_from).transpose()?;
@@ -154,7 +178,7 @@ impl PySession {
         let urdf = crate::robot::builtin_urdf(&model.name).ok().map(str::to_string);
         let record = RecordConfig { path: record, metadata: metadata.unwrap_or_default(), urdf, live };
         let lock_memory = lock_memory.unwrap_or(fifo);
-        let run = RunConfig { seconds, fifo, lock_memory, spin_ns: (spin_us * 1e3) as i64, record };
+        let run = RunConfig { seconds, fifo, lock_memory, spin_ns: (spin_us * 1e3) as i64, record, safe_wait_s };
         Ok(PySession {
             pending: std::sync::Mutex::new(Some(Pending {
                 model,
@@ -237,10 +261,12 @@ impl PySession {
         Ok(())
     }
 
-    /// Clear a latched fault.
-    fn reset_fault(&self) -> PyResult<()> {
-        self.runner()?.reset_fault();
-        Ok(())
+    /// Clear a latched fault: waits for the loop's answer; a refusal raises
+    /// RuntimeError with the reason.
+    fn reset_fault(&self, py: Python<'_>) -> PyResult<()> {
+        let runner = self.runner()?;
+        py.detach(|| runner.reset_fault())
+            .map_err(|r| pyo3::exceptions::PyRuntimeError::new_err(format!("reset refused: {r}")))
     }
 
     /// End the loop after the current cycle (after estop or stop).

@@ -4,6 +4,7 @@
 //! the per-sample control loop (`sim::ControlLoop`, the same loop a batch
 //! trial runs) against a device, cycle by cycle.
 
+pub mod approach;
 pub mod device;
 pub mod protocol;
 pub mod realtime;
@@ -17,4 +18,4 @@ pub mod udp;
 pub use device::{CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
 pub use session::Session;
 pub use sim_device::SimDevice;
-pub use supervisor::{Fault, Limits, Mode, Supervisor, Transition};
+pub use supervisor::{Fault, Limits, Mode, ResetRefusal, Supervisor, Transition};

@@ -13,7 +13,7 @@ use super::device::Device;
 use super::realtime::{run_with, RtConfig, RtReport};
 use super::record::{CycleRecord, RecordConfig, RecordSummary, Recorder};
 use super::session::Session;
-use super::supervisor::{Fault, Limits, Mode, Transition};
+use super::supervisor::{Fault, Limits, Mode, ResetRefusal, Transition};
 use super::udp::UdpDevice;
 use super::SimDevice;
 use crate::control::Controller;
@@ -64,17 +64,28 @@ pub struct RunConfig {
     pub spin_ns: i64,
     /// What to record and stream (nothing by default).
     pub record: RecordConfig,
+    /// How long (s) a session in the safe state waits for a reset before it
+    /// ends (0: it ends at once; a console keeps it open for the therapist).
+    /// Time in the safe state counts against [`MAX_PAUSE_S`] with pauses.
+    pub safe_wait_s: f64,
 }
 
 impl RunConfig {
     /// `seconds` under the default scheduler, nothing recorded.
     pub fn seconds(seconds: f64) -> RunConfig {
-        RunConfig { seconds, fifo: false, lock_memory: false, spin_ns: 0, record: RecordConfig::default() }
+        RunConfig {
+            seconds,
+            fifo: false,
+            lock_memory: false,
+            spin_ns: 0,
+            record: RecordConfig::default(),
+            safe_wait_s: 0.0,
+        }
     }
 }
 
 /// The status the loop publishes every cycle.
-#[derive(Debug, Default)]
+#[derive(Default)]
 struct Shared {
     cycle: AtomicU64,
     mode: AtomicU8,
@@ -85,11 +96,16 @@ struct Shared {
     error: AtomicU64,
     estop: AtomicBool,
     stop: AtomicBool,
-    reset: AtomicBool,
     quit: AtomicBool,
     done: AtomicBool,
     /// Requested: true pauses, false resumes (read every cycle).
     pause: AtomicBool,
+    /// Reset requests asked for, and answered (the answer in `answer`).
+    reset_asked: AtomicU64,
+    reset_answered: AtomicU64,
+    /// The answer to the latest reset request: None accepted, else why not.
+    /// The loop writes it with `try_lock` only, so it never waits on it.
+    answer: Mutex<Option<ResetRefusal>>,
     /// The loop's answer: paused now.
     paused: AtomicBool,
 }
@@ -122,6 +138,19 @@ fn mode_of(c: u8) -> Mode {
         2 => Mode::RampOut,
         3 => Mode::Stopped,
         _ => Mode::Safe,
+    }
+}
+
+/// Publish the answer to reset request `id`; false if the answer's lock was
+/// held (the loop never waits: it answers at the next cycle).
+fn answer(s: &Shared, id: u64, refusal: Option<ResetRefusal>) -> bool {
+    match s.answer.try_lock() {
+        Ok(mut a) => {
+            *a = refusal;
+            s.reset_answered.store(id, Ordering::Release);
+            true
+        }
+        Err(_) => false,
     }
 }
 
@@ -238,8 +267,9 @@ impl Runner {
                 let planned = (seconds * rate).round() as u64;
                 let tail = (ramp_out_s * rate).ceil() as u64 + 2;
                 let pause_budget = (MAX_PAUSE_S * rate).round() as u64;
+                let ramp_in = (session.supervisor().limits().ramp_in_s * rate).ceil() as u64;
                 let cfg = RtConfig {
-                    cycles: planned + pause_budget + tail,
+                    cycles: planned + pause_budget + tail + ramp_in + 2,
                     // The timing of the planned cycles, the ramp out and up to PAUSE_TIMED_S paused.
                     timed_cycles: planned + tail + ((MAX_PAUSE_S.min(PAUSE_TIMED_S)) * rate).round() as u64,
                     fifo: run.fifo,
@@ -251,15 +281,35 @@ impl Runner {
                 let mut rec = CycleRecord::default();
                 let (mut misses, mut transitions) = (0u64, 0usize);
                 let mut planned_stop = false;
+                let safe_wait = (run.safe_wait_s.clamp(0.0, MAX_PAUSE_S) * rate).round() as u64;
+                let mut safe_since: Option<u64> = None;
+                // A reset accepted at the last cycle, answered once it has been applied (or refused).
+                let mut reset_applying: Option<u64> = None;
                 let timing = run_with(&mut session, rate, &cfg, |session, report| {
-                    if s.estop.swap(false, Ordering::Relaxed) {
-                        session.estop();
+                    if let Some(id) = reset_applying.take() {
+                        let refusal = session.supervisor_mut().take_refusal();
+                        if !answer(&s, id, refusal) {
+                            reset_applying = Some(id);
+                        }
                     }
-                    if s.stop.swap(false, Ordering::Relaxed) {
+                    // Requests are events, applied in this order at the next cycle: reset,
+                    // stop, e-stop; an e-stop asked for with a reset wins.
+                    let asked = s.reset_asked.load(Ordering::Acquire);
+                    if asked != s.reset_answered.load(Ordering::Acquire) && reset_applying.is_none() {
+                        match session.reset_fault() {
+                            Ok(()) => reset_applying = Some(asked),
+                            Err(r) => {
+                                if !answer(&s, asked, Some(r)) {
+                                    // The answer's lock was held: asked again at the next cycle.
+                                }
+                            }
+                        }
+                    }
+                    if s.stop.swap(false, Ordering::AcqRel) {
                         session.stop();
                     }
-                    if s.reset.swap(false, Ordering::Relaxed) {
-                        session.reset_fault();
+                    if s.estop.swap(false, Ordering::AcqRel) {
+                        session.estop();
                     }
                     let want_pause = s.pause.load(Ordering::Relaxed);
                     if want_pause != session.paused() {
@@ -269,19 +319,27 @@ impl Runner {
                             session.resume();
                         }
                     }
-                    if session.paused_cycles() >= pause_budget && session.paused() {
+                    let mode = session.supervisor().mode();
+                    // Cycles the reference stood still (paused, safe, stopped, approaching).
+                    let held = session.cycles() - session.reference_cycles();
+                    if held >= pause_budget && matches!(mode, Mode::RampIn | Mode::Running) {
                         session.resume();
                         s.pause.store(false, Ordering::Relaxed);
                         session.stop();
                     }
                     s.paused.store(session.paused(), Ordering::Relaxed);
-                    // The planned length counts the cycles run unpaused.
-                    let active = session.cycles() - session.paused_cycles();
-                    if active >= planned && !session.paused() && !planned_stop {
+                    // The planned length counts the cycles the reference advanced.
+                    if session.reference_cycles() >= planned && !planned_stop && !session.approaching() {
                         planned_stop = true;
                         session.stop();
                     }
-                    let ended = active > planned && matches!(session.supervisor().mode(), Mode::Stopped | Mode::Safe);
+                    safe_since = match (mode, safe_since) {
+                        (Mode::Safe, None) => Some(session.cycles()),
+                        (Mode::Safe, since) => since,
+                        _ => None,
+                    };
+                    let waited = safe_since.is_some_and(|k| session.cycles() - k >= safe_wait || held >= pause_budget);
+                    let ended = mode == Mode::Stopped || (mode == Mode::Safe && waited && reset_applying.is_none());
                     rec.capture(session);
                     rec.wake_jitter_ns = report.wake_jitter_ns.last().copied().unwrap_or(0);
                     rec.cycle_ns = report.cycle_ns.last().copied().unwrap_or(0);
@@ -304,6 +362,12 @@ impl Runner {
                     s.last_cycle_ns.store(rec.cycle_ns, Ordering::Relaxed);
                     !s.quit.load(Ordering::Relaxed) && !ended
                 });
+                // A reset asked for as the loop ended is refused, never left unanswered.
+                let asked = s.reset_asked.load(Ordering::Acquire);
+                if asked != s.reset_answered.load(Ordering::Acquire) {
+                    *s.answer.lock().unwrap_or_else(|p| p.into_inner()) = Some(ResetRefusal::SessionEnded);
+                    s.reset_answered.store(asked, Ordering::Release);
+                }
                 // The recording is closed whatever the loop's end: what was
                 // queued before a device error is written too.
                 let summary = recorder.map(|r| r.finish()).transpose();
@@ -373,9 +437,27 @@ impl Runner {
         self.shared.pause.store(false, Ordering::Relaxed);
     }
 
-    /// Clear a latched fault: torque ramps in again.
-    pub fn reset_fault(&self) {
-        self.shared.reset.store(true, Ordering::Relaxed);
+    /// Clear a latched fault (an e-stop, a stop): torque ramps in again and
+    /// the arm moves from the held posture back to the frozen reference
+    /// along a planned approach. Waits for the loop's answer (a few cycles)
+    /// and returns why it refused: the cause persists, a check has not run,
+    /// an e-stop came in the same cycle, or the session has ended.
+    pub fn reset_fault(&self) -> std::result::Result<(), ResetRefusal> {
+        let s = &self.shared;
+        let id = s.reset_asked.fetch_add(1, Ordering::AcqRel) + 1;
+        let deadline = std::time::Instant::now() + Duration::from_secs(2);
+        loop {
+            if s.reset_answered.load(Ordering::Acquire) >= id {
+                return match *s.answer.lock().unwrap_or_else(|p| p.into_inner()) {
+                    Some(r) => Err(r),
+                    None => Ok(()),
+                };
+            }
+            if s.done.load(Ordering::Acquire) || std::time::Instant::now() > deadline {
+                return Err(ResetRefusal::SessionEnded);
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
     }
 
     /// End the loop after its current cycle (after `estop` or `stop`, so the

@@ -8,8 +8,9 @@
 //! `cycle` does one of them; the caller paces it (a real-time thread at the
 //! device's rate, or as fast as possible against the simulated device).
 
+use super::approach::Approach;
 use super::device::{CommandInterface, Device, DeviceState, Lifecycle};
-use super::supervisor::{Limits, Mode, Supervisor};
+use super::supervisor::{Fault, Limits, Mode, ResetRefusal, Supervisor};
 use crate::control::Controller;
 use crate::error::{Error, Result};
 use crate::multibody::model::Model;
@@ -34,13 +35,19 @@ fn thread_cpu_s() -> f64 {
 pub struct CycleReport {
     /// Cycle index.
     pub cycle: u64,
-    /// The device's time (s).
+    /// The session's time (s): the cycle's index × the period.
     pub t: f64,
     /// The supervisor's mode after this cycle.
     pub mode: Mode,
     /// Whether the controller failed this cycle (the supervisor took over).
     pub controller_failed: bool,
 }
+
+/// Largest difference (in periods) between the device's timestamp step and
+/// the readings' sequence step at the declared rate, before its clock is a
+/// fault: ASSUMED half a period (a clock at the declared rate steps by one
+/// period per reading, give or take its jitter).
+pub const CLOCK_TOLERANCE_PERIODS: f64 = 0.5;
 
 /// A controller driving a device behind the supervisor (module docs).
 pub struct Session<'a, D: Device + ?Sized = dyn Device> {
@@ -52,18 +59,21 @@ pub struct Session<'a, D: Device + ?Sized = dyn Device> {
     raw: Vec<f64>,
     cycle: u64,
     failed: bool,
-    t0: Option<f64>,
-    /// The control stage's budget (s; 0: unchecked).
+    dt: f64,
+    /// The overrun budget (s of the thread's CPU time; 0: unchecked).
     overrun: f64,
     /// Paused: the reference held still (the supervisor, limits and
     /// watchdogs run as ever).
     paused: bool,
-    /// Time spent paused (s): the reference's clock runs this much behind.
-    paused_s: f64,
-    /// The device time the current pause began at.
-    pause_t: Option<f64>,
     /// Cycles spent paused.
     paused_cycles: u64,
+    /// Cycles the reference's clock has advanced: its time is this × the period.
+    ref_cycles: u64,
+    /// The approach planned at a reset, and its buffers.
+    approach: Approach,
+    target: [Vec<f64>; 3],
+    /// The last fresh reading's (sequence, device timestamp), for the clock check.
+    clock: Option<(u64, f64)>,
 }
 
 impl<'a, D: Device + ?Sized> Session<'a, D> {
@@ -109,13 +119,38 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             raw: vec![0.0; n],
             cycle: 0,
             failed: false,
-            t0: None,
+            dt,
             overrun,
             paused: false,
-            paused_s: 0.0,
-            pause_t: None,
             paused_cycles: 0,
+            ref_cycles: 0,
+            approach: Approach::new(n),
+            target: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
+            clock: None,
         })
+    }
+
+    /// The device's clock against its declared rate: a fresh reading's
+    /// timestamp must step by its sequence step × the period, within
+    /// [`CLOCK_TOLERANCE_PERIODS`]; a clock that stands still, runs
+    /// backwards, jumps or runs at another rate is a fault. The session's
+    /// own time is the cycle count × the period, so the device's clock never
+    /// drives the reference or the ramps.
+    fn check_clock(&mut self) -> Option<f64> {
+        let (seq, ts) = (self.state.seq, self.state.timestamp_s);
+        let prev = self.clock;
+        match prev {
+            Some((s0, _)) if s0 == seq => return None,
+            _ => self.clock = Some((seq, ts)),
+        }
+        let (s0, t0) = prev?;
+        let steps = seq.wrapping_sub(s0);
+        if steps > 1 << 62 {
+            return None; // the supervisor's sequence check has it
+        }
+        let step = ts - t0;
+        let expected = steps as f64 * self.dt;
+        (!(step.is_finite() && (step - expected).abs() <= CLOCK_TOLERANCE_PERIODS * self.dt)).then_some(step)
     }
 
     /// One cycle (module docs). A device error is returned after the
@@ -124,34 +159,38 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
     pub fn cycle(&mut self) -> Result<CycleReport> {
         let k = self.cycle;
         self.device.read(&mut self.state)?;
-        // Session time: from the first reading, whatever the device's clock
-        // (an embedded controller's uptime); the device's own stays in `timestamp_s`.
-        let t0 = *self.t0.get_or_insert(self.state.measurement.t);
-        self.state.measurement.t -= t0;
-        let t = self.state.measurement.t;
+        // The session's time is the runtime's: cycles × period. The device's
+        // timestamp (kept in `timestamp_s`) is checked, never trusted.
+        let t = k as f64 * self.dt;
+        self.state.measurement.t = t;
+        let clock_fault = self.check_clock();
         self.lp.measurement_mut().copy_from(&self.state.measurement);
         let started = thread_cpu_s();
-        // Paused time in the device's own clock, so the reference resumes
-        // exactly where it was held whatever the cycles' jitter.
-        let clock = match (self.paused, self.pause_t) {
-            (true, None) => {
-                self.pause_t = Some(t);
-                ReferenceClock::Held
-            }
-            (true, Some(_)) => ReferenceClock::Held,
-            (false, Some(tp)) => {
-                self.paused_s += t - tp;
-                self.pause_t = None;
-                ReferenceClock::At(t - self.paused_s)
-            }
-            (false, None) => ReferenceClock::At(t - self.paused_s),
-        };
+        // The reference's clock stands still while paused, in the safe state,
+        // stopped, and during an approach: a reset resumes where it froze.
+        let held = matches!(self.supervisor.mode(), Mode::Safe | Mode::Stopped);
+        if self.supervisor.reset_pending() && held {
+            self.plan_approach();
+        }
+        let hold_ref = self.paused || held || self.approach.active();
+        let clock = if hold_ref { ReferenceClock::Held } else { ReferenceClock::At(self.ref_cycles as f64 * self.dt) };
         if self.paused {
             self.paused_cycles += 1;
         }
-        let ok = self.lp.step1_at(k as usize, t, clock).and_then(|_| self.lp.control_stage()).is_ok();
+        let mut ok = self.lp.step1_at(k as usize, t, clock).is_ok();
+        if ok && self.approach.active() && !self.paused {
+            let (q, qd, qdd) = self.lp.desired_mut();
+            self.approach.next(q, qd, qdd);
+        }
+        ok = ok && self.lp.control_stage().is_ok();
+        if !hold_ref {
+            self.ref_cycles += 1;
+        }
         if self.overrun > 0.0 && thread_cpu_s() - started > self.overrun {
             self.supervisor.report_overrun(k, t);
+        }
+        if let Some(step) = clock_fault {
+            self.supervisor.report(Fault::DeviceClock { step_s: step }, k, t);
         }
         if ok {
             self.raw.copy_from_slice(self.lp.command());
@@ -161,6 +200,9 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         let command = if ok { Some(&self.raw[..]) } else { None };
         let q_des = self.lp.desired().0;
         self.supervisor.supervise(self.lp.nominal(), k, &self.state, q_des, command, &mut self.supervised);
+        if self.supervisor.mode() == Mode::Safe {
+            self.approach.cancel();
+        }
         self.lp.command_mut().copy_from_slice(&self.supervised);
         let out = self.lp.output_stage();
         self.device.write(out)?;
@@ -169,12 +211,31 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         Ok(CycleReport { cycle: k, t, mode: self.supervisor.mode(), controller_failed: !ok })
     }
 
+    /// The move back to the frozen reference: from rest at the reading to
+    /// the reference (position, velocity, acceleration) at the time it froze.
+    fn plan_approach(&mut self) {
+        let [q1, v1, a1] = &mut self.target;
+        self.lp.sample_reference(self.ref_cycles as f64 * self.dt, q1, v1, a1);
+        let l = self.supervisor.limits();
+        let (speed, jerk) = (l.approach_speed, l.approach_jerk);
+        let q0 = &self.state.measurement.q;
+        if q0.iter().all(|v| v.is_finite()) {
+            self.approach.plan(q0, q1, v1, a1, self.dt, speed, jerk);
+        }
+    }
+
     /// The supervisor (mode, fault, transitions, limits).
     pub fn supervisor(&self) -> &Supervisor {
         &self.supervisor
     }
 
-    /// E-stop: the safe state from the next cycle on.
+    /// The supervisor, to take a refused reset's reason.
+    pub fn supervisor_mut(&mut self) -> &mut Supervisor {
+        &mut self.supervisor
+    }
+
+    /// E-stop: the safe state at the next cycle, whatever else is
+    /// requested with it.
     pub fn estop(&mut self) {
         self.supervisor.estop();
     }
@@ -206,10 +267,23 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         self.paused_cycles
     }
 
-    /// Clear a latched fault; torque ramps in again.
-    pub fn reset_fault(&mut self) {
-        let t = self.state.measurement.t;
-        self.supervisor.reset(self.cycle, t);
+    /// Cycles the reference has advanced (the task's time × the rate): the
+    /// session's progress through its task.
+    pub fn reference_cycles(&self) -> u64 {
+        self.ref_cycles
+    }
+
+    /// Whether a planned approach to the reference is under way.
+    pub fn approaching(&self) -> bool {
+        self.approach.active()
+    }
+
+    /// Ask to clear a latched fault (an e-stop, a stop): refused, with the
+    /// reason, while its cause persists or an e-stop is pending; else at the
+    /// next cycle torque ramps in and the arm moves from the held posture
+    /// back to the frozen reference along a planned approach.
+    pub fn reset_fault(&mut self) -> std::result::Result<(), ResetRefusal> {
+        self.supervisor.request_reset(&self.state)
     }
 
     /// The torque the supervisor let through last cycle (N·m).

@@ -42,6 +42,16 @@ use crate::multibody::model::Model;
 
 use super::device::{status, DeviceState};
 
+/// Default longest time without a fresh reading, and longest stretch of
+/// lost readings (s). ASSUMED: 10 ms, in which a joint at 1 rad/s moves
+/// 0.6°; one period at 100 Hz, twenty at 2 kHz (docs/runtime.md).
+pub const STALE_S: f64 = 0.010;
+
+/// A session's speed limit (rad/s) for a joint whose robot declares none.
+/// ASSUMED: 180°/s, above every built-in robot's task speeds and below the
+/// fastest built-in drive's 288°/s.
+pub const UNSET_VELOCITY: f64 = std::f64::consts::PI;
+
 /// What the supervisor enforces in one session. Defaults: [`Limits::for_robot`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Limits {
@@ -65,17 +75,26 @@ pub struct Limits {
     pub handle_box: Option<[[f64; 3]; 2]>,
     /// Stiffness of the soft zone's repulsion and of the safe hold's spring, per joint (N·m/rad).
     pub soft_stiffness: Vec<f64>,
-    /// Readings that may repeat before the link counts as stale.
-    pub stale_periods: u32,
-    /// Largest sequence-number jump accepted (lost readings in a row).
-    pub max_gap: u64,
-    /// Periods of motion at the velocity limit a position may change by in one reading.
-    pub jump_periods: f64,
-    /// Cycles a reading may stay frozen while the tracking error grows.
-    pub frozen_periods: u32,
+    /// Longest time without a fresh reading (s) before the link is stale:
+    /// detected by `stale_s` + one period after the last fresh reading,
+    /// whatever the rate.
+    pub stale_s: f64,
+    /// Longest stretch of lost readings accepted (s): a sequence gap of
+    /// more than `max_gap_s / T` readings is a fault.
+    pub max_gap_s: f64,
+    /// Slack (s) of the jump check: a position may change by at most its
+    /// velocity limit × (the time between the readings + `jump_s`).
+    pub jump_s: f64,
+    /// Time (s) a reading may stay frozen while the tracking error grows.
+    pub frozen_s: f64,
     /// Growth of the tracking error (rad) over a frozen stretch beyond which
     /// the reading is implausible.
     pub frozen_error: f64,
+    /// Peak joint speed (rad/s) of a planned approach: the move from the
+    /// held posture back to the reference after a reset.
+    pub approach_speed: f64,
+    /// Peak joint jerk (rad/s³) of a planned approach.
+    pub approach_jerk: f64,
     /// How far past a position limit a reading may go before it is a fault
     /// (rad): sensor noise and quantisation at a start posture on a limit
     /// (ETS-MARSE's home has the shoulder on its 0° stop); the soft zone
@@ -104,16 +123,22 @@ impl Limits {
         Ok(Limits {
             lower: j.iter().map(|j| j.limits.lower).collect(),
             upper: j.iter().map(|j| j.limits.upper).collect(),
-            velocity: j.iter().map(|j| j.limits.velocity).collect(),
+            // A robot without a speed limit (URDF velocity="0") still gets one in a session.
+            velocity: j
+                .iter()
+                .map(|j| if j.limits.velocity.is_finite() { j.limits.velocity } else { UNSET_VELOCITY })
+                .collect(),
             torque: j.iter().map(|j| j.limits.effort).collect(),
             soft_zone_rad: 5f64.to_radians(),
             damping: (0..n).map(|i| 2.0 * m[(i, i)] * w).collect(),
             soft_stiffness: (0..n).map(|i| m[(i, i)] * w * w).collect(),
-            stale_periods: 3,
-            max_gap: 3,
-            jump_periods: 4.0,
-            frozen_periods: 200,
+            stale_s: STALE_S,
+            max_gap_s: STALE_S,
+            jump_s: 2.0e-3,
+            frozen_s: 0.1,
             frozen_error: 2f64.to_radians(),
+            approach_speed: 30f64.to_radians(),
+            approach_jerk: 300f64.to_radians(),
             start_tolerance_rad: 5f64.to_radians(),
             limit_tolerance_rad: 1f64.to_radians(),
             handle_box: None,
@@ -159,6 +184,25 @@ impl Limits {
                     format!("handle_box {lo:?}..{hi:?}: each min must be finite and below its max (m)"),
                 ));
             }
+        }
+        for (name, v) in [
+            ("stale_s", self.stale_s),
+            ("max_gap_s", self.max_gap_s),
+            ("jump_s", self.jump_s),
+            ("frozen_s", self.frozen_s),
+            ("frozen_error", self.frozen_error),
+            ("approach_speed", self.approach_speed),
+            ("approach_jerk", self.approach_jerk),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::argument("limits", format!("{name} = {v}: must be finite and > 0")));
+            }
+        }
+        if let Some(i) = self.velocity.iter().position(|v| !v.is_finite()) {
+            return Err(Error::argument(
+                "limits",
+                format!("joint {}: velocity limit {} must be finite", model.joints[i].name, self.velocity[i]),
+            ));
         }
         if !(self.soft_zone_rad >= 0.0
             && self.ramp_in_s >= 0.0
@@ -234,6 +278,15 @@ pub enum Fault {
         /// Its velocity (rad/s).
         qd: f64,
     },
+    /// The device's timestamp did not step by the declared period per
+    /// reading (a clock jump, a stall, another rate than declared).
+    DeviceClock {
+        /// Its step between two fresh readings (s).
+        step_s: f64,
+    },
+    /// The sequence number went backwards (a device restart, a replayed or
+    /// forged frame).
+    SequenceRestart,
     /// The control stage (reference and law) took longer than
     /// `overrun_periods` periods.
     Overrun,
@@ -242,7 +295,7 @@ pub enum Fault {
         /// Its position (m, base frame).
         x: [f64; 3],
     },
-    /// A reading came more than `udp::LATE_PERIODS` periods after the one
+    /// A reading came more than one period plus `udp::LATE_S` after the one
     /// before it (the link or the loop stalled).
     LateReading,
     /// At the start, a joint is this far from the task's start posture.
@@ -284,6 +337,63 @@ pub struct Transition {
     pub cause: Option<Fault>,
 }
 
+/// Why a reset was refused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ResetRefusal {
+    /// An e-stop was requested in the same cycle: it dominates.
+    EstopPending,
+    /// The latched fault's cause is still present in the latest reading.
+    CausePersists(Fault),
+    /// A check that could not run since the fault has not run yet (a frozen
+    /// reading has not changed since; a stale link has sent nothing fresh).
+    CheckNotRun(Fault),
+    /// The session has ended (or was not answering).
+    SessionEnded,
+}
+
+impl std::fmt::Display for ResetRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ResetRefusal::EstopPending => write!(f, "an e-stop was requested in the same cycle; it dominates"),
+            ResetRefusal::CausePersists(c) => write!(f, "the cause is still present: {}", describe(c)),
+            ResetRefusal::SessionEnded => write!(f, "the session has ended"),
+            ResetRefusal::CheckNotRun(c) => {
+                write!(f, "the check that tripped has not been able to run again since: {}", describe(c))
+            }
+        }
+    }
+}
+
+/// A fault in words, for a refusal a person reads.
+pub fn describe(f: &Fault) -> String {
+    match f {
+        Fault::Estop => "e-stop".into(),
+        Fault::DeviceEstop => "the device's e-stop is engaged".into(),
+        Fault::DeviceFault { status } => format!("the device reports a fault (status 0x{status:x})"),
+        Fault::Stale { .. } => "the link sends no fresh reading".into(),
+        Fault::SequenceGap { missed } => format!("{missed} readings were lost"),
+        Fault::SensorInvalid { joint } => format!("joint {joint}'s reading is not finite"),
+        Fault::SensorJump { joint, delta } => format!("joint {joint}'s reading jumped {:.2}°", delta.to_degrees()),
+        Fault::SensorFrozen { joint } => format!("joint {joint}'s reading is frozen"),
+        Fault::ControllerError => "the controller failed".into(),
+        Fault::NonFiniteCommand { joint } => format!("the controller's torque on joint {joint} is not finite"),
+        Fault::PositionLimit { joint, q } => {
+            format!("joint {joint} at {:.2}° is outside its range", q.to_degrees())
+        }
+        Fault::VelocityLimit { joint, qd } => {
+            format!("joint {joint} moves at {:.1}°/s, over its limit", qd.to_degrees())
+        }
+        Fault::Overrun => "the control stage overran its budget".into(),
+        Fault::HandleOutOfBox { x } => format!("the handle at {x:.3?} m is outside its box"),
+        Fault::LateReading => "readings arrive late".into(),
+        Fault::SequenceRestart => "the device's sequence number went backwards".into(),
+        Fault::DeviceClock { step_s } => format!("the device's clock stepped {:.3} ms between readings", step_s * 1e3),
+        Fault::StartMismatch { joint, delta } => {
+            format!("joint {joint} is {:.2}° from the task's start", delta.to_degrees())
+        }
+    }
+}
+
 /// The supervisor (module docs).
 pub struct Supervisor {
     limits: Limits,
@@ -292,18 +402,32 @@ pub struct Supervisor {
     data: Data,
     mode: Mode,
     fault: Option<Fault>,
-    ramp_start: f64,
+    /// The cycle the current ramp began at: ramps run on the cycle count
+    /// (the runtime's clock), never on the device's timestamps.
+    ramp_start: u64,
     started: bool,
     start_checked: bool,
     fresh: bool,
+    /// The e-stop, latched until a reset that no e-stop request accompanies.
     estop: bool,
     stop: bool,
+    /// Requests, applied as events at the next cycle (reset first, then
+    /// stop, then e-stop: an e-stop in the same cycle always wins).
+    pending_reset: bool,
+    pending_stop: bool,
+    pending_estop: bool,
+    /// A reset accepted when asked and refused when applied (an e-stop came).
+    refused: Option<ResetRefusal>,
     last_seq: Option<u64>,
+    /// Cycles since the last fresh reading.
     stale: u32,
     last_q: Vec<f64>,
+    /// Cycles each joint's reading has stayed the same.
     frozen: Vec<u32>,
     /// Tracking error when each joint's reading last changed (rad).
     frozen_error_at: Vec<f64>,
+    /// Whether each joint's reading has changed since the fault latched.
+    moved_since_fault: Vec<bool>,
     hold_q: Vec<f64>,
     /// The hold's torque while a ramp blends it in or out.
     blend: Vec<f64>,
@@ -338,17 +462,22 @@ impl Supervisor {
             data: Data::new(model),
             mode: Mode::RampIn,
             fault: None,
-            ramp_start: 0.0,
+            ramp_start: 0,
             started: false,
             start_checked: false,
             fresh: true,
             estop: false,
             stop: false,
+            pending_reset: false,
+            pending_stop: false,
+            pending_estop: false,
+            refused: None,
             last_seq: None,
             stale: 0,
             last_q: vec![0.0; n],
             frozen: vec![0; n],
             frozen_error_at: vec![0.0; n],
+            moved_since_fault: vec![true; n],
             hold_q: vec![0.0; n],
             blend: vec![0.0; n],
             anchor: vec![0.0; n],
@@ -380,38 +509,126 @@ impl Supervisor {
         &self.limits
     }
 
-    /// Request an e-stop: the safe state from the next cycle's supervision on.
+    /// The control period (s).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Request an e-stop: the safe state at the next cycle, whatever else
+    /// was requested with it.
     pub fn estop(&mut self) {
-        self.estop = true;
+        self.pending_estop = true;
     }
 
     /// Request a stop: torque ramps out, then the hold.
     pub fn stop(&mut self) {
-        self.stop = true;
+        self.pending_stop = true;
     }
 
-    /// Clear a latched fault and an e-stop: torque ramps in again from the
-    /// next cycle. Refused while the cause is still present is the caller's
-    /// check; the supervisor re-detects it on the next cycle.
-    pub fn reset(&mut self, cycle: u64, t: f64) {
+    /// Whether a request to reset (accepted by [`Supervisor::request_reset`])
+    /// waits for the next cycle.
+    pub fn reset_pending(&self) -> bool {
+        self.pending_reset
+    }
+
+    /// A reset that was accepted when asked but refused at the cycle it was
+    /// to apply at (an e-stop came with it), taken once.
+    pub fn take_refusal(&mut self) -> Option<ResetRefusal> {
+        self.refused.take()
+    }
+
+    /// Ask to clear a latched fault (or an e-stop, or a stop): checked now
+    /// against `state` (the latest reading) and applied at the next cycle,
+    /// when torque ramps in again from the held posture. Refused, with the
+    /// reason, while an e-stop is pending, while the fault's cause is still
+    /// in the reading, or while the check that tripped has not been able to
+    /// run since.
+    pub fn request_reset(&mut self, state: &DeviceState) -> std::result::Result<(), ResetRefusal> {
+        if self.pending_estop {
+            return Err(ResetRefusal::EstopPending);
+        }
+        self.reset_check(state)?;
+        self.pending_reset = true;
+        Ok(())
+    }
+
+    fn reset_check(&self, s: &DeviceState) -> std::result::Result<(), ResetRefusal> {
+        let Some(f) = self.fault else { return Ok(()) };
+        let l = &self.limits;
+        let (q, qd) = (&s.measurement.q, &s.measurement.qd);
+        let persists = match f {
+            Fault::DeviceEstop => s.status & status::ESTOP != 0,
+            Fault::DeviceFault { .. } => s.status & status::FAULT != 0,
+            Fault::LateReading => s.status & status::LATE != 0,
+            Fault::SensorInvalid { .. } => q.iter().chain(qd.iter()).any(|v| !v.is_finite()),
+            Fault::PositionLimit { joint, .. } => !(q[joint] >= l.lower[joint] && q[joint] <= l.upper[joint]),
+            Fault::VelocityLimit { joint, .. } => !(qd[joint].abs() <= l.velocity[joint]),
+            Fault::HandleOutOfBox { .. } => false,
+            _ => false,
+        };
+        if persists {
+            return Err(ResetRefusal::CausePersists(f));
+        }
+        let not_run = match f {
+            // A frozen sensor cannot be seen to work again while the arm is held
+            // still: a reset waits for its reading to change.
+            Fault::SensorFrozen { joint } => !self.moved_since_fault[joint],
+            Fault::Stale { .. } | Fault::SequenceGap { .. } => !self.fresh,
+            _ => false,
+        };
+        if not_run {
+            return Err(ResetRefusal::CheckNotRun(f));
+        }
+        Ok(())
+    }
+
+    fn apply_reset(&mut self, cycle: u64, t: f64) {
         self.estop = false;
         self.stop = false;
         self.fault = None;
         self.stale = 0;
         self.frozen.fill(0);
         self.frozen_error_at.fill(0.0);
-        self.ramp_start = t;
+        self.moved_since_fault.fill(true);
+        self.ramp_start = cycle;
         self.enter(Mode::RampIn, cycle, t, None);
+    }
+
+    /// Requests are events: a reset first, then a stop, then an e-stop, so
+    /// that an e-stop asked for in the same cycle as a reset wins.
+    fn apply_requests(&mut self, state: &DeviceState, cycle: u64, t: f64) {
+        if std::mem::take(&mut self.pending_reset) {
+            if self.pending_estop {
+                self.refused = Some(ResetRefusal::EstopPending);
+            } else {
+                match self.reset_check(state) {
+                    Ok(()) => self.apply_reset(cycle, t),
+                    Err(r) => self.refused = Some(r),
+                }
+            }
+        }
+        if std::mem::take(&mut self.pending_stop) {
+            self.stop = true;
+        }
+        if std::mem::take(&mut self.pending_estop) {
+            self.estop = true;
+        }
     }
 
     /// The controller's overrun, reported by the session's timing: the
     /// safe state from this cycle's output on.
     pub fn report_overrun(&mut self, cycle: u64, t: f64) {
+        self.report(Fault::Overrun, cycle, t);
+    }
+
+    /// A fault the session found (its timing, the device's clock): the safe
+    /// state from this cycle's output on.
+    pub fn report(&mut self, fault: Fault, cycle: u64, t: f64) {
         if !self.started {
             self.started = true;
-            self.ramp_start = t;
+            self.ramp_start = cycle;
         }
-        self.trip(Fault::Overrun, cycle, t);
+        self.trip(fault, cycle, t);
     }
 
     fn enter(&mut self, to: Mode, cycle: u64, t: f64, cause: Option<Fault>) {
@@ -433,8 +650,14 @@ impl Supervisor {
     fn trip(&mut self, fault: Fault, cycle: u64, t: f64) {
         if self.fault.is_none() {
             self.fault = Some(fault);
+            self.moved_since_fault.fill(false);
             self.enter(Mode::Safe, cycle, t, Some(fault));
         }
+    }
+
+    /// Readings a stretch of `seconds` spans at this rate (at least one).
+    fn periods(&self, seconds: f64) -> f64 {
+        (seconds / self.dt).max(1.0)
     }
 
     /// The first fault in this cycle's reading and command (module docs).
@@ -453,17 +676,26 @@ impl Supervisor {
         if s.status & status::FAULT != 0 {
             return Some(Fault::DeviceFault { status: s.status });
         }
+        let (stale_limit, gap_limit) = (self.periods(l.stale_s), (l.max_gap_s / self.dt).floor());
         match self.last_seq {
             Some(last) if s.seq == last => {
                 self.stale += 1;
-                if self.stale > l.stale_periods {
+                if self.stale as f64 > stale_limit {
                     return Some(Fault::Stale { cycles: self.stale });
                 }
             }
-            Some(last) if s.seq > last + 1 + l.max_gap || s.seq < last => {
-                return Some(Fault::SequenceGap { missed: s.seq.saturating_sub(last + 1) });
+            // Wrap-aware: the distance forward from the last sequence number.
+            Some(last) => {
+                let ahead = s.seq.wrapping_sub(last);
+                if ahead > (1u64 << 63) {
+                    return Some(Fault::SequenceRestart);
+                }
+                if (ahead - 1) as f64 > gap_limit {
+                    return Some(Fault::SequenceGap { missed: ahead - 1 });
+                }
+                self.stale = 0;
             }
-            _ => self.stale = 0,
+            None => self.stale = 0,
         }
         if let Some(i) = (0..q.len()).find(|&i| !q[i].is_finite() || !qd[i].is_finite()) {
             return Some(Fault::SensorInvalid { joint: i });
@@ -476,14 +708,15 @@ impl Supervisor {
         }
         let fresh = self.last_seq.is_some_and(|last| s.seq != last);
         if fresh {
+            let readings = s.seq.wrapping_sub(self.last_seq.unwrap_or(0)) as f64;
             for i in 0..q.len() {
                 let delta = q[i] - self.last_q[i];
-                if delta.abs() > l.velocity[i] * self.dt * l.jump_periods * (s.seq - self.last_seq.unwrap_or(0)) as f64
-                {
+                if delta.abs() > l.velocity[i] * (readings * self.dt + l.jump_s) {
                     return Some(Fault::SensorJump { joint: i, delta });
                 }
             }
         }
+        let frozen_limit = self.periods(l.frozen_s);
         match command {
             None => return Some(Fault::ControllerError),
             Some(c) => {
@@ -506,7 +739,8 @@ impl Supervisor {
                             self.frozen[i] = 0;
                             self.frozen_error_at[i] = e;
                         }
-                        if self.frozen[i] >= l.frozen_periods && (e - self.frozen_error_at[i]).abs() > l.frozen_error {
+                        if self.frozen[i] as f64 >= frozen_limit && (e - self.frozen_error_at[i]).abs() > l.frozen_error
+                        {
                             return Some(Fault::SensorFrozen { joint: i });
                         }
                     }
@@ -554,8 +788,9 @@ impl Supervisor {
         let t = state.measurement.t;
         if !self.started {
             self.started = true;
-            self.ramp_start = t;
+            self.ramp_start = cycle;
         }
+        self.apply_requests(state, cycle, t);
         if let Some(f) = self.detect(state, q_des, command).or_else(|| self.outside_box(model, state)) {
             self.trip(f, cycle, t);
         }
@@ -568,15 +803,23 @@ impl Supervisor {
             self.hold_q.copy_from_slice(&state.measurement.q);
             self.started_valid = true;
         }
-        if state.seq != self.last_seq.unwrap_or(u64::MAX) && valid {
+        let fresh = state.seq != self.last_seq.unwrap_or(state.seq.wrapping_add(1));
+        if fresh && valid {
+            if self.fault.is_some() {
+                for (m, (a, b)) in self.moved_since_fault.iter_mut().zip(state.measurement.q.iter().zip(&self.last_q)) {
+                    *m |= a != b;
+                }
+            }
             self.last_q.copy_from_slice(&state.measurement.q);
         }
-        self.fresh = state.seq != self.last_seq.unwrap_or(u64::MAX);
+        self.fresh = fresh;
         self.last_seq = Some(state.seq);
         if self.stop && matches!(self.mode, Mode::RampIn | Mode::Running) {
-            self.ramp_start = t;
+            self.ramp_start = cycle;
             self.enter(Mode::RampOut, cycle, t, None);
         }
+        // Ramps count cycles (the runtime's clock): a device clock that jumps cannot cut one short.
+        let elapsed = cycle.saturating_sub(self.ramp_start) as f64 * self.dt;
         match self.mode {
             Mode::Safe | Mode::Stopped => self.hold(model, state, out),
             Mode::RampIn | Mode::Running | Mode::RampOut => {
@@ -587,12 +830,12 @@ impl Supervisor {
                 };
                 let mut scale = 1.0;
                 if self.mode == Mode::RampIn {
-                    scale = ramp(t - self.ramp_start, self.limits.ramp_in_s);
+                    scale = ramp(elapsed, self.limits.ramp_in_s);
                     if scale >= 1.0 {
                         self.enter(Mode::Running, cycle, t, None);
                     }
                 } else if self.mode == Mode::RampOut {
-                    scale = 1.0 - ramp(t - self.ramp_start, self.limits.ramp_out_s);
+                    scale = 1.0 - ramp(elapsed, self.limits.ramp_out_s);
                 }
                 // Ramps blend the controller's torque with the safe hold's (gravity
                 // compensation, damping), never with zero: the arm does not sag
@@ -637,6 +880,10 @@ impl Supervisor {
         if !self.anchored && (self.have_prev || valid) {
             // The posture before this cycle's reading, which may be the faulty one (a spike).
             self.anchor.copy_from_slice(if self.have_prev { &self.prev_q } else { q });
+            // A hold never keeps a joint past the session's range: the anchor is taken back inside it.
+            for i in 0..self.anchor.len() {
+                self.anchor[i] = self.anchor[i].clamp(self.limits.lower[i], self.limits.upper[i]);
+            }
             self.anchored = true;
         }
         let trusted = self.readings_trusted();

@@ -44,19 +44,19 @@ pub struct LinkStats {
     /// Older STATEs skipped because a newer one was already waiting (the
     /// loop always acts on the newest reading, never on a backlog).
     pub skipped: u64,
-    /// Readings that came more than [`LATE_PERIODS`] periods after the one before.
+    /// Readings that came more than one period plus [`LATE_S`] after the one before.
     pub late: u64,
 }
 
 /// How long the first read of a session waits for its reading.
 pub const FIRST_READING_TIMEOUT: Duration = Duration::from_secs(1);
 
-/// A reading that comes more than this many device periods (wall time, as
-/// read) after the one before it is late: the link or the loop stalled. It
-/// carries `status::LATE`, and the supervisor faults on it. 4 periods: the
-/// time a sequence gap of the supervisor's default `max_gap` (3) takes, so a
-/// stall trips the same way whether the device's frames were lost or late.
-pub const LATE_PERIODS: f64 = 4.0;
+/// A reading that comes more than one device period plus this long (s,
+/// wall time, as read) after the one before it is late: the link or the
+/// loop stalled. It carries `status::LATE`, and the supervisor faults on it.
+/// The supervisor's default stale and gap bound, so a stall trips the same
+/// way whether the device's frames were lost, repeated or late, at any rate.
+pub const LATE_S: f64 = super::supervisor::STALE_S;
 
 /// Wait until `socket` has a datagram or `until` passes; true if it has one.
 /// `ppoll` takes a nanosecond timeout on a high-resolution timer; a socket's
@@ -250,7 +250,7 @@ impl UdpDevice {
         state.status = status & !device_status::LATE;
         let now = Instant::now();
         if let Some(prev) = self.last_fresh_at {
-            if now.duration_since(prev).as_secs_f64() > LATE_PERIODS / self.info.rate_hz {
+            if now.duration_since(prev).as_secs_f64() > 1.0 / self.info.rate_hz + LATE_S {
                 state.status |= device_status::LATE;
                 self.stats.late += 1;
             }

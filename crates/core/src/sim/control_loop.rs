@@ -257,6 +257,26 @@ where
         (&self.q_des, &self.qd_des, &self.qdd_des)
     }
 
+    /// The reference of this sample, to replace between `step1` and the
+    /// control stage (a session's planned approach after a reset).
+    pub fn desired_mut(&mut self) -> (&mut [f64], &mut [f64], &mut [f64]) {
+        (&mut self.q_des, &mut self.qd_des, &mut self.qdd_des)
+    }
+
+    /// The reference the loop would take at time `t` (the task's; an active
+    /// mode's current one, which does not depend on `t`), without taking it.
+    pub fn sample_reference(&self, t: f64, q: &mut [f64], qd: &mut [f64], qdd: &mut [f64]) {
+        match self.active.as_ref().map(|a| a.borrow()) {
+            Some(a) => {
+                let (aq, aqd, aqdd) = a.get();
+                q.copy_from_slice(aq);
+                qd.copy_from_slice(aqd);
+                qdd.copy_from_slice(aqdd);
+            }
+            None => self.task.borrow().sample(t, q, qd, qdd),
+        }
+    }
+
     /// The Cartesian reference of this sample, on a Cartesian task.
     pub fn cartesian_reference(&self) -> Option<&[f64; 9]> {
         self.x_des.as_ref()
