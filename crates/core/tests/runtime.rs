@@ -599,11 +599,11 @@ fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters
     if let Some(f) = fault {
         assert!(matches!(f, Fault::SequenceGap { .. } | Fault::Stale { .. } | Fault::LateReading), "{f:?}");
     }
-    // A burst of 20 lost frames: the link watchdog trips within its bound.
+    // A burst of 40 lost frames (20 ms, past the 10 ms gap bound): the link watchdog trips within its bound.
     let (_, _, fault, at) =
-        udp_with(NetFaults { burst_at: Some(300), burst_len: 20, seed: 3, ..NetFaults::default() }, 600);
+        udp_with(NetFaults { burst_at: Some(300), burst_len: 40, seed: 3, ..NetFaults::default() }, 600);
     assert!(matches!(fault, Some(Fault::SequenceGap { .. } | Fault::Stale { .. } | Fault::LateReading)), "{fault:?}");
-    assert!(at.unwrap() <= 300 + 20, "tripped at cycle {at:?}");
+    assert!(at.unwrap() <= 300 + 40, "tripped at cycle {at:?}");
     // The cable pulled: no reading any more; stale within stale_s (20 periods) + 1 reads.
     let (link, _, fault, at) = udp_with(NetFaults { disconnect_at: Some(200), seed: 4, ..NetFaults::default() }, 400);
     // Stale, or a gap if this loaded machine stalled the loop long enough before it.
@@ -632,7 +632,8 @@ fn added_latency_and_jitter_within_a_period_pass_and_beyond_it_trip_the_link_wat
     eprintln!("latency 15 ms + jitter 15 ms: safe at cycle {at:?}, {fault:?}, {link:?}");
     assert!(matches!(fault, Some(Fault::LateReading | Fault::Stale { .. } | Fault::SequenceGap { .. })), "{fault:?}");
     assert!(link.late > 0 || link.timeouts > 0, "{link:?}");
-    assert!(at.unwrap() <= 10, "tripped at cycle {at:?}");
+    // Within a period plus LATE_S (21 periods) of the first late reading's due time, and the 15 ms it waited.
+    assert!(at.unwrap() <= 60, "tripped at cycle {at:?}");
 }
 
 /// A soak: 60 s of simulated session at 2 kHz with a fault every 2 s drawn
@@ -827,8 +828,10 @@ fn the_handle_leaving_its_box_trips_the_supervisor_and_a_wide_box_does_not() {
 
 /// Pause holds the reference still (velocity and acceleration zero, the
 /// position where it was) and the arm with it; resume goes on from exactly
-/// where the reference was held, as if the pause had not happened (the task
-/// sampled at the time minus the time paused).
+/// where the reference was held: it leaves rest through a lead-in (its
+/// clock's rate rising 0 → 1) and then follows the task at the time it
+/// would have had, less the time paused and half each lead-in's length; it
+/// never jumps.
 #[test]
 fn pause_holds_the_reference_and_resume_goes_on_from_it() {
     let m = robots::ets_marse();
@@ -842,8 +845,13 @@ fn pause_holds_the_reference_and_resume_goes_on_from_it() {
     let n = m.dof();
     let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let mut held = Vec::new();
-    let mut t_pause = 0.0;
-    let mut t_resume = 0.0;
+    let mut last: Vec<f64> = Vec::new();
+    // The task's fastest joint speed: no cycle's reference moves by more than this × the period.
+    let top = 0.2 * 2.0 * std::f64::consts::PI * 0.5;
+    // The lead-in's length for that speed (the task moves at it at its start and at the resume).
+    use exorehab_core::runtime::clock::RefClock;
+    let lead_s = RefClock::lead_in_duration(0.5, top, Limits::for_robot(&m, &q0).unwrap().approach_jerk);
+    let lead = (lead_s * RATE).ceil() as u64;
     for k in 0..5000u64 {
         if k == pause_at {
             s.pause();
@@ -851,13 +859,11 @@ fn pause_holds_the_reference_and_resume_goes_on_from_it() {
         if k == resume_at {
             s.resume();
         }
+        let t_ref = s.reference_time();
         let r = s.cycle().unwrap();
         let (q_des, qd_des, qdd_des) = s.desired();
         if k == pause_at - 1 {
             held = q_des.to_vec();
-        }
-        if k == pause_at {
-            t_pause = r.t;
         }
         if (pause_at..resume_at).contains(&k) {
             assert!(s.paused());
@@ -865,11 +871,17 @@ fn pause_holds_the_reference_and_resume_goes_on_from_it() {
             assert!(qd_des.iter().chain(qdd_des).all(|v| *v == 0.0), "cycle {k}: a held reference has no rates");
         }
         if k == resume_at {
-            t_resume = r.t;
+            assert!(qd_des.iter().all(|v| *v == 0.0), "resumed from rest");
         }
-        if k >= resume_at {
-            // The task at the time it would have had without the pause.
-            task.sample(r.t - (t_resume - t_pause), &mut q, &mut qd, &mut qdd);
+        if !last.is_empty() {
+            for j in 0..n {
+                assert!((q_des[j] - last[j]).abs() <= top / RATE * 1.0001, "cycle {k}: the reference jumped");
+            }
+        }
+        last = q_des.to_vec();
+        if k >= resume_at + lead + 1 {
+            // Past the lead-in: the task at the reference's own time.
+            task.sample(t_ref, &mut q, &mut qd, &mut qdd);
             for j in 0..n {
                 assert!((q_des[j] - q[j]).abs() < 1e-12, "cycle {k} joint {j}: {} vs {}", q_des[j], q[j]);
                 assert!((qd_des[j] - qd[j]).abs() < 1e-12);
@@ -885,6 +897,9 @@ fn pause_holds_the_reference_and_resume_goes_on_from_it() {
             assert_eq!(r.mode, Mode::Running, "cycle {k}: pausing is not a mode change of the supervisor");
         }
     }
+    // Task time lost: the pause, and half of each of the two lead-ins (start, resume; each at most `lead`).
+    let lost = 5000.0 / RATE - s.reference_time() - (resume_at - pause_at) as f64 / RATE;
+    assert!(lost > 0.0 && lost <= lead as f64 / RATE + 1e-9, "{lost} s lost beyond the pause");
     assert_eq!(s.paused_cycles(), resume_at - pause_at);
     assert!(s.supervisor().fault().is_none());
 }

@@ -5,6 +5,7 @@
 //! trial runs) against a device, cycle by cycle.
 
 pub mod approach;
+pub mod clock;
 pub mod device;
 pub mod protocol;
 pub mod realtime;

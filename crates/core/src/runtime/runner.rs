@@ -269,7 +269,8 @@ impl Runner {
                 let pause_budget = (MAX_PAUSE_S * rate).round() as u64;
                 let ramp_in = (session.supervisor().limits().ramp_in_s * rate).ceil() as u64;
                 let cfg = RtConfig {
-                    cycles: planned + pause_budget + tail + ramp_in + 2,
+                    // A lead-in's lost task time counts against the pause budget; 2 s more of margin.
+                    cycles: planned + pause_budget + tail + ramp_in + (2.0 * rate) as u64,
                     // The timing of the planned cycles, the ramp out and up to PAUSE_TIMED_S paused.
                     timed_cycles: planned + tail + ((MAX_PAUSE_S.min(PAUSE_TIMED_S)) * rate).round() as u64,
                     fifo: run.fifo,
@@ -320,16 +321,19 @@ impl Runner {
                         }
                     }
                     let mode = session.supervisor().mode();
-                    // Cycles the reference stood still (paused, safe, stopped, approaching).
-                    let held = session.cycles() - session.reference_cycles();
+                    // Cycles the reference stood still (paused, safe, stopped, approaching, leading in).
+                    let held = session.cycles().saturating_sub((session.reference_time() * rate).round() as u64);
                     if held >= pause_budget && matches!(mode, Mode::RampIn | Mode::Running) {
                         session.resume();
                         s.pause.store(false, Ordering::Relaxed);
                         session.stop();
                     }
                     s.paused.store(session.paused(), Ordering::Relaxed);
-                    // The planned length counts the cycles the reference advanced.
-                    if session.reference_cycles() >= planned && !planned_stop && !session.approaching() {
+                    // The planned length counts the task time the reference advanced.
+                    if session.reference_time() * rate >= planned as f64 - 0.5
+                        && !planned_stop
+                        && !session.approaching()
+                    {
                         planned_stop = true;
                         session.stop();
                     }

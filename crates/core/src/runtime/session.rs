@@ -9,6 +9,7 @@
 //! device's rate, or as fast as possible against the simulated device).
 
 use super::approach::Approach;
+use super::clock::RefClock;
 use super::device::{CommandInterface, Device, DeviceState, Lifecycle};
 use super::supervisor::{Fault, Limits, Mode, ResetRefusal, Supervisor};
 use crate::control::Controller;
@@ -49,6 +50,37 @@ pub struct CycleReport {
 /// period per reading, give or take its jitter).
 pub const CLOCK_TOLERANCE_PERIODS: f64 = 0.5;
 
+/// Margin of the task's speed envelope: a joint may move this much faster
+/// than the task's own peak speed (the law correcting an error, an
+/// approach, a joint the task holds still shaken by the others) before it
+/// is a fault. ASSUMED: 1.5× the task's peak plus 90°/s (at default gains
+/// on NUAA-7, worn, joints the task holds still reach 65°/s under CTC).
+pub const ENVELOPE_FACTOR: f64 = 1.5;
+/// See [`ENVELOPE_FACTOR`] (rad/s).
+pub const ENVELOPE_MARGIN: f64 = 90.0 * std::f64::consts::PI / 180.0;
+
+/// Tighten the velocity limits to the task's envelope: `ENVELOPE_FACTOR` ×
+/// its peak speed per joint (sampled at 1 kHz over its duration) +
+/// `ENVELOPE_MARGIN`. A law that runs away is then caught at the speed the
+/// task never needs, long before the robot's own limit.
+fn speed_envelope(task: &Task, velocity: &mut [f64]) {
+    let n = velocity.len();
+    let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut peak = vec![0.0f64; n];
+    let steps = (task.duration() * 1000.0).ceil().clamp(1.0, 1e7) as usize;
+    for k in 0..=steps {
+        task.sample(k as f64 * 1e-3, &mut q, &mut qd, &mut qdd);
+        for i in 0..n {
+            if qd[i].is_finite() {
+                peak[i] = peak[i].max(qd[i].abs());
+            }
+        }
+    }
+    for i in 0..n {
+        velocity[i] = velocity[i].min(ENVELOPE_FACTOR * peak[i] + ENVELOPE_MARGIN);
+    }
+}
+
 /// A controller driving a device behind the supervisor (module docs).
 pub struct Session<'a, D: Device + ?Sized = dyn Device> {
     lp: ControlLoop<'a>,
@@ -67,13 +99,15 @@ pub struct Session<'a, D: Device + ?Sized = dyn Device> {
     paused: bool,
     /// Cycles spent paused.
     paused_cycles: u64,
-    /// Cycles the reference's clock has advanced: its time is this × the period.
-    ref_cycles: u64,
+    /// The reference's clock: stands still while held, leads in when motion starts.
+    clock: RefClock,
+    /// Whether the reference stood still last cycle.
+    holding: bool,
     /// The approach planned at a reset, and its buffers.
     approach: Approach,
     target: [Vec<f64>; 3],
     /// The last fresh reading's (sequence, device timestamp), for the clock check.
-    clock: Option<(u64, f64)>,
+    device_clock: Option<(u64, f64)>,
 }
 
 impl<'a, D: Device + ?Sized> Session<'a, D> {
@@ -106,6 +140,10 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         };
         let dt = 1.0 / info.rate_hz;
         let overrun = limits.overrun_periods * dt;
+        let mut limits = limits;
+        if active.is_none() {
+            speed_envelope(task, &mut limits.velocity);
+        }
         let supervisor = Supervisor::new(nominal, limits, dt, info.brakes)?;
         let lp = ControlLoop::new(nominal, controller, task, active, actuation, dt, info.interfaces())?;
         device.activate()?;
@@ -123,10 +161,11 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             overrun,
             paused: false,
             paused_cycles: 0,
-            ref_cycles: 0,
+            clock: RefClock::new(),
+            holding: false,
             approach: Approach::new(n),
             target: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
-            clock: None,
+            device_clock: None,
         })
     }
 
@@ -138,10 +177,10 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
     /// drives the reference or the ramps.
     fn check_clock(&mut self) -> Option<f64> {
         let (seq, ts) = (self.state.seq, self.state.timestamp_s);
-        let prev = self.clock;
+        let prev = self.device_clock;
         match prev {
             Some((s0, _)) if s0 == seq => return None,
-            _ => self.clock = Some((seq, ts)),
+            _ => self.device_clock = Some((seq, ts)),
         }
         let (s0, t0) = prev?;
         let steps = seq.wrapping_sub(s0);
@@ -173,7 +212,14 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             self.plan_approach();
         }
         let hold_ref = self.paused || held || self.approach.active();
-        let clock = if hold_ref { ReferenceClock::Held } else { ReferenceClock::At(self.ref_cycles as f64 * self.dt) };
+        // Motion starts (the session, a resume, an approach's end): through a lead-in.
+        let starts = if k == 0 { self.supervisor.limits().ramp_in_s > 0.0 } else { self.holding && !hold_ref };
+        if starts && !self.lp.has_active() {
+            self.lead_in();
+        }
+        self.holding = hold_ref;
+        let dt = self.dt;
+        let clock = if hold_ref { ReferenceClock::Held } else { ReferenceClock::At(self.clock.now(dt)) };
         if self.paused {
             self.paused_cycles += 1;
         }
@@ -181,10 +227,17 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         if ok && self.approach.active() && !self.paused {
             let (q, qd, qdd) = self.lp.desired_mut();
             self.approach.next(q, qd, qdd);
+        } else if ok && !hold_ref && self.clock.leading() {
+            let (rho, rho_dot) = self.clock.rate(dt);
+            let (_, qd, qdd) = self.lp.desired_mut();
+            for i in 0..qd.len() {
+                qdd[i] = rho * rho * qdd[i] + rho_dot * qd[i];
+                qd[i] *= rho;
+            }
         }
         ok = ok && self.lp.control_stage().is_ok();
         if !hold_ref {
-            self.ref_cycles += 1;
+            self.clock.advance(dt);
         }
         if self.overrun > 0.0 && thread_cpu_s() - started > self.overrun {
             self.supervisor.report_overrun(k, t);
@@ -212,10 +265,13 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
     }
 
     /// The move back to the frozen reference: from rest at the reading to
-    /// the reference (position, velocity, acceleration) at the time it froze.
+    /// rest at the reference's position at the time it froze (the lead-in
+    /// then takes it up to the task's speed).
     fn plan_approach(&mut self) {
         let [q1, v1, a1] = &mut self.target;
-        self.lp.sample_reference(self.ref_cycles as f64 * self.dt, q1, v1, a1);
+        self.lp.sample_reference(self.clock.now(self.dt), q1, v1, a1);
+        v1.fill(0.0);
+        a1.fill(0.0);
         let l = self.supervisor.limits();
         let (speed, jerk) = (l.approach_speed, l.approach_jerk);
         let q0 = &self.state.measurement.q;
@@ -224,9 +280,29 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         }
     }
 
+    /// A lead-in from the present task time, long enough for the task's
+    /// speed there (module docs of `clock`).
+    fn lead_in(&mut self) {
+        let [q1, v1, a1] = &mut self.target;
+        self.lp.sample_reference(self.clock.now(self.dt), q1, v1, a1);
+        let speed = v1.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let l = self.supervisor.limits();
+        let t = RefClock::lead_in_duration(l.ramp_in_s, speed, l.approach_jerk);
+        self.clock.lead_in(t, self.dt);
+    }
+
     /// The supervisor (mode, fault, transitions, limits).
     pub fn supervisor(&self) -> &Supervisor {
         &self.supervisor
+    }
+
+    /// The person wearing the robot (their stature and mass): the safe hold
+    /// compensates their arm's gravity. Before the first cycle.
+    pub fn set_wearer(&mut self, subject: &crate::world::human::Subject) -> Result<()> {
+        let n = self.lp.nominal().dof();
+        let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        self.lp.sample_reference(0.0, &mut q, &mut qd, &mut qdd);
+        self.supervisor.set_wearer(self.lp.nominal(), subject, &q)
     }
 
     /// The supervisor, to take a refused reset's reason.
@@ -267,10 +343,10 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         self.paused_cycles
     }
 
-    /// Cycles the reference has advanced (the task's time × the rate): the
-    /// session's progress through its task.
-    pub fn reference_cycles(&self) -> u64 {
-        self.ref_cycles
+    /// The task time the reference has reached (s): the session's progress
+    /// through its task.
+    pub fn reference_time(&self) -> f64 {
+        self.clock.now(self.dt)
     }
 
     /// Whether a planned approach to the reference is under way.

@@ -134,6 +134,11 @@ impl SimDevice {
         self.robot.plant().q()
     }
 
+    /// The truth plant's joint velocities (rad/s).
+    pub fn true_qd(&self) -> &[f64] {
+        self.robot.plant().qd()
+    }
+
     /// The torque the actuators apply now (N·m).
     pub fn applied_torque(&self) -> &[f64] {
         self.robot.applied_torque()

@@ -52,6 +52,78 @@ pub const STALE_S: f64 = 0.010;
 /// fastest built-in drive's 288°/s.
 pub const UNSET_VELOCITY: f64 = std::f64::consts::PI;
 
+/// Share of the loop's phase the safe hold may spend on the delays around
+/// it (rad): its bandwidth is this over the total delay. ASSUMED 0.3 rad
+/// (17°): with critical damping it keeps a phase margin above 55°.
+pub const HOLD_PHASE_BUDGET: f64 = 0.3;
+
+/// Highest bandwidth of the safe hold (rad/s): 5 Hz, a stop within ~0.1 s.
+pub const HOLD_MAX_BANDWIDTH: f64 = 2.0 * std::f64::consts::PI * 5.0;
+
+/// What the safe hold's gains are derived from: the delays in its loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HoldDesign {
+    /// Control rate (Hz): a sample-and-hold and a cycle of computation
+    /// delay the loop by 1.5 periods.
+    pub rate_hz: f64,
+    /// Cut-off of the velocity the hold damps with (Hz; infinite: a raw
+    /// difference, half a period late): a first-order filter delays it by
+    /// 1/(2π f).
+    pub velocity_cutoff_hz: f64,
+    /// Cut-off of a 2nd-order Butterworth filter on the positions (rad/s),
+    /// if the device filters them: it delays them by √2/ω_c.
+    pub position_filter_rad_s: Option<f64>,
+    /// Time constant of the actuator's own lag (s): a current loop's, a
+    /// pneumatic muscle's pressure.
+    pub actuator_lag_s: f64,
+}
+
+impl HoldDesign {
+    /// From the robot's defaults (`world::scenario::robot_defaults`).
+    pub fn for_robot(model: &Model) -> Result<HoldDesign> {
+        let d = crate::world::scenario::robot_defaults(model)?;
+        Ok(HoldDesign {
+            rate_hz: d.control_rate_hz,
+            velocity_cutoff_hz: d.sensors.velocity_cutoff_hz,
+            position_filter_rad_s: d.sensors.butterworth,
+            actuator_lag_s: d.actuator.lag(),
+        })
+    }
+
+    /// The delay around the hold's loop (s).
+    pub fn delay_s(&self) -> f64 {
+        let filter = self.position_filter_rad_s.map_or(0.0, |w| std::f64::consts::SQRT_2 / w);
+        1.5 / self.rate_hz
+            + 0.5 / self.rate_hz
+            + 1.0 / (2.0 * std::f64::consts::PI * self.velocity_cutoff_hz)
+            + filter
+            + self.actuator_lag_s
+    }
+
+    /// The hold's bandwidth ω_h (rad/s): `HOLD_PHASE_BUDGET` over the
+    /// delay, at most `HOLD_MAX_BANDWIDTH`. ETS-MARSE (2 kHz, velocity at
+    /// 20 Hz, 0.5 ms drive lag): 31 rad/s; NUAA-7 (100 Hz, positions through
+    /// a 30 rad/s Butterworth, 5 ms drive lag): 4.2 rad/s; PAM-4 (100 Hz,
+    /// 20 Hz, 80 ms muscle): 2.7 rad/s.
+    pub fn bandwidth(&self) -> f64 {
+        (HOLD_PHASE_BUDGET / self.delay_s()).min(HOLD_MAX_BANDWIDTH)
+    }
+
+    fn check(&self) -> Result<()> {
+        for (name, v) in [
+            ("rate_hz", self.rate_hz),
+            ("velocity_cutoff_hz", self.velocity_cutoff_hz.min(1e12)),
+            ("position_filter_rad_s", self.position_filter_rad_s.unwrap_or(1.0)),
+            ("actuator_lag_s", self.actuator_lag_s + 1.0),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::argument("hold design", format!("{name} must be finite and > 0")));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// What the supervisor enforces in one session. Defaults: [`Limits::for_robot`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Limits {
@@ -75,6 +147,10 @@ pub struct Limits {
     pub handle_box: Option<[[f64; 3]; 2]>,
     /// Stiffness of the soft zone's repulsion and of the safe hold's spring, per joint (N·m/rad).
     pub soft_stiffness: Vec<f64>,
+    /// Integral time of the safe hold (s): the hold takes up what its
+    /// spring alone would leave as sag (a wearer's arm the robot's model
+    /// does not know) at K_i = K / `hold_integral_s`.
+    pub hold_integral_s: f64,
     /// Longest time without a fresh reading (s) before the link is stale:
     /// detected by `stale_s` + one period after the last fresh reading,
     /// whatever the rate.
@@ -110,14 +186,23 @@ pub struct Limits {
 }
 
 impl Limits {
-    /// The robot's own range, speed and effort limits; a 5° soft zone; hold
-    /// damping D_i = 2·M0_ii(q0)·ω_h with ω_h = 2π·5 Hz (a critically damped
-    /// stop within ~0.1 s); soft-zone stiffness M0_ii·ω_h². ASSUMED, chosen to
-    /// stop a joint within about a degree at 2 kHz; docs/runtime.md.
+    /// [`Limits::designed`] for the robot's own defaults (control rate,
+    /// sensors, actuator: [`HoldDesign::for_robot`]).
     pub fn for_robot(model: &Model, q0: &[f64]) -> Result<Limits> {
+        Limits::designed(model, q0, &HoldDesign::for_robot(model)?)
+    }
+
+    /// The robot's own range, speed and effort limits; a 5° soft zone; the
+    /// safe hold's gains from `design`: at the bandwidth ω_h of
+    /// [`HoldDesign::bandwidth`], damping D_i = 2·M0_ii(q0)·ω_h (critical)
+    /// and stiffness K_i = M0_ii·ω_h², on the robot's own inertia (a
+    /// wearer's adds to it and only slows the hold, never destabilises it);
+    /// docs/runtime.md.
+    pub fn designed(model: &Model, q0: &[f64], design: &HoldDesign) -> Result<Limits> {
+        design.check()?;
         let mut data = Data::new(model);
         let m = crba(model, &mut data, q0)?;
-        let w = 2.0 * std::f64::consts::PI * 5.0;
+        let w = design.bandwidth();
         let n = model.dof();
         let j = &model.joints;
         Ok(Limits {
@@ -132,6 +217,7 @@ impl Limits {
             soft_zone_rad: 5f64.to_radians(),
             damping: (0..n).map(|i| 2.0 * m[(i, i)] * w).collect(),
             soft_stiffness: (0..n).map(|i| m[(i, i)] * w * w).collect(),
+            hold_integral_s: 4.0 / w,
             stale_s: STALE_S,
             max_gap_s: STALE_S,
             jump_s: 2.0e-3,
@@ -191,6 +277,7 @@ impl Limits {
             ("jump_s", self.jump_s),
             ("frozen_s", self.frozen_s),
             ("frozen_error", self.frozen_error),
+            ("hold_integral_s", self.hold_integral_s),
             ("approach_speed", self.approach_speed),
             ("approach_jerk", self.approach_jerk),
         ] {
@@ -440,7 +527,27 @@ pub struct Supervisor {
     have_prev: bool,
     started_valid: bool,
     transitions: Vec<Transition>,
+    /// The load beyond the robot's own gravity (the wearer's arm) while
+    /// torque flows: a low-pass of the torque sent minus G0(q) (N·m).
+    load: Vec<f64>,
+    /// The hold's bias: the load when the hold took over, then trimmed by
+    /// its integral action (N·m).
+    bias: Vec<f64>,
+    /// The torque sent last cycle (N·m).
+    sent: Vec<f64>,
+    /// The robot with its wearer's arm, when the session knows the wearer:
+    /// the hold compensates the arm's gravity too.
+    worn: Option<Model>,
 }
+
+/// Time constant of the load estimate (s). ASSUMED: long beside a task's
+/// accelerations (a 0.5 Hz sinusoid's inertia averages out), short beside
+/// a posture's change of gravity.
+const LOAD_TIME_S: f64 = 0.3;
+
+/// The share of a joint's torque limit the hold's bias may reach (the
+/// estimate is taken only when the torque was not itself the fault).
+const BIAS_SHARE: f64 = 0.5;
 
 /// Mode changes kept before the oldest are dropped (they are also recorded
 /// by the session's log).
@@ -486,7 +593,32 @@ impl Supervisor {
             have_prev: false,
             started_valid: false,
             transitions: Vec::with_capacity(TRANSITIONS),
+            load: vec![0.0; n],
+            bias: vec![0.0; n],
+            sent: vec![0.0; n],
+            worn: None,
         })
+    }
+
+    /// The person wearing the robot: the hold and the load estimate
+    /// compensate their arm's gravity (de Leva's segments from their stature
+    /// and mass, `world::human`), from the first cycle on.
+    pub fn set_wearer(&mut self, model: &Model, subject: &crate::world::human::Subject, q: &[f64]) -> Result<()> {
+        let mut worn = model.clone();
+        crate::world::human::attach(&mut worn, subject)?;
+        // The hold's gains at the same bandwidth on the worn arm's inertia (at
+        // the start posture `q`).
+        let m0 = crba(model, &mut self.data, q)?.clone();
+        let m1 = crba(&worn, &mut self.data, q)?.clone();
+        for i in 0..model.dof() {
+            let r = m1[(i, i)] / m0[(i, i)];
+            if r.is_finite() && r > 0.0 {
+                self.limits.damping[i] *= r;
+                self.limits.soft_stiffness[i] *= r;
+            }
+        }
+        self.worn = Some(worn);
+        Ok(())
     }
 
     /// The mode now.
@@ -643,6 +775,27 @@ impl Supervisor {
         // runs on into the stop with the same anchor: no torque step at the end of the ramp).
         if to != Mode::Stopped {
             self.anchored = false;
+        }
+        // The hold takes over the load the torque was carrying (the wearer's arm),
+        // unless the torque itself was the fault (a law that ran away or failed).
+        let law_fault = matches!(
+            cause,
+            Some(
+                Fault::VelocityLimit { .. }
+                    | Fault::PositionLimit { .. }
+                    | Fault::ControllerError
+                    | Fault::NonFiniteCommand { .. }
+                    | Fault::Overrun
+                    | Fault::HandleOutOfBox { .. }
+            )
+        );
+        if law_fault {
+            self.bias.fill(0.0);
+        } else if matches!(to, Mode::Safe | Mode::RampOut) && matches!(self.mode, Mode::RampIn | Mode::Running) {
+            for i in 0..self.bias.len() {
+                let cap = BIAS_SHARE * self.limits.torque[i];
+                self.bias[i] = if self.load[i].is_finite() { self.load[i].clamp(-cap, cap) } else { 0.0 };
+            }
         }
         self.mode = to;
     }
@@ -861,6 +1014,22 @@ impl Supervisor {
             let lim = self.limits.torque[i];
             *u = if u.is_finite() { u.clamp(-lim, lim) } else { 0.0 };
         }
+        self.track_load(model, state, out);
+    }
+
+    /// The load estimate: while torque flows and the reading is sound, a
+    /// low-pass of what was sent minus the robot's own gravity.
+    fn track_load(&mut self, model: &Model, state: &DeviceState, out: &[f64]) {
+        let flowing = matches!(self.mode, Mode::RampIn | Mode::Running) && self.fault.is_none();
+        if flowing && self.fresh && state.measurement.q.iter().all(|v| v.is_finite()) {
+            if let Ok(g) = gravity(self.worn.as_ref().unwrap_or(model), &mut self.data, &state.measurement.q) {
+                let a = self.dt / (LOAD_TIME_S + self.dt);
+                for i in 0..self.load.len() {
+                    self.load[i] += a * (self.sent[i] - g[i] - self.load[i]);
+                }
+            }
+        }
+        self.sent.copy_from_slice(out);
     }
 
     /// The safe state: torque off (brakes on), or a hold of the posture the
@@ -887,7 +1056,7 @@ impl Supervisor {
             self.anchored = true;
         }
         let trusted = self.readings_trusted();
-        let g = match gravity(model, &mut self.data, &self.hold_q) {
+        let g = match gravity(self.worn.as_ref().unwrap_or(model), &mut self.data, &self.hold_q) {
             Ok(g) => g,
             Err(_) => {
                 out.fill(0.0);
@@ -900,11 +1069,19 @@ impl Supervisor {
         // fault has put the readings in doubt (a stale, jumping, frozen or invalid sensor, a late or
         // faulty device): pulling towards a posture measured by a bad sensor moves the arm.
         let spring = self.anchored && valid && self.fresh && trusted;
+        // Integral action only while holding (not in a ramp, where the law carries the load).
+        let integrate = spring && matches!(self.mode, Mode::Safe | Mode::Stopped);
+        let l = &self.limits;
         for i in 0..out.len() {
             let qd = state.measurement.qd[i];
-            out[i] = g[i] - if qd.is_finite() && self.fresh { self.limits.damping[i] * qd } else { 0.0 };
+            if integrate {
+                let cap = BIAS_SHARE * l.torque[i];
+                let ki = l.soft_stiffness[i] / l.hold_integral_s;
+                self.bias[i] = (self.bias[i] + self.dt * ki * (self.anchor[i] - q[i])).clamp(-cap, cap);
+            }
+            out[i] = g[i] + self.bias[i] - if qd.is_finite() && self.fresh { l.damping[i] * qd } else { 0.0 };
             if spring {
-                out[i] += self.limits.soft_stiffness[i] * (self.anchor[i] - q[i]);
+                out[i] += l.soft_stiffness[i] * (self.anchor[i] - q[i]);
             }
         }
     }

@@ -23,9 +23,8 @@ use super::device::{
 };
 use super::protocol::{self, command, decode, encode, present, Hello, MessageType, Writer, MAX_FRAME};
 use super::sim_device::{SimDevice, SimFaults};
+use super::supervisor::{Limits, Supervisor};
 use crate::error::{Error, Result};
-use crate::multibody::data::Data;
-use crate::multibody::dynamics::{crba, gravity};
 use crate::multibody::model::Model;
 
 /// What the link has seen.
@@ -490,13 +489,49 @@ pub fn parse_faults(text: &str) -> Result<(NetFaults, SimFaults)> {
     Ok((f, s))
 }
 
-/// Periods without a COMMAND after which the emulator, like a device's own
+/// Time without a COMMAND (s) after which the emulator, like a device's own
 /// firmware, stops holding the last one and goes to its safe state: FAULT
 /// and BRAKES_ON set, the joints held where they are (docs/protocol.md).
-pub const COMMAND_WATCHDOG_PERIODS: u64 = 20;
+/// 25 ms, whatever the rate: past the runtime's own stale-link detection
+/// (a period plus `supervisor::STALE_S`, 10.5–20 ms), so the runtime sees a
+/// link fault first and the device's watchdog is the backstop.
+pub const COMMAND_WATCHDOG_S: f64 = 0.025;
 
-/// Bandwidth of the emulator's brake hold (Hz).
-const BRAKE_HZ: f64 = 10.0;
+/// The emulator's safe hold: the supervisor's own, e-stopped at the posture
+/// where it begins (the gains of `Limits::for_robot`, designed from the
+/// robot's rate, sensors and actuator), so a firmware author copies the
+/// hold the runtime uses.
+struct EmulatorHold {
+    sup: Supervisor,
+    zeros: Vec<f64>,
+    tau: Vec<f64>,
+    k: u64,
+}
+
+impl EmulatorHold {
+    fn new(model: &Model, q: &[f64], dt: f64) -> Result<EmulatorHold> {
+        let mut sup = Supervisor::new(model, Limits::for_robot(model, q)?, dt, false)?;
+        sup.estop();
+        let n = model.dof();
+        Ok(EmulatorHold { sup, zeros: vec![0.0; n], tau: vec![0.0; n], k: 0 })
+    }
+
+    /// This cycle's hold, in the device's own units (N·m, or a muscle's bar).
+    fn command(&mut self, model: &Model, state: &DeviceState, actuation: &CommandInterface, out: &mut [f64]) {
+        let q = state.measurement.q.clone();
+        self.sup.supervise(model, self.k, state, &q, Some(&self.zeros), &mut self.tau);
+        self.k += 1;
+        match actuation {
+            CommandInterface::MusclePressure(m) => {
+                for i in 0..out.len() {
+                    let f = m[i].torque_gain(q[i]);
+                    out[i] = if f > 0.0 { m[i].saturate(self.tau[i] / f) } else { 0.0 };
+                }
+            }
+            _ => out.copy_from_slice(&self.tau),
+        }
+    }
+}
 
 /// What the emulator's thread returns: its counts and every round trip (ns).
 pub type Served = (EmulatorStats, Vec<u64>);
@@ -644,14 +679,15 @@ fn serve(
     let mut command = vec![0.0; n];
     let mut next = Instant::now();
     let mut seq = 0u64;
-    let mut data = Data::new(model);
     let mut round_trips: Vec<u64> = Vec::with_capacity(1 << 18); // 131 s at 2 kHz
     let mut incoming = vec![0.0; n];
     let mut newest: Option<u64> = None;
     let mut sent_at = Instant::now();
     let mut silent = 0u64;
+    let watchdog = (COMMAND_WATCHDOG_S * info.rate_hz).ceil().max(1.0) as u64;
+    let dt = 1.0 / info.rate_hz;
     let (mut commanded, mut tripped) = (false, false);
-    let mut hold: Option<Vec<f64>> = None;
+    let mut hold: Option<EmulatorHold> = None;
     while !stop.load(Ordering::Relaxed) {
         device.read(&mut state)?;
         let m = &state.measurement;
@@ -759,26 +795,20 @@ fn serve(
         }
         if !commanded && hold.is_none() {
             // Until the first command the brakes hold the arm where it rests (no fault).
-            hold = Some(state.measurement.q.clone());
+            hold = Some(EmulatorHold::new(model, &state.measurement.q, dt)?);
         }
-        if commanded && silent >= COMMAND_WATCHDOG_PERIODS && !tripped {
+        if commanded && silent >= watchdog && !tripped {
             tripped = true;
-            hold = Some(state.measurement.q.clone());
+            hold = Some(EmulatorHold::new(model, &state.measurement.q, dt)?);
             device.set_status(status::FAULT | status::BRAKES_ON);
         }
-        if let Some(q_hold) = &hold {
-            // Brakes, emulated as the firmware's hold where they engaged:
-            // gravity compensation plus a PD of BRAKE_HZ on each joint's own
-            // inertia (stiff, yet stable at the device's period for the
-            // lightest joint), within the effort limits.
-            let m = crba(model, &mut data, q_hold)?;
-            let w = 2.0 * std::f64::consts::PI * BRAKE_HZ;
-            let diag: Vec<f64> = (0..n).map(|j| m[(j, j)]).collect();
-            let g = gravity(model, &mut data, &state.measurement.q)?;
+        if let Some(h) = hold.as_mut() {
+            // Brakes, emulated as the firmware's hold where they engaged.
+            h.command(model, &state, &info.command, &mut command);
             for j in 0..n {
-                let (k, d) = (diag[j] * w * w, 2.0 * diag[j] * w);
-                let u = g[j] + k * (q_hold[j] - state.measurement.q[j]) - d * state.measurement.qd[j];
-                command[j] = u.clamp(-limits[j][3], limits[j][3]);
+                if matches!(info.command, CommandInterface::Torque) {
+                    command[j] = command[j].clamp(-limits[j][3], limits[j][3]);
+                }
             }
             if tripped {
                 stats.watchdog += 1;

@@ -263,6 +263,11 @@ where
         (&mut self.q_des, &mut self.qd_des, &mut self.qdd_des)
     }
 
+    /// Whether an active mode makes the reference (not the task's clock).
+    pub fn has_active(&self) -> bool {
+        self.active.is_some()
+    }
+
     /// The reference the loop would take at time `t` (the task's; an active
     /// mode's current one, which does not depend on `t`), without taking it.
     pub fn sample_reference(&self, t: f64, q: &mut [f64], qd: &mut [f64], qdd: &mut [f64]) {

@@ -48,6 +48,15 @@ pub enum Actuator {
     },
 }
 
+impl Actuator {
+    /// The actuator's own lag (s): the torque's or the pressure's time constant.
+    pub fn lag(&self) -> f64 {
+        match self {
+            Actuator::Motor { lag } | Actuator::Pam { lag, .. } => *lag,
+        }
+    }
+}
+
 /// A compliant transmission between motor and joint: document 000's Bowden
 /// cables, or ETS-MARSE's harmonic drives when they are made compliant
 /// (`plant.harmonic_drive_stiffness_scale`). The motor side (rotor, reducer
