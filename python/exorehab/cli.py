@@ -1105,8 +1105,10 @@ def session_run(
     """Run a controller on a device behind the safety supervisor, with a live status line.
 
     Keys: e or space e-stop, s stop (torque ramps out), r reset a fault, q quit. Ctrl-C and SIGTERM
-    e-stop: the arm is held safe, then the device is deactivated."""
+    e-stop: the arm is held safe, then the device is deactivated. Exit status: 0 ran its course,
+    3 ended in an e-stop, 4 ended on a fault, 5 e-stopped by a signal, 6 quit before its end."""
     import signal
+    import sys
 
     import exorehab as ex
 
@@ -1124,6 +1126,8 @@ def session_run(
         record=record or None,
         live=live or None,
         task_name=spec.name,
+        # At a terminal the operator can reset a fault (key r): the session waits for it.
+        safe_wait_s=ex.runtime.MAX_PAUSE_S if sys.stdin and sys.stdin.isatty() else 0.0,
     )
     caught: list[int] = []
 
@@ -1165,7 +1169,10 @@ def session_run(
                 elif key == "s":
                     s.stop()
                 elif key == "r":
-                    s.reset_fault()
+                    try:
+                        s.reset_fault()
+                    except RuntimeError as e:
+                        console.print(f"\n  {e}")
                 elif key == "q":
                     s.stop()
                     estopped_at = time.monotonic()
@@ -1173,6 +1180,7 @@ def session_run(
         for sig, h in old.items():
             signal.signal(sig, h)
     out = s.wait()
+    out["signal"] = bool(caught)
     console.print()
     for cycle, t, frm, to, cause in out["transitions"]:
         console.print(f"  {t:8.3f} s  cycle {cycle:>8d}  {frm} → {to}" + (f"  ({cause})" if cause else ""))
@@ -1189,6 +1197,27 @@ def session_run(
         )
     for w in out["warnings"]:
         console.print(f"[yellow]warning:[/yellow] {w}")
+    code = session_exit_code(out, quit_early=estopped_at is not None and not caught and out["fault"] is None)
+    if code:
+        raise typer.Exit(code)
+
+
+# `exorehab session run`'s exit status by outcome (docs/runtime.md, "Exit status").
+SESSION_EXIT = {"completed": 0, "estop": 3, "fault": 4, "signal": 5, "quit": 6}
+
+
+def session_exit_code(out: dict, quit_early: bool = False) -> int:
+    """0: the session ran its course and stopped; 3: it ended in an e-stop
+    (the operator's, a key or the API); 4: it ended on any other fault
+    (device, link, sensor, controller, limits); 5: SIGINT or SIGTERM e-stopped
+    it; 6: the operator quit before its end. (1: it could not run; 2: bad
+    arguments.)"""
+    fault = out.get("fault")
+    if fault == "Estop":
+        return SESSION_EXIT["signal"] if out.get("signal") else SESSION_EXIT["estop"]
+    if fault:
+        return SESSION_EXIT["fault"]
+    return SESSION_EXIT["quit"] if quit_early else SESSION_EXIT["completed"]
 
 
 @log_app.command("show")

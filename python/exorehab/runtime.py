@@ -37,8 +37,14 @@ touched before its first cycle either way.
 e.g. ``exorehab device serve``). ``limits``: overrides of the session's
 limits by name (``lower``, ``upper``, ``velocity``, ``torque`` per joint;
 ``ramp_in_s``, ``ramp_out_s``; ``handle_box``: ``[[xmin, ymin, zmin], [xmax,
-ymax, zmax]]`` (m, base frame), a box the handle must stay in); the rest
-are the robot's.
+ymax, zmax]]`` (m, base frame), a box the handle must stay in;
+``approach_speed`` (rad/s), ``approach_jerk`` (rad/s³), the bounds of the
+move back to the reference after a reset); the rest are the robot's.
+
+After a fault or an e-stop the reference freezes and the arm is held;
+``safe_wait_s`` (default 0: the session ends) is how long the session then
+waits for ``reset_fault()``. The session's clock is the runtime's (cycles
+× period); the device's timestamps are checked against it, never used.
 """
 
 from __future__ import annotations
@@ -79,6 +85,7 @@ class Session:
         subject=None,
         patient=None,
         lock_memory: bool | None = None,
+        safe_wait_s: float = 0.0,
     ):
         if not isinstance(controller, controllers.Controller):
             raise ValueError("controller: a registered controller (ex.controllers.…) is needed for a session")
@@ -91,6 +98,7 @@ class Session:
         if device != "sim" and (subject is not None or patient is not None):
             raise ValueError(f"subject, patient: a simulated wearer is for device 'sim', not {device!r}")
         spin_us = check_number("spin_us", spin_us, 0.0, 1e6, unit="µs")
+        safe_wait_s = check_number("safe_wait_s", safe_wait_s, 0.0, MAX_PAUSE_S, unit="s")
         if live is not None and not isinstance(live, str):
             raise ValueError(f"live: {live!r} must be 'HOST:PORT' or None")
         if seconds is not None and not (isinstance(seconds, (int, float)) and 0 < seconds <= 24 * 3600):
@@ -161,6 +169,7 @@ class Session:
             None if subject is None else subject.spec(),
             None if patient is None else patient.spec(),
             None if lock_memory is None else bool(lock_memory),
+            float(safe_wait_s),
         )
 
     def start(self) -> Session:
@@ -215,7 +224,14 @@ class Session:
         self._s.resume()
 
     def reset_fault(self) -> None:
-        """Clear a latched fault: torque ramps in again."""
+        """Clear a latched fault (or an e-stop): torque ramps in again and the
+        arm moves from where it is held back to the frozen reference along a
+        planned approach (at most ``approach_speed``, default 30°/s), then
+        leads into the task. Waits for the loop's answer (a few cycles);
+        raises ``RuntimeError`` naming the reason when it refuses: the
+        fault's cause persists, a check has not been able to run again, an
+        e-stop came in the same cycle, or the session has ended (a session
+        waits ``safe_wait_s`` in the safe state for a reset)."""
         self._s.reset_fault()
 
     def quit(self) -> None:

@@ -341,3 +341,42 @@ fn ramp_in_adds_no_trip_for_any_registry_law_on_any_robot() {
     assert!(checked >= 10, "only {checked} pairs to compare");
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// Requests are events: an e-stop asked for in the same cycle as a reset
+/// wins, in either order, and a stop cannot undo it.
+#[test]
+fn an_estop_is_never_lost_to_a_reset_or_a_stop_in_the_same_cycle() {
+    use exorehab_core::runtime::ResetRefusal;
+    for m in models() {
+        let q0 = home(&m);
+        let task = sine(&m, 10.0);
+        let mut ctl = controller_with(&m, "CTC", &ctc_at(5.0, m.dof()), &q0);
+        let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 3).unwrap();
+        let mut s = Session::new(&m, ctl.as_mut(), &task, None, &mut dev, Limits::for_robot(&m, &q0).unwrap()).unwrap();
+        let per_s = rate(&m) as usize;
+        let mut cycles = |s: &mut Session<'_, SimDevice>, n: usize| {
+            for _ in 0..n {
+                s.cycle().unwrap();
+            }
+        };
+        cycles(&mut s, per_s);
+        // E-stop, then reset and stop in the same cycle: the reset is refused, the e-stop holds.
+        s.estop();
+        assert_eq!(s.reset_fault(), Err(ResetRefusal::EstopPending), "{}", m.name);
+        s.stop();
+        cycles(&mut s, 1);
+        assert_eq!((s.supervisor().mode(), s.supervisor().fault()), (Mode::Safe, Some(Fault::Estop)), "{}", m.name);
+        cycles(&mut s, per_s / 2);
+        // A reset accepted, then an e-stop in the same cycle: the e-stop wins.
+        s.reset_fault().unwrap();
+        s.estop();
+        cycles(&mut s, 1);
+        assert_eq!(s.supervisor().mode(), Mode::Safe, "{}", m.name);
+        assert_eq!(s.supervisor_mut().take_refusal(), Some(ResetRefusal::EstopPending), "{}", m.name);
+        cycles(&mut s, per_s / 2);
+        // A reset on its own is applied: torque ramps in again.
+        s.reset_fault().unwrap();
+        cycles(&mut s, 1);
+        assert_eq!(s.supervisor().mode(), Mode::RampIn, "{}", m.name);
+    }
+}

@@ -238,7 +238,12 @@ async def estop(sid: int, request: Request):
 def _command(what: str):
     async def handler(sid: int, request: Request, ctx: Ctx = Depends(changing)):
         ts, _ = service.therapy_session(ctx.db, ctx.user, sid)
-        return request.app.state.console.command(ctx.db, ctx.user, ts, what, time.perf_counter())
+        console = request.app.state.console
+        if what == "reset":
+            # The loop answers within a few cycles; waited for off the event loop, so that
+            # nothing (an e-stop above all) waits behind it.
+            await console.reset(ts)
+        return console.command(ctx.db, ctx.user, ts, what, time.perf_counter())
 
     handler.__name__ = f"session_{what}"
     return handler

@@ -186,6 +186,8 @@ class Console:
                 lock_memory=False,
                 task_name=ts.exercise,
                 mode=plan.mode,
+                # After a fault the arm is held and the session waits for the therapist's reset or stop.
+                safe_wait_s=runtime.MAX_PAUSE_S,
                 subject=subject,
                 patient=plan.patient if sim else None,
             )
@@ -227,6 +229,17 @@ class Console:
         ts.status = SessionStatus.running
         s.commit()
 
+    async def reset(self, ts: TherapySession) -> None:
+        """Ask the loop to clear the session's fault; a refusal (its cause persists, an
+        e-stop came with it) is an error naming the reason."""
+        lv = self.live.get(ts.id)
+        if lv is None:
+            raise service.Invalid({"session": f"session {ts.id} is not running ({ts.status.value})"})
+        try:
+            await asyncio.to_thread(lv.runtime.reset_fault)
+        except RuntimeError as e:
+            raise service.Invalid({"reset": str(e)}) from None
+
     def command(self, s: Session, user, ts: TherapySession, what: str, received: float) -> dict:
         """E-stop, pause, resume, stop or reset a running session."""
         lv = self.live.get(ts.id)
@@ -246,8 +259,7 @@ class Console:
             else:
                 lv.runtime.stop()
         elif what == "reset":
-            lv.estop_at = None
-            lv.runtime.reset_fault()
+            lv.estop_at = None  # the reset itself was done (and accepted) by `reset`
         else:
             raise service.Invalid({"command": f"{what!r}: estop, pause, resume, stop or reset"})
         action = {"estop": "session.estop", "pause": "session.pause", "resume": "session.resume",
