@@ -354,7 +354,7 @@ fn an_estop_is_never_lost_to_a_reset_or_a_stop_in_the_same_cycle() {
         let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 3).unwrap();
         let mut s = Session::new(&m, ctl.as_mut(), &task, None, &mut dev, Limits::for_robot(&m, &q0).unwrap()).unwrap();
         let per_s = rate(&m) as usize;
-        let mut cycles = |s: &mut Session<'_, SimDevice>, n: usize| {
+        let cycles = |s: &mut Session<'_, SimDevice>, n: usize| {
             for _ in 0..n {
                 s.cycle().unwrap();
             }
@@ -379,4 +379,87 @@ fn an_estop_is_never_lost_to_a_reset_or_a_stop_in_the_same_cycle() {
         cycles(&mut s, 1);
         assert_eq!(s.supervisor().mode(), Mode::RampIn, "{}", m.name);
     }
+}
+
+/// The law each robot's fault matrix runs: CTC at its default gains, on
+/// NUAA-7 at 5 rad/s (see `cases`).
+fn matrix_law(m: &Model) -> Vec<(String, Value)> {
+    if m.name == "nuaa7" {
+        ctc_at(5.0, m.dof())
+    } else {
+        Vec::new()
+    }
+}
+
+/// Every sensor, link and device fault on every robot: detected within its
+/// bound in seconds, and the arm's excursion over the second after it.
+/// Faults that leave the readings trustworthy (device fault, e-stop) are
+/// held at the posture; those that do not (stale link, non-finite, spiking
+/// or frozen reading) get gravity compensation and the load the torque
+/// carried, no spring or damping on readings in doubt: a bounded sag.
+/// The sag allowed (deg, over the second after the fault) when the readings
+/// are in doubt and the hold has no feedback: the arm coasts at its speed
+/// `v` (deg/s) for half a second and sags 5° under what its gravity model
+/// and the load estimate do not carry. ASSUMED, docs/runtime.md.
+fn sag_bound_deg(v: f64) -> f64 {
+    0.5 * v + 5.0
+}
+
+#[test]
+fn every_fault_class_is_caught_in_seconds_on_every_robot() {
+    let mut failures = Vec::new();
+    for m in models() {
+        let dt = 1.0 / rate(&m);
+        let per_s = rate(&m) as usize;
+        let lim = Limits::for_robot(&m, &home(&m)).unwrap();
+        let at = (2.0 / dt) as u64;
+        let elbow = m.joints.iter().position(|j| j.name.contains("elbow")).unwrap();
+        let classes: [(&str, SimFaults, f64); 5] = [
+            (
+                "stale link",
+                SimFaults { stale_from: Some(at), stale_cycles: 10_000, ..SimFaults::default() },
+                lim.stale_s + dt,
+            ),
+            ("NaN reading", SimFaults { nan_at: Some(at), nan_joint: elbow, ..SimFaults::default() }, 0.0),
+            (
+                "spike",
+                SimFaults { spike_at: Some(at), spike_joint: elbow, spike_rad: 0.2, ..SimFaults::default() },
+                0.0,
+            ),
+            (
+                "frozen reading",
+                SimFaults { frozen_from: Some(at), frozen_joint: elbow, ..SimFaults::default() },
+                lim.frozen_s + 0.3,
+            ),
+            ("device fault", SimFaults { device_fault_at: Some(at), ..SimFaults::default() }, 0.0),
+        ];
+        for (what, faults, bound_s) in classes {
+            let r = run_with(&m, "CTC", &matrix_law(&m), 4.0, faults, |_| {}, |_, _| {});
+            let k = r.first_safe.unwrap_or_else(|| panic!("{} {what}: not detected", m.name));
+            let detect_s = (k as f64 - at as f64) * dt;
+            let v = r.peak_speed_deg(k.saturating_sub(1), k + 1);
+            let exc = r.excursion_deg(k, k + per_s);
+            let speed = r.peak_speed_deg(k + per_s / 2, k + per_s);
+            eprintln!(
+                "{} {what}: {:?} after {:.1} ms (bound {:.1} ms); moving at {v:.1}°/s, over 1 s it moved {exc:.2}°, \
+                 at ≤ {speed:.1}°/s in its second half",
+                m.name,
+                r.fault.unwrap(),
+                detect_s * 1e3,
+                bound_s * 1e3
+            );
+            if !(detect_s >= 0.0 && detect_s <= bound_s + 1e-9) {
+                failures.push(format!("{} {what}: detected after {detect_s} s (bound {bound_s} s)", m.name));
+            }
+            let trusted = matches!(r.fault, Some(Fault::DeviceFault { .. }));
+            let bound = if trusted { stop_bound_deg(&m, v) } else { sag_bound_deg(v) };
+            if exc > bound {
+                failures.push(format!(
+                    "{} {what}: the arm moved {exc:.2}° in the second after (bound {bound:.1}°)",
+                    m.name
+                ));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
