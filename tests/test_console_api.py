@@ -132,6 +132,17 @@ def test_a_session_runs_on_the_simulated_device_and_leaves_its_recording_and_met
         assert csv[0].startswith("pseudonym,session") and csv[1].startswith("P-100,")
 
 
+def _wait_mode(c, sid, modes, timeout=10.0):
+    modes = (modes,) if isinstance(modes, str) else modes
+    end = time.monotonic() + timeout
+    while True:
+        live = c.get(f"/api/sessions/{sid}").json().get("live", {})
+        if live.get("runtime", {}).get("mode") in modes:
+            return live
+        assert time.monotonic() < end, live
+        time.sleep(0.02)
+
+
 def test_pause_resume_estop_and_reset_through_the_api(sqlite_clinic):
     with sqlite_clinic.client("ana") as c:
         pid = c.post("/api/patients", json=PATIENT).json()["id"]
@@ -143,6 +154,16 @@ def test_pause_resume_estop_and_reset_through_the_api(sqlite_clinic):
         c.post(f"/api/sessions/{s['id']}/resume")
         r = c.post(f"/api/sessions/{s['id']}/estop")
         assert r.status_code == 200 and r.json()["server_us"] > 0
+        # Held safe, the session waits for the therapist: a reset resumes it from the held posture.
+        _wait_mode(c, s["id"], "safe")
+        r = c.post(f"/api/sessions/{s['id']}/reset")
+        assert r.status_code == 200, r.text
+        _wait_mode(c, s["id"], ("ramp_in", "running"))
+        r = c.post(f"/api/sessions/{s['id']}/estop")
+        assert r.status_code == 200
+        _wait_mode(c, s["id"], "safe")
+        # Stop ends a session held safe.
+        assert c.post(f"/api/sessions/{s['id']}/stop").status_code == 200
         end = _wait_end(c, s["id"])
         assert end["status"] == "estopped" and end["fault"] == "Estop"
         # Counted in cycles, not timed: the loop takes the e-stop at its next cycle (the one running
@@ -150,7 +171,14 @@ def test_pause_resume_estop_and_reset_through_the_api(sqlite_clinic):
         assert 0 <= end["metrics"]["estop_cycles_after_receipt"] <= 2, end["metrics"]
         assert end["metrics"]["paused_s"] > 0.2
         actions = [e["action"] for e in sqlite_clinic.client("admin").get("/api/audit").json()["entries"]]
-        for a in ("session.start", "session.pause", "session.resume", "session.estop", "session.end"):
+        for a in (
+            "session.start",
+            "session.pause",
+            "session.resume",
+            "session.estop",
+            "session.reset_fault",
+            "session.end",
+        ):
             assert a in actions
 
 

@@ -371,6 +371,7 @@ fn a_session_refuses_what_does_not_fit_before_the_first_cycle() {
         command,
         brakes: false,
         effort_limit: vec![10.0; 7],
+        joint_limits: Vec::new(),
     };
     let names: Vec<String> = m.joints.iter().map(|j| j.name.clone()).collect();
     let err = |dev: &mut dyn Device, limits: Limits| {

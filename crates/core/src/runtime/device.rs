@@ -72,6 +72,10 @@ pub struct DeviceInfo {
     pub brakes: bool,
     /// The device's own effort limits (N·m), one per joint.
     pub effort_limit: Vec<f64>,
+    /// The device's declared limits per joint, [lower, upper (rad), velocity
+    /// (rad/s), effort (N·m)] (empty: the robot's). A session enforces the
+    /// intersection of the robot's, the patient's and these.
+    pub joint_limits: Vec<[f64; 4]>,
 }
 
 impl DeviceInfo {

@@ -425,7 +425,15 @@ pub fn write_hello(w: &mut Writer<'_>, h: &Hello) -> Result<()> {
     Ok(())
 }
 
-/// Read a HELLO payload (this one allocates: it happens once, before the loop).
+/// The slowest and fastest control rates a device may declare (Hz): below
+/// 10 Hz no supervisor bound in seconds holds; above 20 kHz the runtime's
+/// buffers, sized by the rate, would grow past what a session needs.
+pub const MIN_RATE_HZ: f64 = 10.0;
+/// See [`MIN_RATE_HZ`].
+pub const MAX_RATE_HZ: f64 = 20_000.0;
+
+/// Read a HELLO payload (this one allocates: it happens once, before the
+/// loop). Every field is bounded; an error names the one out of bounds.
 pub fn read_hello(payload: &[u8]) -> Result<Hello> {
     let mut r = Reader::new(payload);
     let n = r.u8("the joint count")? as usize;
@@ -434,8 +442,8 @@ pub fn read_hello(payload: &[u8]) -> Result<Hello> {
     }
     let mut rate = [0.0];
     r.f64s("the rate", &mut rate)?;
-    if !(rate[0] > 0.0 && rate[0].is_finite()) {
-        return Err(bad(format!("hello: rate {} Hz must be > 0", rate[0])));
+    if !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate[0]) {
+        return Err(bad(format!("hello: rate {} Hz is outside {MIN_RATE_HZ}–{MAX_RATE_HZ} Hz", rate[0])));
     }
     let state_bits = r.u8("the state interfaces")?;
     let command = r.u8("the command interface")?;
@@ -448,8 +456,10 @@ pub fn read_hello(payload: &[u8]) -> Result<Hello> {
         joints.push(name.to_string());
         let mut lim = [0.0; 4];
         r.f64s("a joint's limits", &mut lim)?;
-        if lim.iter().any(|v| v.is_nan()) || lim[0] >= lim[1] || lim[2] <= 0.0 || lim[3] <= 0.0 {
-            return Err(bad(format!("hello: joint '{name}' limits {lim:?} (lower < upper, velocity and effort > 0)")));
+        if lim.iter().any(|v| !v.is_finite()) || lim[0] >= lim[1] || lim[2] <= 0.0 || lim[3] <= 0.0 {
+            return Err(bad(format!(
+                "hello: joint '{name}' limits {lim:?} (finite; lower < upper, velocity and effort > 0)"
+            )));
         }
         limits.push(lim);
     }

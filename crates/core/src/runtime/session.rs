@@ -10,7 +10,7 @@
 
 use super::approach::Approach;
 use super::clock::RefClock;
-use super::device::{CommandInterface, Device, DeviceState, Lifecycle};
+use super::device::{CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle};
 use super::supervisor::{Fault, Limits, Mode, ResetRefusal, Supervisor};
 use crate::control::Controller;
 use crate::error::{Error, Result};
@@ -58,6 +58,32 @@ pub const CLOCK_TOLERANCE_PERIODS: f64 = 0.5;
 pub const ENVELOPE_FACTOR: f64 = 1.5;
 /// See [`ENVELOPE_FACTOR`] (rad/s).
 pub const ENVELOPE_MARGIN: f64 = 90.0 * std::f64::consts::PI / 180.0;
+
+/// The session's limits are the intersection of the robot's and the
+/// patient's (`limits`) with what the device declares: a narrower range, a
+/// lower speed or effort is enforced by the supervisor, and so what is
+/// recorded is what the device was sent.
+fn intersect_device(info: &DeviceInfo, model: &Model, limits: &mut Limits) -> Result<()> {
+    for (i, d) in info.joint_limits.iter().enumerate().take(limits.lower.len()) {
+        limits.lower[i] = limits.lower[i].max(d[0]);
+        limits.upper[i] = limits.upper[i].min(d[1]);
+        limits.velocity[i] = limits.velocity[i].min(d[2]);
+        limits.torque[i] = limits.torque[i].min(d[3]);
+        if limits.lower[i] >= limits.upper[i] {
+            return Err(Error::argument(
+                "device",
+                format!(
+                    "{}: joint '{}' range [{}, {}] rad leaves nothing of the session's",
+                    info.name, model.joints[i].name, d[0], d[1]
+                ),
+            ));
+        }
+    }
+    for (i, e) in info.effort_limit.iter().enumerate().take(limits.torque.len()) {
+        limits.torque[i] = limits.torque[i].min(*e);
+    }
+    Ok(())
+}
 
 /// Tighten the velocity limits to the task's envelope: `ENVELOPE_FACTOR` ×
 /// its peak speed per joint (sampled at 1 kHz over its duration) +
@@ -140,7 +166,11 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         };
         let dt = 1.0 / info.rate_hz;
         let overrun = limits.overrun_periods * dt;
+        // The caller's limits must fit the robot (an error names the field);
+        // the device's declared ones then narrow them.
+        limits.check(nominal)?;
         let mut limits = limits;
+        intersect_device(&info, nominal, &mut limits)?;
         if active.is_none() {
             speed_envelope(task, &mut limits.velocity);
         }

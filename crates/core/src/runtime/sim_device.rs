@@ -113,6 +113,7 @@ impl SimDevice {
             command,
             brakes: false,
             effort_limit: model.joints.iter().map(|j| j.limits.effort).collect(),
+            joint_limits: Vec::new(),
         };
         Ok(SimDevice {
             info,

@@ -103,6 +103,10 @@ pub struct UdpDevice {
     payload: Vec<u8>,
     stats: LinkStats,
     robot: Vec<(String, [f64; 4])>,
+    /// A frame is decoded here and copied into the reading only when whole and valid.
+    scratch: DeviceState,
+    /// The state bits the HELLO declared: every STATE must carry exactly these.
+    declared: u8,
 }
 
 impl UdpDevice {
@@ -124,6 +128,7 @@ impl UdpDevice {
                 command: CommandInterface::Torque,
                 brakes: false,
                 effort_limit: Vec::new(),
+                joint_limits: Vec::new(),
             },
             lifecycle: Lifecycle::Unconfigured,
             timeout,
@@ -137,6 +142,8 @@ impl UdpDevice {
             out: vec![0; MAX_FRAME],
             payload: vec![0; MAX_FRAME],
             stats: LinkStats::default(),
+            scratch: DeviceState::new(n),
+            declared: 0,
             robot: model
                 .joints
                 .iter()
@@ -231,16 +238,27 @@ impl UdpDevice {
             self.stats.duplicates += 1;
             return false;
         }
-        let m = &mut state.measurement;
+        // Into scratch: a frame whose payload fails its check half way never
+        // reaches the reading (the reading keeps the last whole, valid frame).
+        let sc = &mut self.scratch;
+        sc.copy_from(state);
+        let m = &mut sc.measurement;
         let (mut wrench, mut camera, mut cuff) = ([0.0; 6], [0.0; 3], [0.0; 6]);
         let Ok((status, bits)) =
-            protocol::read_state(payload, &mut m.q, &mut m.qd, &mut state.effort, &mut wrench, &mut camera, &mut cuff)
+            protocol::read_state(payload, &mut m.q, &mut m.qd, &mut sc.effort, &mut wrench, &mut camera, &mut cuff)
         else {
             self.stats.malformed += 1;
             return false;
         };
+        // What a STATE carries is what the HELLO declared, no more and no less.
+        if bits != self.declared {
+            self.stats.malformed += 1;
+            return false;
+        }
+        state.copy_from(&self.scratch);
+        let m = &mut state.measurement;
         if let Some(last) = self.last_seq {
-            self.stats.lost += h.seq - last - 1;
+            self.stats.lost += h.seq.wrapping_sub(last).saturating_sub(1);
         }
         self.last_seq = Some(h.seq);
         state.seq = h.seq;
@@ -273,7 +291,11 @@ impl UdpDevice {
             ));
         }
         for ((joint, robot), dev) in self.robot.iter().zip(&h.limits) {
-            if dev[0] < robot[0] - 1e-9 || dev[1] > robot[1] + 1e-9 || dev[3] > robot[3] + 1e-9 {
+            if dev[0] < robot[0] - 1e-9
+                || dev[1] > robot[1] + 1e-9
+                || dev[2] > robot[2] + 1e-9
+                || dev[3] > robot[3] + 1e-9
+            {
                 return Err(Error::argument(
                     "device",
                     format!("{name}: joint '{joint}' limits {dev:?} are outside the robot's {robot:?}"),
@@ -297,7 +319,11 @@ impl Device for UdpDevice {
     /// declaration checked against the robot, then HELLO_ACK.
     fn configure(&mut self) -> Result<()> {
         let name = self.info.name.clone();
-        let socket = UdpSocket::bind("127.0.0.1:0").map_err(|e| io(&name, e))?;
+        // Bound to the wildcard of the device's address family: connecting then
+        // picks the interface the kernel routes to the device (loopback for a
+        // local one), so a device on another host is reached.
+        let any = if self.addr.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
+        let socket = UdpSocket::bind(any).map_err(|e| io(&name, e))?;
         socket.connect(self.addr).map_err(|e| io(&name, e))?;
         socket.set_read_timeout(Some(Duration::from_millis(50))).map_err(|e| io(&name, e))?;
         self.socket = Some(socket);
@@ -324,6 +350,7 @@ impl Device for UdpDevice {
             return Err(e);
         }
         let b = hello.state_bits;
+        self.declared = b;
         self.info = DeviceInfo {
             name,
             joints: hello.joints.clone(),
@@ -351,6 +378,7 @@ impl Device for UdpDevice {
             },
             brakes: hello.brakes,
             effort_limit: hello.limits.iter().map(|l| l[3]).collect(),
+            joint_limits: hello.limits.clone(),
         };
         self.interface = hello.command;
         // A cycle waits at most two of the device's periods for its reading:
