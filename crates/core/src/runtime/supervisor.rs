@@ -840,7 +840,8 @@ impl Supervisor {
             // Wrap-aware: the distance forward from the last sequence number.
             Some(last) => {
                 let ahead = s.seq.wrapping_sub(last);
-                if ahead > (1u64 << 63) {
+                // Behind the last (or absurdly far ahead): the device restarted or the frame is forged.
+                if ahead > (1u64 << 62) {
                     return Some(Fault::SequenceRestart);
                 }
                 if (ahead - 1) as f64 > gap_limit {
