@@ -156,7 +156,8 @@ def test_the_command_line_estops_on_sigterm_sigint_and_the_e_key(tmp_path, how):
         if proc.poll() is None:
             proc.kill()
     out = proc.stdout.read().decode(errors="replace")
-    assert rc == 0, out
+    # The exit status names the outcome: e-stopped by a signal (5), or by the operator's key (3).
+    assert rc == (3 if how == "key" else 5), out
     assert ended < 5.0, f"the command took {ended:.1f} s to end after the {how}"
     print(f"{how}: the command ended {ended:.2f} s after it")
     log = ex.log.read(path)
@@ -348,3 +349,42 @@ def test_bad_faults_and_task_files_are_refused_naming_the_problem(tmp_path):
         [*CLI, "session", "run", "--task", str(bad), "--seconds", "0.1", "--no-fifo"], capture_output=True, text=True
     )
     assert done.returncode == 2 and "task.toml" in done.stderr, done.stderr
+
+
+def test_a_recording_with_sequence_numbers_past_2_63_reads_and_shows(tmp_path):
+    """A device's sequence number is a u64: every legal value reads back (a
+    device may start anywhere and run past 2^63)."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    path = tmp_path / "run.mcap"
+    s = ex.runtime.Session(R, ex.controllers.CTC(), _task(0.3), record=path, limits={"ramp_out_s": 0.1}).start()
+    s.wait()
+    high = tmp_path / "high.mcap"
+    base = 2**64 - 200  # the sequence wraps inside the recording too
+    with open(path, "rb") as f, open(high, "wb") as g:
+        reader, w = make_reader(f), Writer(g)
+        w.start()
+        schemas, channels = {}, {}
+        for schema, channel, msg in reader.iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.id], dict(channel.metadata)
+                )
+            data = msg.data
+            if channel.topic == ex.log.CYCLE_TOPIC:
+                c = json.loads(data)
+                c["seq"] = (base + c["seq"]) % 2**64
+                data = json.dumps(c).encode()
+            w.add_message(channels[channel.id], msg.log_time, data, msg.publish_time, msg.sequence)
+        for m in reader.iter_metadata():
+            w.add_metadata(m.name, dict(m.metadata))
+        w.finish()
+    log = ex.log.read(high)
+    assert log.seq.dtype == np.uint64 and int(log.seq[0]) == base and int(log.seq.max()) == 2**64 - 1
+    done = subprocess.run(
+        [sys.executable, "-m", "exorehab", "log", "show", str(high)], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0, done.stderr

@@ -197,7 +197,8 @@ def read(path) -> Recording:
         summary=meta.get("summary"),
         t=np.array([c["t"] for c in cycles], float),
         **{k: joint_array(k) for k in _JOINT_FIELDS},
-        **{k: np.array([c[k] for c in cycles], np.int64) for k in _SCALAR_FIELDS},
+        # Unsigned as recorded (u64, the status word u32): a device's sequence may pass 2^63.
+        **{k: np.array([c[k] for c in cycles], np.uint64) for k in _SCALAR_FIELDS},
         **{k: np.array([c.get(k, False) for c in cycles], bool) for k in _FLAG_FIELDS},
         mode=np.array([c["mode"] for c in cycles], dtype=object),
         fault=np.array([c["fault"] or "" for c in cycles], dtype=object),

@@ -284,6 +284,7 @@ impl Runner {
                 let mut planned_stop = false;
                 let safe_wait = (run.safe_wait_s.clamp(0.0, MAX_PAUSE_S) * rate).round() as u64;
                 let mut safe_since: Option<u64> = None;
+                let mut stop_in_safe = false;
                 // A reset accepted at the last cycle, answered once it has been applied (or refused).
                 let mut reset_applying: Option<u64> = None;
                 let timing = run_with(&mut session, rate, &cfg, |session, report| {
@@ -307,6 +308,9 @@ impl Runner {
                         }
                     }
                     if s.stop.swap(false, Ordering::AcqRel) {
+                        // In the safe state a stop ends the session (the arm held until the device is
+                        // deactivated); otherwise torque ramps out first.
+                        stop_in_safe |= session.supervisor().mode() == Mode::Safe;
                         session.stop();
                     }
                     if s.estop.swap(false, Ordering::AcqRel) {
@@ -343,7 +347,8 @@ impl Runner {
                         _ => None,
                     };
                     let waited = safe_since.is_some_and(|k| session.cycles() - k >= safe_wait || held >= pause_budget);
-                    let ended = mode == Mode::Stopped || (mode == Mode::Safe && waited && reset_applying.is_none());
+                    let ended = mode == Mode::Stopped
+                        || (mode == Mode::Safe && (waited || stop_in_safe) && reset_applying.is_none());
                     rec.capture(session);
                     rec.wake_jitter_ns = report.wake_jitter_ns.last().copied().unwrap_or(0);
                     rec.cycle_ns = report.cycle_ns.last().copied().unwrap_or(0);
@@ -424,7 +429,8 @@ impl Runner {
         self.shared.estop.store(true, Ordering::Relaxed);
     }
 
-    /// Stop: torque ramps out, then the hold.
+    /// Stop: torque ramps out, then the hold, and the session ends; in the
+    /// safe state it ends the session at once (the arm held).
     pub fn stop(&self) {
         self.shared.stop.store(true, Ordering::Relaxed);
     }
