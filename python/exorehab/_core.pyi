@@ -205,6 +205,7 @@ class Session:
         subject: dict[str, Any] | None = None,
         patient: dict[str, Any] | None = None,
         lock_memory: bool | None = None,
+        safe_wait_s: float = 0.0,
     ) -> None: ...
     def start(self) -> None: ...
     @property

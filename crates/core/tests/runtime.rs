@@ -880,7 +880,7 @@ fn pause_holds_the_reference_and_resume_goes_on_from_it() {
             }
         }
         last = q_des.to_vec();
-        if k >= resume_at + lead + 1 {
+        if k > resume_at + lead {
             // Past the lead-in: the task at the reference's own time.
             task.sample(t_ref, &mut q, &mut qd, &mut qdd);
             for j in 0..n {

@@ -54,9 +54,11 @@ impl Approach {
         self.active = false;
     }
 
-    /// Plan the move from rest at `from` to (`to`, `v1`, `a1`) at period
-    /// `dt`, within `speed` (rad/s) and `jerk` (rad/s³) on every joint.
-    pub fn plan(&mut self, from: &[f64], to: &[f64], v1: &[f64], a1: &[f64], dt: f64, speed: f64, jerk: f64) {
+    /// Plan the move from rest at `from` to `target` (position, velocity,
+    /// acceleration) at period `dt`, within `speed` (rad/s) and `jerk`
+    /// (rad/s³) on every joint.
+    pub fn plan(&mut self, from: &[f64], target: [&[f64]; 3], dt: f64, speed: f64, jerk: f64) {
+        let [to, v1, a1] = target;
         let coeffs = |t: f64, i: usize| -> [f64; 6] {
             // Rest at s = 0; position, velocity and acceleration of the target at s = 1,
             // velocities in normalised time (× T) and accelerations (× T²).
@@ -134,7 +136,7 @@ mod tests {
         let (v1, a1) = ([0.2, -0.1], [0.0, 0.3]);
         let (dt, speed, jerk) = (1e-3, 0.5, 5.0);
         let mut a = Approach::new(2);
-        a.plan(&from, &to, &v1, &a1, dt, speed, jerk);
+        a.plan(&from, [&to, &v1, &a1], dt, speed, jerk);
         let (mut q, mut qd, mut qdd) = ([0.0; 2], [0.0; 2], [0.0; 2]);
         let mut samples = Vec::new();
         while a.active() {

@@ -306,7 +306,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         let (speed, jerk) = (l.approach_speed, l.approach_jerk);
         let q0 = &self.state.measurement.q;
         if q0.iter().all(|v| v.is_finite()) {
-            self.approach.plan(q0, q1, v1, a1, self.dt, speed, jerk);
+            self.approach.plan(q0, [q1, v1, a1], self.dt, speed, jerk);
         }
     }
 

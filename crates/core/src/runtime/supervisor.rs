@@ -2,38 +2,46 @@
 //! controller every cycle, on the controller's joint torque, and what it
 //! returns is what goes to the actuators — the controller cannot bypass it.
 //!
+//! Requests (e-stop, stop, reset) are events applied at the next cycle in
+//! the order reset, stop, e-stop: an e-stop asked for in the same cycle as a
+//! reset always wins, and a reset is refused with the reason
+//! ([`ResetRefusal`]) while the fault's cause is still in the reading or the
+//! check that tripped has not been able to run since.
+//!
 //! Every cycle it checks, in this order (the first fault found is the cause):
-//! e-stop (requested through the API or reported by the device), at the
-//! first reading a start posture more than `start_tolerance_rad` from the
-//! task's (a session never swings the arm to its start), the
-//! device's fault flag, the link (the reading's sequence number repeating for
-//! more than `stale_periods` cycles, or jumping by more than `max_gap`), the
-//! sensors (a non-finite reading; a position jump larger than the velocity
-//! limit allows in `jump_periods` periods; a reading frozen for
-//! `frozen_periods` cycles while the tracking error grows by more than
-//! `frozen_error`), the controller
-//! (an error or a non-finite command), and
+//! e-stop (requested, or reported by the device), a late reading, the
+//! device's fault flag, the link (no fresh reading for more than `stale_s`;
+//! more than `max_gap_s` of readings lost; the sequence running back), the
+//! sensors (a non-finite reading; a position change larger than the velocity
+//! limit allows over the time between the readings plus `jump_s`; at the
+//! first reading a start more than `start_tolerance_rad` from the task's; a
+//! reading frozen for `frozen_s` while the tracking error grows by more than
+//! `frozen_error`), the controller (an error or a non-finite command), and
 //! the session's limits (position range — the patient's range of motion
-//! inside the robot's — and velocity).
+//! inside the robot's and the device's — and velocity). Every bound is in
+//! seconds, so it is the same at every rate.
 //!
 //! On any fault it enters the safe state in the same cycle: a hold of the
-//! posture it began at, τ = G0(q) + K (q_hold − q) − D q̇ (torque off on
-//! devices with brakes). Faults latch until [`Supervisor::reset`]. Torque ramps in
-//! over `ramp_in_s` at the start and after a reset, and out over
-//! `ramp_out_s` at a stop, blended with the safe hold's torque (the arm is
-//! never left to sag under gravity during a ramp). Before each position limit, a soft zone of width
-//! `soft_zone_rad` adds damping of motion towards the limit and a repulsive
-//! spring that grows to it; the spring acts on the depth beyond the task
-//! reference's own (a task may hold a joint on its stop, as ETS-MARSE's home
-//! holds the shoulder on 0°, without the zone fighting it; the reference is
-//! the task's, checked against the limits, never the controller's). Every command is clamped to the session's torque limit. Every mode
-//! change is recorded with its cycle, time and cause.
+//! posture it began at (taken back inside the session's range),
+//! τ = G(q) + b + K (q_hold − q) − D q̇, with G the gravity of the robot and,
+//! when the session knows the wearer, of their arm; b the load the torque
+//! was carrying when the hold took over (not when the torque itself was the
+//! fault), trimmed by integral action; K and D designed from the loop's
+//! delays ([`HoldDesign`]). Torque off on devices with brakes. Spring,
+//! damping and integral act only on fresh readings the fault leaves
+//! trustworthy. Torque ramps in over `ramp_in_s` at the start and after a
+//! reset, and out over `ramp_out_s` at a stop, blended with the hold's
+//! torque, on the cycle count (never on the device's clock). Before each
+//! position limit a soft zone of width `soft_zone_rad` adds damping of motion
+//! towards the limit and a spring that grows to it, on the depth beyond the
+//! task reference's own. Every command is clamped to the session's torque
+//! limit. Every mode change is recorded with its cycle, time and cause.
 //!
-//! Detection bounds (at control period T): e-stop, device fault, non-finite
-//! reading or command, controller error, position or velocity limit: the
-//! cycle they are seen in (≤ T); stale link: `stale_periods + 1` cycles
-//! after the last fresh reading; frozen reading: `frozen_periods` cycles; a
-//! position jump: the cycle it is read in.
+//! Detection bounds: e-stop, device fault, late reading, non-finite reading
+//! or command, controller error, position or velocity limit, sequence gap
+//! or restart: the cycle they are seen in; stale link: `stale_s` plus one
+//! period after the last fresh reading; frozen reading: `frozen_s` once the
+//! error has grown by `frozen_error`.
 
 use crate::error::{Error, Result};
 use crate::multibody::data::Data;
@@ -694,7 +702,7 @@ impl Supervisor {
             Fault::LateReading => s.status & status::LATE != 0,
             Fault::SensorInvalid { .. } => q.iter().chain(qd.iter()).any(|v| !v.is_finite()),
             Fault::PositionLimit { joint, .. } => !(q[joint] >= l.lower[joint] && q[joint] <= l.upper[joint]),
-            Fault::VelocityLimit { joint, .. } => !(qd[joint].abs() <= l.velocity[joint]),
+            Fault::VelocityLimit { joint, .. } => qd[joint].is_nan() || qd[joint].abs() > l.velocity[joint],
             Fault::HandleOutOfBox { .. } => false,
             _ => false,
         };
