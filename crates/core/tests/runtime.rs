@@ -225,6 +225,7 @@ impl Controller for Failing {
                     }
                 }
                 3 => {}
+                4 => panic!("a law that panics"),
                 _ => out.iter_mut().for_each(|u| *u = 1e9),
             }
         }
@@ -248,6 +249,28 @@ fn a_controller_that_fails_is_taken_over_in_the_same_cycle() {
     let mut c = Failing { inner: ctc(7), from: 600, how: 1, k: 0 };
     let r = session_run(&mut c, SimFaults::default(), 1200, no_ramp, None);
     assert_safe(&r, |f| *f == Fault::ControllerError, 600, 600, 2.0);
+}
+
+#[test]
+fn a_panic_in_the_loop_ends_the_session_and_says_so() {
+    let _rt = realtime_lock();
+    use exorehab_core::runtime::runner::{DeviceSpec, RunConfig, Runner};
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let runner = Runner::spawn(
+        m.clone(),
+        Box::new(Failing { inner: ctc(7), from: 200, how: 4, k: 0 }),
+        sine(&m, 2.0),
+        None,
+        DeviceSpec::Sim { scenario: Scenario::default(), seed: 1, subject: None, patient: None },
+        no_ramp(&m, &q0),
+        RunConfig::seconds(1.0),
+    )
+    .unwrap();
+    let e = runner.wait().err().expect("a panic is an error of the session").to_string();
+    assert!(e.contains("panicked") && e.contains("a law that panics"), "{e}");
+    assert!(runner.status().done, "a caller polling the status sees the end");
+    assert!(runner.reset_fault().is_err(), "and a reset is refused, not waited for");
 }
 
 #[test]

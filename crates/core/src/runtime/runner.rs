@@ -141,6 +141,15 @@ fn mode_of(c: u8) -> Mode {
     }
 }
 
+/// Marks the loop ended when dropped, whatever ended it.
+struct DoneOnDrop(Arc<Shared>);
+
+impl Drop for DoneOnDrop {
+    fn drop(&mut self) {
+        self.0.done.store(true, Ordering::Release);
+    }
+}
+
 /// Publish the answer to reset request `id`; false if the answer's lock was
 /// held (the loop never waits: it answers at the next cycle).
 fn answer(s: &Shared, id: u64, refusal: Option<ResetRefusal>) -> bool {
@@ -241,7 +250,9 @@ impl Runner {
             // 2 kHz, LateReading at cycle 74).
             // SAFETY: plain syscall; a refusal is reported by the loop, which tries again.
             let prelocked = run.lock_memory && unsafe { libc::mlockall(libc::MCL_CURRENT) } == 0;
-            let result = (|| {
+            // `done` is set however the loop ends, a panic included: nothing waits on a loop that is gone.
+            let _done = DoneOnDrop(s.clone());
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 let mut dev: Box<dyn Device> = match &device {
                     DeviceSpec::Sim { scenario, seed, subject, patient } => Box::new(SimDevice::with_patient(
                         &model,
@@ -393,12 +404,21 @@ impl Runner {
                 };
                 session.close()?;
                 Ok(outcome)
-            })();
+            }))
+            .unwrap_or_else(|panic| {
+                let what = panic
+                    .downcast_ref::<&str>()
+                    .map(|m| m.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "a panic".into());
+                // The device is dropped with the loop: a UDP device stops hearing commands and its
+                // own watchdog takes it to its safe state (docs/protocol.md).
+                Err(Error::argument("session", format!("the control loop panicked ({what}); the session ended")))
+            });
             if prelocked {
                 // SAFETY: plain syscall.
                 unsafe { libc::munlockall() };
             }
-            s.done.store(true, Ordering::Relaxed);
             result
         });
         Ok(Runner { shared, thread: Mutex::new(Some(thread)), live_port })
