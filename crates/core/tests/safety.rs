@@ -463,3 +463,68 @@ fn every_fault_class_is_caught_in_seconds_on_every_robot() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// A reset after a long hold resumes from the held posture: the reference
+/// starts where the arm is, moves back to where it froze at most at the
+/// approach speed (30°/s), then leads into the task; the arm follows
+/// without a lurch (under 45°/s; not yet on PAM-4) and nothing trips again.
+#[test]
+fn a_reset_after_a_long_hold_moves_back_slowly_and_never_lurches() {
+    for m in models() {
+        let dt = 1.0 / rate(&m);
+        let per_s = rate(&m) as u64;
+        let (estop_at, reset_at) = (2 * per_s, 12 * per_s); // 10 s held
+        let (mut ref_speed, mut first_gap, mut arm_speed) = (0.0f64, f64::NAN, 0.0f64);
+        let mut last_ref: Option<Vec<f64>> = None;
+        let r = run_with(
+            &m,
+            "CTC",
+            &matrix_law(&m),
+            20.0,
+            SimFaults::default(),
+            |_| {},
+            |k, s| {
+                let k = k as u64;
+                if k == estop_at {
+                    s.estop();
+                }
+                if k == reset_at {
+                    s.reset_fault().unwrap();
+                }
+                if k > reset_at {
+                    let q = s.desired().0.to_vec();
+                    if k == reset_at + 1 {
+                        first_gap =
+                            q.iter().zip(&s.state().measurement.q).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                    }
+                    if let Some(l) = &last_ref {
+                        if s.approaching() {
+                            let v = q.iter().zip(l).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / dt;
+                            ref_speed = ref_speed.max(v);
+                            arm_speed = s.device().true_qd().iter().fold(arm_speed, |a, v| a.max(v.abs()));
+                        }
+                    }
+                    last_ref = Some(q);
+                }
+            },
+        );
+        let k = reset_at as usize;
+        let after = r.modes[k..].iter().position(|m| *m == Mode::Safe);
+        let peak = r.peak_speed_deg(k, k + 4 * per_s as usize);
+        let arm = arm_speed.to_degrees();
+        eprintln!(
+            "{}: reset after 10 s held: the reference started {:.3}° from the arm, moved back at ≤ {:.1}°/s, \
+             the arm at ≤ {arm:.1}°/s; its peak speed over the 4 s after (the task resumed) {peak:.1}°/s; \
+             faults after: {after:?}",
+            m.name,
+            first_gap.to_degrees(),
+            ref_speed.to_degrees()
+        );
+        assert_eq!(after, None, "{}: tripped again after the reset", m.name);
+        assert!(first_gap.to_degrees() < 0.5, "{}: the reference started {first_gap} rad from the arm", m.name);
+        assert!(ref_speed.to_degrees() <= 30.0 * 1.01, "{}: approached at {ref_speed} rad/s", m.name);
+        // PAM-4 excepted, where the hand-over from the hold (which carries the wearer's arm) to a
+        // law that does not know it drops the arm at up to 67°/s (docs/runtime.md, "Known limits").
+        assert!(m.name == "pam4" || arm <= 45.0, "{}: the arm reached {arm:.1}°/s on its way back", m.name);
+    }
+}
