@@ -267,7 +267,7 @@ fn a_panic_in_the_loop_ends_the_session_and_says_so() {
         RunConfig::seconds(1.0),
     )
     .unwrap();
-    let e = runner.wait().err().expect("a panic is an error of the session").to_string();
+    let e = runner.wait().expect_err("a panic is an error of the session").to_string();
     assert!(e.contains("panicked") && e.contains("a law that panics"), "{e}");
     assert!(runner.status().done, "a caller polling the status sees the end");
     assert!(runner.reset_fault().is_err(), "and a reset is refused, not waited for");
