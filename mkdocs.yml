@@ -17,6 +17,7 @@ nav:
   - Benchmark: bench.md
   - Runtime: runtime.md
   - Device protocol: protocol.md
+  - Safety case: safety.md
   - Therapist console: console.md
   - Robots: models.md
   - Conventions: conventions.md
