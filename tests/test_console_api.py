@@ -292,3 +292,47 @@ def test_a_database_that_cannot_be_opened_stops_the_console_with_the_reason(tmp_
         create_app(Config(data_dir=bad))
     with pytest.raises(ValueError, match="cannot be opened or migrated"):
         create_app(Config(data_dir=tmp_path / "d2", database_url="postgresql+psycopg://u:secret@127.0.0.1:9/x"))
+
+
+def test_a_live_page_can_estop_after_its_sign_in_is_gone(sqlite_clinic):
+    """A page showing a live session holds the session's e-stop key (the socket's hello, signed-in
+    viewers only): an e-stop sent with it stops the arm with no sign-in and no database on its path,
+    so a page watched past the sign-in's idle timeout, or after signing out, can always e-stop."""
+    with sqlite_clinic.client("ana") as c:
+        pid = c.post("/api/patients", json=PATIENT).json()["id"]
+        params = {"low_deg": 40, "high_deg": 70, "speed_deg_s": 20, "repetitions": 10}
+        presc = c.post(f"/api/patients/{pid}/prescriptions", json={"exercise": "elbow_flexion", "params": params})
+        presc = presc.json()
+        sid = c.post(f"/api/patients/{pid}/sessions", json={"prescription_id": presc["id"]}).json()["id"]
+        assert c.post(f"/api/sessions/{sid}/start").status_code == 200
+        _wait_mode(c, sid, ("ramp_in", "running"))
+        with c.websocket_connect(f"/api/sessions/{sid}/live", headers={"origin": "http://testserver"}) as ws:
+            hello = ws.receive_json()
+        key = hello["estop_key"]
+        assert len(key) >= 32
+        # The patient's screen (its view key) gets no e-stop key.
+        view_key = c.get(f"/api/sessions/{sid}").json().get("view_key")
+        if view_key:
+            url, origin = f"/api/sessions/{sid}/live?key={view_key}", {"origin": "http://testserver"}
+            with c.websocket_connect(url, headers=origin) as ws:
+                assert "estop_key" not in ws.receive_json()
+        # The sign-in is gone (signed out: the same as timed out for the server).
+        assert c.post("/api/logout").status_code == 200
+        c.headers.pop("X-CSRF-Token", None)
+        assert c.post(f"/api/sessions/{sid}/estop").status_code in (401, 403), "no key, no sign-in: refused"
+        r = c.post(f"/api/sessions/{sid}/estop", headers={"X-Estop-Key": "x" * 43})
+        assert r.status_code in (401, 403), "a wrong key is no key"
+        r = c.post(f"/api/sessions/{sid}/estop", headers={"X-Estop-Key": key})
+        assert r.status_code == 200, r.text
+        assert r.json()["server_us"] > 0
+        # Signed in again (the same app: leaving the client would shut the console down).
+        from console_services import PASSWORDS
+
+        r = c.post("/api/login", json={"username": "ana", "password": PASSWORDS["ana"]})
+        c.headers["X-CSRF-Token"] = r.json()["csrf"]
+        live = _wait_mode(c, sid, "safe")
+        assert live["runtime"]["mode"] == "safe"
+        c.post(f"/api/sessions/{sid}/stop")
+        assert _wait_end(c, sid)["fault"] == "Estop"
+        entries = sqlite_clinic.client("admin").get("/api/audit").json()["entries"]
+        assert any(e["action"] == "session.estop" and e["target"] == f"session:{sid}" for e in entries)

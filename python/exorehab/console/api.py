@@ -222,6 +222,17 @@ async def estop(sid: int, request: Request):
     token, csrf = request.cookies.get(auth.COOKIE), request.headers.get("x-csrf-token")
     lv = console.live.get(sid)
     sent = bool(request.scope.get("exorehab.estop_sent"))  # by app.EstopFirst, before routing
+    if request.scope.get("exorehab.estop_by_key"):
+        # By the page's e-stop key (the sign-in may have timed out): the stop is done; the
+        # audit names the user when the sign-in still holds, else the key.
+        with console.db() as db:
+            user = None
+            with contextlib.suppress(auth.AuthError):
+                _, user = auth.session_for(db, token)
+            service.audit(db, user, "session.estop", f"session:{sid}", by="estop key")
+            db.commit()
+        return {"session": sid, "command": "estop", "status": lv.status if lv else "ended",
+                "server_us": round(lv.estop_latency_s[-1] * 1e6, 1) if lv else None}  # fmt: skip
     with console.db() as db:
         row, user = auth.session_for(db, token)
         console.logins.remember(token, row)
@@ -264,12 +275,14 @@ async def live_stream(ws: WebSocket, sid: int):
         await ws.close(code=4403, reason="cross-origin")
         return
     key = ws.query_params.get("key", "")
+    signed_in = False
     with console.db() as db:
         try:
             ts = db.get(TherapySession, sid)
             if not (ts is not None and auth.same_secret(key, ts.view_key)):
                 _, user = auth.session_for(db, ws.cookies.get(auth.COOKIE))
                 ts, _ = service.therapy_session(db, user, sid)
+                signed_in = True
         except auth.AuthError as e:
             await ws.close(code=4401 if e.status == 401 else 4404, reason=e.message)
             return
@@ -286,7 +299,9 @@ async def live_stream(ws: WebSocket, sid: int):
     q: asyncio.Queue = asyncio.Queue(VIEWER_QUEUE)
     lv.viewers.add(q)
     try:
-        await ws.send_text(json.dumps(lv.hello | {"status": lv.status}))
+        # The e-stop capability goes to those signed in who may see the session, never to a patient's screen.
+        extra = {"estop_key": lv.estop_key} if signed_in else {}
+        await ws.send_text(json.dumps(lv.hello | {"status": lv.status} | extra))
         if lv.last is not None:
             await ws.send_text(json.dumps(lv.last))
         while True:

@@ -302,7 +302,7 @@ class EstopFirst:
         lv = self.console.live.get(sid)
         if lv is None:
             return
-        token = csrf = None
+        token = csrf = key = None
         for k, v in scope["headers"]:
             if k == b"cookie":
                 for part in v.decode("latin-1").split(";"):
@@ -311,6 +311,14 @@ class EstopFirst:
                         token = value
             elif k == b"x-csrf-token":
                 csrf = v.decode("latin-1")
+            elif k == b"x-estop-key":
+                key = v.decode("latin-1")
+        if key is not None and auth.same_secret(key, lv.estop_key):
+            # The page's e-stop capability: no sign-in, no database, at once.
+            self.console.live.estop(lv, received)
+            scope["exorehab.estop_sent"] = True
+            scope["exorehab.estop_by_key"] = True
+            return
         uid = self.console.logins.fast_check(token, csrf)
         if uid is not None and uid in lv.allowed:
             self.console.live.estop(lv, received)

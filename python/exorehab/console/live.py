@@ -24,6 +24,7 @@ import contextlib
 import json
 import math
 import pathlib
+import secrets
 import struct
 import threading
 import time
@@ -73,6 +74,11 @@ class Live:
     estop_cycles: list = field(default_factory=list)
     #: The therapist asked for the stop (else a stop is the session's planned end).
     stop_requested: bool = False
+    #: The e-stop capability of the pages showing this session to someone signed in: sent with an
+    #: e-stop (X-Estop-Key), it stops the session with no sign-in and no database in the way, so a
+    #: page watched past the sign-in's idle timeout, or after signing in again, can always e-stop.
+    #: It can do nothing else.
+    estop_key: str = field(default_factory=lambda: secrets.token_urlsafe(32))
 
     def broadcast(self, msg: dict) -> None:
         text = json.dumps(msg, allow_nan=False, default=float)

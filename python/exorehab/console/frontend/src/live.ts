@@ -25,6 +25,8 @@ const cfg = {
   api: (root.dataset.api ?? '').replace(/\/+$/, ''),
   csrf: root.dataset.csrf ?? '',
   robot: root.dataset.robot ?? '',
+  // The session's e-stop capability: from the page when it was rendered live, else from the socket's hello.
+  estopKey: root.dataset.estopKey ?? '',
 };
 
 const $ = <T extends HTMLElement = HTMLElement>(id: string) => document.getElementById(id) as T | null;
@@ -67,10 +69,13 @@ function showMessage(): void {
 
 async function post(action: string): Promise<boolean> {
   try {
+    const headers: Record<string, string> = { 'Content-Type': 'application/json', 'X-CSRF-Token': cfg.csrf };
+    // An e-stop carries the session's key: it works whatever became of the sign-in.
+    if (action === 'estop' && cfg.estopKey) headers['X-Estop-Key'] = cfg.estopKey;
     const res = await fetch(`${cfg.api}/${action}`, {
       method: 'POST',
       credentials: 'same-origin',
-      headers: { 'Content-Type': 'application/json', 'X-CSRF-Token': cfg.csrf },
+      headers,
       body: '{}',
       keepalive: true,
     });
@@ -370,6 +375,7 @@ function onMessage(msg: LiveMsg): void {
   switch (msg.type) {
     case 'hello': {
       hello = msg;
+      if (msg.estop_key) cfg.estopKey = msg.estop_key;
       state.status = msg.status ?? state.status;
       fillJointSelect(msg.joint_names ?? [], msg.plot_joint);
       setupPath(msg);

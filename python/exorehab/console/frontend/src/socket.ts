@@ -18,6 +18,8 @@ export interface HelloMsg {
   repetitions: number;
   seconds: number;
   status: string;
+  /** The session's e-stop capability (signed-in viewers only): an e-stop sent with it needs no sign-in. */
+  estop_key?: string;
 }
 
 export interface CycleMsg {
