@@ -388,3 +388,12 @@ def test_a_recording_with_sequence_numbers_past_2_63_reads_and_shows(tmp_path):
         [sys.executable, "-m", "exorehab", "log", "show", str(high)], capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0, done.stderr
+
+
+def test_a_recording_carries_the_gains_the_law_ran_with(tmp_path):
+    path = tmp_path / "run.mcap"
+    ctl = ex.controllers.CTC(kp=[400.0] * 7)
+    ex.runtime.Session(R, ctl, _task(0.2), record=path, limits={"ramp_out_s": 0.05}).start().wait()
+    params = json.loads(ex.log.read(path).metadata["controller_params"])
+    assert params["kp"] == [400.0] * 7, "as given"
+    assert len(params["kd"]) == 7 and all(v > 0 for v in params["kd"]), "the default resolved"

@@ -137,7 +137,8 @@ class Session:
             "robot": robot.name,
             "joint_names": json.dumps(robot.joint_names),
             "controller": ctl["kind"],
-            "controller_params": json.dumps(ctl.get("params", {}), default=float),
+            # The parameters as given; the compiled core replaces them with every value resolved.
+            "controller_params": json.dumps({k: v for k, v in ctl.items() if k != "kind"}, default=float),
             "task": task_name or tspec.get("kind", ""),
             "task_spec": json.dumps(tspec, default=float),
             "device": device,

@@ -127,6 +127,13 @@ pub(crate) fn from_dict(d: &Bound<'_, PyDict>, ctx: &BuildContext<'_>) -> PyResu
     registry::build(&kind, &given, ctx).map_err(to_py_err)
 }
 
+/// The resolved parameters of the controller `d` ({kind, params}) for `ctx`, as JSON.
+pub(crate) fn resolved_json(d: &Bound<'_, PyDict>, ctx: &BuildContext<'_>) -> PyResult<String> {
+    let kind: String = crate::convert::get(d, "controller", "kind")?;
+    let given = values(&kind, d, &["kind"])?;
+    Ok(registry::resolve(&kind, &given, ctx).map_err(to_py_err)?.to_json())
+}
+
 /// A controller written in Python: `step(t, q, qd, q_des, qd_des, qdd_des, extras) -> torque`.
 pub(crate) struct PythonController {
     obj: Py<PyAny>,

@@ -170,13 +170,16 @@ impl PySession {
             q0: &q0,
         };
         let ctl = from_dict(controller, &ctx)?;
+        // The recording carries the gains the law runs with, defaults resolved.
+        let mut metadata = metadata.unwrap_or_default();
+        metadata.insert("controller_params".into(), crate::controller::resolved_json(controller, &ctx)?);
         let lim = limits_from(limits, Limits::for_robot(&model, &q0).map_err(to_py_err)?)?;
         if !(0.0..=1e5).contains(&spin_us) {
             return Err(PyValueError::new_err(format!("spin_us: {spin_us} must be in [0, 100000]")));
         }
         lim.check(&model).map_err(to_py_err)?;
         let urdf = crate::robot::builtin_urdf(&model.name).ok().map(str::to_string);
-        let record = RecordConfig { path: record, metadata: metadata.unwrap_or_default(), urdf, live };
+        let record = RecordConfig { path: record, metadata, urdf, live };
         let lock_memory = lock_memory.unwrap_or(fifo);
         let run = RunConfig { seconds, fifo, lock_memory, spin_ns: (spin_us * 1e3) as i64, record, safe_wait_s };
         Ok(PySession {

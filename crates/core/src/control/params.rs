@@ -221,6 +221,30 @@ impl Params {
         Ok(Params { controller, values })
     }
 
+    /// Every parameter with its resolved value (None: unset), in declaration order.
+    pub fn values(&self) -> &[(&'static str, Option<Value>)] {
+        &self.values
+    }
+
+    /// The resolved values as JSON (numbers, arrays, flags, null for unset):
+    /// what a session records as the controller's gains.
+    pub fn to_json(&self) -> String {
+        let v: serde_json::Map<String, serde_json::Value> = self
+            .values
+            .iter()
+            .map(|(k, v)| {
+                let j = match v {
+                    Some(Value::Scalar(x)) => serde_json::json!(x),
+                    Some(Value::Vector(x)) => serde_json::json!(x),
+                    Some(Value::Flag(b)) => serde_json::json!(b),
+                    None => serde_json::Value::Null,
+                };
+                (k.to_string(), j)
+            })
+            .collect();
+        serde_json::Value::Object(v).to_string()
+    }
+
     fn get(&self, name: &str) -> Result<&Option<Value>> {
         match self.values.iter().find(|(k, _)| *k == name) {
             Some((_, v)) => Ok(v),

@@ -88,6 +88,13 @@ pub fn find(name: &str) -> Result<&'static ControllerSpec> {
     })
 }
 
+/// The parameter set a controller `name` is built with for `ctx`: the given
+/// values and every default resolved.
+pub fn resolve(name: &str, given: &[(String, Value)], ctx: &BuildContext<'_>) -> Result<super::params::Params> {
+    let spec = find(name)?;
+    super::params::Params::resolve(spec.name, spec.params, given, ctx)
+}
+
 /// Build the controller called `name` from the given parameters.
 pub fn build(name: &str, given: &[(String, Value)], ctx: &BuildContext<'_>) -> Result<Box<dyn Controller>> {
     find(name)?.instantiate(given, ctx)
