@@ -528,3 +528,35 @@ fn a_reset_after_a_long_hold_moves_back_slowly_and_never_lurches() {
         assert!(m.name == "pam4" || arm <= 45.0, "{}: the arm reached {arm:.1}°/s on its way back", m.name);
     }
 }
+
+/// A patient's range narrower than the task: the soft zone and the limit
+/// keep the joint within 2° of the patient's limit, and the hold then takes
+/// it back inside, for one law of each family. Asserted on ETS-MARSE; on
+/// NUAA-7 and PAM-4 a law that runs away past the limit trips a sensor or
+/// speed fault first, whose hold has no spring (the readings are in doubt)
+/// and leaves the joint where it ran (PAM-4 BITDE: 48° past): printed here,
+/// docs/runtime.md "Known limits".
+#[test]
+fn the_patients_range_holds_on_every_robot_it_can() {
+    let mut failures = Vec::new();
+    for m in models() {
+        let elbow = m.joints.iter().position(|j| j.name.contains("elbow")).unwrap();
+        let q0 = home(&m);
+        let upper = q0[elbow] + 0.1; // the task swings the elbow 0.25 rad
+        for (name, given) in cases(&m) {
+            let r = run_with(&m, name, &given, 4.0, SimFaults::default(), |l| l.upper[elbow] = upper, |_, _| {});
+            let past = r.q.iter().map(|q| q[elbow] - upper).fold(f64::MIN, f64::max).to_degrees();
+            let end = r.q.last().unwrap()[elbow] - upper;
+            eprintln!(
+                "{} {name}: at most {past:.2}° past the patient's limit, {:.2}° at the end ({:?})",
+                m.name,
+                end.to_degrees(),
+                r.fault
+            );
+            if m.name == "ets_marse" && (past > 2.0 || end > 0.5f64.to_radians()) {
+                failures.push(format!("{} {name}: {past:.2}° past, {:.2}° at the end", m.name, end.to_degrees()));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}

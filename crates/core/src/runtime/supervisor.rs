@@ -873,7 +873,9 @@ impl Supervisor {
             let readings = s.seq.wrapping_sub(self.last_seq.unwrap_or(0)) as f64;
             for i in 0..q.len() {
                 let delta = q[i] - self.last_q[i];
-                if delta.abs() > l.velocity[i] * (readings * self.dt + l.jump_s) {
+                // A joint whose measured speed is over its limit too really moves that fast: a
+                // velocity fault below (the readings trusted), not a sensor's.
+                if delta.abs() > l.velocity[i] * (readings * self.dt + l.jump_s) && qd[i].abs() <= l.velocity[i] {
                     return Some(Fault::SensorJump { joint: i, delta });
                 }
             }
