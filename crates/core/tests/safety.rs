@@ -255,15 +255,20 @@ fn an_estop_holds_the_worn_arm_still_on_every_robot() {
             let settle = k + (settle_s(&m) / dt) as usize;
             let (stop, drift) = (r.excursion_deg(k, settle), r.excursion_deg(settle, k + 3 * per_s));
             let speed = r.peak_speed_deg(settle, k + 3 * per_s);
+            // Where the arm is at the end, from where the e-stop found it (the hold's integral action
+            // takes back what sagged: motion towards the held posture).
+            let end = k + 3 * per_s - 1;
+            let off = r.q[end].iter().zip(&r.q[k]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max).to_degrees();
             eprintln!(
                 "{} {name}: e-stop: safe {detect_ms:.1} ms after the request; moving at {v:.1}°/s, it stopped within {stop:.2}° \
-                 (bound {:.2}°), then moved {drift:.2}° at ≤ {speed:.1}°/s until 3 s",
+                 (bound {:.2}°), then moved {drift:.2}° at ≤ {speed:.1}°/s, ending {off:.2}° from where it was stopped",
                 m.name,
                 stop_bound_deg(&m, v)
             );
             assert!(detect_ms <= 1e3 * dt + 1e-9, "{}: e-stop took {detect_ms} ms", m.name);
             assert!(stop <= stop_bound_deg(&m, v), "{} {name}: stopped within {stop:.2}°", m.name);
-            assert!(drift <= 2.0 && speed <= 5.0, "{} {name}: held with {drift:.2}° at {speed:.1}°/s", m.name);
+            assert!(speed <= 5.0, "{} {name}: still moving at {speed:.1}°/s", m.name);
+            assert!(off <= stop_bound_deg(&m, v), "{} {name}: held {off:.2}° from where it stopped", m.name);
         }
         assert!(checked >= 1, "{}: no law runs until the e-stop", m.name);
     }
@@ -467,7 +472,7 @@ fn every_fault_class_is_caught_in_seconds_on_every_robot() {
 /// A reset after a long hold resumes from the held posture: the reference
 /// starts where the arm is, moves back to where it froze at most at the
 /// approach speed (30°/s), then leads into the task; the arm follows
-/// without a lurch (under 45°/s; not yet on PAM-4) and nothing trips again.
+/// without a lurch (under 45°/s) and nothing trips again.
 #[test]
 fn a_reset_after_a_long_hold_moves_back_slowly_and_never_lurches() {
     for m in models() {
@@ -523,9 +528,7 @@ fn a_reset_after_a_long_hold_moves_back_slowly_and_never_lurches() {
         assert_eq!(after, None, "{}: tripped again after the reset", m.name);
         assert!(first_gap.to_degrees() < 0.5, "{}: the reference started {first_gap} rad from the arm", m.name);
         assert!(ref_speed.to_degrees() <= 30.0 * 1.01, "{}: approached at {ref_speed} rad/s", m.name);
-        // PAM-4 excepted, where the hand-over from the hold (which carries the wearer's arm) to a
-        // law that does not know it drops the arm at up to 67°/s (docs/runtime.md, "Known limits").
-        assert!(m.name == "pam4" || arm <= 45.0, "{}: the arm reached {arm:.1}°/s on its way back", m.name);
+        assert!(arm <= 45.0, "{}: the arm reached {arm:.1}°/s on its way back", m.name);
     }
 }
 

@@ -237,8 +237,11 @@ impl Limits {
             limit_tolerance_rad: 1f64.to_radians(),
             handle_box: None,
             overrun_periods: 2.0,
-            ramp_in_s: 0.5,
-            ramp_out_s: 0.5,
+            // Ramps no faster than the hold responds (five of its time constants, at least
+            // 0.5 s): the law's feedback takes over the load it does not model (the wearer's
+            // arm) at the hold's pace. ETS-MARSE 0.5 s, NUAA-7 1.2 s, PAM-4 1.9 s.
+            ramp_in_s: (5.0 / w).max(0.5),
+            ramp_out_s: (5.0 / w).max(0.5),
         })
     }
 
