@@ -206,16 +206,13 @@ def test_a_session_on_the_udp_emulator(sqlite_clinic):
         q0 = exercises.start_posture(robot, rom)
         q0[3] = 40 * 3.141592653589793 / 180  # the exercise starts at its low end
         # The emulated device declares 500 Hz (a device's HELLO gives its rate; the session follows it).
-        # A stall of the loop or of the emulator's thread by more than 4 periods is a supervisor fault,
-        # as it must be: LateReading (the reading came late), SequenceGap (readings were skipped while
-        # the loop stalled) or Stale (the emulator stalled). At ETS-MARSE's own 2 kHz those 4 periods are
-        # 2 ms, and this shared 2-core VM stalls that long in its slow windows: clean-clone CI runs ended
-        # three sessions in a row on LateReading (2026-12-24 17:20) and six in a row on
-        # SequenceGap { missed: 4 } (18:30), while the same test passed every time outside them. This
-        # test is about the console's path to a UDP device, not about this VM keeping 2 kHz (the
-        # runtime's own tests and `exorehab perf rt` are): at 500 Hz the margin is 8 ms. A session that
-        # still ends on one of these timing faults, and only on them, is run again (at most four in all);
-        # any other end fails at once.
+        # A stall of the loop or of the emulator's thread by more than a period plus 10 ms is a
+        # supervisor fault, as it must be: LateReading (the reading came late), SequenceGap (readings
+        # were skipped while the loop stalled) or Stale (the emulator stalled); this shared 2-core VM
+        # stalls that long in its slow windows. This test is about the console's path to a UDP device,
+        # not about this VM's timing (the runtime's own tests and `exorehab perf rt` are): a session that
+        # still ends on one of these timing faults, and only on them, is run again (at most four in
+        # all); any other end fails at once.
         timing = ("LateReading", "SequenceGap", "Stale")
         attempts = []
         for _attempt in range(4):
