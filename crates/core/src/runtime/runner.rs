@@ -311,10 +311,10 @@ impl Runner {
                     if asked != s.reset_answered.load(Ordering::Acquire) && reset_applying.is_none() {
                         match session.reset_fault() {
                             Ok(()) => reset_applying = Some(asked),
+                            // If the answer's lock was held, the request stays unanswered and is
+                            // asked again at the next cycle.
                             Err(r) => {
-                                if !answer(&s, asked, Some(r)) {
-                                    // The answer's lock was held: asked again at the next cycle.
-                                }
+                                answer(&s, asked, Some(r));
                             }
                         }
                     }

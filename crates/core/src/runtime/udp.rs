@@ -546,14 +546,13 @@ impl EmulatorHold {
 
     /// This cycle's hold, in the device's own units (N·m, or a muscle's bar).
     fn command(&mut self, model: &Model, state: &DeviceState, actuation: &CommandInterface, out: &mut [f64]) {
-        let q = state.measurement.q.clone();
-        self.sup.supervise(model, self.k, state, &q, Some(&self.zeros), &mut self.tau);
+        let q = &state.measurement.q;
+        self.sup.supervise(model, self.k, state, q, Some(&self.zeros), &mut self.tau);
         self.k += 1;
         match actuation {
             CommandInterface::MusclePressure(m) => {
                 for i in 0..out.len() {
-                    let f = m[i].torque_gain(q[i]);
-                    out[i] = if f > 0.0 { m[i].saturate(self.tau[i] / f) } else { 0.0 };
+                    out[i] = m[i].saturate(m[i].pressure_for(q[i], self.tau[i]));
                 }
             }
             _ => out.copy_from_slice(&self.tau),

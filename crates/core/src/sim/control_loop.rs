@@ -354,8 +354,7 @@ where
             Actuation::Torque { .. } => self.output.copy_from_slice(&self.command),
             Actuation::Muscles(m) => {
                 for i in 0..self.output.len() {
-                    let f = m[i].torque_gain(self.meas.q[i]);
-                    self.output[i] = if f > 0.0 { self.command[i] / f } else { 0.0 };
+                    self.output[i] = m[i].pressure_for(self.meas.q[i], self.command[i]);
                 }
             }
         }

@@ -63,6 +63,18 @@ impl PamMuscle {
         (self.pulley_radius * area * PA_PER_BAR * (self.alpha * (1.0 - eps).powi(2) - self.beta)).max(0.0)
     }
 
+    /// The pressure command (bar, before saturation) for joint torque `torque`
+    /// at angle `theta`: eq. (30)'s static inverse u = τ / f(θ), 0 where the
+    /// muscle has no force left.
+    pub fn pressure_for(&self, theta: f64, torque: f64) -> f64 {
+        let f = self.torque_gain(theta);
+        if f > 0.0 {
+            torque / f
+        } else {
+            0.0
+        }
+    }
+
     /// Joint torque for pressure command `u` (bar), after saturating u to [0, u_max].
     pub fn torque(&self, theta: f64, u: f64) -> f64 {
         self.torque_gain(theta) * self.saturate(u)
