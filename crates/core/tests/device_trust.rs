@@ -209,7 +209,7 @@ impl Device for Scripted {
         s.status = 0;
         Ok(())
     }
-    fn write(&mut self, _: &[f64]) -> Result<()> {
+    fn write(&mut self, _: &[f64], _: u16) -> Result<()> {
         self.k += 1;
         Ok(())
     }

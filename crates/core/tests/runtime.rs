@@ -376,7 +376,7 @@ impl Device for PositionOnly {
     fn read(&mut self, _: &mut DeviceState) -> Result<()> {
         Ok(())
     }
-    fn write(&mut self, _: &[f64]) -> Result<()> {
+    fn write(&mut self, _: &[f64], _: u16) -> Result<()> {
         Ok(())
     }
 }
@@ -457,7 +457,7 @@ fn the_real_time_runner_paces_every_cycle_and_measures_it() {
 #[test]
 fn a_session_runs_over_udp_against_the_emulator() {
     let _rt = realtime_lock();
-    use exorehab_core::runtime::udp::{Emulator, UdpDevice};
+    use exorehab_core::runtime::{emulator::Emulator, udp::UdpDevice};
     use std::time::Duration;
     let m = robots::ets_marse();
     let q0 = home(&m);
@@ -488,7 +488,7 @@ fn a_session_runs_over_udp_against_the_emulator() {
 #[test]
 fn a_device_that_declares_another_robot_is_refused_at_the_handshake() {
     let _rt = realtime_lock();
-    use exorehab_core::runtime::udp::{Emulator, UdpDevice};
+    use exorehab_core::runtime::{emulator::Emulator, udp::UdpDevice};
     use std::time::Duration;
     let pam = robots::pam4();
     let sim = SimDevice::new(&pam, &Scenario::default(), None, &[0.5, 0.5, 0.5, 0.5], 1).unwrap();
@@ -576,10 +576,10 @@ fn realtime_lock() -> std::sync::MutexGuard<'static, ()> {
 /// A session over UDP against the emulator with `faults` for `cycles`:
 /// the link's and the emulator's counts, and the supervisor's verdict.
 fn udp_with(
-    faults: exorehab_core::runtime::udp::NetFaults,
+    faults: exorehab_core::runtime::emulator::NetFaults,
     cycles: u64,
-) -> (exorehab_core::runtime::udp::LinkStats, exorehab_core::runtime::udp::EmulatorStats, Option<Fault>, Option<u64>) {
-    use exorehab_core::runtime::udp::{Emulator, UdpDevice};
+) -> (exorehab_core::runtime::udp::LinkStats, exorehab_core::runtime::emulator::EmulatorStats, Option<Fault>, Option<u64>) {
+    use exorehab_core::runtime::{emulator::Emulator, udp::UdpDevice};
     use std::time::Duration;
     let m = robots::ets_marse();
     let q0 = home(&m);
@@ -609,7 +609,7 @@ fn udp_with(
 #[test]
 fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters() {
     let _rt = realtime_lock();
-    use exorehab_core::runtime::udp::NetFaults;
+    use exorehab_core::runtime::emulator::NetFaults;
     // Duplicates and reordering: counted and dropped, never acted on twice.
     let (link, emu, _, _) = udp_with(NetFaults { duplicate: 0.1, reorder: 0.05, seed: 1, ..NetFaults::default() }, 600);
     assert!(emu.duplicated > 0 && emu.reordered > 0, "{emu:?}");
@@ -640,7 +640,7 @@ fn the_link_counts_what_the_network_does_and_the_supervisor_catches_what_matters
 #[test]
 fn added_latency_and_jitter_within_a_period_pass_and_beyond_it_trip_the_link_watchdog() {
     let _rt = realtime_lock();
-    use exorehab_core::runtime::udp::NetFaults;
+    use exorehab_core::runtime::emulator::NetFaults;
     // 150 µs late, ±100 µs: inside the 500 µs period; the readings come on
     // time (a late one here is this machine stalling the loop, rare).
     let (link, emu, fault, _) =

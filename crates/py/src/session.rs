@@ -317,11 +317,11 @@ impl PySession {
 #[pyclass(name = "DeviceEmulator", module = "exorehab._core", frozen)]
 pub(crate) struct PyEmulator {
     // Frozen with a Mutex: any thread may ask the address or stop it.
-    emulator: std::sync::Mutex<Option<core::runtime::udp::Emulator>>,
+    emulator: std::sync::Mutex<Option<core::runtime::emulator::Emulator>>,
 }
 
 impl PyEmulator {
-    fn emulator(&self) -> std::sync::MutexGuard<'_, Option<core::runtime::udp::Emulator>> {
+    fn emulator(&self) -> std::sync::MutexGuard<'_, Option<core::runtime::emulator::Emulator>> {
         self.emulator.lock().unwrap_or_else(|p| p.into_inner())
     }
 }
@@ -346,13 +346,13 @@ impl PyEmulator {
         let model = &robot.model;
         let scen = scenario_from(scenario)?;
         let subject = subject.map(crate::scenario::subject_from).transpose()?;
-        let (net, sensor) = core::runtime::udp::parse_faults(faults).map_err(to_py_err)?;
+        let (net, sensor) = core::runtime::emulator::parse_faults(faults).map_err(to_py_err)?;
         let mut q0v = Vec::new();
         crate::read_vector(py, q0, "q0", model.dof(), &mut q0v)?;
         let q0 = q0v;
         let mut sim = core::runtime::SimDevice::new(model, &scen, subject.as_ref(), &q0, seed).map_err(to_py_err)?;
         sim.faults = sensor;
-        let emulator = core::runtime::udp::Emulator::start_with_faults(&format!("{host}:{port}"), model, sim, net)
+        let emulator = core::runtime::emulator::Emulator::start_with_faults(&format!("{host}:{port}"), model, sim, net)
             .map_err(to_py_err)?;
         Ok(PyEmulator { emulator: std::sync::Mutex::new(Some(emulator)) })
     }

@@ -68,7 +68,9 @@ pub struct DeviceInfo {
     pub state: StateInterfaces,
     /// What it accepts.
     pub command: CommandInterface,
-    /// Whether it has brakes (then its safe state is torque off, brakes on).
+    /// Whether it has brakes: the safe state engages them (holding the
+    /// posture until the device reports them on, then torque off) and a
+    /// ramp-in releases them before torque ramps (`control::RELEASE_BRAKES`).
     pub brakes: bool,
     /// The device's own effort limits (N·m), one per joint.
     pub effort_limit: Vec<f64>,
@@ -114,6 +116,59 @@ pub mod status {
     /// one device period plus [`LATE_S`](crate::runtime::udp::LATE_S)
     /// (wall time) after the one before it.
     pub const LATE: u32 = 1 << 31;
+}
+
+/// The control word a COMMAND carries (after CiA 402's control word: the
+/// same bit positions for the same meanings; docs/protocol.md). All zero is
+/// the safe default a device must assume: torque off, brakes engaged.
+pub mod control {
+    /// CiA 402 bit 0: switch on.
+    pub const SWITCH_ON: u16 = 1;
+    /// CiA 402 bit 1: enable voltage.
+    pub const ENABLE_VOLTAGE: u16 = 1 << 1;
+    /// CiA 402 bit 2, active low: while clear (with bits 0, 1 and 3 set),
+    /// the device runs its own quick stop: it brings the joints to rest and
+    /// holds them on its own sensors (then engages any brakes), whatever
+    /// the values.
+    pub const NO_QUICK_STOP: u16 = 1 << 2;
+    /// CiA 402 bit 3: enable operation: the values are applied.
+    pub const ENABLE_OPERATION: u16 = 1 << 3;
+    /// CiA 402 bit 7: fault reset, on its rising edge.
+    pub const FAULT_RESET: u16 = 1 << 7;
+    /// Bit 14 (manufacturer-specific in CiA 402): the brakes are released
+    /// while it is set and engage when it clears. The device reports
+    /// `status::BRAKES_ON` once every brake has engaged.
+    pub const RELEASE_BRAKES: u16 = 1 << 14;
+    /// Bits a device must refuse a COMMAND for if set (reserved).
+    pub const RESERVED: u16 = !(SWITCH_ON | ENABLE_VOLTAGE | NO_QUICK_STOP | ENABLE_OPERATION | FAULT_RESET | RELEASE_BRAKES);
+    /// Operation enabled: the values are applied.
+    pub const OPERATE: u16 = SWITCH_ON | ENABLE_VOLTAGE | NO_QUICK_STOP | ENABLE_OPERATION;
+    /// Quick stop active.
+    pub const QUICK_STOP: u16 = SWITCH_ON | ENABLE_VOLTAGE | ENABLE_OPERATION;
+    /// Switched on, operation disabled: torque off (brakes engaged).
+    pub const SWITCHED_ON: u16 = SWITCH_ON | ENABLE_VOLTAGE | NO_QUICK_STOP;
+
+    /// What a device does with a control word.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum Drive {
+        /// Apply the values.
+        Operate,
+        /// Its own quick stop: hold on its own sensors.
+        QuickStop,
+        /// Torque off (brakes engaged).
+        Disabled,
+    }
+
+    /// The device's reading of `word` (the brake and fault-reset bits aside).
+    pub fn drive(word: u16) -> Drive {
+        if word & OPERATE == OPERATE {
+            Drive::Operate
+        } else if word & OPERATE == QUICK_STOP {
+            Drive::QuickStop
+        } else {
+            Drive::Disabled
+        }
+    }
 }
 
 /// One cycle's reading.
@@ -179,6 +234,7 @@ pub trait Device: Send {
     /// This cycle's reading into `state`.
     fn read(&mut self, state: &mut DeviceState) -> Result<()>;
 
-    /// This cycle's command, in the units of `info().command`.
-    fn write(&mut self, command: &[f64]) -> Result<()>;
+    /// This cycle's command, in the units of `info().command`, with its
+    /// control word (`control::*`: operate, quick stop, brakes).
+    fn write(&mut self, command: &[f64], control: u16) -> Result<()>;
 }

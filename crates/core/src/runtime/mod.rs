@@ -5,8 +5,10 @@
 //! trial runs) against a device, cycle by cycle.
 
 pub mod approach;
+pub mod auth;
 pub mod clock;
 pub mod device;
+pub mod emulator;
 pub mod protocol;
 pub mod realtime;
 pub mod record;

@@ -1,4 +1,4 @@
-//! The device protocol, version 1: fixed little-endian frames over UDP
+//! The device protocol, version 2: fixed little-endian frames over UDP
 //! between the runtime and a robot's I/O layer (docs/protocol.md is the
 //! specification; this module is its reference implementation).
 //!
@@ -8,25 +8,33 @@
 //! | offset | size | field |
 //! |---|---|---|
 //! | 0 | 4 | magic `EXRH` |
-//! | 4 | 2 | protocol version (1) |
+//! | 4 | 2 | protocol version (2) |
 //! | 6 | 1 | message type |
-//! | 7 | 1 | flags (0) |
+//! | 7 | 1 | flags (bit 0: authenticated; the others reserved, 0) |
 //! | 8 | 8 | sequence number |
 //! | 16 | 8 | device timestamp (ns) |
 //! | 24 | 2 | payload length (bytes) |
 //! | 26 | 2 | reserved (0) |
 //! | 28 | n | payload |
-//! | 28 + n | 4 | CRC-32 of bytes 0 … 27 + n |
+//! | 28 + n | 16 | authenticated frames only: HMAC-SHA-256 tag, truncated |
+//! | 28 + n (+16) | 4 | CRC-32 of every byte before it |
+//!
+//! A frame with a reserved bit or field set, or of another version, is
+//! refused naming it. Version 1 (no control word in its COMMAND, so a v1
+//! device cannot be told to brake or quick-stop) is refused by name.
 //!
 //! Encoding and decoding never allocate: frames are written into and read
 //! from caller-owned buffers, and decoded values into caller-owned vectors.
 
+use super::auth;
 use crate::error::{Error, Result};
 
 /// The bytes every frame starts with.
 pub const MAGIC: [u8; 4] = *b"EXRH";
 /// The protocol version this implementation speaks.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
+/// Header flag: the frame carries an authentication tag (`auth`).
+pub const FLAG_AUTH: u8 = 1;
 /// Header length (bytes).
 pub const HEADER: usize = 28;
 /// The largest frame (bytes): a UDP payload that fits an Ethernet MTU.
@@ -49,6 +57,8 @@ pub enum MessageType {
     Heartbeat = 5,
     /// Either way: the sender stops (the device goes to its safe state).
     Bye = 6,
+    /// Either way: a refusal with its reason (`nak` codes and a text).
+    Nak = 7,
 }
 
 impl MessageType {
@@ -60,6 +70,7 @@ impl MessageType {
             4 => MessageType::Command,
             5 => MessageType::Heartbeat,
             6 => MessageType::Bye,
+            7 => MessageType::Nak,
             _ => return None,
         })
     }
@@ -76,6 +87,8 @@ pub struct Header {
     pub timestamp_ns: u64,
     /// Payload length (bytes).
     pub payload_len: u16,
+    /// Whether it carried an authentication tag (checked by [`decode_with`]).
+    pub authenticated: bool,
 }
 
 fn bad(what: impl Into<String>) -> Error {
@@ -84,27 +97,54 @@ fn bad(what: impl Into<String>) -> Error {
 
 /// Write a frame of `kind` with `payload` into `buf`; returns its length.
 pub fn encode(buf: &mut [u8], kind: MessageType, seq: u64, timestamp_ns: u64, payload: &[u8]) -> Result<usize> {
-    let len = HEADER + payload.len() + 4;
+    encode_with(buf, kind, seq, timestamp_ns, payload, None)
+}
+
+/// [`encode`], authenticated with `key` when given (a tag after the payload).
+pub fn encode_with(
+    buf: &mut [u8],
+    kind: MessageType,
+    seq: u64,
+    timestamp_ns: u64,
+    payload: &[u8],
+    key: Option<&auth::SessionKey>,
+) -> Result<usize> {
+    let tag = if key.is_some() { auth::TAG } else { 0 };
+    let len = HEADER + payload.len() + tag + 4;
     if len > MAX_FRAME || len > buf.len() || payload.len() > u16::MAX as usize {
         return Err(bad(format!("a {} byte frame does not fit (at most {MAX_FRAME})", len)));
     }
     buf[0..4].copy_from_slice(&MAGIC);
     buf[4..6].copy_from_slice(&VERSION.to_le_bytes());
     buf[6] = kind as u8;
-    buf[7] = 0;
+    buf[7] = if key.is_some() { FLAG_AUTH } else { 0 };
     buf[8..16].copy_from_slice(&seq.to_le_bytes());
     buf[16..24].copy_from_slice(&timestamp_ns.to_le_bytes());
     buf[24..26].copy_from_slice(&(payload.len() as u16).to_le_bytes());
     buf[26..28].copy_from_slice(&[0, 0]);
     buf[HEADER..HEADER + payload.len()].copy_from_slice(payload);
-    let crc = crc32fast::hash(&buf[..HEADER + payload.len()]);
-    buf[HEADER + payload.len()..len].copy_from_slice(&crc.to_le_bytes());
+    let mut end = HEADER + payload.len();
+    if let Some(k) = key {
+        let t = k.tag(&buf[..end]);
+        buf[end..end + auth::TAG].copy_from_slice(&t);
+        end += auth::TAG;
+    }
+    let crc = crc32fast::hash(&buf[..end]);
+    buf[end..len].copy_from_slice(&crc.to_le_bytes());
     Ok(len)
 }
 
-/// Check and read a frame: its header and its payload (a slice of `frame`).
-/// Errors name what is wrong: length, magic, version, type, payload length, CRC.
+/// Check and read an unauthenticated frame: its header and its payload (a
+/// slice of `frame`). Errors name what is wrong: length, magic, version,
+/// type, flags, reserved field, payload length, CRC; an authenticated frame
+/// is refused (it needs the session's key: [`decode_with`]).
 pub fn decode(frame: &[u8]) -> Result<(Header, &[u8])> {
+    decode_with(frame, None)
+}
+
+/// [`decode`] for a session with `key`: then every frame must carry a valid
+/// tag (an unauthenticated or forged one is refused).
+pub fn decode_with<'f>(frame: &'f [u8], key: Option<&auth::SessionKey>) -> Result<(Header, &'f [u8])> {
     if frame.len() < HEADER + 4 {
         return Err(bad(format!("{} bytes is shorter than a header and its CRC ({} bytes)", frame.len(), HEADER + 4)));
     }
@@ -112,27 +152,67 @@ pub fn decode(frame: &[u8]) -> Result<(Header, &[u8])> {
         return Err(bad(format!("magic {:02x?} is not {:02x?} (\"EXRH\")", &frame[0..4], MAGIC)));
     }
     let version = u16::from_le_bytes([frame[4], frame[5]]);
+    if version == 1 {
+        return Err(bad(format!(
+            "protocol version 1 is retired (its COMMAND has no control word: a v1 device cannot be told to brake \
+             or quick-stop); this runtime speaks version {VERSION} (docs/protocol.md)"
+        )));
+    }
     if version != VERSION {
         return Err(bad(format!("protocol version {version}; this runtime speaks version {VERSION}")));
     }
     let kind = MessageType::from_u8(frame[6]).ok_or_else(|| bad(format!("unknown message type {}", frame[6])))?;
+    let flags = frame[7];
+    if flags & !FLAG_AUTH != 0 {
+        return Err(bad(format!("flags 0x{flags:02x} set reserved bits (only bit 0, authenticated, is defined)")));
+    }
+    let reserved = u16::from_le_bytes([frame[26], frame[27]]);
+    if reserved != 0 {
+        return Err(bad(format!("reserved header field is {reserved}, must be 0")));
+    }
+    let authenticated = flags & FLAG_AUTH != 0;
+    let tag = if authenticated { auth::TAG } else { 0 };
     let payload_len = u16::from_le_bytes([frame[24], frame[25]]);
     let end = HEADER + payload_len as usize;
-    if frame.len() != end + 4 {
+    if frame.len() != end + tag + 4 {
         return Err(bad(format!(
             "payload length {payload_len} gives a {} byte frame, {} bytes arrived",
-            end + 4,
+            end + tag + 4,
             frame.len()
         )));
     }
-    let crc = u32::from_le_bytes([frame[end], frame[end + 1], frame[end + 2], frame[end + 3]]);
-    let actual = crc32fast::hash(&frame[..end]);
+    let c = end + tag;
+    let crc = u32::from_le_bytes([frame[c], frame[c + 1], frame[c + 2], frame[c + 3]]);
+    let actual = crc32fast::hash(&frame[..c]);
     if crc != actual {
         return Err(bad(format!("CRC-32 {crc:08x} does not match the content's {actual:08x}")));
     }
+    match (key, authenticated) {
+        (Some(k), true) => {
+            if !k.verify(&frame[..end], &frame[end..c]) {
+                return Err(bad("authentication tag does not match (a forged or corrupted frame, or another key)"));
+            }
+        }
+        (Some(_), false) => return Err(bad("frame is not authenticated; this session requires it")),
+        (None, true) => return Err(bad("frame is authenticated; this session has no key")),
+        (None, false) => {}
+    }
     let seq = u64::from_le_bytes(frame[8..16].try_into().expect("8 bytes"));
     let timestamp_ns = u64::from_le_bytes(frame[16..24].try_into().expect("8 bytes"));
-    Ok((Header { kind, seq, timestamp_ns, payload_len }, &frame[HEADER..end]))
+    Ok((Header { kind, seq, timestamp_ns, payload_len, authenticated }, &frame[HEADER..end]))
+}
+
+/// The nonce an authenticated handshake HEARTBEAT carries, if `frame` is one
+/// (not yet verified: the session key it gives verifies the frame).
+pub fn handshake_nonce(frame: &[u8]) -> Option<[u8; auth::NONCE]> {
+    let is = frame.len() == HEADER + auth::NONCE + auth::TAG + 4
+        && frame[0..4] == MAGIC
+        && frame[6] == MessageType::Heartbeat as u8
+        && frame[7] & FLAG_AUTH != 0;
+    if !is {
+        return None;
+    }
+    frame[HEADER..HEADER + auth::NONCE].try_into().ok()
 }
 
 /// A little-endian writer over a caller's buffer.
@@ -352,34 +432,96 @@ pub mod command {
     pub const ACTUATOR: u8 = 3;
 }
 
-/// Write a COMMAND payload: joint count, interface code, the sequence
-/// number of the state it answers, one value per joint.
-pub fn write_command(w: &mut Writer<'_>, interface: u8, answers: u64, values: &[f64]) -> Result<()> {
+/// Write a COMMAND payload: joint count, interface code, the control word
+/// (`device::control`), the sequence number of the state it answers, one
+/// value per joint.
+pub fn write_command(w: &mut Writer<'_>, interface: u8, control: u16, answers: u64, values: &[f64]) -> Result<()> {
     if values.len() > MAX_JOINTS {
         return Err(bad(format!("{} joints (at most {MAX_JOINTS})", values.len())));
     }
     w.u8(values.len() as u8)?;
     w.u8(interface)?;
+    w.put(&control.to_le_bytes())?;
     w.u64(answers)?;
     w.f64s(values)
 }
 
-/// A decoded COMMAND into `values`; returns (interface code, the state's
-/// sequence number it answers). Non-finite values are an error.
-pub fn read_command(payload: &[u8], values: &mut [f64]) -> Result<(u8, u64)> {
+/// A decoded COMMAND into `values`; returns (interface code, control word,
+/// the state's sequence number it answers). Non-finite values and reserved
+/// control bits are an error.
+pub fn read_command(payload: &[u8], values: &mut [f64]) -> Result<(u8, u16, u64)> {
     let mut r = Reader::new(payload);
     let n = r.u8("the joint count")? as usize;
     if n != values.len() {
         return Err(bad(format!("command for {n} joints; the device has {}", values.len())));
     }
     let interface = r.u8("the interface")?;
+    let word = r.take(2, "the control word")?;
+    let control = u16::from_le_bytes([word[0], word[1]]);
+    if control & super::device::control::RESERVED != 0 {
+        return Err(bad(format!("control word 0x{control:04x} sets reserved bits")));
+    }
     let answers = r.u64("the answered sequence number")?;
     r.f64s("the values", values)?;
     r.finish("command")?;
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
         return Err(bad(format!("command value {i} is {}", values[i])));
     }
-    Ok((interface, answers))
+    Ok((interface, control, answers))
+}
+
+/// NAK reason codes: why a frame or a session was refused.
+pub mod nak {
+    /// The device serves another session (one client at a time).
+    pub const BUSY: u8 = 1;
+    /// The frame's protocol version is not spoken here.
+    pub const VERSION: u8 = 2;
+    /// The declaration (HELLO) was refused: joints, rate, limits (the text says which).
+    pub const REFUSED: u8 = 3;
+    /// A frame failed its checks (the text names the check).
+    pub const MALFORMED: u8 = 4;
+    /// Authentication: a key is required, missing, or does not match.
+    pub const AUTH: u8 = 5;
+    /// A frame that belongs to a session, with none under way.
+    pub const NO_SESSION: u8 = 6;
+
+    /// The code's name.
+    pub fn name(code: u8) -> &'static str {
+        match code {
+            BUSY => "busy",
+            VERSION => "version",
+            REFUSED => "refused",
+            MALFORMED => "malformed",
+            AUTH => "authentication",
+            NO_SESSION => "no session",
+            _ => "unknown",
+        }
+    }
+}
+
+/// The longest reason a NAK carries (bytes of UTF-8).
+pub const MAX_REASON: usize = 240;
+
+/// Write a NAK payload: its code, the reason's length, the reason (UTF-8,
+/// cut to [`MAX_REASON`] bytes at a character boundary).
+pub fn write_nak(w: &mut Writer<'_>, code: u8, reason: &str) -> Result<()> {
+    let mut end = reason.len().min(MAX_REASON);
+    while !reason.is_char_boundary(end) {
+        end -= 1;
+    }
+    w.u8(code)?;
+    w.u8(end as u8)?;
+    w.put(&reason.as_bytes()[..end])
+}
+
+/// Read a NAK payload: (code, reason).
+pub fn read_nak(payload: &[u8]) -> Result<(u8, String)> {
+    let mut r = Reader::new(payload);
+    let code = r.u8("the NAK code")?;
+    let len = r.u8("the reason's length")? as usize;
+    let text = String::from_utf8_lossy(r.take(len, "the reason")?).into_owned();
+    r.finish("nak")?;
+    Ok((code, text))
 }
 
 /// The HELLO payload: the device's declaration. Joint names are UTF-8,
@@ -499,13 +641,19 @@ mod tests {
     fn a_command_frame_round_trips_and_refuses_non_finite_values() {
         let mut payload = [0u8; 256];
         let mut w = Writer::new(&mut payload);
-        write_command(&mut w, command::TORQUE, 41, &[1.5, -2.0, 0.0]).unwrap();
+        use crate::runtime::device::control;
+        let word = control::OPERATE | control::RELEASE_BRAKES;
+        write_command(&mut w, command::TORQUE, word, 41, &[1.5, -2.0, 0.0]).unwrap();
         let n = w.len();
         let mut values = [0.0; 3];
-        assert_eq!(read_command(&payload[..n], &mut values).unwrap(), (command::TORQUE, 41));
+        assert_eq!(read_command(&payload[..n], &mut values).unwrap(), (command::TORQUE, word, 41));
+        let mut w = Writer::new(&mut payload);
+        write_command(&mut w, command::TORQUE, 1 << 5, 41, &[1.5, -2.0, 0.0]).unwrap();
+        let n = w.len();
+        assert!(read_command(&payload[..n], &mut values).unwrap_err().to_string().contains("reserved bits"));
         assert_eq!(values, [1.5, -2.0, 0.0]);
         let mut w = Writer::new(&mut payload);
-        write_command(&mut w, command::TORQUE, 41, &[1.5, f64::NAN, 0.0]).unwrap();
+        write_command(&mut w, command::TORQUE, control::OPERATE, 41, &[1.5, f64::NAN, 0.0]).unwrap();
         let n = w.len();
         assert!(read_command(&payload[..n], &mut values).unwrap_err().to_string().contains("value 1 is NaN"));
         assert!(read_command(&payload[..n], &mut [0.0; 4]).unwrap_err().to_string().contains("3 joints"));
@@ -521,8 +669,17 @@ mod tests {
         b[0] = b'X';
         assert!(msg(&b[..len]).contains("magic"));
         let mut b = buf;
-        b[4] = 2;
-        assert!(msg(&b[..len]).contains("protocol version 2"));
+        b[4] = 3;
+        assert!(msg(&b[..len]).contains("protocol version 3"));
+        let mut b = buf;
+        b[4] = 1;
+        assert!(msg(&b[..len]).contains("protocol version 1 is retired"));
+        let mut b = buf;
+        b[7] = 0x02;
+        assert!(msg(&b[..len]).contains("reserved bits"));
+        let mut b = buf;
+        b[26] = 1;
+        assert!(msg(&b[..len]).contains("reserved header field"));
         let mut b = buf;
         b[6] = 99;
         assert!(msg(&b[..len]).contains("unknown message type 99"));
@@ -570,6 +727,44 @@ mod tests {
         let n = w.len();
         assert!(read_hello(&payload[..n]).unwrap_err().to_string().contains("joint 'elbow' limits"));
         assert!(read_hello(&payload[..n - 3]).unwrap_err().to_string().contains("payload ends inside"));
+    }
+
+    #[test]
+    fn a_nak_round_trips_and_cuts_its_reason_at_a_character() {
+        let mut payload = [0u8; 512];
+        let mut w = Writer::new(&mut payload);
+        write_nak(&mut w, nak::BUSY, "busy").unwrap();
+        let n = w.len();
+        assert_eq!(read_nak(&payload[..n]).unwrap(), (nak::BUSY, "busy".to_string()));
+        let long = "é".repeat(200); // 400 bytes
+        let mut w = Writer::new(&mut payload);
+        write_nak(&mut w, nak::REFUSED, &long).unwrap();
+        let n = w.len();
+        let (_, text) = read_nak(&payload[..n]).unwrap();
+        assert!(text.len() <= MAX_REASON && text.chars().all(|c| c == 'é'), "{}", text.len());
+    }
+
+    #[test]
+    fn an_authenticated_frame_needs_the_sessions_key() {
+        let psk = auth::PresharedKey::from_hex(&"5a".repeat(32), "test").unwrap();
+        let (k, other) = (psk.session(&[7; auth::NONCE]), psk.session(&[8; auth::NONCE]));
+        let mut buf = [0u8; MAX_FRAME];
+        let len = encode_with(&mut buf, MessageType::Heartbeat, 3, 0, &[7; auth::NONCE], Some(&k)).unwrap();
+        assert_eq!(handshake_nonce(&buf[..len]), Some([7; auth::NONCE]));
+        let (h, p) = decode_with(&buf[..len], Some(&k)).unwrap();
+        assert!(h.authenticated && p == [7; auth::NONCE]);
+        let refused = |f: &[u8], key: Option<&auth::SessionKey>| decode_with(f, key).unwrap_err().to_string();
+        assert!(refused(&buf[..len], Some(&other)).contains("authentication tag does not match"));
+        assert!(refused(&buf[..len], None).contains("this session has no key"));
+        // A forger who fixes the CRC still lacks the tag.
+        let mut b = buf;
+        b[HEADER] ^= 1;
+        let c = len - 4;
+        let crc = crc32fast::hash(&b[..c]);
+        b[c..len].copy_from_slice(&crc.to_le_bytes());
+        assert!(refused(&b[..len], Some(&k)).contains("authentication tag"));
+        let plain = encode(&mut b, MessageType::Heartbeat, 3, 0, &[]).unwrap();
+        assert!(refused(&b[..plain], Some(&k)).contains("not authenticated"));
     }
 
     #[test]

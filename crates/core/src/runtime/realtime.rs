@@ -257,7 +257,8 @@ fn benchmark_setup(
 /// paced by the device. Returns the loop's timing and every cycle's round
 /// trip as the emulator saw it, STATE sent to COMMAND received (ns).
 pub fn benchmark_udp(model: &crate::multibody::model::Model, seconds: f64, fifo: bool) -> Result<(RtReport, Vec<u64>)> {
-    use crate::runtime::udp::{Emulator, UdpDevice};
+    use crate::runtime::emulator::Emulator;
+    use crate::runtime::udp::UdpDevice;
     use crate::runtime::{Limits, SimDevice};
     use crate::world::scenario::Scenario;
     let (q0, task, mut controller) = benchmark_setup(model, seconds)?;

@@ -288,7 +288,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         }
         self.lp.command_mut().copy_from_slice(&self.supervised);
         let out = self.lp.output_stage();
-        self.device.write(out)?;
+        self.device.write(out, self.supervisor.control())?;
         self.cycle += 1;
         self.failed = !ok;
         Ok(CycleReport { cycle: k, t, mode: self.supervisor.mode(), controller_failed: !ok })

@@ -3,8 +3,18 @@
 //! interface, one control period of physics per `write`, so the runtime's
 //! clock paces it. Faults can be injected into its readings for tests
 //! (`SimFaults`).
+//!
+//! Its firmware follows the control word (`device::control`): it applies the
+//! values while operation is enabled; in its quick stop, after its own
+//! watchdog (`SimDevice::watchdog_trip`) and while its brakes are engaged it
+//! holds the arm itself (`FirmwareHold`, the supervisor's hold on its own,
+//! unfaulted sensors: brakes emulated as a hold where they engaged); with
+//! operation disabled and no brakes, torque is off.
 
-use super::device::{status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
+use super::device::{
+    control, status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces,
+};
+use super::supervisor::{Limits, Supervisor};
 use crate::control::Interfaces;
 use crate::error::{Error, Result};
 use crate::multibody::model::Model;
@@ -55,6 +65,57 @@ impl SimFaults {
     }
 }
 
+/// A device's own safe hold: the supervisor's, e-stopped at the posture
+/// where it begins (the gains of `Limits::for_robot`, designed from the
+/// robot's rate, sensors and actuator), so a firmware author copies the hold
+/// the runtime uses. It knows the robot, not the wearer: its spring and
+/// integral carry the arm.
+pub struct FirmwareHold {
+    sup: Supervisor,
+    zeros: Vec<f64>,
+    tau: Vec<f64>,
+    k: u64,
+}
+
+impl FirmwareHold {
+    /// A hold of `q` on `model` at period `dt` (s).
+    pub fn new(model: &Model, q: &[f64], dt: f64) -> Result<FirmwareHold> {
+        let mut sup = Supervisor::new(model, Limits::for_robot(model, q)?, dt, false)?;
+        sup.estop();
+        let n = model.dof();
+        Ok(FirmwareHold { sup, zeros: vec![0.0; n], tau: vec![0.0; n], k: 0 })
+    }
+
+    /// This cycle's hold on the reading `state`, in the device's own units
+    /// (N·m, or a muscle's bar), clamped to the joints' efforts.
+    pub fn command(&mut self, model: &Model, state: &DeviceState, actuation: &CommandInterface, out: &mut [f64]) {
+        let q = &state.measurement.q;
+        self.sup.supervise(model, self.k, state, q, Some(&self.zeros), &mut self.tau);
+        self.k += 1;
+        match actuation {
+            CommandInterface::MusclePressure(m) => {
+                for i in 0..out.len() {
+                    out[i] = m[i].saturate(m[i].pressure_for(q[i], self.tau[i]));
+                }
+            }
+            _ => {
+                for (i, j) in model.joints.iter().enumerate() {
+                    out[i] = self.tau[i].clamp(-j.limits.effort, j.limits.effort);
+                }
+            }
+        }
+    }
+}
+
+/// Emulated brakes: how long they take to engage and to release (s).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Brakes {
+    /// From asked to engaged (s).
+    pub engage_s: f64,
+    /// From asked to released (s).
+    pub release_s: f64,
+}
+
 /// The truth plant as a device (module docs).
 pub struct SimDevice {
     info: DeviceInfo,
@@ -69,6 +130,21 @@ pub struct SimDevice {
     status: u32,
     /// Faults to inject.
     pub faults: SimFaults,
+    model: Model,
+    /// The reading before faults were injected: what the firmware's own sensors see.
+    clean: DeviceState,
+    brakes: Option<Brakes>,
+    /// Whether the brakes are engaged now, whether they are asked to be
+    /// released, and since when (s) the ask stands.
+    engaged: bool,
+    release_asked: bool,
+    asked_for_s: f64,
+    /// The firmware's own hold, while it holds.
+    hold: Option<FirmwareHold>,
+    /// The watchdog tripped (latched until a fault reset or a new session).
+    watchdog: bool,
+    last_word: u16,
+    values: Vec<f64>,
 }
 
 impl SimDevice {
@@ -127,7 +203,102 @@ impl SimDevice {
             frozen: 0.0,
             status: 0,
             faults: SimFaults::default(),
+            model: model.clone(),
+            clean: DeviceState::new(n),
+            brakes: None,
+            engaged: false,
+            release_asked: false,
+            asked_for_s: 0.0,
+            hold: None,
+            watchdog: false,
+            last_word: control::OPERATE,
+            values: vec![0.0; n],
         })
+    }
+
+    /// The device with brakes that engage and release in these times (s):
+    /// they start engaged and report `status::BRAKES_ON` while engaged.
+    pub fn with_brakes(mut self, brakes: Brakes) -> Result<SimDevice> {
+        for (name, v) in [("engage_s", brakes.engage_s), ("release_s", brakes.release_s)] {
+            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+                return Err(Error::argument("brakes", format!("{name} = {v}: must be in [0, 10] s")));
+            }
+        }
+        self.brakes = Some(brakes);
+        self.info.brakes = true;
+        self.engaged = true;
+        Ok(self)
+    }
+
+    /// The firmware's watchdog tripped (no command in time): FAULT set, the
+    /// arm held by the firmware until a fault reset or a new session.
+    pub fn watchdog_trip(&mut self) {
+        self.watchdog = true;
+    }
+
+    /// A new session starts: a watchdog fault (whose cause, the lost
+    /// client, is gone) clears; the arm stays held until it is commanded.
+    pub fn new_session(&mut self) {
+        self.watchdog = false;
+        self.last_word = control::QUICK_STOP;
+    }
+
+    /// Whether the firmware holds the arm itself now.
+    pub fn firmware_holds(&self) -> bool {
+        self.hold.is_some()
+    }
+
+    /// Whether the brakes are engaged.
+    pub fn brakes_engaged(&self) -> bool {
+        self.engaged
+    }
+
+    /// The firmware's reading of this cycle's control word: the brakes move
+    /// towards what is asked, a fault reset's rising edge clears the
+    /// watchdog's fault, and the command that reaches the actuators is the
+    /// values, the firmware's hold, or torque off.
+    fn firmware(&mut self, values: &[f64], word: u16) -> Result<()> {
+        if word & control::FAULT_RESET != 0 && self.last_word & control::FAULT_RESET == 0 {
+            self.watchdog = false;
+        }
+        self.last_word = word;
+        let drive = control::drive(word);
+        if let Some(b) = self.brakes {
+            let release = drive == control::Drive::Operate && word & control::RELEASE_BRAKES != 0 && !self.watchdog;
+            if release != self.release_asked {
+                self.release_asked = release;
+                self.asked_for_s = 0.0;
+            } else {
+                self.asked_for_s += self.dt;
+            }
+            let needed = if release { b.release_s } else { b.engage_s };
+            if self.asked_for_s + 1e-12 >= needed {
+                self.engaged = !release;
+            }
+        }
+        let holds = self.watchdog || drive == control::Drive::QuickStop || self.engaged;
+        if holds {
+            if self.hold.is_none() {
+                self.hold = Some(FirmwareHold::new(&self.model, &self.clean.measurement.q, self.dt)?);
+            }
+            let h = self.hold.as_mut().expect("set above");
+            h.command(&self.model, &self.clean, &self.info.command, &mut self.values);
+        } else {
+            self.hold = None;
+            if drive == control::Drive::Disabled {
+                match &self.info.command {
+                    CommandInterface::MusclePressure(m) => {
+                        for (v, m) in self.values.iter_mut().zip(m) {
+                            *v = m.saturate(0.0);
+                        }
+                    }
+                    _ => self.values.fill(0.0),
+                }
+            } else {
+                self.values.copy_from_slice(values);
+            }
+        }
+        Ok(())
     }
 
     /// The truth plant's joint positions (rad): what the arm really does.
@@ -172,14 +343,6 @@ impl SimDevice {
     }
 }
 
-impl SimDevice {
-    /// Status bits every reading carries from now on (an emulator's own
-    /// safe state sets FAULT and BRAKES_ON).
-    pub fn set_status(&mut self, bits: u32) {
-        self.status = bits;
-    }
-}
-
 impl Device for SimDevice {
     fn info(&self) -> &DeviceInfo {
         &self.info
@@ -218,12 +381,19 @@ impl Device for SimDevice {
         state.timestamp_s = t;
         state.status = self.status;
         state.effort.copy_from_slice(self.robot.applied_torque());
+        if self.watchdog {
+            state.status |= status::FAULT;
+        }
+        if self.engaged {
+            state.status |= status::BRAKES_ON;
+        }
+        self.clean.copy_from(state);
         self.inject(state);
         self.last.copy_from(state);
         Ok(())
     }
 
-    fn write(&mut self, command: &[f64]) -> Result<()> {
+    fn write(&mut self, command: &[f64], word: u16) -> Result<()> {
         if self.lifecycle != Lifecycle::Active {
             return Err(Error::argument("device", format!("{}: write while {:?}", self.info.name, self.lifecycle)));
         }
@@ -231,7 +401,8 @@ impl Device for SimDevice {
         // plant (the supervisor upstream already replaced it).
         crate::error::check_vector("command", command, self.info.joints.len())
             .map_err(|e| Error::argument("command", format!("{}: {e}", self.info.name)))?;
-        self.robot.actuate(self.k as usize, command);
+        self.firmware(command, word)?;
+        self.robot.actuate(self.k as usize, &self.values);
         self.robot.advance(self.substeps, self.dt_plant)?;
         self.k += 1;
         Ok(())

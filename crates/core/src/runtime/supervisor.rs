@@ -27,7 +27,10 @@
 //! when the session knows the wearer, of their arm; b the load the torque
 //! was carrying when the hold took over (not when the torque itself was the
 //! fault), trimmed by integral action; K and D designed from the loop's
-//! delays ([`HoldDesign`]). Torque off on devices with brakes. Spring,
+//! delays ([`HoldDesign`]). On a device with brakes the hold runs until the
+//! device reports them engaged, then torque goes off; a ramp-in releases them
+//! first (holding) and ramps once they report released. For a link fault the
+//! device is also told to run its own quick stop ([`Supervisor::control`]). Spring,
 //! damping and integral act only on fresh readings the fault leaves
 //! trustworthy. Torque ramps in over `ramp_in_s` at the start and after a
 //! reset, and out over `ramp_out_s` at a stop, blended with the hold's
@@ -48,7 +51,7 @@ use crate::multibody::data::Data;
 use crate::multibody::dynamics::{crba, gravity};
 use crate::multibody::model::Model;
 
-use super::device::{status, DeviceState};
+use super::device::{control, status, DeviceState};
 
 /// Default longest time without a fresh reading, and longest stretch of
 /// lost readings (s). ASSUMED: 10 ms, in which a joint at 1 rad/s moves
@@ -191,6 +194,11 @@ pub struct Limits {
     pub ramp_in_s: f64,
     /// Torque ramp at a stop (s).
     pub ramp_out_s: f64,
+    /// Longest time (s) a device's brakes may take to report engaged (the
+    /// safe state keeps holding with torque until they do, and for ever if
+    /// they never do) or released (a ramp-in waits for them, holding; past
+    /// this it is a `BrakeRelease` fault).
+    pub brake_s: f64,
 }
 
 impl Limits {
@@ -242,6 +250,9 @@ impl Limits {
             // arm) at the hold's pace. ETS-MARSE 0.5 s, NUAA-7 1.2 s, PAM-4 1.9 s.
             ramp_in_s: (5.0 / w).max(0.5),
             ramp_out_s: (5.0 / w).max(0.5),
+            // ASSUMED: spring-applied holding brakes of drives this size engage in 10–50 ms and
+            // release in 20–100 ms (drive vendors' data sheets); 0.3 s leaves room for a slow one.
+            brake_s: 0.3,
         })
     }
 
@@ -291,6 +302,7 @@ impl Limits {
             ("hold_integral_s", self.hold_integral_s),
             ("approach_speed", self.approach_speed),
             ("approach_jerk", self.approach_jerk),
+            ("brake_s", self.brake_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::argument("limits", format!("{name} = {v}: must be finite and > 0")));
@@ -396,6 +408,9 @@ pub enum Fault {
     /// A reading came more than one period plus `udp::LATE_S` after the one
     /// before it (the link or the loop stalled).
     LateReading,
+    /// The device's brakes did not report released within `brake_s` of a
+    /// ramp-in asking for it.
+    BrakeRelease,
     /// At the start, a joint is this far from the task's start posture.
     StartMismatch {
         /// Joint index.
@@ -486,6 +501,7 @@ pub fn describe(f: &Fault) -> String {
         Fault::LateReading => "readings arrive late".into(),
         Fault::SequenceRestart => "the device's sequence number went backwards".into(),
         Fault::DeviceClock { step_s } => format!("the device's clock stepped {:.3} ms between readings", step_s * 1e3),
+        Fault::BrakeRelease => "the device's brakes did not release".into(),
         Fault::StartMismatch { joint, delta } => {
             format!("joint {joint} is {:.2}° from the task's start", delta.to_degrees())
         }
@@ -549,6 +565,16 @@ pub struct Supervisor {
     /// The robot with its wearer's arm, when the session knows the wearer:
     /// the hold compensates the arm's gravity too.
     worn: Option<Model>,
+    /// This cycle's control word for the device (`device::control`).
+    control: u16,
+    /// The cycle the brakes were last asked to engage or release.
+    brake_asked: u64,
+    /// Whether the brakes were asked to be released at the last cycle.
+    brakes_released: bool,
+    /// Whether the brakes failed to report engaged within `brake_s`.
+    brakes_failed: bool,
+    /// A fault reset for the device at the next cycle (its rising edge).
+    device_fault_reset: bool,
 }
 
 /// Time constant of the load estimate (s). ASSUMED: long beside a task's
@@ -608,6 +634,11 @@ impl Supervisor {
             bias: vec![0.0; n],
             sent: vec![0.0; n],
             worn: None,
+            control: control::SWITCHED_ON,
+            brake_asked: 0,
+            brakes_released: false,
+            brakes_failed: false,
+            device_fault_reset: false,
         })
     }
 
@@ -689,6 +720,11 @@ impl Supervisor {
     pub fn request_reset(&mut self, state: &DeviceState) -> std::result::Result<(), ResetRefusal> {
         if self.pending_estop {
             return Err(ResetRefusal::EstopPending);
+        }
+        if matches!(self.fault, Some(Fault::DeviceFault { .. })) && state.status & status::FAULT != 0 {
+            // The device latches its own fault until a fault reset: send one; the reset itself is
+            // accepted once the device reports its fault cleared.
+            self.device_fault_reset = true;
         }
         self.reset_check(state)?;
         self.pending_reset = true;
@@ -985,6 +1021,19 @@ impl Supervisor {
             self.ramp_start = cycle;
             self.enter(Mode::RampOut, cycle, t, None);
         }
+        // A ramp-in on braked joints first releases the brakes, holding the posture with torque
+        // (the hold's), and ramps only once the device reports them released.
+        if self.mode == Mode::RampIn && self.brakes && state.status & status::BRAKES_ON != 0 {
+            if !self.brakes_released {
+                self.brakes_released = true;
+                self.brake_asked = cycle;
+            }
+            if cycle.saturating_sub(self.brake_asked) as f64 * self.dt > self.limits.brake_s {
+                self.trip(Fault::BrakeRelease, cycle, t);
+            } else {
+                self.ramp_start = cycle;
+            }
+        }
         // Ramps count cycles (the runtime's clock): a device clock that jumps cannot cut one short.
         let elapsed = cycle.saturating_sub(self.ramp_start) as f64 * self.dt;
         match self.mode {
@@ -1028,7 +1077,67 @@ impl Supervisor {
             let lim = self.limits.torque[i];
             *u = if u.is_finite() { u.clamp(-lim, lim) } else { 0.0 };
         }
+        self.control = self.drive_word(state, cycle, out);
         self.track_load(model, state, out);
+    }
+
+    /// This cycle's control word for the device (`device::control`): operate
+    /// while torque flows (brakes released); in the safe state and stopped,
+    /// brakes engaging with the hold's torque until the device reports them
+    /// on, then torque off; the device's own quick stop when the fault is the
+    /// link's (its own sensors still see the arm; the runtime's do not).
+    pub fn control(&self) -> u16 {
+        self.control
+    }
+
+    /// Whether the device's brakes failed to report engaged within
+    /// `brake_s` of the safe state asking (the hold keeps the torque on).
+    pub fn brakes_failed(&self) -> bool {
+        self.brakes_failed
+    }
+
+    fn drive_word(&mut self, state: &DeviceState, cycle: u64, out: &mut [f64]) -> u16 {
+        let flowing = matches!(self.mode, Mode::RampIn | Mode::Running | Mode::RampOut);
+        let link = matches!(
+            self.fault,
+            Some(
+                Fault::Stale { .. }
+                    | Fault::SequenceGap { .. }
+                    | Fault::SequenceRestart
+                    | Fault::LateReading
+                    | Fault::DeviceClock { .. }
+            )
+        );
+        let mut word = if !flowing && link { control::QUICK_STOP } else { control::OPERATE };
+        if self.brakes {
+            if flowing {
+                if !self.brakes_released {
+                    self.brakes_released = true;
+                    self.brake_asked = cycle;
+                }
+                word |= control::RELEASE_BRAKES;
+            } else {
+                if self.brakes_released {
+                    self.brakes_released = false;
+                    self.brake_asked = cycle;
+                    self.brakes_failed = false;
+                }
+                // Torque goes off only once every brake reports engaged: the arm is never
+                // dropped into brakes that are still opening or have failed.
+                if state.status & status::BRAKES_ON != 0 {
+                    if word == control::OPERATE {
+                        out.fill(0.0);
+                        word = control::SWITCHED_ON;
+                    }
+                } else if cycle.saturating_sub(self.brake_asked) as f64 * self.dt > self.limits.brake_s {
+                    self.brakes_failed = true;
+                }
+            }
+        }
+        if std::mem::take(&mut self.device_fault_reset) {
+            word |= control::FAULT_RESET;
+        }
+        word
     }
 
     /// The load estimate: while torque flows and the reading is sound, a
@@ -1046,7 +1155,7 @@ impl Supervisor {
         self.sent.copy_from_slice(out);
     }
 
-    /// The safe state: torque off (brakes on), or a hold of the posture the
+    /// The safe state: a hold of the posture the
     /// hold began at: gravity compensation of the robot (at the last valid
     /// posture), a spring back to that posture (`soft_stiffness`: 5 Hz at
     /// the joint's own inertia) and damping. The spring carries what the
@@ -1054,10 +1163,6 @@ impl Supervisor {
     /// compensation and damping alone a patient's forearm sagged 5°/s out of
     /// their range after an e-stop (the console's browser test).
     fn hold(&mut self, model: &Model, state: &DeviceState, out: &mut [f64]) {
-        if self.brakes {
-            out.fill(0.0);
-            return;
-        }
         let q = &state.measurement.q;
         let valid = q.iter().all(|v| v.is_finite());
         if !self.anchored && (self.have_prev || valid) {
