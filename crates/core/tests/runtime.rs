@@ -578,7 +578,8 @@ fn realtime_lock() -> std::sync::MutexGuard<'static, ()> {
 fn udp_with(
     faults: exorehab_core::runtime::emulator::NetFaults,
     cycles: u64,
-) -> (exorehab_core::runtime::udp::LinkStats, exorehab_core::runtime::emulator::EmulatorStats, Option<Fault>, Option<u64>) {
+) -> (exorehab_core::runtime::udp::LinkStats, exorehab_core::runtime::emulator::EmulatorStats, Option<Fault>, Option<u64>)
+{
     use exorehab_core::runtime::{emulator::Emulator, udp::UdpDevice};
     use std::time::Duration;
     let m = robots::ets_marse();

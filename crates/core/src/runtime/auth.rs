@@ -55,8 +55,8 @@ impl PresharedKey {
 
     /// From a file of hex text; an error names the file.
     pub fn from_file(path: &std::path::Path) -> Result<PresharedKey> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::argument("key", format!("{}: {e}", path.display())))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::argument("key", format!("{}: {e}", path.display())))?;
         PresharedKey::from_hex(&text, &path.display().to_string())
     }
 

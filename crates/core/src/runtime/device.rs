@@ -140,7 +140,8 @@ pub mod control {
     /// `status::BRAKES_ON` once every brake has engaged.
     pub const RELEASE_BRAKES: u16 = 1 << 14;
     /// Bits a device must refuse a COMMAND for if set (reserved).
-    pub const RESERVED: u16 = !(SWITCH_ON | ENABLE_VOLTAGE | NO_QUICK_STOP | ENABLE_OPERATION | FAULT_RESET | RELEASE_BRAKES);
+    pub const RESERVED: u16 =
+        !(SWITCH_ON | ENABLE_VOLTAGE | NO_QUICK_STOP | ENABLE_OPERATION | FAULT_RESET | RELEASE_BRAKES);
     /// Operation enabled: the values are applied.
     pub const OPERATE: u16 = SWITCH_ON | ENABLE_VOLTAGE | NO_QUICK_STOP | ENABLE_OPERATION;
     /// Quick stop active.

@@ -6,14 +6,12 @@
 //!
 //! Its firmware follows the control word (`device::control`): it applies the
 //! values while operation is enabled; in its quick stop, after its own
-//! watchdog (`SimDevice::watchdog_trip`) and while its brakes are engaged it
-//! holds the arm itself (`FirmwareHold`, the supervisor's hold on its own,
-//! unfaulted sensors: brakes emulated as a hold where they engaged); with
-//! operation disabled and no brakes, torque is off.
+//! watchdog (`SimDevice::watchdog_trip`) it holds the arm itself
+//! (`FirmwareHold`, the supervisor's hold on its own, unfaulted sensors)
+//! until its brakes, if it has them, engage; engaged brakes lock the joints
+//! where they engaged; with operation disabled, torque is off.
 
-use super::device::{
-    control, status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces,
-};
+use super::device::{control, status, CommandInterface, Device, DeviceInfo, DeviceState, Lifecycle, StateInterfaces};
 use super::supervisor::{Limits, Supervisor};
 use crate::control::Interfaces;
 use crate::error::{Error, Result};
@@ -78,9 +76,12 @@ pub struct FirmwareHold {
 }
 
 impl FirmwareHold {
-    /// A hold of `q` on `model` at period `dt` (s).
-    pub fn new(model: &Model, q: &[f64], dt: f64) -> Result<FirmwareHold> {
+    /// A hold of `q` on `model` at period `dt` (s), taking over `load`: what
+    /// the actuators were carrying beyond the robot's own gravity (N·m; the
+    /// wearer's arm), as a drive's quick stop keeps its torque as feed-forward.
+    pub fn new(model: &Model, q: &[f64], dt: f64, load: &[f64]) -> Result<FirmwareHold> {
         let mut sup = Supervisor::new(model, Limits::for_robot(model, q)?, dt, false)?;
+        sup.set_load(load);
         sup.estop();
         let n = model.dof();
         Ok(FirmwareHold { sup, zeros: vec![0.0; n], tau: vec![0.0; n], k: 0 })
@@ -145,7 +146,17 @@ pub struct SimDevice {
     watchdog: bool,
     last_word: u16,
     values: Vec<f64>,
+    /// What the actuators carry beyond the robot's gravity while the values
+    /// are applied: a low-pass over `LOAD_TIME_S` of the applied torque minus
+    /// G0(q) (N·m); the firmware's hold takes it over.
+    load: Vec<f64>,
+    data: crate::multibody::data::Data,
+    /// Where the brakes engaged.
+    locked: Vec<f64>,
 }
+
+/// Time constant of the firmware's load estimate (s): the supervisor's.
+const LOAD_TIME_S: f64 = 0.3;
 
 impl SimDevice {
     /// `model` worn by `subject` under `scenario`, starting at rest at `q0`, seeded.
@@ -213,6 +224,9 @@ impl SimDevice {
             watchdog: false,
             last_word: control::OPERATE,
             values: vec![0.0; n],
+            load: vec![0.0; n],
+            locked: q0.to_vec(),
+            data: crate::multibody::data::Data::new(model),
         })
     }
 
@@ -227,6 +241,7 @@ impl SimDevice {
         self.brakes = Some(brakes);
         self.info.brakes = true;
         self.engaged = true;
+        self.locked.copy_from_slice(self.robot.plant().q());
         Ok(self)
     }
 
@@ -273,13 +288,16 @@ impl SimDevice {
             }
             let needed = if release { b.release_s } else { b.engage_s };
             if self.asked_for_s + 1e-12 >= needed {
+                if !release && !self.engaged {
+                    self.locked.copy_from_slice(self.robot.plant().q());
+                }
                 self.engaged = !release;
             }
         }
-        let holds = self.watchdog || drive == control::Drive::QuickStop || self.engaged;
+        let holds = (self.watchdog || drive == control::Drive::QuickStop) && !self.engaged;
         if holds {
             if self.hold.is_none() {
-                self.hold = Some(FirmwareHold::new(&self.model, &self.clean.measurement.q, self.dt)?);
+                self.hold = Some(FirmwareHold::new(&self.model, &self.clean.measurement.q, self.dt, &self.load)?);
             }
             let h = self.hold.as_mut().expect("set above");
             h.command(&self.model, &self.clean, &self.info.command, &mut self.values);
@@ -388,6 +406,15 @@ impl Device for SimDevice {
             state.status |= status::BRAKES_ON;
         }
         self.clean.copy_from(state);
+        if self.hold.is_none() {
+            let q = &self.clean.measurement.q;
+            if let Ok(g) = crate::multibody::dynamics::gravity(&self.model, &mut self.data, q) {
+                let a = self.dt / (LOAD_TIME_S + self.dt);
+                for (i, l) in self.load.iter_mut().enumerate() {
+                    *l += a * (self.clean.effort[i] - g[i] - *l);
+                }
+            }
+        }
         self.inject(state);
         self.last.copy_from(state);
         Ok(())
@@ -404,6 +431,9 @@ impl Device for SimDevice {
         self.firmware(command, word)?;
         self.robot.actuate(self.k as usize, &self.values);
         self.robot.advance(self.substeps, self.dt_plant)?;
+        if self.engaged {
+            self.robot.plant_mut().lock_joints(&self.locked);
+        }
         self.k += 1;
         Ok(())
     }

@@ -663,6 +663,16 @@ impl Supervisor {
         Ok(())
     }
 
+    /// The load the torque carries beyond the robot's own gravity (N·m),
+    /// when it is known from elsewhere: a device's firmware taking the arm
+    /// over from the runtime knows what it was applying. The next hold
+    /// starts from it.
+    pub fn set_load(&mut self, load: &[f64]) {
+        for (l, v) in self.load.iter_mut().zip(load) {
+            *l = if v.is_finite() { *v } else { 0.0 };
+        }
+    }
+
     /// The mode now.
     pub fn mode(&self) -> Mode {
         self.mode

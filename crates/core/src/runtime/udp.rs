@@ -484,4 +484,3 @@ impl Device for UdpDevice {
         self.send(MessageType::Command, n, ts)
     }
 }
-

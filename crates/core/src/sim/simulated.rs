@@ -188,6 +188,11 @@ where
         self.plant.borrow()
     }
 
+    /// The truth plant, to act on it from outside the loop (a device's brakes).
+    pub fn plant_mut(&mut self) -> &mut Plant {
+        self.plant.borrow_mut()
+    }
+
     /// The true hand (end-effector) position at the last `sense` (m, base frame).
     pub fn hand_position(&self) -> &[f64; 3] {
         &self.x_true

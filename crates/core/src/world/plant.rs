@@ -675,6 +675,17 @@ impl Plant {
         Ok(())
     }
 
+    /// Hold the joints at `q` at rest, as engaged holding brakes do (their
+    /// static torque assumed larger than any load on them), the cables'
+    /// motor sides at rest too.
+    pub fn lock_joints(&mut self, q: &[f64]) {
+        let n = self.n;
+        self.y[..n].copy_from_slice(&q[..n]);
+        self.y[n..2 * n].fill(0.0);
+        let c = (self.y.len() - 2 * n) / 2;
+        self.y[2 * n + c..].fill(0.0);
+    }
+
     /// Advance by `dt` with the configured explicit Runge–Kutta scheme
     /// ([`Integrator`]: classical RK4, Ralston's RK3, the midpoint rule or
     /// semi-implicit Euler; command held,
