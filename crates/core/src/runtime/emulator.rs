@@ -354,6 +354,15 @@ impl Server {
                 (Some(_), None) if pending.as_ref().is_some_and(|p| p.0 == from) => pending.as_ref().unwrap().1.clone(),
                 _ => None,
             };
+            if self.serving.key.is_some() && key.is_none() {
+                if frame.len() >= 4 && frame[..4] == protocol::MAGIC {
+                    let why = "this device requires authentication: run the session with its key";
+                    self.nak(b, from, nak::AUTH, why, None)?;
+                    stats.naks += 1;
+                }
+                stats.malformed += 1;
+                continue;
+            }
             match protocol::decode_with(frame, key.as_ref()) {
                 Ok((h, _)) if h.kind == MessageType::HelloAck => {
                     if pending.as_ref().is_some_and(|p| p.0 == from) {
