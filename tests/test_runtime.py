@@ -83,9 +83,41 @@ def test_a_session_runs_over_udp_against_the_emulator():
     assert served["malformed"] == 0
 
 
-def test_bad_sessions_are_refused_naming_the_problem():
-    with pytest.raises(ValueError, match="'tcp://x' must be 'sim' or 'udp://HOST:PORT'"):
-        ex.runtime.Session(R, ex.controllers.CTC(), _task(), device="tcp://x", seconds=0.1)
+def test_an_authenticated_device_serves_sessions_one_after_another(tmp_path):
+    key = tmp_path / "device.key"
+    key.write_text("5e" * 32 + "\n")
+    from exorehab.robots import home
+
+    r = ex.robots.nuaa7()
+    task = ex.tasks.Sinusoid(r, amplitude_rad={"elbow_fe": 0.1}, frequency_hz=0.5, offset_rad=home(r), duration_s=1)
+    emu = ex.runtime.DeviceEmulator(r, port=0, key=key, brakes=True)
+    try:
+        outs = []
+        for _ in range(2):
+            s = ex.runtime.Session(r, ex.controllers.CTC(), task, device=f"udp://{emu.address}?key={key}", seconds=0.5)
+            outs.append(s.start().wait())
+        keyless = ex.runtime.Session(r, ex.controllers.CTC(), task, device=f"udp://{emu.address}", seconds=0.5)
+        with pytest.raises(Exception, match="requires authentication"):
+            keyless.start().wait()
+    finally:
+        served = emu.stop()
+    assert served["sessions"] == 2 and served["naks"] >= 1, served
+    for out in outs:
+        assert out["cycles"] > 0, out
+
+
+def test_bad_sessions_are_refused_naming_the_problem(tmp_path):
+    def refused(device, match):
+        with pytest.raises(ValueError, match=match):
+            ex.runtime.Session(R, ex.controllers.CTC(), _task(), device=device, seconds=0.1)
+
+    refused("tcp://x", r"'tcp://x' is not a device; use 'sim' or 'udp://HOST:PORT\[\?key=FILE\]'")
+    refused("udp://localhost", "has no HOST:PORT")
+    refused("udp://127.0.0.1:9870?secret=1", "unknown option 'secret=1'")
+    refused(f"udp://127.0.0.1:9870?key={tmp_path / 'none.hex'}", "none.hex: No such file")
+    short = tmp_path / "short.hex"
+    short.write_text("ab" * 8)
+    refused(f"udp://127.0.0.1:9870?key={short}", "short.hex: 8 bytes; a key needs at least 32")
     with pytest.raises(ValueError, match="registered controller"):
         ex.runtime.Session(R, object(), _task(), seconds=0.1)
     with pytest.raises(ValueError, match="torque limit"):

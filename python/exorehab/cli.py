@@ -1095,7 +1095,9 @@ def session_run(
     robot: str = typer.Option("ets_marse", help="built-in robot"),
     controller: str = typer.Option("CTC", help="controller name, e.g. BITDE-R"),
     task: str = typer.Option("", help="a task of the default suite's robot entry (default: its first), or a task file"),
-    device: str = typer.Option("sim", help="sim, or udp://HOST:PORT (e.g. exorehab device serve)"),
+    device: str = typer.Option(
+        "sim", help="sim, or udp://HOST:PORT[?key=FILE] (e.g. exorehab device serve; key: a pre-shared key file)"
+    ),
     seconds: float = typer.Option(0.0, min=0.0, max=86400.0, help="session length (0: the task's duration)"),
     record: str = typer.Option("", help="MCAP file to record every cycle to (must not exist)"),
     live: str = typer.Option("", help="HOST:PORT of a Foxglove WebSocket server to stream to (e.g. 127.0.0.1:8765)"),
@@ -1290,8 +1292,11 @@ def device_serve(
         "", help="injected faults, KEY=VALUE,… (e.g. loss=0.01,latency_us=100; docs/runtime.md)"
     ),
     seed: int = typer.Option(0, min=0, max=2**64 - 1, help="seed of the plant's noise"),
+    key: str = typer.Option("", help="pre-shared key file (hex): every session must be authenticated with it"),
+    brakes: bool = typer.Option(False, help="the arm has holding brakes (40 ms to engage, 60 ms to release)"),
 ) -> None:
-    """Serve the simulated robot in real time over the device protocol (docs/protocol.md)."""
+    """Serve the simulated robot in real time over the device protocol (docs/protocol.md): sessions one
+    after another, each on a fresh arm; a second client meanwhile is told the device is busy."""
     import exorehab as ex
     from exorehab import bench as S
     from exorehab.experiments import subject_by_ref
@@ -1306,8 +1311,23 @@ def device_serve(
                 f"task {task!r} is not in the default suite's {robot} entry; it has {[t.name for t in entry.tasks]}"
             )
         q0 = spec.build(r).sample(r, [0.0])["q"][0]
-    e = ex.runtime.DeviceEmulator(r, host, port, q0=q0, subject=subject_by_ref(subject), faults=faults, seed=seed)
-    console.print(f"serving {robot} on udp://{e.address} (protocol version 1) — Ctrl-C stops", highlight=False)
+    e = ex.runtime.DeviceEmulator(
+        r,
+        host,
+        port,
+        q0=q0,
+        subject=subject_by_ref(subject),
+        faults=faults,
+        seed=seed,
+        key=key or None,
+        brakes=brakes,
+    )
+    auth = f"?key={key}" if key else ""
+    console.print(
+        f"serving {robot} on udp://{e.address}{auth} (protocol version 2"
+        f"{', authenticated' if key else ''}{', brakes' if brakes else ''}) — Ctrl-C stops",
+        highlight=False,
+    )
     start = time.perf_counter()
     try:
         while seconds == 0.0 or time.perf_counter() - start < seconds:
@@ -1316,8 +1336,8 @@ def device_serve(
         pass
     st = e.stop()
     console.print(
-        f"served {st['cycles']} cycles, {st['commands']} commands, {st['held']} held, {st['malformed']} malformed, "
-        f"{st['watchdog']} in its own safe state",
+        f"served {st['sessions']} session(s): {st['cycles']} cycles, {st['commands']} commands, {st['held']} held, "
+        f"{st['malformed']} malformed, {st['watchdog']} in its own safe state, {st['naks']} NAK(s) sent",
         highlight=False,
     )
 

@@ -94,7 +94,7 @@ class Session:
         seed = check_seed(seed)
         check_trial_args(robot, task, subject, mode, patient)
         if not isinstance(device, str):
-            raise ValueError(f"device: {device!r} must be 'sim' or 'udp://HOST:PORT'")
+            raise ValueError(f"device: {device!r} must be 'sim' or 'udp://HOST:PORT[?key=FILE]'")
         if device != "sim" and (subject is not None or patient is not None):
             raise ValueError(f"subject, patient: a simulated wearer is for device 'sim', not {device!r}")
         spin_us = check_number("spin_us", spin_us, 0.0, 1e6, unit="µs")
@@ -257,8 +257,16 @@ class DeviceEmulator:
     ``latency_us``, ``jitter_us``, ``seed``; sensor ``nan_at``,
     ``frozen_from``, ``spike_at`` with ``spike_rad``, ``device_fault_at``,
     with ``joint``. Like a device's firmware, the emulator goes to its own
-    safe state (FAULT and BRAKES_ON, joints held) when no command has come
-    for 20 periods."""
+    safe state (FAULT set, the arm held by its own hold, brakes engaged if it
+    has them) when no command has come for 25 ms, and releases a client that
+    stays silent 1 s more.
+
+    It serves sessions one after another, each on a fresh arm at ``q0``; a
+    second client while one is served is refused as busy (a NAK).
+    ``key``: a file holding a pre-shared key in hex (at least 32 bytes): every
+    session must then be authenticated with it (``udp://HOST:PORT?key=FILE``
+    on the runtime's side). ``brakes``: the arm has holding brakes (40 ms to
+    engage, 60 ms to release; docs/protocol.md)."""
 
     def __init__(
         self,
@@ -270,6 +278,8 @@ class DeviceEmulator:
         q0=None,
         subject=None,
         faults: str = "",
+        key=None,
+        brakes: bool = False,
     ):
         from exorehab.robots import home
         from exorehab.simulation import check_trial_args
@@ -278,6 +288,10 @@ class DeviceEmulator:
         check_trial_args(robot, None, subject, need_task=False)
         if not isinstance(host, str) or not isinstance(faults, str):
             raise ValueError(f"host {host!r} and faults {faults!r} must be strings")
+        if not isinstance(brakes, bool):
+            raise ValueError(f"brakes: {brakes!r} must be True or False")
+        if key is not None and not pathlib.Path(key).is_file():
+            raise ValueError(f"key: {key} is not a file (a pre-shared key in hex)")
         check_number("port", port, 0, 65535)
         if int(port) != port:
             raise ValueError(f"port: {port!r} must be an integer in [0, 65535]")
@@ -291,6 +305,8 @@ class DeviceEmulator:
             int(seed),
             None if subject is None else subject.spec(),
             str(faults),
+            None if key is None else str(key),
+            brakes,
         )
 
     @property
@@ -298,7 +314,13 @@ class DeviceEmulator:
         """HOST:PORT served on."""
         return self._e.address
 
+    @property
+    def last_refusal(self) -> str | None:
+        """Why the last runtime refused this device's HELLO, if one did."""
+        return self._e.last_refusal
+
     def stop(self) -> dict:
         """Stop serving: cycles run, commands applied, cycles held, malformed
-        frames, frames dropped/duplicated/reordered on purpose, cycles in its own safe state."""
+        frames, frames dropped/duplicated/reordered on purpose, cycles in its
+        own safe state, sessions served, NAKs sent, handshakes refused."""
         return self._e.stop()

@@ -151,17 +151,13 @@ impl PySession {
         let n = model.dof();
         let (mut q0, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         task.sample(0.0, &mut q0, &mut qd, &mut qdd);
-        let spec = if device == "sim" {
-            DeviceSpec::Sim { scenario: scen, seed, subject, patient }
-        } else if subject.is_some() || patient.is_some() {
+        if device != "sim" && (subject.is_some() || patient.is_some()) {
             return Err(PyValueError::new_err(format!(
                 "subject, patient: a simulated wearer is for device 'sim'; '{device}' is a real device with its own"
             )));
-        } else if let Some(addr) = device.strip_prefix("udp://") {
-            DeviceSpec::Udp { addr: addr.to_string() }
-        } else {
-            return Err(PyValueError::new_err(format!("device: '{device}' must be 'sim' or 'udp://HOST:PORT'")));
-        };
+        }
+        let spec = DeviceSpec::parse(device, || DeviceSpec::Sim { scenario: scen, seed, subject, patient })
+            .map_err(to_py_err)?;
         let ctx = BuildContext {
             model: &model,
             control_rate_hz: rate,
@@ -328,9 +324,13 @@ impl PyEmulator {
 
 #[pymethods]
 impl PyEmulator {
-    /// `subject`: who wears it (a subject dict); `faults`: `KEY=VALUE,…` (`parse_faults`).
+    /// `subject`: who wears it (a subject dict); `faults`: `KEY=VALUE,…`
+    /// (`parse_faults`); `key`: a pre-shared key file (every session then
+    /// authenticated); `brakes`: emulate holding brakes (engage 40 ms, release
+    /// 60 ms). Every session after the first starts a fresh arm at `q0`.
     #[new]
-    #[pyo3(signature = (robot, host, port, scenario, q0, seed = 0, subject = None, faults = ""))]
+    #[pyo3(signature = (robot, host, port, scenario, q0, seed = 0, subject = None, faults = "", key = None,
+                        brakes = false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -342,19 +342,40 @@ impl PyEmulator {
         seed: u64,
         subject: Option<&Bound<'_, PyDict>>,
         faults: &str,
+        key: Option<PathBuf>,
+        brakes: bool,
     ) -> PyResult<Self> {
-        let model = &robot.model;
+        use core::runtime::sim_device::Brakes;
+        let model = robot.model.clone();
         let scen = scenario_from(scenario)?;
         let subject = subject.map(crate::scenario::subject_from).transpose()?;
         let (net, sensor) = core::runtime::emulator::parse_faults(faults).map_err(to_py_err)?;
         let mut q0v = Vec::new();
         crate::read_vector(py, q0, "q0", model.dof(), &mut q0v)?;
-        let q0 = q0v;
-        let mut sim = core::runtime::SimDevice::new(model, &scen, subject.as_ref(), &q0, seed).map_err(to_py_err)?;
-        sim.faults = sensor;
-        let emulator = core::runtime::emulator::Emulator::start_with_faults(&format!("{host}:{port}"), model, sim, net)
+        let key = key.map(|k| core::runtime::auth::PresharedKey::from_file(&k)).transpose().map_err(to_py_err)?;
+        // ASSUMED: spring-applied holding brakes, 40 ms to engage and 60 ms to release (drive
+        // vendors' 10–100 ms); docs/protocol.md.
+        let brakes = brakes.then_some(Brakes { engage_s: 0.04, release_s: 0.06 });
+        let m = model.clone();
+        let make = move || -> core::Result<core::runtime::SimDevice> {
+            let mut sim = core::runtime::SimDevice::new(&m, &scen, subject.as_ref(), &q0v, seed)?;
+            sim.faults = sensor;
+            match brakes {
+                Some(b) => sim.with_brakes(b),
+                None => Ok(sim),
+            }
+        };
+        let first = make().map_err(to_py_err)?;
+        let serving = core::runtime::emulator::Serving { faults: net, key, fresh: Some(Box::new(make)) };
+        let emulator = core::runtime::emulator::Emulator::serve(&format!("{host}:{port}"), &model, first, serving)
             .map_err(to_py_err)?;
         Ok(PyEmulator { emulator: std::sync::Mutex::new(Some(emulator)) })
+    }
+
+    /// Why the last runtime refused this device's HELLO (its NAK), if one did.
+    #[getter]
+    fn last_refusal(&self) -> Option<String> {
+        self.emulator().as_ref().and_then(|e| e.last_refusal())
     }
 
     /// The address served on, "HOST:PORT".
@@ -376,6 +397,9 @@ impl PyEmulator {
         d.set_item("duplicated", s.duplicated)?;
         d.set_item("reordered", s.reordered)?;
         d.set_item("watchdog", s.watchdog)?;
+        d.set_item("sessions", s.sessions)?;
+        d.set_item("naks", s.naks)?;
+        d.set_item("refused", s.refused)?;
         Ok(d)
     }
 }

@@ -26,7 +26,7 @@ pub const MIN_KEY: usize = 32;
 const LABEL: &[u8] = b"exorehab protocol v2 session";
 
 /// The pre-shared key both ends hold.
-#[derive(Clone)]
+#[derive(Clone, PartialEq, Eq)]
 pub struct PresharedKey(Vec<u8>);
 
 impl std::fmt::Debug for PresharedKey {

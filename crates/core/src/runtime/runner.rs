@@ -45,7 +45,38 @@ pub enum DeviceSpec {
     Udp {
         /// Address and port.
         addr: String,
+        /// The pre-shared key: every frame authenticated (`auth`).
+        key: Option<crate::runtime::auth::PresharedKey>,
     },
+}
+
+impl DeviceSpec {
+    /// The one parser of a device's address: `sim` (the simulated device with
+    /// `sim`'s scenario, seed and wearer) or `udp://HOST:PORT`, optionally
+    /// `udp://HOST:PORT?key=FILE` (a pre-shared key in hex: every frame
+    /// authenticated). The key file is read now, so a bad one is an error
+    /// naming it before any work.
+    pub fn parse(text: &str, sim: impl FnOnce() -> DeviceSpec) -> Result<DeviceSpec> {
+        let bad =
+            |why: &str| Error::argument("device", format!("'{text}' {why}; use 'sim' or 'udp://HOST:PORT[?key=FILE]'"));
+        if text == "sim" {
+            return Ok(sim());
+        }
+        let rest = text.strip_prefix("udp://").ok_or_else(|| bad("is not a device"))?;
+        let (addr, query) = match rest.split_once('?') {
+            Some((a, q)) => (a, Some(q)),
+            None => (rest, None),
+        };
+        addr.parse::<std::net::SocketAddr>().map_err(|e| bad(&format!("has no HOST:PORT ({e})")))?;
+        let key = match query {
+            None => None,
+            Some(q) => {
+                let path = q.strip_prefix("key=").ok_or_else(|| bad(&format!("has an unknown option '{q}'")))?;
+                Some(crate::runtime::auth::PresharedKey::from_file(std::path::Path::new(path))?)
+            }
+        };
+        Ok(DeviceSpec::Udp { addr: addr.to_string(), key })
+    }
 }
 
 /// How a session runs.
@@ -263,7 +294,13 @@ impl Runner {
                         patient.as_ref(),
                     )?),
                     // The wait per reading: two of the device's periods, learnt at the handshake.
-                    DeviceSpec::Udp { addr } => Box::new(UdpDevice::new(addr, &model, Duration::from_secs(1))?),
+                    DeviceSpec::Udp { addr, key } => {
+                        let d = UdpDevice::new(addr, &model, Duration::from_secs(1))?;
+                        Box::new(match key {
+                            Some(k) => d.with_key(k.clone()),
+                            None => d,
+                        })
+                    }
                 };
                 let mut active = active;
                 let mut session =
