@@ -291,3 +291,24 @@ def test_pause_holds_the_arm_and_the_session_runs_its_length_unpaused(tmp_path):
     held = log.q_des[paused]
     assert np.ptp(held, axis=0).max() == 0.0, "the reference held still"
     assert (~paused).sum() >= 2000, "the planned second ran unpaused"
+
+
+def test_a_refused_handshake_leaves_no_recording_behind(tmp_path):
+    r = ex.robots.nuaa7()
+    emu = ex.runtime.DeviceEmulator(ex.robots.pam4(), port=0)  # another robot: refused at the handshake
+    rec = tmp_path / "s.mcap"
+    try:
+        for _ in range(2):  # the name stays free for the next try
+            s = ex.runtime.Session(r, ex.controllers.CTC(), _nuaa7_task(r), device=f"udp://{emu.address}", record=rec)
+            with pytest.raises(Exception, match="declares joints"):
+                s.start().wait()
+            assert not rec.exists()
+        assert "declares joints" in (emu.last_refusal or "")  # the device heard why
+    finally:
+        emu.stop()
+
+
+def _nuaa7_task(r):
+    from exorehab.robots import home
+
+    return ex.tasks.Sinusoid(r, amplitude_rad={"elbow_fe": 0.1}, frequency_hz=0.5, offset_rad=home(r), duration_s=1)

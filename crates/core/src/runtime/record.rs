@@ -305,10 +305,21 @@ pub fn write_cycles(
 }
 
 /// A recording whose file and live server are open, not yet written to.
+/// Dropped without being started (the session never began: a device that
+/// refused the handshake, a controller that did not fit), its file, which
+/// holds no cycle, is removed: it would block the name for the next try.
 pub struct Opened {
     config: RecordConfig,
     file: Option<(McapFile, File)>,
     live: Option<Live>,
+}
+
+impl Drop for Opened {
+    fn drop(&mut self) {
+        if let (Some(_), Some(path)) = (self.file.take(), self.config.path.as_ref()) {
+            let _ = std::fs::remove_file(path);
+        }
+    }
 }
 
 impl Opened {
@@ -318,7 +329,7 @@ impl Opened {
     }
 
     /// Start the writer thread for `model` at `rate_hz` (which sizes the rings and the decimation).
-    pub fn start(self, model: &Model, rate_hz: f64) -> Result<Recorder> {
+    pub fn start(mut self, model: &Model, rate_hz: f64) -> Result<Recorder> {
         if model.dof() > MAX_JOINTS {
             return Err(Error::argument("record", format!("{} joints; a record holds {MAX_JOINTS}", model.dof())));
         }
@@ -327,7 +338,7 @@ impl Opened {
         let (cp, cc) = rtrb::RingBuffer::new(capacity);
         let (tp, tc) = rtrb::RingBuffer::new(1024);
         let dropped = Arc::new(AtomicU64::new(0));
-        let mut writer = Writer::new(model, rate_hz, &self.config, self.file, self.live)?;
+        let mut writer = Writer::new(model, rate_hz, &self.config, self.file.take(), self.live.take())?;
         let d = dropped.clone();
         let thread = std::thread::Builder::new()
             .name("exorehab-recorder".into())
