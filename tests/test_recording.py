@@ -306,6 +306,8 @@ def test_an_experiment_file_runs_on_a_device_and_log_show_summarises_its_session
         sessions = list(csv.DictReader(f))
     assert [s["controller"] for s in sessions] == ["AGSOSMC-TDE", "SOSMC"]
     assert all(s["mode"] == "stopped" and not s["fault"] and s["dropped"] == "0" for s in sessions), sessions
+    # The simulated device's link is perfect: nothing late, repeated, lost or unrecorded.
+    assert all(s[k] == "0" for s in sessions for k in ("late", "repeated", "lost", "unrecorded")), sessions
     with open(out / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     mae = {r["controller"]: float(r["value"]) for r in rows if r["metric"] == "mae_deg"}
@@ -397,3 +399,48 @@ def test_a_recording_carries_the_gains_the_law_ran_with(tmp_path):
     params = json.loads(ex.log.read(path).metadata["controller_params"])
     assert params["kp"] == [400.0] * 7, "as given"
     assert len(params["kd"]) == 7 and all(v > 0 for v in params["kd"]), "the default resolved"
+
+
+def test_device_metrics_hold_on_a_recording_with_cycles_missing_and_a_link_that_stalled(tmp_path):
+    """Metrics of a device run are computed on what was recorded, whatever its
+    timing: cycles a recording lacks are filled on the cycle grid, so even the
+    spectrum's metrics (uniform sampling) run, and they agree with the whole
+    recording's; the link's late, repeated and lost readings are counted."""
+    import dataclasses
+
+    from exorehab.experiments.device import LATE_BIT, _trial, link_counts, on_cycle_grid
+
+    r = ex.robots.nuaa7()
+    q0 = ex.robots.home(r)
+    task = ex.tasks.Sinusoid(r, amplitude_rad={"elbow_fe": 0.2}, frequency_hz=0.5, offset_rad=q0, duration_s=3)
+    path = tmp_path / "s.mcap"
+    ex.runtime.Session(r, ex.controllers.CTC(), task, device="sim", record=path).start().wait()
+    full = ex.log.read(path)
+    n = len(full.t)
+    keep = np.ones(n, bool)
+    keep[[40, 41, 42, 150, 151, 220]] = False  # the writer dropped these
+    arrays = {
+        f.name: getattr(full, f.name)[keep]
+        for f in dataclasses.fields(full)
+        if isinstance(getattr(full, f.name), np.ndarray) and len(getattr(full, f.name)) == n
+    }
+    gappy = dataclasses.replace(full, **arrays)
+    with pytest.raises(ValueError, match="uniformly sampled"):
+        ex.metrics.hf_rms(gappy.t, gappy.tau)  # what a device run failed on
+    filled = on_cycle_grid(gappy)
+    assert np.array_equal(filled.cycle, full.cycle) and np.allclose(filled.t, full.t)
+    a, b = _trial(r, gappy, 3.0), _trial(r, full, 3.0)
+    j = r.joint_names.index("elbow_fe")
+    assert ex.metrics.mae_deg(a.q_des[:, j], a.q_meas[:, j]) == pytest.approx(
+        ex.metrics.mae_deg(b.q_des[:, j], b.q_meas[:, j]), rel=0.01
+    )
+    assert ex.metrics.hf_rms(a.t, a.tau)[j] == pytest.approx(ex.metrics.hf_rms(b.t, b.tau)[j], rel=0.05, abs=1e-3)
+    assert link_counts(gappy)["unrecorded"] == 6
+    # A stalled link: a reading repeated twice, three lost, one late; a sequence past 2^63.
+    seq = np.arange(n, dtype=np.uint64) + np.uint64(2**63)
+    seq[10:12] = seq[9]
+    seq[30:] += np.uint64(3)
+    status = full.status.astype(np.uint64).copy()
+    status[31] |= np.uint64(LATE_BIT)
+    stalled = dataclasses.replace(full, seq=seq, status=status)
+    assert link_counts(stalled) == {"late": 1, "repeated": 2, "lost": 5, "unrecorded": 0}

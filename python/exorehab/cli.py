@@ -988,10 +988,12 @@ def run(
                 bar.update(job, completed=done, total=total, description=f"{exp.name} on {device}: {label}")
 
             res = run_on_device(exp, out, device, quick=quick, progress=on_device)
-        for task_name, key, mode, fault, cycles, misses, dropped, rec in res["sessions"]:
+        for task_name, key, mode, fault, cycles, misses, dropped, late, repeated, lost, unrec, rec in res["sessions"]:
             console.print(
                 f"{task_name} {key}: ended {mode}{' (' + fault + ')' if fault else ''}, {cycles} cycles, "
-                f"misses {misses}, dropped {dropped} → {rec}"
+                f"misses {misses}, dropped {dropped}; readings late {late}, repeated {repeated}, lost {lost}; "
+                f"cycles not recorded {unrec} → {rec}",
+                highlight=False,
             )
         console.print(f"wrote {res['out']}/metrics.csv and sessions.csv")
         return

@@ -5,8 +5,14 @@ device ("sim": the simulated robot under the file's scenario and seed;
 "udp://HOST:PORT": a device speaking the protocol), behind the supervisor,
 recorded to ``OUT/sessions/TASK__CONTROLLER.mcap``. The metrics are the
 file's, on the measured angle (a device's true angle is not known), from
-the recordings; ``OUT/metrics.csv`` has the batch runner's columns with
-subject ``device``, and ``OUT/sessions.csv`` says how each session ended.
+the recordings, whatever their timing: the session's clock is its cycle
+count, and cycles missing from a recording (its writer fell behind and
+dropped them) are filled by linear interpolation on the cycle grid before
+any metric, so a spectrum's uniform sampling holds. ``OUT/metrics.csv`` has
+the batch runner's columns with subject ``device``, and ``OUT/sessions.csv``
+says how each session ended and how its link went: readings that came late,
+readings repeated for want of a fresh one, readings lost (sequence gaps),
+cycles missing from the recording.
 
 What a device cannot do is refused before anything runs, naming the task:
 active tasks (a virtual patient pushing) and impulses (a simulated push);
@@ -44,9 +50,57 @@ def _check(exp: Experiment) -> None:
             raise ValueError(f"{exp.name}: task {spec.name!r} has a simulated impulse; a device cannot run it")
 
 
+#: Bit 31 of the recorded status word: the runtime's own mark of a reading
+#: that came more than a period plus ``udp::LATE_S`` after the one before
+#: (``device::status::LATE``).
+LATE_BIT = 1 << 31
+
+
+def link_counts(log) -> dict:
+    """How a recorded session's link went: ``late`` readings, ``repeated``
+    readings (no fresh one in time, the last one again), ``lost`` readings
+    (sequence gaps) and ``unrecorded`` cycles (missing from the recording)."""
+    seq = log.seq.astype(np.uint64)
+    step = np.diff(seq)  # uint64 wraps as the device's sequence may
+    cyc = log.cycle.astype(np.int64)
+    return {
+        "late": int(np.count_nonzero(log.status.astype(np.uint64) & np.uint64(LATE_BIT))),
+        "repeated": int(np.count_nonzero(step == 0)),
+        "lost": int(np.sum(np.where((step > 1) & (step < np.uint64(1 << 62)), step - np.uint64(1), 0))),
+        "unrecorded": int(np.sum(np.diff(cyc) - 1)) if len(cyc) > 1 else 0,
+    }
+
+
+def on_cycle_grid(log):
+    """The recording with every cycle between its first and last: cycles it
+    lacks are filled by linear interpolation of each array over the cycle
+    index (their flags and status as the cycle before)."""
+    import dataclasses
+
+    cyc = log.cycle.astype(np.int64)
+    full = np.arange(cyc[0], cyc[-1] + 1) if len(cyc) else cyc
+    if len(full) == len(cyc):
+        return log
+    arrays = {}
+    for f in dataclasses.fields(log):
+        v = getattr(log, f.name)
+        if not (isinstance(v, np.ndarray) and len(v) == len(cyc)) or f.name == "cycle":
+            continue
+        if v.dtype.kind == "f":
+            cols = v.reshape(len(cyc), -1)
+            out = np.stack([np.interp(full, cyc, cols[:, j]) for j in range(cols.shape[1])], axis=1)
+            arrays[f.name] = out.reshape((len(full), *v.shape[1:]))
+        else:  # flags, status, sequence, mode: the last recorded value
+            idx = np.searchsorted(cyc, full, side="right") - 1
+            arrays[f.name] = v[idx]
+    return dataclasses.replace(log, cycle=full, **arrays)
+
+
 def _trial(robot, log, seconds: float) -> Trial:
     """The task's time of a recording (its torque ramp in included, the ramp
-    out after it not) as a Trial (true angle = measured: all a device knows)."""
+    out after it not) as a Trial (true angle = measured: all a device knows),
+    on the cycle grid (:func:`on_cycle_grid`)."""
+    log = on_cycle_grid(log)
     keep = log.t < seconds - 1e-9
     n = int(keep.sum())
     log = _cut(log, keep)
@@ -117,6 +171,7 @@ def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: 
             ).start()
             outcome = s.wait()
             log = read(path)
+            link = link_counts(log)
             ends.append(
                 (
                     spec.name,
@@ -126,6 +181,10 @@ def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: 
                     outcome["cycles"],
                     outcome["misses"],
                     outcome["record"]["dropped"],
+                    link["late"],
+                    link["repeated"],
+                    link["lost"],
+                    link["unrecorded"],
                     str(path.relative_to(out)),
                 )
             )
@@ -151,7 +210,24 @@ def run_on_device(exp: Experiment, out, device: str, quick: bool = False, fifo: 
         ["experiment", "task", "subject", "controller", "joint", "metric", "value", "measured_on"],
         [[*r, "sensor"] for r in rows],
     )
-    _write(out / "sessions.csv", ["task", "controller", "mode", "fault", "cycles", "misses", "dropped", "record"], ends)
+    _write(
+        out / "sessions.csv",
+        [
+            "task",
+            "controller",
+            "mode",
+            "fault",
+            "cycles",
+            "misses",
+            "dropped",
+            "late",
+            "repeated",
+            "lost",
+            "unrecorded",
+            "record",
+        ],
+        ends,
+    )
     return {"rows": rows, "sessions": ends, "out": str(out)}
 
 
