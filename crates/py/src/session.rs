@@ -3,7 +3,6 @@
 //! Python reads the status and sends e-stop, stop and reset.
 
 use exorehab_core as core;
-use exorehab_core::control::tde::Velocity;
 use exorehab_core::control::BuildContext;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -158,11 +157,14 @@ impl PySession {
         }
         let spec = DeviceSpec::parse(device, || DeviceSpec::Sim { scenario: scen, seed, subject, patient })
             .map_err(to_py_err)?;
+        // The law is built as the batch trial builds it (on the simulated device: its scenario's
+        // sensors), so a session and a trial of the same setup run the same law.
+        let setting = spec.controller_setting(&model, &task, Some(rate)).map_err(to_py_err)?;
         let ctx = BuildContext {
             model: &model,
-            control_rate_hz: rate,
-            filter_cutoff: d.sensors.butterworth,
-            velocity: Velocity::Differenced { cutoff_hz: d.sensors.velocity_cutoff_hz },
+            control_rate_hz: setting.rate_hz,
+            filter_cutoff: setting.filter_cutoff,
+            velocity: setting.velocity,
             q0: &q0,
         };
         let ctl = from_dict(controller, &ctx)?;

@@ -50,7 +50,58 @@ pub enum DeviceSpec {
     },
 }
 
+/// How a session's controller is built: its control rate, its position
+/// filter, how velocities are measured (`control::params::BuildContext`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControllerSetting {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Cut-off of the positions' Butterworth filter (rad/s), if any.
+    pub filter_cutoff: Option<f64>,
+    /// How velocities are measured.
+    pub velocity: crate::control::tde::Velocity,
+}
+
 impl DeviceSpec {
+    /// The batch trial of `task` on the simulated device (an error for a
+    /// real one): the one assembly a sim session's device comes from.
+    pub fn trial<'m>(&self, model: &'m Model, task: &Task) -> Result<crate::sim::trial::Trial<'m>> {
+        match self {
+            DeviceSpec::Sim { scenario, seed, subject, patient } => {
+                crate::sim::trial::TrialBuilder::new(model, scenario.clone(), subject.clone(), *seed)?.build(
+                    task.clone(),
+                    None,
+                    patient.as_ref(),
+                )
+            }
+            DeviceSpec::Udp { addr, .. } => {
+                Err(Error::argument("device", format!("udp://{addr} is a real device; it has no trial")))
+            }
+        }
+    }
+
+    /// How the controller of a session on this device is built: the batch
+    /// trial's setting on the simulated device (its scenario's rate and
+    /// sensors), so the session and the trial run the same law; the robot's
+    /// defaults (at `rate_hz`, when the caller knows it) on a real one.
+    pub fn controller_setting(&self, model: &Model, task: &Task, rate_hz: Option<f64>) -> Result<ControllerSetting> {
+        if matches!(self, DeviceSpec::Sim { .. }) {
+            let trial = self.trial(model, task)?;
+            let c = trial.controller_context();
+            return Ok(ControllerSetting {
+                rate_hz: c.control_rate_hz,
+                filter_cutoff: c.filter_cutoff,
+                velocity: c.velocity,
+            });
+        }
+        let d = crate::world::scenario::robot_defaults(model)?;
+        Ok(ControllerSetting {
+            rate_hz: rate_hz.unwrap_or(d.control_rate_hz),
+            filter_cutoff: d.sensors.butterworth,
+            velocity: crate::control::tde::Velocity::Differenced { cutoff_hz: d.sensors.velocity_cutoff_hz },
+        })
+    }
+
     /// The one parser of a device's address: `sim` (the simulated device with
     /// `sim`'s scenario, seed and wearer) or `udp://HOST:PORT`, optionally
     /// `udp://HOST:PORT?key=FILE` (a pre-shared key in hex: every frame
@@ -285,14 +336,8 @@ impl Runner {
             let _done = DoneOnDrop(s.clone());
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 let mut dev: Box<dyn Device> = match &device {
-                    DeviceSpec::Sim { scenario, seed, subject, patient } => Box::new(SimDevice::with_patient(
-                        &model,
-                        scenario,
-                        subject.as_ref(),
-                        &q0,
-                        *seed,
-                        patient.as_ref(),
-                    )?),
+                    // The batch trial's own assembly of this task: the session runs what it runs.
+                    DeviceSpec::Sim { .. } => Box::new(SimDevice::from_trial(device.trial(&model, &task)?)?),
                     // The wait per reading: two of the device's periods, learnt at the handshake.
                     DeviceSpec::Udp { addr, key } => {
                         let d = UdpDevice::new(addr, &model, Duration::from_secs(1))?;

@@ -16,11 +16,12 @@ use super::supervisor::{Limits, Supervisor};
 use crate::control::Interfaces;
 use crate::error::{Error, Result};
 use crate::multibody::model::Model;
+use crate::reference::trajectory::Task;
 use crate::sim::control_loop::Actuation;
-use crate::sim::simulated::{Probes, SimulatedRobot};
-use crate::sim::trial::PatientSpec;
+use crate::sim::simulated::SimulatedRobot;
+use crate::sim::trial::{PatientSpec, Trial, TrialBuilder};
 use crate::world::human::Subject;
-use crate::world::scenario::{self, Scenario};
+use crate::world::scenario::Scenario;
 
 /// Faults injected into the simulated device's readings, by cycle (sample
 /// index); `None` = never.
@@ -182,12 +183,30 @@ impl SimDevice {
     ) -> Result<SimDevice> {
         let n = model.dof();
         crate::error::check_vector("q0", q0, n)?;
-        let (plant, sensors, timing, ft) = scenario::build(model, subject, scenario, q0, &vec![0.0; n], seed)?;
-        let substeps = timing.substeps()?;
-        let dt = timing.control_dt();
-        let patient = patient.map(|p| p.build(model, q0, dt, seed)).transpose()?;
-        let robot = SimulatedRobot::new(plant, sensors, patient, Probes::new(model, ft)?, timing.delay);
-        let Interfaces { camera, cuff, .. } = robot.interfaces();
+        // At rest at q0: a still reference is all the trial's assembly needs of a task here.
+        let rest = Task::Sinusoid {
+            amplitude: vec![0.0; n],
+            frequency: vec![1.0; n],
+            phase: vec![0.0; n],
+            offset: q0.to_vec(),
+            duration: 1.0,
+        };
+        let trial = TrialBuilder::new(model, scenario.clone(), subject.cloned(), seed)?.build(rest, None, patient)?;
+        SimDevice::from_trial(trial)
+    }
+
+    /// The truth plant of `trial` — its plant, sensors, timing, probes and
+    /// patient, assembled by the trial builder — as a device: a session on
+    /// it runs what the batch trial runs, bit for bit, while nothing trips.
+    pub fn from_trial(trial: Trial<'_>) -> Result<SimDevice> {
+        let p = trial.into_parts();
+        let model = p.nominal;
+        let n = model.dof();
+        let substeps = p.timing.substeps()?;
+        let dt = p.timing.control_dt();
+        let rate_hz = p.timing.control_rate_hz;
+        let robot = SimulatedRobot::new(p.plant, p.sensors, p.patient, p.probes, p.timing.delay);
+        let Interfaces { wrench, camera, cuff, .. } = robot.interfaces();
         let command = match robot.actuation() {
             Actuation::Torque { .. } => CommandInterface::Torque,
             Actuation::Muscles(m) => CommandInterface::MusclePressure(m),
@@ -195,13 +214,14 @@ impl SimDevice {
         let info = DeviceInfo {
             name: format!("sim:{}", model.name),
             joints: model.joints.iter().map(|j| j.name.clone()).collect(),
-            rate_hz: timing.control_rate_hz,
-            state: StateInterfaces { velocity: true, effort: true, wrench: ft, camera, cuff },
+            rate_hz,
+            state: StateInterfaces { velocity: true, effort: true, wrench, camera, cuff },
             command,
             brakes: false,
             effort_limit: model.joints.iter().map(|j| j.limits.effort).collect(),
             joint_limits: Vec::new(),
         };
+        let q0 = p.q0;
         Ok(SimDevice {
             info,
             robot,
@@ -214,7 +234,8 @@ impl SimDevice {
             frozen: 0.0,
             status: 0,
             faults: SimFaults::default(),
-            model: model.clone(),
+            data: crate::multibody::data::Data::new(&model),
+            model,
             clean: DeviceState::new(n),
             brakes: None,
             engaged: false,
@@ -225,8 +246,7 @@ impl SimDevice {
             last_word: control::OPERATE,
             values: vec![0.0; n],
             load: vec![0.0; n],
-            locked: q0.to_vec(),
-            data: crate::multibody::data::Data::new(model),
+            locked: q0,
         })
     }
 

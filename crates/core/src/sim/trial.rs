@@ -300,7 +300,13 @@ impl Trial<'_> {
                 "a stepped simulation takes its command from the caller, not an active mode",
             ));
         }
-        super::stepper::Stepper::from_parts(super::stepper::Parts {
+        super::stepper::Stepper::from_parts(self.into_parts())
+    }
+
+    /// The trial's parts, for what runs them otherwise (a stepped simulation,
+    /// the simulated device of a session): one assembly for all of them.
+    pub(crate) fn into_parts(self) -> super::stepper::Parts {
+        super::stepper::Parts {
             nominal: self.model.clone(),
             task: self.task,
             plant: self.plant,
@@ -311,7 +317,7 @@ impl Trial<'_> {
             filter_cutoff: self.filter_cutoff,
             velocity: self.velocity,
             q0: self.q0,
-        })
+        }
     }
 
     /// What a controller's builder gets: the nominal model, the control rate,
