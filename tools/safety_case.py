@@ -28,7 +28,7 @@ MEASURED = ROOT / "docs" / "safety" / "measured.txt"
 OUT = ROOT / "docs" / "safety.md"
 SEVERITIES = ("negligible", "minor", "serious", "critical", "catastrophic")
 #: The Rust test files whose printed figures are kept.
-MEASURED_TESTS = ("safety", "device_trust")
+MEASURED_TESTS = ("safety", "device_trust", "brakes")
 
 
 def _defines(path: pathlib.Path, name: str) -> bool:

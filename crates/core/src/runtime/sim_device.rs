@@ -88,6 +88,15 @@ impl FirmwareHold {
         Ok(FirmwareHold { sup, zeros: vec![0.0; n], tau: vec![0.0; n], k: 0 })
     }
 
+    /// Hold afresh, from the next reading's posture, taking over `load`
+    /// (no allocation: a firmware re-arms it in its loop).
+    pub fn restart(&mut self, load: &[f64]) {
+        self.sup.restart();
+        self.sup.set_load(load);
+        self.sup.estop();
+        self.k = 0;
+    }
+
     /// This cycle's hold on the reading `state`, in the device's own units
     /// (N·m, or a muscle's bar), clamped to the joints' efforts.
     pub fn command(&mut self, model: &Model, state: &DeviceState, actuation: &CommandInterface, out: &mut [f64]) {
@@ -141,8 +150,9 @@ pub struct SimDevice {
     engaged: bool,
     release_asked: bool,
     asked_for_s: f64,
-    /// The firmware's own hold, while it holds.
-    hold: Option<FirmwareHold>,
+    /// The firmware's own hold (made once), and whether it holds now.
+    hold: FirmwareHold,
+    holding: bool,
     /// The watchdog tripped (latched until a fault reset or a new session).
     watchdog: bool,
     last_word: u16,
@@ -222,6 +232,7 @@ impl SimDevice {
             joint_limits: Vec::new(),
         };
         let q0 = p.q0;
+        let hold = FirmwareHold::new(&model, &q0, dt, &vec![0.0; n])?;
         Ok(SimDevice {
             info,
             robot,
@@ -241,7 +252,8 @@ impl SimDevice {
             engaged: false,
             release_asked: false,
             asked_for_s: 0.0,
-            hold: None,
+            hold,
+            holding: false,
             watchdog: false,
             last_word: control::OPERATE,
             values: vec![0.0; n],
@@ -280,7 +292,7 @@ impl SimDevice {
 
     /// Whether the firmware holds the arm itself now.
     pub fn firmware_holds(&self) -> bool {
-        self.hold.is_some()
+        self.holding
     }
 
     /// Whether the brakes are engaged.
@@ -316,13 +328,13 @@ impl SimDevice {
         }
         let holds = (self.watchdog || drive == control::Drive::QuickStop) && !self.engaged;
         if holds {
-            if self.hold.is_none() {
-                self.hold = Some(FirmwareHold::new(&self.model, &self.clean.measurement.q, self.dt, &self.load)?);
+            if !self.holding {
+                self.hold.restart(&self.load);
+                self.holding = true;
             }
-            let h = self.hold.as_mut().expect("set above");
-            h.command(&self.model, &self.clean, &self.info.command, &mut self.values);
+            self.hold.command(&self.model, &self.clean, &self.info.command, &mut self.values);
         } else {
-            self.hold = None;
+            self.holding = false;
             if drive == control::Drive::Disabled {
                 match &self.info.command {
                     CommandInterface::MusclePressure(m) => {
@@ -426,7 +438,7 @@ impl Device for SimDevice {
             state.status |= status::BRAKES_ON;
         }
         self.clean.copy_from(state);
-        if self.hold.is_none() {
+        if !self.holding {
             let q = &self.clean.measurement.q;
             if let Ok(g) = crate::multibody::dynamics::gravity(&self.model, &mut self.data, q) {
                 let a = self.dt / (LOAD_TIME_S + self.dt);

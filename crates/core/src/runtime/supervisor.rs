@@ -642,6 +642,34 @@ impl Supervisor {
         })
     }
 
+    /// Back to the state of a new supervisor, keeping its limits and the
+    /// wearer, without allocating (a device's firmware re-arms its hold in
+    /// its loop).
+    pub fn restart(&mut self) {
+        self.mode = Mode::RampIn;
+        self.fault = None;
+        self.ramp_start = 0;
+        (self.started, self.start_checked, self.fresh) = (false, false, true);
+        (self.estop, self.stop) = (false, false);
+        (self.pending_reset, self.pending_stop, self.pending_estop) = (false, false, false);
+        self.refused = None;
+        self.last_seq = None;
+        self.stale = 0;
+        for v in [&mut self.last_q, &mut self.frozen_error_at, &mut self.hold_q, &mut self.blend, &mut self.anchor] {
+            v.fill(0.0);
+        }
+        for v in [&mut self.prev_q, &mut self.load, &mut self.bias, &mut self.sent] {
+            v.fill(0.0);
+        }
+        self.frozen.fill(0);
+        self.moved_since_fault.fill(true);
+        (self.anchored, self.have_prev, self.started_valid) = (false, false, false);
+        self.transitions.clear();
+        self.control = control::SWITCHED_ON;
+        self.brake_asked = 0;
+        (self.brakes_released, self.brakes_failed, self.device_fault_reset) = (false, false, false);
+    }
+
     /// The person wearing the robot: the hold and the load estimate
     /// compensate their arm's gravity (de Leva's segments from their stature
     /// and mass, `world::human`), from the first cycle on.
