@@ -113,7 +113,7 @@ pub mod status {
     pub const BRAKES_ON: u32 = 1 << 2;
     /// Set by the runtime's UDP client, never by a device (bit 31 is reserved
     /// in the protocol): this reading came more than
-    /// one device period plus [`LATE_S`](crate::runtime::udp::LATE_S)
+    /// its sequence step × the device period plus [`LATE_S`](crate::runtime::udp::LATE_S)
     /// (wall time) after the one before it.
     pub const LATE: u32 = 1 << 31;
 }

@@ -10,7 +10,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::auth::{PresharedKey, SessionKey};
-use super::device::{control, Device, DeviceState};
+use super::device::{control, CommandInterface, Device, DeviceState};
 use super::protocol::{self, command, encode_with, nak, present, Hello, MessageType, Writer, MAX_FRAME};
 use super::sim_device::{SimDevice, SimFaults};
 use super::udp::{io, wait_readable};
@@ -31,6 +31,8 @@ pub struct NetFaults {
     pub duplicate: f64,
     /// Probability of holding a STATE back and sending it after the next one.
     pub reorder: f64,
+    /// Probability of flipping a bit of a STATE on the wire (its CRC then fails).
+    pub corrupt: f64,
     /// From this cycle on, send nothing (the cable is pulled).
     pub disconnect_at: Option<u64>,
     /// Added latency of every STATE (µs): the frame leaves this long after
@@ -50,7 +52,8 @@ pub struct NetFaults {
 /// `joint` (the joint they hit, default 0) and `spike_rad`. An unknown key
 /// or a bad value is an error naming it.
 pub fn parse_faults(text: &str) -> Result<(NetFaults, SimFaults)> {
-    const KNOWN: &str = "loss, duplicate, reorder, burst_at, burst_len, disconnect_at, latency_us, jitter_us, seed, \
+    const KNOWN: &str =
+        "loss, duplicate, reorder, corrupt, burst_at, burst_len, disconnect_at, latency_us, jitter_us, seed, \
                          nan_at, frozen_from, spike_at, spike_rad, device_fault_at, joint";
     let (mut f, mut s) = (NetFaults::default(), SimFaults::default());
     let mut joint = 0usize;
@@ -75,6 +78,7 @@ pub fn parse_faults(text: &str) -> Result<(NetFaults, SimFaults)> {
             "loss" => f.loss = prob()?,
             "duplicate" => f.duplicate = prob()?,
             "reorder" => f.reorder = prob()?,
+            "corrupt" => f.corrupt = prob()?,
             "burst_at" => f.burst_at = Some(count()?),
             "burst_len" => f.burst_len = count()?,
             "disconnect_at" => f.disconnect_at = Some(count()?),
@@ -144,6 +148,8 @@ pub struct EmulatorStats {
     pub held: u64,
     /// Frames dropped for failing a check.
     pub malformed: u64,
+    /// STATE frames it corrupted on purpose.
+    pub corrupted: u64,
     /// Sessions served (handshakes completed).
     pub sessions: u64,
     /// NAKs sent: a second client told the device is busy, a bad handshake told why.
@@ -428,6 +434,9 @@ impl Server {
         let mut next = Instant::now();
         let mut seq = 0u64;
         let mut incoming = vec![0.0; n];
+        // A muscle device declares joint torque and maps it to its muscles' pressure itself
+        // (eq. 30's static inverse at the measured angle), as its firmware would.
+        let mut actuator = vec![0.0; n];
         let mut newest: Option<u64> = None;
         let mut sent_at = Instant::now();
         let mut silent = 0u64;
@@ -457,6 +466,11 @@ impl Server {
             let ts = (state.timestamp_s * 1e9) as u64;
             let len = encode_with(&mut b.out, MessageType::State, seq, ts, &b.payload[..plen], key)?;
             seq += 1;
+            if faults.corrupt > 0.0 && rng.gen::<f64>() < faults.corrupt {
+                let at = protocol::HEADER + (rng.gen::<u64>() as usize) % plen.max(1);
+                b.out[at.min(len - 5)] ^= 1 << (rng.gen::<u32>() % 8);
+                stats.corrupted += 1;
+            }
             if faults.latency_us > 0.0 || faults.jitter_us > 0.0 {
                 let extra = faults.latency_us + faults.jitter_us * rng.gen::<f64>();
                 let until = Instant::now() + Duration::from_secs_f64(extra * 1e-6);
@@ -554,7 +568,17 @@ impl Server {
                     return Ok(Ended::Client);
                 }
             }
-            self.device.write(&command, word)?;
+            let out = match &info.command {
+                CommandInterface::MusclePressure(muscles) => {
+                    for i in 0..n {
+                        let q = state.measurement.q[i];
+                        actuator[i] = muscles[i].saturate(muscles[i].pressure_for(q, command[i]));
+                    }
+                    &actuator
+                }
+                _ => &command,
+            };
+            self.device.write(out, word)?;
             let left = next.saturating_duration_since(Instant::now());
             if !left.is_zero() {
                 std::thread::sleep(left);

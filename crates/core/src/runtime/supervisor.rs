@@ -405,7 +405,7 @@ pub enum Fault {
         /// Its position (m, base frame).
         x: [f64; 3],
     },
-    /// A reading came more than one period plus `udp::LATE_S` after the one
+    /// A reading came more than its sequence step × the period plus `udp::LATE_S` after the one
     /// before it (the link or the loop stalled).
     LateReading,
     /// The device's brakes did not report released within `brake_s` of a

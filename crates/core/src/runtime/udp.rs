@@ -41,16 +41,17 @@ pub struct LinkStats {
     /// Older STATEs skipped because a newer one was already waiting (the
     /// loop always acts on the newest reading, never on a backlog).
     pub skipped: u64,
-    /// Readings that came more than one period plus [`LATE_S`] after the one before.
+    /// Readings that came more than their sequence step × the period plus [`LATE_S`] after the one before.
     pub late: u64,
 }
 
 /// How long the first read of a session waits for its reading.
 pub const FIRST_READING_TIMEOUT: Duration = Duration::from_secs(1);
 
-/// A reading that comes more than one device period plus this long (s,
-/// wall time, as read) after the one before it is late: the link or the
-/// loop stalled. It carries `status::LATE`, and the supervisor faults on it.
+/// A reading that comes more than its sequence step × the device period
+/// plus this long (s, wall time, as read) after the one before it is late:
+/// the link or the loop stalled (readings lost on the way are the gap
+/// check's: one after a lost one is due two periods on). It carries `status::LATE`, and the supervisor faults on it.
 /// The supervisor's default stale and gap bound, so a stall trips the same
 /// way whether the device's frames were lost, repeated or late, at any rate.
 pub const LATE_S: f64 = super::supervisor::STALE_S;
@@ -268,6 +269,9 @@ impl UdpDevice {
         }
         state.copy_from(&self.scratch);
         let m = &mut state.measurement;
+        // Late against what its sequence number says: after k − 1 lost readings (the gap
+        // check's business) it is due k periods after the last one.
+        let steps = self.last_seq.map_or(1, |last| h.seq.wrapping_sub(last)).clamp(1, 1 << 20) as f64;
         if let Some(last) = self.last_seq {
             self.stats.lost += h.seq.wrapping_sub(last).saturating_sub(1);
         }
@@ -278,7 +282,7 @@ impl UdpDevice {
         state.status = status & !device_status::LATE;
         let now = Instant::now();
         if let Some(prev) = self.last_fresh_at {
-            if now.duration_since(prev).as_secs_f64() > 1.0 / self.info.rate_hz + LATE_S {
+            if now.duration_since(prev).as_secs_f64() > steps / self.info.rate_hz + LATE_S {
                 state.status |= device_status::LATE;
                 self.stats.late += 1;
             }
