@@ -378,3 +378,75 @@ fn the_patients_range_holds_on_every_robot_it_can() {
     }
     assert!(failures.is_empty(), "{failures:#?}");
 }
+
+/// A frozen reading that the reference does not expose (the joint's
+/// reference stands still) is caught against the joint's own motion: it was
+/// moving when its reading froze (its speed averaged over `frozen_s`) fast
+/// enough to go `frozen_error` in `frozen_s` — within `frozen_s` on every
+/// robot, whatever the rate. A joint held
+/// still on purpose never trips it, whatever the torque does (the torque is
+/// not a trustworthy predictor: see `Supervisor::detect`).
+#[test]
+fn a_frozen_reading_is_caught_against_the_model_in_seconds_on_every_robot() {
+    use exorehab_core::runtime::DeviceState;
+    for m in models() {
+        let n = m.dof();
+        let dt = 1.0 / rate(&m);
+        let q0 = home(&m);
+        let lim = Limits::for_robot(&m, &q0).unwrap();
+        let (frozen_s, frozen_error) = (lim.frozen_s, lim.frozen_error);
+        let elbow = m.joints.iter().position(|j| j.name.contains("elbow")).unwrap();
+        // One run: the elbow moves at `v` until its reading freezes at 0.5 s; after it the torque
+        // sent steps by `dtau` (the law answering something the reading does not show).
+        let run = |v: f64, dtau: f64| -> Option<f64> {
+            let mut lim = Limits::for_robot(&m, &q0).unwrap();
+            lim.ramp_in_s = 0.0;
+            let mut sup = exorehab_core::runtime::Supervisor::new(&m, lim, dt, false).unwrap();
+            let mut s = DeviceState::new(n);
+            let mut out = vec![0.0; n];
+            let (mut q, freeze) = (q0.clone(), (0.5 / dt) as u64);
+            let mut data = Data::new(&m);
+            for k in 0..(3.0 / dt) as u64 {
+                if k < freeze {
+                    q[elbow] = q0[elbow] + v * k as f64 * dt;
+                }
+                s.seq = k;
+                s.measurement.t = k as f64 * dt;
+                s.measurement.q.copy_from_slice(&q);
+                s.measurement.qd.fill(0.0);
+                s.measurement.qd[elbow] = if k < freeze { v } else { 0.0 };
+                // The reference is the reading until the freeze, then stands still: the tracking
+                // error does not grow.
+                let mut tau: Vec<f64> = gravity(&m, &mut data, &q).unwrap().iter().copied().collect();
+                if k >= freeze {
+                    tau[elbow] += dtau;
+                }
+                sup.supervise(&m, k, &s, &q, Some(&tau), &mut out);
+                if sup.mode() == Mode::Safe {
+                    assert!(matches!(sup.fault(), Some(Fault::SensorFrozen { .. })), "{}: {:?}", m.name, sup.fault());
+                    return Some((k - freeze) as f64 * dt);
+                }
+            }
+            None
+        };
+        // Moving at 30°/s when it froze: 2° are passed in 67 ms, so caught at frozen_s.
+        let moving = run(30f64.to_radians(), 0.0);
+        // At 15°/s, 1.5° in frozen_s: below what this check claims (frozen_error / frozen_s =
+        // 20°/s); the tracking error is the check then.
+        let slow = run(15f64.to_radians(), 0.0);
+        // Held still on purpose, the torque up by 20 % of the joint's limit: no trip in 2.5 s.
+        let held = run(0.0, 0.2 * lim.torque[elbow]);
+        eprintln!(
+            "{}: frozen while moving at 30°/s: caught after {:?} s; at 15°/s: {:?}; held still under a torque \
+             step: {:?} (bound {frozen_s} s, {:.1}°)",
+            m.name,
+            moving,
+            slow,
+            held,
+            frozen_error.to_degrees()
+        );
+        assert!(moving.is_some_and(|t| t <= frozen_s + dt), "{}: {moving:?}", m.name);
+        assert_eq!(slow, None, "{}: below the check's speed", m.name);
+        assert_eq!(held, None, "{}: a joint held still tripped", m.name);
+    }
+}

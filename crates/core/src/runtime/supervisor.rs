@@ -16,7 +16,9 @@
 //! limit allows over the time between the readings plus `jump_s`; at the
 //! first reading a start more than `start_tolerance_rad` from the task's; a
 //! reading frozen for `frozen_s` while the tracking error grows by more than
-//! `frozen_error`), the controller (an error or a non-finite command), and
+//! `frozen_error`, or while the joint was moving fast enough to go
+//! `frozen_error` in `frozen_s` when it froze), the controller (an error or a
+//! non-finite command), and
 //! the session's limits (position range — the patient's range of motion
 //! inside the robot's and the device's — and velocity). Every bound is in
 //! seconds, so it is the same at every rate.
@@ -540,6 +542,12 @@ pub struct Supervisor {
     frozen: Vec<u32>,
     /// Tracking error when each joint's reading last changed (rad).
     frozen_error_at: Vec<f64>,
+    /// Each joint's speed from its readings, averaged over `frozen_s` (a
+    /// first-order average of the position steps: quantisation and noise
+    /// average out, a real motion does not), rad/s; and that speed when its
+    /// reading froze.
+    vel_avg: Vec<f64>,
+    frozen_v: Vec<f64>,
     /// Whether each joint's reading has changed since the fault latched.
     moved_since_fault: Vec<bool>,
     hold_q: Vec<f64>,
@@ -621,6 +629,8 @@ impl Supervisor {
             last_q: vec![0.0; n],
             frozen: vec![0; n],
             frozen_error_at: vec![0.0; n],
+            vel_avg: vec![0.0; n],
+            frozen_v: vec![0.0; n],
             moved_since_fault: vec![true; n],
             hold_q: vec![0.0; n],
             blend: vec![0.0; n],
@@ -659,6 +669,9 @@ impl Supervisor {
             v.fill(0.0);
         }
         for v in [&mut self.prev_q, &mut self.load, &mut self.bias, &mut self.sent] {
+            v.fill(0.0);
+        }
+        for v in [&mut self.vel_avg, &mut self.frozen_v] {
             v.fill(0.0);
         }
         self.frozen.fill(0);
@@ -967,21 +980,38 @@ impl Supervisor {
                 // Only at full torque: while torque ramps in (or out) a joint
                 // may rightly lag a moving reference.
                 if fresh && self.mode == Mode::Running {
-                    // A reading that does not move while the reference moves
-                    // away from it: the tracking error grows by more than
-                    // `frozen_error` over a frozen stretch. A joint held still
-                    // on purpose (constant reference) never trips it; a stuck
-                    // sensor or a blocked joint does, and both call for a stop.
+                    // A reading that does not move while (a) the reference moves away from it: the
+                    // tracking error grows by more than `frozen_error` over a frozen stretch; or
+                    // (b) the joint was moving when its reading froze, fast enough to go
+                    // `frozen_error` in `frozen_s` (its speed from the readings averaged over
+                    // `frozen_s`: a joint does not stop dead from that speed within `frozen_s`
+                    // under a session's torques). A joint held still on purpose never trips
+                    // either; a stuck sensor or a blocked joint does, and both call for a stop.
+                    // (The torque sent does not predict the motion well enough: the nominal model
+                    // lacks ETS-MARSE's drive inertia and every joint's friction, and a prediction
+                    // from it tripped quantised wrist readings at rest; nor does the differenced
+                    // velocity of one quantum step.)
+                    let span = s.seq.wrapping_sub(self.last_seq.unwrap_or(s.seq)) as f64 * self.dt;
+                    let a = span / (l.frozen_s + span);
                     for i in 0..q.len() {
                         let e = q_des[i] - q[i];
                         if q[i] == self.last_q[i] {
                             self.frozen[i] += 1;
+                            if self.frozen[i] == 1 {
+                                self.frozen_v[i] = self.vel_avg[i];
+                            }
                         } else {
                             self.frozen[i] = 0;
                             self.frozen_error_at[i] = e;
                         }
-                        if self.frozen[i] as f64 >= frozen_limit && (e - self.frozen_error_at[i]).abs() > l.frozen_error
-                        {
+                        let step = (q[i] - self.last_q[i]) / span;
+                        if step.is_finite() {
+                            self.vel_avg[i] += a * (step - self.vel_avg[i]);
+                        }
+                        let long = self.frozen[i] as f64 >= frozen_limit;
+                        let tracked = (e - self.frozen_error_at[i]).abs() > l.frozen_error;
+                        let modelled = self.frozen_v[i].abs() * l.frozen_s > l.frozen_error;
+                        if long && (tracked || modelled) {
                             return Some(Fault::SensorFrozen { joint: i });
                         }
                     }
