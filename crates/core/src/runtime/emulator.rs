@@ -293,8 +293,7 @@ impl Server {
         let mut b = Buffers { buf: vec![0u8; MAX_FRAME], out: vec![0u8; MAX_FRAME], payload: vec![0u8; MAX_FRAME] };
         self.device.configure()?;
         self.device.activate()?;
-        loop {
-            let Some((client, key)) = self.handshake(&mut b, &mut stats)? else { break };
+        while let Some((client, key)) = self.handshake(&mut b, &mut stats)? {
             stats.sessions += 1;
             if stats.sessions > 1 {
                 if let Some(make) = self.serving.fresh.as_mut() {
