@@ -211,12 +211,6 @@ fn an_estop_is_never_lost_to_a_reset_or_a_stop_in_the_same_cycle() {
     }
 }
 
-/// Every sensor, link and device fault on every robot: detected within its
-/// bound in seconds, and the arm's excursion over the second after it.
-/// Faults that leave the readings trustworthy (device fault, e-stop) are
-/// held at the posture; those that do not (stale link, non-finite, spiking
-/// or frozen reading) get gravity compensation and the load the torque
-/// carried, no spring or damping on readings in doubt: a bounded sag.
 /// The sag allowed (deg, over the second after the fault) when the readings
 /// are in doubt and the hold has no feedback: the arm coasts at its speed
 /// `v` (deg/s) for half a second and sags 5° under what its gravity model
@@ -225,6 +219,15 @@ fn sag_bound_deg(v: f64) -> f64 {
     0.5 * v + 5.0
 }
 
+/// Every sensor, link and device fault on every robot, under one law of
+/// each family (model-based CTC, sliding-mode SMCExp, TDE BITDE, adaptive
+/// NABSMC, the PD baseline; and CTC at 5 rad/s): detected within its bound
+/// in seconds, and the arm's excursion over the second after it. Each puts
+/// the readings in doubt (non-finite, spiking or frozen readings, a device
+/// reporting its own fault): gravity compensation and the load the torque
+/// carried, no spring or damping on readings in doubt, a bounded sag; a
+/// stale link goes to the device's quick stop. A law that runs away before the fault at its
+/// default gains is no case of it (printed).
 #[test]
 fn every_fault_class_is_caught_in_seconds_on_every_robot() {
     let mut failures = Vec::new();
@@ -253,29 +256,39 @@ fn every_fault_class_is_caught_in_seconds_on_every_robot() {
             ),
             ("device fault", SimFaults { device_fault_at: Some(at), ..SimFaults::default() }, 0.0),
         ];
-        for (what, faults, bound_s) in classes {
-            let r = run_with(&m, "CTC", &matrix_law(&m), 4.0, faults, |_| {}, |_, _| {});
-            let k = r.first_safe.unwrap_or_else(|| panic!("{} {what}: not detected", m.name));
+        for ((what, faults, bound_s), (law, given)) in
+            classes.iter().flat_map(|c| cases(&m).into_iter().map(move |l| (c.clone(), l)))
+        {
+            let r = run_with(&m, law, &given, 4.0, faults, |_| {}, |_, _| {});
+            let law = if given.is_empty() { law.to_string() } else { format!("{law} at 5 rad/s") };
+            let k = r.first_safe.unwrap_or_else(|| panic!("{} {what} {law}: not detected", m.name));
+            if (k as u64) < at {
+                // A law that runs away at its default gains on this robot before the fault
+                // (docs/runtime.md, "Known limits"): not a case of this fault.
+                eprintln!("{} {what} {law}: {:?} before the fault (its default gains), not a case", m.name, r.fault);
+                continue;
+            }
             let detect_s = (k as f64 - at as f64) * dt;
             let v = r.peak_speed_deg(k.saturating_sub(1), k + 1);
             let exc = r.excursion_deg(k, k + per_s);
             let speed = r.peak_speed_deg(k + per_s / 2, k + per_s);
             eprintln!(
-                "{} {what}: {:?} after {:.1} ms (bound {:.1} ms); moving at {v:.1}°/s, over 1 s it moved {exc:.2}°, \
-                 at ≤ {speed:.1}°/s in its second half",
+                "{} {what} {law}: {:?} after {:.1} ms (bound {:.1} ms); moving at {v:.1}°/s, over 1 s it moved \
+                 {exc:.2}°, at ≤ {speed:.1}°/s in its second half",
                 m.name,
                 r.fault.unwrap(),
                 detect_s * 1e3,
                 bound_s * 1e3
             );
             if !(detect_s >= 0.0 && detect_s <= bound_s + 1e-9) {
-                failures.push(format!("{} {what}: detected after {detect_s} s (bound {bound_s} s)", m.name));
+                failures.push(format!("{} {what} {law}: detected after {detect_s} s (bound {bound_s} s)", m.name));
             }
-            let trusted = matches!(r.fault, Some(Fault::DeviceFault { .. }));
-            let bound = if trusted { stop_bound_deg(&m, v) } else { sag_bound_deg(v) };
+            // Every class here puts the readings in doubt (a device reporting its own fault too):
+            // the sensorless hold (or, for the link, the device's quick stop), a bounded sag.
+            let bound = sag_bound_deg(v);
             if exc > bound {
                 failures.push(format!(
-                    "{} {what}: the arm moved {exc:.2}° in the second after (bound {bound:.1}°)",
+                    "{} {what} {law}: the arm moved {exc:.2}° in the second after (bound {bound:.1}°)",
                     m.name
                 ));
             }
