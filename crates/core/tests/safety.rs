@@ -257,7 +257,7 @@ fn every_fault_class_is_caught_in_seconds_on_every_robot() {
             ("device fault", SimFaults { device_fault_at: Some(at), ..SimFaults::default() }, 0.0),
         ];
         for ((what, faults, bound_s), (law, given)) in
-            classes.iter().flat_map(|c| cases(&m).into_iter().map(move |l| (c.clone(), l)))
+            classes.iter().flat_map(|c| cases(&m).into_iter().map(move |l| (*c, l)))
         {
             let r = run_with(&m, law, &given, 4.0, faults, |_| {}, |_, _| {});
             let law = if given.is_empty() { law.to_string() } else { format!("{law} at 5 rad/s") };
