@@ -22,10 +22,11 @@ def test_the_committed_safety_case_is_complete_and_current():
     done = subprocess.run([sys.executable, str(TOOL), "--check"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     text = (ROOT / "docs" / "safety.md").read_text()
-    for hid in ("H1", "H2", "H3", "H4", "H5", "H6"):
+    for hid in ("H1", "H2", "H3", "H4", "H5", "H6", "H10", "H11", "H12"):
         assert f"## {hid}:" in text
-    # Each Rust safety test's printed figures are there.
-    assert "e-stop: safe" in text and "stale link: Stale" in text
+    # Each Rust safety test's printed figures are there (the fault matrix's per law, the brakes').
+    assert "e-stop: safe" in text and "stale link CTC: Stale" in text and "stale link SMCExp: Stale" in text
+    assert "brakes on after" in text and "the device's own safe state held the worn arm" in text
 
 
 def test_an_incomplete_analysis_is_refused_naming_what_is_missing(tmp_path):
