@@ -142,8 +142,10 @@ pub struct SimDevice {
     /// Faults to inject.
     pub faults: SimFaults,
     model: Model,
-    /// The reading before faults were injected: what the firmware's own sensors see.
+    /// What the firmware's own sensors see (the device's sensor faults, not
+    /// the link's), this cycle and the one before.
     clean: DeviceState,
+    prev_clean: DeviceState,
     brakes: Option<Brakes>,
     /// Whether the brakes are engaged now, whether they are asked to be
     /// released, and since when (s) the ask stands.
@@ -248,6 +250,7 @@ impl SimDevice {
             data: crate::multibody::data::Data::new(&model),
             model,
             clean: DeviceState::new(n),
+            prev_clean: DeviceState::new(n),
             brakes: None,
             engaged: false,
             release_asked: false,
@@ -329,7 +332,12 @@ impl SimDevice {
         let holds = (self.watchdog || drive == control::Drive::QuickStop) && !self.engaged;
         if holds {
             if !self.holding {
+                // Primed with the reading before this one: the hold anchors there, never on this
+                // cycle's reading, which may be the glitch that started it.
                 self.hold.restart(&self.load);
+                if self.k > 0 {
+                    self.hold.command(&self.model, &self.prev_clean, &self.info.command, &mut self.values);
+                }
                 self.holding = true;
             }
             self.hold.command(&self.model, &self.clean, &self.info.command, &mut self.values);
@@ -366,13 +374,19 @@ impl SimDevice {
         self.robot.applied_torque()
     }
 
-    fn inject(&mut self, state: &mut DeviceState) {
+    /// The link's faults: what the runtime gets, not what the device sees.
+    fn inject_link(&mut self, state: &mut DeviceState) {
         let f = self.faults;
         let k = self.k;
         if f.stale_from.is_some_and(|s| k >= s && k < s + f.stale_cycles) {
             state.copy_from(&self.last);
-            return;
         }
+    }
+
+    /// The device's own sensor and status faults: its firmware sees them too.
+    fn inject_sensor(&mut self, state: &mut DeviceState) {
+        let f = self.faults;
+        let k = self.k;
         if f.nan_at == Some(k) {
             state.measurement.q[f.nan_joint] = f64::NAN;
         }
@@ -437,8 +451,10 @@ impl Device for SimDevice {
         if self.engaged {
             state.status |= status::BRAKES_ON;
         }
+        self.inject_sensor(state);
+        self.prev_clean.copy_from(&self.clean);
         self.clean.copy_from(state);
-        if !self.holding {
+        if !self.holding && self.clean.measurement.q.iter().all(|v| v.is_finite()) {
             let q = &self.clean.measurement.q;
             if let Ok(g) = crate::multibody::dynamics::gravity(&self.model, &mut self.data, q) {
                 let a = self.dt / (LOAD_TIME_S + self.dt);
@@ -447,7 +463,7 @@ impl Device for SimDevice {
                 }
             }
         }
-        self.inject(state);
+        self.inject_link(state);
         self.last.copy_from(state);
         Ok(())
     }

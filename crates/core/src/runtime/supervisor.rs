@@ -31,8 +31,9 @@
 //! fault), trimmed by integral action; K and D designed from the loop's
 //! delays ([`HoldDesign`]). On a device with brakes the hold runs until the
 //! device reports them engaged, then torque goes off; a ramp-in releases them
-//! first (holding) and ramps once they report released. For a link fault the
-//! device is also told to run its own quick stop ([`Supervisor::control`]). Spring,
+//! first (holding) and ramps once they report released. For a fault that puts
+//! the readings in doubt the device is also told to run its own quick stop
+//! ([`Supervisor::control`]). Spring,
 //! damping and integral act only on fresh readings the fault leaves
 //! trustworthy. Torque ramps in over `ramp_in_s` at the start and after a
 //! reset, and out over `ramp_out_s` at a stop, blended with the hold's
@@ -1152,8 +1153,9 @@ impl Supervisor {
     /// This cycle's control word for the device (`device::control`): operate
     /// while torque flows (brakes released); in the safe state and stopped,
     /// brakes engaging with the hold's torque until the device reports them
-    /// on, then torque off; the device's own quick stop when the fault is the
-    /// link's (its own sensors still see the arm; the runtime's do not).
+    /// on, then torque off; the device's own quick stop when the fault puts
+    /// the runtime's readings in doubt (the link, a sensor, the device's own
+    /// fault: its own feedback may still see the arm; the runtime's does not).
     pub fn control(&self) -> u16 {
         self.control
     }
@@ -1166,17 +1168,10 @@ impl Supervisor {
 
     fn drive_word(&mut self, state: &DeviceState, cycle: u64, out: &mut [f64]) -> u16 {
         let flowing = matches!(self.mode, Mode::RampIn | Mode::Running | Mode::RampOut);
-        let link = matches!(
-            self.fault,
-            Some(
-                Fault::Stale { .. }
-                    | Fault::SequenceGap { .. }
-                    | Fault::SequenceRestart
-                    | Fault::LateReading
-                    | Fault::DeviceClock { .. }
-            )
-        );
-        let mut word = if !flowing && link { control::QUICK_STOP } else { control::OPERATE };
+        // Readings in doubt (the link, a sensor, the device's own fault): the device's quick stop,
+        // on its own feedback, next to the runtime's sensorless hold.
+        let doubt = !self.readings_trusted();
+        let mut word = if !flowing && doubt { control::QUICK_STOP } else { control::OPERATE };
         if self.brakes {
             if flowing {
                 if !self.brakes_released {
