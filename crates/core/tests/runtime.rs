@@ -500,7 +500,14 @@ fn a_device_that_declares_another_robot_is_refused_at_the_handshake() {
     assert_eq!(dev.lifecycle(), Lifecycle::Error);
     let bad = UdpDevice::new("not-an-address", &m, Duration::from_millis(3)).err().expect("refused").to_string();
     assert!(bad.contains("not an address"), "{bad}");
-    drop(emu);
+    // The device hears why (the runtime's NAK), as soon as its thread has read it.
+    let heard = (0..200).find_map(|_| {
+        std::thread::sleep(Duration::from_millis(10));
+        emu.last_refusal()
+    });
+    let why = heard.expect("the device heard why");
+    assert!(why.starts_with("refused: ") && why.contains("declares joints"), "{why}");
+    assert_eq!(emu.stop().unwrap().refused, 1);
 }
 
 #[test]

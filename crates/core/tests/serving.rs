@@ -1,14 +1,14 @@
 //! The device side of protocol v2 over loopback: the emulator serves
 //! sessions one after another and tells a second client it is busy, releases
-//! a client that died, survives garbage, names a retired version, hears why
-//! a runtime refused it; authenticated sessions refuse a forged frame
+//! a client that died, survives garbage, names a retired version
+//! (`runtime.rs` has it hear why a runtime refused it); authenticated sessions refuse a forged frame
 //! without losing the link. (Real sockets, real time: only what cannot
 //! depend on the machine's load is asserted.)
 
 mod common;
 
 use std::net::UdpSocket;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use common::*;
 use exorehab_core::multibody::robots;
@@ -48,25 +48,27 @@ fn exchange(dev: &mut UdpDevice, m: &Model, cycles: usize) {
     }
 }
 
+/// A client of `emu` that did its handshake and `cycles` of exchange.
+fn connect(emu: &Emulator, m: &Model, cycles: usize) -> UdpDevice {
+    let mut c = client(emu, m);
+    c.configure().unwrap();
+    c.activate().unwrap();
+    exchange(&mut c, m, cycles);
+    c
+}
+
 #[test]
 fn sessions_one_after_another_and_a_second_client_is_told_busy() {
     let _rt = realtime_lock();
     let m = robots::nuaa7();
     let emu = emulator(&m, Serving::default());
-    let mut a = client(&emu, &m);
-    a.configure().unwrap();
-    a.activate().unwrap();
-    exchange(&mut a, &m, 20);
+    let mut a = connect(&emu, &m, 20);
     let mut b = client(&emu, &m);
     let e = b.configure().unwrap_err().to_string();
     assert!(e.contains("refused the session (busy)") && e.contains("one client at a time"), "{e}");
     assert_eq!(b.lifecycle(), Lifecycle::Error);
     a.deactivate().unwrap(); // BYE: the device is free at once
-    let mut b = client(&emu, &m);
-    b.configure().unwrap();
-    b.activate().unwrap();
-    exchange(&mut b, &m, 20);
-    b.deactivate().unwrap();
+    connect(&emu, &m, 20).deactivate().unwrap();
     let st = emu.stop().unwrap();
     assert_eq!(st.sessions, 2, "{st:?}");
     assert!(st.naks >= 1, "{st:?}");
@@ -77,24 +79,22 @@ fn a_client_that_dies_is_released_after_the_watchdog_and_its_release_time() {
     let _rt = realtime_lock();
     let m = robots::nuaa7();
     let emu = emulator(&m, Serving::default());
-    let mut a = client(&emu, &m);
-    a.configure().unwrap();
-    a.activate().unwrap();
-    exchange(&mut a, &m, 20);
-    let died = Instant::now();
-    drop(a); // no BYE: the process died
-    let served = loop {
-        let mut b = client(&emu, &m);
-        match b.configure() {
-            Ok(()) => break died.elapsed().as_secs_f64(),
-            Err(e) => assert!(e.to_string().contains("busy"), "{e}"),
+    drop(connect(&emu, &m, 20)); // no BYE: the process died
+                                 // Busy until released; the release is counted in the device's own cycles (asserted below),
+                                 // so this only retries until it comes (a bounded number of tries: a hang is a failure).
+    let released = (0..200).any(|_| match client(&emu, &m).configure() {
+        Ok(()) => true,
+        Err(e) => {
+            assert!(e.to_string().contains("busy"), "{e}");
+            std::thread::sleep(Duration::from_millis(100));
+            false
         }
-        assert!(died.elapsed() < Duration::from_secs(10), "never released");
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    assert!(served >= RELEASE_S, "released after {served} s, before its {RELEASE_S} s");
+    });
+    assert!(released, "never released");
     let st = emu.stop().unwrap();
-    assert!(st.watchdog > 0 && st.sessions == 2, "{st:?}");
+    // Released only after its watchdog tripped and RELEASE_S of its own cycles (100 Hz) passed silent.
+    let release_cycles = (RELEASE_S * rate(&m)) as u64;
+    assert!(st.watchdog >= release_cycles && st.sessions == 2, "{st:?} (release after {release_cycles} cycles)");
 }
 
 #[test]
@@ -121,11 +121,7 @@ fn garbage_and_a_retired_version_never_stop_the_device_serving() {
     assert_eq!(code, nak::VERSION, "{why}");
     assert!(why.contains("version 1 is retired"), "{why}");
     // And a real session still starts.
-    let mut a = client(&emu, &m);
-    a.configure().unwrap();
-    a.activate().unwrap();
-    exchange(&mut a, &m, 10);
-    a.deactivate().unwrap();
+    connect(&emu, &m, 10).deactivate().unwrap();
     let st = emu.stop().unwrap();
     assert!(st.malformed >= 2 && st.sessions == 1, "{st:?}");
 }
@@ -140,25 +136,6 @@ fn crc32fast_hash(bytes: &[u8]) -> u32 {
         }
     }
     !crc
-}
-
-#[test]
-fn a_refused_handshake_tells_the_device_why() {
-    let _rt = realtime_lock();
-    let pam = robots::pam4();
-    let sim = SimDevice::new(&pam, &Scenario::default(), None, &[0.5, 0.5, 0.5, 0.5], 1).unwrap();
-    let emu = Emulator::start("127.0.0.1:0", &pam, sim).unwrap();
-    let m = robots::ets_marse();
-    let mut dev = client(&emu, &m);
-    let e = dev.configure().unwrap_err().to_string();
-    assert!(e.contains("declares joints"), "{e}");
-    let t = Instant::now();
-    while emu.last_refusal().is_none() && t.elapsed() < Duration::from_secs(2) {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let why = emu.last_refusal().expect("the device heard why");
-    assert!(why.starts_with("refused: ") && why.contains("declares joints"), "{why}");
-    assert_eq!(emu.stop().unwrap().refused, 1);
 }
 
 fn key(byte: &str) -> PresharedKey {

@@ -445,6 +445,7 @@ impl Server {
         let mut word = control::QUICK_STOP;
         let (mut commanded, mut tripped) = (false, false);
         let mut k = 0u64;
+        let busy = format!("busy: serving a session for {client}; one client at a time");
         while !self.stop.load(Ordering::Relaxed) {
             self.device.read(&mut state)?;
             let m = &state.measurement;
@@ -514,8 +515,7 @@ impl Server {
                 while let Ok((len, from)) = self.socket.recv_from(&mut b.buf) {
                     if from != client {
                         // One client at a time: another one is told the device is busy.
-                        let msg = format!("busy: serving a session for {client}; one client at a time");
-                        self.nak(b, from, nak::BUSY, &msg, None)?;
+                        self.nak(b, from, nak::BUSY, &busy, None)?;
                         stats.naks += 1;
                         continue;
                     }
