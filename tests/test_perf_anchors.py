@@ -85,9 +85,9 @@ def test_the_convergence_rule_takes_the_cheapest_configuration_within_the_floor_
 
 
 def test_the_stress_runs_find_the_plant_rate_a_law_diverges_at():
-    # NUAA-7 at 500 Hz: the plant diverges under
-    # document 002's ABTDE and BFO at their default gains, at 1 kHz under the stiffest subject; at 2 kHz
-    # every run stays finite.
-    assert {"ABTDE", "BFO"} <= set(convergence.stress_failures("nuaa7", 500.0))
+    # NUAA-7: the plant diverges at 500 Hz and 1 kHz under the stiffest subject (the laws at their
+    # default gains, designed from the 100 Hz loop's delays, no longer reach such stiff states); at
+    # 2 kHz every run stays finite.
+    assert "PDGravity with the subject at its bounds" in convergence.stress_failures("nuaa7", 500.0)
     assert convergence.stress_failures("nuaa7", 1000.0) == ["PDGravity with the subject at its bounds"]
     assert convergence.stress_failures("nuaa7", 2000.0) == []

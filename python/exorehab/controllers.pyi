@@ -110,7 +110,7 @@ class NABSMC(Controller):
         f (scalar, default 10, in (0, ∞)): adaptation rate f of the RBF weights (F = f·I) — (27)
         nodes (count, default 9, in [1, 1000]): RBF hidden nodes — (19)–(20)
         gravity (flag, default false, in [0, 1]): add the nominal gravity G (eq. 1 has none: the robot's springs balance it)
-        friction (flag, default true, in [0, 1]): add the nominal friction compensation τ_f — (1)
+        friction (flag, default on, unless the velocity is a raw difference (encoder noise would make it chatter), in [0, 1]): add the nominal friction compensation τ_f — (1)
         per_joint_basis (flag, default true, in [0, 1]): one RBF layer per joint on its own [θ_i, θ̇_i, e1_i, ė1_i] (else one layer on the whole ξ, as printed) — (19)–(20)
     """
 
@@ -129,7 +129,7 @@ class OBSMC(Controller):
         phi [rad/s] (scalar, default 0.05, in (0, ∞)): boundary layer φ of sat — (15)
         rho (scalar, default 0.2, in [0, 1)): dead-zone compensation ρ of sat — (15)
         gravity (flag, default false, in [0, 1]): add the nominal gravity G (eq. 1 has none: the robot's springs balance it)
-        friction (flag, default true, in [0, 1]): add the nominal friction compensation τ_f — (1)
+        friction (flag, default on, unless the velocity is a raw difference (encoder noise would make it chatter), in [0, 1]): add the nominal friction compensation τ_f — (1)
     """
 
     def __init__(self, *, c: PerJoint | None = None, lambda_: PerJoint | None = None, k: PerJoint | None = None, phi: float | None = None, rho: float | None = None, gravity: bool | None = None, friction: bool | None = None) -> None: ...
@@ -171,10 +171,10 @@ class BFO(Controller):
     Uses when available: wrench.
 
     Parameters:
-        k1 [1/s] (per joint, default the thesis's [18, 16, 18, 18, 18, 18, 18] on 7 joints, else 18, in [0, ∞)): position error gain k1 — (2.37), § 2.4
-        k2 [N·m·s/rad] (per joint, default the thesis's [80, 80, 64, 62, 80, 80, 80] on 7 joints, else 80, in [0, ∞)): velocity error gain k2 — (2.47), § 2.4
+        k1 [1/s] (per joint, default α × the thesis's [18, 16, 18, 18, 18, 18, 18] on ETS-MARSE, else 18α, in [0, ∞)): position error gain k1 — (2.37), § 2.4
+        k2 [N·m·s/rad] (per joint, default α × the thesis's [80, 80, 64, 62, 80, 80, 80] on ETS-MARSE, else 2·M0_ii(q0)·ω_n, in [0, ∞)): velocity error gain k2 — (2.47), § 2.4
         k3 (6 values, default 0.5, in (0, ∞)): observer gain k3 (diagonal: force then moment axes; k3⁻¹ is used) — (2.48), § 2.4
-        friction (flag, default true, in [0, 1]): add the nominal drive friction F(θ̇) — (2.34)
+        friction (flag, default on, unless the velocity is a raw difference (encoder noise would make it chatter), in [0, 1]): add the nominal drive friction F(θ̇) — (2.34)
     """
 
     def __init__(self, *, k1: PerJoint | None = None, k2: PerJoint | None = None, k3: float | Sequence[float] | None = None, friction: bool | None = None) -> None: ...
@@ -310,7 +310,7 @@ class SlotineLi(Controller):
 
     Parameters:
         lambda_ [1/s] (per joint, default 15, in [0, ∞)): sliding-surface slope Λ (ABTDE's k1)
-        kd [N·m·s/rad] (per joint, default 150·M0_ii(q0) (ABTDE's k2 in torque units), in [0, ∞)): sliding gain K_D
+        kd [N·m·s/rad] (per joint, default 150α·M0_ii(q0) (ABTDE's k2 in torque units), in [0, ∞)): sliding gain K_D
         gamma (scalar, default 0.05, in [0, ∞)): adaptation rate γ (Γ = γ·I; 0 freezes π̂ at the nominal parameters)
         project_mass (flag, default true, in [0, 1]): keep every body's mass estimate ≥ 0
     """
@@ -331,7 +331,7 @@ class AdaptiveJacobian(Controller):
         kf (scalar, default 0.01, in (0, ∞)): kinematic adaptation constant 1/L_k
         gamma_d (scalar, default 0.05, in [0, ∞)): dynamic adaptation constant L_d
         filter [rad/s] (scalar, default 20, in (0, ∞)): filter Λ of the kinematic regressor
-        k [N·m·s/rad] (per joint, default 20·M0_ii(q0), in [0, ∞)): joint sliding gain K
+        k [N·m·s/rad] (per joint, default 20α·M0_ii(q0), in [0, ∞)): joint sliding gain K
     """
 
     def __init__(self, *, kp_x: float | None = None, kv_x: float | None = None, alpha: float | None = None, kf: float | None = None, gamma_d: float | None = None, filter: float | None = None, k: PerJoint | None = None) -> None: ...

@@ -83,8 +83,7 @@ fn soak(m: &Model, minutes: f64, seed: u64) -> bool {
         offset: q0.clone(),
         duration: seconds * 2.0 + 60.0,
     };
-    // CTC at its default gains; on NUAA-7 at 5 rad/s (at their default gains several laws shake
-    // NUAA-7's wrist past the speed envelope; docs/runtime.md, "Known limits"). A softer law on
+    // CTC at its default gains; on NUAA-7 at 5 rad/s, as the fault matrix runs it. A softer law on
     // ETS-MARSE (CTC at 5 rad/s) trips the frozen-reading check now and then: the worn elbow's
     // encoder stands still while the error grows (the check is on the error, not yet on the model).
     let ctx = BuildContext {
@@ -93,6 +92,7 @@ fn soak(m: &Model, minutes: f64, seed: u64) -> bool {
         filter_cutoff: d.sensors.butterworth,
         velocity: Velocity::Differenced { cutoff_hz: d.sensors.velocity_cutoff_hz },
         q0: &q0,
+        actuator_lag_s: d.actuator.lag(),
     };
     let w: f64 = 5.0;
     let given = if m.name == "nuaa7" {

@@ -192,6 +192,7 @@ fn document_002_controllers_do_not_allocate_per_step() {
         filter_cutoff: None,
         velocity: Velocity::Differenced { cutoff_hz: 20.0 },
         q0: &q0,
+        actuator_lag_s: 0.0005,
     };
     // Every registered controller with its defaults; the visual laws with
     // Table 6.4's stable kf (experiments/brahmi2019_table6_4.toml).

@@ -426,6 +426,7 @@ fn a_session_refuses_what_does_not_fit_before_the_first_cycle() {
                 filter_cutoff: None,
                 velocity: exorehab_core::control::tde::Velocity::Exact,
                 q0: &q0,
+                actuator_lag_s: 0.0,
             },
         )
         .unwrap();
@@ -934,4 +935,27 @@ fn pause_holds_the_reference_and_resume_goes_on_from_it() {
     assert!(lost > 0.0 && lost <= lead as f64 / RATE + 1e-9, "{lost} s lost beyond the pause");
     assert_eq!(s.paused_cycles(), resume_at - pause_at);
     assert!(s.supervisor().fault().is_none());
+}
+
+/// A session in an active mode knows its wearer from before its first
+/// cycle: the wearer is placed at the task's start posture (the active
+/// mode has no reference before its first sample) and the session runs.
+#[test]
+fn an_active_session_takes_its_wearer_before_the_first_cycle() {
+    use exorehab_core::reference::active::{ActiveReference, Mode as Active};
+    use exorehab_core::world::human::{Sex, Subject};
+    let m = robots::ets_marse();
+    let q0 = home(&m);
+    let task = sine(&m, 3.0);
+    let who = Subject::new("wearer", Sex::Female, 1.62, 58.0).unwrap();
+    let mut dev = SimDevice::new(&m, &Scenario::default(), Some(&who), &q0, 5).unwrap();
+    let mut active = ActiveReference::new(Active::Compliance { kf_force: 0.001, kf_moment: 0.01 }, 3.0);
+    let mut ctl = ctc(m.dof());
+    let lim = Limits::for_robot(&m, &q0).unwrap();
+    let mut s = Session::new(&m, &mut ctl, &task, Some(&mut active), &mut dev, lim).unwrap();
+    s.set_wearer(&who).unwrap();
+    for _ in 0..200 {
+        s.cycle().unwrap();
+    }
+    assert_eq!(s.supervisor().fault(), None);
 }

@@ -38,10 +38,8 @@ fn tracking_laws() -> Vec<&'static str> {
 const FAMILIES: [&str; 5] = ["CTC", "SMCExp", "BITDE", "NABSMC", "PDGravity"];
 
 /// The laws each fault is tried with on `m`: one of each family at its
-/// default gains, and CTC at 5 rad/s. (On NUAA-7 worn by a subject no law
-/// at its default gains keeps the wrist, which the task holds still, below
-/// the task's speed envelope of 90°/s: it shakes at 80–95°/s. CTC at
-/// 5 rad/s keeps it at ~70°/s; docs/runtime.md, "Known limits".)
+/// default gains (designed from the robot's loop delays), and CTC at
+/// 5 rad/s, a softer law still, on every robot.
 fn cases(m: &Model) -> Vec<(&'static str, Vec<(String, Value)>)> {
     let mut v: Vec<_> = FAMILIES.iter().map(|n| (*n, Vec::new())).collect();
     v.push(("CTC", ctc_at(5.0, m.dof())));
@@ -146,29 +144,55 @@ fn a_law_that_runs_away_is_stopped_and_the_arm_held_on_every_robot() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// The start adds no trip: every law that runs the sinusoid for 2 s
-/// without a fault when started as a batch trial is (the reference at the
-/// task's start, full torque from the first cycle) runs it without one
-/// through the session's torque ramp and lead-in too.
+/// Every registry law that tracks from the joints, at its default gains
+/// (designed per robot from the loop's delays: `control::default_bandwidth`,
+/// `BuildContext::time_scale`), worn, on every robot: no fault in the
+/// ramp-in, nor over the 6 s of the task after it, but for the pairs named
+/// in `KNOWN` (docs/runtime.md, "Known limits"), which are printed with
+/// what they do; one of them that starts running is an error too.
 #[test]
-fn ramp_in_adds_no_trip_for_any_registry_law_on_any_robot() {
+fn every_registry_law_at_default_gains_runs_on_every_robot() {
+    /// (robot, law), measured: at default gains OBSMC does not move
+    /// ETS-MARSE's worn elbow (its hitting gain is below the forearm's
+    /// friction) and the frozen-reading check, which cannot tell a joint
+    /// that stands still from a sensor that froze, trips at 1.9 s; on
+    /// NUAA-7 BFO shakes the wrist past its speed limit in the ramp-in
+    /// (0.9 s) and the second-order sliding laws run away after 3.8 s
+    /// (AGSOSMC-TDE) and 5.8 s (SOSMC); on PAM-4 AGSOSMC-TDE trips at 1.1 s.
+    const KNOWN: [(&str, &str); 5] = [
+        ("ets_marse", "OBSMC"),
+        ("nuaa7", "BFO"),
+        ("nuaa7", "AGSOSMC-TDE"),
+        ("nuaa7", "SOSMC"),
+        ("pam4", "AGSOSMC-TDE"),
+    ];
     let mut failures = Vec::new();
     let mut checked = 0;
     for m in models() {
         for name in tracking_laws() {
-            let batch = run(&m, name, 2.0, SimFaults::default(), |l| l.ramp_in_s = 0.0, |_, _| {});
-            if batch.first_safe.is_some() {
-                continue;
-            }
+            let r = run(&m, name, 6.0, SimFaults::default(), |_| {}, |_, _| {});
+            let lim = Limits::for_robot(&m, &home(&m)).unwrap();
+            let early = ((lim.ramp_in_s + 1.0) / r.dt) as usize;
+            let peak = r.peak_speed_deg(0, r.q.len());
+            eprintln!(
+                "{} {name}: {:?} at {:?} s; peak speed {peak:.0}°/s",
+                m.name,
+                r.fault,
+                r.first_safe.map(|k| k as f64 * r.dt)
+            );
             checked += 1;
-            let r = run(&m, name, 2.0, SimFaults::default(), |_| {}, |_, _| {});
-            if let Some(k) = r.first_safe {
-                failures.push(format!("{} {name}: {:?} at {:.3} s", m.name, r.fault, k as f64 * r.dt));
+            let known = KNOWN.contains(&(m.name.as_str(), name));
+            match r.first_safe {
+                Some(k) if !known => {
+                    let when = if k < early { "in the ramp-in or the second after" } else { "later" };
+                    failures.push(format!("{} {name}: {:?} at {:.3} s, {when}", m.name, r.fault, k as f64 * r.dt))
+                }
+                None if known => failures.push(format!("{} {name}: runs now; take it off KNOWN", m.name)),
+                _ => {}
             }
         }
     }
-    eprintln!("{checked} law × robot pairs run without a fault from a batch start");
-    assert!(checked >= 10, "only {checked} pairs to compare");
+    assert!(checked >= 45, "only {checked} pairs");
     assert!(failures.is_empty(), "{failures:#?}");
 }
 

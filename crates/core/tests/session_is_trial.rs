@@ -5,7 +5,6 @@
 //! — for as long as the supervisor lets the law's torque through unchanged
 //! (until a fault, if the law trips one).
 
-use exorehab_core::control::params::BuildContext;
 use exorehab_core::control::{registry, Interfaces};
 use exorehab_core::multibody::robots;
 use exorehab_core::reference::trajectory::Task;
@@ -59,13 +58,7 @@ fn a_sim_session_is_the_batch_trial_bit_for_bit() {
                 let Ok(log) = trial.run(batch_law.as_mut()) else { continue }; // a law that diverges in batch
                                                                                // The session: its law built from the setting the session uses.
                 let setting = spec.controller_setting(&m, &t, None).unwrap();
-                let ctx = BuildContext {
-                    model: &m,
-                    control_rate_hz: setting.rate_hz,
-                    filter_cutoff: setting.filter_cutoff,
-                    velocity: setting.velocity,
-                    q0: &q0,
-                };
+                let ctx = setting.context(&m, &q0);
                 let mut law = registry::build(name, &[], &ctx).unwrap();
                 let mut dev = SimDevice::from_trial(spec.trial(&m, &t).unwrap()).unwrap();
                 let mut s = Session::new(&m, law.as_mut(), &t, None, &mut dev, transparent(&m, &q0)).unwrap();

@@ -3,7 +3,6 @@
 //! Python reads the status and sends e-stop, stop and reset.
 
 use exorehab_core as core;
-use exorehab_core::control::BuildContext;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -160,13 +159,7 @@ impl PySession {
         // The law is built as the batch trial builds it (on the simulated device: its scenario's
         // sensors), so a session and a trial of the same setup run the same law.
         let setting = spec.controller_setting(&model, &task, Some(rate)).map_err(to_py_err)?;
-        let ctx = BuildContext {
-            model: &model,
-            control_rate_hz: setting.rate_hz,
-            filter_cutoff: setting.filter_cutoff,
-            velocity: setting.velocity,
-            q0: &q0,
-        };
+        let ctx = setting.context(&model, &q0);
         let ctl = from_dict(controller, &ctx)?;
         // The recording carries the gains the law runs with, defaults resolved.
         let mut metadata = metadata.unwrap_or_default();

@@ -61,7 +61,7 @@ pub const SPEC: ControllerSpec = ControllerSpec {
             ..scalar("filter", "rad/s", 20.0, "filter Λ of the kinematic regressor")
         },
         ParamSpec {
-            default: ParamDefault::Rule { rule: "20·M0_ii(q0)", of: k_default },
+            default: ParamDefault::Rule { rule: "20α·M0_ii(q0)", of: k_default },
             meaning: "joint sliding gain K",
             ..ParamSpec::new("k", "N·m·s/rad", Shape::PerJoint, 0.0, Bounds::at_least(0.0))
         },
@@ -71,7 +71,8 @@ pub const SPEC: ControllerSpec = ControllerSpec {
 };
 
 fn k_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
-    Ok(c.inertia_diagonal()?.iter().map(|mi| 20.0 * mi).collect())
+    let a = c.time_scale(); // N·m·s/rad: one power of the time scale
+    Ok(c.inertia_diagonal()?.iter().map(|mi| 20.0 * a * mi).collect())
 }
 
 fn build(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {

@@ -49,7 +49,7 @@ pub const SPEC: ControllerSpec = ControllerSpec {
     params: &[
         ParamSpec {
             default: ParamDefault::Rule {
-                rule: "the thesis's [18, 16, 18, 18, 18, 18, 18] on 7 joints, else 18",
+                rule: "α × the thesis's [18, 16, 18, 18, 18, 18, 18] on ETS-MARSE, else 18α",
                 of: k1_default,
             },
             search: Some((2.0, 40.0)),
@@ -59,7 +59,7 @@ pub const SPEC: ControllerSpec = ControllerSpec {
         },
         ParamSpec {
             default: ParamDefault::Rule {
-                rule: "the thesis's [80, 80, 64, 62, 80, 80, 80] on 7 joints, else 80",
+                rule: "α × the thesis's [80, 80, 64, 62, 80, 80, 80] on ETS-MARSE, else 2·M0_ii(q0)·ω_n",
                 of: k2_default,
             },
             search: Some((10.0, 300.0)),
@@ -73,6 +73,7 @@ pub const SPEC: ControllerSpec = ControllerSpec {
             ..ParamSpec::new("k3", "", Shape::Fixed(6), 0.5, Bounds::above(0.0))
         },
         ParamSpec {
+            default: ParamDefault::Rule { rule: super::FRICTION_RULE, of: super::friction_default },
             meaning: "add the nominal drive friction F(θ̇)",
             equation: "(2.34)",
             ..ParamSpec::new("friction", "", Shape::Flag, 1.0, Bounds::within(0.0, 1.0))
@@ -84,12 +85,26 @@ pub const SPEC: ControllerSpec = ControllerSpec {
 
 fn k1_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
     let n = c.model.dof();
-    Ok(if n == THESIS_K1.len() { THESIS_K1.to_vec() } else { vec![18.0; n] })
+    let a = c.time_scale(); // 1/s: the thesis's gains slowed to this robot's loop
+    Ok(if thesis_robot(c) { THESIS_K1.iter().map(|k| k * a).collect() } else { vec![18.0 * a; n] })
 }
 
+/// k2 is a torque per speed: the thesis's values fit ETS-MARSE's inertia
+/// only (on NUAA-7's 7 joints they made the light wrist's damping unstable
+/// at 100 Hz, k2·T/M_ii ≫ 2); elsewhere the damping of a critically damped
+/// joint at the default bandwidth.
 fn k2_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
-    let n = c.model.dof();
-    Ok(if n == THESIS_K2.len() { THESIS_K2.to_vec() } else { vec![80.0; n] })
+    if thesis_robot(c) {
+        let a = c.time_scale(); // N·m·s/rad: one power of the time scale
+        return Ok(THESIS_K2.iter().map(|k| k * a).collect());
+    }
+    let w = c.bandwidth();
+    Ok(c.inertia_diagonal()?.iter().map(|m| 2.0 * m * w).collect())
+}
+
+/// Whether the thesis's per-joint gains apply: its robot, ETS-MARSE.
+fn thesis_robot(c: &BuildContext<'_>) -> bool {
+    c.model.name == "ets_marse" && c.model.dof() == THESIS_K1.len()
 }
 
 fn build(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {

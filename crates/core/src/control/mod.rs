@@ -192,15 +192,71 @@ pub trait Controller: Send {
     fn log(&self, _out: &mut [f64]) {}
 }
 
-/// Default gains for a robot: a critically damped second-order error
-/// response of natural frequency ω_n = min(2π·8 Hz, 2π·rate/25, ω_f/3) —
-/// a margin to the control rate and to the position filter's cutoff ω_f
-/// (rad/s) when the sensors have one — scaled by the nominal M_ii at the
-/// start posture for PD-type laws.
-pub fn default_bandwidth(control_rate_hz: f64, filter_cutoff: Option<f64>) -> f64 {
-    let wn = 2.0 * std::f64::consts::PI * (8.0f64).min(control_rate_hz / 25.0);
-    filter_cutoff.map_or(wn, |wf| wn.min(wf / 3.0))
+/// The bandwidth the project's default gains are designed at (rad/s):
+/// 2π·8 Hz, on a robot whose loop delays leave it (ETS-MARSE at 2 kHz).
+/// Default values with a time unit are given for it and scaled to a slower
+/// robot's bandwidth ([`params::BuildContext::time_scale`]).
+pub const DESIGN_BANDWIDTH: f64 = 2.0 * std::f64::consts::PI * 8.0;
+
+/// Share of a joint loop's phase a law's default bandwidth may spend on the
+/// delays around it (rad): ω_n ≤ this / delay. ASSUMED 0.5 rad: a
+/// critically damped loop crosses over at ≈ 2.06 ω_n with a 76° margin, so
+/// the delay takes ≈ 59° of it if the whole loop were that late; the P term
+/// sees less delay than the D term (no velocity filter) and a wearer's
+/// inertia lowers the crossover, so in practice more is left. ETS-MARSE
+/// (delay 9.5 ms) keeps the 2π·8 Hz cap; NUAA-7 (72 ms, a 30 rad/s position
+/// filter and Bowden cables) gets 6.9 rad/s, PAM-4 (108 ms, its muscles'
+/// 80 ms) 4.6 rad/s: at 25 rad/s, the old default there, every law at
+/// default gains ran away on both (docs/controllers.md).
+pub const LAW_PHASE_BUDGET: f64 = 0.5;
+
+/// The delay around a joint loop (s): a sample-and-hold and a cycle of
+/// computation (1.5 periods), a differenced velocity half a period late
+/// and its first-order filter 1/(2π f) (`velocity_cutoff_hz`: `None` for
+/// an exact velocity, ∞ for a raw difference), a 2nd-order Butterworth on
+/// the positions √2/ω_c, and the actuator's own lag (a current loop's, a
+/// muscle's pressure). One definition for the laws' default gains and the
+/// supervisor's safe hold.
+pub fn loop_delay_s(
+    rate_hz: f64,
+    velocity_cutoff_hz: Option<f64>,
+    position_filter_rad_s: Option<f64>,
+    actuator_lag_s: f64,
+) -> f64 {
+    let velocity = velocity_cutoff_hz.map_or(0.0, |f| 0.5 / rate_hz + 1.0 / (2.0 * std::f64::consts::PI * f));
+    let filter = position_filter_rad_s.map_or(0.0, |w| std::f64::consts::SQRT_2 / w);
+    1.5 / rate_hz + velocity + filter + actuator_lag_s
 }
+
+/// Default gains for a robot: a critically damped second-order error
+/// response of natural frequency ω_n = min(2π·8 Hz, 2π·rate/25, ω_f/3,
+/// `LAW_PHASE_BUDGET`/delay) — a margin to the control rate, to the
+/// position filter's cutoff ω_f (rad/s) when the sensors have one, and to
+/// the delays around the loop ([`loop_delay_s`]) — scaled by the nominal
+/// M_ii at the start posture for PD-type laws.
+pub fn default_bandwidth(control_rate_hz: f64, filter_cutoff: Option<f64>, delay_s: f64) -> f64 {
+    let wn = DESIGN_BANDWIDTH.min(2.0 * std::f64::consts::PI * control_rate_hz / 25.0);
+    let wn = filter_cutoff.map_or(wn, |wf| wn.min(wf / 3.0));
+    if delay_s > 0.0 {
+        wn.min(LAW_PHASE_BUDGET / delay_s)
+    } else {
+        wn
+    }
+}
+
+/// Default of the laws' `friction` flag: on, unless the velocity is a raw
+/// difference of the readings (no filter): then the encoder's noise over one
+/// period (NUAA-7: 0.05° in 10 ms, ~7°/s) flips the compensation's smoothed
+/// sign (ε = 0.01 rad/s) every cycle, a ±F_c chatter that shook NUAA-7's
+/// wrist and elbow past their speed limits under NABSMC, OBSMC and BFO.
+pub(crate) fn friction_default(c: &params::BuildContext<'_>) -> Result<Vec<f64>> {
+    let raw = matches!(c.velocity, tde::Velocity::Differenced { cutoff_hz } if cutoff_hz.is_infinite());
+    Ok(vec![if raw { 0.0 } else { 1.0 }])
+}
+
+/// The rule of [`friction_default`], in words (the docs tables).
+pub(crate) const FRICTION_RULE: &str =
+    "on, unless the velocity is a raw difference (encoder noise would make it chatter)";
 
 /// Check a gain vector: per-joint length and finite, non-negative values.
 pub(crate) fn check_gains(name: &str, gains: &[f64], n: usize) -> Result<()> {

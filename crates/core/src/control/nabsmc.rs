@@ -34,7 +34,7 @@
 //! OBSMC (the paper's baseline, ref. \[36\]) is this law without the observer
 //! (U = U_eq + U_hit, errata 000), see [`OBSMC`] and [`Nabsmc::obsmc`].
 
-use super::params::{Bounds, BuildContext, ParamSpec, Params, Shape};
+use super::params::{Bounds, BuildContext, ParamDefault, ParamSpec, Params, Shape};
 use super::registry::ControllerSpec;
 use super::{
     add_friction_compensation, check_gains, wrench_in_base, ControlContext, ControlInput, Controller, Interfaces, Needs,
@@ -78,6 +78,7 @@ const GRAVITY: ParamSpec = ParamSpec {
     ..ParamSpec::new("gravity", "", Shape::Flag, 0.0, Bounds::within(0.0, 1.0))
 };
 const FRICTION: ParamSpec = ParamSpec {
+    default: ParamDefault::Rule { rule: super::FRICTION_RULE, of: super::friction_default },
     meaning: "add the nominal friction compensation τ_f",
     equation: "(1)",
     ..ParamSpec::new("friction", "", Shape::Flag, 1.0, Bounds::within(0.0, 1.0))

@@ -168,12 +168,34 @@ pub struct BuildContext<'a> {
     pub velocity: Velocity,
     /// Start posture (PD-type default gains scale with M0_ii there).
     pub q0: &'a [f64],
+    /// Time constant of the actuator's own lag (s): a current loop's, a
+    /// pneumatic muscle's pressure. With the rate and the filters it sets
+    /// the delay the default gains are designed for.
+    pub actuator_lag_s: f64,
 }
 
 impl BuildContext<'_> {
+    /// The delay around the joint loop (s), [`super::loop_delay_s`].
+    pub fn delay_s(&self) -> f64 {
+        let velocity = match self.velocity {
+            Velocity::Exact => None,
+            Velocity::Differenced { cutoff_hz } => Some(cutoff_hz),
+        };
+        super::loop_delay_s(self.control_rate_hz, velocity, self.filter_cutoff, self.actuator_lag_s)
+    }
+
     /// The default closed-loop bandwidth ω_n (rad/s), see [`super::default_bandwidth`].
     pub fn bandwidth(&self) -> f64 {
-        super::default_bandwidth(self.control_rate_hz, self.filter_cutoff)
+        super::default_bandwidth(self.control_rate_hz, self.filter_cutoff, self.delay_s())
+    }
+
+    /// How much slower than [`super::DESIGN_BANDWIDTH`] this robot's loop
+    /// must be (≤ 1): ω_n / 2π·8 Hz. A default value with a time unit is
+    /// scaled by it to the power of its unit's inverse seconds
+    /// ([`time_exponent`]): the law's closed loop runs as it was designed,
+    /// slowed to what the loop's delays allow. 1 on ETS-MARSE.
+    pub fn time_scale(&self) -> f64 {
+        (self.bandwidth() / super::DESIGN_BANDWIDTH).min(1.0)
     }
 
     /// The diagonal of the nominal mass matrix at the start posture.
@@ -182,6 +204,37 @@ impl BuildContext<'_> {
         let m = crba(self.model, &mut data, self.q0)?;
         Ok((0..self.model.dof()).map(|i| m[(i, i)]).collect())
     }
+}
+
+/// How a quantity of `unit` scales when a loop is slowed in time by a
+/// factor: the power of 1/s in it, the inertia held (N = kg·m/s², so a
+/// torque counts 2; Hz 1; rad, m, kg, bar, "—" 0). "1/s²" → 2,
+/// "N·m·s/rad" → 1, "N·m/(rad·s)" → 3, "rad/s³" → 3, "m/N" → −2.
+/// A unit with a symbol it does not know is an error in the registry's
+/// tests, never at run time: it counts 0.
+pub fn time_exponent(unit: &str) -> i32 {
+    let (num, den) = unit.split_once('/').unwrap_or((unit, ""));
+    let power = |part: &str| -> i32 {
+        part.trim_matches(|c| c == '(' || c == ')')
+            .split('·')
+            .map(|t| match t.trim() {
+                "N" => -2,
+                "s" => 1,
+                "s²" => 2,
+                "s³" => 3,
+                "Hz" => -1,
+                _ => 0,
+            })
+            .sum()
+    };
+    // The power of s in the unit, negated: a rate (1/s) is faster when time runs faster.
+    -(power(num) - power(den))
+}
+
+/// Whether every symbol of `unit` is one [`time_exponent`] knows.
+pub fn unit_is_known(unit: &str) -> bool {
+    const KNOWN: [&str; 14] = ["", "—", "1", "N", "m", "m²", "rad", "s", "s²", "s³", "Hz", "kg", "bar", "kg·m²"];
+    unit.split('/').flat_map(|p| p.trim_matches(|c| c == '(' || c == ')').split('·')).all(|t| KNOWN.contains(&t.trim()))
 }
 
 /// A full, validated parameter set of one controller: every declared
@@ -208,10 +261,20 @@ impl Params {
             let value = match given.iter().find(|(k, _)| k == spec.name) {
                 Some((_, v)) => Some(shaped(controller, spec, v, n)?),
                 None => match spec.default {
-                    ParamDefault::Value(x) => Some(default_value(spec, x, n)),
+                    ParamDefault::Value(x) => {
+                        let k = match spec.shape {
+                            Shape::Flag | Shape::Count => 0,
+                            _ => time_exponent(spec.unit),
+                        };
+                        Some(default_value(spec, x * ctx.time_scale().powi(k), n))
+                    }
                     ParamDefault::Rule { of, .. } => {
                         let v = of(ctx)?;
-                        Some(if spec.shape == Shape::Scalar { Value::Scalar(v[0]) } else { Value::Vector(v) })
+                        Some(match spec.shape {
+                            Shape::Scalar | Shape::Count => Value::Scalar(v[0]),
+                            Shape::Flag => Value::Flag(v[0] != 0.0),
+                            Shape::PerJoint | Shape::Fixed(_) => Value::Vector(v),
+                        })
                     }
                     ParamDefault::Unset => None,
                 },

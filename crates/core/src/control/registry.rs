@@ -108,6 +108,84 @@ mod tests {
     use crate::control::{standalone, ParamDefault};
     use crate::multibody::robots;
 
+    /// Every declared unit is one the time scaling of defaults reads, and
+    /// the scaling is dimensional analysis: a rate 1, a torque 2.
+    #[test]
+    fn every_unit_scales_with_time_as_its_dimension_says() {
+        use crate::control::params::{time_exponent, unit_is_known};
+        for spec in REGISTRY {
+            for p in spec.params {
+                assert!(
+                    unit_is_known(p.unit),
+                    "{}: '{}' has unit '{}' the time scaling does not know",
+                    spec.name,
+                    p.name,
+                    p.unit
+                );
+            }
+        }
+        for (unit, k) in [
+            ("", 0),
+            ("—", 0),
+            ("rad", 0),
+            ("1/s", 1),
+            ("Hz", 1),
+            ("1/s²", 2),
+            ("rad/s³", 3),
+            ("N·m", 2),
+            ("N·m/rad", 2),
+            ("N·m·s/rad", 1),
+            ("N·m/(rad·s)", 3),
+            ("N/m", 2),
+            ("N·s/m", 1),
+            ("m/N", -2),
+        ] {
+            assert_eq!(time_exponent(unit), k, "{unit}");
+        }
+    }
+
+    /// Defaults with a time unit are the design values on a robot whose
+    /// loop allows the design bandwidth, and scaled by (ω_n / design)^k on
+    /// a slower one; the rest are never touched.
+    #[test]
+    fn defaults_with_a_time_unit_slow_down_with_the_loop() {
+        let model = robots::nuaa7();
+        let q0 = vec![0.1; model.dof()];
+        let ctx = |lag: f64, rate: f64| BuildContext {
+            model: &model,
+            control_rate_hz: rate,
+            filter_cutoff: None,
+            velocity: Velocity::Exact,
+            q0: &q0,
+            actuator_lag_s: lag,
+        };
+        let fast = ctx(0.0, 2000.0);
+        assert_eq!(fast.time_scale(), 1.0);
+        let slow = ctx(0.05, 100.0);
+        let a = slow.time_scale();
+        assert!((a - crate::control::LAW_PHASE_BUDGET / 0.065 / crate::control::DESIGN_BANDWIDTH).abs() < 1e-12, "{a}");
+        let bitde = find("BITDE").unwrap();
+        let (f, s) = (
+            Params::resolve(bitde.name, bitde.params, &[], &fast).unwrap(),
+            Params::resolve(bitde.name, bitde.params, &[], &slow).unwrap(),
+        );
+        for (name, k) in [("k1", 1), ("k2", 1), ("tde_smoothing_hz", 1)] {
+            let (vf, vs) = (f.vector(name).unwrap()[0], s.vector(name).unwrap()[0]);
+            assert!((vs - vf * a.powi(k)).abs() < 1e-12 * vf, "{name}: {vs} vs {vf}·{a}^{k}");
+        }
+        let smc = find("AGSOSMC-TDE").unwrap();
+        let (f, s) = (
+            Params::resolve(smc.name, smc.params, &[], &fast).unwrap(),
+            Params::resolve(smc.name, smc.params, &[], &slow).unwrap(),
+        );
+        assert_eq!(f.vector("beta").unwrap(), s.vector("beta").unwrap(), "a pure number is not scaled");
+        let k0 = (f.vector("k0").unwrap()[0], s.vector("k0").unwrap()[0]);
+        assert!((k0.1 - k0.0 * a.powi(3)).abs() < 1e-15, "rad/s³ scales as the cube: {k0:?}");
+        // A given value is never scaled.
+        let given = [("k1".to_string(), Value::Scalar(15.0))];
+        assert_eq!(Params::resolve(bitde.name, bitde.params, &given, &slow).unwrap().vector("k1").unwrap()[0], 15.0);
+    }
+
     /// Every controller builds with its defaults on every robot, under its
     /// registry name, and configures there.
     #[test]
@@ -121,6 +199,7 @@ mod tests {
                     filter_cutoff: Some(30.0),
                     velocity,
                     q0: &q0,
+                    actuator_lag_s: 0.005,
                 };
                 for spec in REGISTRY {
                     let mut c =
@@ -183,6 +262,7 @@ mod tests {
             filter_cutoff: None,
             velocity: Velocity::Exact,
             q0: &q0,
+            actuator_lag_s: 0.0,
         };
         let cases: [(&str, &str, Value, &str); 6] = [
             ("CTC", "kq", Value::Scalar(1.0), "unknown parameter 'kq'"),

@@ -38,7 +38,7 @@ pub const SPEC: ControllerSpec = ControllerSpec {
             ..ParamSpec::new("lambda", "1/s", Shape::PerJoint, 15.0, Bounds::at_least(0.0))
         },
         ParamSpec {
-            default: ParamDefault::Rule { rule: "150·M0_ii(q0) (ABTDE's k2 in torque units)", of: kd_default },
+            default: ParamDefault::Rule { rule: "150α·M0_ii(q0) (ABTDE's k2 in torque units)", of: kd_default },
             meaning: "sliding gain K_D",
             ..ParamSpec::new("kd", "N·m·s/rad", Shape::PerJoint, 0.0, Bounds::at_least(0.0))
         },
@@ -57,7 +57,8 @@ pub const SPEC: ControllerSpec = ControllerSpec {
 };
 
 fn kd_default(c: &BuildContext<'_>) -> Result<Vec<f64>> {
-    Ok(c.inertia_diagonal()?.iter().map(|mi| 150.0 * mi).collect())
+    let a = c.time_scale(); // 1/s in torque units: one power of the time scale
+    Ok(c.inertia_diagonal()?.iter().map(|mi| 150.0 * a * mi).collect())
 }
 
 fn build(p: &Params, _: &BuildContext<'_>) -> Result<Box<dyn Controller>> {

@@ -247,7 +247,14 @@ fn benchmark_setup(
         duration: seconds + 1.0,
     };
     let rate = crate::world::scenario::robot_defaults(model)?.control_rate_hz;
-    let ctx = BuildContext { model, control_rate_hz: rate, filter_cutoff: None, velocity: Velocity::Exact, q0: &q0 };
+    let ctx = BuildContext {
+        model,
+        control_rate_hz: rate,
+        filter_cutoff: None,
+        velocity: Velocity::Exact,
+        q0: &q0,
+        actuator_lag_s: 0.0,
+    };
     let controller = registry::build("CTC", &[], &ctx)?;
     Ok((q0, task, controller))
 }

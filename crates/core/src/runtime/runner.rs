@@ -60,6 +60,22 @@ pub struct ControllerSetting {
     pub filter_cutoff: Option<f64>,
     /// How velocities are measured.
     pub velocity: crate::control::tde::Velocity,
+    /// The actuator's own lag (s).
+    pub actuator_lag_s: f64,
+}
+
+impl ControllerSetting {
+    /// What a law's builder gets in this setting, for `model` from `q0`.
+    pub fn context<'a>(&self, model: &'a Model, q0: &'a [f64]) -> crate::control::BuildContext<'a> {
+        crate::control::BuildContext {
+            model,
+            control_rate_hz: self.rate_hz,
+            filter_cutoff: self.filter_cutoff,
+            velocity: self.velocity,
+            q0,
+            actuator_lag_s: self.actuator_lag_s,
+        }
+    }
 }
 
 impl DeviceSpec {
@@ -92,6 +108,7 @@ impl DeviceSpec {
                 rate_hz: c.control_rate_hz,
                 filter_cutoff: c.filter_cutoff,
                 velocity: c.velocity,
+                actuator_lag_s: c.actuator_lag_s,
             });
         }
         let d = crate::world::scenario::robot_defaults(model)?;
@@ -99,6 +116,7 @@ impl DeviceSpec {
             rate_hz: rate_hz.unwrap_or(d.control_rate_hz),
             filter_cutoff: d.sensors.butterworth,
             velocity: crate::control::tde::Velocity::Differenced { cutoff_hz: d.sensors.velocity_cutoff_hz },
+            actuator_lag_s: d.actuator.lag(),
         })
     }
 
@@ -350,6 +368,12 @@ impl Runner {
                 let mut active = active;
                 let mut session =
                     Session::new(&model, controller.as_mut(), &task, active.as_mut(), dev.as_mut(), limits)?;
+                // Who wears the simulated device is known: the supervisor's holds compensate
+                // their arm's weight too, as in the safety tests. (A real device's wearer is not
+                // yet told to a session: its holds take over the load the torque was carrying.)
+                if let DeviceSpec::Sim { subject: Some(who), .. } = &device {
+                    session.set_wearer(who)?;
+                }
                 let rate = session.device().info().rate_hz;
                 let mut recorder = match record {
                     Some(r) => Some(r.start(&model, rate)?),

@@ -85,12 +85,8 @@ fn intersect_device(info: &DeviceInfo, model: &Model, limits: &mut Limits) -> Re
     Ok(())
 }
 
-/// Tighten the velocity limits to the task's envelope: `ENVELOPE_FACTOR` ×
-/// its peak speed per joint (sampled at 1 kHz over its duration) +
-/// `ENVELOPE_MARGIN`. A law that runs away is then caught at the speed the
-/// task never needs, long before the robot's own limit.
-fn speed_envelope(task: &Task, velocity: &mut [f64]) {
-    let n = velocity.len();
+/// The task's peak speed per joint (rad/s), sampled at 1 kHz over its duration.
+fn task_peak_speed(task: &Task, n: usize) -> Vec<f64> {
     let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let mut peak = vec![0.0f64; n];
     let steps = (task.duration() * 1000.0).ceil().clamp(1.0, 1e7) as usize;
@@ -102,8 +98,39 @@ fn speed_envelope(task: &Task, velocity: &mut [f64]) {
             }
         }
     }
-    for i in 0..n {
-        velocity[i] = velocity[i].min(ENVELOPE_FACTOR * peak[i] + ENVELOPE_MARGIN);
+    peak
+}
+
+/// A task is refused before any motion if it needs a joint faster than the
+/// session allows (the robot's, the patient's and the device's limit): it
+/// would trip the speed limit as soon as the arm follows it, after the
+/// ramp-in has set it moving. The error names the joint, both speeds and
+/// the task's duration sampled.
+fn check_task_speed(model: &Model, peak: &[f64], velocity: &[f64]) -> Result<()> {
+    for (i, (p, v)) in peak.iter().zip(velocity).enumerate() {
+        if p > v {
+            return Err(Error::argument(
+                "task",
+                format!(
+                    "joint '{}' needs {:.0}°/s at its fastest, above the session's speed limit of {:.0}°/s \
+                     (the robot's, the patient's and the device's); slow the task down",
+                    model.joints[i].name,
+                    p.to_degrees(),
+                    v.to_degrees()
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Tighten the velocity limits to the task's envelope: `ENVELOPE_FACTOR` ×
+/// its peak speed per joint + `ENVELOPE_MARGIN`. A law that runs away is
+/// then caught at the speed the task never needs, long before the robot's
+/// own limit.
+fn speed_envelope(peak: &[f64], velocity: &mut [f64]) {
+    for (v, p) in velocity.iter_mut().zip(peak) {
+        *v = v.min(ENVELOPE_FACTOR * p + ENVELOPE_MARGIN);
     }
 }
 
@@ -172,7 +199,9 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         let mut limits = limits;
         intersect_device(&info, nominal, &mut limits)?;
         if active.is_none() {
-            speed_envelope(task, &mut limits.velocity);
+            let peak = task_peak_speed(task, nominal.dof());
+            check_task_speed(nominal, &peak, &limits.velocity)?;
+            speed_envelope(&peak, &mut limits.velocity);
         }
         let supervisor = Supervisor::new(nominal, limits, dt, info.brakes)?;
         let lp = ControlLoop::new(nominal, controller, task, active, actuation, dt, info.interfaces())?;

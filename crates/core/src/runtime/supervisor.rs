@@ -104,14 +104,15 @@ impl HoldDesign {
         })
     }
 
-    /// The delay around the hold's loop (s).
+    /// The delay around the hold's loop (s): [`crate::control::loop_delay_s`]
+    /// with a differenced velocity.
     pub fn delay_s(&self) -> f64 {
-        let filter = self.position_filter_rad_s.map_or(0.0, |w| std::f64::consts::SQRT_2 / w);
-        1.5 / self.rate_hz
-            + 0.5 / self.rate_hz
-            + 1.0 / (2.0 * std::f64::consts::PI * self.velocity_cutoff_hz)
-            + filter
-            + self.actuator_lag_s
+        crate::control::loop_delay_s(
+            self.rate_hz,
+            Some(self.velocity_cutoff_hz),
+            self.position_filter_rad_s,
+            self.actuator_lag_s,
+        )
     }
 
     /// The hold's bandwidth ω_h (rad/s): `HOLD_PHASE_BUDGET` over the

@@ -271,7 +271,8 @@ where
     /// The reference the loop would take at time `t` (the task's; an active
     /// mode's current one, which does not depend on `t`), without taking it.
     pub fn sample_reference(&self, t: f64, q: &mut [f64], qd: &mut [f64], qdd: &mut [f64]) {
-        match self.active.as_ref().map(|a| a.borrow()) {
+        // An active mode has no reference before its first sample: the task's start then.
+        match self.active.as_ref().map(|a| a.borrow()).filter(|a| a.get().0.len() == q.len()) {
             Some(a) => {
                 let (aq, aqd, aqdd) = a.get();
                 q.copy_from_slice(aq);

@@ -84,6 +84,7 @@ impl Stepper {
             filter_cutoff: self.filter_cutoff,
             velocity: self.velocity,
             q0: &self.q0,
+            actuator_lag_s: self.robot.plant().config.actuator.lag(),
         }
     }
 

@@ -329,6 +329,7 @@ impl Trial<'_> {
             filter_cutoff: self.filter_cutoff,
             velocity: self.velocity,
             q0: &self.q0,
+            actuator_lag_s: self.plant.config.actuator.lag(),
         }
     }
 

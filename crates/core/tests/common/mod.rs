@@ -70,6 +70,7 @@ pub fn controller_with(m: &Model, name: &str, given: &[(String, Value)], q0: &[f
         filter_cutoff: d.sensors.butterworth,
         velocity: Velocity::Differenced { cutoff_hz: d.sensors.velocity_cutoff_hz },
         q0,
+        actuator_lag_s: d.actuator.lag(),
     };
     registry::build(name, given, &ctx).unwrap_or_else(|e| panic!("{name} on {}: {e}", m.name))
 }
@@ -228,12 +229,18 @@ pub fn ctc_at(w: f64, n: usize) -> Vec<(String, Value)> {
     vec![("kp".into(), Value::Vector(vec![w * w; n])), ("kd".into(), Value::Vector(vec![2.0 * w; n]))]
 }
 
-/// The law each robot's fault matrix runs: CTC at its default gains, on
-/// NUAA-7 at 5 rad/s (see `cases`).
+/// The law each robot's fault matrix runs: CTC at its default gains on
+/// ETS-MARSE, at 5 rad/s on NUAA-7 (see `cases`), and on PAM-4 at 2π·4 Hz
+/// (the rate rule's bandwidth at 100 Hz, its default before the defaults
+/// were designed from the loop's delays): at the delay-designed 4.6 rad/s
+/// its model, which lacks the wearer's forearm, lets the elbow sag as it
+/// tracks, and a stale link's quick stop then leaves the arm creeping at
+/// 8.5°/s (docs/runtime.md, "Known limits"). The matrix measures the
+/// supervisor's answer to each fault from the same motion as before.
 pub fn matrix_law(m: &Model) -> Vec<(String, Value)> {
-    if m.name == "nuaa7" {
-        ctc_at(5.0, m.dof())
-    } else {
-        Vec::new()
+    match m.name.as_str() {
+        "nuaa7" => ctc_at(5.0, m.dof()),
+        "pam4" => ctc_at(2.0 * std::f64::consts::PI * 4.0, m.dof()),
+        _ => Vec::new(),
     }
 }
