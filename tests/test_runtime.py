@@ -130,6 +130,29 @@ def test_bad_sessions_are_refused_naming_the_problem(tmp_path):
         ex.runtime.Session(R, ex.controllers.CTC(), _task(), seconds=0.1, limits={"speed": 1.0})
 
 
+def test_a_task_faster_than_the_session_allows_is_refused_before_any_motion():
+    r = ex.robots.nuaa7()
+    fast = ex.tasks.Sinusoid(r, amplitude_rad={"wrist_fe": 0.5}, frequency_hz=2.0, duration_s=2.0)
+    refused = r"joint 'wrist_fe' needs 360°/s at its fastest, above the session's speed limit of 286°/s"
+    with pytest.raises(ValueError, match=refused):
+        ex.runtime.Session(r, ex.controllers.CTC(), fast, seconds=0.5, fifo=False).start().wait()
+    # Just below the limit it runs.
+    ok = ex.tasks.Sinusoid(r, amplitude_rad={"wrist_fe": 0.5}, frequency_hz=1.5, duration_s=2.0)
+    assert ex.runtime.Session(r, ex.controllers.CTC(), ok, seconds=0.05, fifo=False).start().wait()["fault"] is None
+
+
+@pytest.mark.parametrize("robot", ["ets_marse", "nuaa7", "pam4"])
+def test_session_run_without_a_task_runs_one_within_the_robots_limits(robot):
+    from exorehab import cli
+
+    r = ex.robots.by_name(robot)
+    spec = cli._session_task(robot, r, "")
+    peak = cli._task_peak_speed(r, spec)
+    assert all(p <= v for p, v in zip(peak, r.velocity_limit, strict=True)), (spec.name, peak)
+    # NUAA-7's suite tasks (document 000's) need 226–283°/s of the shoulder: the rehearsal runs there.
+    assert (spec.name == "rehearsal") == (robot == "nuaa7")
+
+
 @pytest.mark.parametrize("robot", ["ets_marse", "nuaa7", "pam4"])
 def test_session_run_exits_with_a_status_naming_its_outcome(robot):
     done = subprocess.run(

@@ -1031,8 +1031,43 @@ def run(
         raise typer.Exit(1)
 
 
+#: The rehearsal a session runs when no task is named and none of the suite's
+#: robot entry fits the robot's speed limits: the elbow ±14° (0.25 rad) and
+#: the shoulder's flexion ±9° (0.15 rad) about home at 0.4 Hz, 36°/s at the
+#: fastest (the safety tests' sinusoid; below the console's 60°/s).
+REHEARSAL = {"elbow": 0.25, "shoulder_fe": 0.15, "frequency_hz": 0.4, "duration_s": 20.0}
+
+
+def _task_peak_speed(r, spec) -> list[float]:
+    """A suite task's peak speed per joint (rad/s), sampled every 1 ms."""
+    import numpy as np
+
+    built = spec.build(r)
+    t = np.arange(0.0, built.duration_s + 1e-9, 1e-3) if getattr(built, "duration_s", None) else [0.0]
+    return list(np.abs(built.sample(r, t)["qd"]).max(axis=0))
+
+
+def _rehearsal(robot: str, r):
+    """The REHEARSAL sinusoid as a task spec of robot ``r``."""
+    from exorehab.experiments import TaskSpec
+
+    amp = {j: REHEARSAL["elbow"] for j in r.joint_names if "elbow" in j}
+    amp.update({j: REHEARSAL["shoulder_fe"] for j in r.joint_names if "shoulder" in j and "fe" in j})
+    import math
+
+    return TaskSpec(
+        name="rehearsal",
+        kind="Sinusoid",
+        joints=list(amp),
+        duration_s=REHEARSAL["duration_s"],
+        amplitude_deg={j: math.degrees(a) for j, a in amp.items()},
+        frequency_hz=REHEARSAL["frequency_hz"],
+    )
+
+
 def _session_task(robot: str, r, task: str):
-    """A task name of the default suite's robot entry (default: its first) or a task file (TOML, one task)."""
+    """A task name of the default suite's robot entry or a task file (TOML, one task); none named:
+    the entry's first task that fits the robot's speed limits, else the REHEARSAL."""
     import pathlib
 
     from exorehab import bench as S
@@ -1044,7 +1079,11 @@ def _session_task(robot: str, r, task: str):
         return load_toml(TaskSpec, pathlib.Path(task), "task")
     entry = S.load(_data_file("suites/default.toml")).entry(robot)
     names = [t.name for t in entry.tasks]
-    found = entry.tasks[0] if not task else next((t for t in entry.tasks if t.name == task), None)
+    if not task:
+        limit = list(r.velocity_limit)
+        fits = (t for t in entry.tasks if all(p <= v for p, v in zip(_task_peak_speed(r, t), limit, strict=True)))
+        return next(fits, None) or _rehearsal(robot, r)
+    found = next((t for t in entry.tasks if t.name == task), None)
     if found is None:
         raise ValueError(
             f"task {task!r} is not in the default suite's {robot} entry (nor a .toml file); it has {names}"
@@ -1096,7 +1135,11 @@ SIGNAL_HOLD_S = 0.3
 def session_run(
     robot: str = typer.Option("ets_marse", help="built-in robot"),
     controller: str = typer.Option("CTC", help="controller name, e.g. BITDE-R"),
-    task: str = typer.Option("", help="a task of the default suite's robot entry (default: its first), or a task file"),
+    task: str = typer.Option(
+        "",
+        help="a task of the default suite's robot entry (default: its first within the robot's speed limits, "
+        "else a gentle elbow rehearsal), or a task file",
+    ),
     device: str = typer.Option(
         "sim", help="sim, or udp://HOST:PORT[?key=FILE] (e.g. exorehab device serve; key: a pre-shared key file)"
     ),
