@@ -8,6 +8,7 @@ with the batch trial of the same controller, task and seed."""
 import asyncio
 import csv
 import json
+import math
 import os
 import pty
 import re
@@ -273,7 +274,10 @@ def test_a_udp_session_tracks_as_the_batch_trial_of_the_same_controller_task_and
     trial = ex.simulate(r, ctl, task, seed=11)
     emu = ex.runtime.DeviceEmulator(r, "127.0.0.1", 0, q0=start, seed=11)
     path = tmp_path / "udp.mcap"
-    s = ex.runtime.Session(r, ctl, task, device=f"udp://{emu.address}", limits={"ramp_in_s": 0.0}, record=path)
+    # Physics, not safety, is compared: the following-error check (a session's, not a batch trial's)
+    # would stop PDGravity at its NUAA-7 defaults, 21° behind this task (docs/runtime.md).
+    limits = {"ramp_in_s": 0.0, "following_error_rad": math.inf}
+    s = ex.runtime.Session(r, ctl, task, device=f"udp://{emu.address}", limits=limits, record=path)
     out = s.start().wait()
     served = emu.stop()
     assert out["fault"] is None, out

@@ -39,7 +39,9 @@ limits by name (``lower``, ``upper``, ``velocity``, ``torque`` per joint;
 ``ramp_in_s``, ``ramp_out_s``; ``handle_box``: ``[[xmin, ymin, zmin], [xmax,
 ymax, zmax]]`` (m, base frame), a box the handle must stay in;
 ``approach_speed`` (rad/s), ``approach_jerk`` (rad/s³), the bounds of the
-move back to the reference after a reset); the rest are the robot's.
+move back to the reference after a reset; ``following_error_rad`` (rad,
+``math.inf``: unchecked) and ``following_s`` (s), the tracking error a joint
+may keep while torque flows, and for how long); the rest are the robot's.
 
 After a fault or an e-stop the reference freezes and the arm is held;
 ``safe_wait_s`` (default 0: the session ends) is how long the session then

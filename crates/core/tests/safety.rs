@@ -149,7 +149,9 @@ fn a_law_that_runs_away_is_stopped_and_the_arm_held_on_every_robot() {
 /// `BuildContext::time_scale`), worn, on every robot: no fault in the
 /// ramp-in, nor over the 6 s of the task after it, but for the pairs named
 /// in `KNOWN` (docs/runtime.md, "Known limits"), which are printed with
-/// what they do; one of them that starts running is an error too.
+/// what they do; one of them that starts running is an error too. This is
+/// the laws' stability: the following-error check is off (`common::run_on`);
+/// the largest tracking error printed says which would trip it.
 #[test]
 fn every_registry_law_at_default_gains_runs_on_every_robot() {
     /// (robot, law), measured: at default gains OBSMC does not move
@@ -174,8 +176,12 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
             let lim = Limits::for_robot(&m, &home(&m)).unwrap();
             let early = ((lim.ramp_in_s + 1.0) / r.dt) as usize;
             let peak = r.peak_speed_deg(0, r.q.len());
+            let off = (0..r.q.len())
+                .flat_map(|k| r.q_des[k].iter().zip(&r.q[k]).map(|(a, b)| (a - b).abs()))
+                .fold(0.0, f64::max)
+                .to_degrees();
             eprintln!(
-                "{} {name}: {:?} at {:?} s; peak speed {peak:.0}°/s",
+                "{} {name}: {:?} at {:?} s; peak speed {peak:.0}°/s, largest tracking error {off:.1}°",
                 m.name,
                 r.fault,
                 r.first_safe.map(|k| k as f64 * r.dt)
@@ -194,6 +200,45 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
     }
     assert!(checked >= 45, "only {checked} pairs");
     assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// A law too soft for the wearer's weight lets the forearm sag away from a
+/// reference that moves slowly enough for every other check: the
+/// following-error check stops it within `following_s` (plus a period) of
+/// the error passing `following_error_rad`, on every robot, whatever the
+/// rate, and the hold keeps the arm there.
+#[test]
+fn an_arm_that_stops_following_its_reference_is_held_within_its_bound_on_every_robot() {
+    for m in models() {
+        let lim = Limits::for_robot(&m, &home(&m)).unwrap();
+        // CTC at 1 rad/s: M0·1 rad/s² of stiffness, far below the worn forearm's weight.
+        let on = |l: &mut Limits| l.following_error_rad = lim.following_error_rad;
+        let r = run_with(&m, "CTC", &ctc_at(1.0, m.dof()), 6.0, SimFaults::default(), on, |_, _| {});
+        let k = r.first_safe.unwrap_or_else(|| panic!("{}: the sagging arm was never stopped", m.name));
+        let Some(Fault::FollowingError { joint, error }) = r.fault else {
+            panic!("{}: {:?}, not a following error", m.name, r.fault)
+        };
+        // When the measured error first passed the bound and stayed past it (the true arm's, a
+        // filter's delay from the reading's).
+        let past =
+            (0..k).rev().take_while(|&c| (r.q_des[c][joint] - r.q[c][joint]).abs() > lim.following_error_rad).count();
+        let detect = past as f64 * r.dt;
+        let after = (1.0 / r.dt) as usize;
+        let moved = r.excursion_deg(k, k + after);
+        let v = r.peak_speed_deg(k.saturating_sub(1), k + 1);
+        eprintln!(
+            "{}: joint {joint} {:.1}° off its reference: FollowingError at {:.2} s, {detect:.3} s after the error passed \
+             {:.0}°; moving at {v:.1}°/s, over 1 s it moved {moved:.2}°",
+            m.name,
+            error.to_degrees(),
+            k as f64 * r.dt,
+            lim.following_error_rad.to_degrees()
+        );
+        assert!(error.abs() > lim.following_error_rad, "{}", m.name);
+        // The true error leads the measured one by the sensors' delay (NUAA-7's filter: ~50 ms).
+        assert!(detect <= lim.following_s + 2.0 * r.dt + 0.1, "{}: {detect} s", m.name);
+        assert!(moved <= sag_bound_deg(v), "{}: moved {moved}° after the stop", m.name);
+    }
 }
 
 /// Requests are events: an e-stop asked for in the same cycle as a reset

@@ -72,7 +72,12 @@ fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limi
     if let Some(b) = opt::<[[f64; 3]; 2]>(d, w, "handle_box")? {
         l.handle_box = Some(b);
     }
-    for (key, field) in [("approach_speed", &mut l.approach_speed), ("approach_jerk", &mut l.approach_jerk)] {
+    for (key, field) in [
+        ("approach_speed", &mut l.approach_speed),
+        ("approach_jerk", &mut l.approach_jerk),
+        ("following_error_rad", &mut l.following_error_rad),
+        ("following_s", &mut l.following_s),
+    ] {
         if let Some(v) = opt::<f64>(d, w, key)? {
             *field = v;
         }
@@ -89,6 +94,8 @@ fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limi
             "handle_box",
             "approach_speed",
             "approach_jerk",
+            "following_error_rad",
+            "following_s",
         ]
         .contains(&k.as_str())
         {

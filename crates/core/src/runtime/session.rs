@@ -198,6 +198,10 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         limits.check(nominal)?;
         let mut limits = limits;
         intersect_device(&info, nominal, &mut limits)?;
+        if active.is_some() {
+            // The reference follows the patient: a tracking error is theirs to make.
+            limits.following_error_rad = f64::INFINITY;
+        }
         if active.is_none() {
             let peak = task_peak_speed(task, nominal.dof());
             check_task_speed(nominal, &peak, &limits.velocity)?;

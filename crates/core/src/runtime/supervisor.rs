@@ -47,7 +47,8 @@
 //! or command, controller error, position or velocity limit, sequence gap
 //! or restart: the cycle they are seen in; stale link: `stale_s` plus one
 //! period after the last fresh reading; frozen reading: `frozen_s` once the
-//! error has grown by `frozen_error`.
+//! error has grown by `frozen_error`; following error: `following_s` plus
+//! one period after the error passed `following_error_rad`.
 
 use crate::error::{Error, Result};
 use crate::multibody::data::Data;
@@ -178,6 +179,15 @@ pub struct Limits {
     pub jump_s: f64,
     /// Time (s) a reading may stay frozen while the tracking error grows.
     pub frozen_s: f64,
+    /// Largest tracking error (rad) a joint may keep for `following_s`
+    /// while torque flows before it is a fault: a drive's following-error
+    /// window (CiA 402's 0x6065/0x6066). The arm is not following its
+    /// reference: a law too soft for the wearer's weight letting the
+    /// forearm sag, a blocked joint, a patient resisting. ∞: not checked
+    /// (an active mode's reference follows the patient).
+    pub following_error_rad: f64,
+    /// Time (s) the tracking error may stay beyond `following_error_rad`.
+    pub following_s: f64,
     /// Growth of the tracking error (rad) over a frozen stretch beyond which
     /// the reading is implausible.
     pub frozen_error: f64,
@@ -243,6 +253,11 @@ impl Limits {
             jump_s: 2.0e-3,
             frozen_s: 0.1,
             frozen_error: 2f64.to_radians(),
+            // ASSUMED: 15° for 0.25 s. Laws that track at all keep a worn sinusoid within a few
+            // degrees on every robot; a forearm sagging under a soft law passes 15° within a
+            // second, at the speeds (≤ 50°/s) no other check sees.
+            following_error_rad: 15f64.to_radians(),
+            following_s: 0.25,
             approach_speed: 30f64.to_radians(),
             approach_jerk: 300f64.to_radians(),
             start_tolerance_rad: 5f64.to_radians(),
@@ -303,6 +318,7 @@ impl Limits {
             ("jump_s", self.jump_s),
             ("frozen_s", self.frozen_s),
             ("frozen_error", self.frozen_error),
+            ("following_s", self.following_s),
             ("hold_integral_s", self.hold_integral_s),
             ("approach_speed", self.approach_speed),
             ("approach_jerk", self.approach_jerk),
@@ -316,6 +332,12 @@ impl Limits {
             return Err(Error::argument(
                 "limits",
                 format!("joint {}: velocity limit {} must be finite", model.joints[i].name, self.velocity[i]),
+            ));
+        }
+        if self.following_error_rad.is_nan() || self.following_error_rad <= 0.0 {
+            return Err(Error::argument(
+                "limits",
+                format!("following_error_rad = {}: must be > 0 (∞: not checked)", self.following_error_rad),
             ));
         }
         if !(self.soft_zone_rad >= 0.0
@@ -370,6 +392,14 @@ pub enum Fault {
     SensorFrozen {
         /// Joint index.
         joint: usize,
+    },
+    /// A joint stayed more than `following_error_rad` from its reference
+    /// for `following_s` while torque flowed.
+    FollowingError {
+        /// Joint index.
+        joint: usize,
+        /// Its tracking error q_des − q (rad).
+        error: f64,
     },
     /// The controller returned an error.
     ControllerError,
@@ -492,6 +522,9 @@ pub fn describe(f: &Fault) -> String {
         Fault::SensorInvalid { joint } => format!("joint {joint}'s reading is not finite"),
         Fault::SensorJump { joint, delta } => format!("joint {joint}'s reading jumped {:.2}°", delta.to_degrees()),
         Fault::SensorFrozen { joint } => format!("joint {joint}'s reading is frozen"),
+        Fault::FollowingError { joint, error } => {
+            format!("joint {joint} stayed {:.1}° from its reference: the arm is not following", error.to_degrees())
+        }
         Fault::ControllerError => "the controller failed".into(),
         Fault::NonFiniteCommand { joint } => format!("the controller's torque on joint {joint} is not finite"),
         Fault::PositionLimit { joint, q } => {
@@ -542,6 +575,8 @@ pub struct Supervisor {
     last_q: Vec<f64>,
     /// Cycles each joint's reading has stayed the same.
     frozen: Vec<u32>,
+    /// Fresh readings in a row each joint has been beyond `following_error_rad`.
+    following: Vec<u32>,
     /// Tracking error when each joint's reading last changed (rad).
     frozen_error_at: Vec<f64>,
     /// Each joint's speed from its readings, averaged over `frozen_s` (a
@@ -630,6 +665,7 @@ impl Supervisor {
             stale: 0,
             last_q: vec![0.0; n],
             frozen: vec![0; n],
+            following: vec![0; n],
             frozen_error_at: vec![0.0; n],
             vel_avg: vec![0.0; n],
             frozen_v: vec![0.0; n],
@@ -677,6 +713,7 @@ impl Supervisor {
             v.fill(0.0);
         }
         self.frozen.fill(0);
+        self.following.fill(0);
         self.moved_since_fault.fill(true);
         (self.anchored, self.have_prev, self.started_valid) = (false, false, false);
         self.transitions.clear();
@@ -820,6 +857,7 @@ impl Supervisor {
         self.fault = None;
         self.stale = 0;
         self.frozen.fill(0);
+        self.following.fill(0);
         self.frozen_error_at.fill(0.0);
         self.moved_since_fault.fill(true);
         self.ramp_start = cycle;
@@ -1017,6 +1055,22 @@ impl Supervisor {
                             return Some(Fault::SensorFrozen { joint: i });
                         }
                     }
+                }
+            }
+        }
+        // While torque flows (the ramps included: a soft law lets the arm sag as its share grows),
+        // counted in fresh readings so that the bound is in seconds whatever the rate.
+        if fresh && matches!(self.mode, Mode::RampIn | Mode::Running | Mode::RampOut) {
+            let window = self.periods(l.following_s);
+            for i in 0..q.len() {
+                let e = q_des[i] - q[i];
+                if e.abs() > l.following_error_rad {
+                    self.following[i] += 1;
+                    if self.following[i] as f64 > window {
+                        return Some(Fault::FollowingError { joint: i, error: e });
+                    }
+                } else {
+                    self.following[i] = 0;
                 }
             }
         }
@@ -1283,6 +1337,7 @@ impl Supervisor {
                     | Fault::VelocityLimit { .. }
                     | Fault::Overrun
                     | Fault::HandleOutOfBox { .. }
+                    | Fault::FollowingError { .. }
             ),
         }
     }

@@ -80,6 +80,8 @@ pub struct Run {
     pub dt: f64,
     pub q: Vec<Vec<f64>>,
     pub qd: Vec<Vec<f64>>,
+    /// The reference the law tracked each cycle.
+    pub q_des: Vec<Vec<f64>>,
     pub modes: Vec<Mode>,
     pub tau: Vec<Vec<f64>>,
     pub fault: Option<Fault>,
@@ -160,6 +162,11 @@ pub fn run_on(
     let mut ctl = controller_with(m, name, given, &q0);
     let mut dev = device(SimDevice::new(m, &Scenario::default(), Some(&subject()), &q0, 3).unwrap());
     let mut lim = Limits::for_robot(m, &q0).unwrap();
+    // The fault matrices measure every other check from the motion they always ran: on NUAA-7
+    // and PAM-4 no law follows the worn sinusoid within the following-error bound (the wearer's
+    // passive torques and weight against gains their loops allow; docs/runtime.md, "Known
+    // limits"), so every run would end in that check before its fault. Its own tests turn it on.
+    lim.following_error_rad = f64::INFINITY;
     limits(&mut lim);
     let torque = lim.torque.clone();
     let dt = 1.0 / rate(m);
@@ -170,6 +177,7 @@ pub fn run_on(
         dt,
         q: vec![],
         qd: vec![],
+        q_des: vec![],
         modes: vec![],
         tau: vec![],
         fault: None,
@@ -187,6 +195,7 @@ pub fn run_on(
         );
         r.q.push(s.device().true_q().to_vec());
         r.qd.push(s.device().true_qd().to_vec());
+        r.q_des.push(s.desired().0.to_vec());
         r.modes.push(rep.mode);
         r.tau.push(s.supervised().to_vec());
         r.words.push(s.supervisor().control());
