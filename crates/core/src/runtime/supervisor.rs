@@ -255,7 +255,9 @@ impl Limits {
             frozen_error: 2f64.to_radians(),
             // ASSUMED: 15° for 0.25 s. Laws that track at all keep a worn sinusoid within a few
             // degrees on every robot; a forearm sagging under a soft law passes 15° within a
-            // second, at the speeds (≤ 50°/s) no other check sees.
+            // second, at the speeds (≤ 50°/s) no other check sees. Not shorter: at 0.1 s document
+            // 002's own forearm experiment (brahmi2019_ch3, AGSOSMC-TDE, SOSMC) trips on its
+            // transient; the cost is measured: an arm falling at 100°/s goes 38° before the stop.
             following_error_rad: 15f64.to_radians(),
             following_s: 0.25,
             approach_speed: 30f64.to_radians(),
