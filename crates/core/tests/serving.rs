@@ -80,17 +80,14 @@ fn a_client_that_dies_is_released_after_the_watchdog_and_its_release_time() {
     let m = robots::nuaa7();
     let emu = emulator(&m, Serving::default());
     drop(connect(&emu, &m, 20)); // no BYE: the process died
-                                 // Busy until released; the release is counted in the device's own cycles (asserted below),
-                                 // so this only retries until it comes (a bounded number of tries: a hang is a failure).
-    let released = (0..200).any(|_| match client(&emu, &m).configure() {
-        Ok(()) => true,
-        Err(e) => {
-            assert!(e.to_string().contains("busy"), "{e}");
-            std::thread::sleep(Duration::from_millis(100));
-            false
-        }
-    });
-    assert!(released, "never released");
+                                 // Busy until released: a second client is told so at once.
+    let e = client(&emu, &m).configure().unwrap_err().to_string();
+    assert!(e.contains("busy"), "{e}");
+    // The release is an event of the device's own cycles (`CommandWatch`, tested on its own
+    // clock); the wait's bound only turns a hang into a failure.
+    assert!(emu.wait_sessions_ended(1, Duration::from_secs(30)), "the dead client was never released");
+    // Released: the next client's first handshake is served.
+    client(&emu, &m).configure().unwrap();
     let st = emu.stop().unwrap();
     // Released only after its watchdog tripped and RELEASE_S of its own cycles (100 Hz) passed silent.
     let release_cycles = (RELEASE_S * rate(&m)) as u64;

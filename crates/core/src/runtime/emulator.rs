@@ -124,6 +124,65 @@ pub const MAX_DEVICE_WATCHDOG_S: f64 = 0.050;
 /// never blocks the device.
 pub const RELEASE_S: f64 = 1.0;
 
+/// The device's command watchdog, counted in its own cycles (never on a
+/// clock): armed by the first command, it trips after
+/// [`COMMAND_WATCHDOG_S`] without one and releases the client after
+/// [`RELEASE_S`] more. One definition for the emulator's loop and its tests.
+#[derive(Clone, Copy, Debug)]
+pub struct CommandWatch {
+    watchdog: u64,
+    release: u64,
+    silent: u64,
+    commanded: bool,
+    tripped: bool,
+}
+
+/// What a cycle of the [`CommandWatch`] decided.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Watch {
+    /// Commands come in time (or none has come yet: the firmware holds).
+    Commanded,
+    /// No command in time: the last one holds.
+    Held,
+    /// The watchdog tripped this cycle: the firmware takes the arm.
+    Trip,
+    /// Tripped before, still silent: the firmware holds the arm.
+    Tripped,
+    /// Silent past the release: the client is let go.
+    Release,
+}
+
+impl CommandWatch {
+    /// The watchdog of a device running at `rate_hz`.
+    pub fn new(rate_hz: f64) -> CommandWatch {
+        let watchdog = (COMMAND_WATCHDOG_S * rate_hz).ceil().max(1.0) as u64;
+        let release = (RELEASE_S * rate_hz).ceil() as u64 + watchdog;
+        CommandWatch { watchdog, release, silent: 0, commanded: false, tripped: false }
+    }
+
+    /// One cycle: whether this cycle's command came in time.
+    pub fn cycle(&mut self, got: bool) -> Watch {
+        if got {
+            self.silent = 0;
+            self.commanded = true;
+        } else {
+            self.silent += 1;
+        }
+        if self.commanded && self.silent >= self.watchdog && !self.tripped {
+            self.tripped = true;
+            return Watch::Trip;
+        }
+        if self.tripped {
+            return if self.silent >= self.release { Watch::Release } else { Watch::Tripped };
+        }
+        if got {
+            Watch::Commanded
+        } else {
+            Watch::Held
+        }
+    }
+}
+
 /// What the emulator's thread returns: its counts and every round trip (ns).
 pub type Served = (EmulatorStats, Vec<u64>);
 
@@ -181,6 +240,14 @@ pub struct Emulator {
     addr: SocketAddr,
     thread: Option<std::thread::JoinHandle<Result<Served>>>,
     refusal: Arc<std::sync::Mutex<Option<String>>>,
+    ended: Arc<SessionsEnded>,
+}
+
+/// Sessions ended so far, and a condition signalled at each end.
+#[derive(Default)]
+struct SessionsEnded {
+    count: std::sync::Mutex<u64>,
+    signal: std::sync::Condvar,
 }
 
 impl Emulator {
@@ -204,12 +271,24 @@ impl Emulator {
         let addr = socket.local_addr().map_err(|e| io("local address", e))?;
         let stop = Arc::new(AtomicBool::new(false));
         let refusal = Arc::new(std::sync::Mutex::new(None));
-        let (flag, said) = (stop.clone(), refusal.clone());
+        let ended = Arc::new(SessionsEnded::default());
+        let (flag, said, told) = (stop.clone(), refusal.clone(), ended.clone());
         let thread = std::thread::spawn(move || {
-            let mut e = Server { socket, device, limits, serving, stop: flag, refusal: said };
+            let mut e = Server { socket, device, limits, serving, stop: flag, refusal: said, ended: told };
             e.run()
         });
-        Ok(Emulator { stop, addr, thread: Some(thread), refusal })
+        Ok(Emulator { stop, addr, thread: Some(thread), refusal, ended })
+    }
+
+    /// Wait until `n` sessions have ended (a BYE, or a dead client released
+    /// after its watchdog and [`RELEASE_S`]); false if `timeout` passed first.
+    /// The device then takes the next handshake: one already sent waits in
+    /// its socket.
+    pub fn wait_sessions_ended(&self, n: u64, timeout: Duration) -> bool {
+        let count = self.ended.count.lock().unwrap_or_else(|p| p.into_inner());
+        let (count, _) =
+            self.ended.signal.wait_timeout_while(count, timeout, |c| *c < n).unwrap_or_else(|p| p.into_inner());
+        *count >= n
     }
 
     /// The address it serves on.
@@ -268,6 +347,7 @@ struct Server {
     serving: Serving,
     stop: Arc<AtomicBool>,
     refusal: Arc<std::sync::Mutex<Option<String>>>,
+    ended: Arc<SessionsEnded>,
 }
 
 /// The frame buffers of one side of the link.
@@ -305,7 +385,10 @@ impl Server {
             self.device.new_session();
             match self.session(client, key.as_ref(), &mut b, &mut stats, &mut round_trips)? {
                 Ended::Stop => break,
-                Ended::Client => {}
+                Ended::Client => {
+                    *self.ended.count.lock().unwrap_or_else(|p| p.into_inner()) += 1;
+                    self.ended.signal.notify_all();
+                }
             }
         }
         Ok((stats, round_trips))
@@ -438,12 +521,9 @@ impl Server {
         let mut actuator = vec![0.0; n];
         let mut newest: Option<u64> = None;
         let mut sent_at = Instant::now();
-        let mut silent = 0u64;
-        let watchdog = (COMMAND_WATCHDOG_S * info.rate_hz).ceil().max(1.0) as u64;
-        let release = (RELEASE_S * info.rate_hz).ceil() as u64 + watchdog;
+        let mut watch = CommandWatch::new(info.rate_hz);
         // Until the first command the firmware holds the arm (its quick stop, no fault).
         let mut word = control::QUICK_STOP;
-        let (mut commanded, mut tripped) = (false, false);
         let mut k = 0u64;
         let busy = format!("busy: serving a session for {client}; one client at a time");
         while !self.stop.load(Ordering::Relaxed) {
@@ -550,20 +630,18 @@ impl Server {
                     break;
                 }
             }
-            if got {
-                silent = 0;
-                commanded = true;
-            } else {
+            if !got {
                 stats.held += 1;
-                silent += 1;
             }
-            if commanded && silent >= watchdog && !tripped {
-                tripped = true;
-                self.device.watchdog_trip();
-            }
-            if tripped {
-                stats.watchdog += 1;
-                if silent >= release {
+            match watch.cycle(got) {
+                Watch::Commanded | Watch::Held => {}
+                Watch::Trip => {
+                    self.device.watchdog_trip();
+                    stats.watchdog += 1;
+                }
+                Watch::Tripped => stats.watchdog += 1,
+                Watch::Release => {
+                    stats.watchdog += 1;
                     return Ok(Ended::Client);
                 }
             }
@@ -584,5 +662,36 @@ impl Server {
             }
         }
         Ok(Ended::Stop)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The watchdog trips after `COMMAND_WATCHDOG_S` of silence and releases
+    /// `RELEASE_S` later, in the device's own cycles, at every rate; never
+    /// before the first command; a command in time re-arms it.
+    #[test]
+    fn the_command_watchdog_trips_and_releases_in_seconds_at_every_rate() {
+        for rate in [100.0, 500.0, 2000.0] {
+            let mut w = CommandWatch::new(rate);
+            // Before any command: held, never tripped, however long.
+            assert!((0..10_000).all(|_| w.cycle(false) == Watch::Held), "{rate} Hz");
+            for _ in 0..50 {
+                assert_eq!(w.cycle(true), Watch::Commanded);
+            }
+            // A short silence then a command: re-armed, no trip.
+            let short = (COMMAND_WATCHDOG_S * rate).ceil() as u64 - 1;
+            assert!((0..short).all(|_| w.cycle(false) == Watch::Held), "{rate} Hz");
+            assert_eq!(w.cycle(true), Watch::Commanded);
+            // Silence for good: trip, hold, release, each at its cycle.
+            let events: Vec<Watch> = (0..(3.0 * rate) as u64).map(|_| w.cycle(false)).collect();
+            let trip = events.iter().position(|e| *e == Watch::Trip).unwrap() as f64 + 1.0;
+            let release = events.iter().position(|e| *e == Watch::Release).unwrap() as f64 + 1.0;
+            assert_eq!(trip, (COMMAND_WATCHDOG_S * rate).ceil(), "{rate} Hz");
+            assert_eq!(release, (COMMAND_WATCHDOG_S * rate).ceil() + (RELEASE_S * rate).ceil(), "{rate} Hz");
+            assert!(events[trip as usize..release as usize - 1].iter().all(|e| *e == Watch::Tripped));
+        }
     }
 }
