@@ -147,7 +147,7 @@ def test_session_run_without_a_task_runs_one_within_the_robots_limits(robot):
 
     r = ex.robots.by_name(robot)
     spec = cli._session_task(robot, r, "")
-    peak = cli._task_peak_speed(r, spec)
+    peak = spec.build(r).peak_speed(r)
     assert all(p <= v for p, v in zip(peak, r.velocity_limit, strict=True)), (spec.name, peak)
     # NUAA-7's suite tasks (document 000's) need 226–283°/s of the shoulder: the rehearsal runs there.
     assert (spec.name == "rehearsal") == (robot == "nuaa7")

@@ -1038,23 +1038,14 @@ def run(
 REHEARSAL = {"elbow": 0.25, "shoulder_fe": 0.15, "frequency_hz": 0.4, "duration_s": 20.0}
 
 
-def _task_peak_speed(r, spec) -> list[float]:
-    """A suite task's peak speed per joint (rad/s), sampled every 1 ms."""
-    import numpy as np
-
-    built = spec.build(r)
-    t = np.arange(0.0, built.duration_s + 1e-9, 1e-3) if getattr(built, "duration_s", None) else [0.0]
-    return list(np.abs(built.sample(r, t)["qd"]).max(axis=0))
-
-
 def _rehearsal(robot: str, r):
     """The REHEARSAL sinusoid as a task spec of robot ``r``."""
+    import math
+
     from exorehab.experiments import TaskSpec
 
     amp = {j: REHEARSAL["elbow"] for j in r.joint_names if "elbow" in j}
     amp.update({j: REHEARSAL["shoulder_fe"] for j in r.joint_names if "shoulder" in j and "fe" in j})
-    import math
-
     return TaskSpec(
         name="rehearsal",
         kind="Sinusoid",
@@ -1081,7 +1072,7 @@ def _session_task(robot: str, r, task: str):
     names = [t.name for t in entry.tasks]
     if not task:
         limit = list(r.velocity_limit)
-        fits = (t for t in entry.tasks if all(p <= v for p, v in zip(_task_peak_speed(r, t), limit, strict=True)))
+        fits = (t for t in entry.tasks if all(p <= v for p, v in zip(t.build(r).peak_speed(r), limit, strict=True)))
         return next(fits, None) or _rehearsal(robot, r)
     found = next((t for t in entry.tasks if t.name == task), None)
     if found is None:

@@ -139,6 +139,10 @@ class _Task(abc.ABC):
     def spec(self, robot) -> dict:
         """Plain data for the compiled core."""
 
+    def peak_speed(self, robot, control_dt: float = 1e-3) -> list[float]:
+        """Peak speed per joint (rad/s), as a session checks it against its speed limits."""
+        return _core.task_peak_speed(robot, self.spec(robot), control_dt)
+
     def sample(self, robot, t, control_dt: float = 1e-3) -> dict:
         """q, qd, qdd (each (len(t), n)) at times t, from the compiled generator."""
         return _core.sample_task(robot, self.spec(robot), [float(x) for x in np.atleast_1d(t)], control_dt)

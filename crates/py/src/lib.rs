@@ -197,6 +197,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario::robot_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::plant_integrators, m)?)?;
     m.add_function(wrap_pyfunction!(task::sample_task, m)?)?;
+    m.add_function(wrap_pyfunction!(task::task_peak_speed, m)?)?;
     m.add("ModelError", m.py().get_type::<ModelError>())?;
     m.add("Unreachable", m.py().get_type::<Unreachable>())?;
     m.add_function(wrap_pyfunction!(ik::hik, m)?)?;

@@ -90,6 +90,15 @@ pub(crate) fn task_from(d: &Bound<'_, PyDict>, model: &Model, control_dt: f64) -
     })
 }
 
+/// A task's peak speed per joint (rad/s), as a session checks it (`Task::peak_speed`).
+#[pyfunction]
+pub(crate) fn task_peak_speed(robot: &PyRobot, task: &Bound<'_, PyDict>, control_dt: f64) -> PyResult<Vec<f64>> {
+    let model = &robot.model;
+    let task = task_from(task, model, control_dt)?;
+    task.validate(model).map_err(to_py_err)?;
+    Ok(task.peak_speed(model.dof()))
+}
+
 /// Sample a task at times `t`: (q, qd, qdd), each (len(t), n).
 #[pyfunction]
 pub(crate) fn sample_task<'py>(

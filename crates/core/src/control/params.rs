@@ -214,27 +214,32 @@ impl BuildContext<'_> {
 /// tests, never at run time: it counts 0.
 pub fn time_exponent(unit: &str) -> i32 {
     let (num, den) = unit.split_once('/').unwrap_or((unit, ""));
-    let power = |part: &str| -> i32 {
-        part.trim_matches(|c| c == '(' || c == ')')
-            .split('·')
-            .map(|t| match t.trim() {
-                "N" => -2,
-                "s" => 1,
-                "s²" => 2,
-                "s³" => 3,
-                "Hz" => -1,
-                _ => 0,
-            })
-            .sum()
-    };
+    let power = |part: &str| -> i32 { symbols(part).map(|t| second_power(t).unwrap_or(0)).sum() };
     // The power of s in the unit, negated: a rate (1/s) is faster when time runs faster.
     -(power(num) - power(den))
 }
 
 /// Whether every symbol of `unit` is one [`time_exponent`] knows.
 pub fn unit_is_known(unit: &str) -> bool {
-    const KNOWN: [&str; 14] = ["", "—", "1", "N", "m", "m²", "rad", "s", "s²", "s³", "Hz", "kg", "bar", "kg·m²"];
-    unit.split('/').flat_map(|p| p.trim_matches(|c| c == '(' || c == ')').split('·')).all(|t| KNOWN.contains(&t.trim()))
+    symbols(unit).all(|t| second_power(t).is_some())
+}
+
+/// The symbols of a unit (or of one side of its '/'): "N·m/(rad·s)" → N, m, rad, s.
+fn symbols(unit: &str) -> impl Iterator<Item = &str> {
+    unit.split('/').flat_map(|p| p.trim_matches(|c| c == '(' || c == ')').split('·')).map(str::trim)
+}
+
+/// The power of the second in a symbol, the one table of them; None for one not known.
+fn second_power(symbol: &str) -> Option<i32> {
+    match symbol {
+        "N" => Some(-2),
+        "s" => Some(1),
+        "s²" => Some(2),
+        "s³" => Some(3),
+        "Hz" => Some(-1),
+        "" | "—" | "1" | "m" | "m²" | "rad" | "kg" | "bar" => Some(0),
+        _ => None,
+    }
 }
 
 /// A full, validated parameter set of one controller: every declared

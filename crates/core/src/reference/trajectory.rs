@@ -149,6 +149,23 @@ pub enum Task {
 }
 
 impl Task {
+    /// The peak speed per joint of `n` (rad/s), sampled every millisecond over
+    /// the task's duration: what a session checks against its speed limits.
+    pub fn peak_speed(&self, n: usize) -> Vec<f64> {
+        let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let mut peak = vec![0.0f64; n];
+        let steps = (self.duration() * 1000.0).ceil().clamp(1.0, 1e7) as usize;
+        for k in 0..=steps {
+            self.sample(k as f64 * 1e-3, &mut q, &mut qd, &mut qdd);
+            for (p, v) in peak.iter_mut().zip(&qd) {
+                if v.is_finite() {
+                    *p = p.max(v.abs());
+                }
+            }
+        }
+        peak
+    }
+
     /// Length of the task, s.
     pub fn duration(&self) -> f64 {
         match self {

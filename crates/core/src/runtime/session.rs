@@ -85,27 +85,10 @@ fn intersect_device(info: &DeviceInfo, model: &Model, limits: &mut Limits) -> Re
     Ok(())
 }
 
-/// The task's peak speed per joint (rad/s), sampled at 1 kHz over its duration.
-fn task_peak_speed(task: &Task, n: usize) -> Vec<f64> {
-    let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let mut peak = vec![0.0f64; n];
-    let steps = (task.duration() * 1000.0).ceil().clamp(1.0, 1e7) as usize;
-    for k in 0..=steps {
-        task.sample(k as f64 * 1e-3, &mut q, &mut qd, &mut qdd);
-        for i in 0..n {
-            if qd[i].is_finite() {
-                peak[i] = peak[i].max(qd[i].abs());
-            }
-        }
-    }
-    peak
-}
-
 /// A task is refused before any motion if it needs a joint faster than the
 /// session allows (the robot's, the patient's and the device's limit): it
 /// would trip the speed limit as soon as the arm follows it, after the
-/// ramp-in has set it moving. The error names the joint, both speeds and
-/// the task's duration sampled.
+/// ramp-in has set it moving. The error names the joint and both speeds.
 fn check_task_speed(model: &Model, peak: &[f64], velocity: &[f64]) -> Result<()> {
     for (i, (p, v)) in peak.iter().zip(velocity).enumerate() {
         if p > v {
@@ -203,7 +186,7 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
             limits.following_error_rad = f64::INFINITY;
         }
         if active.is_none() {
-            let peak = task_peak_speed(task, nominal.dof());
+            let peak = task.peak_speed(nominal.dof());
             check_task_speed(nominal, &peak, &limits.velocity)?;
             speed_envelope(&peak, &mut limits.velocity);
         }
