@@ -158,16 +158,8 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
     /// ETS-MARSE's worn elbow (its hitting gain is below the forearm's
     /// friction) and the frozen-reading check, which cannot tell a joint
     /// that stands still from a sensor that froze, trips at 1.9 s; on
-    /// NUAA-7 BFO shakes the wrist past its speed limit in the ramp-in
-    /// (0.9 s) and the second-order sliding laws run away after 3.8 s
-    /// (AGSOSMC-TDE) and 5.8 s (SOSMC); on PAM-4 AGSOSMC-TDE trips at 1.1 s.
-    const KNOWN: [(&str, &str); 5] = [
-        ("ets_marse", "OBSMC"),
-        ("nuaa7", "BFO"),
-        ("nuaa7", "AGSOSMC-TDE"),
-        ("nuaa7", "SOSMC"),
-        ("pam4", "AGSOSMC-TDE"),
-    ];
+    /// NUAA-7 BFO shakes the wrist past its speed limit in the ramp-in.
+    const KNOWN: [(&str, &str); 2] = [("ets_marse", "OBSMC"), ("nuaa7", "BFO")];
     let mut failures = Vec::new();
     let mut checked = 0;
     for m in models() {

@@ -199,16 +199,17 @@ pub trait Controller: Send {
 pub const DESIGN_BANDWIDTH: f64 = 2.0 * std::f64::consts::PI * 8.0;
 
 /// Share of a joint loop's phase a law's default bandwidth may spend on the
-/// delays around it (rad): ω_n ≤ this / delay. ASSUMED 0.5 rad: a
-/// critically damped loop crosses over at ≈ 2.06 ω_n with a 76° margin, so
-/// the delay takes ≈ 59° of it if the whole loop were that late; the P term
-/// sees less delay than the D term (no velocity filter) and a wearer's
-/// inertia lowers the crossover, so in practice more is left. ETS-MARSE
-/// (delay 9.5 ms) keeps the 2π·8 Hz cap; NUAA-7 (72 ms, a 30 rad/s position
-/// filter and Bowden cables) gets 6.9 rad/s, PAM-4 (108 ms, its muscles'
-/// 80 ms) 4.6 rad/s: at 25 rad/s, the old default there, every law at
-/// default gains ran away on both (docs/controllers.md).
-pub const LAW_PHASE_BUDGET: f64 = 0.5;
+/// delays around it (rad): ω_n ≤ this / delay. ASSUMED 0.75 rad, from a
+/// sweep of the whole registry worn on every robot (0.5, 0.75, 1.0, 1.5:
+/// runaways on NUAA-7 3, 1, 1, 1 of 15; on PAM-4 1, 0, 1, 5 of 15). A
+/// critically damped loop crosses over at ≈ 2.06 ω_n with a 76° margin;
+/// were the whole loop that late the delay would take all of it, but the P
+/// term sees less delay than the D term (no velocity filter) and a wearer's
+/// inertia lowers the crossover. ETS-MARSE (delay 9.5 ms) keeps the
+/// 2π·8 Hz cap; NUAA-7 (72 ms) is held by its position filter's ω_f/3 =
+/// 10 rad/s; PAM-4 (108 ms, its muscles' 80 ms) gets 6.9 rad/s: at 25 rad/s,
+/// the old default there, most laws at default gains ran away on both.
+pub const LAW_PHASE_BUDGET: f64 = 0.75;
 
 /// The delay around a joint loop (s): a sample-and-hold and a cycle of
 /// computation (1.5 periods), a differenced velocity half a period late

@@ -241,7 +241,7 @@ pub fn ctc_at(w: f64, n: usize) -> Vec<(String, Value)> {
 /// The law each robot's fault matrix runs: CTC at its default gains on
 /// ETS-MARSE, at 5 rad/s on NUAA-7 (see `cases`), and on PAM-4 at 2π·4 Hz
 /// (the rate rule's bandwidth at 100 Hz, its default before the defaults
-/// were designed from the loop's delays): at the delay-designed 4.6 rad/s
+/// were designed from the loop's delays): at its delay-designed default
 /// its model, which lacks the wearer's forearm, lets the elbow sag as it
 /// tracks, and a stale link's quick stop then leaves the arm creeping at
 /// 8.5°/s (docs/runtime.md, "Known limits"). The matrix measures the
