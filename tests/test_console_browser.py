@@ -136,6 +136,29 @@ def prepare_and_open(page, base: str, pid: int) -> int:
     return int(page.url.rsplit("/", 1)[1])
 
 
+#: How long a wait for the page's next state may take before the test fails (s). It only turns a
+#: hang into a failure: what a test asserts is the order of states, never how fast a loaded
+#: machine reaches them (press-to-safe latency is measured from the page's own timestamps).
+HANG_S = 30.0
+
+
+def wait_mode(page, mode: str) -> None:
+    """The supervisor's badge shows ``mode``; on a hang, fail with what the session says."""
+    try:
+        page.wait_for_function(f"document.querySelector('#sup-mode').dataset.mode === '{mode}'", timeout=HANG_S * 1000)
+    except Exception as e:
+        shown = page.locator("#sup-mode").get_attribute("data-mode")
+        sid = page.url.rsplit("/", 1)[1]
+        raise AssertionError(
+            f"waiting for mode {mode!r}, the page shows {shown!r}; session: {api(page, f'/api/sessions/{sid}')}"
+        ) from e
+
+
+def wait_safe(page) -> None:
+    """The page shows the safe state (body[data-safe=1])."""
+    page.wait_for_function("document.body.dataset.safe === '1'", timeout=HANG_S * 1000)
+
+
 def start(page) -> None:
     page.click("#start-session")
     page.wait_for_selector("#arm3d")
@@ -380,7 +403,7 @@ def test_a_live_session_its_arm_plots_patient_screens_estop_and_report(served, p
     assert page.locator("#sup-mode").get_attribute("data-mode") in ("ramp_in", "running")
     with page.expect_response(lambda r: r.url.endswith(f"/api/sessions/{sid}/estop")) as answer:
         page.locator("#btn-estop").click()
-    page.wait_for_function("document.body.dataset.safe === '1'", timeout=5000)
+    wait_safe(page)
     press_to_safe_ms = page.evaluate("window.exorehabSafeSeenAt - window.exorehabEstopPressedAt")
     assert answer.value.status == 200, answer.value.text()
     server_us = answer.value.json()["server_us"]
@@ -431,12 +454,12 @@ def test_pause_holds_the_arm_and_resume_moves_it_again(served, page):
     prescribe(page, base, pid, SHORT | {"repetitions": 3})
     sid = prepare_and_open(page, base, pid)
     start(page)
-    page.wait_for_function("document.querySelector('#sup-mode').dataset.mode === 'running'", timeout=5000)
+    wait_mode(page, "running")
     page.wait_for_timeout(300)
     page.click("#btn-pause")
     page.wait_for_function("document.querySelector('#session-status').textContent === 'paused'")
     # The supervisor's badge follows the telemetry's next frames (the status message may come first).
-    page.wait_for_function("document.querySelector('#sup-mode').dataset.mode === 'paused'", timeout=5000)
+    wait_mode(page, "paused")
     assert page.locator("#btn-resume").is_enabled() and page.locator("#btn-pause").is_disabled()
     page.wait_for_timeout(300)  # the arm comes to rest
     held = q_of(page)
@@ -504,10 +527,10 @@ def test_stop_on_a_second_session_ends_it_as_stopped(served, page):
     sid = prepare_and_open(page, base, pid)
     assert sid != first
     start(page)
-    page.wait_for_function("document.querySelector('#sup-mode').dataset.mode === 'running'", timeout=5000)
+    wait_mode(page, "running")
     page.wait_for_timeout(300)
     page.click("#btn-stop")
-    page.wait_for_function("document.querySelector('#sup-mode').dataset.mode === 'stopped'", timeout=5000)
+    wait_mode(page, "stopped")
     status = wait_ended(page)
     s = api(page, f"/api/sessions/{sid}")
     assert status == "stopped", (s["status"], s["message"])
@@ -533,9 +556,9 @@ def test_the_arm_is_held_after_an_estop(served, page):
     prescribe(page, base, pid, SHORT | {"repetitions": 2})
     prepare_and_open(page, base, pid)
     start(page)
-    page.wait_for_function("document.querySelector('#sup-mode').dataset.mode === 'running'", timeout=5000)
+    wait_mode(page, "running")
     page.locator("#btn-estop").click()
-    page.wait_for_function("document.body.dataset.safe === '1'", timeout=5000)
+    wait_safe(page)
     page.wait_for_timeout(200)  # a critically damped stop in about 0.1 s
     held = q_of(page)
     page.wait_for_timeout(2000)
