@@ -134,18 +134,22 @@ fn a_link_fault_hands_the_arm_to_the_devices_quick_stop_on_every_robot() {
             d.faults = SimFaults { stale_from: Some(at), stale_cycles: 100_000, ..SimFaults::default() };
             d
         };
-        let r = run_on(&m, "CTC", &matrix_law(&m), 4.0, stale, |_| {}, |_, _| {});
+        let r = run_on(&m, "CTC", &matrix_law(&m), 5.0, stale, |_| {}, |_, _| {});
         let k = r.first_safe.expect("stale link detected");
         assert!(matches!(r.fault, Some(Fault::Stale { .. })), "{}: {:?}", m.name, r.fault);
         assert!(r.words[k..].iter().all(|w| control::drive(*w) == Drive::QuickStop), "{}", m.name);
         let v = r.peak_speed_deg(k.saturating_sub(1), k + 1);
         let per_s = rate(&m) as usize;
         let exc = r.excursion_deg(k, k + per_s);
-        let late = r.peak_speed_deg(k + per_s / 2, k + per_s);
+        // Still once the hold's own stopping time has passed (three of them, as after an e-stop):
+        // PAM-4's hold, slowed by its muscles, takes longer than half a second to stop an arm
+        // that was moving at the task's speed.
+        let settle = k + (settle_s(&m) * rate(&m)) as usize;
+        let late = r.peak_speed_deg(settle, settle + per_s / 2);
         let bound = stop_bound_deg(&m, v);
         eprintln!(
             "{}: stale link at {v:.1}°/s: the device's quick stop held it within {exc:.2}° (bound {bound:.1}°), \
-             ≤ {late:.1}°/s in the second half second",
+             ≤ {late:.1}°/s over the half second after it settled",
             m.name
         );
         assert!(exc <= bound, "{}: {exc}° (bound {bound}°)", m.name);

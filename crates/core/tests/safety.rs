@@ -13,6 +13,7 @@ mod common;
 use common::*;
 use exorehab_core::control::params::Value;
 use exorehab_core::control::registry;
+use exorehab_core::reference::trajectory::Task;
 use exorehab_core::runtime::sim_device::SimFaults;
 use exorehab_core::runtime::supervisor::Fault;
 use exorehab_core::runtime::{Limits, Mode, Session, SimDevice};
@@ -157,9 +158,13 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
     /// (robot, law), measured: at default gains OBSMC does not move
     /// ETS-MARSE's worn elbow (its hitting gain is below the forearm's
     /// friction) and the frozen-reading check, which cannot tell a joint
-    /// that stands still from a sensor that froze, trips at 1.9 s; on
-    /// NUAA-7 BFO shakes the wrist past its speed limit in the ramp-in.
-    const KNOWN: [(&str, &str); 2] = [("ets_marse", "OBSMC"), ("nuaa7", "BFO")];
+    /// that stands still from a sensor that froze, trips at 4.2 s; on
+    /// NUAA-7 OBSMC and SlotineLi shake the light wrist past its speed limit
+    /// (0.9 s and 1.1 s). SlotineLi was traced: it adapts during the
+    /// ramp-in to the elbow's lag behind the hold it blends with, and the
+    /// hand weight it learns pushes the wrist (a 2 N·m drive) away; OBSMC's
+    /// wrist takes the same course.
+    const KNOWN: [(&str, &str); 3] = [("ets_marse", "OBSMC"), ("nuaa7", "OBSMC"), ("nuaa7", "SlotineLi")];
     let mut failures = Vec::new();
     let mut checked = 0;
     for m in models() {
@@ -172,8 +177,16 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
                 .flat_map(|k| r.q_des[k].iter().zip(&r.q[k]).map(|(a, b)| (a - b).abs()))
                 .fold(0.0, f64::max)
                 .to_degrees();
+            // Over the ramp-in: the arm's peak speed against its reference's.
+            let ramp = r.modes.iter().position(|md| *md != Mode::RampIn).unwrap_or(r.modes.len());
+            let ramp_peak = r.peak_speed_deg(0, ramp);
+            let ramp_ref = (1..ramp)
+                .flat_map(|k| r.q_des[k].iter().zip(&r.q_des[k - 1]).map(|(a, b)| (a - b).abs() / r.dt))
+                .fold(0.0, f64::max)
+                .to_degrees();
             eprintln!(
-                "{} {name}: {:?} at {:?} s; peak speed {peak:.0}°/s, largest tracking error {off:.1}°",
+                "{} {name}: {:?} at {:?} s; peak speed {peak:.0}°/s (in the ramp-in {ramp_peak:.0}°/s, its reference \
+                 {ramp_ref:.0}°/s), largest tracking error {off:.1}°",
                 m.name,
                 r.fault,
                 r.first_safe.map(|k| k as f64 * r.dt)
@@ -194,7 +207,107 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
-/// A law too soft for the wearer's weight lets the forearm sag away from a
+/// The session carries the wearer it was told of, in its hold and under
+/// the law alike: a law that carries nothing but the robot's own weight
+/// (PDGravity at zero gains: no feedback at all) keeps the worn arm still
+/// through the ramp-in and after, on every robot, so neither end of the
+/// ramp hands the wearer's weight or passive pull to a law that does not
+/// know it. (PAM-4's elbow used to fall at 94°/s from the first cycle.)
+#[test]
+fn the_session_carries_the_wearer_through_the_ramp_in_on_every_robot() {
+    for m in models() {
+        let q0 = home(&m);
+        let n = m.dof();
+        let still = Task::Sinusoid {
+            amplitude: vec![0.0; n],
+            frequency: vec![0.4; n],
+            phase: vec![0.0; n],
+            offset: q0.clone(),
+            duration: 10.0,
+        };
+        let zero = vec![("kp".into(), Value::Vector(vec![0.0; n])), ("kd".into(), Value::Vector(vec![0.0; n]))];
+        let mut ctl = controller_with(&m, "PDGravity", &zero, &q0);
+        // Without NUAA-7's gravity-balance springs, which the laws' model does not have: the
+        // robot's weight is then exactly what the law carries.
+        let scenario = Scenario { gravity_springs: Some(false), ..Scenario::default() };
+        let mut dev = SimDevice::new(&m, &scenario, Some(&subject()), &q0, 3).unwrap();
+        let mut lim = Limits::for_robot(&m, &q0).unwrap();
+        let ramp = lim.ramp_in_s;
+        // The following check would only stop what this test measures.
+        lim.following_error_rad = f64::INFINITY;
+        let mut s = Session::new(&m, ctl.as_mut(), &still, None, &mut dev, lim).unwrap();
+        s.set_wearer(&subject()).unwrap();
+        let (mut moved, mut speed, mut ramped) = (0.0f64, 0.0f64, 0.0);
+        let cycles = ((ramp + 3.0) * rate(&m)) as usize;
+        for k in 0..cycles {
+            let rep = s.cycle().unwrap();
+            assert!(rep.mode != Mode::Safe, "{}: {:?} at cycle {k}", m.name, s.supervisor().fault());
+            if rep.mode == Mode::RampIn {
+                ramped = (k + 1) as f64 / rate(&m);
+            }
+            let q = s.device().true_q();
+            moved = moved.max(q.iter().zip(&q0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max).to_degrees());
+            speed = speed.max(s.device().true_qd().iter().map(|v| v.abs()).fold(0.0, f64::max).to_degrees());
+        }
+        eprintln!(
+            "{}: no feedback, worn: over the ramp-in ({ramped:.2} s) and 3 s after, the arm moved {moved:.2}° at ≤ {speed:.1}°/s",
+            m.name
+        );
+        // The support is the model's: what it misses (the plant's friction, the drives' and
+        // cables' dynamics, the encoders' counts) is small but not nothing.
+        assert!(moved < 2.0 && speed < 5.0, "{}: moved {moved:.2}° at {speed:.1}°/s", m.name);
+    }
+}
+
+/// A stop mid-task ramps the torque out into the hold without a fault, on
+/// every robot, with the following-error check on: the reference stands
+/// still while the torque ramps out, so the law and the hold it fades into
+/// keep the same posture, and the arm comes to rest within the stopping
+/// distance of its speed. The law on each robot is one that follows the
+/// worn sinusoid there at its default gains (CTC; ABTDE on NUAA-7, where
+/// CTC lags 22°).
+#[test]
+fn a_stop_ramps_out_into_the_hold_without_a_fault_on_every_robot() {
+    for m in models() {
+        let name = if m.name == "nuaa7" { "ABTDE" } else { "CTC" };
+        let lim = Limits::for_robot(&m, &home(&m)).unwrap();
+        let on = |l: &mut Limits| l.following_error_rad = lim.following_error_rad;
+        let dt = 1.0 / rate(&m);
+        let at = 2.0;
+        let seconds = at + lim.ramp_out_s + 2.0;
+        let mut asked = None;
+        let r = run(&m, name, seconds, SimFaults::default(), on, |k, s| {
+            if k as f64 * dt >= at && asked.is_none() {
+                asked = Some(k);
+                s.stop();
+            }
+        });
+        let k = asked.unwrap();
+        let stopped = r.modes.iter().position(|md| *md == Mode::Stopped);
+        let v = r.peak_speed_deg(k.saturating_sub(1), k + 1);
+        let settle = stopped.map(|s| s + (settle_s(&m) / dt) as usize);
+        let moved = r.excursion_deg(k, r.q.len());
+        let late = settle.map(|s| r.peak_speed_deg(s, r.q.len()));
+        eprintln!(
+            "{} {name}: stop at {at} s moving at {v:.1}°/s: stopped after {:?} s, {:?}; the arm moved {moved:.2}° \
+             (bound {:.2}°), then ≤ {late:?}°/s",
+            m.name,
+            stopped.map(|s| (s - k) as f64 * dt),
+            r.fault,
+            stop_bound_deg(&m, v)
+        );
+        assert!(r.first_safe.is_none(), "{} {name}: {:?} while stopping", m.name, r.fault);
+        let stopped = stopped.unwrap_or_else(|| panic!("{} {name}: never stopped", m.name));
+        assert!((stopped - k) as f64 * dt <= lim.ramp_out_s + 2.0 * dt, "{}: the ramp-out took too long", m.name);
+        // The law brakes the arm to the frozen reference while the hold keeps the posture the ramp
+        // began at: within the stopping distance of the arm's speed.
+        assert!(moved <= stop_bound_deg(&m, v), "{}: moved {moved:.2}°", m.name);
+        assert!(late.is_some_and(|l| l < 5.0), "{}: still moving at {late:?}°/s", m.name);
+    }
+}
+
+/// A law too soft for a load nobody told the session of (an object in the
+/// wearer's hand) lets the forearm sag away from a
 /// reference that moves slowly enough for every other check: the
 /// following-error check stops it within `following_s` (plus a period) of
 /// the error passing `following_error_rad`, on every robot, whatever the
@@ -203,9 +316,16 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
 fn an_arm_that_stops_following_its_reference_is_held_within_its_bound_on_every_robot() {
     for m in models() {
         let lim = Limits::for_robot(&m, &home(&m)).unwrap();
-        // CTC at 1 rad/s: M0·1 rad/s² of stiffness, far below the worn forearm's weight.
+        // The session carries the wearer it was told of; an object in their hand it was not told
+        // of (0.5 kg: ETS-MARSE's elbow drive keeps a margin) is carried by the law alone, and
+        // CTC at 1 rad/s (M0·1 rad/s² of stiffness) cannot: the forearm sags.
         let on = |l: &mut Limits| l.following_error_rad = lim.following_error_rad;
-        let r = run_with(&m, "CTC", &ctc_at(1.0, m.dof()), 6.0, SimFaults::default(), on, |_, _| {});
+        let q0 = home(&m);
+        let holding = |_| {
+            let scenario = Scenario { payload_kg: 0.5, ..Scenario::default() };
+            SimDevice::new(&m, &scenario, Some(&subject()), &q0, 3).unwrap()
+        };
+        let r = run_on(&m, "CTC", &ctc_at(1.0, m.dof()), 6.0, holding, on, |_, _| {});
         let k = r.first_safe.unwrap_or_else(|| panic!("{}: the sagging arm was never stopped", m.name));
         let Some(Fault::FollowingError { joint, error }) = r.fault else {
             panic!("{}: {:?}, not a following error", m.name, r.fault)

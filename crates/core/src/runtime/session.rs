@@ -253,11 +253,16 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         let started = thread_cpu_s();
         // The reference's clock stands still while paused, in the safe state,
         // stopped, and during an approach: a reset resumes where it froze.
+        // And while torque ramps out: the hold the law fades into keeps the
+        // posture the ramp began at, so a reference running on would pull the
+        // law away from it (PAM-4's worn elbow drifted 30° off by the end of a
+        // stop's ramp, a following error), as a pause freezes it at once.
         let held = matches!(self.supervisor.mode(), Mode::Safe | Mode::Stopped);
         if self.supervisor.reset_pending() && held {
             self.plan_approach();
         }
-        let hold_ref = self.paused || held || self.approach.active();
+        let ramping_out = self.supervisor.mode() == Mode::RampOut;
+        let hold_ref = self.paused || held || ramping_out || self.approach.active();
         // Motion starts (the session, a resume, an approach's end): through a lead-in.
         let starts = if k == 0 { self.supervisor.limits().ramp_in_s > 0.0 } else { self.holding && !hold_ref };
         if starts && !self.lp.has_active() {
@@ -342,8 +347,9 @@ impl<'a, D: Device + ?Sized> Session<'a, D> {
         &self.supervisor
     }
 
-    /// The person wearing the robot (their stature and mass): the safe hold
-    /// compensates their arm's gravity. Before the first cycle.
+    /// The person wearing the robot (their stature and mass): the
+    /// supervisor carries their arm's weight and passive pull, in the hold
+    /// and under the law. Before the first cycle.
     pub fn set_wearer(&mut self, subject: &crate::world::human::Subject) -> Result<()> {
         let n = self.lp.nominal().dof();
         let (mut q, mut qd, mut qdd) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);

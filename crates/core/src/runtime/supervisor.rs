@@ -592,6 +592,8 @@ pub struct Supervisor {
     hold_q: Vec<f64>,
     /// The hold's torque while a ramp blends it in or out.
     blend: Vec<f64>,
+    /// What the session carries under the law for its wearer this cycle (N·m).
+    support: Vec<f64>,
     /// The posture the hold keeps: the measured one when the hold began
     /// (the safe state entered, a ramp begun).
     anchor: Vec<f64>,
@@ -602,7 +604,8 @@ pub struct Supervisor {
     started_valid: bool,
     transitions: Vec<Transition>,
     /// The load beyond the robot's own gravity (the wearer's arm) while
-    /// torque flows: a low-pass of the torque sent minus G0(q) (N·m).
+    /// torque flows: a low-pass of the torque sent minus what the hold
+    /// carries from its models (gravity, the wearer's passive pull) (N·m).
     load: Vec<f64>,
     /// The hold's bias: the load when the hold took over, then trimmed by
     /// its integral action (N·m).
@@ -612,6 +615,11 @@ pub struct Supervisor {
     /// The robot with its wearer's arm, when the session knows the wearer:
     /// the hold compensates the arm's gravity too.
     worn: Option<Model>,
+    /// The wearer's passive joint stiffness (N·m/rad, about the robot's zero
+    /// posture, as `world::human` models it; 0 without a wearer): the hold
+    /// carries that pull too. On PAM-4 it is 1.6 N·m at the elbow at 90°,
+    /// more than the hold's soft spring can take up without sagging.
+    passive: f64,
     /// This cycle's control word for the device (`device::control`).
     control: u16,
     /// The cycle the brakes were last asked to engage or release.
@@ -674,6 +682,7 @@ impl Supervisor {
             moved_since_fault: vec![true; n],
             hold_q: vec![0.0; n],
             blend: vec![0.0; n],
+            support: vec![0.0; n],
             anchor: vec![0.0; n],
             anchored: false,
             prev_q: vec![0.0; n],
@@ -684,6 +693,7 @@ impl Supervisor {
             bias: vec![0.0; n],
             sent: vec![0.0; n],
             worn: None,
+            passive: 0.0,
             control: control::SWITCHED_ON,
             brake_asked: 0,
             brakes_released: false,
@@ -724,9 +734,10 @@ impl Supervisor {
         (self.brakes_released, self.brakes_failed, self.device_fault_reset) = (false, false, false);
     }
 
-    /// The person wearing the robot: the hold and the load estimate
-    /// compensate their arm's gravity (de Leva's segments from their stature
-    /// and mass, `world::human`), from the first cycle on.
+    /// The person wearing the robot: the hold, the load estimate and the
+    /// support under the law carry their arm's gravity (de Leva's segments
+    /// from their stature and mass, `world::human`) and passive pull, from
+    /// the first cycle on.
     pub fn set_wearer(&mut self, model: &Model, subject: &crate::world::human::Subject, q: &[f64]) -> Result<()> {
         let mut worn = model.clone();
         crate::world::human::attach(&mut worn, subject)?;
@@ -742,6 +753,7 @@ impl Supervisor {
             }
         }
         self.worn = Some(worn);
+        self.passive = subject.stiffness;
         Ok(())
     }
 
@@ -1170,6 +1182,7 @@ impl Supervisor {
                     self.hold(model, state, out);
                     return;
                 };
+                self.wearer_support(model);
                 let mut scale = 1.0;
                 if self.mode == Mode::RampIn {
                     scale = ramp(elapsed, self.limits.ramp_in_s);
@@ -1182,15 +1195,18 @@ impl Supervisor {
                 // Ramps blend the controller's torque with the safe hold's (gravity
                 // compensation, damping), never with zero: the arm does not sag
                 // while the torque comes in or goes out.
+                let support = &self.support;
                 if scale < 1.0 {
                     let mut h = std::mem::take(&mut self.blend);
                     self.hold(model, state, &mut h);
                     for i in 0..out.len() {
-                        out[i] = scale * c[i] + (1.0 - scale) * h[i];
+                        out[i] = scale * (c[i] + self.support[i]) + (1.0 - scale) * h[i];
                     }
                     self.blend = h;
                 } else {
-                    out.copy_from_slice(c);
+                    for i in 0..out.len() {
+                        out[i] = c[i] + support[i];
+                    }
                 }
                 self.soft_zone(state, q_des, out);
                 if self.mode == Mode::RampOut && scale <= 0.0 {
@@ -1268,7 +1284,14 @@ impl Supervisor {
             if let Ok(g) = gravity(self.worn.as_ref().unwrap_or(model), &mut self.data, &state.measurement.q) {
                 let a = self.dt / (LOAD_TIME_S + self.dt);
                 for i in 0..self.load.len() {
-                    self.load[i] += a * (self.sent[i] - g[i] - self.load[i]);
+                    let carried = g[i] + self.passive * state.measurement.q[i];
+                    // What the law pushed against the joint's friction (the model's) is no load
+                    // on a held arm: left in, the hold's bias starts that far off, friction keeps
+                    // the joint until the integral has taken it back, and the joint then slips
+                    // (NUAA-7's shoulder, 1 N·m: 7°/s after an e-stop).
+                    let qd = state.measurement.qd[i];
+                    let friction = if qd.is_finite() { model.joints[i].drive.friction.torque(qd) } else { 0.0 };
+                    self.load[i] += a * (self.sent[i] - carried - friction - self.load[i]);
                 }
             }
         }
@@ -1276,7 +1299,8 @@ impl Supervisor {
     }
 
     /// The safe state: a hold of the posture the
-    /// hold began at: gravity compensation of the robot (at the last valid
+    /// hold began at: gravity compensation of the robot and of the wearer's
+    /// arm when known, with the wearer's passive pull (at the last valid
     /// posture), a spring back to that posture (`soft_stiffness`: 5 Hz at
     /// the joint's own inertia) and damping. The spring carries what the
     /// robot's model does not know — the wearer's arm: with gravity
@@ -1318,10 +1342,38 @@ impl Supervisor {
                 let ki = l.soft_stiffness[i] / l.hold_integral_s;
                 self.bias[i] = (self.bias[i] + self.dt * ki * (self.anchor[i] - q[i])).clamp(-cap, cap);
             }
-            out[i] = g[i] + self.bias[i] - if qd.is_finite() && self.fresh { l.damping[i] * qd } else { 0.0 };
+            let carried = g[i] + self.passive * self.hold_q[i];
+            out[i] = carried + self.bias[i] - if qd.is_finite() && self.fresh { l.damping[i] * qd } else { 0.0 };
             if spring {
                 out[i] += l.soft_stiffness[i] * (self.anchor[i] - q[i]);
             }
+        }
+    }
+
+    /// What the session carries under the law for the wearer it was told
+    /// of, into `support`: their arm's weight, which the law's model (the
+    /// robot's) lacks, and their passive pull — what the hold carries, so
+    /// that neither ramp nor fault hands the arm's weight over to a law that
+    /// does not know it (PAM-4's elbow dropped at 2.5 rad/s as its ramp-in
+    /// ended). At the last valid posture; zero without a wearer. The law
+    /// still carries the robot.
+    fn wearer_support(&mut self, model: &Model) {
+        let Some(worn) = self.worn.as_ref() else {
+            self.support.fill(0.0);
+            return;
+        };
+        let q = &self.hold_q;
+        match gravity(worn, &mut self.data, q) {
+            Ok(g) => self.support.copy_from_slice(g.as_slice()),
+            Err(_) => return self.support.fill(0.0),
+        }
+        match gravity(model, &mut self.data, q) {
+            Ok(g) => {
+                for i in 0..self.support.len() {
+                    self.support[i] += self.passive * q[i] - g[i];
+                }
+            }
+            Err(_) => self.support.fill(0.0),
         }
     }
 
