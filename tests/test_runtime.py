@@ -277,9 +277,10 @@ def test_a_session_worn_by_a_subject_pushed_by_a_patient_is_the_batch_trial(tmp_
     task = ex.tasks.Sinusoid(R, amplitude_rad=0.0, frequency_hz=0.0, offset_rad=Q0, duration_s=1.0)
     patient = ex.active.VirtualPatient.healthy([(0.0, 0.05, 0.0)])
     path = tmp_path / "worn.mcap"
+    # The batch trial's laws carry the wearer alone: so does the session with carry_wearer off.
     s = ex.runtime.Session(
         R, ex.controllers.CTC(), task, mode=mode, subject=subject, patient=patient,
-        limits={"ramp_in_s": 0.0}, record=path, seed=2,
+        limits={"ramp_in_s": 0.0, "carry_wearer": False}, record=path, seed=2,
     )  # fmt: skip
     out = s.start().wait()
     assert out["fault"] is None, out
@@ -292,6 +293,8 @@ def test_a_session_worn_by_a_subject_pushed_by_a_patient_is_the_batch_trial(tmp_
     assert '"height_m": 1.62' in log.metadata["subject"] and log.metadata["patient"]
     with pytest.raises(ValueError, match="simulated wearer is for device 'sim'"):
         ex.runtime.Session(R, ex.controllers.CTC(), task, device="udp://127.0.0.1:9", subject=subject)
+    with pytest.raises(ValueError, match=r"limits.carry_wearer: 1 must be True or False"):
+        ex.runtime.Session(R, ex.controllers.CTC(), task, subject=subject, limits={"carry_wearer": 1})
 
 
 def test_pause_holds_the_arm_and_the_session_runs_its_length_unpaused(tmp_path):

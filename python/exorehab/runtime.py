@@ -41,7 +41,10 @@ ymax, zmax]]`` (m, base frame), a box the handle must stay in;
 ``approach_speed`` (rad/s), ``approach_jerk`` (rad/s³), the bounds of the
 move back to the reference after a reset; ``following_error_rad`` (rad,
 ``math.inf``: unchecked) and ``following_s`` (s), the tracking error a joint
-may keep while torque flows, and for how long); the rest are the robot's.
+may keep while torque flows, and for how long); ``carry_wearer`` (default
+``True``): with a ``subject``, the supervisor carries their arm's weight and
+passive pull under the law (``False``: the law alone, as in a batch trial,
+which the session then equals cycle for cycle); the rest are the robot's.
 
 After a fault or an e-stop the reference freezes and the arm is held;
 ``safe_wait_s`` (default 0: the session ends) is how long the session then
@@ -119,6 +122,10 @@ class Session:
                             f"limits.handle_box: {v!r} must be [[xmin, ymin, zmin], [xmax, ymax, zmax]] (m)"
                         )
                     return box
+                if k == "carry_wearer":
+                    if not isinstance(v, bool):
+                        raise ValueError(f"limits.carry_wearer: {v!r} must be True or False")
+                    return v
                 return float(v)
 
             lim = {k: field(k, v) for k, v in limits.items()}

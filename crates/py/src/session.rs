@@ -72,6 +72,9 @@ fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limi
     if let Some(b) = opt::<[[f64; 3]; 2]>(d, w, "handle_box")? {
         l.handle_box = Some(b);
     }
+    if let Some(b) = opt::<bool>(d, w, "carry_wearer")? {
+        l.carry_wearer = b;
+    }
     for (key, field) in [
         ("approach_speed", &mut l.approach_speed),
         ("approach_jerk", &mut l.approach_jerk),
@@ -96,6 +99,7 @@ fn limits_from(d: Option<&Bound<'_, PyDict>>, defaults: Limits) -> PyResult<Limi
             "approach_jerk",
             "following_error_rad",
             "following_s",
+            "carry_wearer",
         ]
         .contains(&k.as_str())
         {

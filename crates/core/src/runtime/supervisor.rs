@@ -188,6 +188,11 @@ pub struct Limits {
     pub following_error_rad: f64,
     /// Time (s) the tracking error may stay beyond `following_error_rad`.
     pub following_s: f64,
+    /// Carry the wearer the session was told of under the law
+    /// (`Supervisor::wearer_support`; default on). Off, the law carries
+    /// them alone, as in a batch trial, which a session then equals bit for
+    /// bit while nothing trips; the hold carries them either way.
+    pub carry_wearer: bool,
     /// Growth of the tracking error (rad) over a frozen stretch beyond which
     /// the reading is implausible.
     pub frozen_error: f64,
@@ -260,6 +265,7 @@ impl Limits {
             // transient; the cost is measured: an arm falling at 100°/s goes 38° before the stop.
             following_error_rad: 15f64.to_radians(),
             following_s: 0.25,
+            carry_wearer: true,
             approach_speed: 30f64.to_radians(),
             approach_jerk: 300f64.to_radians(),
             start_tolerance_rad: 5f64.to_radians(),
@@ -1182,7 +1188,11 @@ impl Supervisor {
                     self.hold(model, state, out);
                     return;
                 };
-                self.wearer_support(model);
+                if self.limits.carry_wearer {
+                    self.wearer_support(model);
+                } else {
+                    self.support.fill(0.0);
+                }
                 let mut scale = 1.0;
                 if self.mode == Mode::RampIn {
                     scale = ramp(elapsed, self.limits.ramp_in_s);
@@ -1195,7 +1205,7 @@ impl Supervisor {
                 // Ramps blend the controller's torque with the safe hold's (gravity
                 // compensation, damping), never with zero: the arm does not sag
                 // while the torque comes in or goes out.
-                let support = &self.support;
+                // Under the law, the wearer the session was told of (`wearer_support`).
                 if scale < 1.0 {
                     let mut h = std::mem::take(&mut self.blend);
                     self.hold(model, state, &mut h);
@@ -1205,7 +1215,7 @@ impl Supervisor {
                     self.blend = h;
                 } else {
                     for i in 0..out.len() {
-                        out[i] = c[i] + support[i];
+                        out[i] = c[i] + self.support[i];
                     }
                 }
                 self.soft_zone(state, q_des, out);
