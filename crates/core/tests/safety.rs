@@ -13,6 +13,7 @@ mod common;
 use common::*;
 use exorehab_core::control::params::Value;
 use exorehab_core::control::registry;
+use exorehab_core::multibody::robots;
 use exorehab_core::reference::trajectory::Task;
 use exorehab_core::runtime::sim_device::SimFaults;
 use exorehab_core::runtime::supervisor::Fault;
@@ -216,47 +217,76 @@ fn every_registry_law_at_default_gains_runs_on_every_robot() {
 #[test]
 fn the_session_carries_the_wearer_through_the_ramp_in_on_every_robot() {
     for m in models() {
-        let q0 = home(&m);
-        let n = m.dof();
-        let still = Task::Sinusoid {
-            amplitude: vec![0.0; n],
-            frequency: vec![0.4; n],
-            phase: vec![0.0; n],
-            offset: q0.clone(),
-            duration: 10.0,
-        };
-        let zero = vec![("kp".into(), Value::Vector(vec![0.0; n])), ("kd".into(), Value::Vector(vec![0.0; n]))];
-        let mut ctl = controller_with(&m, "PDGravity", &zero, &q0);
         // Without NUAA-7's gravity-balance springs, which the laws' model does not have: the
         // robot's weight is then exactly what the law carries.
-        let scenario = Scenario { gravity_springs: Some(false), ..Scenario::default() };
-        let mut dev = SimDevice::new(&m, &scenario, Some(&subject()), &q0, 3).unwrap();
-        let mut lim = Limits::for_robot(&m, &q0).unwrap();
-        let ramp = lim.ramp_in_s;
-        // The following check would only stop what this test measures.
-        lim.following_error_rad = f64::INFINITY;
-        let mut s = Session::new(&m, ctl.as_mut(), &still, None, &mut dev, lim).unwrap();
-        s.set_wearer(&subject()).unwrap();
-        let (mut moved, mut speed, mut ramped) = (0.0f64, 0.0f64, 0.0);
-        let cycles = ((ramp + 3.0) * rate(&m)) as usize;
-        for k in 0..cycles {
-            let rep = s.cycle().unwrap();
-            assert!(rep.mode != Mode::Safe, "{}: {:?} at cycle {k}", m.name, s.supervisor().fault());
-            if rep.mode == Mode::RampIn {
-                ramped = (k + 1) as f64 / rate(&m);
-            }
-            let q = s.device().true_q();
-            moved = moved.max(q.iter().zip(&q0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max).to_degrees());
-            speed = speed.max(s.device().true_qd().iter().map(|v| v.abs()).fold(0.0, f64::max).to_degrees());
-        }
+        let r = carried_without_feedback(&m, false);
         eprintln!(
-            "{}: no feedback, worn: over the ramp-in ({ramped:.2} s) and 3 s after, the arm moved {moved:.2}° at ≤ {speed:.1}°/s",
-            m.name
+            "{}: no feedback, worn: over the ramp-in ({:.2} s) and 3 s after, the arm moved {:.2}° at ≤ {:.1}°/s",
+            m.name, r.ramp_s, r.moved, r.speed
         );
+        assert!(r.fault.is_none(), "{}: {:?} at {:.2} s", m.name, r.fault, r.ended_s);
         // The support is the model's: what it misses (the plant's friction, the drives' and
         // cables' dynamics, the encoders' counts) is small but not nothing.
-        assert!(moved < 2.0 && speed < 5.0, "{}: moved {moved:.2}° at {speed:.1}°/s", m.name);
+        assert!(r.moved < 2.0 && r.speed < 5.0, "{}: moved {:.2}° at {:.1}°/s", m.name, r.moved, r.speed);
     }
+    // With the springs fitted (docs/runtime.md, "Known limits"): printed, not asserted.
+    let m = robots::nuaa7();
+    let r = carried_without_feedback(&m, true);
+    eprintln!(
+        "nuaa7 with its gravity-balance springs: {:?} at {:.2} s; the arm moved {:.2}° at ≤ {:.1}°/s",
+        r.fault, r.ended_s, r.moved, r.speed
+    );
+}
+
+/// What `carried_without_feedback` saw.
+struct Carried {
+    ramp_s: f64,
+    moved: f64,
+    speed: f64,
+    fault: Option<Fault>,
+    ended_s: f64,
+}
+
+/// PDGravity at zero gains on `m` worn, a still reference at home, the
+/// session told its wearer: through the ramp-in and 3 s after, or until a
+/// fault.
+fn carried_without_feedback(m: &Model, springs: bool) -> Carried {
+    let q0 = home(m);
+    let n = m.dof();
+    let still = Task::Sinusoid {
+        amplitude: vec![0.0; n],
+        frequency: vec![0.4; n],
+        phase: vec![0.0; n],
+        offset: q0.clone(),
+        duration: 10.0,
+    };
+    let zero = vec![("kp".into(), Value::Vector(vec![0.0; n])), ("kd".into(), Value::Vector(vec![0.0; n]))];
+    let mut ctl = controller_with(m, "PDGravity", &zero, &q0);
+    let scenario = Scenario { gravity_springs: Some(springs), ..Scenario::default() };
+    let mut dev = SimDevice::new(m, &scenario, Some(&subject()), &q0, 3).unwrap();
+    let mut lim = Limits::for_robot(m, &q0).unwrap();
+    let ramp = lim.ramp_in_s;
+    // The following check would only stop what this measures.
+    lim.following_error_rad = f64::INFINITY;
+    let mut s = Session::new(m, ctl.as_mut(), &still, None, &mut dev, lim).unwrap();
+    s.set_wearer(&subject()).unwrap();
+    let mut r = Carried { ramp_s: 0.0, moved: 0.0, speed: 0.0, fault: None, ended_s: 0.0 };
+    let cycles = ((ramp + 3.0) * rate(m)) as usize;
+    for k in 0..cycles {
+        let rep = s.cycle().unwrap();
+        r.ended_s = (k + 1) as f64 / rate(m);
+        if rep.mode == Mode::RampIn {
+            r.ramp_s = r.ended_s;
+        }
+        let q = s.device().true_q();
+        r.moved = r.moved.max(q.iter().zip(&q0).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max).to_degrees());
+        r.speed = r.speed.max(s.device().true_qd().iter().map(|v| v.abs()).fold(0.0, f64::max).to_degrees());
+        if rep.mode == Mode::Safe {
+            r.fault = s.supervisor().fault();
+            break;
+        }
+    }
+    r
 }
 
 /// A stop mid-task ramps the torque out into the hold without a fault, on
