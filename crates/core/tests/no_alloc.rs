@@ -241,13 +241,7 @@ fn active_modes_and_the_patient_do_not_allocate_per_step() {
     let mut d = Data::new(&model);
     let x0 = fk(&model, &mut d, &q0, model.end_effector).unwrap().trans;
     let count = |mode: Mode, seconds: f64| -> usize {
-        let task = Task::Sinusoid {
-            amplitude: vec![0.0; n],
-            frequency: vec![0.0; n],
-            phase: vec![0.0; n],
-            offset: q0.clone(),
-            duration: seconds,
-        };
+        let task = Task::still(&q0, seconds);
         let path: Vec<[f64; 3]> = (0..4000).map(|k| [x0.x + 1e-5 * k as f64, x0.y - 1e-5 * k as f64, x0.z]).collect();
         let cfg = PatientConfig {
             path,

@@ -548,14 +548,7 @@ fn a_session_never_swings_the_arm_to_a_distant_start() {
     let q0 = home(&m);
     let mut start = q0.clone();
     start[3] -= 0.5; // the task starts 29° away from where the arm rests
-    let n = m.dof();
-    let task = Task::Sinusoid {
-        amplitude: vec![0.0; n],
-        frequency: vec![0.0; n],
-        phase: vec![0.0; n],
-        offset: start,
-        duration: 1.0,
-    };
+    let task = Task::still(&start, 1.0);
     let mut dev = SimDevice::new(&m, &Scenario::default(), None, &q0, 7).unwrap();
     let mut ctl = ctc(7);
     let mut s = Session::new(&m, &mut ctl, &task, None, &mut dev, Limits::for_robot(&m, &q0).unwrap()).unwrap();

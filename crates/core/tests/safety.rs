@@ -253,13 +253,7 @@ struct Carried {
 fn carried_without_feedback(m: &Model, springs: bool) -> Carried {
     let q0 = home(m);
     let n = m.dof();
-    let still = Task::Sinusoid {
-        amplitude: vec![0.0; n],
-        frequency: vec![0.4; n],
-        phase: vec![0.0; n],
-        offset: q0.clone(),
-        duration: 10.0,
-    };
+    let still = Task::still(&q0, 10.0);
     let zero = vec![("kp".into(), Value::Vector(vec![0.0; n])), ("kd".into(), Value::Vector(vec![0.0; n]))];
     let mut ctl = controller_with(m, "PDGravity", &zero, &q0);
     let scenario = Scenario { gravity_springs: Some(springs), ..Scenario::default() };

@@ -149,6 +149,19 @@ pub enum Task {
 }
 
 impl Task {
+    /// A reference standing still at `q` for `duration` s (a sinusoid of
+    /// zero amplitude): a hold, a rest posture, a start away from the arm.
+    pub fn still(q: &[f64], duration: f64) -> Task {
+        let n = q.len();
+        Task::Sinusoid {
+            amplitude: vec![0.0; n],
+            frequency: vec![0.0; n],
+            phase: vec![0.0; n],
+            offset: q.to_vec(),
+            duration,
+        }
+    }
+
     /// The peak speed per joint of `n` (rad/s), sampled every millisecond over
     /// the task's duration: what a session checks against its speed limits.
     pub fn peak_speed(&self, n: usize) -> Vec<f64> {

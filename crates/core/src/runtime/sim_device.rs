@@ -196,13 +196,7 @@ impl SimDevice {
         let n = model.dof();
         crate::error::check_vector("q0", q0, n)?;
         // At rest at q0: a still reference is all the trial's assembly needs of a task here.
-        let rest = Task::Sinusoid {
-            amplitude: vec![0.0; n],
-            frequency: vec![1.0; n],
-            phase: vec![0.0; n],
-            offset: q0.to_vec(),
-            duration: 1.0,
-        };
+        let rest = Task::still(q0, 1.0);
         let trial = TrialBuilder::new(model, scenario.clone(), subject.cloned(), seed)?.build(rest, None, patient)?;
         SimDevice::from_trial(trial)
     }

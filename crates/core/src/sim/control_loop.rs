@@ -436,14 +436,7 @@ mod tests {
     }
 
     fn hold(model: &Model) -> Task {
-        let n = model.dof();
-        Task::Sinusoid {
-            amplitude: vec![0.0; n],
-            frequency: vec![0.0; n],
-            phase: vec![0.0; n],
-            offset: vec![0.0; n],
-            duration: 0.1,
-        }
+        Task::still(&vec![0.0; model.dof()], 0.1)
     }
 
     /// A loop on borrowed parts, without an active mode.
